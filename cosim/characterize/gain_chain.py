@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Mapping
 
 import numpy as np
-from scipy.optimize import brentq
 
 from circuits.blocks.gain_chain import (a0_used, calibration_names, closed_loop, design, offset_factor,
                                         trim_voltage)
@@ -56,6 +55,8 @@ def linear_range(x: np.ndarray, y: np.ndarray, slope: float, tol: float) -> tupl
 
 def solve_a0(values: Mapping[str, float], g_measured: float) -> float:
     """Open-loop gain A (same for every stage) that explains the measured total gain."""
+    from scipy.optimize import brentq  # here, not at import: sweep workers start 0.4 s faster
+
     d = design(values)
 
     def total(a0):

@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Mapping
 
 import numpy as np
-from scipy.optimize import curve_fit
 
 from circuits.blocks.gain_chain import design
 from circuits.blocks.gain_chain import BLOCK as CHAIN
