@@ -36,8 +36,10 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.util
 import inspect
 import shlex
+from pathlib import Path
 from typing import Callable, Mapping
 
 from circuits.params import Param, ParameterError, spice_number
@@ -77,6 +79,14 @@ def _sha(text: str | bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def _module_source(module: str) -> str:
+    """A module's source text, found like an import would find it, without running it."""
+    spec = importlib.util.find_spec(module)
+    if spec is None or not spec.origin or not spec.has_location:
+        raise InputError(f"module {module} not found")
+    return Path(spec.origin).read_text(encoding="utf-8")
+
+
 class BlockTarget:
     """Characterization of one registered block (metrics of ``cosim/characterize/<block>.py``)."""
 
@@ -96,6 +106,14 @@ class BlockTarget:
                              f"sweepable blocks: {', '.join(characterizable())}")
         self.name = name
         self.options: dict = {}
+
+    def warm_up(self) -> None:
+        """Import the characterizer and render the default testbench once (a worker does this
+        before its first point, so that the first point costs what the others cost)."""
+        from circuits.render import render
+
+        importlib.import_module(f"cosim.characterize.{self.name}")
+        render(self.name, {}, kind="testbench")
 
     def param(self, name: str) -> Param:
         if name not in self.block.schema:
@@ -117,10 +135,9 @@ class BlockTarget:
 
         from circuits.render import TEMPLATE_DIR
 
-        module = importlib.import_module(f"cosim.characterize.{self.name}")
-        block_module = importlib.import_module(f"circuits.blocks.{self.name}")
-        parts = [inspect.getsource(module), inspect.getsource(characterize_pkg),
-                 inspect.getsource(block_module)]
+        # Read, not imported: the client needs no characterizer's dependencies (scipy) to hash it.
+        parts = [_module_source(f"cosim.characterize.{self.name}"), inspect.getsource(characterize_pkg),
+                 _module_source(f"circuits.blocks.{self.name}")]
         # Characterizers may render more than the testbench (other templates, harnesses):
         # every template counts, so no edit can leave a stale result in the cache.
         for template in sorted(TEMPLATE_DIR.glob("*.j2")):
