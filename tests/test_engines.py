@@ -125,3 +125,61 @@ def test_one_thread_spinit():
     text = (spinit_dir() / "spinit").read_text()
     assert text.rstrip().endswith(ONE_THREAD)
     assert "codemodel" in text  # the system's XSPICE code models are still loaded
+
+
+# ------------------------------------------------------- shared engine: fork start method
+
+def test_fork_started_worker_gives_the_spawned_results(shared_engine):
+    from cosim.engines.shared import SharedEngine, preload_bindings
+
+    preload_bindings()  # what a sweep client does before forking its workers
+    analyses = [Tran(1e-9, 300e-9)]
+    spawned = shared_engine.run(diff_pair_circuit(), analyses)
+    with SharedEngine(start_method="fork") as forked:
+        assert forked.start_method == "fork"
+        result = forked.run(diff_pair_circuit(), analyses)
+        assert_next_run_works(forked)
+    for name in ("time", "v(o1)", "v(o2)"):
+        np.testing.assert_array_equal(result[name], spawned[name])
+
+
+def test_fork_started_worker_exits_with_its_parent(tmp_path):
+    """A forked worker must not keep its parent's end of the pipe open, or it would outlive
+    a parent killed without closing the engine (e.g. a sweep worker at SIGKILL)."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "orphan.py"
+    script.write_text(
+        "import os, sys\n"
+        "from circuits.netlist import Op\n"
+        "from cosim.engines.shared import SharedEngine\n"
+        "e = SharedEngine(start_method='fork')\n"
+        "e.run('* r\\nv1 a 0 1\\nr1 a 0 1k\\n', [Op()])\n"
+        "print(e._worker.process.pid, flush=True)\n"
+        "os._exit(0)  # no close(), no atexit: as if killed\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60,
+                         check=True)
+    pid = int(out.stdout.split()[-1])
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.05)
+    os.kill(pid, 9)
+    pytest.fail(f"the forked ngspice worker {pid} outlived its parent by 10 s")
+
+
+def test_start_method_is_checked_and_fork_falls_back_where_unsafe(monkeypatch):
+    from cosim.engines import shared
+    from cosim.errors import InputError
+
+    with pytest.raises(InputError, match="start_method 'forkserver': allowed values are spawn, fork"):
+        shared.SharedEngine(start_method="forkserver")
+    # in a process that has loaded libngspice itself a fork would copy it: spawn instead
+    monkeypatch.setattr(shared, "_LIBRARY_LOADED_HERE", True)
+    assert shared.SharedEngine(start_method="fork").start_method == "spawn"

@@ -5,6 +5,14 @@ library unusable ("cannot recover and awaits to be detached") and PySpice cannot
 make a second instance in the same process. A crash or a hang would take the
 caller down with it. In a worker each of these costs one process, which the
 engine replaces; the next simulation runs in a fresh one.
+
+Workers start with ``spawn`` by default (safe from any process). A caller that
+knows it is single-threaded and has not loaded libngspice itself (a sweep's
+forked pool worker) may pass ``start_method="fork"``: the worker then starts in
+about 80 ms instead of about 180 ms (no interpreter start, numpy and our own
+modules already imported; PySpice's import and the library's initialisation
+remain). :meth:`SharedEngine.start` starts the worker without waiting, so the
+caller can do other start-up work meanwhile.
 """
 
 from __future__ import annotations
@@ -22,21 +30,51 @@ from cosim.engines.result import Plot, SimulationResult, normalise_name, plot_ki
 from cosim.engines.spinit import ONE_THREAD, ngspice_environment
 
 _FATAL_MARKERS = ("cannot recover", "awaits to be detached")
+START_METHODS = ("spawn", "fork")
+_LIBRARY_LOADED_HERE = False  # set in a worker once it has loaded libngspice: never fork from one
 
 
 # ---------------------------------------------------------------- worker side
 
-def _make_ngspice():
-    """A PySpice NgSpiceShared whose output goes to a list (not to logging, not raising)."""
-    os.environ.setdefault("NGSPICE_LIBRARY_PATH", "libngspice.so.0")
+_API_DECLARED = False
+
+
+def preload_bindings() -> None:
+    """Import PySpice and declare ngspice's C API to cffi in this process (about 60 ms),
+    without loading the library. A process that forks engine workers afterwards
+    (``start_method="fork"``) saves each of them that time."""
+    global _API_DECLARED
+    if _API_DECLARED:
+        return
     import logging
+    from pathlib import Path
 
     logging.getLogger("PySpice").setLevel(logging.CRITICAL)
+    import PySpice.Spice.NgSpice.Shared as pyspice_shared
+
+    # PySpice 1.5 parses this header in every NgSpiceShared() (_load_library): 28 ms of
+    # pycparser. Declared once here; _Quiet._load_library below does the rest.
+    pyspice_shared.ffi.cdef((Path(pyspice_shared.__file__).parent / "api.h").read_text())
+    _API_DECLARED = True
+
+
+def _make_ngspice():
+    """A PySpice NgSpiceShared whose output goes to a list (not to logging, not raising)."""
+    global _LIBRARY_LOADED_HERE
+    os.environ.setdefault("NGSPICE_LIBRARY_PATH", "libngspice.so.0")
+    preload_bindings()
     from PySpice.Spice.NgSpice.Shared import NgSpiceShared, ffi, ffi_string_utf8
 
     class _Quiet(NgSpiceShared):
         log: list[str] = []
         exited = False
+
+        def _load_library(self, verbose):
+            # PySpice 1.5's own, less the header parse (done once by preload_bindings)
+            import locale
+
+            locale.setlocale(locale.LC_NUMERIC, "C")
+            self._ngspice_shared = ffi.dlopen(self.library_path)
 
         @staticmethod
         def _send_char(message_c, ngspice_id, user_data):
@@ -51,6 +89,7 @@ def _make_ngspice():
             type(self).exited = True
             return exit_status
 
+    _LIBRARY_LOADED_HERE = True
     ng = _Quiet.new_instance()
     return ng, ffi
 
@@ -133,7 +172,9 @@ def _plot_type(ng, plot_name: str) -> str:
     return plot_name.rstrip("0123456789")
 
 
-def _worker_main(conn, env: dict) -> None:
+def _worker_main(conn, env: dict, parent_end=None) -> None:
+    if parent_end is not None:  # forked: our copy of the parent's end would hide the parent's exit
+        parent_end.close()
     os.environ.update(env)  # before the library loads: it reads SPICE_SCRIPTS at init
     ng, ffi = _make_ngspice()
     _command(ng, ONE_THREAD)
@@ -162,15 +203,23 @@ class _Worker:
 
     def __init__(self, ctx, env: dict):
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(child, env), daemon=True)
+        forked = ctx.get_start_method() == "fork"
+        self.process = ctx.Process(target=_worker_main, args=(child, env, self.conn if forked else None),
+                                   daemon=True)
         self.process.start()
         child.close()
-        # Wait until the library is loaded, so that run timeouts measure the run alone.
+        self.ready = False
+
+    def wait_ready(self) -> None:
+        """Wait until the library is loaded, so that run timeouts measure the run alone."""
+        if self.ready:
+            return
         try:
             ready = self.conn.poll(self.START_TIMEOUT_S) and self.conn.recv()
         except (EOFError, OSError):
             ready = None
-        if not ready or ready[0] != "ready":
+        self.ready = bool(ready) and ready[0] == "ready"
+        if not self.ready:
             code = self.process.exitcode
             self.kill()
             raise EngineCrash(
@@ -196,27 +245,46 @@ class _Worker:
 
 
 class SharedEngine:
-    """In-process ngspice library, one per ``spawn`` worker; failures replace the worker.
+    """In-process ngspice library, one per worker process; failures replace the worker.
 
     A ``SharedEngine`` owns one worker; use several engines (one per process in a
     pool) for parallel work. Each worker's ngspice runs one OpenMP thread.
+
+    ``start_method``: ``"spawn"`` (default) or ``"fork"`` (only from a single-threaded
+    process; falls back to spawn in a process that has loaded libngspice itself).
     """
 
     name = "shared"
 
-    def __init__(self) -> None:
-        self._ctx = mp.get_context("spawn")
+    def __init__(self, start_method: str = "spawn") -> None:
+        from cosim.errors import InputError
+
+        if start_method not in START_METHODS:
+            raise InputError(f"start_method {start_method!r}: allowed values are {', '.join(START_METHODS)}")
+        if start_method == "fork" and (_LIBRARY_LOADED_HERE or "fork" not in mp.get_all_start_methods()):
+            start_method = "spawn"
+        self.start_method = start_method
+        self._ctx = mp.get_context(start_method)
         full = ngspice_environment()
         self._env = {k: full[k] for k in ("SPICE_SCRIPTS", "OMP_NUM_THREADS", "LC_NUMERIC")}
         self._worker: _Worker | None = None
         self.replacements = 0
 
-    def _ensure_worker(self) -> _Worker:
+    def start(self) -> None:
+        """Start the worker process now without waiting for it (the next run waits)."""
         if self._worker is None or not self._worker.process.is_alive():
             if self._worker is not None:
                 self._worker.kill()
                 self.replacements += 1
             self._worker = _Worker(self._ctx, self._env)
+
+    def _ensure_worker(self) -> _Worker:
+        self.start()
+        try:
+            self._worker.wait_ready()
+        except EngineCrash:
+            self._worker = None
+            raise
         return self._worker
 
     def _replace(self) -> None:
