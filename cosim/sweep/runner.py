@@ -1,7 +1,7 @@
 """Running a sweep: expand and validate, look up the cache, dispatch the rest, write results.
 
-Backends: :class:`LocalBackend` (N ``spawn`` worker processes, one engine and
-so one ngspice each) and :class:`cosim.sweep.dask_backend.DaskBackend`. Only
+Backends: :class:`LocalBackend` (N worker processes, forked on Linux, one
+engine and so one ngspice each) and :class:`cosim.sweep.dask_backend.DaskBackend`. Only
 this (client) process writes files: cache entries as results arrive, the
 result files at the end; all writes are atomic.
 """
@@ -18,31 +18,88 @@ from pathlib import Path
 from typing import Iterator
 
 from cosim.errors import InputError
-from cosim.sweep.cache import ResultCache, cache_key, default_cache_dir, ngspice_version
+from cosim.sweep.cache import (ResultCache, cache_key, default_cache_dir, ngspice_version,
+                               prefetch_ngspice_version)
 from cosim.sweep.progress import Progress
 from cosim.sweep.spec import Point, SweepSpec
 
 
-class LocalBackend:
-    """``workers`` spawn processes (default: number of cores), each with its own engine.
+def local_start_method() -> str:
+    """How local sweep workers start: ``fork`` where the platform has it, else ``spawn``.
 
-    :meth:`start` spawns the workers and lets each import the target and start its
+    Why fork: a forked worker has the client's imports already and can fork its
+    engine's worker in turn, so a worker is ready in about 0.1 s instead of about
+    0.6 s with spawn (python, numpy, PySpice and the target's imports, twice). On
+    a 64-point sweep of 8 ms points that start-up decides the parallel
+    efficiency (docs/sweeps.md). The client never loads libngspice, so nothing
+    of ngspice is copied. ``DWCOSIM_START_METHOD=spawn`` forces spawn, e.g. when
+    the calling program runs threads that hold locks.
+    """
+    import sys
+
+    wanted = os.environ.get("DWCOSIM_START_METHOD", "").strip().lower()
+    allowed = mp.get_all_start_methods()
+    if wanted:
+        if wanted not in ("fork", "spawn") or wanted not in allowed:
+            raise InputError(f"DWCOSIM_START_METHOD={wanted!r}: allowed values are "
+                             f"{', '.join(m for m in ('fork', 'spawn') if m in allowed)}")
+        return wanted
+    return "fork" if sys.platform.startswith("linux") and "fork" in allowed else "spawn"
+
+
+def worker_cpus(n: int) -> list[int] | None:
+    """CPUs to pin the ``n`` local workers to, one each, or None (no pinning).
+
+    Why: a worker and its engine's ngspice process take turns (the worker waits
+    while ngspice runs), so they belong on one CPU. Left to the scheduler, they
+    ping-pong between CPUs: on the 2-vCPU VM one worker's points took 9.0-11.9 ms
+    unpinned and 8.1-8.4 ms pinned. Pinned only while a CPU is left over for the
+    sweep's client (which receives and caches every result): with 2 workers
+    pinned on 2 CPUs the client preempted the pinned pairs and points took
+    11-12.6 ms against 8.8-9.1 ms unpinned. ``DWCOSIM_PIN_WORKERS=0`` turns it off.
+    """
+    if os.environ.get("DWCOSIM_PIN_WORKERS", "1").strip() == "0" or not hasattr(os, "sched_setaffinity"):
+        return None
+    allowed = sorted(os.sched_getaffinity(0))
+    return allowed[:n] if n < len(allowed) else None
+
+
+class LocalBackend:
+    """``workers`` processes (default: number of cores), each with its own engine.
+
+    :meth:`start` starts the workers and lets each import the target and start its
     engine while the client is still computing cache keys.
     """
 
     def __init__(self, workers: int | None = None):
         self.workers = workers or os.cpu_count() or 1
         self._executor: cf.ProcessPoolExecutor | None = None
+        self.start_method = local_start_method()
 
     def start(self, n: int, engine: str, target: tuple) -> None:
         from cosim.sweep.worker import init_local_worker, warm_up
 
+        forked = self.start_method == "fork"
+        if forked:  # done once here and inherited, rather than in every worker
+            from cosim.sweep.targets import make_target
+
+            warm = getattr(make_target(*target), "warm_up", None)
+            if warm is not None:  # the target's imports; compiled templates
+                warm()
+            if engine == "shared":
+                from cosim.engines.shared import preload_bindings
+
+                preload_bindings()
+            ngspice_version()
         n = max(1, min(self.workers, n))
+        ctx = mp.get_context(self.start_method)
         self._executor = cf.ProcessPoolExecutor(
-            max_workers=n, mp_context=mp.get_context("spawn"), initializer=init_local_worker,
-            initargs=(os.getpid(), engine, target))
-        for _ in range(n):  # one per worker: makes the pool spawn all of them now
-            self._executor.submit(warm_up, 0.05)
+            max_workers=n, mp_context=ctx, initializer=init_local_worker,
+            initargs=(os.getpid(), engine, target, forked, worker_cpus(n), ctx.Value("i", 0)))
+        # A fork pool starts all its workers at the first submit; a spawn pool one per
+        # submit, so one brief hold per worker makes it start all of them now.
+        for _ in range(1 if forked else n):
+            self._executor.submit(warm_up, 0.0 if forked else 0.05)
 
     def run(self, tasks: list[tuple[str, dict]]) -> Iterator[tuple[str, dict]]:
         from cosim.sweep.worker import evaluate_task
@@ -175,6 +232,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
     engine = engine or ("batch" if use_dask else "shared")
     if engine not in ("shared", "batch"):
         raise InputError(f"--engine {engine!r}: allowed values are shared, batch")
+    prefetch_ngspice_version()  # runs while the points are validated
     points = spec.points()  # validation first: bad input starts nothing
     backend = None
     if use_dask:

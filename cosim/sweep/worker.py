@@ -2,7 +2,7 @@
 
 The same function runs in the local process pool and on Dask workers. Each
 worker thread owns one engine (a ``SharedEngine`` is one ngspice in its own
-spawn process; a ``BatchEngine`` starts ``ngspice -b`` per run); ngspice itself
+worker process; a ``BatchEngine`` starts ``ngspice -b`` per run); ngspice itself
 always runs one thread (cosim.engines.spinit).
 """
 
@@ -48,9 +48,7 @@ def thread_engine(name: str):
                               "or use --engine batch)")
         from cosim.engines import get_engine
 
-        engines[name] = get_engine(name)
-        with _LOCK:
-            _ALL_ENGINES.append(engines[name])
+        _adopt_engine(name, get_engine(name))
     return engines[name]
 
 
@@ -158,26 +156,73 @@ def _watch_parent(parent: int) -> None:
             os._exit(0)
 
 
-def init_local_worker(parent: int, engine: str | None = None, target: tuple | None = None) -> None:
-    """Process-pool initializer: the parent handles Ctrl-C; exit when the parent is gone;
-    import the target's code and start the engine before the first point arrives."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+def _pin(cpus: list[int] | None, slot_counter) -> None:
+    """Pin this worker (and so its engine's process, started after) to its own CPU."""
+    if not cpus or slot_counter is None:
+        return
+    with slot_counter.get_lock():
+        slot = slot_counter.value
+        slot_counter.value += 1
     try:
+        os.sched_setaffinity(0, {cpus[slot % len(cpus)]})
+    except OSError:  # not allowed here: run unpinned
+        pass
+
+
+def init_local_worker(parent: int, engine: str | None = None, target: tuple | None = None,
+                      forked: bool = False, cpus: list[int] | None = None,
+                      slot_counter=None) -> None:
+    """Process-pool initializer: the parent handles Ctrl-C; exit when the parent is gone;
+    import the target's code and start the engine before the first point arrives.
+
+    ``cpus``, ``slot_counter``: the CPUs to pin workers to (one each, in start order), see
+    ``cosim.sweep.runner.worker_cpus``.
+
+    ``forked``: this pool worker was forked from the sweep's client, which has
+    done the target's warm-up, PySpice's import and the ngspice version query (see
+    ``LocalBackend.start``) and never loads libngspice; so the shared engine's own
+    worker is forked too, first thing, while this process has one thread. Spawned
+    workers do that work themselves.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if forked:  # engines the client may have had are its own, not this process's
+        _LOCAL.engines = {}
+        _ALL_ENGINES.clear()
+    _pin(cpus, slot_counter)
+    try:
+        if engine == "shared" and forked:
+            from cosim.engines.shared import SharedEngine
+
+            shared = SharedEngine(start_method="fork")
+            shared.start()
+            _adopt_engine("shared", shared)
         if target is not None:
             from cosim.sweep.targets import make_target
 
-            make_target(*target)
-            if target[0] == "block":  # the characterizer module (scipy etc.)
-                import importlib
+            made = make_target(*target)
+            warm = getattr(made, "warm_up", None)
+            if warm is not None and not forked:
+                warm()
+        from cosim.sweep.cache import ngspice_version
 
-                importlib.import_module(f"cosim.characterize.{target[1]}")
-        if engine is not None:  # start the engine's ngspice with a trivial circuit
+        ngspice_version()
+        if engine is not None:  # wait for the engine's ngspice: run a trivial circuit
             from circuits.netlist import Op
 
             thread_engine(engine).run("* dwcosim sweep worker warm-up\nr1 a 0 1k\nv1 a 0 dc 1", [Op()])
     except Exception:  # reported by the first point instead
         pass
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def _adopt_engine(name: str, engine) -> None:
+    """Make ``engine`` this thread's engine called ``name`` (see :func:`thread_engine`)."""
+    engines = getattr(_LOCAL, "engines", None)
+    if engines is None:
+        engines = _LOCAL.engines = {}
+    engines[name] = engine
+    with _LOCK:
+        _ALL_ENGINES.append(engine)
 
 
 def warm_up(hold_s: float = 0.0) -> int:
