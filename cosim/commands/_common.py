@@ -29,9 +29,10 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-def to_json(data: Any) -> str:
-    """JSON text of ``data`` (numpy arrays and scalars allowed)."""
-    return json.dumps(data, indent=2, default=_json_default)
+def to_json(data: Any, indent: int | None = 2) -> str:
+    """JSON text of ``data`` (numpy arrays and scalars allowed); ``indent=None``: one line,
+    written by the json module's C encoder (about 10x faster than indented)."""
+    return json.dumps(data, indent=indent, default=_json_default)
 
 
 _UMASK = os.umask(0)

@@ -105,7 +105,9 @@ class ResultCache:
         """Store ``record`` if its status is cacheable; returns whether it was stored."""
         if record.get("status") not in CACHEABLE_STATUS:
             return False
-        atomic_write_text(self.path(key), to_json({**record, "key": key}) + "\n")
+        # one line: the client writes one entry per point while the workers run, and
+        # indented JSON (the pure-Python encoder) cost it 0.5 ms per point
+        atomic_write_text(self.path(key), to_json({**record, "key": key}, indent=None) + "\n")
         with open(self.root / "computed.log", "a") as log:
             log.write(f"{key} {time.time():.3f}\n")
         self.writes += 1
