@@ -71,3 +71,57 @@ def test_each_worker_takes_the_next_cpu():
         seen.append(queue.get(timeout=30))
         p.join(timeout=30)
     assert seen == [[cpus[0]], [cpus[1]], [cpus[0]]]
+
+
+# ------------------------------------------------------------------ LocalPool
+
+def test_a_pool_runs_several_sweeps_on_the_same_workers(tmp_path, ngspice_available):
+    from cosim.sweep import LocalPool
+
+    plain = run_sweep(spec_from_mapping(SMALL), tmp_path / "plain", workers=2, progress=False, plots=False)
+    with LocalPool(workers=2) as pool:
+        pids = pool.wait_ready(spec_from_mapping(SMALL))
+        assert len(pids) == 2
+        first = run_sweep(spec_from_mapping(SMALL), tmp_path / "a", pool=pool, progress=False, plots=False)
+        wider = dict(SMALL, params={**SMALL["params"], "w_in": ["120n", "480n"]})
+        second = run_sweep(spec_from_mapping(wider), tmp_path / "b", pool=pool, progress=False, plots=False)
+        assert pool.backend.running  # still there after two sweeps
+    assert not pool.backend.running
+    assert _metrics(first) == _metrics(plain)
+    assert second.summary()["ok"] == 4 and second.summary()["computed"] == 4
+    used = {r["pid"] for r in first.records} | {r["pid"] for r in second.records}
+    assert used <= pids  # no new worker was started for either sweep
+
+
+def test_a_pool_refuses_what_it_cannot_run(tmp_path, ngspice_available):
+    from cosim.sweep import LocalPool
+
+    spec = spec_from_mapping(SMALL)
+    with pytest.raises(InputError, match="workers 0: must be at least 1"):
+        LocalPool(workers=0)
+    with pytest.raises(InputError, match="engine 'xyce'"):
+        LocalPool(workers=1, engine="xyce")
+    with LocalPool(workers=1, engine="batch") as pool:
+        with pytest.raises(InputError, match="this LocalPool's workers run the 'batch' engine"):
+            run_sweep(spec, tmp_path / "x", pool=pool, engine="shared", progress=False)
+        with pytest.raises(InputError, match="workers 2: this LocalPool has 1"):
+            run_sweep(spec, tmp_path / "x", pool=pool, workers=2, progress=False)
+        with pytest.raises(InputError, match="not both"):
+            run_sweep(spec, tmp_path / "x", pool=pool, dask="tcp://127.0.0.1:1", progress=False)
+        assert not (tmp_path / "x").exists()
+        ok = run_sweep(spec, tmp_path / "ok", pool=pool, progress=False, plots=False)  # still usable
+        assert ok.summary()["ok"] == 4 and ok.engine == "batch"
+    with pytest.raises(InputError, match="this LocalPool is closed"):
+        run_sweep(spec, tmp_path / "y", pool=pool, progress=False)
+
+
+def test_a_pool_whose_worker_died_is_refused_not_hung(tmp_path, ngspice_available):
+    from cosim.sweep import LocalPool
+
+    with LocalPool(workers=2) as pool:
+        pids = pool.wait_ready()
+        os.kill(sorted(pids)[0], 9)
+        with pytest.raises(InputError, match="worker processes died|LocalPool is closed"):
+            for _ in range(50):  # until the executor has noticed the death
+                run_sweep(spec_from_mapping(SMALL), tmp_path / "z", pool=pool, progress=False, plots=False)
+        assert not pool.backend.running

@@ -7,9 +7,9 @@
 - :mod:`cosim.sweep.analysis`: result files, plots, statistics, best-point selection.
 """
 
-from cosim.sweep.runner import run_sweep
+from cosim.sweep.runner import LocalPool, run_sweep
 from cosim.sweep.spec import SweepSpec, load_spec, spec_from_mapping
 from cosim.sweep.targets import make_target, register_target_kind
 
-__all__ = ["run_sweep", "SweepSpec", "load_spec", "spec_from_mapping", "make_target",
+__all__ = ["run_sweep", "LocalPool", "SweepSpec", "load_spec", "spec_from_mapping", "make_target",
            "register_target_kind"]

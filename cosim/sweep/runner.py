@@ -13,6 +13,7 @@ import fcntl
 import multiprocessing as mp
 import os
 import time
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -75,15 +76,18 @@ class LocalBackend:
         self.workers = workers or os.cpu_count() or 1
         self._executor: cf.ProcessPoolExecutor | None = None
         self.start_method = local_start_method()
+        self.keep_open = False  # a LocalPool's backend outlives each sweep
+        self.engine: str | None = None
 
-    def start(self, n: int, engine: str, target: tuple) -> None:
+    def start(self, n: int, engine: str, target: tuple | None) -> None:
         from cosim.sweep.worker import init_local_worker, warm_up
 
         forked = self.start_method == "fork"
+        self.engine = engine
         if forked:  # done once here and inherited, rather than in every worker
             from cosim.sweep.targets import make_target
 
-            warm = getattr(make_target(*target), "warm_up", None)
+            warm = getattr(make_target(*target), "warm_up", None) if target else None
             if warm is not None:  # the target's imports; compiled templates
                 warm()
             if engine == "shared":
@@ -109,13 +113,19 @@ class LocalBackend:
         if self._executor is None:
             self.start(len(tasks), tasks[0][1]["engine"],
                        (tasks[0][1]["kind"], tasks[0][1]["name"], tasks[0][1]["options"]))
-        futures = {self._executor.submit(evaluate_task, task): key for key, task in tasks}
+        try:
+            futures = {self._executor.submit(evaluate_task, task): key for key, task in tasks}
+        except BrokenProcessPool:  # a pool's worker died between sweeps
+            self.cancel()
+            raise InputError("this LocalPool is closed: one of its worker processes died") from None
+        broken = False
         try:
             for future in cf.as_completed(futures):
                 key = futures[future]
                 try:
                     record = future.result()
                 except Exception as exc:  # a worker process died (BrokenProcessPool)
+                    broken = True
                     record = {"status": "crash", "error": f"worker process failed: {exc!r}",
                               "metrics": {}, "units": {}, "checks": {}, "wall_s": 0.0}
                 yield key, record
@@ -123,7 +133,8 @@ class LocalBackend:
             self.cancel()
             raise
         finally:
-            self.close()
+            if not self.keep_open or broken:
+                self.close()
 
     def cancel(self) -> None:
         ex = self._executor
@@ -140,6 +151,64 @@ class LocalBackend:
         if self._executor is not None:
             self._executor.shutdown(wait=True)
             self._executor = None
+
+    @property
+    def running(self) -> bool:
+        return self._executor is not None
+
+
+class LocalPool:
+    """Local sweep workers that outlive one sweep: start them once, run many sweeps.
+
+    ``with LocalPool(workers=2) as pool: run_sweep(spec, out, pool=pool)``. Each
+    worker keeps its engine (and so its loaded ngspice) between sweeps, so a
+    sweep on the pool pays no start-up (about 0.1 s forked, 0.9 s spawned). For
+    programs that run many small sweeps: a sizing loop, a notebook. Ctrl-C during
+    a sweep stops the pool's workers (the points in flight are lost, as without
+    a pool); so does a worker process dying; the pool is then closed and a
+    sweep given it is refused.
+    """
+
+    def __init__(self, workers: int | None = None, engine: str = "shared"):
+        if workers is not None and workers < 1:
+            raise InputError(f"workers {workers}: must be at least 1")
+        if engine not in ("shared", "batch"):
+            raise InputError(f"engine {engine!r}: allowed values are shared, batch")
+        self.backend = LocalBackend(workers)
+        self.backend.keep_open = True
+        self.workers = self.backend.workers
+        self.engine = engine
+        self.backend.start(self.workers, engine, None)
+
+    def wait_ready(self, spec: SweepSpec | None = None, timeout_s: float = 60.0) -> set[int]:
+        """Block until every worker has started its engine and, given a ``spec``, done its
+        target's warm-up (imports, compiled templates: about 30 ms a worker's first point
+        would otherwise pay). Optional: sweeps need not wait. Returns the worker pids
+        that answered."""
+        from cosim.sweep.worker import warm_up
+
+        if not self.backend.running:
+            raise InputError("this LocalPool is closed")
+        target = (spec.kind, spec.name, spec.options) if spec is not None else None
+        if target is not None:
+            from cosim.sweep.targets import make_target
+
+            warm = getattr(make_target(*target), "warm_up", None)
+            if warm is not None:
+                warm()  # the client renders cache keys with the same templates
+        # one task per worker, each held a while after its warm-up: every worker takes one
+        futures = [self.backend._executor.submit(warm_up, 0.2, target) for _ in range(self.workers)]
+        done, _ = cf.wait(futures, timeout=timeout_s)
+        return {f.result() for f in done if f.exception() is None}
+
+    def close(self) -> None:
+        self.backend.close()
+
+    def __enter__(self) -> "LocalPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 @dataclass
@@ -223,12 +292,24 @@ def prepare(spec: SweepSpec, engine: str, points: list[Point] | None = None
 def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, dask: str | None = None,
               dask_client=None, cache_dir: Path | None = None, engine: str | None = None,
               progress: bool = True, retry_failed: bool = False, write: bool = True,
-              plots: bool = True) -> SweepRun:
+              plots: bool = True, pool: LocalPool | None = None) -> SweepRun:
+    """Run ``spec``; results in ``out_dir``. ``pool``: run on a :class:`LocalPool`'s workers
+    (its engine; ``workers`` must be None or the pool's size)."""
     from cosim.sweep import analysis
 
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: must be at least 1")
     use_dask = dask is not None or dask_client is not None
+    if pool is not None:
+        if use_dask:
+            raise InputError("a sweep runs on a LocalPool or on Dask, not both")
+        if not pool.backend.running:
+            raise InputError("this LocalPool is closed (a worker died or a sweep on it was interrupted)")
+        if engine is not None and engine != pool.engine:
+            raise InputError(f"engine {engine!r}: this LocalPool's workers run the {pool.engine!r} engine")
+        if workers is not None and workers != pool.workers:
+            raise InputError(f"workers {workers}: this LocalPool has {pool.workers}")
+        engine = pool.engine
     engine = engine or ("batch" if use_dask else "shared")
     if engine not in ("shared", "batch"):
         raise InputError(f"--engine {engine!r}: allowed values are shared, batch")
@@ -239,14 +320,23 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
         from cosim.sweep.dask_backend import DaskBackend
 
         backend = DaskBackend(dask or "", client=dask_client)
+    elif pool is not None:
+        backend = pool.backend
     else:
         backend = LocalBackend(workers)
         if points:  # workers start up while the keys are computed
             backend.start(len(points), engine, (spec.kind, spec.name, spec.options))
+
+    def abandon() -> None:  # before any point ran: a pool stays usable
+        if use_dask:
+            backend.close()
+        elif pool is None:
+            backend.cancel()
+
     try:
         points, keys, tasks, version = prepare(spec, engine, points)
     except BaseException:
-        backend.cancel() if not use_dask else backend.close()
+        abandon()
         raise
     out_dir = Path(out_dir)
     cache_dir = Path(cache_dir) if cache_dir else default_cache_dir(out_dir)
@@ -254,7 +344,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
     try:
         lock = _DirLock(out_dir).__enter__()
     except BaseException:
-        backend.cancel() if not use_dask else backend.close()
+        abandon()
         raise
     with lock:
         _clean_out_dir(out_dir)
@@ -277,7 +367,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
             else:
                 pending.append((key, tasks[idx[0]]))
         n_cached = sum(r is not None for r in records)
-        if not pending and not use_dask:
+        if not pending and not use_dask and pool is None:
             backend.cancel()  # everything cached: the warm workers are not needed
         run = SweepRun(spec, points, keys, records, engine, version, out_dir, cache_dir,
                        cached=n_cached, backend="dask" if use_dask else "local",

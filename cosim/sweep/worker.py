@@ -225,7 +225,14 @@ def _adopt_engine(name: str, engine) -> None:
         _ALL_ENGINES.append(engine)
 
 
-def warm_up(hold_s: float = 0.0) -> int:
-    """A no-op task (holding its worker briefly, so that each worker gets one)."""
+def warm_up(hold_s: float = 0.0, target: tuple | None = None) -> int:
+    """Do the target's warm-up, if given, then hold this worker for ``hold_s`` (so that each
+    worker gets one of several such tasks); returns this worker's pid."""
+    if target is not None:
+        from cosim.sweep.targets import make_target
+
+        warm = getattr(make_target(*target), "warm_up", None)
+        if warm is not None:
+            warm()
     time.sleep(hold_s)
     return os.getpid()
