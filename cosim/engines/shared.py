@@ -9,9 +9,9 @@ engine replaces; the next simulation runs in a fresh one.
 Workers start with ``spawn`` by default (safe from any process). A caller that
 knows it is single-threaded and has not loaded libngspice itself (a sweep's
 forked pool worker) may pass ``start_method="fork"``: the worker then starts in
-about 80 ms instead of about 180 ms (no interpreter start, numpy and our own
-modules already imported; PySpice's import and the library's initialisation
-remain). :meth:`SharedEngine.start` starts the worker without waiting, so the
+about 15 ms after :func:`preload_bindings` in the forking process (about 80 ms
+without), against about 180 ms spawned (a new interpreter importing numpy and
+PySpice). :meth:`SharedEngine.start` starts the worker without waiting, so the
 caller can do other start-up work meanwhile.
 """
 

@@ -196,6 +196,11 @@ def init_local_worker(parent: int, engine: str | None = None, target: tuple | No
             shared = SharedEngine(start_method="fork")
             shared.start()
             _adopt_engine("shared", shared)
+    except Exception:  # reported by the first point instead
+        pass
+    # after the fork above (a process with one thread forks safely), before anything slow
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    try:
         if target is not None:
             from cosim.sweep.targets import make_target
 
@@ -212,7 +217,6 @@ def init_local_worker(parent: int, engine: str | None = None, target: tuple | No
             thread_engine(engine).run("* dwcosim sweep worker warm-up\nr1 a 0 1k\nv1 a 0 dc 1", [Op()])
     except Exception:  # reported by the first point instead
         pass
-    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
 def _adopt_engine(name: str, engine) -> None:
