@@ -27,7 +27,9 @@ Reported:
   the bare ngspice time of the same netlists, ``ngspice -b FILE`` (a process
   per run, as a user would run it) and the shared library's run time (what the
   engine itself measures);
-- this machine's own 2-process efficiency on a CPU-bound loop, for scale.
+- baselines for scale, with no harness: the same netlists run by ``ngspice -b``
+  in one stream and in two concurrent streams (what ngspice itself gets from 2
+  cores here), and a CPU-bound Python loop alone and twice at once.
 """
 
 from __future__ import annotations
@@ -108,6 +110,42 @@ def bare_ngspice(n: int) -> dict:
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             times.append(time.perf_counter() - t0)
     return {"points": len(times), "total_s": sum(times), "median_s": statistics.median(times)}
+
+
+def bare_ngspice_parallel(n: int, repeats: int) -> dict:
+    """The same netlists with ``ngspice -b``, in one stream and in two concurrent streams
+    (each netlist once; fastest of ``repeats``): what ngspice alone gets from 2 cores here,
+    with no harness at all."""
+    import threading
+
+    env = ngspice_environment()
+    with tempfile.TemporaryDirectory(prefix="bench-bare2-") as tmp:
+        paths = []
+        for i, point in enumerate(sweep_spec(n).points()):
+            path = Path(tmp) / f"p{i}.cir"
+            path.write_text(render("diffpair_neuron", point.values, "testbench").text())
+            paths.append(path)
+
+        def stream(share: list[Path]) -> None:
+            for path in share:
+                subprocess.run(["ngspice", "-b", str(path)], cwd=tmp, env=env, check=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+        def timed(streams: int) -> float:
+            threads = [threading.Thread(target=stream, args=(paths[k::streams],)) for k in range(streams)]
+            t0 = time.perf_counter()
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            return time.perf_counter() - t0
+
+        walls: dict[int, list[float]] = {1: [], 2: []}
+        for _ in range(repeats):
+            for streams in (1, 2):
+                walls[streams].append(timed(streams))
+    one, two = min(walls[1]), min(walls[2])
+    return {"wall_s": {"1": one, "2": two}, "efficiency": one / (2 * two)}
 
 
 _CPU_LOOP = ("import time\nt = time.perf_counter()\ns = 0\nfor i in range(3_000_000):\n    s += i * i\n"
@@ -192,7 +230,11 @@ def main() -> int:
               "machine's second core was busy with other work; efficiency figures are load-limited")
     machine = machine_parallel_efficiency()
     result["machine_2_process_efficiency"] = machine
-    print(f"  this machine's own 2-process efficiency on a CPU-bound loop: {machine:.2f}")
+    bare2 = bare_ngspice_parallel(n, args.repeats)
+    result["bare_ngspice_b_2_streams"] = bare2
+    print(f"  baselines on this machine, no harness: the same {n * n} netlists with `ngspice -b` in 1 and "
+          f"2 concurrent streams: {bare2['wall_s']['1']:.3f} s / {bare2['wall_s']['2']:.3f} s, efficiency "
+          f"{bare2['efficiency']:.2f}; a CPU-bound Python loop alone and twice at once: {machine:.2f}")
     print(f"  bare `ngspice -b` of the same netlists: median {bare['median_s'] * 1e3:.1f} ms per netlist")
     o = result["overhead_per_point_s"]
     print(f"  harness overhead per point (cold, 1 worker): {o['end_to_end_vs_ngspice_b'] * 1e3:+.1f} ms end to end, "
