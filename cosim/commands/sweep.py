@@ -200,7 +200,9 @@ def register(sub) -> None:
                    help="ngspice time limit per point in seconds, all its simulations together (default 120); "
                         "a point past it is recorded as failed (status timeout)")
     p.add_argument("--workers", type=int, metavar="N",
-                   help="local worker processes, one ngspice each (default: number of cores)")
+                   help="local worker processes, one ngspice each (default: number of cores); "
+                        "forked on Linux ($DWCOSIM_START_METHOD=spawn to spawn them), a lone worker "
+                        "pinned to one CPU ($DWCOSIM_PIN_WORKERS=0 not to)")
     p.add_argument("--dask", metavar="ADDRESS",
                    help="run on an existing Dask cluster, e.g. tcp://HOST:8786 (needs dwcosim[dask])")
     p.add_argument("--engine", choices=("shared", "batch"),
