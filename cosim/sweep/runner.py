@@ -85,11 +85,9 @@ class LocalBackend:
         forked = self.start_method == "fork"
         self.engine = engine
         if forked:  # done once here and inherited, rather than in every worker
-            from cosim.sweep.targets import make_target
+            from cosim.sweep.targets import warm_target
 
-            warm = getattr(make_target(*target), "warm_up", None) if target else None
-            if warm is not None:  # the target's imports; compiled templates
-                warm()
+            warm_target(target)
             if engine == "shared":
                 from cosim.engines.shared import preload_bindings
 
@@ -189,13 +187,10 @@ class LocalPool:
 
         if not self.backend.running:
             raise InputError("this LocalPool is closed")
-        target = (spec.kind, spec.name, spec.options) if spec is not None else None
-        if target is not None:
-            from cosim.sweep.targets import make_target
+        from cosim.sweep.targets import warm_target
 
-            warm = getattr(make_target(*target), "warm_up", None)
-            if warm is not None:
-                warm()  # the client renders cache keys with the same templates
+        target = (spec.kind, spec.name, spec.options) if spec is not None else None
+        warm_target(target)  # the client renders cache keys with the same templates
         # one task per worker, each held a while after its warm-up: every worker takes one
         futures = [self.backend._executor.submit(warm_up, 0.2, target) for _ in range(self.workers)]
         done, _ = cf.wait(futures, timeout=timeout_s)

@@ -74,6 +74,16 @@ def make_target(kind: str, name: str | None, options: Mapping[str, object] | Non
     return _KINDS[kind](name, dict(options or {}))
 
 
+def warm_target(target: tuple | None) -> None:
+    """Run the optional ``warm_up()`` of the target ``(kind, name, options)``: what a process
+    does before its first point (imports, compiled templates). None: nothing."""
+    if target is None:
+        return
+    warm = getattr(make_target(*target), "warm_up", None)
+    if warm is not None:
+        warm()
+
+
 def _sha(text: str | bytes) -> str:
     data = text.encode("utf-8") if isinstance(text, str) else text
     return hashlib.sha256(data).hexdigest()

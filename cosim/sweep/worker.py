@@ -201,13 +201,10 @@ def init_local_worker(parent: int, engine: str | None = None, target: tuple | No
     # after the fork above (a process with one thread forks safely), before anything slow
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     try:
-        if target is not None:
-            from cosim.sweep.targets import make_target
+        if not forked:  # a forked worker inherited the client's warm-up
+            from cosim.sweep.targets import warm_target
 
-            made = make_target(*target)
-            warm = getattr(made, "warm_up", None)
-            if warm is not None and not forked:
-                warm()
+            warm_target(target)
         from cosim.sweep.cache import ngspice_version
 
         ngspice_version()
@@ -232,11 +229,8 @@ def _adopt_engine(name: str, engine) -> None:
 def warm_up(hold_s: float = 0.0, target: tuple | None = None) -> int:
     """Do the target's warm-up, if given, then hold this worker for ``hold_s`` (so that each
     worker gets one of several such tasks); returns this worker's pid."""
-    if target is not None:
-        from cosim.sweep.targets import make_target
+    from cosim.sweep.targets import warm_target
 
-        warm = getattr(make_target(*target), "warm_up", None)
-        if warm is not None:
-            warm()
+    warm_target(target)
     time.sleep(hold_s)
     return os.getpid()
