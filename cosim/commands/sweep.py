@@ -162,6 +162,8 @@ def handler(args) -> int:
 
 
 def register(sub) -> None:
+    from cosim.engines import ENGINES
+
     p = sub.add_parser(
         "sweep", help="sweep block parameters (grid or Latin hypercube) and Monte-Carlo mismatch",
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXAMPLES,
@@ -205,7 +207,7 @@ def register(sub) -> None:
                         "pinned to one CPU ($DWCOSIM_PIN_WORKERS=0 not to)")
     p.add_argument("--dask", metavar="ADDRESS",
                    help="run on an existing Dask cluster, e.g. tcp://HOST:8786 (needs dwcosim[dask])")
-    p.add_argument("--engine", choices=("shared", "batch"),
+    p.add_argument("--engine", choices=tuple(ENGINES),
                    help="ngspice shared library in a worker process (default locally) or "
                         "`ngspice -b` per run (default on Dask)")
     p.add_argument("--out", default="dwcosim-sweep", metavar="DIR",

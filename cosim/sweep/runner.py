@@ -25,6 +25,14 @@ from cosim.sweep.progress import Progress
 from cosim.sweep.spec import Point, SweepSpec
 
 
+def check_engine(engine: str, option: str = "--engine") -> None:
+    """Refuse an engine name that is not one of ``cosim.engines.ENGINES``, naming ``option``."""
+    from cosim.engines import ENGINES
+
+    if engine not in ENGINES:
+        raise InputError(f"{option} {engine!r}: allowed values are {', '.join(ENGINES)}")
+
+
 def local_start_method() -> str:
     """How local sweep workers start: ``fork`` where the platform has it, else ``spawn``.
 
@@ -170,8 +178,7 @@ class LocalPool:
     def __init__(self, workers: int | None = None, engine: str = "shared"):
         if workers is not None and workers < 1:
             raise InputError(f"workers {workers}: must be at least 1")
-        if engine not in ("shared", "batch"):
-            raise InputError(f"engine {engine!r}: allowed values are shared, batch")
+        check_engine(engine, "engine")
         self.backend = LocalBackend(workers)
         self.backend.keep_open = True
         self.workers = self.backend.workers
@@ -306,8 +313,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
             raise InputError(f"workers {workers}: this LocalPool has {pool.workers}")
         engine = pool.engine
     engine = engine or ("batch" if use_dask else "shared")
-    if engine not in ("shared", "batch"):
-        raise InputError(f"--engine {engine!r}: allowed values are shared, batch")
+    check_engine(engine)
     prefetch_ngspice_version()  # runs while the points are validated
     points = spec.points()  # validation first: bad input starts nothing
     backend = None
