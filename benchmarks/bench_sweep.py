@@ -97,14 +97,22 @@ def timed_sweep_fresh(n: int, workers: int, warm: bool) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def write_netlists(n: int, directory: str) -> list[Path]:
+    """The sweep's testbench netlists, one file per point, in ``directory``."""
+    paths = []
+    for i, point in enumerate(sweep_spec(n).points()):
+        path = Path(directory) / f"p{i}.cir"
+        path.write_text(render("diffpair_neuron", point.values, "testbench").text())
+        paths.append(path)
+    return paths
+
+
 def bare_ngspice(n: int) -> dict:
     """``ngspice -b`` on each of the sweep's testbench netlists, one after the other."""
     env = ngspice_environment()
     times = []
     with tempfile.TemporaryDirectory(prefix="bench-bare-") as tmp:
-        for i, point in enumerate(sweep_spec(n).points()):
-            path = Path(tmp) / f"p{i}.cir"
-            path.write_text(render("diffpair_neuron", point.values, "testbench").text())
+        for path in write_netlists(n, tmp):
             t0 = time.perf_counter()
             subprocess.run(["ngspice", "-b", str(path)], cwd=tmp, env=env, check=True,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -120,11 +128,7 @@ def bare_ngspice_parallel(n: int, repeats: int) -> dict:
 
     env = ngspice_environment()
     with tempfile.TemporaryDirectory(prefix="bench-bare2-") as tmp:
-        paths = []
-        for i, point in enumerate(sweep_spec(n).points()):
-            path = Path(tmp) / f"p{i}.cir"
-            path.write_text(render("diffpair_neuron", point.values, "testbench").text())
-            paths.append(path)
+        paths = write_netlists(n, tmp)
 
         def stream(share: list[Path]) -> None:
             for path in share:

@@ -36,16 +36,19 @@ CACHEABLE_STATUS = {"ok", "convergence", "netlist", "error"}
 _VERSION_PROBE: subprocess.Popen | None = None
 
 
+def _start_version_probe() -> subprocess.Popen:
+    return subprocess.Popen(["ngspice", "-v"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            stdin=subprocess.DEVNULL, text=True)
+
+
 def prefetch_ngspice_version() -> None:
     """Start ``ngspice -v`` in the background; :func:`ngspice_version` collects it (saves its
     15 ms when there is other work to do meanwhile)."""
     global _VERSION_PROBE
     if _VERSION_PROBE is None and ngspice_version.cache_info().currsize == 0:
         try:
-            _VERSION_PROBE = subprocess.Popen(["ngspice", "-v"], stdout=subprocess.PIPE,
-                                              stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
-                                              text=True)
-        except OSError:
+            _VERSION_PROBE = _start_version_probe()
+        except OSError:  # reported by ngspice_version
             _VERSION_PROBE = None
 
 
@@ -56,8 +59,7 @@ def ngspice_version() -> str:
     probe, _VERSION_PROBE = _VERSION_PROBE, None
     try:
         if probe is None:
-            probe = subprocess.Popen(["ngspice", "-v"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     stdin=subprocess.DEVNULL, text=True)
+            probe = _start_version_probe()
         stdout, _ = probe.communicate(timeout=30)
     except (OSError, subprocess.TimeoutExpired):
         if probe is not None:
