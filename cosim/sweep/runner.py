@@ -85,13 +85,11 @@ class LocalBackend:
         self._executor: cf.ProcessPoolExecutor | None = None
         self.start_method = local_start_method()
         self.keep_open = False  # a LocalPool's backend outlives each sweep
-        self.engine: str | None = None
 
     def start(self, n: int, engine: str, target: tuple | None) -> None:
         from cosim.sweep.worker import init_local_worker, warm_up
 
         forked = self.start_method == "fork"
-        self.engine = engine
         if forked:  # done once here and inherited, rather than in every worker
             from cosim.sweep.targets import warm_target
 
@@ -190,12 +188,11 @@ class LocalPool:
         target's warm-up (imports, compiled templates: about 30 ms a worker's first point
         would otherwise pay). Optional: sweeps need not wait. Returns the worker pids
         that answered."""
+        from cosim.sweep.targets import warm_target
         from cosim.sweep.worker import warm_up
 
         if not self.backend.running:
             raise InputError("this LocalPool is closed")
-        from cosim.sweep.targets import warm_target
-
         target = (spec.kind, spec.name, spec.options) if spec is not None else None
         warm_target(target)  # the client renders cache keys with the same templates
         # one task per worker, each held a while after its warm-up: every worker takes one
