@@ -14,8 +14,8 @@ import pytest
 from circuits.params import ParameterError
 from cosim.characterize import characterize
 from cosim.characterize.current_neuron import paper_lambda_per_A, settling_time
-from cosim.cli import main
 from cosim.device import PAPER
+from _cli import characterize_cli
 
 
 def test_paper_scaling_and_settling_helper():
@@ -69,15 +69,10 @@ def test_input_range_is_refused_beyond_the_rails():
 
 
 def test_characterize_cli_json_and_png(tmp_path, capsys):
-    rc = main(["characterize", "current_neuron", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    data = json.loads(capsys.readouterr().out)
-    for key in ("A_V", "lambda_per_A", "max_deviation_pct", "supply_current_A", "settling_time_s",
-                "bandwidth_hz", "i_per_z_A", "w_max_matched", "checks", "units"):
-        assert key in data
+    data = characterize_cli(capsys, tmp_path, "current_neuron", keys=(
+        "A_V", "lambda_per_A", "max_deviation_pct", "supply_current_A", "settling_time_s",
+        "bandwidth_hz", "i_per_z_A", "w_max_matched", "checks", "units"))
     assert data["units"]["lambda_per_A"] == "1/A" and data["units"]["A_V"] == "V"
     for check in data["checks"]:
         assert set(check) >= {"name", "value", "limit", "unit", "ok"}
-    png = tmp_path / "current_neuron_transfer.png"
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads((tmp_path / "current_neuron_characterization.json").read_text())["ok"] is True

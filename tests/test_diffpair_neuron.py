@@ -11,7 +11,7 @@ import pytest
 
 from cosim.characterize import characterize
 from cosim.characterize.diffpair_neuron import fit_tan_sigmoid, tan_sigmoid
-from cosim.cli import main
+from _cli import characterize_cli
 
 
 def test_fit_recovers_known_curve():
@@ -69,13 +69,8 @@ def test_lambda_follows_the_attenuator(shared_engine):
 
 
 def test_characterize_cli_json_and_png(tmp_path, capsys):
-    rc = main(["characterize", "diffpair_neuron", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    data = json.loads(capsys.readouterr().out)
-    for key in ("A_V", "lambda_circuit", "max_deviation_pct", "supply_current_A", "checks"):
-        assert key in data
+    data = characterize_cli(capsys, tmp_path, "diffpair_neuron", keys=(
+        "A_V", "lambda_circuit", "max_deviation_pct", "supply_current_A", "checks"))
     for check in data["checks"]:
         assert set(check) >= {"name", "value", "limit", "unit", "ok"}
-    png = tmp_path / "diffpair_neuron_transfer.png"
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads((tmp_path / "diffpair_neuron_characterization.json").read_text())["ok"] is True

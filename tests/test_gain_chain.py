@@ -6,8 +6,6 @@ asserted as what the design gives (about 120 ns), i.e. that it is NOT within the
 paper's 0.5 ns / 5 ns samples: docs/blocks/gain_chain.md.
 """
 
-import json
-
 import pytest
 
 from circuits.blocks.gain_chain import closed_loop, design, ratio_for
@@ -15,9 +13,9 @@ from circuits.params import ParameterError
 from circuits.registry import get_block
 from circuits.render import render
 from cosim.characterize import characterize
-from cosim.cli import main
 from cosim.device import PAPER
 from cosim.streams import load_golden
+from _cli import characterize_cli
 
 
 def test_ratio_correction_inverts_the_closed_loop_gain():
@@ -69,12 +67,8 @@ def test_refused_parameters(bad):
 
 
 def test_characterize_cli_json_and_png(tmp_path, capsys):
-    rc = main(["characterize", "gain_chain", "--set", "opamp_macro=1", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    data = json.loads(capsys.readouterr().out)
+    data = characterize_cli(capsys, tmp_path, "gain_chain", "--set", "opamp_macro=1", keys=(
+        "offset_trim_solved_V", "offset_trim_used_V", "settling_1pct_s", "f_3db_Hz", "stage1_r_fb_ohm",
+        "units", "checks"))
     assert abs(data["gain_error_pct"]) <= 1.0  # the macro, with its own calibrated a0 and trim
-    for key in ("offset_trim_solved_V", "offset_trim_used_V", "settling_1pct_s", "f_3db_Hz",
-                "stage1_r_fb_ohm", "units", "checks"):
-        assert key in data
     assert data["units"]["offset_trim_used_V"] == "V"
-    assert (tmp_path / "gain_chain_transfer.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -21,7 +21,7 @@ from circuits.params import ParameterError
 from circuits.registry import get_block
 from cosim.characterize import characterize
 from cosim.characterize.gilbert_multiplier import f_3db, fit_product, settling_time, y_levels
-from cosim.cli import main
+from _cli import characterize_cli
 
 K_DESIGN = 1.60  # 1/V, docs/blocks/gilbert_multiplier.md
 
@@ -73,15 +73,10 @@ def test_supply_span_is_enforced():
 
 
 def test_characterize_cli_json_and_png(tmp_path, capsys):
-    rc = main(["characterize", "gilbert_multiplier", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    data = json.loads(capsys.readouterr().out)
-    for key in ("K_per_V", "offset_V", "max_error_pct_fs", "f3db_x_Hz", "f3db_y_Hz",
-                "settling_time_1pct_s", "checks", "units"):
-        assert key in data
+    data = characterize_cli(capsys, tmp_path, "gilbert_multiplier", keys=(
+        "K_per_V", "offset_V", "max_error_pct_fs", "f3db_x_Hz", "f3db_y_Hz", "settling_time_1pct_s",
+        "checks", "units"))
     assert data["units"]["K_per_V"] == "1/V" and data["units"]["f3db_x_Hz"] == "Hz"
     for check in data["checks"]:
         assert set(check) >= {"name", "value", "limit", "unit", "ok"}
-    png = tmp_path / "gilbert_multiplier_transfer.png"
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads((tmp_path / "gilbert_multiplier_characterization.json").read_text())["ok"] is True

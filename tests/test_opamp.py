@@ -7,14 +7,12 @@ with 100 fF), so later gain stages and subtractors do not ring; UGBW >= 1 GHz
 1 % settling of a 0.1 V follower step <= 1 ns; output swing >= 0.8 V into 10 kohm.
 """
 
-import json
-
 import numpy as np
 import pytest
 
 from cosim.characterize import characterize
 from cosim.characterize._opamp_metrics import bode_metrics, output_swing, settling_time, slew_rate
-from cosim.cli import main
+from _cli import characterize_cli
 
 
 def test_bode_metrics_of_a_two_pole_response():
@@ -76,11 +74,7 @@ def test_compensation_capacitor_trades_bandwidth_for_phase_margin(shared_engine)
 
 
 def test_characterize_cli_json_and_png(tmp_path, capsys):
-    rc = main(["characterize", "opamp", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    data = json.loads(capsys.readouterr().out)
-    for key in ("dc_gain_db", "ugbw_Hz", "phase_margin_deg", "offset_V", "output_swing_V",
-                "slew_rate_V_per_s", "settling_1pct_s", "supply_current_A", "units", "checks"):
-        assert key in data
+    data = characterize_cli(capsys, tmp_path, "opamp", keys=(
+        "dc_gain_db", "ugbw_Hz", "phase_margin_deg", "offset_V", "output_swing_V", "slew_rate_V_per_s",
+        "settling_1pct_s", "supply_current_A", "units", "checks"))
     assert data["units"]["ugbw_Hz"] == "Hz" and data["ok"] is True
-    assert (tmp_path / "opamp_transfer.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

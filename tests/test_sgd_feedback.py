@@ -8,8 +8,6 @@ the 5 ns scale; without the trims 4.0 / 3.6 % and 4.4 / 5.67 % (op-amp offsets, 
 design note).
 """
 
-import json
-
 import pytest
 
 from circuits.blocks.sgd_feedback import I_WRITE_PER_DW_0P5NS_A
@@ -17,7 +15,7 @@ from circuits.params import ParameterError, spice_number
 from circuits.registry import get_block
 from circuits.render import render
 from cosim.characterize import characterize
-from cosim.cli import main
+from _cli import characterize_cli
 
 
 def test_default_feedback_within_five_percent_of_full_scale(shared_engine):
@@ -93,10 +91,6 @@ def test_a_larger_range_fails_the_check(shared_engine):
 
 
 def test_characterize_cli_json_and_png(tmp_path, capsys):
-    rc = main(["characterize", "sgd_feedback", "--set", "n_inputs=1", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    data = json.loads(capsys.readouterr().out)
-    for key in ("bias_max_error_pct_fs", "settling_1pct_fs_s", "full_scale_A", "units", "checks"):
-        assert key in data
+    data = characterize_cli(capsys, tmp_path, "sgd_feedback", "--set", "n_inputs=1", keys=(
+        "bias_max_error_pct_fs", "settling_1pct_fs_s", "full_scale_A", "units", "checks"))
     assert data["units"]["bias_max_error_pct_fs"] == "%"
-    assert (tmp_path / "sgd_feedback_transfer.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -6,14 +6,12 @@ full-scale step within the paper's 5 ns sample (the measured value is reported,
 about 0.9 ns: it does not fit the 0.5 ns sample, see docs/blocks/subtractor.md).
 """
 
-import json
-
 import pytest
 
 from circuits.params import ParameterError
 from circuits.render import render
 from cosim.characterize import characterize
-from cosim.cli import main
+from _cli import characterize_cli
 
 
 def test_default_subtractor_within_one_percent_of_full_scale(engine):
@@ -49,9 +47,5 @@ def test_refused_parameters(bad):
 
 
 def test_characterize_cli_json_and_png(tmp_path, capsys):
-    rc = main(["characterize", "subtractor", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    data = json.loads(capsys.readouterr().out)
-    for key in ("max_error_pct_fs", "settling_1pct_s", "gain_measured", "units", "checks"):
-        assert key in data
-    assert (tmp_path / "subtractor_transfer.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    characterize_cli(capsys, tmp_path, "subtractor", keys=(
+        "max_error_pct_fs", "settling_1pct_s", "gain_measured", "units", "checks"))

@@ -6,8 +6,6 @@ I_read = +-0.5 uA (|z| <= 6.4, the golden stream reaches -0.48 uA). Offset at
 I_read = 0 within 1 % of the swing (the chain's trim at work).
 """
 
-import json
-
 import pytest
 
 from circuits.blocks.gain_chain import A0_EFF_DEFAULT, V_TRIM_DEFAULT
@@ -15,9 +13,9 @@ from circuits.params import ParameterError
 from circuits.registry import get_block
 from circuits.render import render
 from cosim.characterize import characterize
-from cosim.cli import main
 from cosim.device import PAPER
 from cosim.streams import load_golden
+from _cli import characterize_cli
 
 
 def test_default_neuron_follows_eq9(shared_engine):
@@ -62,10 +60,6 @@ def test_refused_parameters(bad):
 
 
 def test_characterize_cli_json_and_png_macro(tmp_path, capsys):
-    rc = main(["characterize", "voltage_neuron", "--set", "opamp_macro=1", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    data = json.loads(capsys.readouterr().out)
+    data = characterize_cli(capsys, tmp_path, "voltage_neuron", "--set", "opamp_macro=1", keys=(
+        "A_V", "lambda_fit", "max_deviation_eq9_pct", "units", "checks"))
     assert data["max_deviation_eq9_pct"] <= 3.0
-    for key in ("A_V", "lambda_fit", "max_deviation_eq9_pct", "units", "checks"):
-        assert key in data
-    assert (tmp_path / "voltage_neuron_transfer.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
