@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.device import PAPER, pulse_key
+from cosim.device import pulse_key
 from cosim.errors import InputError
 
 #: x levels of the 12 input synapses in the extraction (3 feedback copies x 4 inputs per Y).

@@ -30,7 +30,7 @@ from __future__ import annotations
 import csv
 import io
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -262,7 +262,7 @@ def behavioural_synapse(config: ClosedLoopConfig, device=PAPER) -> SynapseCircui
     r_hm = device.R_write_ohm
     subckt = "\n".join([
         "* behavioural DW-MTJ synapse: state = weight change since t = 0 (1 V per unit weight)",
-        f".subckt cl_synapse vin vneg out hp hn s w0=0",
+        ".subckt cl_synapse vin vneg out hp hn s w0=0",
         f"r_hm hp hn {sn(r_hm)}",
         f"b_int 0 s i = {sn(k / r_hm)}*(max(v(hp)-v(hn),0)*u({sn(w_max)}-{{w0}}-v(s))"
         f" + min(v(hp)-v(hn),0)*u(v(s)+{{w0}}+{sn(w_max)}))",

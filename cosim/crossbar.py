@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from circuits.netlist import DC, Op
+from circuits.netlist import Op
 from circuits.params import spice_number
 from circuits.render import _ENV, _formatted_tree
 from cosim.device import PAPER, DeviceConstants, check_w_max

@@ -34,7 +34,7 @@ argmax of z, like the reference.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -687,7 +687,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
 
     from cosim.behavioural import ExtractionSpec, load_or_extract
     from cosim.commands._common import atomic_write_bytes, to_json
-    from cosim.commands.reference import _figures, comparison_markdown, train_and_write, train_summary
+    from cosim.commands.reference import _figures, comparison_markdown, train_and_write
     from cosim.hardware import HardwareModel
     from cosim.reference import train
     from cosim.synapse import get_preset

@@ -307,8 +307,6 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     sample reproduces the continuous run. Samples are appended to ``csv_path`` as
     each window ends; only the samples (not the time points) are kept in memory.
     """
-    from cosim.commands._common import atomic_write_text
-
     n = len(stream["iteration"])
     if chunk < 2:
         raise InputError(f"--chunk must be at least 2 samples, got {chunk}")

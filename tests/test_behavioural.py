@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.behavioural import CircuitModel, ExtractionSpec, cache_path, extract, fit_quadratic, load_or_extract
+from cosim.behavioural import CircuitModel, ExtractionSpec, cache_path, fit_quadratic, load_or_extract
 from cosim.device import PAPER
 from cosim.hardware import HardwareModel
 

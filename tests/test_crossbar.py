@@ -7,8 +7,6 @@ circuit is linear, ngspice solves it exactly up to rounding).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 

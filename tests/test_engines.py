@@ -5,8 +5,7 @@ import pytest
 
 from circuits.netlist import DC, Op, Tran
 from circuits.render import model_include
-from cosim.engines import (ConvergenceError, EngineCrash, NetlistError, SimulationError,
-                           SimulationTimeout)
+from cosim.engines import ConvergenceError, EngineCrash, NetlistError, SimulationTimeout
 from cosim.engines.result import normalise_name
 
 

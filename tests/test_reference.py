@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from _mnist import mnist_dir, synthetic_images
-from cosim import reference
 from cosim.errors import InputError
 from cosim.reference import TrainConfig, train, train_numpy_baseline
 

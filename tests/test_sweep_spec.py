@@ -1,8 +1,5 @@
 """Sweep specification: expansion, Latin hypercube, validation before anything runs (no ngspice)."""
 
-import json
-import math
-
 import numpy as np
 import pytest
 

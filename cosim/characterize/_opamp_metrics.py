@@ -134,7 +134,7 @@ def characterize_opamp(block: str, engine, overrides: Mapping[str, object] | Non
     t = tr["time"]
     t_rise, t_fall = 100e-12, 100e-12 + 1e-12 + v["t_edge"]
     t_end = t[-1]
-    step, lo_l, hi_l = v["v_step"], v["v_slew_lo"], v["v_slew_hi"]
+    step = v["v_step"]
     s_rise = settling_time(t, tr["v(out_fs)"], t_rise, t_fall, 0.0, step)
     s_fall = settling_time(t, tr["v(out_fs)"], t_fall, t_end, step, 0.0)
     sr_rise = slew_rate(t, tr["v(out_fl)"], t_rise, t_fall)

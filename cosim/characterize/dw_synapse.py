@@ -14,7 +14,7 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.blocks.dw_synapse import BLOCK, pulse_of, tb_pulses
+from circuits.blocks.dw_synapse import pulse_of, tb_pulses
 from circuits.render import render
 from cosim.characterize import Characterization, Check
 from cosim.device import DeviceConstants

@@ -11,7 +11,6 @@ import numpy as np
 
 from cosim.commands._common import atomic_write_bytes, to_json, write_json
 from cosim.device import PAPER, PULSE_WIDTHS_S
-from cosim.errors import InputError
 
 #: The paper's reported numbers (section III-IV, Figs 6 and 8).
 PAPER_NUMBERS = {

@@ -126,8 +126,8 @@ def handler(args) -> int:
                         progress=not args.quiet, retry_failed=args.retry_failed,
                         write=False)
     except KeyboardInterrupt:
-        print(f"dwcosim sweep: interrupted; finished points are cached in the cache directory, "
-              f"rerun the same command to finish the rest", file=sys.stderr)
+        print("dwcosim sweep: interrupted; finished points are cached in the cache directory, "
+              "rerun the same command to finish the rest", file=sys.stderr)
         return 130
     best = None
     objective = args.minimize or args.maximize

@@ -24,7 +24,7 @@ import traceback
 from typing import Sequence
 
 from circuits.netlist import Analysis, compose
-from cosim.engines.errors import EngineCrash, SimulationError, SimulationTimeout
+from cosim.engines.errors import EngineCrash, SimulationTimeout
 from cosim.engines.log import analysis_aborted, classify_failure
 from cosim.engines.result import Plot, SimulationResult, normalise_name, plot_kind
 from cosim.engines.spinit import ONE_THREAD, ngspice_environment
