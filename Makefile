@@ -46,7 +46,7 @@ netlists: setup
 
 # Regenerate the committed golden stream (needs MNIST: $$MNIST_DIR or --mnist).
 golden: setup
-	$(BIN)/python -m cosim.streams --golden
+	$(BIN)/python -m cosim.training.streams --golden
 
 benchmarks: setup
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -1,7 +1,7 @@
 """Co-simulation at scale: a full epoch (5,000 samples) of one node at 5 ns per sample.
 
 Measured side by side in one run:
-- the harness (``cosim.harness.run_chunked``: windows of 2,000 samples through the
+- the harness (``cosim.cosimulation.harness.run_chunked``: windows of 2,000 samples through the
   XSPICE filesource, shared-library engine, samples streamed to CSV), wall time;
 - bare ``ngspice -b -r`` on the very same window netlists and data files, wall time;
 - the harness overhead = harness / bare - 1 (target: at most 10 %);
@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from circuits.netlist import compose
-from cosim import harness
+from cosim.cosimulation import harness
 from cosim.engines import SharedEngine
 from cosim.engines.spinit import ngspice_environment
 

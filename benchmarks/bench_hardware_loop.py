@@ -3,7 +3,7 @@
     MNIST_DIR=/path/to/mnist python benchmarks/bench_hardware_loop.py [--epochs 200] [--preset all_effects]
 
 Times (after a warm-up run that compiles the numba kernels):
-- the ideal reference (cosim.reference.train) for --epochs epochs,
+- the ideal reference (cosim.training.reference.train) for --epochs epochs,
 - circuit-in-the-loop ("circuits only": extracted neuron + feedback tables, paper device,
   every synapse written every sample) for the same epochs,
 - optionally circuits and devices (--preset), which adds the device law per pulse,
@@ -25,11 +25,11 @@ def main() -> None:
     ap.add_argument("--mnist", default=None)
     args = ap.parse_args()
 
-    from cosim.behavioural import ExtractionSpec, load_or_extract
-    from cosim.hardware_loop import HardwareSpec, train_hardware
-    from cosim.mnist import load_dataset
-    from cosim.reference import TrainConfig, train
-    from cosim.synapse import get_preset
+    from cosim.cosimulation.behavioural import ExtractionSpec, load_or_extract
+    from cosim.training.hardware_loop import HardwareSpec, train_hardware
+    from cosim.training.mnist import load_dataset
+    from cosim.training.reference import TrainConfig, train
+    from cosim.devices.synapse import get_preset
 
     data = load_dataset(args.mnist, per_digit=500, pixel_scale=255.0)
     cfg = TrainConfig(epochs=args.epochs)

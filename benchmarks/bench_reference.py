@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.mnist import load_dataset  # noqa: E402
-from cosim.reference import TrainConfig, train, train_numpy_baseline  # noqa: E402
+from cosim.training.mnist import load_dataset  # noqa: E402
+from cosim.training.reference import TrainConfig, train, train_numpy_baseline  # noqa: E402
 
 
 def best_of(repeats: int, fn):

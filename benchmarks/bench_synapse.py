@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from cosim.device import PAPER
-from cosim.synapse import SynapseArray, get_preset, load_presets
+from circuits.device import PAPER
+from cosim.devices.synapse import SynapseArray, get_preset, load_presets
 
 SHAPE = (10, 785)
 TARGET_S = 20e-6

@@ -12,9 +12,7 @@ import re
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
-
-class ParameterError(ValueError):
-    """A parameter value was refused; the message names it and the allowed range."""
+from circuits.errors import ParameterError
 
 
 # SPICE scale suffixes (ngspice): "meg" is mega; "m" would be milli.

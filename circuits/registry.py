@@ -11,7 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
-from circuits.params import Param, ParameterError, ParamSchema, spice_identifier
+from circuits.errors import ParameterError
+
+from circuits.params import Param, ParamSchema, spice_identifier
 
 if TYPE_CHECKING:
     from circuits.netlist import Analysis

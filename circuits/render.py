@@ -14,12 +14,12 @@ from typing import Mapping
 
 import jinja2
 
+from circuits.model_cards import model_card_path
 from circuits.netlist import DC, Analysis, compose
 from circuits.params import spice_identifier, spice_number, spice_path
 from circuits.registry import Block, get_block
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
-MODEL_FILE_NAME = "ptm65nm_bulk.lib"
 GENERATOR = "dwcosim netlist --all"
 
 _ENV = jinja2.Environment(
@@ -54,9 +54,7 @@ def model_include(include_dir: Path | None = None) -> str:
     folder (so committed netlists run from anywhere); the shared library only
     against its working directory, so in-process runs use absolute paths.
     """
-    from cosim.paths import models_dir
-
-    target = models_dir() / MODEL_FILE_NAME
+    target = model_card_path()
     if include_dir is not None:
         return spice_path(os.path.relpath(target, Path(include_dir).resolve()), "model path")
     return spice_path(str(target), "model path")
@@ -88,7 +86,7 @@ def _context(block: Block, values: Mapping[str, float], models: str, kind: str) 
     for text in (block.title, block.summary):
         if "\n" in text:
             raise ValueError(f"{block.name}: title and summary must be one line each")
-    from cosim import __version__
+    from circuits import __version__
 
     return {
         "block": block,
@@ -120,6 +118,14 @@ def render_subckt(block: Block, values: Mapping[str, float], name: str | None = 
     texts.append(_ENV.get_template(block.template).render(p=_formatted(values), d=_derived(block, values),
                                                           block=block, name=name, sub=sub))
     return "".join(texts)
+
+
+def render_data_subckt(template: str, derived: Mapping, name: str) -> str:
+    """A ``.subckt`` rendered from data rather than block parameters (e.g. a crossbar's
+    trained weights): ``derived`` is formatted like a block's derived values (numbers via
+    spice_number, names via spice_identifier) and given to ``template`` as ``d``."""
+    return _ENV.get_template(template).render(d=_formatted_tree(derived), p={},
+                                              name=spice_identifier(name, "subcircuit name"))
 
 
 def _harness_analyses(block: Block, values: Mapping[str, float]) -> tuple[Analysis, ...]:
@@ -185,3 +191,17 @@ def instance_card(instance: str, block: Block, values: Mapping[str, float], subc
         raise ValueError(f"{block.name} has no ports {sorted(unknown)}")
     connected = " ".join(spice_node(nets.get(p.name, p.name), f"net of {p.name}") for p in ports)
     return f"x{spice_identifier(instance, 'instance name')} {connected} {spice_identifier(subckt_name)}"
+
+
+def port_nets(block, values, tag: str, rename: Mapping[str, str]) -> dict[str, str]:
+    """Top-level net of every port: supplies get their own net per block (``vdd_n``),
+    references are ground, the rest keep their names unless renamed."""
+    nets = {}
+    for port in block.port_list(values):
+        if port.kind == "supply":
+            nets[port.name] = f"{port.name}_{tag}"
+        elif port.kind == "reference":
+            nets[port.name] = "0"
+        else:
+            nets[port.name] = rename.get(port.name, port.name)
+    return nets

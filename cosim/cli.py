@@ -11,8 +11,8 @@ import argparse
 import importlib
 import sys
 
-from cosim import __version__
-from cosim.errors import InputError
+from circuits import __version__
+from circuits.errors import InputError
 
 # Order here is the order in ``dwcosim --help``.
 COMMAND_MODULES = (
@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from circuits.params import ParameterError
+    from circuits.errors import ParameterError
     from cosim.engines.errors import SimulationError
 
     parser = build_parser()

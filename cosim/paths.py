@@ -1,7 +1,6 @@
-"""Locations of the project's data: model cards (``models/``) and per-user cache.
+"""Locations of cosim's data: the per-user cache, the checkout and the golden stream.
 
-``models/`` sits at the top of a checkout; a wheel ships it as ``cosim/_models``
-(see ``pyproject.toml``). Both layouts are looked up here, nowhere else.
+The model cards are found by :mod:`circuits.model_cards`.
 """
 
 from __future__ import annotations
@@ -10,17 +9,6 @@ import os
 from pathlib import Path
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
-
-
-def models_dir() -> Path:
-    """Directory holding the model cards and device data."""
-    for candidate in (_PACKAGE_DIR / "_models", _PACKAGE_DIR.parent / "models"):
-        if (candidate / "ptm65nm_bulk.lib").is_file():
-            return candidate
-    raise FileNotFoundError(
-        "dwcosim model directory not found (looked for cosim/_models and ./models); "
-        "reinstall the package"
-    )
 
 
 def repo_root() -> Path | None:
@@ -38,7 +26,7 @@ def cache_dir() -> Path:
     return Path(base) / "dwcosim"
 
 
-#: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.streams).
+#: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).
 GOLDEN_NAME = "stream_node1_epoch1_0-50.json"
 
 
@@ -51,14 +39,3 @@ def golden_path() -> Path:
         if candidate.is_file():
             return candidate
     return candidates[0]
-
-
-def golden_w_max() -> float:
-    """w_max of the golden stream: the largest |w| of the 200-epoch paper-setup run.
-
-    Block defaults that depend on w_max (the eq. 8 gain, the write-current scale)
-    take it from here, so regenerating the golden stream updates them.
-    """
-    import json
-
-    return float(json.loads(golden_path().read_text())["w_max"])

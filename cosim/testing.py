@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.waveform import compare
+from cosim.cosimulation.waveform import compare
 
 
 def assert_waveform_close(circuit, analytic, *, nrmse: float | None = None, max_abs: float | None = None,

@@ -1,13 +1,13 @@
-"""Extraction of the neuron + sgd_feedback behavioural tables (cosim.behavioural), ngspice DC."""
+"""Extraction of the neuron + sgd_feedback behavioural tables (cosim.cosimulation.behavioural), ngspice DC."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from cosim.behavioural import CircuitModel, ExtractionSpec, cache_path, fit_quadratic, load_or_extract
-from cosim.device import PAPER
-from cosim.hardware import HardwareModel
+from cosim.cosimulation.behavioural import CircuitModel, ExtractionSpec, cache_path, fit_quadratic, load_or_extract
+from circuits.device import PAPER
+from circuits.hardware import HardwareModel
 
 W_MAX = 21.54153507143805  # the golden w_max: the voltage neuron's trim is calibrated for it
 SPEC = ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49)
@@ -98,7 +98,7 @@ def test_fit_quadratic_recovers_a_quadratic():
 
 
 def test_bad_spec_is_refused():
-    from cosim.errors import InputError
+    from circuits.errors import InputError
 
     with pytest.raises(InputError):
         ExtractionSpec(w_max=-1.0)

@@ -13,9 +13,9 @@ import json
 import numpy as np
 import pytest
 
-from cosim import closed_loop as cl
+from cosim.cosimulation import closed_loop as cl
 from cosim.cli import main
-from cosim.errors import InputError
+from circuits.errors import InputError
 
 from _mnist import mnist_dir
 
@@ -79,7 +79,7 @@ def test_python_model_with_analytic_circuits_is_sgd():
     cfg = cl.ClosedLoopConfig(inputs_side=2, outputs=2, samples=6)
     inp = cl.load_inputs(cfg, builtin=True)
     w0 = cl.initial_weights(cfg)
-    from cosim.hardware import HardwareModel
+    from circuits.hardware import HardwareModel
 
     k = float(HardwareModel(cfg.w_max_value).i_write_A(1.0, cfg.pulse))
     run = cl.run_python(cfg, inp, w0, cl.AnalyticCircuits(k))

@@ -17,9 +17,9 @@ import json
 import numpy as np
 import pytest
 
-from cosim import harness
+from cosim.cosimulation import harness
 from cosim.cli import main
-from cosim.streams import load_golden
+from cosim.training.streams import load_golden
 from cosim.testing import assert_waveform_close
 
 

@@ -12,10 +12,11 @@ import pytest
 
 from circuits.render import render
 from cosim.characterize import characterize
-from cosim.crossbar import pattern, render_crossbar_circuit, simulate
-from cosim.device import PAPER
-from cosim.errors import InputError
-from cosim.hardware import HardwareModel
+from circuits.blocks.crossbar import pattern
+from cosim.devices.crossbar_array import render_crossbar_circuit, simulate
+from circuits.device import PAPER
+from circuits.errors import InputError
+from circuits.hardware import HardwareModel
 
 
 def nodal_solve(W, x, w_max, r):

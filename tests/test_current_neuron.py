@@ -11,10 +11,10 @@ import json
 import numpy as np
 import pytest
 
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from cosim.characterize import characterize
 from cosim.characterize.current_neuron import paper_lambda_per_A, settling_time
-from cosim.device import PAPER
+from circuits.device import PAPER
 from _cli import characterize_cli
 
 

@@ -1,4 +1,4 @@
-"""dw_synapse SPICE block vs the Python synapse model (cosim.synapse), both pulse widths.
+"""dw_synapse SPICE block vs the Python synapse model (cosim.devices.synapse), both pulse widths.
 
 Tolerance 1 % on the conductance after every pulse (the brief); the behavioural
 integrator is exact for the rectangular-with-ramps pulses used, so the measured error is
@@ -10,10 +10,10 @@ from __future__ import annotations
 import pytest
 
 from circuits.blocks.dw_synapse import gain_per_A_s
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from circuits.render import render
 from cosim.characterize import characterize
-from cosim.device import PAPER
+from circuits.device import PAPER
 
 
 @pytest.mark.parametrize("overrides", [

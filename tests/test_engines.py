@@ -175,7 +175,7 @@ def test_fork_started_worker_exits_with_its_parent(tmp_path):
 
 def test_start_method_is_checked_and_fork_falls_back_where_unsafe(monkeypatch):
     from cosim.engines import shared
-    from cosim.errors import InputError
+    from circuits.errors import InputError
 
     with pytest.raises(InputError, match="start_method 'forkserver': allowed values are spawn, fork"):
         shared.SharedEngine(start_method="forkserver")

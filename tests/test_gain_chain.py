@@ -9,12 +9,12 @@ paper's 0.5 ns / 5 ns samples: docs/blocks/gain_chain.md.
 import pytest
 
 from circuits.blocks.gain_chain import closed_loop, design, ratio_for
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from circuits.registry import get_block
 from circuits.render import render
 from cosim.characterize import characterize
-from cosim.device import PAPER
-from cosim.streams import load_golden
+from circuits.device import PAPER
+from cosim.training.streams import load_golden
 from _cli import characterize_cli
 
 

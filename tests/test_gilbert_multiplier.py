@@ -17,7 +17,7 @@ import json
 import numpy as np
 import pytest
 
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from circuits.registry import get_block
 from cosim.characterize import characterize
 from cosim.characterize.gilbert_multiplier import f_3db, fit_product, settling_time, y_levels

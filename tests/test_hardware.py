@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.device import PAPER, PULSE_WIDTHS_S, DeviceConstants
-from cosim.errors import InputError
-from cosim.hardware import HardwareModel, energy_summary
+from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants
+from circuits.errors import InputError
+from circuits.hardware import HardwareModel
+from cosim.training.summary import energy_summary
 
 
 def test_conductances_against_hand_values():

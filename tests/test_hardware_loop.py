@@ -1,4 +1,4 @@
-"""Circuit-in-the-loop training (cosim.hardware_loop): ideal limit, device law, lazy kernel, table, CLI."""
+"""Circuit-in-the-loop training (cosim.training.hardware_loop): ideal limit, device law, lazy kernel, table, CLI."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from cosim.behavioural import CircuitModel
-from cosim.hardware_loop import (DeviceArrays, HardwareSpec, NONIDEALITIES, single_effect_configs, table_specs,
+from cosim.cosimulation.behavioural import CircuitModel
+from cosim.training.hardware_loop import (DeviceArrays, HardwareSpec, NONIDEALITIES, single_effect_configs, table_specs,
                                  train_hardware)
-from cosim.reference import TrainConfig, train
-from cosim.synapse import SynapseArray, SynapseDeviceConfig, get_preset
+from cosim.training.reference import TrainConfig, train
+from cosim.devices.synapse import SynapseArray, SynapseDeviceConfig, get_preset
 from tests._mnist import mnist_dir, synthetic_images
 
 PAPER_DEV = get_preset("paper")
@@ -70,7 +70,7 @@ def test_smaller_w_max_clips_at_the_edges():
     assert np.max(np.abs(hw.weights)) <= 0.5 * ref.w_max * (1 + 1e-15)
 
 
-# ------------------------------------------------------------------ the device law vs cosim.synapse
+# ------------------------------------------------------------------ the device law vs cosim.devices.synapse
 
 @pytest.mark.parametrize("cfg", [
     SynapseDeviceConfig(name="asym", asymmetry=0.3),
@@ -83,7 +83,7 @@ def test_smaller_w_max_clips_at_the_edges():
 def test_device_law_agrees_with_the_synapse_model(cfg):
     w_max, pulse, seed = 3.0, "0.5ns", 11
     shape = (10, 785)
-    from cosim.device import PAPER
+    from circuits.device import PAPER
 
     scale = PAPER.conductance_scale_S(w_max)
     rng = np.random.default_rng(5)
@@ -107,7 +107,7 @@ def test_device_law_agrees_with_the_synapse_model(cfg):
 def test_cycle_noise_statistics_agree_with_the_synapse_model():
     cfg = SynapseDeviceConfig(name="cyc", cycle_noise_rel=0.1)
     w_max, pulse, n = 3.0, "0.5ns", (200, 100)
-    from cosim.device import PAPER
+    from circuits.device import PAPER
 
     k = PAPER.di_dC_A_per_S(pulse) * PAPER.conductance_scale_S(w_max)
     arr = SynapseArray(n, cfg, pulse, seed=1)
@@ -115,9 +115,9 @@ def test_cycle_noise_statistics_agree_with_the_synapse_model():
     dev = DeviceArrays.build(cfg, w_max, pulse, n, seed=1)
     W = dev.initial(np.zeros(n))
     arr.write(k * 0.2 * np.ones(n))
-    from cosim.hardware_loop import _seed
+    from cosim.training.hardware_kernels import seed_kernel_rng
 
-    _seed(3)
+    seed_kernel_rng(3)
     dev.write(W, 0.2 * np.ones(n[::-1]))
     a, b = arr.weights(w_max).ravel() / 0.2, W.ravel() / 0.2
     # 20000 draws: mean 1 +- 0.1/sqrt(2e4) = 7e-4 (5 sigma = 0.0035), std 0.1 +- 0.0005 (5 sigma 0.0025)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from circuits.netlist import Op
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from circuits.render import model_include, render
 from cosim.sweep.mismatch import MismatchModel, apply_mismatch, draw_device
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from _mnist import idx_bytes, make_synthetic_mnist, mnist_dir, write_idx
-from cosim import mnist
-from cosim.errors import InputError
+from cosim.training import mnist
+from circuits.errors import InputError
 
 
 @pytest.fixture(autouse=True)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from circuits.netlist import DC
-from cosim.paths import models_dir
+from circuits.model_cards import models_dir
 
 ASSIGNMENT = re.compile(r"(\w+)\s*=\s*([^\s]+)")
 

@@ -4,8 +4,9 @@ import math
 
 import pytest
 
-from circuits.params import (Param, ParameterError, parse_assignments, parse_number, spice_identifier,
-                             spice_number, spice_path)
+from circuits.errors import ParameterError
+from circuits.params import (Param, parse_assignments, parse_number, spice_identifier, spice_number,
+                             spice_path)
 
 
 @pytest.mark.parametrize("value, text", [

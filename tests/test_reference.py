@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from _mnist import mnist_dir, synthetic_images
-from cosim.errors import InputError
-from cosim.reference import TrainConfig, train, train_numpy_baseline
+from circuits.errors import InputError
+from cosim.training.reference import TrainConfig, train, train_numpy_baseline
 
 
 def _data(n_per_digit=6, seed=0):
@@ -126,7 +126,7 @@ def test_bad_configuration_is_an_input_error():
 
 
 def test_mnist_two_epochs_paper_setup():
-    from cosim.mnist import load_dataset
+    from cosim.training.mnist import load_dataset
 
     data = load_dataset(mnist_dir())
     assert data.n_train == 5000 and data.n_test == 10000

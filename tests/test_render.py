@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from circuits.registry import all_blocks, get_block
 from circuits.render import file_name, render, render_all
 from cosim.cli import main

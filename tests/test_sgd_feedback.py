@@ -11,7 +11,8 @@ design note).
 import pytest
 
 from circuits.blocks.sgd_feedback import I_WRITE_PER_DW_0P5NS_A
-from circuits.params import ParameterError, spice_number
+from circuits.errors import ParameterError
+from circuits.params import spice_number
 from circuits.registry import get_block
 from circuits.render import render
 from cosim.characterize import characterize

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from circuits.netlist import Tran
-from circuits.params import ParameterError
-from cosim.stimulus import HeldStream, filesource_card, pwl_card, source_card
+from circuits.errors import ParameterError
+from cosim.cosimulation.stimulus import HeldStream, filesource_card, pwl_card, source_card
 from cosim.testing import assert_waveform_close
-from cosim.waveform import compare, sample, settling_margins
+from cosim.cosimulation.waveform import compare, sample, settling_margins
 
 VALUES = np.array([1e-6, -2e-6, 0.5e-6, 3e-6, -1e-6])
 T = 5e-9

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from _mnist import make_synthetic_mnist, mnist_dir
-from cosim import streams
+from cosim.training import streams
 from cosim.cli import main
-from cosim.device import PAPER
-from cosim.errors import InputError
-from cosim.mnist import load_dataset
-from cosim.reference import TrainConfig, train
+from circuits.device import PAPER
+from circuits.errors import InputError
+from cosim.training.mnist import load_dataset
+from cosim.training.reference import TrainConfig, train
 
 TRAIN_KEYS = ["train_accuracy", "test_accuracy", "w_max", "C_max_S", "C_min_S", "gain_eq8",
               "energy_per_epoch_J", "energy_total_J", "energy_per_synapse_J", "n_train", "n_test"]

@@ -8,7 +8,7 @@ about 0.9 ns: it does not fit the 0.5 ns sample, see docs/blocks/subtractor.md).
 
 import pytest
 
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from circuits.render import render
 from cosim.characterize import characterize
 from _cli import characterize_cli

@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from circuits.params import ParameterError
-from cosim.errors import InputError
+from circuits.errors import ParameterError
+from circuits.errors import InputError
 from cosim.sweep import run_sweep, spec_from_mapping
 
 SPEC = {"target": "cosim", "name": "current", "metrics": ["i_write_nrmse", "y_nrmse", "samples_unsettled"],

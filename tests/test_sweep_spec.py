@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from cosim.cli import main
-from cosim.errors import InputError
+from circuits.errors import InputError
 from cosim.sweep.spec import parse_axis_text, spec_from_mapping
 
 

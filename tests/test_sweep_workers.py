@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from cosim.errors import InputError
+from circuits.errors import InputError
 from cosim.sweep import run_sweep, spec_from_mapping
 from cosim.sweep.runner import local_start_method, worker_cpus
 from cosim.sweep.worker import _pin

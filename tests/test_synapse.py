@@ -1,4 +1,4 @@
-"""Behavioural DW synapse model (cosim.synapse): eq. 1, bounds, notches, nonlinearity, noise."""
+"""Behavioural DW synapse model (cosim.devices.synapse): eq. 1, bounds, notches, nonlinearity, noise."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from cosim.device import PAPER, PULSE_WIDTHS_S
-from cosim.errors import InputError
-from cosim.hardware import HardwareModel
-from cosim.synapse import (SynapseArray, SynapseDeviceConfig, get_preset, load_presets,
+from circuits.device import PAPER, PULSE_WIDTHS_S
+from circuits.errors import InputError
+from circuits.hardware import HardwareModel
+from cosim.devices.synapse import (SynapseArray, SynapseDeviceConfig, get_preset, load_presets,
                            parse_presets)
 
 SHAPE = (10, 785)

@@ -9,12 +9,12 @@ I_read = 0 within 1 % of the swing (the chain's trim at work).
 import pytest
 
 from circuits.blocks.gain_chain import A0_EFF_DEFAULT, V_TRIM_DEFAULT
-from circuits.params import ParameterError
+from circuits.errors import ParameterError
 from circuits.registry import get_block
 from circuits.render import render
 from cosim.characterize import characterize
-from cosim.device import PAPER
-from cosim.streams import load_golden
+from circuits.device import PAPER
+from cosim.training.streams import load_golden
 from _cli import characterize_cli
 
 

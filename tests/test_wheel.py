@@ -34,11 +34,11 @@ def installed(tmp_path_factory, ngspice_available):
 
 def test_wheel_ships_models_and_templates(installed):
     venv, tmp = installed
-    code = ("import cosim, circuits.render as r, cosim.paths as p; "
+    code = ("import cosim, circuits.render as r, circuits.model_cards as p; "
             "print(cosim.__file__); print(p.models_dir()); print(r.TEMPLATE_DIR)")
     out = subprocess.check_output([str(venv / "bin" / "python"), "-c", code], cwd=tmp, text=True).split()
     assert all(str(venv) in line for line in out), out
-    assert out[1].endswith("cosim/_models")
+    assert out[1].endswith("circuits/_models")
 
 
 def test_wheel_netlists_run(installed):

@@ -58,7 +58,7 @@ V_IN_MAX_V = 0.55
 
 
 def cosim_overrides(w_max: float) -> dict:
-    """Parameters that give the eq. 7 input scale for ``w_max`` (used by cosim.harness):
+    """Parameters that give the eq. 7 input scale for ``w_max`` (used by cosim.cosimulation.harness):
     r_in from w_max, and testbench ranges that stay within the input-node limit."""
     r_in = R_IN_PER_W_MAX_OHM * w_max
     i_max = V_IN_MAX_V / r_in

@@ -25,7 +25,7 @@ from __future__ import annotations
 from circuits.netlist import Tran
 from circuits.params import Param
 from circuits.registry import Block, Port, register
-from cosim.device import PAPER, PULSE_WIDTHS_S
+from circuits.device import PAPER, PULSE_WIDTHS_S
 
 C_STATE_F = 1e-12
 G_CLAMP_S = 1e3
@@ -90,7 +90,7 @@ PARAMS = (
     Param("t_pulse", "s", PULSE_WIDTHS_S["0.5ns"], PULSE_WIDTHS_S["0.5ns"], PULSE_WIDTHS_S["5ns"],
           "write pulse width: 0.5 ns or 5 ns (selects the paper's di/dC)"),
     Param("s_init", "1", 0.5, 0.0, 1.0, "initial wall position (0: C_min, 1: C_max, 0.5: C_parallel)"),
-    Param("c_max", "S", PAPER.C_max_S, 1e-6, 1.0, "parallel-state conductance (default cosim.device.PAPER)"),
+    Param("c_max", "S", PAPER.C_max_S, 1e-6, 1.0, "parallel-state conductance (default circuits.device.PAPER)"),
     Param("c_min", "S", PAPER.C_min_S, 1e-7, 1.0, "antiparallel-state conductance (default PAPER)"),
     Param("r_write", "ohm", PAPER.R_write_ohm, 1.0, 1e6, "heavy-metal write-path resistance"),
     Param("v_write", "V", 0.0, -1.0, 1.0, "harness: DC write voltage on hm_a (0: no write)"),

@@ -1,7 +1,7 @@
 """``gain_chain`` (paper Fig. 3(a), first part): R_load carrying I_read, then op-amp gain stages.
 
 V(out) = G I_read R_load with G = ``PAPER.gain_eq8(w_max)`` (eq. 8, from the reference
-constants in :mod:`cosim.device`; times ``v_read_scale``, 1 = the paper). G is split
+constants in :mod:`circuits.device`; times ``v_read_scale``, 1 = the paper). G is split
 evenly over ``n_stages`` (default 3, as the paper) stages of gain g = G^(1/n):
 
 - stage 1 non-inverting (the 1-ohm R_load sees only a gate): r_fb1/r_g1 = n1 - 1;
@@ -26,8 +26,7 @@ from typing import Mapping
 from circuits.netlist import AC, DC, Op, Tran
 from circuits.params import Param
 from circuits.registry import Block, Port, register, supply_span_constraint
-from cosim.device import PAPER
-from cosim.paths import golden_w_max
+from circuits.device import PAPER, W_MAX_GOLDEN
 
 NS = 1e-9
 
@@ -36,8 +35,6 @@ NS = 1e-9
 A0_EFF_DEFAULT = 941.44
 V_TRIM_DEFAULT = -470.1805878e-6
 A0_EFF_MACRO_DEFAULT = 779.59
-
-W_MAX_GOLDEN = golden_w_max()  # the 200-epoch reference run (tests/golden stream), docs/reference.md
 
 
 def total_gain(values: Mapping[str, float]) -> float:

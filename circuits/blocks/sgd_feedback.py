@@ -30,8 +30,8 @@ from __future__ import annotations
 from circuits.netlist import DC, Tran
 from circuits.params import Param
 from circuits.registry import Block, Port, register, supply_span_constraint
-from cosim.hardware import HardwareModel
-from cosim.paths import golden_w_max
+from circuits.device import W_MAX_GOLDEN
+from circuits.hardware import HardwareModel
 
 NM, UM, K_OHM = 1e-9, 1e-6, 1e3
 
@@ -54,7 +54,7 @@ V_TRIM_DW_V = -4.1031e-3
 V_TRIM_X_V = -1.9166e-3
 
 #: Default write-current scale: 0.5 ns pulses at the golden stream's w_max (eqs 13-14).
-I_WRITE_PER_DW_0P5NS_A = HardwareModel(golden_w_max()).i_write_A(1.0, "0.5ns").item()
+I_WRITE_PER_DW_0P5NS_A = HardwareModel(W_MAX_GOLDEN).i_write_A(1.0, "0.5ns").item()
 
 PARAMS = (
     Param("vdd", "V", 0.6, 0.3, 1.2, "positive supply"),

@@ -21,7 +21,7 @@ from circuits.blocks.gain_chain import BLOCK as CHAIN
 from circuits.netlist import DC, Op
 from circuits.params import Param
 from circuits.registry import Block, Port, register, supply_span_constraint
-from cosim.device import PAPER
+from circuits.device import PAPER
 
 NM, UM = 1e-9, 1e-6
 

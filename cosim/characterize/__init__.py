@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from cosim.errors import InputError
+from circuits.errors import InputError
 
 def _modules() -> dict[str, str]:
     """Block name -> characterizer module: ``cosim/characterize/<block>.py`` for each registered block."""

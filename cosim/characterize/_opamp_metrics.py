@@ -162,7 +162,7 @@ def characterize_opamp(block: str, engine, overrides: Mapping[str, object] | Non
     ]
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, axes = new_figure(2, 2, size=(11.0, 7.5))
         (ax_m, ax_s), (ax_p, ax_t) = axes

@@ -2,7 +2,7 @@
 
 The block testbench (pattern weights, r_wire as given) is compared with eq. 7
 (limit 0.1 % without wire resistance); then the same weights are rendered through
-:func:`cosim.crossbar.simulate` for r_wire in WIRE_SWEEP_OHM and the largest error
+:func:`cosim.devices.crossbar_array.simulate` for r_wire in WIRE_SWEEP_OHM and the largest error
 (relative to the largest |I_eq7|) is reported per value, with a PNG.
 """
 
@@ -15,7 +15,8 @@ import numpy as np
 
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.crossbar import eq7_current_A, pattern, simulate
+from circuits.blocks.crossbar import pattern
+from cosim.devices.crossbar_array import eq7_current_A, simulate
 
 MAX_ERROR_PCT = 0.1  # the brief: eq. 7 within 0.1 % without wire resistance
 WIRE_SWEEP_OHM = (1e-3, 1e-2, 0.1, 1.0, 10.0)
@@ -28,7 +29,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     result = engine.run(netlist.circuit, netlist.analyses)
     i_spice = np.array([float(np.ravel(result[f"i(vo{n})"])[0]) for n in range(n_out)])
     W, x = pattern(n_out, n_in, v["w_max"])
-    from cosim.device import DeviceConstants
+    from circuits.device import DeviceConstants
 
     device = DeviceConstants(V_source_V=v["v_source"])
     i_eq7 = eq7_current_A(W, x, v["w_max"], device)
@@ -47,7 +48,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         checks.append(Check("max_error_pct", err_pct, MAX_ERROR_PCT, "%"))
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, ax = new_figure(1, 1)
         ax.loglog(list(sweep), list(sweep.values()), "o-")

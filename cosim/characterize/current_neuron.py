@@ -20,7 +20,7 @@ from circuits.blocks.current_neuron import T_DELAY_S
 from circuits.render import render
 from cosim.characterize import Characterization, Check
 from cosim.characterize.diffpair_neuron import fit_tan_sigmoid, tan_sigmoid
-from cosim.device import PAPER
+from circuits.device import PAPER
 
 MAX_DEVIATION_PCT = 3.0  # same limit as the voltage neuron (issue 4)
 LAMBDA_TOLERANCE_PCT = 10.0  # lambda_I vs the eq. 7 scaling at the parameter w_max
@@ -121,7 +121,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     ]
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, axes = new_figure(3, 1, height_ratios=(3, 1, 2), size=(7.0, 8.0))
         ax, ax_err, ax_t = axes

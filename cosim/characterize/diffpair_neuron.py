@@ -110,7 +110,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     ]
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, (ax, ax_err) = new_figure(2, 1, height_ratios=(3, 1), sharex=True)
         ax.plot(v_in, v_out / a, label="circuit (PTM 65 nm), V_out / A", lw=2)

@@ -1,9 +1,9 @@
-"""Characterization of ``dw_synapse``: SPICE write response vs the Python model (cosim.synapse).
+"""Characterization of ``dw_synapse``: SPICE write response vs the Python model (cosim.devices.synapse).
 
 The testbench applies six pulses of width t_pulse (amplitudes step_frac x (1, -0.5, 2, -3,
 6, -1) of (di/dC)(C_max - C_min), both bounds reached at the default step) and reads the
 conductance between pulses. The same currents are written into a ``paper``-preset
-:class:`cosim.synapse.SynapseArray`; the check is the largest relative difference of the
+:class:`cosim.devices.synapse.SynapseArray`; the check is the largest relative difference of the
 conductance after each pulse (limit 1 %), and the read conductance I/V vs C(state).
 """
 
@@ -17,14 +17,14 @@ import numpy as np
 from circuits.blocks.dw_synapse import pulse_of, tb_pulses
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.device import DeviceConstants
-from cosim.synapse import SynapseArray, get_preset
+from circuits.device import DeviceConstants
+from cosim.devices.synapse import SynapseArray, get_preset
 
 MAX_ERROR_PCT = 1.0  # the brief: SPICE vs Python within 1 %
 
 
 def python_response(values) -> tuple[np.ndarray, np.ndarray]:
-    """Conductance after each testbench pulse from cosim.synapse (S), and the currents (A)."""
+    """Conductance after each testbench pulse from cosim.devices.synapse (S), and the currents (A)."""
     pulses = tb_pulses(values)
     currents = np.array([i for _, i in pulses])
     # the block takes C_max/C_min as parameters; the Python model takes them from a device
@@ -83,11 +83,11 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     ]
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, (ax, ax_i) = new_figure(2, 1, height_ratios=(3, 1), sharex=True)
         ax.plot(t * 1e9, (values["c_min"] + span * s) * 1e3, lw=2, label="SPICE C(state)")
-        ax.plot(t_after * 1e9, c_python * 1e3, "o", label="Python model (cosim.synapse), after each pulse")
+        ax.plot(t_after * 1e9, c_python * 1e3, "o", label="Python model (cosim.devices.synapse), after each pulse")
         ax.axhline(values["c_max"] * 1e3, ls=":", c="k")
         ax.axhline(values["c_min"] * 1e3, ls=":", c="k")
         ax.set_ylabel("C (mS)")

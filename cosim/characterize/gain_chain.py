@@ -28,7 +28,7 @@ from circuits.blocks.gain_chain import (a0_used, calibration_names, closed_loop,
 from circuits.render import render
 from cosim.characterize import Characterization, Check
 from cosim.characterize._opamp_metrics import settling_time
-from cosim.device import PAPER, PULSE_WIDTHS_S
+from circuits.device import PAPER, PULSE_WIDTHS_S
 
 MAX_GAIN_ERROR_PCT = 1.0        # issue 4: DC gain error at most 1 %
 MAX_OUTPUT_OFFSET_V = 0.01      # trimmed output offset: 1 % of the ~1 V output range
@@ -200,7 +200,7 @@ def _measure(engine, netlist) -> Characterization:
     model = "opamp_macro" if v["opamp_macro"] >= 0.5 else "opamp"
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, axes = new_figure(2, 2, size=(11.5, 7.5))
         (ax, ax_ac), (ax_g, ax_t) = axes

@@ -145,7 +145,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     ]
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, axes = new_figure(2, 2, size=(11.0, 8.0))
         (ax_fam, ax_prod), (ax_err, ax_ac) = axes

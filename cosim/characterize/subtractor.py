@@ -74,7 +74,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     model = "opamp_macro" if v["opamp_macro"] >= 0.5 else "opamp"
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, axes = new_figure(2, 2, size=(11.0, 7.0))
         (ax, ax_t), (ax_e, ax_te) = axes

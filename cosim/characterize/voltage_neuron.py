@@ -22,7 +22,7 @@ from circuits.blocks.voltage_neuron import BLOCK, attenuation, chain_values
 from circuits.render import render
 from cosim.characterize import Characterization, Check
 from cosim.characterize.diffpair_neuron import fit_tan_sigmoid, tan_sigmoid
-from cosim.device import PAPER
+from circuits.device import PAPER
 
 MAX_DEVIATION_PCT = 3.0   # issue 4: V_neuron vs eq. 9 within 3 % of the swing
 MAX_OFFSET_PCT = 1.0      # output at I_read = 0 within 1 % of the swing (offset trim working)
@@ -85,7 +85,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     model = "opamp_macro" if v["opamp_macro"] >= 0.5 else "opamp"
 
     def plot(out_dir: Path) -> Path:
-        from cosim.plotting import new_figure, save_figure
+        from cosim.output.plotting import new_figure, save_figure
 
         fig, (ax, ax_err) = new_figure(2, 1, height_ratios=(3, 1), sharex=True)
         ax.plot(i_in * 1e6, v_out / a_eq9, lw=2, label=f"circuit ({model}, PTM 65 nm): V_neuron / A")

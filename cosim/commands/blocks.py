@@ -9,7 +9,8 @@ from pathlib import Path
 from circuits.params import parse_assignments, spice_number
 from circuits.registry import all_blocks, get_block
 from circuits.render import file_name, render, render_all
-from cosim.commands._common import add_engine_option, atomic_write_text, to_json, write_json
+from cosim.commands._common import add_engine_option
+from cosim.output.files import atomic_write_text, to_json, write_json
 
 SET_HELP = ("override a block parameter, NAME=VALUE with SI units implied by the parameter "
             "(e.g. w_in=120n for 120 nm, i_bias=5u for 5 uA); repeatable; "
@@ -38,13 +39,13 @@ def _cmd_netlist(args) -> int:
     out = Path(args.out)
     if args.all:
         if args.block or args.set or args.testbench:
-            from cosim.errors import InputError
+            from circuits.errors import InputError
 
             raise InputError("--all renders every block at its defaults; give no BLOCK, --set or --testbench")
         files = render_all(include_dir=out)  # everything rendered before anything is written
     else:
         if not args.block:
-            from cosim.errors import InputError
+            from circuits.errors import InputError
 
             raise InputError("give a BLOCK name or --all (blocks: "
                              + ", ".join(b.name for b in all_blocks()) + ")")

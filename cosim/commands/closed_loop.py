@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from circuits.params import parse_number
-from cosim.commands._common import add_engine_option, to_json
-from cosim.errors import InputError
+from cosim.commands._common import add_engine_option
+from cosim.output.files import to_json
+from circuits.errors import InputError
 
 
 def _seconds(text: str, name: str) -> float:
@@ -14,10 +15,10 @@ def _seconds(text: str, name: str) -> float:
 
 
 def _cmd_closed_loop(args) -> int:
-    from cosim import closed_loop as cl
-    from cosim.device import pulse_key
+    from cosim.cosimulation import closed_loop as cl
+    from circuits.device import pulse_key
     from cosim.engines import get_engine
-    from cosim.harness import print_progress
+    from cosim.cosimulation.harness import print_progress
 
     if args.mnist is not None and args.builtin:
         raise InputError("give either --mnist DIR or --builtin, not both")
@@ -64,7 +65,7 @@ def register(sub) -> None:
                     "circuits whose write currents move the synapse states. Each sample is a read phase "
                     "(inputs applied, neurons and feedback settle, row currents tracked) and a write phase "
                     "(row currents held, write currents steered into the heavy-metal paths for t_pulse). The "
-                    "same network is trained by the extracted behavioural models (cosim.behavioural) and the "
+                    "same network is trained by the extracted behavioural models (cosim.cosimulation.behavioural) and the "
                     "device model; writes closed_loop.json, trajectories.csv/.npz, trajectories.png and "
                     "nrmse_hist.png under --out. See docs/closed_loop.md.")
     p.add_argument("--inputs-side", type=int, default=2, metavar="SIDE",
@@ -90,7 +91,7 @@ def register(sub) -> None:
                         "the Python model is extracted with the same setting")
     p.add_argument("--synapse", choices=("dw_synapse", "behavioural"), default="dw_synapse",
                    help="synapse subcircuit: dw_synapse (the registered block, default) or behavioural "
-                        "(cosim.closed_loop's cl_synapse, state = weight change)")
+                        "(cosim.cosimulation.closed_loop's cl_synapse, state = weight change)")
     p.add_argument("--mnist", default=None, metavar="DIR",
                    help="MNIST directory (else $MNIST_DIR, else the cache; without MNIST the built-in bar "
                         "patterns are used and the output says so)")

@@ -6,21 +6,22 @@ import tempfile
 from pathlib import Path
 
 from circuits.params import parse_assignments, parse_number
-from cosim.commands._common import add_engine_option, to_json
+from cosim.commands._common import add_engine_option
+from cosim.output.files import to_json
 
 DEFAULT_CHUNK = 2000
 
 
 def _parse_pulse(text: str) -> str:
-    from cosim.device import pulse_key
+    from circuits.device import pulse_key
 
     return pulse_key(text.strip().replace(" ", ""))
 
 
 def _cmd_cosim(args) -> int:
-    from cosim import harness
+    from cosim.cosimulation import harness
     from cosim.engines import get_engine
-    from cosim.streams import check_node, parse_iterations
+    from cosim.training.streams import check_node, parse_iterations
 
     start, stop = parse_iterations(args.iterations)
     config = harness.CosimConfig(

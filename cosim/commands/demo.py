@@ -15,9 +15,10 @@ import sys
 from pathlib import Path
 
 from circuits.render import render_all
-from cosim.commands._common import add_engine_option, atomic_write_text, write_json
-from cosim.errors import InputError
-from cosim.report import Section, render_html
+from cosim.commands._common import add_engine_option
+from cosim.output.files import atomic_write_text, write_json
+from circuits.errors import InputError
+from cosim.output.report import Section, render_html
 
 # The paper's claims that the report sets beside ours (section IV).
 PAPER_CLAIMS = {
@@ -58,10 +59,10 @@ def _block_sections(out: Path, engine) -> tuple[list[Section], bool, dict]:
 
 
 def _reference_section(out: Path, mnist) -> tuple[Section, dict | None]:
-    from cosim import mnist as mnist_mod
-    from cosim.commands.reference import train_and_write
-    from cosim.reference import TrainConfig, console_progress
-    from cosim.streams import PAPER_SETUP
+    from cosim.training import mnist as mnist_mod
+    from cosim.training.outputs import train_and_write
+    from cosim.training.reference import TrainConfig, console_progress
+    from cosim.training.streams import PAPER_SETUP
 
     section = Section("SGD reference (paper Figs 6 and 8)")
     try:
@@ -88,7 +89,7 @@ DEMO_RUNS = ({"neuron": "voltage"}, {"neuron": "current"}, {"neuron": "voltage",
 
 
 def _cosim_sections(out: Path, engine, mnist) -> tuple[list[Section], list[dict], float]:
-    from cosim import harness
+    from cosim.cosimulation import harness
 
     sections, rows = [], []
     for run in DEMO_RUNS:
@@ -119,7 +120,7 @@ def _cosim_sections(out: Path, engine, mnist) -> tuple[list[Section], list[dict]
 def _limits_section(blocks: dict, rows: list[dict], engine, w_max: float) -> Section:
     """What limits the match, in numbers taken from this run's characterizations."""
     from cosim.characterize import characterize
-    from cosim.harness import neuron_input_overrides
+    from cosim.cosimulation.harness import neuron_input_overrides
 
     chain, fb = blocks["gain_chain"], blocks["sgd_feedback"]
     # the current neuron as the co-simulation sizes it (its input resistor follows w_max)

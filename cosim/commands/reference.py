@@ -3,23 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import io
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from cosim.commands._common import atomic_write_bytes, to_json, write_json
-from cosim.device import PAPER, PULSE_WIDTHS_S
-
-#: The paper's reported numbers (section III-IV, Figs 6 and 8).
-PAPER_NUMBERS = {
-    "train_accuracy": 0.92,
-    "test_accuracy": 0.72,
-    "energy_total_J": {"0.5ns": 2.33e-14, "5ns": 1.9e-16},
-    "energy_per_synapse_J": {"0.5ns": 3e-18, "5ns": 2.4e-20},
-    "gain_eq8": 42000.0,
-}
+from circuits.device import PULSE_WIDTHS_S
+from cosim.output.files import to_json, write_json
 
 _MNIST_HELP = ("directory with MNIST IDX files (.gz or raw: train-images-idx3-ubyte etc. or the "
                "paper's train5k-*); default $MNIST_DIR, else the per-user cache filled by "
@@ -86,14 +76,14 @@ def _add_training_options(p: argparse.ArgumentParser, epochs_default: int = 200)
 
 
 def _config(args):
-    from cosim.reference import TrainConfig
+    from cosim.training.reference import TrainConfig
 
     return TrainConfig(epochs=args.epochs, lam=args.lam, eta=args.eta, init=args.init,
                        init_std=args.init_std, shuffle=args.shuffle, seed=args.seed).validate()
 
 
 def _dataset(args):
-    from cosim.mnist import load_dataset
+    from cosim.training.mnist import load_dataset
 
     per_digit = args.per_digit if args.per_digit is not None else (
         None if args.n_train is not None else 500)
@@ -105,160 +95,9 @@ def _log(args, msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-# ---------------------------------------------------------------------- train
-
-def train_summary(result, device=PAPER) -> tuple[dict, dict]:
-    """(the ``train`` JSON with the keys fixed by the issue, the full energy summary)."""
-    from cosim.hardware import HardwareModel, energy_summary, run_summary
-
-    hw = HardwareModel(result.w_max, device, result.config.lam)
-    energy = energy_summary(hw, result.sumsq_dw_per_epoch, result.sumsq_dw_per_synapse)
-    return run_summary(result, device, energy["per_epoch"], energy["total"], energy["per_synapse_mean"]), energy
-
-
-def _png(fig) -> bytes:
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    return buf.getvalue()
-
-
-def _figures(summary: dict) -> dict[str, bytes]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    epochs = np.arange(1, len(summary["train_accuracy"]) + 1)
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    ax.plot(epochs, 100 * np.asarray(summary["train_accuracy"]), label="train")
-    ax.plot(epochs, 100 * np.asarray(summary["test_accuracy"]), label="test")
-    ax.axhline(100 * PAPER_NUMBERS["train_accuracy"], color="C0", ls=":", lw=1,
-               label="paper train ~92 %")
-    ax.axhline(100 * PAPER_NUMBERS["test_accuracy"], color="C1", ls=":", lw=1,
-               label="paper test ~72 %")
-    ax.set(xlabel="epoch", ylabel="accuracy (%)",
-           title=f"Accuracy vs epoch (cf. paper Fig. 6), {summary['n_train']} train / "
-                 f"{summary['n_test']} test")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig6 = _png(fig)
-
-    fig, axes = plt.subplots(2, 1, figsize=(6.4, 6.4), sharex=True)
-    for ax, pulse, tag in zip(axes, PULSE_WIDTHS_S, "ab"):
-        e = np.asarray(summary["energy_per_epoch_J"][pulse])
-        ax.semilogy(epochs, e, color="C2")
-        ax.set(ylabel="energy per epoch (J)",
-               title=f"({tag}) {pulse} pulses: total {summary['energy_total_J'][pulse]:.3g} J "
-                     f"(paper {PAPER_NUMBERS['energy_total_J'][pulse]:.3g} J)")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[-1].set_xlabel("epoch")
-    fig.suptitle("Write energy in all synapses per epoch (cf. paper Fig. 8)")
-    fig8 = _png(fig)
-
-    rows = _comparison_rows(summary)
-    fig, ax = plt.subplots(figsize=(9.0, 0.42 * len(rows) + 2.6))
-    ax.axis("off")
-    table = ax.table(cellText=[r[1:] for r in rows], rowLabels=[r[0] for r in rows],
-                     colLabels=["paper", "dwcosim", "ratio"], loc="upper center",
-                     cellLoc="center", bbox=[0.3, 0.32, 0.7, 0.62])
-    table.auto_set_font_size(False)
-    table.set_fontsize(9)
-    ax.set_title("dwcosim reference vs the paper's Figs 6 and 8")
-    ax.text(0.0, 0.0, "\n".join([
-        f"w_max = {summary['w_max']:.4g} (the paper does not give its w_max; its gain 42000 "
-        "implies w_max ~ 0.43).",
-        "Gain and energies follow from w_max and the updates: gain ~ w_max, energy ~ sum(dw^2)/w_max^2.",
-        "Accuracy: pixel scaling (x = intensity/255 here) and details are not given in the paper;",
-        "SGD at eta = 0.1 is chaotic, so only statistics compare. See paper_comparison.md.",
-    ]), transform=ax.transAxes, fontsize=8.5, va="bottom", ha="left")
-    table_png = _png(fig)
-    return {"fig6_accuracy.png": fig6, "fig8_energy.png": fig8,
-            "paper_comparison.png": table_png}
-
-
-def _comparison_rows(summary: dict) -> list[list[str]]:
-    def row(label, paper, ours, fmt, pct=False):
-        k = 100 if pct else 1
-        unit = " %" if pct else ""
-        return [label, f"{k * paper:{fmt}}{unit}", f"{k * ours:{fmt}}{unit}", f"{ours / paper:.3g}"]
-
-    rows = [
-        row("train accuracy, last epoch", PAPER_NUMBERS["train_accuracy"],
-            summary["train_accuracy"][-1], ".1f", pct=True),
-        row("test accuracy, last epoch", PAPER_NUMBERS["test_accuracy"],
-            summary["test_accuracy"][-1], ".1f", pct=True),
-        row("gain of eq. 8", PAPER_NUMBERS["gain_eq8"], summary["gain_eq8"], ".3g"),
-    ]
-    for pulse in PULSE_WIDTHS_S:
-        rows.append(row(f"total write energy, {pulse} (J)", PAPER_NUMBERS["energy_total_J"][pulse],
-                        summary["energy_total_J"][pulse], ".3g"))
-    for pulse in PULSE_WIDTHS_S:
-        rows.append(row(f"energy per synapse, {pulse} (J)",
-                        PAPER_NUMBERS["energy_per_synapse_J"][pulse],
-                        summary["energy_per_synapse_J"][pulse], ".3g"))
-    return rows
-
-
-def comparison_markdown(summary: dict, epochs: int) -> str:
-    rows = _comparison_rows(summary)
-    lines = [
-        "# dwcosim reference vs the paper",
-        "",
-        f"Run: {summary['n_train']} training images, {summary['n_test']} test images, "
-        f"{epochs} epochs; w_max = {summary['w_max']:.6g}; C_max = {summary['C_max_S']:.6g} S, "
-        f"C_min = {summary['C_min_S']:.6g} S.",
-        "",
-        "| quantity | paper | dwcosim | ratio |",
-        "|---|---|---|---|",
-    ]
-    lines += [f"| {' | '.join(r)} |" for r in rows]
-    lines += [
-        "",
-        "Why they differ (details in docs/reference.md):",
-        "",
-        "- Accuracy: the paper does not state its pixel scaling, its exact 5,000 images or "
-        "how ties are broken; a 784-10 tanh-sigmoid network trained like this on x = "
-        "intensity/255 reaches a higher test accuracy here than the paper's ~72 %. The "
-        "trajectory is also chaotic at eta = 0.1 (rounding differences grow ~1e4x per "
-        "epoch), so only its statistics, not its exact numbers, can be compared.",
-        "- Gain of eq. 8: it is proportional to w_max (G = 2 w_max/(V_source (C_max - C_min) "
-        "lambda_circuit R_load)); the paper's 42000 implies w_max ~ 0.43, much smaller than "
-        "the w_max of our run. The paper's w_max itself is not given.",
-        "- Energies: E = (di/dC (C_max - C_min)/(2 w_max))^2 R_write t_pulse sum(dw^2); they "
-        "scale as 1/w_max^2 and with the number and size of the updates, so they inherit the "
-        "differences above; the 0.5 ns : 5 ns ratio (di/dC ratio squared times the pulse-width "
-        "ratio, 122.5) does not depend on the run and matches the paper's 122.6.",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def train_and_write(data, config, out: Path, progress=None, result=None) -> tuple[dict, list[str]]:
-    """Train, then write train.json, the Fig. 6/8 PNGs, the paper comparison and the
-    per-synapse energies under ``out`` (all computed before anything is written).
-    ``result``: an already trained :class:`cosim.reference.TrainResult` of ``config`` to write."""
-    from cosim.reference import train
-
-    if result is None:
-        result = train(data.x_train, data.y_train, data.x_test, data.y_test, config, progress=progress)
-    summary, energy = train_summary(result)
-    files = {"train.json": (to_json(summary) + "\n").encode()}
-    files.update(_figures(summary))
-    files["paper_comparison.md"] = comparison_markdown(summary, config.epochs).encode()
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **{p: energy["per_synapse"][p] for p in PULSE_WIDTHS_S})
-    files["energy_per_synapse_J.npz"] = buf.getvalue()
-    for name, payload in files.items():
-        atomic_write_bytes(Path(out) / name, payload)
-    return summary, sorted(files)
-
-
 def _cmd_train(args) -> int:
-    from cosim.reference import console_progress
+    from cosim.training.outputs import train_and_write
+    from cosim.training.reference import console_progress
 
     config = _config(args)
     if getattr(args, "hardware", None):
@@ -283,9 +122,9 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_train_hardware(args, config) -> int:
-    from cosim.hardware_loop import hardware_train_and_write, parse_hardware
-    from cosim.reference import console_progress
-    from cosim.synapse import get_preset
+    from cosim.training.hardware_loop import hardware_train_and_write, parse_hardware
+    from cosim.training.reference import console_progress
+    from cosim.devices.synapse import get_preset
 
     hardware = parse_hardware(args.hardware)
     preset = args.device_preset or ("paper" if "devices" not in hardware else "all_effects")
@@ -314,8 +153,8 @@ def _cmd_train_hardware(args, config) -> int:
 # -------------------------------------------------------------------- streams
 
 def _cmd_streams(args) -> int:
-    from cosim.reference import console_progress
-    from cosim.streams import check_node, compute, parse_iterations
+    from cosim.training.reference import console_progress
+    from cosim.training.streams import check_node, compute, parse_iterations
 
     check_node(args.node)
     start, stop = parse_iterations(args.iterations)
@@ -337,7 +176,7 @@ def _cmd_streams(args) -> int:
 # ---------------------------------------------------------------- fetch-mnist
 
 def _cmd_fetch(args) -> int:
-    from cosim.mnist import FetchError, fetch_mnist
+    from cosim.training.mnist import FetchError, fetch_mnist
     from cosim.paths import cache_dir
 
     dest = Path(args.dest).resolve() if args.dest else cache_dir() / "mnist"

@@ -8,8 +8,8 @@ import textwrap
 from pathlib import Path
 
 from circuits.params import parse_assignments, spice_number
-from cosim.commands._common import to_json, write_json
-from cosim.errors import InputError
+from cosim.output.files import to_json, write_json
+from circuits.errors import InputError
 
 EXAMPLES = """\
 examples:

@@ -19,7 +19,7 @@ ENGINES = {"shared": SharedEngine, "batch": BatchEngine}
 
 def get_engine(name: str = "shared"):
     """A new engine by name ('shared' or 'batch'); close it when done (or use ``with``)."""
-    from cosim.errors import InputError
+    from circuits.errors import InputError
 
     try:
         return ENGINES[name]()

@@ -1,14 +1,9 @@
-"""Typed simulation failures. All derive from :class:`SimulationError` (CLI exit code 1)."""
+"""Typed simulation failures. All derive from :class:`circuits.errors.SimulationError`
+(CLI exit code 1), the engines' branch of the project's one error tree."""
 
 from __future__ import annotations
 
-
-class SimulationError(RuntimeError):
-    """ngspice did not produce results. ``log`` holds ngspice's output."""
-
-    def __init__(self, message: str, log: str = ""):
-        super().__init__(message)
-        self.log = log
+from circuits.errors import SimulationError
 
 
 class NetlistError(SimulationError):

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from circuits.errors import SimulationError
 from cosim.engines.result import Plot, normalise_name, plot_kind
 
 
-class RawFileError(ValueError):
+class RawFileError(SimulationError):
     """The raw file is malformed or truncated."""
 
 

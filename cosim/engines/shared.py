@@ -257,7 +257,7 @@ class SharedEngine:
     name = "shared"
 
     def __init__(self, start_method: str = "spawn") -> None:
-        from cosim.errors import InputError
+        from circuits.errors import InputError
 
         if start_method not in START_METHODS:
             raise InputError(f"start_method {start_method!r}: allowed values are {', '.join(START_METHODS)}")

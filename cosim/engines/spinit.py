@@ -13,6 +13,7 @@ import os
 import shutil
 from pathlib import Path
 
+from circuits.errors import SetupError
 from cosim.paths import cache_dir
 
 ONE_THREAD = "set num_threads=1"
@@ -22,7 +23,7 @@ _SYSTEM_SPINIT = (
 )
 
 
-class NgspiceNotFound(RuntimeError):
+class NgspiceNotFound(SetupError):
     """ngspice (binary or scripts) is not installed."""
 
 

@@ -12,8 +12,8 @@ from typing import Sequence
 import numpy as np
 
 from circuits.params import parse_number, spice_number
-from cosim.commands._common import atomic_write_text, write_json
-from cosim.errors import InputError
+from cosim.output.files import atomic_write_text, write_json
+from circuits.errors import InputError
 
 PERCENTILES = (1, 5, 50, 95, 99)
 
@@ -178,7 +178,7 @@ def _safe(name: str) -> str:
 
 
 def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
-    from cosim.plotting import new_figure, save_figure
+    from cosim.output.plotting import new_figure, save_figure
 
     files: list[Path] = []
     spec = run.spec

@@ -27,7 +27,7 @@ import time
 from functools import lru_cache
 from pathlib import Path
 
-from cosim.commands._common import atomic_write_text, to_json
+from cosim.output.files import atomic_write_text, to_json
 
 FORMAT = "dwcosim-sweep-cache-1"
 CACHEABLE_STATUS = {"ok", "convergence", "netlist", "error"}

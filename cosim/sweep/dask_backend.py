@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Iterator
 
-from cosim.errors import InputError
+from circuits.errors import InputError
 
 
 def _distributed():

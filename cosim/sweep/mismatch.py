@@ -37,7 +37,9 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.params import Param, ParameterError, parse_number, spice_number
+from circuits.errors import ParameterError
+
+from circuits.params import Param, parse_number, spice_number
 
 # Coefficients are given in the units designers quote them in.
 MISMATCH_PARAMS = (

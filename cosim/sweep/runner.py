@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
-from cosim.errors import InputError
+from circuits.errors import InputError
 from cosim.sweep.cache import (ResultCache, cache_key, default_cache_dir, ngspice_version,
                                prefetch_ngspice_version)
 from cosim.sweep.progress import Progress

@@ -16,8 +16,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from circuits.params import ParameterError, parse_number, spice_number
-from cosim.errors import InputError
+from circuits.errors import ParameterError
+
+from circuits.params import parse_number, spice_number
+from circuits.errors import InputError
 from cosim.sweep.mismatch import MISMATCH_SCHEMA, MismatchModel
 from cosim.sweep.targets import make_target
 

@@ -14,7 +14,7 @@ Spec::
     feedback__k_mult = [1.55, 1.6]   # sgd_feedback parameters: "feedback__" + name
 
 Parameters are the neuron's and the feedback block's own (validated by their
-schemas), prefixed. The stream comes from :func:`cosim.harness.load_stream`
+schemas), prefixed. The stream comes from :func:`cosim.cosimulation.harness.load_stream`
 (MNIST when available, else the golden stream) and is part of the cache key.
 """
 
@@ -29,8 +29,10 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.params import Param, ParameterError, parse_number, spice_number
-from cosim.errors import InputError
+from circuits.errors import ParameterError
+
+from circuits.params import Param, parse_number, spice_number
+from circuits.errors import InputError
 
 PREFIXES = {"neuron": "neuron__", "feedback": "feedback__"}
 _OPTIONS = {"pulse", "iterations", "t_sample", "sample_fraction", "mnist"}
@@ -40,8 +42,8 @@ class CosimTarget:
     kind = "cosim"
 
     def __init__(self, name: str | None, options: Mapping[str, object]):
-        from cosim import harness
-        from cosim.streams import parse_iterations
+        from cosim.cosimulation import harness
+        from cosim.training.streams import parse_iterations
 
         unknown = set(options) - _OPTIONS
         if unknown:
@@ -87,7 +89,7 @@ class CosimTarget:
         return dataclasses.replace(self.config, neuron_overrides=parts["neuron"], feedback_overrides=parts["feedback"])
 
     def resolve(self, overrides: Mapping[str, object]) -> dict[str, float]:
-        from cosim import harness
+        from cosim.cosimulation import harness
 
         parts = self._split(overrides)
         harness.block_values(self._config(overrides), self.stream)  # validates both blocks
@@ -97,7 +99,8 @@ class CosimTarget:
     def cache_material(self, values: Mapping[str, float], mismatch: dict | None) -> str:
         from circuits.netlist import compose
         from circuits.render import TEMPLATE_DIR
-        from cosim import __version__, harness
+        from circuits import __version__
+        from cosim.cosimulation import harness
         from cosim.sweep.mismatch import MismatchModel, apply_mismatch
 
         circuit, analyses = harness.build_circuit(self._config(values), self.stream)
@@ -118,7 +121,7 @@ class CosimTarget:
                           compose(circuit, analyses), hashlib.sha256("\n".join(code).encode()).hexdigest()])
 
     def evaluate(self, engine, values: Mapping[str, float]) -> dict:
-        from cosim import harness
+        from cosim.cosimulation import harness
 
         res = harness.run(self._config(values), engine, stream=self.stream)
         m = res.metrics

@@ -42,8 +42,10 @@ import shlex
 from pathlib import Path
 from typing import Callable, Mapping
 
-from circuits.params import Param, ParameterError, spice_number
-from cosim.errors import InputError
+from circuits.errors import ParameterError
+
+from circuits.params import Param, spice_number
+from circuits.errors import InputError
 
 TargetFactory = Callable[[str | None, Mapping[str, object]], object]
 _KINDS: dict[str, TargetFactory] = {}
@@ -140,7 +142,7 @@ class BlockTarget:
         return self._code
 
     def _compute_code_hash(self) -> str:
-        from cosim.paths import models_dir
+        from circuits.model_cards import models_dir
         import cosim.characterize as characterize_pkg
 
         from circuits.render import TEMPLATE_DIR
@@ -169,7 +171,7 @@ class BlockTarget:
                                      mismatch["seed"]).text
         from circuits.netlist import compose
 
-        from cosim import __version__
+        from circuits import __version__
 
         return "\n".join(["target=block", f"block={self.name}", f"dwcosim={__version__}",
                           compose(circuit, netlist.analyses),

@@ -13,7 +13,8 @@ w_max and gives:
     eq. 15  E = i_write^2 R_write t_pulse                                           [J]
 
 Energy of a whole run is computed from the sum of dw^2 (the reference kernel
-accumulates it): E = (di/dC * scale)^2 * R_write * t_pulse * sum dw^2.
+accumulates it): E = (di/dC * scale)^2 * R_write * t_pulse * sum dw^2
+(:func:`cosim.training.summary.energy_summary`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.device import PAPER, PULSE_WIDTHS_S, DeviceConstants, check_w_max
+from circuits.device import PAPER, DeviceConstants, check_w_max
 
 
 @dataclass(frozen=True)
@@ -86,47 +87,3 @@ class HardwareModel:
         """Eq. 15 summed over pulses: (di/dC * scale)^2 R_write t_pulse * sum dw^2 (J)."""
         k = self.device.di_dC_A_per_S(pulse) * self.scale_S
         return k * k * self.device.R_write_ohm * self.device.t_pulse_s(pulse) * np.asarray(sumsq_dw)
-
-
-def energy_summary(model: HardwareModel, sumsq_per_epoch, sumsq_per_synapse=None) -> dict:
-    """Write energy of a run for both pulse widths (J).
-
-    Returns {"per_epoch": {pulse: array}, "total": {pulse: float},
-    "per_synapse_mean": {pulse: float}, "per_synapse": {pulse: array (10, 785)} or None}.
-    The per-synapse mean is the total divided by the number of synapses (7850),
-    the figure the paper quotes.
-    """
-    out: dict = {"per_epoch": {}, "total": {}, "per_synapse_mean": {}, "per_synapse": None}
-    n_syn = None if sumsq_per_synapse is None else int(np.asarray(sumsq_per_synapse).size)
-    n_syn = n_syn or 7850
-    if sumsq_per_synapse is not None:
-        out["per_synapse"] = {}
-    for pulse in PULSE_WIDTHS_S:
-        per_epoch = model.energy_from_sumsq_dw_J(np.asarray(sumsq_per_epoch, float), pulse)
-        total = float(per_epoch.sum())
-        out["per_epoch"][pulse] = per_epoch
-        out["total"][pulse] = total
-        out["per_synapse_mean"][pulse] = total / n_syn
-        if sumsq_per_synapse is not None:
-            out["per_synapse"][pulse] = model.energy_from_sumsq_dw_J(sumsq_per_synapse, pulse)
-    return out
-
-
-def run_summary(result, device: DeviceConstants, energy_per_epoch_J, energy_total_J, energy_per_synapse_J) -> dict:
-    """The ``train`` JSON (keys fixed by the CLI contract) of a training run ``result``
-    (``train_accuracy``, ``test_accuracy``, ``w_max``, ``config.lam``, ``n_train``,
-    ``n_test``) with its energies per pulse key."""
-    model = HardwareModel(result.w_max, device, result.config.lam)
-    return {
-        "train_accuracy": [float(a) for a in result.train_accuracy],
-        "test_accuracy": [float(a) for a in result.test_accuracy],
-        "w_max": result.w_max,
-        "C_max_S": device.C_max_S,
-        "C_min_S": device.C_min_S,
-        "gain_eq8": model.gain_eq8,
-        "energy_per_epoch_J": {p: np.asarray(energy_per_epoch_J[p]).tolist() for p in PULSE_WIDTHS_S},
-        "energy_total_J": {p: float(energy_total_J[p]) for p in PULSE_WIDTHS_S},
-        "energy_per_synapse_J": {p: float(energy_per_synapse_J[p]) for p in PULSE_WIDTHS_S},
-        "n_train": result.n_train,
-        "n_test": result.n_test,
-    }

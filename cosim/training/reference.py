@@ -30,12 +30,12 @@ from typing import Callable
 
 import numpy as np
 
-from cosim.errors import InputError
+from circuits.errors import InputError
 
 N_OUT = 10
 
 
-def _jit(*args, **kwargs):
+def njit_cached(*args, **kwargs):
     """numba.njit with an on-disk cache; a read-only install just recompiles."""
     import numba
 
@@ -47,7 +47,7 @@ def _jit(*args, **kwargs):
     return wrap
 
 
-@_jit(nogil=True)
+@njit_cached(nogil=True)
 def _sgd_epoch(W, indptr, indices, values, sumsq_x, labels, order, lam, eta, w_max,
                track_energy, dw0_sq_acc, record, rec_z, rec_y, rec_dw0):
     """One epoch of per-sample SGD over ``order`` (kernel; arrays are updated in place).
@@ -103,7 +103,7 @@ def _sgd_epoch(W, indptr, indices, values, sumsq_x, labels, order, lam, eta, w_m
     return wm.max(), sumsq_epoch
 
 
-@_jit(nogil=True)
+@njit_cached(nogil=True)
 def _predict(W, indptr, indices, values):
     """argmax_n z_n for every sample (W stored as W[m, n])."""
     n_samples = indptr.shape[0] - 1

@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from cosim.commands._common import atomic_write_bytes  # noqa: E402
+from cosim.output.files import atomic_write_bytes
 
 
 def new_figure(rows: int = 1, cols: int = 1, height_ratios=None, sharex: bool = False,

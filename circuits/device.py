@@ -4,7 +4,7 @@ One frozen dataclass, :class:`DeviceConstants`, holds every constant with its un
 in the field name; :data:`PAPER` is the preset with the paper's values. Derived
 quantities that do not depend on training (C_max, C_min, C_parallel, di/dC in SI)
 are properties here; quantities that need w_max (the eq. 3 scale, the eq. 8 gain)
-take it as an argument and are wrapped by :class:`cosim.hardware.HardwareModel`.
+take it as an argument and are wrapped by :class:`circuits.hardware.HardwareModel`.
 
 The pulse widths are named by the keys of :data:`PULSE_WIDTHS_S` ("0.5ns", "5ns");
 these keys are used everywhere (JSON outputs, streams) and live only here.
@@ -21,7 +21,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from cosim.errors import InputError
+from circuits.errors import InputError
+
+#: w_max of the golden stream: the largest |w| of the 200-epoch paper-setup reference run
+#: (docs/reference.md). Block defaults that depend on w_max (the eq. 8 gain, the
+#: write-current scale) use it. A literal, so importing a block never reads a file;
+#: tests/test_golden_constants.py checks it equals the committed golden stream's value,
+#: and `make golden` regenerates that stream (update this literal when it changes).
+W_MAX_GOLDEN = 21.54153507143805
 
 #: Write-pulse widths of the paper (Fig. 7(b): 0.5 ns, Fig. 7(c): 5 ns), in seconds.
 PULSE_WIDTHS_S = MappingProxyType({"0.5ns": 0.5e-9, "5ns": 5e-9})

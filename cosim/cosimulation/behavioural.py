@@ -1,8 +1,8 @@
 """Behavioural models of the transistor-level neuron + SGD feedback, extracted by DC simulation.
 
 One ngspice run (:func:`extract`) connects the blocks exactly as the co-simulation
-harness does (:func:`cosim.harness.block_values` gives their parameters, the neuron's
-input scale follows ``w_max`` through :func:`cosim.harness.neuron_input_overrides`):
+harness does (:func:`cosim.cosimulation.harness.block_values` gives their parameters, the neuron's
+input scale follows ``w_max`` through :func:`cosim.cosimulation.harness.neuron_input_overrides`):
 
     I_read (DC sweep, z grid) -> neuron -> (yp, yn) -> sgd_feedback copies, Y = -1 and +1,
                                                       each with 4 input synapses at fixed x
@@ -46,8 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.device import pulse_key
-from cosim.errors import InputError
+from circuits.device import pulse_key
+from circuits.errors import InputError
 
 #: x levels of the 12 input synapses in the extraction (3 feedback copies x 4 inputs per Y).
 X_LEVELS = tuple(float(v) for v in np.linspace(0.0, 1.0, 12))
@@ -69,7 +69,7 @@ class ExtractionSpec:
     feedback_overrides: tuple = ()
 
     def __post_init__(self) -> None:
-        from cosim.harness import NEURONS
+        from cosim.cosimulation.harness import NEURONS
 
         if self.neuron not in NEURONS:
             raise InputError(f"neuron must be one of {', '.join(NEURONS)}, got {self.neuron!r}")
@@ -80,7 +80,7 @@ class ExtractionSpec:
             raise InputError("z_max must be > 0 and n_z in 11..20001")
 
     def cosim_config(self):
-        from cosim.harness import CosimConfig
+        from cosim.cosimulation.harness import CosimConfig
 
         return CosimConfig(neuron=self.neuron, pulse=self.pulse,
                            inputs=tuple(range(1, INPUTS_PER_COPY + 1)),
@@ -88,7 +88,7 @@ class ExtractionSpec:
                            feedback_overrides=dict(self.feedback_overrides))
 
     def block_values(self) -> tuple[dict, dict]:
-        from cosim.harness import block_values
+        from cosim.cosimulation.harness import block_values
 
         return block_values(self.cosim_config(), {"w_max": float(self.w_max)})
 
@@ -183,7 +183,7 @@ class CircuitModel:
 
     # ---------------------------------------------------------------- storage
     def save(self, path: Path) -> Path:
-        from cosim.commands._common import atomic_write_bytes
+        from cosim.output.files import atomic_write_bytes
         import io
 
         buf = io.BytesIO()
@@ -218,8 +218,9 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     from circuits.params import spice_number
     from circuits.registry import get_block
     from circuits.render import instance_card, model_include, render_subckt
-    from cosim.harness import FEEDBACK, R_WRITE_OHM, _nets
-    from cosim.hardware import HardwareModel
+    from circuits.render import port_nets
+    from cosim.cosimulation.harness import FEEDBACK, R_WRITE_OHM
+    from circuits.hardware import HardwareModel
 
     cfg = spec.cosim_config()
     nv, fv = spec.block_values()
@@ -235,7 +236,7 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
             if port.kind == "supply":
                 lines.append(f"v{port.name}_{tag} {port.name}_{tag} 0 dc {spice_number(values[port.bias_param])}")
     lines.append("iread 0 iin dc 0")
-    nets_n = _nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
+    nets_n = port_nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
     nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = "iin"
     lines.append(instance_card("neuron", neuron, nv, "neuron", nets_n))
     n_copies = len(X_LEVELS) // INPUTS_PER_COPY
@@ -251,7 +252,7 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
             for k in range(1, INPUTS_PER_COPY + 1):
                 rename[f"x{k}"] = f"x_{j}_{k}"
                 rename[f"w{k}"] = f"w_{t}_{j}_{k}"
-            nets = _nets(feedback, fv, "f", rename)
+            nets = port_nets(feedback, fv, "f", rename)
             lines.append(instance_card(f"fb_{t}_{j}", feedback, fv, "feedback", nets))
             loads += [f"wb_{t}_{j}"] + [f"w_{t}_{j}_{k}" for k in range(1, INPUTS_PER_COPY + 1)]
     for w in loads:
@@ -264,11 +265,11 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
 
 
 def cache_key(spec: ExtractionSpec) -> str:
-    import cosim
+    import circuits
 
     nv, fv = spec.block_values()
     payload = json.dumps({"spec": asdict(spec), "neuron": nv, "feedback": fv, "x": X_LEVELS,
-                          "version": cosim.__version__, "format": FORMAT_VERSION},
+                          "version": circuits.__version__, "format": FORMAT_VERSION},
                          sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:20]
 

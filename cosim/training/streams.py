@@ -12,7 +12,7 @@ iterations from 0 within the epoch (half-open ranges A:B), input synapses 1..784
 The golden stream (node 1, epoch 1, iterations 0:50 of the paper setup, w_max of
 the 200-epoch run) is ``tests/golden/stream_node1_epoch1_0-50.json``; regenerate with
 
-    python -m cosim.streams --golden [--mnist DIR]
+    python -m cosim.training.streams --golden [--mnist DIR]
 
 The co-simulation uses it (:func:`load_golden`) when no MNIST is available.
 """
@@ -26,11 +26,11 @@ from typing import Sequence
 
 import numpy as np
 
-from cosim.device import PAPER, PULSE_WIDTHS_S, DeviceConstants
-from cosim.errors import InputError
-from cosim.hardware import HardwareModel
+from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants
+from circuits.errors import InputError
+from circuits.hardware import HardwareModel
 from cosim.paths import GOLDEN_NAME, golden_path, repo_root
-from cosim.reference import N_OUT, TrainConfig, TrainResult, train
+from cosim.training.reference import N_OUT, TrainConfig, TrainResult, train
 
 GOLDEN_SPEC = {"node": 1, "epoch": 1, "start": 0, "stop": 50}
 #: The paper setup the golden stream is made from (also the CLI defaults).
@@ -128,7 +128,7 @@ def compute(dataset, config: TrainConfig, *, node: int, epoch: int, start: int, 
 
 def make_golden(mnist=None) -> dict:
     """Regenerate the golden stream from MNIST (the paper setup, 200 epochs)."""
-    from cosim.mnist import load_dataset
+    from cosim.training.mnist import load_dataset
 
     data = load_dataset(mnist, per_digit=PAPER_SETUP["per_digit"],
                         pixel_scale=PAPER_SETUP["pixel_scale"])
@@ -150,7 +150,7 @@ def load_golden(path: Path | None = None) -> dict:
     path = Path(path) if path else golden_path()
     if not path.is_file():
         raise InputError(f"golden stream {path} not found; regenerate it with "
-                         "`python -m cosim.streams --golden --mnist DIR`")
+                         "`python -m cosim.training.streams --golden --mnist DIR`")
     data = json.loads(path.read_text())
 
     def arrays(obj):
@@ -163,10 +163,10 @@ def load_golden(path: Path | None = None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from cosim.commands._common import write_json
+    from cosim.output.files import write_json
 
     parser = argparse.ArgumentParser(
-        prog="python -m cosim.streams",
+        prog="python -m cosim.training.streams",
         description="Regenerate the golden analytic stream (node 1, epoch 1, iterations 0:50 "
                     "of the paper setup, w_max of the 200-epoch run).")
     parser.add_argument("--golden", action="store_true", required=True,
@@ -179,14 +179,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         stream = make_golden(args.mnist)
     except InputError as exc:
-        print(f"python -m cosim.streams: error: {exc}", file=sys.stderr)
+        print(f"python -m cosim.training.streams: error: {exc}", file=sys.stderr)
         return 2
     if args.out:
         out = Path(args.out)
     else:
         root = repo_root()
         if root is None:
-            print("python -m cosim.streams: error: not in a source checkout; pass --out FILE",
+            print("python -m cosim.training.streams: error: not in a source checkout; pass --out FILE",
                   file=sys.stderr)
             return 2
         out = root / "tests" / "golden" / GOLDEN_NAME

@@ -1,11 +1,12 @@
-"""Crossbar read path (paper Fig. 1(b), eqs 3-7) rendered from a weight matrix.
+"""Crossbar arrays (paper Fig. 1(b), eqs 3-7) built from a weight matrix and solved.
 
-The weights are data, not block parameters: :func:`render_crossbar_subckt` takes a numpy
-matrix W (outputs x (1 + inputs), column 0 the bias synapse, as in
-:meth:`cosim.hardware.HardwareModel.read_current_from_conductances_A`) and renders the
-``crossbar`` template (circuits/templates/crossbar.cir.j2) with every number formatted by
-:func:`circuits.params.spice_number`. The registered ``crossbar`` block uses the same
-template with a deterministic pattern (:func:`pattern`).
+The weights are data, not block parameters:
+:func:`circuits.blocks.crossbar.render_crossbar_subckt` takes a numpy matrix W (outputs x
+(1 + inputs), column 0 the bias synapse, as in
+:meth:`circuits.hardware.HardwareModel.read_current_from_conductances_A`) and renders the
+``crossbar`` template with every number formatted by :func:`circuits.params.spice_number`;
+here a whole circuit is built around it (:func:`render_crossbar_circuit`), solved and
+compared with eq. 7 (:func:`simulate`).
 
 Cell (n, m): synapse conductance C_nm = scale w_nm + C_parallel (eq. 3) from row m to
 column n, and C_parallel (eq. 4) from the inverted row -V_m to column n. With the
@@ -23,51 +24,10 @@ import numpy as np
 
 from circuits.netlist import Op
 from circuits.params import spice_number
-from circuits.render import _ENV, _formatted_tree
-from cosim.device import PAPER, DeviceConstants, check_w_max
-from cosim.errors import InputError
-from cosim.hardware import HardwareModel
-
-TEMPLATE = "crossbar.cir.j2"
-
-
-def pattern(n_outputs: int, n_inputs: int, w_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """Deterministic test weights W (n_outputs, 1 + n_inputs) in [-w_max, w_max] and inputs x in [0, 1]."""
-    n = np.arange(n_outputs)[:, None]
-    m = np.arange(n_inputs + 1)[None, :]
-    W = w_max * np.cos(1.3 * n + 0.7 * m + 0.4)
-    x = 0.5 + 0.5 * np.sin(0.9 * np.arange(1, n_inputs + 1))
-    return W, x
-
-
-def check_weights(W, w_max: float) -> np.ndarray:
-    W = np.asarray(W, dtype=float)
-    check_w_max(w_max)
-    if W.ndim != 2 or W.shape[1] < 2 or W.shape[0] < 1:
-        raise InputError(f"W must be (outputs, 1 + inputs) with at least one input, got {W.shape}")
-    if not np.all(np.isfinite(W)):
-        raise InputError("W must be finite")
-    if np.max(np.abs(W)) > w_max * (1 + 1e-12):
-        raise InputError(f"|W| must not exceed w_max = {w_max:g} (eq. 3 maps w_max to C_max)")
-    return W
-
-
-def crossbar_derived(W, w_max: float, r_wire: float = 0.0, device: DeviceConstants = PAPER) -> dict:
-    """Template values (numbers, unformatted): cell resistances 1/C_nm indexed [m][n]."""
-    W = check_weights(W, w_max)
-    if not (r_wire >= 0 and np.isfinite(r_wire)):
-        raise InputError(f"r_wire must be >= 0, got {r_wire!r}")
-    C = HardwareModel(w_max, device).conductance_S(W)  # eq. 3
-    return {"r": (1.0 / C).T.tolist(), "rpar": 1.0 / device.C_parallel_S,
-            "wire": bool(r_wire > 0), "rw": float(r_wire)}
-
-
-def render_crossbar_subckt(W, w_max: float, r_wire: float = 0.0, name: str = "crossbar",
-                           device: DeviceConstants = PAPER) -> str:
-    """``.subckt name vb in1..inM out0..out{N-1}`` of the crossbar with weights W."""
-    d = _formatted_tree(crossbar_derived(W, w_max, r_wire, device))
-    return _ENV.get_template(TEMPLATE).render(d=d, name=name, p={})
-
+from circuits.blocks.crossbar import check_weights, render_crossbar_subckt
+from circuits.device import PAPER, DeviceConstants
+from circuits.errors import InputError
+from circuits.hardware import HardwareModel
 
 def render_crossbar_circuit(W, x, w_max: float, r_wire: float = 0.0,
                             device: DeviceConstants = PAPER) -> tuple[str, tuple]:

@@ -36,12 +36,12 @@ import numpy as np
 from circuits.netlist import Tran
 from circuits.params import spice_number
 from circuits.registry import get_block
-from circuits.render import instance_card, model_include, render_subckt
-from cosim.device import PAPER, PULSE_WIDTHS_S, pulse_key
-from cosim.errors import InputError
-from cosim.hardware import HardwareModel
-from cosim.stimulus import HeldStream, source_card
-from cosim.waveform import compare, sample, settling_margins
+from circuits.render import instance_card, model_include, port_nets, render_subckt
+from circuits.device import PAPER, PULSE_WIDTHS_S, pulse_key
+from circuits.errors import InputError
+from circuits.hardware import HardwareModel
+from cosim.cosimulation.stimulus import HeldStream, source_card
+from cosim.cosimulation.waveform import compare, sample, settling_margins
 
 NEURONS = {"voltage": "voltage_neuron", "current": "current_neuron"}
 FEEDBACK = "sgd_feedback"
@@ -99,8 +99,8 @@ def load_stream(config: CosimConfig, mnist=None) -> tuple[dict, str]:
     Uses MNIST (``mnist`` or ``$MNIST_DIR`` or the cache) when it is there; falls back
     to the committed golden stream when that covers the request.
     """
-    from cosim import mnist as mnist_mod
-    from cosim import streams
+    from cosim.training import mnist as mnist_mod
+    from cosim.training import streams
 
     golden_covers = (config.node == streams.GOLDEN_SPEC["node"] and config.epoch == streams.GOLDEN_SPEC["epoch"]
                      and config.start >= streams.GOLDEN_SPEC["start"] and config.stop <= streams.GOLDEN_SPEC["stop"]
@@ -118,7 +118,7 @@ def load_stream(config: CosimConfig, mnist=None) -> tuple[dict, str]:
         lo = config.start - streams.GOLDEN_SPEC["start"]
         cut = slice_stream(golden, lo, lo + config.stop - config.start)
         return cut, f"committed golden stream {streams.golden_path().name} (no MNIST found)"
-    from cosim.reference import TrainConfig
+    from cosim.training.reference import TrainConfig
 
     data = mnist_mod.load_dataset(mnist, per_digit=streams.PAPER_SETUP["per_digit"],
                                   pixel_scale=streams.PAPER_SETUP["pixel_scale"])
@@ -184,9 +184,9 @@ def build_circuit(config: CosimConfig, stream: Mapping, data_dir: Path | None = 
              f".include {model_include()}",
              render_subckt(neuron, nv, "neuron"),
              render_subckt(feedback, fv, "feedback")]
-    nets_n = _nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
+    nets_n = port_nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
     nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = "iin"
-    nets_f = _nets(feedback, fv, "f", {})
+    nets_f = port_nets(feedback, fv, "f", {})
     for block, values, tag in ((neuron, nv, "n"), (feedback, fv, "f")):
         for port in block.port_list(values):
             if port.kind == "supply":
@@ -208,20 +208,6 @@ def build_circuit(config: CosimConfig, stream: Mapping, data_dir: Path | None = 
     # The filesource adds no breakpoints: bound the step so every edge is resolved.
     tran = Tran(step_s=T / 50, stop_s=n * T, start_s=0.0, max_step_s=min(edge, T / 50))
     return "\n".join(lines) + "\n", [tran]
-
-
-def _nets(block, values, tag: str, rename: Mapping[str, str]) -> dict[str, str]:
-    """Top-level net of every port: supplies get their own net per block (``vdd_n``),
-    references are ground, the rest keep their names unless renamed."""
-    nets = {}
-    for port in block.port_list(values):
-        if port.kind == "supply":
-            nets[port.name] = f"{port.name}_{tag}"
-        elif port.kind == "reference":
-            nets[port.name] = "0"
-        else:
-            nets[port.name] = rename.get(port.name, port.name)
-    return nets
 
 
 #: A sample counts as settled when its write current stayed within 1 % of the analytic
@@ -416,8 +402,8 @@ def output_tag(config: CosimConfig) -> str:
 def write_outputs(res: CosimResult, out: Path) -> list[Path]:
     """results.json, samples.csv, fig7a_iread.png and fig7b_iwrite.png (voltage neuron) or
     fig7c_iwrite.png (current neuron) under ``out``."""
-    from cosim.commands._common import atomic_write_text, write_json
-    from cosim.plotting import new_figure, save_figure
+    from cosim.output.files import atomic_write_text, write_json
+    from cosim.output.plotting import new_figure, save_figure
 
     out = Path(out)
     paths = [out / "results.json", out / "samples.csv"]

@@ -27,8 +27,8 @@ from typing import Callable, Iterable, Mapping
 
 import numpy as np
 
-from cosim.commands._common import atomic_write_bytes
-from cosim.errors import InputError
+from cosim.output.files import atomic_write_bytes
+from circuits.errors import InputError, SetupError
 from cosim.paths import cache_dir
 
 #: IDX element-type codes (third byte of the magic number) -> numpy dtype (big-endian).
@@ -76,7 +76,7 @@ class MnistError(InputError):
     """MNIST missing, corrupt or truncated (a user-fixable problem: exit code 2)."""
 
 
-class FetchError(RuntimeError):
+class FetchError(SetupError):
     """Downloading MNIST failed (network, or a checksum mismatch)."""
 
 

@@ -53,9 +53,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.device import PAPER, DeviceConstants, pulse_key
-from cosim.errors import InputError
-from cosim.paths import models_dir
+from circuits.device import PAPER, DeviceConstants, pulse_key
+from circuits.errors import InputError
+from circuits.model_cards import models_dir
 
 PRESETS_FILE = "dw_synapse_presets.toml"
 
@@ -179,7 +179,7 @@ class SynapseArray:
     pulse : str
         Pulse-width key "0.5ns" or "5ns" (selects di/dC and t_pulse).
     device : DeviceConstants
-        C_max, C_min, C_parallel, di/dC (default :data:`cosim.device.PAPER`).
+        C_max, C_min, C_parallel, di/dC (default :data:`circuits.device.PAPER`).
     seed : int
         Seeds the device-to-device draws (at construction) and the cycle/read noise
         (in call order).

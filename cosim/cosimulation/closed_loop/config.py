@@ -1,0 +1,189 @@
+"""Closed-loop configuration, its inputs (MNIST downsampled or built-in images) and the
+block values of its neurons and feedback circuits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from circuits.device import PULSE_WIDTHS_S, W_MAX_GOLDEN, pulse_key
+from circuits.errors import InputError
+
+#: Allowed sides of the downsampled image (must divide 28).
+SIDES = (1, 2, 4, 7, 14, 28)
+NEURON = "current"  # the Fig. 4(a) current neuron: settles in ~5 ns (the voltage neuron needs 120 ns)
+#: Input stages per sgd_feedback instance (its n_inputs limit, and the extraction's): an output
+#: with K inputs gets ceil(K/4) instances sharing its y and Y.
+FEEDBACK_STAGES = 4
+#: Track-and-hold: volts per ampere of the held row current (1 V per uA), and its time constant.
+R_TRACK_OHM = 1e6
+TAU_TRACK_S = 20e-12
+#: Write switches (ngspice ``sw``): on/off resistance; the control clocks swing 0..1 V.
+R_SWITCH_ON_OHM = 1.0
+R_SWITCH_OFF_OHM = 1e12
+
+
+@dataclass(frozen=True)
+class ClosedLoopConfig:
+    """One closed-loop run: network size, samples, timing, scales, initial weights."""
+
+    inputs_side: int = 2
+    outputs: int = 2
+    samples: int = 20
+    pulse: str = "5ns"
+    t_read_s: float = 10e-9
+    t_edge_s: float = 0.1e-9
+    w_max: float | None = None  # eq. 3 scale; None: the paper setup's (golden stream) w_max
+    init_scale: float = 1.0  # initial weights uniform in +-init_scale (weight units)
+    seed: int = 0
+    opamp_macro: bool = False  # feedback op-amps: transistor level (False) or opamp_macro
+    start: int = 0  # first sample of the selection
+    synapse: str = "dw_synapse"  # dw_synapse (part A's block) or behavioural (cl_synapse, this module)
+
+    def __post_init__(self) -> None:
+        if self.inputs_side not in SIDES:
+            raise InputError(f"--inputs-side must divide 28 (one of {SIDES}), got {self.inputs_side}")
+        if not 1 <= self.outputs <= 10:
+            raise InputError(f"--outputs must be in 1..10, got {self.outputs}")
+        if not 1 <= self.samples <= 100000:
+            raise InputError(f"--samples must be in 1..100000, got {self.samples}")
+        object.__setattr__(self, "pulse", pulse_key(self.pulse))
+        if not 1e-9 <= self.t_read_s <= 1e-6:
+            raise InputError(f"--t-read must be in [1n, 1u] s, got {self.t_read_s:g} s")
+        if not 1e-12 <= self.t_edge_s <= 0.2 * min(self.t_read_s, self.t_write_s):
+            raise InputError("--t-edge must be in [1 ps, 20 % of the shorter phase]")
+        if self.w_max is not None and not (0 < self.w_max < 100):
+            raise InputError(f"--w-max must be in (0, 100), got {self.w_max}")
+        if not 0 <= self.init_scale < self.w_max_value:
+            raise InputError(f"--init-scale must be in [0, w_max = {self.w_max_value:.4g}), got {self.init_scale}")
+        if self.synapse not in ("dw_synapse", "behavioural"):
+            raise InputError(f"--synapse must be dw_synapse or behavioural, got {self.synapse!r}")
+        if self.start < 0:
+            raise InputError(f"--start must be >= 0, got {self.start}")
+
+    @property
+    def n_inputs(self) -> int:
+        return self.inputs_side ** 2
+
+    @property
+    def t_write_s(self) -> float:
+        return PULSE_WIDTHS_S[self.pulse]
+
+    @property
+    def t_sample_s(self) -> float:
+        return self.t_read_s + self.t_write_s
+
+    @property
+    def w_max_value(self) -> float:
+        if self.w_max is not None:
+            return float(self.w_max)
+        return W_MAX_GOLDEN
+
+    @property
+    def n_synapses(self) -> int:
+        return self.outputs * (self.n_inputs + 1)
+
+
+# ------------------------------------------------------------------------------ inputs
+
+def downsample(x: np.ndarray, side: int) -> np.ndarray:
+    """(n, 784) images -> (n, side^2): the mean of each (28/side) x (28/side) block, row major."""
+    x = np.asarray(x, dtype=float)
+    if side not in SIDES:
+        raise InputError(f"side must divide 28 (one of {SIDES}), got {side}")
+    f = 28 // side
+    return x.reshape(-1, side, f, side, f).mean(axis=(2, 4)).reshape(-1, side * side)
+
+
+def builtin_images(n: int, classes: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A small deterministic stand-in for MNIST when none is available: 28 x 28 images in
+    [0, 1], class c lights a horizontal bar (rows 2c+2..2c+5) and a vertical bar
+    (columns 2c+4..2c+7), plus sparse noise. Labels: consecutive blocks of ``classes``
+    samples, each a seeded permutation of 0..classes-1. Sample k depends only on (seed, k):
+    the first n samples are the same whatever n is."""
+    blocks = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+    labels = np.concatenate([blocks.permutation(classes) for _ in range(-(-n // classes))])[:n]
+    img = np.zeros((n, 28, 28))
+    for k, c in enumerate(labels):
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 2, k]))
+        img[k, 2 * c + 2: 2 * c + 6, 3:25] = rng.uniform(0.6, 1.0, (4, 22))
+        img[k, 3:25, 2 * c + 4: 2 * c + 8] = np.maximum(img[k, 3:25, 2 * c + 4: 2 * c + 8],
+                                                        rng.uniform(0.6, 1.0, (22, 4)))
+        noise = rng.random((28, 28)) < 0.05
+        img[k][noise] = rng.uniform(0.0, 1.0, int(noise.sum()))
+    return img.reshape(n, 784), labels.astype(np.int64)
+
+
+@dataclass
+class Inputs:
+    x: np.ndarray  # (samples, n_inputs) in [0, 1]
+    labels: np.ndarray  # (samples,)
+    source: str
+
+    @property
+    def x_aug(self) -> np.ndarray:
+        """(samples, n_inputs + 1): column 0 is the bias input x_0 = 1."""
+        return np.column_stack([np.ones(len(self.x)), self.x])
+
+    def targets(self, outputs: int) -> np.ndarray:
+        """Y (samples, outputs): +1 for the sample's class, -1 for the others."""
+        return np.where(self.labels[:, None] == np.arange(outputs)[None, :], 1.0, -1.0)
+
+
+def load_inputs(config: ClosedLoopConfig, mnist=None, builtin: bool = False) -> Inputs:
+    """The training samples: MNIST (``mnist``, $MNIST_DIR or the cache) downsampled, restricted
+    to the classes 0..outputs-1 (one output per class, so every sample has one Y = +1), in
+    the file's order from ``config.start``; without MNIST (or with ``builtin``) the built-in
+    bar patterns, and the source says so."""
+    from cosim.training import mnist as mnist_mod
+
+    files = None
+    if not builtin:
+        try:
+            files = mnist_mod.locate(mnist)
+        except InputError:
+            if mnist is not None:
+                raise
+    need = config.start + config.samples
+    if files is None:
+        x, labels = builtin_images(need, config.outputs, seed=config.seed)
+        source = ("built-in bar patterns (no MNIST found: give --mnist DIR, set MNIST_DIR or run "
+                  "`dwcosim fetch-mnist`)" if not builtin else "built-in bar patterns (--builtin)")
+    else:
+        images, labels = mnist_mod.load_pair(files.train_images, files.train_labels)
+        keep = np.nonzero(labels < config.outputs)[0][:need]
+        if keep.size < need:
+            raise InputError(f"MNIST has only {keep.size} training samples of classes 0..{config.outputs - 1}")
+        x = mnist_mod.scale_pixels(images[keep], 255.0)
+        labels = labels[keep].astype(np.int64)
+        source = (f"MNIST {files.train_images.name} in {files.directory}: the first {need} samples of "
+                  f"classes 0..{config.outputs - 1}")
+    x = downsample(x, config.inputs_side)[config.start:need]
+    return Inputs(x=x, labels=np.asarray(labels)[config.start:need], source=source)
+
+
+def initial_weights(config: ClosedLoopConfig) -> np.ndarray:
+    """(outputs, n_inputs + 1) uniform in +-init_scale (column 0: bias), seeded."""
+    rng = np.random.default_rng(np.random.SeedSequence([config.seed, 71]))
+    return rng.uniform(-config.init_scale, config.init_scale, (config.outputs, config.n_inputs + 1))
+
+
+# ------------------------------------------------------------------------------ blocks
+
+def extraction_spec(config: ClosedLoopConfig):
+    """The behavioural extraction (cosim.cosimulation.behavioural) of exactly the SPICE run's neuron + feedback."""
+    from cosim.cosimulation.behavioural import ExtractionSpec
+
+    fo = (("opamp_macro", 1.0),) if config.opamp_macro else ()
+    return ExtractionSpec(w_max=config.w_max_value, neuron=NEURON, pulse=config.pulse, feedback_overrides=fo)
+
+
+def block_values(config: ClosedLoopConfig) -> tuple[dict, dict]:
+    """Neuron and feedback parameters: exactly those of the extraction (4 input stages per
+    feedback instance, every stage loading its dw as in the extraction)."""
+    nv, fv = extraction_spec(config).block_values()
+    if int(fv["n_inputs"]) != FEEDBACK_STAGES:
+        raise RuntimeError(f"the extraction's feedback has {fv['n_inputs']} input stages, expected {FEEDBACK_STAGES}")
+    return nv, fv

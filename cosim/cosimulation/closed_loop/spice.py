@@ -1,0 +1,287 @@
+"""The closed-loop netlist (synapse crossbar, current neurons, sgd_feedback circuits, write
+switches) and its SPICE run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from circuits.device import PAPER
+from cosim.cosimulation.closed_loop.config import (
+    FEEDBACK_STAGES,
+    NEURON,
+    R_SWITCH_OFF_OHM,
+    R_SWITCH_ON_OHM,
+    R_TRACK_OHM,
+    TAU_TRACK_S,
+    ClosedLoopConfig,
+    Inputs,
+    block_values,
+)
+
+# ------------------------------------------------------------------------------ synapse
+
+@dataclass(frozen=True)
+class SynapseCircuit:
+    """How the netlist instantiates one synapse (pluggable).
+
+    Ports of the subcircuit, in this order: ``vin`` (read line, V_source x), ``vneg`` (the
+    line at -V_source x for the parallel conductance of eq. 4), ``out`` (crossbar row, at
+    virtual ground), ``hp``, ``hn`` (heavy-metal write path, R_write between them; a current
+    from hp to hn is the write current), ``s`` (state node, brought out for the record and
+    the initial condition). ``state_to_weight(v, w0)`` converts the state voltage to weight.
+    """
+
+    name: str
+    subckt: str
+    instance: Callable[..., str]
+    state_to_weight: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    description: str
+    initial_state: Callable[[float], float] = lambda w0: 0.0  # .ic of the state node for initial weight w0
+    parallel_outside: bool = False  # the netlist adds 1/C_parallel from vneg to out
+
+
+def behavioural_synapse(config: ClosedLoopConfig, device=PAPER) -> SynapseCircuit:
+    """The synapse as a behavioural subcircuit (eq. 1 with hard bounds, eq. 3 read).
+
+    The state node holds the weight change since t = 0, dw = v(s) (1 V per unit weight;
+    a change-only state keeps ngspice's relative tolerance relative to the change, not to
+    w0), on a 1 pF capacitor charged by k i_hm with k = 1 pF / (di/dC scale t_pulse), so a
+    write current i held for one t_pulse moves w by i / (di/dC scale): eq. 1 in weight
+    units. Hard bounds: the charging stops at w0 + dw = +-w_max in the direction that
+    would leave the range. Read: conductance C = C_parallel + scale (w0 + dw) from vin to
+    out and 1/C_parallel from vneg to out (eqs 3-4).
+    """
+    from circuits.params import spice_number as sn
+
+    w_max = config.w_max_value
+    scale = device.conductance_scale_S(w_max)
+    cpar = device.C_parallel_S
+    didc = device.di_dC_A_per_S(config.pulse)
+    k = 1e-12 / (didc * scale * config.t_write_s)
+    r_hm = device.R_write_ohm
+    subckt = "\n".join([
+        "* behavioural DW-MTJ synapse: state = weight change since t = 0 (1 V per unit weight)",
+        ".subckt cl_synapse vin vneg out hp hn s w0=0",
+        f"r_hm hp hn {sn(r_hm)}",
+        f"b_int 0 s i = {sn(k / r_hm)}*(max(v(hp)-v(hn),0)*u({sn(w_max)}-{{w0}}-v(s))"
+        f" + min(v(hp)-v(hn),0)*u(v(s)+{{w0}}+{sn(w_max)}))",
+        "c_s s 0 1p",
+        f"b_rd vin out i = ({sn(cpar)}+{sn(scale)}*({{w0}}+v(s)))*(v(vin)-v(out))",
+        f"r_par vneg out {sn(1.0 / cpar)}",
+        ".ends cl_synapse",
+    ])
+
+    def instance(name, vin, vneg, out, hp, hn, s, w0):
+        return f"x{name} {vin} {vneg} {out} {hp} {hn} {s} cl_synapse w0={sn(float(w0))}"
+
+    return SynapseCircuit(name="cl_synapse (behavioural, cosim.cosimulation.closed_loop)", subckt=subckt, instance=instance,
+                          state_to_weight=lambda v, w0: np.asarray(w0) + np.asarray(v),
+                          description="eq. 1 state integrator with hard bounds, eq. 3-4 read conductances")
+
+
+def dw_synapse_circuit(config: ClosedLoopConfig, w0: np.ndarray, device=PAPER) -> SynapseCircuit:
+    """Part A's ``dw_synapse`` block (circuits/blocks/dw_synapse.py): state s in [0, 1] =
+    wall position, C = C_min + s (C_max - C_min), so w = (s - 1/2) 2 w_max (eq. 3). One
+    subcircuit per synapse (its s_init = the initial weight's wall position is a block
+    parameter); the parallel conductance of eq. 4 is added by the netlist."""
+    from circuits.registry import get_block
+    from circuits.render import render_subckt
+
+    block = get_block("dw_synapse")
+    w_max = config.w_max_value
+    texts, names = [], {}
+    for (o, m), w in np.ndenumerate(np.asarray(w0, float)):
+        values = block.resolve({"t_pulse": config.t_write_s, "s_init": 0.5 + w / (2 * w_max),
+                                "c_max": device.C_max_S, "c_min": device.C_min_S, "r_write": device.R_write_ohm})
+        names[f"syn{o}_{m}"] = f"dws{o}_{m}"
+        texts.append(render_subckt(block, values, f"dws{o}_{m}"))
+
+    def instance(name, vin, vneg, out, hp, hn, s, w0_):
+        return f"x{name} {hp} {hn} {vin} {out} {s} {names[name]}"
+
+    return SynapseCircuit(name="dw_synapse (circuits/blocks/dw_synapse.py)", subckt="".join(texts),
+                          instance=instance,
+                          state_to_weight=lambda v, w0_: (np.asarray(v) - 0.5) * 2 * w_max,
+                          description="part A's behavioural DW-MTJ block, one subcircuit per initial state",
+                          initial_state=lambda w: 0.5 + float(w) / (2 * w_max), parallel_outside=True)
+
+
+SYNAPSES = ("dw_synapse", "behavioural")
+
+
+def make_synapse(config: ClosedLoopConfig, w0: np.ndarray) -> SynapseCircuit:
+    if config.synapse == "dw_synapse":
+        return dw_synapse_circuit(config, w0)
+    return behavioural_synapse(config)
+
+
+# ------------------------------------------------------------------------------ netlist
+
+def _pwl(name: str, p: str, n: str, values: np.ndarray, T: float, edge: float) -> str:
+    from cosim.cosimulation.stimulus import HeldStream, pwl_card
+
+    return pwl_card(name, p, n, HeldStream(np.asarray(values, float), T, edge), "v")
+
+
+def _const_or_pwl(name: str, p: str, n: str, values: np.ndarray, T: float, edge: float) -> str:
+    from circuits.params import spice_number
+
+    values = np.asarray(values, float)
+    if np.all(values == values[0]):
+        return f"{name} {p} {n} dc {spice_number(values[0])}"
+    return _pwl(name, p, n, values, T, edge)
+
+
+def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
+                  synapse: SynapseCircuit | None = None) -> tuple[str, list, dict]:
+    """The closed-loop netlist (title first, no .end), its transient, and a map of names.
+
+    Returns (circuit, [Tran], info) with info["state_nodes"] (outputs, n_inputs + 1).
+    """
+    from circuits.netlist import Tran
+    from circuits.params import spice_number as sn
+    from circuits.registry import get_block
+    from circuits.render import instance_card, model_include, render_subckt
+    from circuits.render import port_nets
+    from cosim.cosimulation.harness import FEEDBACK, NEURONS
+
+    synapse = synapse or make_synapse(config, w0)
+    neuron = get_block(NEURONS[NEURON])
+    feedback = get_block(FEEDBACK)
+    nv, fv = block_values(config)
+    K, N = config.n_inputs, config.outputs
+    T, edge, tr = config.t_sample_s, config.t_edge_s, config.t_read_s
+    xa = inputs.x_aug[: config.samples]
+    Y = inputs.targets(N)[: config.samples]
+    n = len(xa)
+    Vs = PAPER.V_source_V
+    lines = [f"* dwcosim closed loop: {K} inputs + bias x {N} outputs, {n} samples, "
+             f"t_read {sn(tr)}s + t_write {sn(config.t_write_s)}s",
+             f".include {model_include()}",
+             render_subckt(neuron, nv, "neuron"), render_subckt(feedback, fv, "feedback"), synapse.subckt,
+             f".model cl_sw sw vt=0.5 vh=0.1 ron={sn(R_SWITCH_ON_OHM)} roff={sn(R_SWITCH_OFF_OHM)}"]
+    for block, values, tag in ((neuron, nv, "n"), (feedback, fv, "f")):
+        for port in block.port_list(values):
+            if port.kind == "supply":
+                lines.append(f"v{port.name}_{tag} {port.name}_{tag} 0 dc {sn(values[port.bias_param])}")
+    # clocks: clkr = 1 V during the read phase, clkw = 1 V during the write phase
+    ce = edge / 2
+    lines.append(f"vclkr clkr 0 pulse(1 0 {sn(tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
+    lines.append(f"vclkw clkw 0 pulse(0 1 {sn(tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
+    # input lines: crossbar read (V_source x), parallel line (-V_source x), feedback copy (x_scale_v x)
+    for m in range(K + 1):
+        lines.append(_const_or_pwl(f"vxp{m}", f"xp{m}", "0", Vs * xa[:, m], T, edge))
+        lines.append(_const_or_pwl(f"vxn{m}", f"xn{m}", "0", -Vs * xa[:, m], T, edge))
+        if m >= 1:
+            lines.append(_const_or_pwl(f"vxf{m}", f"xf{m}", "0", fv["x_scale_v"] * xa[:, m], T, edge))
+    state = np.empty((N, K + 1), dtype=object)
+    ics, saves, dummies = [], [], []
+    n_groups = -(-K // FEEDBACK_STAGES)
+    g_track = 1e-12 / TAU_TRACK_S  # 1 pF hold capacitor
+    for o in range(N):
+        lines.append(_const_or_pwl(f"vyt{o}", f"ytgt{o}", "0", fv["ytgt_scale_v"] * Y[:, o], T, edge))
+        # crossbar row at virtual ground; track-and-hold of its current; the neuron's input current
+        lines.append(f"vrow{o} row{o} 0 dc 0")
+        for m in range(K + 1):
+            s = f"s{o}_{m}"
+            state[o, m] = s
+            lines.append(synapse.instance(f"syn{o}_{m}", f"xp{m}", f"xn{m}", f"row{o}", f"hm{o}_{m}", "0", s,
+                                          w0[o, m]))
+            # .ic on every state: the operating point must not move the states (dw_synapse's
+            # 1e15 Ohm retention resistor turns the 1e-13 A through an open write switch into
+            # a large DC offset of its state; the behavioural cl_synapse has no DC path at all)
+            ics.append(f"v({s})={sn(synapse.initial_state(w0[o, m]))}")
+            if synapse.parallel_outside:
+                lines.append(f"r_par{o}_{m} xn{m} row{o} {sn(1.0 / PAPER.C_parallel_S)}")
+        lines.append(f"b_trk{o} 0 hld{o} i = {sn(g_track)}*v(clkr)*({sn(R_TRACK_OHM)}*i(vrow{o})-v(hld{o}))")
+        lines.append(f"c_hld{o} hld{o} 0 1p")
+        lines.append(f"b_inj{o} 0 inp{o} i = v(hld{o})/{sn(R_TRACK_OHM)}")
+        nets_n = port_nets(neuron, nv, "n", {"outp": f"yp{o}", "outn": f"yn{o}"})
+        nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = f"inp{o}"
+        lines.append(instance_card(f"neu{o}", neuron, nv, "neuron", nets_n))
+        # ceil(K/4) feedback instances, each exactly the extracted one (4 input stages), sharing y
+        # and Y: instance g writes the bias (g = 0 only) and inputs 4g+1..4g+4; stages beyond K
+        # get x = 0 and a dummy R_write, bias writes of g > 0 go to a dummy R_write
+        for g in range(n_groups):
+            rename = {"yp": f"yp{o}", "yn": f"yn{o}", "ytgt": f"ytgt{o}", "dw": f"dw{o}_{g}",
+                      "wbias": f"w{o}_0" if g == 0 else f"wu{o}_{g}_b"}
+            if g > 0:
+                dummies.append(rename["wbias"])
+            for k in range(1, FEEDBACK_STAGES + 1):
+                m = FEEDBACK_STAGES * g + k
+                rename[f"x{k}"] = f"xf{m}" if m <= K else "0"
+                rename[f"w{k}"] = f"w{o}_{m}" if m <= K else f"wu{o}_{g}_{k}"
+                if m > K:
+                    dummies.append(rename[f"w{k}"])
+            lines.append(instance_card(f"fb{o}_{g}", feedback, fv, "feedback", port_nets(feedback, fv, "f", rename)))
+        # write steering: read phase into a dummy R_write, write phase into the heavy metal
+        for m in range(K + 1):
+            w = f"w{o}_{m}"
+            lines.append(f"s_w{o}_{m} {w} hm{o}_{m} clkw 0 cl_sw")
+            lines.append(f"s_d{o}_{m} {w} dm{o}_{m} clkr 0 cl_sw")
+            lines.append(f"r_dm{o}_{m} dm{o}_{m} 0 {sn(PAPER.R_write_ohm)}")
+        saves += [f"v(yp{o})", f"v(yn{o})", f"v(hld{o})", f"v(dw{o}_0)"]
+    for w in dummies:
+        lines.append(f"r_{w} {w} 0 {sn(PAPER.R_write_ohm)}")
+    saves += [f"v({s})" for s in state.ravel()]
+    if ics:
+        lines.append(".ic " + " ".join(ics))
+    for k in range(0, len(saves), 40):
+        lines.append(".save " + " ".join(saves[k:k + 40]))
+    tran = Tran(step_s=T / 100, stop_s=n * T, start_s=0.0, max_step_s=min(edge * 2, T / 40))
+    return "\n".join(lines) + "\n", [tran], {"state_nodes": state, "neuron_values": nv, "feedback_values": fv,
+                                              "synapse": synapse.name, "feedback_instances_per_output": n_groups,
+                                              "unused_write_stages_per_output": n_groups * FEEDBACK_STAGES - K}
+
+
+
+# ------------------------------------------------------------------------------ runs
+
+@dataclass
+class SpiceRun:
+    weights: np.ndarray  # (samples + 1, outputs, n_inputs + 1): before sample 0, after each sample
+    z_read: np.ndarray  # (samples, outputs): held I_read / (V_source scale) at the end of each read
+    y_read: np.ndarray  # (samples, outputs)
+    wall_s: float
+    ngspice_s: float
+    netlist_lines: int
+    info: dict
+
+
+def run_spice(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray, engine, timeout_s: float = 7200.0,
+              synapse: SynapseCircuit | None = None, progress=None) -> SpiceRun:
+    from cosim.cosimulation.waveform import sample
+
+    start = time.perf_counter()
+    synapse = synapse or make_synapse(config, w0)
+    circuit, analyses, info = build_circuit(config, inputs, w0, synapse)
+    if progress:
+        progress(f"ngspice: {config.n_synapses} synapses, {config.samples} samples, "
+                 f"{circuit.count(chr(10))} netlist lines")
+    result = engine.run(circuit, analyses, timeout_s=timeout_s)
+    t = np.asarray(result["time"], float)
+    n, T = config.samples, config.t_sample_s
+    # states at the end of every sample (and at t = 0); the read at 98 % of the read phase
+    t_end = np.concatenate([[0.0], (np.arange(1, n + 1)) * T])
+    t_end[-1] = min(t_end[-1], t[-1])
+    t_rd = np.arange(n) * T + 0.98 * config.t_read_s
+    N, M = w0.shape
+    W = np.empty((n + 1, N, M))
+    for o in range(N):
+        for m in range(M):
+            v = sample(t, np.asarray(result[f"v({info['state_nodes'][o, m]})"], float), t_end)
+            W[:, o, m] = synapse.state_to_weight(v, w0[o, m])
+    scale = PAPER.conductance_scale_S(config.w_max_value)
+    fv = info["feedback_values"]
+    z = np.column_stack([sample(t, np.asarray(result[f"v(hld{o})"]), t_rd) / R_TRACK_OHM / (PAPER.V_source_V * scale)
+                         for o in range(N)])
+    y = np.column_stack([sample(t, np.asarray(result[f"v(yp{o})"]) - np.asarray(result[f"v(yn{o})"]), t_rd)
+                         / fv["y_scale_v"] for o in range(N)])
+    return SpiceRun(weights=W, z_read=z, y_read=y, wall_s=time.perf_counter() - start,
+                    ngspice_s=float(result.elapsed_s), netlist_lines=circuit.count("\n"),
+                    info={k: v for k, v in info.items() if k != "state_nodes"})
