@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cosim.characterize import characterize
-from cosim.characterize._opamp_metrics import bode_metrics, output_swing, settling_time, slew_rate
+from cosim.characterize.measures import bode_metrics, output_swing, settling_time, slew_rate
 from _cli import characterize_cli
 
 

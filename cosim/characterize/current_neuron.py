@@ -2,7 +2,7 @@
 
 Fit V_out = A tanh(lambda_I I_read / 2) (the paper's y = 2/(1+exp(-z)) - 1 with
 z = lambda_I I_read) over the whole DC sweep, using the voltage neuron's fit
-(:func:`cosim.characterize.diffpair_neuron.fit_tan_sigmoid`, on I in uA). Report
+(:func:`cosim.characterize.fitting.fit_tan_sigmoid`, on I in uA). Report
 A, lambda_I, the largest deviation in % of the swing, the input current per unit
 z it implies and the w_max that current matches (paper eq. 7), the supply
 current at I_read = 0, the -3 dB bandwidth of the transimpedance, and the 1 %
@@ -19,7 +19,7 @@ import numpy as np
 from circuits.blocks.current_neuron import T_DELAY_S
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.characterize.diffpair_neuron import fit_tan_sigmoid, tan_sigmoid
+from cosim.characterize.fitting import fit_tan_sigmoid, tan_sigmoid
 from circuits.device import PAPER
 
 MAX_DEVIATION_PCT = 3.0  # same limit as the voltage neuron (issue 4)

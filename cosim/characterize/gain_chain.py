@@ -27,7 +27,7 @@ from circuits.blocks.gain_chain import (a0_used, calibration_names, closed_loop,
                                         trim_voltage)
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.characterize._opamp_metrics import settling_time
+from cosim.characterize.measures import settling_time
 from circuits.device import PAPER, PULSE_WIDTHS_S
 
 MAX_GAIN_ERROR_PCT = 1.0        # issue 4: DC gain error at most 1 %

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Mapping
 
 from cosim.characterize import Characterization
-from cosim.characterize._opamp_metrics import characterize_opamp
+from cosim.characterize.opamp_metrics import characterize_opamp
 
 
 def characterize(engine, overrides: Mapping[str, object] | None = None) -> Characterization:

@@ -21,7 +21,7 @@ import numpy as np
 from circuits.blocks.sgd_feedback import PEAK_PRODUCT, T_STEP_S, TB_X
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.characterize._opamp_metrics import settling_time
+from cosim.characterize.measures import settling_time
 
 MAX_ERROR_PCT_FS = 5.0  # issue 4: i_write within 5 % of full scale at DC over the (y, Y, x) grid
 MAX_SETTLING_S = 5e-9   # the paper's 5 ns sample (Fig. 7(c)); the 0.5 ns budget is reported, not met

@@ -15,7 +15,7 @@ import numpy as np
 
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.characterize._opamp_metrics import settling_time
+from cosim.characterize.measures import settling_time
 
 MAX_ERROR_PCT_FS = 1.0   # issue 4: error at most 1 % of full scale over the input range
 MAX_SETTLING_S = 5e-9    # must fit the paper's 5 ns sample (0.5 ns is reported, see docs)

@@ -21,7 +21,7 @@ from circuits.blocks.gain_chain import BLOCK as CHAIN
 from circuits.blocks.voltage_neuron import BLOCK, attenuation, chain_values
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.characterize.diffpair_neuron import fit_tan_sigmoid, tan_sigmoid
+from cosim.characterize.fitting import fit_tan_sigmoid, tan_sigmoid
 from circuits.device import PAPER
 
 MAX_DEVIATION_PCT = 3.0   # issue 4: V_neuron vs eq. 9 within 3 % of the swing
