@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from circuits.errors import InputError
+from circuits.validate import check_real
 
 #: w_max of the golden stream: the largest |w| of the 200-epoch paper-setup reference run
 #: (docs/reference.md). Block defaults that depend on w_max (the eq. 8 gain, the
@@ -40,7 +41,7 @@ UA_OHM_TO_A_PER_S = 1e-6
 def pulse_key(key: str) -> str:
     """Validate a pulse-width key ("0.5ns" or "5ns")."""
     if key not in PULSE_WIDTHS_S:
-        raise InputError(f"pulse width must be one of {list(PULSE_WIDTHS_S)}, got {key!r}")
+        raise InputError(f"pulse width must be one of {', '.join(PULSE_WIDTHS_S)}; got {key!r}", "pulse")
     return key
 
 
@@ -74,9 +75,9 @@ class DeviceConstants:
                      "R_load_ohm", "lambda_circuit"):
             value = getattr(self, name)
             if not value > 0:
-                raise InputError(f"device constant {name} must be > 0, got {value!r}")
+                raise InputError(f"device constant must be > 0, got {value!r}", name)
         if not self.TMR > 0:
-            raise InputError(f"device constant TMR must be > 0, got {self.TMR!r}")
+            raise InputError(f"device constant must be > 0, got {self.TMR!r}", "TMR")
 
     @property
     def area_m2(self) -> float:
@@ -133,9 +134,7 @@ class DeviceConstants:
 
 
 def check_w_max(w_max: float) -> float:
-    if not (w_max > 0 and w_max < float("inf")):
-        raise InputError(f"w_max must be a finite number > 0, got {w_max!r}")
-    return float(w_max)
+    return check_real("w_max", w_max, 0.0, lo_open=True)
 
 
 #: The paper's device (Dankar et al. 2019, sections II-III).

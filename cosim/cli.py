@@ -1,8 +1,11 @@
 """The ``dwcosim`` command line.
 
 Each command lives in a module of ``cosim.commands`` that exposes
-``register(subparsers)``; this file only assembles them and maps errors to exit
-codes: 0 success, 2 bad input, 1 simulation failure.
+``register(subparsers)``; this file only assembles them and maps the project's one
+error tree (:mod:`circuits.errors`) to exit codes: 0 success, 2 bad input
+(:class:`InputError`), 1 a run that failed (:class:`RunError`: simulation, missing
+ngspice, a refused download). Input errors name a library field; it is shown as the
+command's flag.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import importlib
 import sys
 
 from circuits import __version__
-from circuits.errors import InputError
+from circuits.errors import DwcosimError, InputError, SimulationError
 
 # Order here is the order in ``dwcosim --help``.
 COMMAND_MODULES = (
@@ -24,7 +27,7 @@ COMMAND_MODULES = (
     "cosim.commands.closed_loop",
 )
 
-EXIT_OK, EXIT_SIMULATION, EXIT_INPUT = 0, 1, 2
+EXIT_OK = 0  # errors carry their own exit code (DwcosimError.exit_code: 1 or 2)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -53,20 +56,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    from circuits.errors import ParameterError
-    from cosim.engines.errors import SimulationError
+def field_flags(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Library field -> this command's flag: every option's ``dest`` (``t_sample`` -> ``--t-sample``),
+    then the command's own ``field_flags`` default (fields whose flag has another name)."""
+    flags = {}
+    for action in parser._actions:
+        longs = [o for o in action.option_strings if o.startswith("--")]
+        if longs and action.dest not in flags:
+            flags[action.dest] = longs[0]
+    flags.update(parser.get_default("field_flags") or {})
+    return flags
 
+
+def error_message(exc: DwcosimError, flags: dict[str, str]) -> str:
+    """The one line the CLI prints for ``exc``: an input error's field shown as its flag."""
+    if isinstance(exc, InputError) and exc.field in flags:
+        return exc.with_field_name(flags[exc.field])
+    return str(exc)
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or EXIT_OK)
-    except (InputError, ParameterError) as exc:
-        print(f"dwcosim {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
-    except SimulationError as exc:
-        print(f"dwcosim {args.command}: simulation failed: {exc}", file=sys.stderr)
-        return EXIT_SIMULATION
+    except DwcosimError as exc:
+        what = ("error" if isinstance(exc, InputError) else
+                "simulation failed" if isinstance(exc, SimulationError) else "failed")
+        message = error_message(exc, field_flags(_subparser(parser, args.command)))
+        print(f"dwcosim {args.command}: {what}: {message}", file=sys.stderr)
+        return exc.exit_code
+
+
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices[command]
+    raise LookupError(command)  # pragma: no cover - build_parser always adds the subcommands
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -102,7 +102,7 @@ def test_selection_first_k_per_digit_in_file_order():
     assert list(mnist.select_indices(labels, n_first=5)) == [0, 1, 2, 3, 4]
     with pytest.raises(InputError, match="digit 0 has only 2"):
         mnist.select_indices(labels, per_digit=3)
-    with pytest.raises(InputError, match="--n-train"):
+    with pytest.raises(InputError, match="^n_train: "):
         mnist.select_indices(labels, n_first=23)
     with pytest.raises(InputError):
         mnist.select_indices(labels, n_first=2, per_digit=2)
@@ -117,9 +117,9 @@ def test_load_dataset_scaling_and_selection(tmp_path):
     assert ds.x_train.max() <= 1.0
     ds2 = mnist.load_dataset(tmp_path, n_train=7, pixel_scale=1.0)
     np.testing.assert_array_equal(ds2.x_train, raw[:7].astype(float))
-    with pytest.raises(InputError, match="--pixel-scale"):
+    with pytest.raises(InputError, match="^pixel_scale: "):
         mnist.load_dataset(tmp_path, pixel_scale=0.0)
-    with pytest.raises(InputError, match="--n-test"):
+    with pytest.raises(InputError, match="^n_test: "):
         mnist.load_dataset(tmp_path, per_digit=5, n_test=41)
 
 
@@ -185,7 +185,7 @@ def test_fetch_missing_file_and_bad_mirror(http_dir, tmp_path):
     www, url = http_dir
     with pytest.raises(mnist.FetchError, match="Offline"):
         mnist.fetch_mnist(tmp_path / "d", mirrors=[url], log=lambda m: None)
-    with pytest.raises(InputError, match="--mirror"):
+    with pytest.raises(InputError, match="^mirrors: "):
         mnist.fetch_mnist(tmp_path / "d", mirrors=["ftp://x/"], log=lambda m: None)
 
 

@@ -116,10 +116,11 @@ def test_learns_the_synthetic_digits():
 def test_bad_configuration_is_an_input_error():
     x, labels = _data(1)
     for bad in (dict(epochs=0), dict(eta=-1.0), dict(lam=0.0), dict(init="ones"),
-                dict(seed=-1), dict(init_std=0.0)):
-        with pytest.raises(InputError):
-            TrainConfig(**bad).validate()
-    with pytest.raises(InputError, match="--epoch"):
+                dict(seed=-1), dict(init_std=0.0), dict(eta=float("nan")), dict(epochs=2.0)):
+        with pytest.raises(InputError) as exc:
+            TrainConfig(**bad)
+        assert exc.value.field == next(iter(bad))  # the message names the field, the CLI its flag
+    with pytest.raises(InputError, match="^record_epochs: "):
         train(x, labels, config=TrainConfig(epochs=2), record_epochs=(3,))
     with pytest.raises(InputError):
         train(x, labels[:-1])

@@ -53,15 +53,15 @@ def test_stream_values_follow_the_equations(synth):
 def test_stream_argument_errors(synth):
     data = load_dataset(synth, per_digit=5)
     config = TrainConfig(epochs=2)
-    for kwargs, match in ((dict(node=0), "--node"), (dict(node=11), "--node"),
-                          (dict(epoch=3), "--epoch"), (dict(stop=51), "--iterations"),
-                          (dict(inputs=(785,)), "--input")):
+    for kwargs, match in ((dict(node=0), "^node: "), (dict(node=11), "^node: "),
+                          (dict(epoch=3), "^epoch: "), (dict(stop=51), "^iterations: "),
+                          (dict(inputs=(785,)), "^inputs: ")):
         args = dict(node=1, epoch=1, start=0, stop=10) | kwargs
         with pytest.raises(InputError, match=match):
             streams.compute(data, config, **args)
     assert streams.parse_iterations("0:50") == (0, 50)
     for bad in ("5", "5:5", "a:b", "-1:4"):
-        with pytest.raises(InputError, match="--iterations"):
+        with pytest.raises(InputError, match="^iterations: "):
             streams.parse_iterations(bad)
 
 
@@ -114,9 +114,9 @@ def test_cli_bad_inputs_exit_2_and_write_nothing(synth, tmp_path, capsys, monkey
     assert main(["train", "--out", str(out)]) == 2
     assert "fetch-mnist" in capsys.readouterr().err
     assert not out.exists()
-    with pytest.raises(SystemExit) as exc:
-        main(["train", "--epochs", "0"])
-    assert exc.value.code == 2
+    assert main(["train", "--epochs", "0", "--out", str(out)]) == 2  # refused before any data is read
+    assert "train: error: --epochs: must be an integer in 1..100000, got 0" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_golden_stream_loads_without_mnist():

@@ -102,4 +102,5 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--out", default="dwcosim-closed-loop", metavar="DIR",
                    help="output directory (default ./dwcosim-closed-loop)")
-    p.set_defaults(func=_cmd_closed_loop)
+    p.set_defaults(func=_cmd_closed_loop,
+                   field_flags={"pulse": "--t-pulse", "t_read_s": "--t-read", "t_edge_s": "--t-edge"})

@@ -98,4 +98,4 @@ def register(sub) -> None:
                         "stream is used when it covers the request)")
     p.add_argument("--json", action="store_true", help="print results as JSON on stdout")
     p.add_argument("--out", default="dwcosim-out", metavar="DIR", help="output directory (default ./dwcosim-out)")
-    p.set_defaults(func=_cmd_cosim)
+    p.set_defaults(func=_cmd_cosim, field_flags={"pulse": "--t-pulse", "inputs": "--input"})

@@ -6,7 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from circuits.device import PULSE_WIDTHS_S
 from cosim.output.files import to_json, write_json
@@ -18,60 +17,35 @@ _MNIST_HELP = ("directory with MNIST IDX files (.gz or raw: train-images-idx3-ub
 
 # ------------------------------------------------------------------ arguments
 
-def _positive_int(name: str, lo: int = 1, hi: int | None = None):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if value < lo or (hi is not None and value > hi):
-            rng = f"{lo}..{hi}" if hi is not None else f">= {lo}"
-            raise argparse.ArgumentTypeError(f"{name} must be in {rng}, got {value}")
-        return value
-    return parse
-
-
-def _positive_float(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (value > 0 and np.isfinite(value)):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text}")
-        return value
-    return parse
-
-
 def _add_training_options(p: argparse.ArgumentParser, epochs_default: int = 200) -> None:
     g = p.add_argument_group("data (default: the paper's setup)")
     g.add_argument("--mnist", metavar="DIR", default=None, help=_MNIST_HELP)
     sel = g.add_mutually_exclusive_group()
-    sel.add_argument("--per-digit", type=_positive_int("--per-digit"), default=None, metavar="K",
+    sel.add_argument("--per-digit", type=int, default=None, metavar="K",
                      help="train on the first K images of each digit, in file order "
                           "(default 500: the paper's 5,000 images)")
-    sel.add_argument("--n-train", type=_positive_int("--n-train"), default=None, metavar="N",
+    sel.add_argument("--n-train", type=int, default=None, metavar="N",
                      help="train on the first N images of the training file instead")
-    g.add_argument("--n-test", type=_positive_int("--n-test"), default=None, metavar="N",
+    g.add_argument("--n-test", type=int, default=None, metavar="N",
                    help="test on the first N test images (default all 10,000)")
-    g.add_argument("--pixel-scale", type=_positive_float("--pixel-scale"), default=255.0,
+    g.add_argument("--pixel-scale", type=float, default=255.0,
                    metavar="D", help="input x = pixel intensity / D (dimensionless; default 255, "
                                      "so x in [0, 1]; the paper does not say)")
     t = p.add_argument_group("training (eqs 2, 10-12; defaults are the paper's)")
-    t.add_argument("--epochs", type=_positive_int("--epochs", 1, 100000), default=epochs_default,
+    t.add_argument("--epochs", type=int, default=epochs_default,
                    metavar="N", help=f"epochs, 1..100000 (default {epochs_default})")
-    t.add_argument("--eta", type=_positive_float("--eta"), default=0.1, metavar="ETA",
+    t.add_argument("--eta", type=float, default=0.1, metavar="ETA",
                    help="learning rate (dimensionless, default 0.1)")
-    t.add_argument("--lambda", dest="lam", type=_positive_float("--lambda"), default=1.0,
+    t.add_argument("--lambda", dest="lam", type=float, default=1.0,
                    metavar="L", help="slope lambda of y = 2/(1+exp(-lambda z)) - 1 "
                                      "(dimensionless, default 1)")
     t.add_argument("--init", choices=("zeros", "normal"), default="zeros",
                    help="initial weights: zeros (default) or normal(0, --init-std) from --seed")
-    t.add_argument("--init-std", type=_positive_float("--init-std"), default=0.01, metavar="S",
+    t.add_argument("--init-std", type=float, default=0.01, metavar="S",
                    help="standard deviation of --init normal (weight units, default 0.01)")
     t.add_argument("--shuffle", action="store_true",
                    help="shuffle the samples every epoch from --seed (default: file order)")
-    t.add_argument("--seed", type=_positive_int("--seed", 0), default=0, metavar="S",
+    t.add_argument("--seed", type=int, default=0, metavar="S",
                    help="integer >= 0 seeding --init normal and --shuffle (default 0)")
 
 
@@ -79,7 +53,7 @@ def _config(args):
     from cosim.training.reference import TrainConfig
 
     return TrainConfig(epochs=args.epochs, lam=args.lam, eta=args.eta, init=args.init,
-                       init_std=args.init_std, shuffle=args.shuffle, seed=args.seed).validate()
+                       init_std=args.init_std, shuffle=args.shuffle, seed=args.seed)
 
 
 def _dataset(args):
@@ -176,16 +150,11 @@ def _cmd_streams(args) -> int:
 # ---------------------------------------------------------------- fetch-mnist
 
 def _cmd_fetch(args) -> int:
-    from cosim.training.mnist import FetchError, fetch_mnist
     from cosim.paths import cache_dir
+    from cosim.training.mnist import fetch_mnist
 
     dest = Path(args.dest).resolve() if args.dest else cache_dir() / "mnist"
-    try:
-        status = fetch_mnist(dest, mirrors=args.mirror or None, force=args.force,
-                             timeout_s=args.timeout)
-    except FetchError as exc:
-        print(f"dwcosim fetch-mnist: error: {exc}", file=sys.stderr)
-        return 1
+    status = fetch_mnist(dest, mirrors=args.mirror or None, force=args.force, timeout_s=args.timeout)
     if args.json:
         print(to_json({"directory": str(dest), "files": status}))
     else:
@@ -220,7 +189,7 @@ def register(subparsers) -> None:
                    help="write pulse width: sets di/dC and the feedback's write-current scale (default 0.5ns)")
     h.add_argument("--neuron", choices=("voltage", "current"), default=None,
                    help="neuron circuit (default: the paper's pairing, voltage for 0.5ns, current for 5ns)")
-    h.add_argument("--w-max", type=_positive_float("--w-max"), default=None, metavar="W",
+    h.add_argument("--w-max", type=float, default=None, metavar="W",
                    help="w_max of the eq. 3 device scale (default: the ideal run's largest |w|)")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
@@ -240,18 +209,18 @@ def register(subparsers) -> None:
     )
     p.add_argument("--node", type=int, default=1, metavar="N",
                    help="output node 1..10 as in the paper (node 1 = digit 0; default 1)")
-    p.add_argument("--epoch", type=_positive_int("--epoch"), default=1, metavar="E",
+    p.add_argument("--epoch", type=int, default=1, metavar="E",
                    help="epoch, from 1 (default 1); must be <= --epochs")
     p.add_argument("--iterations", default="0:50", metavar="A:B",
                    help="half-open range of iterations within the epoch, from 0 (default 0:50)")
-    p.add_argument("--input", type=_positive_int("--input", 1, 784), action="append", default=[],
+    p.add_argument("--input", type=int, action="append", default=[],
                    metavar="M", help="also give x, dw and i_write of input synapse M (1..784, "
                                      "pixel M-1 in row-major order); repeatable")
     _add_training_options(p)
     p.add_argument("--out", default="dwcosim-out/streams", metavar="DIR",
                    help="output directory for streams.json (default dwcosim-out/streams)")
     p.add_argument("--json", action="store_true", help="print streams.json on stdout")
-    p.set_defaults(func=_cmd_streams)
+    p.set_defaults(func=_cmd_streams, field_flags={"inputs": "--input"})
 
     p = subparsers.add_parser(
         "fetch-mnist", help="download the standard MNIST files into the per-user cache",
@@ -267,7 +236,7 @@ def register(subparsers) -> None:
     p.add_argument("--mirror", action="append", default=[], metavar="URL",
                    help="base URL serving <name>.gz, tried in order; repeatable")
     p.add_argument("--force", action="store_true", help="download even if a file is present")
-    p.add_argument("--timeout", type=_positive_float("--timeout"), default=60.0, metavar="S",
+    p.add_argument("--timeout", type=float, default=60.0, metavar="S",
                    help="network timeout per request in seconds (default 60)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
-    p.set_defaults(func=_cmd_fetch)
+    p.set_defaults(func=_cmd_fetch, field_flags={"mirrors": "--mirror"})

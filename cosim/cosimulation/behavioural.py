@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from circuits.device import pulse_key
-from circuits.errors import InputError
+from circuits.validate import check_choice, check_int, check_real
 
 #: x levels of the 12 input synapses in the extraction (3 feedback copies x 4 inputs per Y).
 X_LEVELS = tuple(float(v) for v in np.linspace(0.0, 1.0, 12))
@@ -71,13 +71,11 @@ class ExtractionSpec:
     def __post_init__(self) -> None:
         from cosim.cosimulation.harness import NEURONS
 
-        if self.neuron not in NEURONS:
-            raise InputError(f"neuron must be one of {', '.join(NEURONS)}, got {self.neuron!r}")
+        check_choice("neuron", self.neuron, NEURONS)
         pulse_key(self.pulse)
-        if not (self.w_max > 0 and np.isfinite(self.w_max)):
-            raise InputError(f"w_max must be a finite number > 0, got {self.w_max!r}")
-        if not (self.z_max > 0 and 11 <= self.n_z <= 20001):
-            raise InputError("z_max must be > 0 and n_z in 11..20001")
+        check_real("w_max", self.w_max, 0.0, lo_open=True)
+        check_real("z_max", self.z_max, 0.0, lo_open=True)
+        check_int("n_z", self.n_z, 11, 20001)
 
     def cosim_config(self):
         from cosim.cosimulation.harness import CosimConfig

@@ -39,6 +39,7 @@ from circuits.registry import get_block
 from circuits.render import instance_card, model_include, port_nets, render_subckt
 from circuits.device import PAPER, PULSE_WIDTHS_S, pulse_key
 from circuits.errors import InputError
+from circuits.validate import check_choice, check_int, check_real
 from circuits.hardware import HardwareModel
 from cosim.cosimulation.stimulus import HeldStream, source_card
 from cosim.cosimulation.waveform import compare, sample, settling_margins
@@ -68,15 +69,16 @@ class CosimConfig:
     feedback_overrides: Mapping[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.neuron not in NEURONS:
-            raise InputError(f"--neuron must be one of {', '.join(NEURONS)}, got {self.neuron!r}")
+        check_choice("neuron", self.neuron, NEURONS)
         object.__setattr__(self, "pulse", pulse_key(self.pulse or PAPER_PULSE[self.neuron]))
-        if not 0.05 <= self.sample_fraction <= 1.0:
-            raise InputError(f"sample fraction must be in [0.05, 1], got {self.sample_fraction}")
-        if not 0.001 <= self.edge_fraction < self.sample_fraction:
-            raise InputError("edge fraction must be in [0.001, sample fraction)")
-        if self.t_sample is not None and not 0.1e-9 <= self.t_sample <= 1e-6:
-            raise InputError(f"--t-sample must be in [100p, 1u] s, got {self.t_sample:g} s")
+        check_int("node", self.node, 1, 10)
+        check_int("epoch", self.epoch, 1)
+        check_int("start", self.start, 0)
+        check_int("stop", self.stop, self.start + 1)
+        check_real("sample_fraction", self.sample_fraction, 0.05, 1.0)
+        check_real("edge_fraction", self.edge_fraction, 0.001, self.sample_fraction, hi_open=True)
+        if self.t_sample is not None:
+            check_real("t_sample", self.t_sample, 0.1e-9, 1e-6, unit="s")
 
     @property
     def t_pulse_s(self) -> float:
@@ -295,7 +297,7 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     """
     n = len(stream["iteration"])
     if chunk < 2:
-        raise InputError(f"--chunk must be at least 2 samples, got {chunk}")
+        raise InputError(f"must be at least 2 samples, got {chunk}", "chunk")
     samples: list[dict] = []
     ngspice_s, t0 = 0.0, time.perf_counter()
     partial = csv_path.with_name(f".{csv_path.name}.partial")
@@ -355,7 +357,7 @@ def run_parallel(jobs: list[tuple[CosimConfig, dict]], workers: int, engine_name
     from concurrent.futures import ProcessPoolExecutor
 
     if workers < 1:
-        raise InputError(f"--workers must be >= 1, got {workers}")
+        raise InputError(f"must be >= 1, got {workers}", "workers")
     results: list[CosimResult | None] = [None] * len(jobs)
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
                              initializer=_worker_init, initargs=(engine_name,)) as pool:

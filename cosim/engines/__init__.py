@@ -24,7 +24,7 @@ def get_engine(name: str = "shared"):
     try:
         return ENGINES[name]()
     except KeyError:
-        raise InputError(f"--engine {name!r}: allowed values are {', '.join(ENGINES)}") from None
+        raise InputError(f"{name!r}: allowed values are {', '.join(ENGINES)}", "engine") from None
 
 
 __all__ = ["AC", "DC", "Op", "Tran", "compose", "BatchEngine", "SharedEngine", "get_engine",

@@ -152,7 +152,6 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
     ``inputs`` = (SparseInputs train, SparseInputs test) to reuse a conversion. ``lazy``: with
     circuits and hard-bound devices, apply the zero-input offset writes lazily
     (:func:`hw_epoch_lazy`, same result up to rounding); False forces the dense kernel."""
-    config.validate()
     pulse = pulse_key(spec.pulse)
     start = time.perf_counter()
     y_train = np.asarray(y_train, dtype=np.int64)
@@ -260,7 +259,7 @@ def parse_hardware(text: str) -> tuple[str, ...]:
     parts = tuple(p.strip() for p in text.split(",") if p.strip())
     bad = [p for p in parts if p not in HARDWARE_PARTS]
     if not parts or bad:
-        raise InputError(f"--hardware takes a comma-separated subset of {', '.join(HARDWARE_PARTS)}, got {text!r}")
+        raise InputError(f"takes a comma-separated subset of {', '.join(HARDWARE_PARTS)}, got {text!r}", "hardware")
     return tuple(p for p in HARDWARE_PARTS if p in parts)
 
 

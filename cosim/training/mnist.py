@@ -138,7 +138,7 @@ def resolve_dir(mnist: str | os.PathLike | None = None) -> Path:
     if mnist is not None and str(mnist) != "":
         path = Path(mnist).expanduser().resolve()
         if not path.is_dir():
-            raise MnistError(f"--mnist {mnist}: no such directory ({path}); {_how_to_get()}")
+            raise MnistError(f"{mnist}: no such directory ({path}); {_how_to_get()}", "mnist")
         return path
     env = os.environ.get("MNIST_DIR")
     if env:
@@ -218,20 +218,20 @@ def select_indices(labels: np.ndarray, *, n_first: int | None = None,
     ``per_digit`` samples of each digit 0-9; all samples if both are None."""
     n = labels.shape[0]
     if n_first is not None and per_digit is not None:
-        raise InputError("give either --n-train or --per-digit, not both")
+        raise InputError("give either n_train or per_digit, not both", "n_train")
     if n_first is not None:
         if not 1 <= n_first <= n:
-            raise InputError(f"--n-train must be in 1..{n} (samples in the file), got {n_first}")
+            raise InputError(f"must be in 1..{n} (samples in the file), got {n_first}", "n_train")
         return np.arange(n_first)
     if per_digit is not None:
         if per_digit < 1:
-            raise InputError(f"--per-digit must be >= 1, got {per_digit}")
+            raise InputError(f"must be >= 1, got {per_digit}", "per_digit")
         chosen = []
         for digit in range(10):
             where = np.flatnonzero(labels == digit)
             if where.size < per_digit:
-                raise InputError(f"--per-digit {per_digit}: digit {digit} has only "
-                                 f"{where.size} samples in the file (allowed 1..{where.size})")
+                raise InputError(f"{per_digit}: digit {digit} has only {where.size} samples in the file "
+                                 f"(allowed 1..{where.size})", "per_digit")
             chosen.append(where[:per_digit])
         return np.sort(np.concatenate(chosen))
     return np.arange(n)
@@ -240,7 +240,7 @@ def select_indices(labels: np.ndarray, *, n_first: int | None = None,
 def scale_pixels(images: np.ndarray, pixel_scale: float) -> np.ndarray:
     """x = intensity / pixel_scale as float64 (default divisor 255 gives x in [0, 1])."""
     if not (pixel_scale > 0 and np.isfinite(pixel_scale)):
-        raise InputError(f"--pixel-scale must be a finite number > 0, got {pixel_scale!r}")
+        raise InputError(f"must be a finite number > 0, got {pixel_scale!r}", "pixel_scale")
     return images.astype(np.float64) / float(pixel_scale)
 
 
@@ -280,7 +280,7 @@ def load_dataset(mnist: str | os.PathLike | None = None, *, n_train: int | None 
     idx = select_indices(tr_lab, n_first=n_train, per_digit=per_digit)
     if n_test is not None:
         if not 1 <= n_test <= te_lab.shape[0]:
-            raise InputError(f"--n-test must be in 1..{te_lab.shape[0]}, got {n_test}")
+            raise InputError(f"must be in 1..{te_lab.shape[0]}, got {n_test}", "n_test")
         te_img, te_lab = te_img[:n_test], te_lab[:n_test]
     return Dataset(
         x_train=scale_pixels(tr_img[idx], pixel_scale),
@@ -321,7 +321,7 @@ def fetch_mnist(dest: Path | None = None, *, mirrors: Iterable[str] | None = Non
     mirrors = tuple(mirrors) if mirrors else mirrors_from_env()
     for base in mirrors:
         if not base.startswith(("http://", "https://")):
-            raise InputError(f"--mirror must be an http:// or https:// base URL, got {base!r}")
+            raise InputError(f"must be an http:// or https:// base URL, got {base!r}", "mirrors")
     status: dict[str, str] = {}
     for name, sha in expected_sha256.items():
         target = dest / name

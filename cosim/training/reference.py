@@ -31,6 +31,7 @@ from typing import Callable
 import numpy as np
 
 from circuits.errors import InputError
+from circuits.validate import check_choice, check_int, check_real
 
 N_OUT = 10
 
@@ -167,20 +168,13 @@ class TrainConfig:
     shuffle: bool = False  # False: file order every epoch (the paper)
     seed: int = 0  # seeds the normal init and the shuffling
 
-    def validate(self) -> "TrainConfig":
-        if not isinstance(self.epochs, (int, np.integer)) or not 1 <= self.epochs <= 100000:
-            raise InputError(f"--epochs must be an integer in 1..100000, got {self.epochs!r}")
-        if not (self.lam > 0 and np.isfinite(self.lam)):
-            raise InputError(f"--lambda must be a finite number > 0, got {self.lam!r}")
-        if not (self.eta > 0 and np.isfinite(self.eta)):
-            raise InputError(f"--eta must be a finite number > 0, got {self.eta!r}")
-        if self.init not in ("zeros", "normal"):
-            raise InputError(f"--init must be 'zeros' or 'normal', got {self.init!r}")
-        if not (self.init_std > 0 and np.isfinite(self.init_std)):
-            raise InputError(f"--init-std must be a finite number > 0, got {self.init_std!r}")
-        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise InputError(f"--seed must be an integer >= 0, got {self.seed!r}")
-        return self
+    def __post_init__(self) -> None:
+        check_int("epochs", self.epochs, 1, 100000)
+        check_real("lam", self.lam, 0.0, lo_open=True)
+        check_real("eta", self.eta, 0.0, lo_open=True)
+        check_choice("init", self.init, ("zeros", "normal"))
+        check_real("init_std", self.init_std, 0.0, lo_open=True)
+        check_int("seed", self.seed, 0)
 
     def initial_weights(self, n_inputs: int = 785) -> np.ndarray:
         """W0[n, m] (10, n_inputs): zeros, or normal(0, init_std) from ``seed``."""
@@ -245,7 +239,6 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
     ``record_epochs`` (1-based) keeps z, y and dw_n0 of every iteration of those epochs.
     ``evaluate`` computes train/test accuracy after every epoch.
     """
-    config.validate()
     y_train = np.asarray(y_train, dtype=np.int64)
     tr = SparseInputs.from_dense(x_train)
     if tr.n_samples != y_train.shape[0] or tr.n_samples == 0:
@@ -258,7 +251,7 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
             raise InputError("test inputs/labels do not match the training data")
     for e in record_epochs:
         if not 1 <= e <= config.epochs:
-            raise InputError(f"--epoch must be in 1..{config.epochs} (the epochs run), got {e}")
+            raise InputError(f"must be in 1..{config.epochs} (the epochs run), got {e}", "record_epochs")
 
     n = tr.n_samples
     W0 = config.initial_weights(tr.n_inputs)
@@ -316,7 +309,6 @@ def train_numpy_baseline(x_train: np.ndarray, y_train: np.ndarray,
     would make the two runs disagree after a few epochs although both are correct.
     With ``blas=True`` the loop uses ``W @ x`` and ``np.exp`` (for timing only).
     """
-    config.validate()
     xa = np.concatenate([np.ones((len(x_train), 1)), np.asarray(x_train, float)], axis=1)
     Y = np.where(np.asarray(y_train)[:, None] == np.arange(N_OUT)[None, :], 1.0, -1.0)
     W = config.initial_weights(xa.shape[1])

@@ -28,6 +28,7 @@ import numpy as np
 
 from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants
 from circuits.errors import InputError
+from circuits.validate import check_int
 from circuits.hardware import HardwareModel
 from cosim.paths import GOLDEN_NAME, golden_path, repo_root
 from cosim.training.reference import N_OUT, TrainConfig, TrainResult, train
@@ -43,17 +44,20 @@ def parse_iterations(text: str) -> tuple[int, int]:
     try:
         a, b = (int(part) for part in str(text).split(":"))
     except ValueError:
-        raise InputError(f"--iterations must look like A:B (integers, 0 <= A < B), got {text!r}") \
+        raise InputError(f"must look like A:B (integers, 0 <= A < B), got {text!r}", "iterations") \
             from None
     if not 0 <= a < b:
-        raise InputError(f"--iterations A:B needs 0 <= A < B, got {text!r}")
+        raise InputError(f"A:B needs 0 <= A < B, got {text!r}", "iterations")
     return a, b
 
 
 def check_node(node: int) -> int:
-    if not 1 <= int(node) <= N_OUT:
-        raise InputError(f"--node must be in 1..{N_OUT} (node 1 = digit 0), got {node}")
-    return int(node)
+    return check_int("node", node, 1, N_OUT)  # node 1 is digit 0
+
+
+def check_inputs(inputs: Sequence[int], n_pixels: int) -> tuple[int, ...]:
+    """Input synapses m in 1..n_pixels (m = 0, the bias, is always included)."""
+    return tuple(check_int("inputs", m, 1, n_pixels) for m in inputs)
 
 
 def extract(result: TrainResult, x_train: np.ndarray, *, node: int, epoch: int, start: int,
@@ -61,16 +65,12 @@ def extract(result: TrainResult, x_train: np.ndarray, *, node: int, epoch: int, 
     """The streams of ``node`` for iterations [start, stop) of a recorded ``epoch``."""
     check_node(node)
     if epoch not in result.records:
-        raise InputError(f"epoch {epoch} was not recorded in this training run")
+        raise InputError(f"epoch {epoch} was not recorded in this training run", "epoch")
     rec = result.records[epoch]
     n_iter = rec.order.shape[0]
     if not 0 <= start < stop <= n_iter:
-        raise InputError(f"--iterations must lie within 0:{n_iter} (samples per epoch), "
-                         f"got {start}:{stop}")
-    for m in inputs:
-        if not 1 <= int(m) <= x_train.shape[1]:
-            raise InputError(f"--input must be in 1..{x_train.shape[1]} (m = 0 is the bias, "
-                             f"always included), got {m}")
+        raise InputError(f"must lie within 0:{n_iter} (samples per epoch), got {start}:{stop}", "iterations")
+    check_inputs(inputs, x_train.shape[1])
     n = node - 1
     hw = HardwareModel(result.w_max, device, result.config.lam)
     sl = slice(start, stop)
@@ -113,11 +113,12 @@ def compute(dataset, config: TrainConfig, *, node: int, epoch: int, start: int, 
             inputs: Sequence[int] = (), progress=None) -> dict:
     """Train (``config.epochs`` epochs, for w_max) and extract one node's streams."""
     check_node(node)
+    check_inputs(inputs, dataset.x_train.shape[1])
     if not 1 <= epoch <= config.epochs:
-        raise InputError(f"--epoch must be in 1..{config.epochs} (--epochs), got {epoch}")
+        raise InputError(f"must be in 1..{config.epochs} (the epochs trained), got {epoch}", "epoch")
     if stop > dataset.n_train:
-        raise InputError(f"--iterations must lie within 0:{dataset.n_train} (samples per "
-                         f"epoch), got {start}:{stop}")
+        raise InputError(f"must lie within 0:{dataset.n_train} (samples per epoch), got {start}:{stop}",
+                         "iterations")
     result = train(dataset.x_train, dataset.y_train, config=config, record_epochs=(epoch,),
                    evaluate=False, progress=progress)
     return extract(result, dataset.x_train, node=node, epoch=epoch, start=start, stop=stop,

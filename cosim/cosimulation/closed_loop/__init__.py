@@ -25,34 +25,13 @@ The Python model does the same sequence: read z from the device state, y and the
 currents from the extracted DC behaviour at that z, one write pulse per synapse.
 """
 
-from cosim.cosimulation.closed_loop.config import (
-                                                   FEEDBACK_STAGES,
-                                                   NEURON,
-                                                   R_SWITCH_OFF_OHM,
-                                                   R_SWITCH_ON_OHM,
-                                                   R_TRACK_OHM,
-                                                   SIDES,
-                                                   TAU_TRACK_S,
-                                                   ClosedLoopConfig,
-                                                   Inputs,
-                                                   block_values,
-                                                   builtin_images,
-                                                   downsample,
-                                                   extraction_spec,
-                                                   initial_weights,
-                                                   load_inputs,
-)
+from cosim.cosimulation.closed_loop.config import (FEEDBACK_STAGES, NEURON, R_SWITCH_OFF_OHM, R_SWITCH_ON_OHM,
+                                                   R_TRACK_OHM, SIDES, SYNAPSES, TAU_TRACK_S, ClosedLoopConfig,
+                                                   Inputs, block_values, builtin_images, downsample,
+                                                   extraction_spec, initial_weights, load_inputs)
 from cosim.cosimulation.closed_loop.run import ClosedLoopResult, run, summary, trajectories_csv, write_outputs
-from cosim.cosimulation.closed_loop.spice import (
-                                                   SYNAPSES,
-                                                   SpiceRun,
-                                                   SynapseCircuit,
-                                                   behavioural_synapse,
-                                                   build_circuit,
-                                                   dw_synapse_circuit,
-                                                   make_synapse,
-                                                   run_spice,
-)
+from cosim.cosimulation.closed_loop.spice import (SpiceRun, SynapseCircuit, behavioural_synapse, build_circuit,
+                                                  dw_synapse_circuit, make_synapse, run_spice)
 from cosim.cosimulation.closed_loop.twin import AnalyticCircuits, PythonRun, compare_trajectories, run_python
 
 __all__ = ["FEEDBACK_STAGES", "NEURON", "R_SWITCH_OFF_OHM", "R_SWITCH_ON_OHM", "R_TRACK_OHM", "SIDES",

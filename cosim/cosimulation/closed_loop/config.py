@@ -10,9 +10,12 @@ import numpy as np
 
 from circuits.device import PULSE_WIDTHS_S, W_MAX_GOLDEN, pulse_key
 from circuits.errors import InputError
+from circuits.validate import check_choice, check_int, check_real
 
 #: Allowed sides of the downsampled image (must divide 28).
 SIDES = (1, 2, 4, 7, 14, 28)
+#: Synapse models of the closed loop: the dw_synapse block, or the behavioural cl_synapse.
+SYNAPSES = ("dw_synapse", "behavioural")
 NEURON = "current"  # the Fig. 4(a) current neuron: settles in ~5 ns (the voltage neuron needs 120 ns)
 #: Input stages per sgd_feedback instance (its n_inputs limit, and the extraction's): an output
 #: with K inputs gets ceil(K/4) instances sharing its y and Y.
@@ -44,24 +47,18 @@ class ClosedLoopConfig:
 
     def __post_init__(self) -> None:
         if self.inputs_side not in SIDES:
-            raise InputError(f"--inputs-side must divide 28 (one of {SIDES}), got {self.inputs_side}")
-        if not 1 <= self.outputs <= 10:
-            raise InputError(f"--outputs must be in 1..10, got {self.outputs}")
-        if not 1 <= self.samples <= 100000:
-            raise InputError(f"--samples must be in 1..100000, got {self.samples}")
+            raise InputError(f"must divide 28 (one of {SIDES}), got {self.inputs_side!r}", "inputs_side")
+        check_int("outputs", self.outputs, 1, 10)
+        check_int("samples", self.samples, 1, 100000)
         object.__setattr__(self, "pulse", pulse_key(self.pulse))
-        if not 1e-9 <= self.t_read_s <= 1e-6:
-            raise InputError(f"--t-read must be in [1n, 1u] s, got {self.t_read_s:g} s")
-        if not 1e-12 <= self.t_edge_s <= 0.2 * min(self.t_read_s, self.t_write_s):
-            raise InputError("--t-edge must be in [1 ps, 20 % of the shorter phase]")
-        if self.w_max is not None and not (0 < self.w_max < 100):
-            raise InputError(f"--w-max must be in (0, 100), got {self.w_max}")
-        if not 0 <= self.init_scale < self.w_max_value:
-            raise InputError(f"--init-scale must be in [0, w_max = {self.w_max_value:.4g}), got {self.init_scale}")
-        if self.synapse not in ("dw_synapse", "behavioural"):
-            raise InputError(f"--synapse must be dw_synapse or behavioural, got {self.synapse!r}")
-        if self.start < 0:
-            raise InputError(f"--start must be >= 0, got {self.start}")
+        check_real("t_read_s", self.t_read_s, 1e-9, 1e-6, unit="s")
+        check_real("t_edge_s", self.t_edge_s, 1e-12, 0.2 * min(self.t_read_s, self.t_write_s), unit="s")
+        if self.w_max is not None:
+            check_real("w_max", self.w_max, 0.0, 100.0, lo_open=True, hi_open=True)
+        check_real("init_scale", self.init_scale, 0.0, self.w_max_value, hi_open=True)
+        check_choice("synapse", self.synapse, SYNAPSES)
+        check_int("seed", self.seed, 0)
+        check_int("start", self.start, 0)
 
     @property
     def n_inputs(self) -> int:
@@ -92,7 +89,7 @@ def downsample(x: np.ndarray, side: int) -> np.ndarray:
     """(n, 784) images -> (n, side^2): the mean of each (28/side) x (28/side) block, row major."""
     x = np.asarray(x, dtype=float)
     if side not in SIDES:
-        raise InputError(f"side must divide 28 (one of {SIDES}), got {side}")
+        raise InputError(f"must divide 28 (one of {SIDES}), got {side}", "side")
     f = 28 // side
     return x.reshape(-1, side, f, side, f).mean(axis=(2, 4)).reshape(-1, side * side)
 

@@ -111,9 +111,6 @@ def dw_synapse_circuit(config: ClosedLoopConfig, w0: np.ndarray, device=PAPER) -
                           initial_state=lambda w: 0.5 + float(w) / (2 * w_max), parallel_outside=True)
 
 
-SYNAPSES = ("dw_synapse", "behavioural")
-
-
 def make_synapse(config: ClosedLoopConfig, w0: np.ndarray) -> SynapseCircuit:
     if config.synapse == "dw_synapse":
         return dw_synapse_circuit(config, w0)
