@@ -85,16 +85,17 @@ def _reference_section(out: Path, mnist) -> tuple[Section, dict | None]:
 
 
 #: The paper's two configurations, then the voltage neuron given time to settle.
-DEMO_RUNS = ({"neuron": "voltage"}, {"neuron": "current"}, {"neuron": "voltage", "t_sample": 200e-9})
+DEMO_RUNS = ("fig7b", "fig7c", "fig7b_settled")
 
 
 def _cosim_sections(out: Path, engine, mnist) -> tuple[list[Section], list[dict], float]:
     from cosim.cosimulation import harness
+    from cosim.presets import PRESETS
 
     sections, rows = [], []
-    for run in DEMO_RUNS:
-        config = harness.CosimConfig(**run)
-        neuron = config.neuron
+    for name in DEMO_RUNS:
+        preset = PRESETS[name]
+        config = harness.CosimConfig.from_preset(preset)
         _log(f"co-simulating {config.neuron_block} at {config.t_sample_s * 1e9:g} ns per sample ...")
         result = harness.run(config, engine, mnist=mnist, progress=_log)
         paths = harness.write_outputs(result, out / "cosim" / harness.output_tag(config))
@@ -106,9 +107,8 @@ def _cosim_sections(out: Path, engine, mnist) -> tuple[list[Section], list[dict]
                      "i_write max |err| (A)": m["i_write"]["max_abs_error_A"], "y NRMSE": m["y"]["nrmse"],
                      "unsettled samples": m["settling_margin_s"]["samples_unsettled"],
                      "min settling margin (ns)": m["settling_margin_s"]["min"] * 1e9})
-        fig = "7(b)" if neuron == "voltage" else "7(c)"
-        title = (f"Co-simulation, paper Fig. {fig}: {config.neuron_block} at {config.pulse} per sample"
-                 if config.t_sample is None else f"Co-simulation: {label} (what longer samples give)")
+        title = (f"Co-simulation, paper {preset.figure}: {config.neuron_block} at {config.pulse} per sample"
+                 if preset.t_sample_s is None else f"Co-simulation: {label} (what longer samples give)")
         section = Section(title)
         section.paragraphs.append(f"Stream: {result.source}. The circuit is read at "
                                   f"{100 * config.sample_fraction:.0f} % of each sample period.")

@@ -69,7 +69,7 @@ class ExtractionSpec:
     feedback_overrides: tuple = ()
 
     def __post_init__(self) -> None:
-        from cosim.cosimulation.harness import NEURONS
+        from cosim.presets import NEURONS
 
         check_choice("neuron", self.neuron, NEURONS)
         pulse_key(self.pulse)

@@ -40,14 +40,12 @@ from circuits.render import instance_card, model_include, port_nets, render_subc
 from circuits.device import PAPER, PULSE_WIDTHS_S, pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
+from cosim.presets import NEURONS, PAPER_PULSE
 from circuits.hardware import HardwareModel
 from cosim.cosimulation.stimulus import HeldStream, source_card
 from cosim.cosimulation.waveform import compare, sample, settling_margins
 
-NEURONS = {"voltage": "voltage_neuron", "current": "current_neuron"}
 FEEDBACK = "sgd_feedback"
-#: The paper's pairing (Fig. 7(b) and 7(c)).
-PAPER_PULSE = {"voltage": "0.5ns", "current": "5ns"}
 R_WRITE_OHM = PAPER.R_write_ohm
 
 
@@ -79,6 +77,11 @@ class CosimConfig:
         check_real("edge_fraction", self.edge_fraction, 0.001, self.sample_fraction, hi_open=True)
         if self.t_sample is not None:
             check_real("t_sample", self.t_sample, 0.1e-9, 1e-6, unit="s")
+
+    @classmethod
+    def from_preset(cls, preset, **changes) -> "CosimConfig":
+        """The configuration of a :class:`cosim.presets.RunPreset` (e.g. ``PRESETS["fig7c"]``)."""
+        return cls(neuron=preset.neuron, pulse=preset.pulse, t_sample=preset.t_sample_s, **changes)
 
     @property
     def t_pulse_s(self) -> float:

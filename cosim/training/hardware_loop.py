@@ -43,6 +43,7 @@ from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants, pulse_key
 from circuits.errors import InputError
 from cosim.training.hardware_kernels import device_write_many, hw_epoch, hw_epoch_lazy, seed_kernel_rng
 from cosim.training.hardware_tables import accuracy_png, table_markdown, table_png, table_row
+from cosim.presets import NEURON_FOR_PULSE
 from cosim.training.reference import N_OUT, SparseInputs, TrainConfig, accuracy
 
 #: The device non-idealities that can be switched on one at a time (fields of SynapseDeviceConfig).
@@ -251,8 +252,6 @@ def table_specs(circuits, preset, pulse: str) -> list[HardwareSpec]:
 # ------------------------------------------------------------------------------ the command
 
 HARDWARE_PARTS = ("circuits", "devices")
-#: Neuron paired with each pulse width in the paper (Fig. 7(b), 7(c)).
-NEURON_FOR_PULSE = {"0.5ns": "voltage", "5ns": "current"}
 
 
 def parse_hardware(text: str) -> tuple[str, ...]:

@@ -25,7 +25,7 @@ The Python model does the same sequence: read z from the device state, y and the
 currents from the extracted DC behaviour at that z, one write pulse per synapse.
 """
 
-from cosim.cosimulation.closed_loop.config import (FEEDBACK_STAGES, NEURON, R_SWITCH_OFF_OHM, R_SWITCH_ON_OHM,
+from cosim.cosimulation.closed_loop.config import (FEEDBACK_STAGES, R_SWITCH_OFF_OHM, R_SWITCH_ON_OHM,
                                                    R_TRACK_OHM, SIDES, SYNAPSES, TAU_TRACK_S, ClosedLoopConfig,
                                                    Inputs, block_values, builtin_images, downsample,
                                                    extraction_spec, initial_weights, load_inputs)
@@ -34,7 +34,7 @@ from cosim.cosimulation.closed_loop.spice import (SpiceRun, SynapseCircuit, beha
                                                   dw_synapse_circuit, make_synapse, run_spice)
 from cosim.cosimulation.closed_loop.twin import AnalyticCircuits, PythonRun, compare_trajectories, run_python
 
-__all__ = ["FEEDBACK_STAGES", "NEURON", "R_SWITCH_OFF_OHM", "R_SWITCH_ON_OHM", "R_TRACK_OHM", "SIDES",
+__all__ = ["FEEDBACK_STAGES", "R_SWITCH_OFF_OHM", "R_SWITCH_ON_OHM", "R_TRACK_OHM", "SIDES",
            "TAU_TRACK_S", "ClosedLoopConfig", "Inputs", "block_values", "builtin_images", "downsample",
            "extraction_spec", "initial_weights", "load_inputs", "ClosedLoopResult", "run", "summary",
            "trajectories_csv", "write_outputs", "SYNAPSES", "SpiceRun", "SynapseCircuit",

@@ -11,12 +11,12 @@ import numpy as np
 from circuits.device import PULSE_WIDTHS_S, W_MAX_GOLDEN, pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
+from cosim.presets import CLOSED_LOOP_NEURON
 
 #: Allowed sides of the downsampled image (must divide 28).
 SIDES = (1, 2, 4, 7, 14, 28)
 #: Synapse models of the closed loop: the dw_synapse block, or the behavioural cl_synapse.
 SYNAPSES = ("dw_synapse", "behavioural")
-NEURON = "current"  # the Fig. 4(a) current neuron: settles in ~5 ns (the voltage neuron needs 120 ns)
 #: Input stages per sgd_feedback instance (its n_inputs limit, and the extraction's): an output
 #: with K inputs gets ceil(K/4) instances sharing its y and Y.
 FEEDBACK_STAGES = 4
@@ -174,7 +174,7 @@ def extraction_spec(config: ClosedLoopConfig):
     from cosim.cosimulation.behavioural import ExtractionSpec
 
     fo = (("opamp_macro", 1.0),) if config.opamp_macro else ()
-    return ExtractionSpec(w_max=config.w_max_value, neuron=NEURON, pulse=config.pulse, feedback_overrides=fo)
+    return ExtractionSpec(w_max=config.w_max_value, neuron=CLOSED_LOOP_NEURON, pulse=config.pulse, feedback_overrides=fo)
 
 
 def block_values(config: ClosedLoopConfig) -> tuple[dict, dict]:

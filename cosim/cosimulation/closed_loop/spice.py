@@ -11,9 +11,9 @@ from typing import Callable
 import numpy as np
 
 from circuits.device import PAPER
+from cosim.presets import CLOSED_LOOP_NEURON
 from cosim.cosimulation.closed_loop.config import (
     FEEDBACK_STAGES,
-    NEURON,
     R_SWITCH_OFF_OHM,
     R_SWITCH_ON_OHM,
     R_TRACK_OHM,
@@ -145,10 +145,11 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     from circuits.registry import get_block
     from circuits.render import instance_card, model_include, render_subckt
     from circuits.render import port_nets
-    from cosim.cosimulation.harness import FEEDBACK, NEURONS
+    from cosim.cosimulation.harness import FEEDBACK
+    from cosim.presets import NEURONS
 
     synapse = synapse or make_synapse(config, w0)
-    neuron = get_block(NEURONS[NEURON])
+    neuron = get_block(NEURONS[CLOSED_LOOP_NEURON])
     feedback = get_block(FEEDBACK)
     nv, fv = block_values(config)
     K, N = config.n_inputs, config.outputs

@@ -1,0 +1,62 @@
+"""The paper's run configurations as named data, used by cosim, train, closed-loop and the report.
+
+Paper Fig. 7(b) pairs the voltage neuron (Fig. 3(a)) with 0.5 ns per sample and write pulse;
+Fig. 7(c) pairs the current neuron (Fig. 4(a)) with 5 ns. dwcosim adds the voltage neuron with
+0.5 ns pulses but 200 ns per sample, to show what the same circuits give once they settle.
+
+Everything that needs "the paper's neuron for this pulse" or "the pulse for this neuron"
+reads it here: :data:`PAPER_PULSE`, :data:`NEURON_FOR_PULSE`, :data:`PRESETS`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+
+from circuits.device import PULSE_WIDTHS_S
+
+#: Neuron kinds of the co-simulation -> their registered blocks.
+NEURONS = MappingProxyType({"voltage": "voltage_neuron", "current": "current_neuron"})
+
+
+@dataclass(frozen=True)
+class RunPreset:
+    """One named configuration: which neuron, which write pulse, how long each sample is held."""
+
+    name: str
+    figure: str  # where it comes from ("Fig. 7(b)", or "dwcosim" for our own)
+    neuron: str  # a key of NEURONS
+    pulse: str  # a key of circuits.device.PULSE_WIDTHS_S: sets di/dC, hence the write-current scale
+    t_sample_s: float | None  # time per sample (s); None: the pulse width
+    i_write_nrmse_target: float | None  # the match the figure implies (None: no claim)
+    description: str
+
+    def __post_init__(self) -> None:
+        if self.neuron not in NEURONS or self.pulse not in PULSE_WIDTHS_S:
+            raise ValueError(f"preset {self.name}: unknown neuron {self.neuron!r} or pulse {self.pulse!r}")
+
+    @property
+    def neuron_block(self) -> str:
+        return NEURONS[self.neuron]
+
+    @property
+    def sample_time_s(self) -> float:
+        return self.t_sample_s if self.t_sample_s is not None else PULSE_WIDTHS_S[self.pulse]
+
+
+PRESETS = MappingProxyType({p.name: p for p in (
+    RunPreset("fig7b", "Fig. 7(b)", "voltage", "0.5ns", None, 0.10,
+              "voltage neuron (gain chain + differential pair), 0.5 ns per sample"),
+    RunPreset("fig7c", "Fig. 7(c)", "current", "5ns", None, 0.05,
+              "current-input neuron, 5 ns per sample"),
+    RunPreset("fig7b_settled", "dwcosim", "voltage", "0.5ns", 200e-9, None,
+              "voltage neuron with 0.5 ns write pulses, 200 ns per sample (time to settle)"),
+)})
+
+#: The paper's pairings, both ways.
+PAPER_PULSE = MappingProxyType({PRESETS["fig7b"].neuron: PRESETS["fig7b"].pulse,
+                                PRESETS["fig7c"].neuron: PRESETS["fig7c"].pulse})
+NEURON_FOR_PULSE = MappingProxyType({pulse: neuron for neuron, pulse in PAPER_PULSE.items()})
+
+#: The closed loop runs the current neuron: it settles in ~5 ns (the voltage neuron needs 120 ns).
+CLOSED_LOOP_NEURON = PRESETS["fig7c"].neuron
