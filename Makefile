@@ -9,7 +9,7 @@ STAMP := $(VENV)/.dwcosim-installed
 DEBIAN_PACKAGES := ngspice libngspice0 libngspice0-dev
 OUT ?= report
 
-.PHONY: setup system-deps demo test netlists golden benchmarks clean
+.PHONY: setup system-deps demo test test-fast netlists references golden benchmarks clean
 
 setup: system-deps $(STAMP)
 
@@ -40,9 +40,17 @@ demo: setup
 test: setup
 	$(BIN)/python -m pytest
 
+# The suite without the tests marked slow (long SPICE and subprocess runs); CI runs `make test`.
+test-fast: setup
+	$(BIN)/python -m pytest -m "not slow"
+
 # Regenerate the committed netlists (tests fail when they are stale).
 netlists: setup
 	$(BIN)/dwcosim netlist --all --out netlists
+
+# Regenerate the stored reference metrics of every block (tests/reference/*.json).
+references: setup
+	$(BIN)/python -m cosim.characterize.regression
 
 # Regenerate the committed golden stream (needs MNIST: $$MNIST_DIR or --mnist).
 golden: setup

@@ -26,7 +26,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from cosim.cosimulation.behavioural import ExtractionSpec, load_or_extract
-    from cosim.training.hardware_loop import HardwareSpec, train_hardware
+    from cosim.circuit_training.loop import HardwareSpec, train_hardware
     from cosim.training.mnist import load_dataset
     from cosim.training.reference import TrainConfig, train
     from cosim.devices.synapse import get_preset

@@ -69,6 +69,10 @@ class Block:
     derived: Callable[[Mapping[str, float]], Mapping] | None = None
     # Nominal signal scales stated by the design, e.g. {"y_V": 0.25} volts per unit of y.
     scales: Callable[[Mapping[str, float]], Mapping[str, float]] | None = None
+    # Module (dotted name) whose ``characterize(engine, overrides)`` measures this block against its
+    # analytic model, e.g. "cosim.characterize.opamp". A name, not an import: circuits never imports
+    # cosim; cosim.characterize resolves it. None: the block has no characterization.
+    characterizer: str | None = None
     schema: ParamSchema = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

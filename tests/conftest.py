@@ -54,3 +54,19 @@ def shared_engine(ngspice_available, dwcosim_engine):
 @pytest.fixture(params=["shared", "batch"])
 def engine(request, shared_engine, batch_engine):
     return shared_engine if request.param == "shared" else batch_engine
+
+
+@pytest.fixture(scope="session")
+def default_characterization(shared_engine):
+    """``default_characterization(block)``: the block's characterization at its defaults on the
+    shared engine, computed once per session (the regression test and the block tests share it)."""
+    from cosim.characterize import characterize
+
+    done = {}
+
+    def get(block: str):
+        if block not in done:
+            done[block] = characterize(block, shared_engine)
+        return done[block]
+
+    return get

@@ -19,6 +19,8 @@ from circuits.errors import InputError
 
 from _mnist import mnist_dir
 
+pytestmark = pytest.mark.slow  # long SPICE or subprocess runs (CI runs them: `make test`)
+
 SMALL = dict(inputs_side=2, outputs=2, samples=20)
 
 

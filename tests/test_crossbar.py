@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from circuits.render import render
-from cosim.characterize import characterize
 from circuits.blocks.crossbar import pattern
 from cosim.devices.crossbar_array import render_crossbar_circuit, simulate
 from circuits.device import PAPER
@@ -54,8 +53,8 @@ def nodal_solve(W, x, w_max, r):
     return np.array([v[idx[("c", R - 1, n)]] / r for n in range(N)])
 
 
-def test_small_block_matches_eq7(shared_engine):
-    result = characterize("crossbar", shared_engine)
+def test_small_block_matches_eq7(default_characterization):
+    result = default_characterization("crossbar")
     assert result.metrics["max_error_pct"] < 0.1
     assert result.ok
     # wire resistance only ever adds error, more with more resistance

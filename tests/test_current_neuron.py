@@ -32,8 +32,8 @@ def test_paper_scaling_and_settling_helper():
     assert 1.8e-9 < settling_time(t, ring, 1e-9, 10e-9) <= 1e-9 * np.log(10) + 1e-12
 
 
-def test_default_sizing_meets_issue_targets(engine):
-    result = characterize("current_neuron", engine)
+def test_default_sizing_meets_issue_targets(default_characterization):
+    result = default_characterization("current_neuron")
     m = result.metrics
     assert m["max_deviation_pct"] <= 3.0  # issue 4 target (measured 0.75 %)
     # lambda_I vs eq. 7 at w_max = 4 (2.37e6 /A): r_in = 120 kohm was sized for it;
@@ -49,9 +49,9 @@ def test_default_sizing_meets_issue_targets(engine):
     assert result.ok and all(c.ok for c in result.checks)
 
 
-def test_lambda_follows_r_in(shared_engine):
+def test_lambda_follows_r_in(shared_engine, default_characterization):
     """lambda_I = r_in gm/I_D: halving r_in halves lambda_I (gm/I_D unchanged at I = 0)."""
-    base = characterize("current_neuron", shared_engine).metrics
+    base = default_characterization("current_neuron").metrics
     result = characterize("current_neuron", shared_engine, {"r_in": "60k", "i_sweep": "9u", "w_max": "2"})
     half = result.metrics
     # the pair's operating point is the same, so the ratio is 1/2 up to the fit (2 %)

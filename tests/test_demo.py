@@ -2,7 +2,11 @@
 
 import json
 
+import pytest
+
 from cosim.cli import main
+
+pytestmark = pytest.mark.slow  # long SPICE or subprocess runs (CI runs them: `make test`)
 
 
 def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_available):

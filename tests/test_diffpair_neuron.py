@@ -12,8 +12,8 @@ from cosim.characterize import characterize
 from _cli import characterize_cli
 
 
-def test_default_sizing_meets_paper(engine):
-    result = characterize("diffpair_neuron", engine)
+def test_default_sizing_meets_paper(default_characterization):
+    result = default_characterization("diffpair_neuron")
     m = result.metrics
     assert m["max_deviation_pct"] <= 3.0
     assert abs(m["lambda_circuit"] - 6.0) / 6.0 <= 0.10
@@ -22,9 +22,9 @@ def test_default_sizing_meets_paper(engine):
     assert result.ok and all(c.ok for c in result.checks)
 
 
-def test_lambda_follows_the_attenuator(shared_engine):
+def test_lambda_follows_the_attenuator(shared_engine, default_characterization):
     """lambda_circuit = k * gm/Id of the pair: without the attenuator (k ~ 1) lambda is 1/0.455 larger."""
-    base = characterize("diffpair_neuron", shared_engine).metrics["lambda_circuit"]
+    base = default_characterization("diffpair_neuron").metrics["lambda_circuit"]
     bare = characterize("diffpair_neuron", shared_engine,
                         {"r_att_series": "1", "r_att_shunt": "100meg", "v_sweep": "0.6"}).metrics
     assert base / bare["lambda_circuit"] == pytest.approx(45.5 / 100, rel=0.03)

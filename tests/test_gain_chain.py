@@ -35,8 +35,8 @@ def test_gain_comes_from_eq8_and_the_golden_w_max():
     assert get_block("gain_chain").resolve()["w_max"] == pytest.approx(w_max, rel=1e-5)
 
 
-def test_default_chain_meets_gain_and_offset(shared_engine):
-    result = characterize("gain_chain", shared_engine)
+def test_default_chain_meets_gain_and_offset(default_characterization):
+    result = default_characterization("gain_chain")
     m = result.metrics
     assert abs(m["gain_error_pct"]) <= 1.0            # issue 4
     assert abs(m["output_offset_V"]) <= 0.01           # trim found by the op solve, 1 % of range

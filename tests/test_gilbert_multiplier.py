@@ -48,8 +48,8 @@ def test_bandwidth_and_settling_helpers():
     assert settling_time(t, v, 1e-9) == pytest.approx(0.2e-9 * np.log(100), rel=0.02)
 
 
-def test_default_design_meets_issue_tolerance(engine):
-    result = characterize("gilbert_multiplier", engine)
+def test_default_design_meets_issue_tolerance(default_characterization):
+    result = default_characterization("gilbert_multiplier")
     m = result.metrics
     assert m["max_error_pct_fs"] <= 3.0
     assert abs(m["offset_V"]) <= 0.01 * m["full_scale_output_V"]

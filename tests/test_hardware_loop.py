@@ -1,4 +1,4 @@
-"""Circuit-in-the-loop training (cosim.training.hardware_loop): ideal limit, device law, lazy kernel, table, CLI."""
+"""Circuit-in-the-loop training (cosim.circuit_training.loop): ideal limit, device law, lazy kernel, table, CLI."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.cosimulation.behavioural import CircuitModel
-from cosim.training.hardware_loop import (DeviceArrays, HardwareSpec, NONIDEALITIES, single_effect_configs, table_specs,
+from cosim.circuit_training.loop import (DeviceArrays, HardwareSpec, NONIDEALITIES, single_effect_configs, table_specs,
                                  train_hardware)
 from cosim.training.reference import TrainConfig, train
 from cosim.devices.synapse import SynapseArray, SynapseDeviceConfig, get_preset
@@ -43,6 +43,7 @@ def _toy_circuits(offset=2e-3, gain_err=0.03, nz=81) -> CircuitModel:
 
 # ------------------------------------------------------------------ the ideal limit
 
+@pytest.mark.slow
 def test_every_nonideality_off_is_the_reference_bit_for_bit():
     x, y, xt, yt = _data()
     cfg = TrainConfig(epochs=3)
@@ -115,7 +116,7 @@ def test_cycle_noise_statistics_agree_with_the_synapse_model():
     dev = DeviceArrays.build(cfg, w_max, pulse, n, seed=1)
     W = dev.initial(np.zeros(n))
     arr.write(k * 0.2 * np.ones(n))
-    from cosim.training.hardware_kernels import seed_kernel_rng
+    from cosim.circuit_training.kernels import seed_kernel_rng
 
     seed_kernel_rng(3)
     dev.write(W, 0.2 * np.ones(n[::-1]))
@@ -193,6 +194,7 @@ def test_table_rows():
     assert len(single_effect_configs(get_preset("paper"))) == 0
 
 
+@pytest.mark.slow
 def test_cli_short_run_writes_the_reference_outputs_and_the_table(tmp_path, monkeypatch):
     d = mnist_dir()
     from cosim.cli import main

@@ -43,8 +43,8 @@ def test_settling_slew_and_swing_helpers():
     assert lo == pytest.approx(-0.5, abs=0.01) and hi == pytest.approx(0.45, abs=0.01)
 
 
-def test_default_opamp_meets_its_spec(engine):
-    result = characterize("opamp", engine)
+def test_default_opamp_meets_its_spec(default_characterization):
+    result = default_characterization("opamp")
     m = result.metrics
     assert m["phase_margin_deg"] >= 60.0
     assert m["ugbw_Hz"] >= 1.0e9
@@ -64,9 +64,9 @@ def test_phase_margin_with_100ff_load(shared_engine):
     assert m["phase_margin_deg"] >= 60.0 and m["ugbw_Hz"] >= 1.0e9
 
 
-def test_compensation_capacitor_trades_bandwidth_for_phase_margin(shared_engine):
+def test_compensation_capacitor_trades_bandwidth_for_phase_margin(shared_engine, default_characterization):
     """Halving c_c must raise UGBW and cost phase margin (the sizing is not arbitrary)."""
-    base = characterize("opamp", shared_engine).metrics
+    base = default_characterization("opamp").metrics
     small = characterize("opamp", shared_engine, {"c_c": "40f"}).metrics
     assert small["ugbw_Hz"] > 1.2 * base["ugbw_Hz"]
     assert small["phase_margin_deg"] < base["phase_margin_deg"] - 10

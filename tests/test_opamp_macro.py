@@ -15,9 +15,8 @@ from cosim.characterize import characterize
 
 
 @pytest.fixture(scope="module")
-def both(shared_engine):
-    return (characterize("opamp", shared_engine).metrics,
-            characterize("opamp_macro", shared_engine).metrics)
+def both(default_characterization):
+    return (default_characterization("opamp").metrics, default_characterization("opamp_macro").metrics)
 
 
 def test_macro_defaults_match_transistor_opamp(both):

@@ -19,9 +19,9 @@ from cosim.characterize import characterize
 from _cli import characterize_cli
 
 
-def test_default_feedback_within_five_percent_of_full_scale(shared_engine):
+def test_default_feedback_within_five_percent_of_full_scale(default_characterization):
     """0.5 ns pulses (i_write_per_dw_a = -16.45 uA): transistor-level op-amps."""
-    result = characterize("sgd_feedback", shared_engine)
+    result = default_characterization("sgd_feedback")
     m = result.metrics
     assert m["full_scale_A"] == pytest.approx(abs(I_WRITE_PER_DW_0P5NS_A) * 0.05 * 32 / 27)
     assert m["bias_max_error_pct_fs"] <= 5.0
@@ -41,6 +41,7 @@ def test_five_ns_pulse_writes(shared_engine):
     assert m["inputs_max_error_pct_fs"] <= 5.0
 
 
+@pytest.mark.slow
 def test_offset_trims_are_the_solved_ones_and_they_matter(shared_engine):
     from circuits.blocks.sgd_feedback import V_TRIM_DW_V, V_TRIM_X_V, V_TRIM_YS_V
     from cosim.characterize.sgd_feedback import solve_offset_trims

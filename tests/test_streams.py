@@ -129,6 +129,7 @@ def test_golden_stream_loads_without_mnist():
     assert np.abs(g["I_read_A"]).max() > 0 and g["I_read_A"][0] == 0.0  # zero initial weights
 
 
+@pytest.mark.slow
 def test_golden_stream_regenerates_from_mnist():
     directory = mnist_dir()
     fresh = json.loads(json.dumps(streams.make_golden(directory), default=lambda o: o.tolist()))

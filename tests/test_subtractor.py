@@ -14,8 +14,8 @@ from cosim.characterize import characterize
 from _cli import characterize_cli
 
 
-def test_default_subtractor_within_one_percent_of_full_scale(engine):
-    result = characterize("subtractor", engine)
+def test_default_subtractor_within_one_percent_of_full_scale(default_characterization):
+    result = default_characterization("subtractor")
     m = result.metrics
     assert m["max_error_pct_fs"] <= 1.0
     assert m["settling_1pct_s"] <= 5e-9

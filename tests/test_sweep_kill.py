@@ -9,6 +9,10 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # long SPICE or subprocess runs (CI runs them: `make test`)
+
 REPO = Path(__file__).resolve().parents[1]
 N_POINTS = 12
 # v_step = 0.2 mV: about 0.3 s per point on one worker, so the sweep can be caught midway

@@ -51,6 +51,7 @@ def test_repeated_sweep_computes_nothing(local_run):
     assert len(keys) == len(set(keys)) == 6
 
 
+@pytest.mark.slow
 def test_failed_points_are_recorded_and_the_sweep_goes_on(tmp_path, ngspice_available):
     # v_step = 0.02 mV: 120,001 DC points; 20 mV: 121. Calibrate both run times, then give the
     # points a simulation budget between them (geometric mean: the same margin on each side;

@@ -18,8 +18,8 @@ from cosim.training.streams import load_golden
 from _cli import characterize_cli
 
 
-def test_default_neuron_follows_eq9(shared_engine):
-    result = characterize("voltage_neuron", shared_engine)
+def test_default_neuron_follows_eq9(default_characterization):
+    result = default_characterization("voltage_neuron")
     m = result.metrics
     assert m["max_deviation_eq9_pct"] <= 3.0              # issue 4
     assert abs(m["output_offset_V"]) <= 0.01 * m["output_swing_V"]

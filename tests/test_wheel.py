@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # long SPICE or subprocess runs (CI runs them: `make test`)
+
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -95,6 +95,7 @@ def testbench_analyses(values):
 
 BLOCK = register(Block(
     name="crossbar",
+    characterizer="cosim.characterize.crossbar",
     title="crossbar read path (Fig. 1(b))",
     summary="I_read_n = sum_m (C_nm - C_parallel) V_source x_m (eq. 7): synapse conductances (eq. 3) plus C_parallel driven by -V_m; optional wire resistance per cell",
     ports=(Port("vb", "supply", "bias row (x_0 = 1): V_source", "v_source"),),

@@ -93,6 +93,7 @@ def testbench_analyses(values):
 
 BLOCK = register(Block(
     name="current_neuron",
+    characterizer="cosim.characterize.current_neuron",
     title="current-input tan-sigmoid neuron (paper Fig. 4(a))",
     summary="V(outp)-V(outn) = A tanh(lambda_I I_read/2); I_read into r_in to ref drives an NMOS pair, resistor loads, mirror tail",
     ports=(

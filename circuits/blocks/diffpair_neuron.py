@@ -44,6 +44,7 @@ def testbench_analyses(values):
 
 BLOCK = register(Block(
     name="diffpair_neuron",
+    characterizer="cosim.characterize.diffpair_neuron",
     title="differential-pair tan-sigmoid neuron stage",
     summary="V(outp)-V(outn) = A tanh(lambda_circuit (V(inp)-V(ref))/2); NMOS pair, resistor loads, mirror tail",
     ports=(

@@ -108,6 +108,7 @@ def testbench_analyses(values):
 
 BLOCK = register(Block(
     name="dw_synapse",
+    characterizer="cosim.characterize.dw_synapse",
     title="domain-wall MTJ synapse (behavioural)",
     summary="state s integrates the heavy-metal current (eq. 1: dC = i/(di/dC) per pulse), clamped to [0,1]; read conductance C_min + s (C_max - C_min)",
     ports=(

@@ -184,6 +184,7 @@ def scales(values):
 
 BLOCK = register(Block(
     name="gain_chain",
+    characterizer="cosim.characterize.gain_chain",
     title="R_load + op-amp gain chain, V_read = G I_read R_load, G from eq. 8 (paper Fig. 3(a))",
     summary="I_read into R_load (1 ohm), non-inverting stage then inverting stages of gain G^(1/n); ratios corrected for a0_eff; input offset trim v_trim",
     ports=(

@@ -64,6 +64,7 @@ def testbench_analyses(values):
 
 BLOCK = register(Block(
     name="gilbert_multiplier",
+    characterizer="cosim.characterize.gilbert_multiplier",
     title="four-quadrant MOSFET Gilbert-cell multiplier",
     summary="V(outp)-V(outn) = K (V(xp)-V(xn)) (V(yp)-V(yn)); NMOS quad on NMOS pair, "
             "resistive level-shifting input networks, resistor loads, split supplies",

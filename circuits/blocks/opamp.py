@@ -79,6 +79,7 @@ SIGNAL_SCALING = ("all voltages in volts referred to 0 V (mid-supply); V(out) = 
 
 BLOCK = register(Block(
     name="opamp",
+    characterizer="cosim.characterize.opamp",
     title="two-stage Miller-compensated op-amp (PTM 65 nm, transistor level)",
     summary="NMOS pair + PMOS mirror, PMOS common-source 2nd stage, c_c + r_z Miller compensation; ports inp inn out vdd vss",
     ports=PORTS,

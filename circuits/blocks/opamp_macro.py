@@ -28,6 +28,7 @@ PARAMS = SUPPLY_PARAMS + (
 
 BLOCK = register(Block(
     name="opamp_macro",
+    characterizer="cosim.characterize.opamp_macro",
     title="behavioural op-amp (finite gain, two poles, slew and output limits)",
     summary="B-source macro model of opamp: a0, f_p1, f_p2, slew_rate, output limits, v_os; ports inp inn out vdd vss",
     ports=PORTS,

@@ -197,6 +197,7 @@ def testbench_analyses(v):
 
 BLOCK = register(Block(
     name="sgd_feedback",
+    characterizer="cosim.characterize.sgd_feedback",
     title="SGD feedback circuit: dw = (eta lambda/2)(Y - y)(1 - y^2), write currents (paper Fig. 5(a))",
     summary="source followers, op-amp subtractors and Gilbert multipliers compute dw_n0 and dw_n0 x_k; "
             "resistor V-to-I stages drive i_write = i_write_per_dw_a dw into the external R_write",

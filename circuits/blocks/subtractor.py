@@ -54,6 +54,7 @@ def testbench_analyses(values):
 
 BLOCK = register(Block(
     name="subtractor",
+    characterizer="cosim.characterize.subtractor",
     title="op-amp subtractor V_out = G (V_1 - V_2) (paper Fig. 5(c))",
     summary="difference amplifier with four resistors, G = r_fb/r_in; op-amp child opamp or opamp_macro",
     ports=(

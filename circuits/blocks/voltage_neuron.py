@@ -99,6 +99,7 @@ def testbench_analyses(values):
 
 BLOCK = register(Block(
     name="voltage_neuron",
+    characterizer="cosim.characterize.voltage_neuron",
     title="voltage-mode neuron: R_load + op-amp gain chain + differential-pair tan-sigmoid (paper Fig. 3(a))",
     summary="V(outp)-V(outn) = A tanh(lambda_circuit G R_load I_read / 2), G = eq. 8; children gain_chain and diffpair_neuron",
     ports=(

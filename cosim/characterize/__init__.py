@@ -1,8 +1,10 @@
 """Characterization of registered blocks against their analytic models.
 
-Each block's characterizer is the module ``cosim/characterize/<block>.py``; it takes an engine and
-validated parameter values and returns a :class:`Characterization` (metrics,
-pass/fail checks with their limits, and the curves to plot).
+Each registered block names its characterizer module (``Block.characterizer``, by convention
+``cosim.characterize.<block>``); its ``characterize(engine, overrides)`` takes an engine and
+parameter overrides and returns a :class:`Characterization` (metrics, pass/fail checks with
+their limits, and the curves to plot). :mod:`cosim.characterize.regression` compares every
+block's metrics with the stored references in ``tests/reference``.
 """
 
 from __future__ import annotations
@@ -15,13 +17,10 @@ from typing import Any, Callable, Mapping
 from circuits.errors import InputError
 
 def _modules() -> dict[str, str]:
-    """Block name -> characterizer module: ``cosim/characterize/<block>.py`` for each registered block."""
-    import pkgutil
-
+    """Block name -> characterizer module, as each registered block names it."""
     from circuits.registry import all_blocks
 
-    here = {m.name for m in pkgutil.iter_modules(__path__)}
-    return {b.name: f"{__name__}.{b.name}" for b in all_blocks() if b.name in here}
+    return {b.name: b.characterizer for b in all_blocks() if b.characterizer}
 
 
 @dataclass(frozen=True)

@@ -96,7 +96,7 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_train_hardware(args, config) -> int:
-    from cosim.training.hardware_loop import hardware_train_and_write, parse_hardware
+    from cosim.circuit_training.loop import hardware_train_and_write, parse_hardware
     from cosim.training.reference import console_progress
     from cosim.devices.synapse import get_preset
 

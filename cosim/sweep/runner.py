@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Iterator
 
 from circuits.errors import InputError
-from cosim.sweep.cache import (ResultCache, cache_key, default_cache_dir, ngspice_version,
-                               prefetch_ngspice_version)
+from cosim.engines.version import ngspice_version, prefetch_ngspice_version
+from cosim.sweep.cache import ResultCache, cache_key, default_cache_dir
 from cosim.sweep.progress import Progress
 from cosim.sweep.spec import Point, SweepSpec
 
@@ -294,7 +294,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
               plots: bool = True, pool: LocalPool | None = None) -> SweepRun:
     """Run ``spec``; results in ``out_dir``. ``pool``: run on a :class:`LocalPool`'s workers
     (its engine; ``workers`` must be None or the pool's size)."""
-    from cosim.sweep import analysis
+    import cosim.sweep.analysis as analysis
 
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: must be at least 1")

@@ -112,7 +112,7 @@ def _status(exc: BaseException) -> str:
 
 def evaluate_task(task: dict) -> dict:
     """Evaluate one point; never raises: failures come back as records with status and error."""
-    from cosim.sweep.cache import ngspice_version
+    from cosim.engines.version import ngspice_version
     from cosim.sweep.targets import make_target
 
     start = time.perf_counter()
@@ -205,7 +205,7 @@ def init_local_worker(parent: int, engine: str | None = None, target: tuple | No
             from cosim.sweep.targets import warm_target
 
             warm_target(target)
-        from cosim.sweep.cache import ngspice_version
+        from cosim.engines.version import ngspice_version
 
         ngspice_version()
         if engine is not None:  # wait for the engine's ngspice: run a trivial circuit

@@ -50,7 +50,7 @@ def run_python(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray, model) 
     writes c0 + c1 x + c2 x^2 at (z, Y) (cosim.cosimulation.behavioural.CircuitModel); one pulse per
     synapse through SynapseArray (eq. 1, hard bounds, paper device).
 
-    This is a thin per-sample adapter over the extracted models: cosim.training.hardware_loop's
+    This is a thin per-sample adapter over the extracted models: cosim.circuit_training.loop's
     train_hardware trains the 10 x 785 network by epochs and records no per-sample
     trajectory, so it cannot be used for a reduced network's trajectories.
     """

@@ -41,8 +41,8 @@ import numpy as np
 
 from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants, pulse_key
 from circuits.errors import InputError
-from cosim.training.hardware_kernels import device_write_many, hw_epoch, hw_epoch_lazy, seed_kernel_rng
-from cosim.training.hardware_tables import accuracy_png, table_markdown, table_png, table_row
+from cosim.circuit_training.kernels import device_write_many, hw_epoch, hw_epoch_lazy, seed_kernel_rng
+from cosim.circuit_training.tables import accuracy_png, table_markdown, table_png, table_row
 from cosim.presets import NEURON_FOR_PULSE
 from cosim.training.reference import N_OUT, SparseInputs, TrainConfig, accuracy
 

@@ -1,4 +1,4 @@
-"""numba kernels of circuit-in-the-loop training (:mod:`cosim.training.hardware_loop`).
+"""numba kernels of circuit-in-the-loop training (:mod:`cosim.circuit_training.loop`).
 
 One epoch of the 784 x 10 network with the extracted circuit behaviour and the device law,
 dense (:func:`hw_epoch`) or lazy (:func:`hw_epoch_lazy`: a zero input's constant write is
