@@ -26,7 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
-from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants
+from circuits.device import PAPER, PULSE_WIDTHS_S, W_MAX_GOLDEN, DeviceConstants
 from circuits.errors import InputError
 from circuits.validate import check_int
 from circuits.hardware import HardwareModel
@@ -193,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
         out = root / "tests" / "golden" / GOLDEN_NAME
     write_json(out, stream)
     print(f"wrote {out} (w_max {stream['w_max']:.12g})", file=sys.stderr)
+    if stream["w_max"] != W_MAX_GOLDEN:  # the blocks' defaults use the literal, not the file
+        print(f"w_max changed: set circuits.device.W_MAX_GOLDEN = {stream['w_max']!r}, then run "
+              "make netlists and make references", file=sys.stderr)
     return 0
 
 
