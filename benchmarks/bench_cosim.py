@@ -24,6 +24,7 @@ from pathlib import Path
 
 from circuits.netlist import compose
 from cosim.cosimulation import harness
+from cosim.training.streams import slice_stream
 from cosim.engines import SharedEngine
 from cosim.engines.spinit import ngspice_environment
 
@@ -37,7 +38,7 @@ def bare_ngspice_s(config, stream, chunk: int, workdir: Path) -> float:
     n, total = len(stream["iteration"]), 0.0
     for k, a in enumerate(range(0, n, chunk)):
         b, lo = min(n, a + chunk), max(0, a - 1)
-        window = harness.slice_stream(stream, lo, b)
+        window = slice_stream(stream, lo, b)
         sub = harness.CosimConfig(**{**config.__dict__, "start": int(window["iteration"][0]),
                                      "stop": int(window["iteration"][-1]) + 1})
         data_dir = workdir / f"w{k}"
@@ -76,7 +77,7 @@ def main(argv=None) -> int:
     print(f"peak RSS of this process:   {rss_mb:8.1f} MB")
 
     half = min(1000, args.samples // 2)
-    jobs = [(harness.CosimConfig(neuron="current", start=a, stop=a + half), harness.slice_stream(stream, a, a + half))
+    jobs = [(harness.CosimConfig(neuron="current", start=a, stop=a + half), slice_stream(stream, a, a + half))
             for a in (0, half)]
     t0 = time.perf_counter()
     harness.run_parallel(jobs, workers=1)

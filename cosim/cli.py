@@ -75,10 +75,34 @@ def error_message(exc: DwcosimError, flags: dict[str, str]) -> str:
     return str(exc)
 
 
+#: Options that name a directory the command writes into (checked before any work starts).
+OUTPUT_DIR_OPTIONS = ("out", "cache", "dest")
+#: Commands that neither simulate nor read MNIST, so never touch the per-user cache.
+CACHE_FREE_COMMANDS = ("params", "netlist")
+
+
+def check_outputs(args) -> None:
+    """Refuse unusable output directories (a file, under a file, unwritable, /proc) up front:
+    exit 2 before anything is simulated or written."""
+    import os
+
+    from cosim.output.files import check_output_dir
+
+    if getattr(args, "check", False):  # netlist --check only reads
+        return
+    for field in OUTPUT_DIR_OPTIONS:
+        value = getattr(args, field, None)
+        if value:
+            check_output_dir(value, field)
+    if args.command not in CACHE_FREE_COMMANDS and os.environ.get("DWCOSIM_CACHE"):
+        check_output_dir(os.environ["DWCOSIM_CACHE"], "DWCOSIM_CACHE")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        check_outputs(args)
         return int(args.func(args) or EXIT_OK)
     except DwcosimError as exc:
         what = ("error" if isinstance(exc, InputError) else

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from cosim.cosimulation import harness
+from cosim.training.streams import slice_stream
 from cosim.cli import main
 from cosim.training.streams import load_golden
 from cosim.testing import assert_waveform_close
@@ -62,7 +63,7 @@ def test_chunked_run_reproduces_the_continuous_run(shared_engine, golden, curren
 
 def test_parallel_windows_match_serial(golden, current_5ns):
     windows = [(0, 25), (25, 50)]
-    jobs = [(harness.CosimConfig(neuron="current", start=a, stop=b), harness.slice_stream(golden, a, b))
+    jobs = [(harness.CosimConfig(neuron="current", start=a, stop=b), slice_stream(golden, a, b))
             for a, b in windows]
     results = harness.run_parallel(jobs, workers=2)
     joined = np.concatenate([samples(r, "i_write_circuit_A") for r in results])

@@ -127,16 +127,24 @@ def _cmd_train_hardware(args, config) -> int:
 # -------------------------------------------------------------------- streams
 
 def _cmd_streams(args) -> int:
-    from cosim.training.reference import console_progress
-    from cosim.training.streams import check_node, compute, parse_iterations
+    from cosim.training.mnist import locate_if_any
+    from cosim.training.reference import TrainConfig, console_progress
+    from cosim.training.streams import check_node, compute, golden_stream_for, parse_iterations
 
     check_node(args.node)
     start, stop = parse_iterations(args.iterations)
     config = _config(args)
-    data = _dataset(args)
-    _log(args, f"streams: training {config.epochs} epochs on {data.n_train} images for w_max")
-    stream = compute(data, config, node=args.node, epoch=args.epoch, start=start, stop=stop,
-                     inputs=tuple(args.input), progress=console_progress())
+    paper_setup = (config == TrainConfig() and args.per_digit in (None, 500) and args.n_train is None
+                   and args.n_test is None and args.pixel_scale == 255.0)
+    if paper_setup and locate_if_any(args.mnist) is None:  # no MNIST anywhere: the golden stream, if it covers
+        stream, source = golden_stream_for(args.node, args.epoch, start, stop, tuple(args.input))
+    else:
+        data = _dataset(args)
+        _log(args, f"streams: training {config.epochs} epochs on {data.n_train} images for w_max")
+        stream = compute(data, config, node=args.node, epoch=args.epoch, start=start, stop=stop,
+                         inputs=tuple(args.input), progress=console_progress())
+        source = f"reference training on {data.source}"
+    _log(args, f"streams: {source}")
     out = Path(args.out)
     write_json(out / "streams.json", stream)
     if args.json:

@@ -102,27 +102,15 @@ def load_stream(config: CosimConfig, mnist=None) -> tuple[dict, str]:
     """The analytic streams for ``config`` and a sentence saying where they came from.
 
     Uses MNIST (``mnist`` or ``$MNIST_DIR`` or the cache) when it is there; falls back
-    to the committed golden stream when that covers the request.
+    to the committed golden stream when that covers the request and no location was given
+    (a location that cannot be read is an error, never ignored).
     """
     from cosim.training import mnist as mnist_mod
     from cosim.training import streams
 
-    golden_covers = (config.node == streams.GOLDEN_SPEC["node"] and config.epoch == streams.GOLDEN_SPEC["epoch"]
-                     and config.start >= streams.GOLDEN_SPEC["start"] and config.stop <= streams.GOLDEN_SPEC["stop"]
-                     and not config.inputs)
-    try:
-        files = mnist_mod.locate(mnist)
-    except InputError:
-        files = None
+    files = mnist_mod.locate_if_any(mnist)
     if files is None:
-        if not golden_covers:
-            raise InputError(
-                "this stream needs MNIST (give --mnist DIR, set MNIST_DIR or run `dwcosim fetch-mnist`); "
-                "without it only the golden stream (node 1, epoch 1, iterations 0:50, bias synapse) is available")
-        golden = streams.load_golden()
-        lo = config.start - streams.GOLDEN_SPEC["start"]
-        cut = slice_stream(golden, lo, lo + config.stop - config.start)
-        return cut, f"committed golden stream {streams.golden_path().name} (no MNIST found)"
+        return streams.golden_stream_for(config.node, config.epoch, config.start, config.stop, config.inputs)
     from cosim.training.reference import TrainConfig
 
     data = mnist_mod.load_dataset(mnist, per_digit=streams.PAPER_SETUP["per_digit"],
@@ -130,20 +118,6 @@ def load_stream(config: CosimConfig, mnist=None) -> tuple[dict, str]:
     stream = streams.compute(data, TrainConfig(), node=config.node, epoch=config.epoch, start=config.start,
                              stop=config.stop, inputs=config.inputs)
     return stream, f"reference training on MNIST in {files.directory} (paper setup, 200 epochs for w_max)"
-
-
-def slice_stream(stream: Mapping, lo: int, hi: int) -> dict:
-    """Samples [lo, hi) of every per-sample array in ``stream`` (nested dicts included)."""
-    n = len(stream["iteration"])
-
-    def cut(value):
-        if isinstance(value, Mapping):
-            return {k: cut(v) for k, v in value.items()}
-        if isinstance(value, np.ndarray) and value.ndim == 1 and len(value) == n:
-            return value[lo:hi]
-        return value
-
-    return {k: cut(v) for k, v in stream.items()}
 
 
 def neuron_input_overrides(block_name: str, w_max: float) -> dict:
@@ -298,6 +272,8 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     sample reproduces the continuous run. Samples are appended to ``csv_path`` as
     each window ends; only the samples (not the time points) are kept in memory.
     """
+    from cosim.training.streams import slice_stream  # streams imports numba: only when chunking
+
     n = len(stream["iteration"])
     if chunk < 2:
         raise InputError(f"must be at least 2 samples, got {chunk}", "chunk")

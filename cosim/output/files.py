@@ -52,3 +52,32 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 def write_json(path: Path, data: Any) -> None:
     atomic_write_text(path, to_json(data) + "\n")
+
+
+def check_output_dir(path, field: str = "out") -> Path:
+    """Refuse, before anything is computed or written, a directory that cannot receive files.
+
+    ``path`` may not exist yet (it is created when the first file is written); then its nearest
+    existing ancestor must be a directory in which a directory can be made. Checked by making and
+    removing an empty temporary directory there (so read-only mounts, ``/proc`` and missing
+    permissions are found too); nothing is left behind. Raises InputError naming ``field``.
+    """
+    from circuits.errors import InputError
+
+    target = Path(path).expanduser()
+    probe_in = target
+    while not probe_in.exists():
+        if probe_in.is_symlink():  # a dangling link: nothing can be made through it
+            raise InputError(f"{path}: {probe_in} is a broken symbolic link", field)
+        parent = probe_in.parent
+        if parent == probe_in:
+            break
+        probe_in = parent
+    if not probe_in.is_dir():
+        where = "is a file" if probe_in == target else f"is under {probe_in}, which is a file"
+        raise InputError(f"{path} {where}, not a directory", field)
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=probe_in, prefix=".dwcosim-probe-"))
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write in {probe_in} ({exc.strerror or exc})", field) from None
+    return target

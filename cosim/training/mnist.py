@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import gzip
 import hashlib
+import math
 import os
 import sys
 import urllib.error
@@ -94,7 +95,7 @@ def parse_idx(payload: bytes, name: str = "<bytes>") -> np.ndarray:
     if ndim == 0 or len(payload) < header:
         raise MnistError(f"{name}: truncated IDX header (ndim {ndim}, {len(payload)} bytes)")
     shape = tuple(int(d) for d in np.frombuffer(payload, dtype=">u4", count=ndim, offset=4))
-    expected = header + int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    expected = header + math.prod(shape) * dtype.itemsize  # Python ints: no overflow (np.prod wraps)
     if len(payload) < expected:
         raise MnistError(f"{name}: truncated IDX file: {len(payload)} bytes, "
                          f"shape {shape} needs {expected}")
@@ -190,6 +191,24 @@ def locate(mnist: str | os.PathLike | None = None) -> MnistFiles:
         raise MnistError(f"MNIST not found in {directory}: missing {' and '.join(missing)}; "
                          f"{_how_to_get()}")
     return MnistFiles(directory, train[0], train[1], train[2], test[0], test[1])
+
+
+def location_given(mnist: str | os.PathLike | None = None) -> bool:
+    """Whether the user named an MNIST location (the argument or ``$MNIST_DIR``), as opposed to
+    the per-user cache being looked at by default."""
+    return (mnist is not None and str(mnist) != "") or bool(os.environ.get("MNIST_DIR"))
+
+
+def locate_if_any(mnist: str | os.PathLike | None = None) -> MnistFiles | None:
+    """:func:`locate`, except that ``None`` means "no location given and none in the cache":
+    a fallback (the golden stream, built-in images) may then apply. A location the user gave
+    that cannot be used is always an error: it is never silently ignored."""
+    try:
+        return locate(mnist)
+    except MnistError:
+        if location_given(mnist):
+            raise
+        return None
 
 
 def load_pair(images_path: Path, labels_path: Path) -> tuple[np.ndarray, np.ndarray]:

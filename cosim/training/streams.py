@@ -20,9 +20,10 @@ The co-simulation uses it (:func:`load_golden`) when no MNIST is available.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -144,15 +145,53 @@ def make_golden(mnist=None) -> dict:
     return stream
 
 
+#: Per-sample arrays of a stream (nested by pulse key where the pulse width matters).
+STREAM_ARRAYS = ("iteration", "time_s", "sample_index", "label", "z", "I_read_A", "V_read_V", "y", "Y",
+                 "dw_bias", "i_write_bias_A")
+
+
+def slice_stream(stream: Mapping, lo: int, hi: int) -> dict:
+    """Samples [lo, hi) of every per-sample array in ``stream`` (nested dicts included)."""
+    n = len(stream["iteration"])
+
+    def cut(value):
+        if isinstance(value, Mapping):
+            return {k: cut(v) for k, v in value.items()}
+        if isinstance(value, np.ndarray) and value.ndim == 1 and len(value) == n:
+            return value[lo:hi]
+        return value
+
+    return {k: cut(v) for k, v in stream.items()}
+
+
+
+def golden_stream_for(node: int, epoch: int, start: int, stop: int, inputs: Sequence[int] = ()) -> tuple[dict, str]:
+    """The golden stream's samples [start, stop) when it covers the request (node 1, epoch 1,
+    iterations 0:50, bias synapse only; the paper setup), and a sentence naming the source;
+    otherwise an InputError saying MNIST is needed."""
+    g = GOLDEN_SPEC
+    if not (node == g["node"] and epoch == g["epoch"] and g["start"] <= start and stop <= g["stop"] and not inputs):
+        raise InputError(
+            "this stream needs MNIST (give a directory, set MNIST_DIR or run `dwcosim fetch-mnist`); without "
+            f"it only the golden stream (node {g['node']}, epoch {g['epoch']}, iterations {g['start']}:{g['stop']}, "
+            "bias synapse, paper setup) is available", "mnist")
+    lo = start - g["start"]
+    return slice_stream(load_golden(), lo, lo + stop - start), f"committed golden stream {golden_path().name} (no MNIST found)"
+
+
 def load_golden(path: Path | None = None) -> dict:
-    """The committed golden stream, arrays as numpy arrays."""
+    """The committed golden stream, arrays as numpy arrays; a missing, truncated or corrupt file is
+    an InputError naming it and how to regenerate it."""
     import json
 
     path = Path(path) if path else golden_path()
-    if not path.is_file():
-        raise InputError(f"golden stream {path} not found; regenerate it with "
-                         "`python -m cosim.training.streams --golden --mnist DIR`")
-    data = json.loads(path.read_text())
+    regenerate = "regenerate it with `make golden` (python -m cosim.training.streams --golden --mnist DIR)"
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path} not found; {regenerate}", "golden stream") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"{path} is not readable JSON ({exc}); {regenerate}", "golden stream") from None
 
     def arrays(obj):
         if isinstance(obj, dict):
@@ -160,7 +199,23 @@ def load_golden(path: Path | None = None) -> dict:
         if isinstance(obj, list):
             return np.asarray(obj)
         return obj
-    return arrays(data)
+
+    try:
+        if not isinstance(data, dict):
+            raise TypeError(f"a JSON object expected, got {type(data).__name__}")
+        stream = arrays(data)
+        n = len(stream["iteration"])
+        w_max = float(stream["w_max"])
+        for key in STREAM_ARRAYS:
+            parts = stream[key] if isinstance(stream[key], dict) else {"": stream[key]}
+            for part in parts.values():
+                if np.shape(part) != (n,) or part.dtype.kind not in "iuf" or not np.all(np.isfinite(part)):
+                    raise ValueError(f"{key} must hold {n} finite numbers")
+        if not (n > 0 and math.isfinite(w_max) and w_max > 0):
+            raise ValueError("no samples, or w_max not a finite number > 0")
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{path} is corrupt ({type(exc).__name__}: {exc}); {regenerate}", "golden stream") from None
+    return stream
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -138,11 +138,7 @@ def load_inputs(config: ClosedLoopConfig, mnist=None, builtin: bool = False) -> 
 
     files = None
     if not builtin:
-        try:
-            files = mnist_mod.locate(mnist)
-        except InputError:
-            if mnist is not None:
-                raise
+        files = mnist_mod.locate_if_any(mnist)
     need = config.start + config.samples
     if files is None:
         x, labels = builtin_images(need, config.outputs, seed=config.seed)
