@@ -147,3 +147,17 @@ def test_golden_stream_regenerates_from_mnist():
         else:
             assert a == b, key
     compare(fresh, committed, "golden")
+
+
+def test_read_path_data_reconstructs_the_weights_of_every_sample():
+    """x_pixels, w_start and the eq. 12 updates give the node's weights at each read: z = W(k) [1, x(k)]
+    equals the reference's z, and sum_w their sum (what the Norton column conductance needs)."""
+    g = streams.load_golden()
+    W = streams.weights_per_sample(g)
+    assert W.shape == (50, 785) and g["x_pixels"].shape == (50, 784) and g["x_pixels"].dtype.kind in "iu"
+    xa = np.concatenate([np.ones((50, 1)), g["x_pixels"] / g["pixel_scale"]], axis=1)
+    np.testing.assert_allclose((W * xa).sum(axis=1), g["z"], rtol=0, atol=1e-12 * np.max(np.abs(g["z"])))
+    np.testing.assert_allclose(W.sum(axis=1), g["sum_w"], rtol=1e-12, atol=1e-12)
+    assert np.all(g["w_start"] == 0)  # epoch 1 from zero weights
+    part = streams.slice_stream(g, 20, 30)  # a window starts from the weights of its first sample
+    np.testing.assert_allclose(streams.weights_per_sample(part), W[20:30], rtol=1e-12, atol=1e-12)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 from circuits.device import PULSE_WIDTHS_S
-from cosim.output.files import to_json, write_json
+from cosim.output.files import to_json
 
 _MNIST_HELP = ("directory with MNIST IDX files (.gz or raw: train-images-idx3-ubyte etc. or the "
                "paper's train5k-*); default $MNIST_DIR, else the per-user cache filled by "
@@ -129,7 +129,8 @@ def _cmd_train_hardware(args, config) -> int:
 def _cmd_streams(args) -> int:
     from cosim.training.mnist import locate_if_any
     from cosim.training.reference import TrainConfig, console_progress
-    from cosim.training.streams import check_node, compute, golden_stream_for, parse_iterations
+    from cosim.output.files import atomic_write_text
+    from cosim.training.streams import check_node, compute, golden_stream_for, parse_iterations, stream_json
 
     check_node(args.node)
     start, stop = parse_iterations(args.iterations)
@@ -146,9 +147,10 @@ def _cmd_streams(args) -> int:
         source = f"reference training on {data.source}"
     _log(args, f"streams: {source}")
     out = Path(args.out)
-    write_json(out / "streams.json", stream)
+    text = stream_json(stream)
+    atomic_write_text(out / "streams.json", text)
     if args.json:
-        print(to_json(stream))
+        print(text, end="")
     else:
         print(f"node {args.node} (digit {args.node - 1}), epoch {args.epoch}, iterations "
               f"{start}:{stop}; w_max {stream['w_max']:.6g}; wrote {out / 'streams.json'}")

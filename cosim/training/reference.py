@@ -201,6 +201,7 @@ class EpochRecord:
     z: np.ndarray
     y: np.ndarray
     dw0: np.ndarray
+    w_start: np.ndarray | None = None  # W[n, m] (10, 785) before the epoch's first update
 
     @property
     def Y(self) -> np.ndarray:
@@ -268,12 +269,13 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
         rec = epoch in record_epochs
         rz, ry, rd = ((np.empty((n, N_OUT)), np.empty((n, N_OUT)), np.empty((n, N_OUT)))
                       if rec else (empty, empty, empty))
+        w_start = Wt.T.copy() if rec else None
         w_max, s = _sgd_epoch(Wt, tr.indptr, tr.indices, tr.values, tr.sumsq, y_train, order,
                               float(config.lam), float(config.eta), w_max, track_energy,
                               dw0_sq_acc, rec, rz, ry, rd)
         sumsq[epoch - 1] = s
         if rec:
-            records[epoch] = EpochRecord(epoch, order, y_train[order], rz, ry, rd)
+            records[epoch] = EpochRecord(epoch, order, y_train[order], rz, ry, rd, w_start)
         if evaluate:
             train_acc.append(accuracy(Wt.T, tr, y_train))
             test_acc.append(accuracy(Wt.T, te, y_test) if te is not None else float("nan"))

@@ -99,6 +99,7 @@ def extract(result: TrainResult, x_train: np.ndarray, *, node: int, epoch: int, 
         "gain_eq8": hw.gain_eq8,
         "conductance_scale_S": hw.scale_S,
     }
+    out.update(read_path_data(rec, x_train, n, start, stop))
     if inputs:
         samples = rec.order[sl]
         xs = {int(m): np.asarray(x_train[samples, int(m) - 1], float) for m in inputs}
@@ -108,6 +109,35 @@ def extract(result: TrainResult, x_train: np.ndarray, *, node: int, epoch: int, 
         out["i_write_input_A"] = {p: {str(m): hw.i_write_A(dw0 * x, p) for m, x in xs.items()}
                                   for p in PULSE_WIDTHS_S}
     return out
+
+
+def read_path_data(rec, x_train: np.ndarray, n: int, start: int, stop: int) -> dict:
+    """What a read-path model needs beyond I_read: the inputs of every sample (``x_pixels``, the
+    pixel values, with ``pixel_scale``: x = x_pixels / pixel_scale), node n's 785 weights before the
+    window's first sample (``w_start``; the weights of sample k follow from the updates,
+    W(k+1) = W(k) + dw_bias(k) [1, x(k)], eq. 12) and their sum at every sample (``sum_w``).
+
+    Only for pixel data (x = pixels / 255); the weights come from the epoch's recorded start."""
+    if rec.w_start is None:
+        raise InputError(f"epoch {rec.epoch} was recorded without its starting weights", "epoch")
+    x_all = np.asarray(x_train, dtype=float)
+    pixels = np.rint(x_all[rec.order[:stop]] * PAPER_SETUP["pixel_scale"])
+    if not np.allclose(pixels / PAPER_SETUP["pixel_scale"], x_all[rec.order[:stop]], rtol=0, atol=1e-12):
+        return {}  # not the paper's pixel scaling: no read-path data
+    xa = np.concatenate([np.ones((stop, 1)), pixels / PAPER_SETUP["pixel_scale"]], axis=1)
+    steps = rec.dw0[:stop, n, None] * xa  # W(k+1) - W(k), eq. 12
+    w = rec.w_start[n] + np.concatenate([np.zeros((1, xa.shape[1])), np.cumsum(steps, axis=0)])  # W(0..stop)
+    return {"x_pixels": pixels[start:stop].astype(np.uint8), "pixel_scale": PAPER_SETUP["pixel_scale"],
+            "w_start": w[start], "sum_w": w[start:stop].sum(axis=1)}
+
+
+def weights_per_sample(stream) -> np.ndarray:
+    """(n, 785) weights of the node at each sample's read, from ``w_start`` and the updates."""
+    xa = np.concatenate([np.ones((len(stream["x_pixels"]), 1)),
+                         np.asarray(stream["x_pixels"], float) / float(stream["pixel_scale"])], axis=1)
+    steps = np.asarray(stream["dw_bias"], float)[:, None] * xa
+    return np.asarray(stream["w_start"], float) + np.concatenate([np.zeros((1, xa.shape[1])),
+                                                                  np.cumsum(steps, axis=0)[:-1]])
 
 
 def compute(dataset, config: TrainConfig, *, node: int, epoch: int, start: int, stop: int,
@@ -151,18 +181,21 @@ STREAM_ARRAYS = ("iteration", "time_s", "sample_index", "label", "z", "I_read_A"
 
 
 def slice_stream(stream: Mapping, lo: int, hi: int) -> dict:
-    """Samples [lo, hi) of every per-sample array in ``stream`` (nested dicts included)."""
+    """Samples [lo, hi) of every per-sample array in ``stream`` (nested dicts included); the
+    window's starting weights ``w_start`` become those of sample ``lo``."""
     n = len(stream["iteration"])
 
     def cut(value):
         if isinstance(value, Mapping):
             return {k: cut(v) for k, v in value.items()}
-        if isinstance(value, np.ndarray) and value.ndim == 1 and len(value) == n:
+        if isinstance(value, np.ndarray) and value.ndim >= 1 and len(value) == n:
             return value[lo:hi]
         return value
 
-    return {k: cut(v) for k, v in stream.items()}
-
+    out = {k: cut(v) for k, v in stream.items() if k != "w_start"}
+    if "w_start" in stream:
+        out["w_start"] = weights_per_sample(stream)[lo]
+    return out
 
 
 def golden_stream_for(node: int, epoch: int, start: int, stop: int, inputs: Sequence[int] = ()) -> tuple[dict, str]:
@@ -218,8 +251,16 @@ def load_golden(path: Path | None = None) -> dict:
     return stream
 
 
+def stream_json(stream: Mapping) -> str:
+    """A stream as JSON, one top-level key per line (the (n, 784) pixels stay one line, not n x 784)."""
+    from cosim.output.files import to_json
+
+    lines = [f"  {to_json(key, indent=None)}: {to_json(value, indent=None)}" for key, value in stream.items()]
+    return "{\n" + ",\n".join(lines) + "\n}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
-    from cosim.output.files import write_json
+    from cosim.output.files import atomic_write_text
 
     parser = argparse.ArgumentParser(
         prog="python -m cosim.training.streams",
@@ -246,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 2
         out = root / "tests" / "golden" / GOLDEN_NAME
-    write_json(out, stream)
+    atomic_write_text(out, stream_json(stream))
     print(f"wrote {out} (w_max {stream['w_max']:.12g})", file=sys.stderr)
     if stream["w_max"] != W_MAX_GOLDEN:  # the blocks' defaults use the literal, not the file
         print(f"w_max changed: set circuits.device.W_MAX_GOLDEN = {stream['w_max']!r}, then run "
