@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from functools import cached_property
+from decimal import Decimal, InvalidOperation
 from typing import Iterable, Mapping
 
 
@@ -17,14 +19,15 @@ class ParameterError(ValueError):
     """A parameter value was refused; the message names it and the allowed range."""
 
 
-# SPICE scale suffixes (ngspice): "meg" is mega; "m" would be milli.
-_SUFFIXES = ((1e12, "t"), (1e9, "g"), (1e6, "meg"), (1e3, "k"), (1.0, ""), (1e-3, "m"),
-             (1e-6, "u"), (1e-9, "n"), (1e-12, "p"), (1e-15, "f"))
-_SUFFIX_VALUE = {s: v for v, s in _SUFFIXES if s}
+# SPICE scale suffixes (ngspice) as powers of ten: "meg" is mega; "m" would be milli.
+# Parsing uses the exponents (exact); formatting the nearest floats.
+_SUFFIX_EXPONENT = {"t": 12, "g": 9, "meg": 6, "k": 3, "": 0, "m": -3, "u": -6, "n": -9, "p": -12,
+                    "f": -15}
+_SUFFIXES = tuple((float(f"1e{e}"), s) for s, e in _SUFFIX_EXPONENT.items())
 _IDENTIFIER = re.compile(r"[a-z][a-z0-9_]*\Z")
 # A number as a user may type it: 1.5, -2e-3, 80n, 1.2meg, 10k (case-insensitive suffix).
 _NUMBER_TEXT = re.compile(
-    r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)(t|g|meg|k|m|u|n|p|f)?\s*\Z", re.I
+    r"\s*([+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)(t|g|meg|k|m|u|n|p|f)?\s*\Z", re.I
 )
 _SIGNIFICANT_DIGITS = 10
 
@@ -37,7 +40,11 @@ def spice_number(value: float, name: str = "value") -> str:
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"{name}: expected a number, got {type(value).__name__} {value!r}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ParameterError(f"{name}: must be a finite number, got an integer of "
+                             f"{len(str(abs(value)))} digits") from None
     if not math.isfinite(x):
         raise ParameterError(f"{name}: must be a finite number, got {value!r}")
     if x == 0.0:
@@ -56,8 +63,10 @@ def spice_number(value: float, name: str = "value") -> str:
     return text + suffix
 
 
-def parse_number(text: str, name: str = "value") -> float:
-    """Parse a user-typed number with an optional SPICE suffix ('80n', '1.2meg', '0.5')."""
+def parse_exact(text: str, name: str = "value") -> Decimal:
+    """The exact value of a user-typed number with an optional SPICE suffix: its decimal
+    mantissa times a power of ten (``'10u'`` is exactly 10e-6, where ``10 * 1e-6`` in floats
+    is not). Magnitudes beyond any float are returned as they are, for the caller to refuse."""
     if not isinstance(text, str):
         raise ParameterError(f"{name}: expected a number as text, got {type(text).__name__}")
     match = _NUMBER_TEXT.match(text)
@@ -66,7 +75,31 @@ def parse_number(text: str, name: str = "value") -> float:
             f"{name}: {text!r} is not a number (examples: 0.5, 2e-3, 80n, 1.2meg)"
         )
     mantissa, suffix = match.groups()
-    value = float(mantissa) * (_SUFFIX_VALUE[suffix.lower()] if suffix else 1.0)
+    try:  # both steps are exact; only exponents past decimal's own limits (~1e18) fail
+        value = Decimal(mantissa)
+        if suffix:
+            sign, digits, exponent = value.as_tuple()
+            value = Decimal((sign, digits, exponent + _SUFFIX_EXPONENT[suffix.lower()]))
+    except InvalidOperation:
+        raise ParameterError(f"{name}: {text!r}: exponent out of range") from None
+    return value
+
+
+def decimal_value(value: float | int | str, name: str = "value") -> Decimal:
+    """The decimal a number stands for, on one footing for user texts and numbers in code:
+    a text is its exact value (:func:`parse_exact`); an int or float is the decimal
+    :func:`spice_number` writes for it, which is what a netlist gets and, for a limit, what
+    :meth:`Param.range_text` documents (a limit computed as ``60 * 1e-9``, i.e.
+    6.000000000000001e-08, stands for 60n)."""
+    if isinstance(value, str):
+        return parse_exact(value, name)
+    return parse_exact(spice_number(value, name), name)
+
+
+def parse_number(text: str, name: str = "value") -> float:
+    """Parse a user-typed number with an optional SPICE suffix ('80n', '1.2meg', '0.5'):
+    the float nearest to its exact value."""
+    value = float(parse_exact(text, name))
     if not math.isfinite(value):
         raise ParameterError(f"{name}: {text!r} is not a finite number")
     return value
@@ -102,22 +135,30 @@ class Param:
         unit = f" {self.unit}" if self.unit and self.unit != "1" else ""
         return f"[{spice_number(self.min)}, {spice_number(self.max)}]{unit}"
 
+    @cached_property
+    def _decimal_range(self) -> tuple[Decimal, Decimal]:
+        return decimal_value(self.min), decimal_value(self.max)
+
     def check(self, value: object) -> float:
-        """Validate ``value`` (a number, or text such as '80n') and return it as float."""
-        number = parse_number(value, self.name) if isinstance(value, str) else value
-        if isinstance(number, bool) or not isinstance(number, (int, float)):
-            raise ParameterError(f"{self.name}: expected a number, got {value!r}")
-        number = float(number)
-        if not math.isfinite(number):
+        """Validate ``value`` (a number, or text such as '80n') and return it as float.
+
+        The range test compares decimals (:func:`decimal_value`), not floats: '10u' is
+        accepted for a minimum written as 1e-5 (in floats 10 * 1e-6 < 1e-5), and a text
+        just outside a documented limit is refused even where its float would round onto it."""
+        if isinstance(value, float) and not math.isfinite(value):
             raise ParameterError(
                 f"{self.name}: must be finite; allowed range {self.range_text()}"
             )
-        if not (self.min <= number <= self.max):
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise ParameterError(f"{self.name}: expected a number, got {value!r}")
+        decimal = decimal_value(value, self.name)
+        low, high = self._decimal_range
+        if not (low <= decimal <= high):
+            shown = value.strip() if isinstance(value, str) else spice_number(value)
             raise ParameterError(
-                f"{self.name} = {spice_number(number)}: outside the allowed range "
-                f"{self.range_text()}"
+                f"{self.name} = {shown}: outside the allowed range {self.range_text()}"
             )
-        return number
+        return float(decimal) if isinstance(value, str) else float(value)
 
     def as_dict(self) -> dict:
         return {"name": self.name, "unit": self.unit, "default": self.default,

@@ -68,8 +68,11 @@ class Axis:
             idx = np.minimum((u * len(self.values)).astype(int), len(self.values) - 1)
             return np.asarray(self.values)[idx]
         if self.kind == "lin":
-            return self.lo + u * (self.hi - self.lo)
-        return np.exp(np.log(self.lo) + u * (np.log(self.hi) - np.log(self.lo)))
+            values = self.lo + u * (self.hi - self.lo)
+        else:
+            values = np.exp(np.log(self.lo) + u * (np.log(self.hi) - np.log(self.lo)))
+        # rounding (exp of log above all) must not step past the ends the user gave
+        return np.clip(values, min(self.lo, self.hi), max(self.lo, self.hi))
 
     def describe(self) -> dict:
         if self.kind == "list":
