@@ -15,6 +15,11 @@ audit of what was simulated.
 Cached: successful points and deterministic failures (non-convergence, netlist
 errors, characterization errors). Not cached: timeouts and engine crashes,
 which depend on load and luck; they are retried on the next run.
+
+Entries are validated when read: one that is not a record this module wrote
+(hand-edited, from another version, a directory in its place) is reported once
+on stderr, moved to ``invalid/`` and its point recomputed, so it can never
+block a resumed sweep.
 """
 
 from __future__ import annotations
@@ -23,11 +28,13 @@ import hashlib
 import json
 import os
 import subprocess
+import sys
 import time
 from functools import lru_cache
 from pathlib import Path
 
 from cosim.commands._common import atomic_write_text, to_json
+from cosim.errors import InputError
 
 FORMAT = "dwcosim-sweep-cache-1"
 CACHEABLE_STATUS = {"ok", "convergence", "netlist", "error"}
@@ -72,6 +79,33 @@ def ngspice_version() -> str:
     return stdout.strip().splitlines()[0] if stdout.strip() else "ngspice-unknown"
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def record_problem(record: object, key: str) -> str | None:
+    """Why a stored entry is not a usable record of ``key`` (None: it is). Checks what the
+    sweep's results rely on: status, metrics (numbers; NaN allowed, a failed point may have
+    none), and the types of units, checks and error."""
+    if not isinstance(record, dict):
+        return f"holds {type(record).__name__} {json.dumps(record)[:40]}, not a record"
+    if record.get("key") != key:
+        return f"its key {str(record.get('key'))[:16]!r} is not its file's"
+    if record.get("status") not in CACHEABLE_STATUS:
+        return (f"status {record.get('status')!r}; a stored record has one of "
+                f"{', '.join(sorted(CACHEABLE_STATUS))}")
+    metrics = record.get("metrics")
+    if not isinstance(metrics, dict):
+        return "no metrics table"
+    bad = [name for name, value in metrics.items() if not _is_number(value)]
+    if bad:
+        return f"metric(s) {', '.join(bad[:3])} not a number"
+    for field, kinds in (("units", dict), ("checks", dict), ("error", (str, type(None)))):
+        if field in record and not isinstance(record[field], kinds):
+            return f"{field} is {type(record[field]).__name__}"
+    return None
+
+
 def cache_key(material: str, engine: str, version: str) -> str:
     h = hashlib.sha256()
     for part in (FORMAT, engine, version, material):
@@ -86,22 +120,42 @@ class ResultCache:
         (self.root / "objects").mkdir(parents=True, exist_ok=True)
         self.hits = 0
         self.writes = 0
+        self.invalid = 0
 
     def path(self, key: str) -> Path:
         return self.root / "objects" / key[:2] / f"{key}.json"
 
     def get(self, key: str) -> dict | None:
+        """The stored record of ``key``, or None: missing, or invalid (then moved aside)."""
         path = self.path(key)
         try:
-            record = json.loads(path.read_text())
+            record = json.loads(path.read_bytes())
         except FileNotFoundError:
             return None
-        except (OSError, ValueError):  # unreadable: treat as missing, it will be rewritten
+        except (OSError, ValueError) as exc:  # a directory, unreadable, not JSON
+            self._set_aside(path, f"unreadable: {type(exc).__name__}: {exc}")
             return None
-        if record.get("key") != key:
+        problem = record_problem(record, key)
+        if problem:
+            self._set_aside(path, problem)
             return None
         self.hits += 1
         return record
+
+    def _set_aside(self, path: Path, problem: str) -> None:
+        """Move an invalid entry to ``invalid/`` (where it can be inspected) and say so once."""
+        aside = self.root / "invalid" / f"{path.stem}.{time.time_ns()}{path.suffix}"
+        try:
+            aside.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(path, aside)
+        except FileNotFoundError:  # another sweep sharing this cache moved it first
+            return
+        except OSError as exc:
+            raise InputError(f"cache entry {path} is invalid ({problem}) and cannot be moved "
+                             f"aside ({exc}); remove it") from None
+        self.invalid += 1
+        print(f"dwcosim sweep: cache entry {path} is invalid ({problem}); moved it to {aside}, "
+              "its point is computed again", file=sys.stderr)
 
     def put(self, key: str, record: dict) -> bool:
         """Store ``record`` if its status is cacheable; returns whether it was stored."""
