@@ -13,10 +13,11 @@ import fcntl
 import multiprocessing as mp
 import os
 import time
+import weakref
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 from cosim.errors import InputError
 from cosim.sweep.cache import (ResultCache, cache_key, default_cache_dir, ngspice_version,
@@ -227,6 +228,22 @@ class SweepRun:
     backend: str = "local"
     workers: int = 1
     commands: dict = field(default_factory=dict)
+    # releases the output directory's lock: once, at close() or when the run is collected
+    _release: Callable[[], None] = field(default=lambda: None, repr=False, compare=False)
+
+    def hold(self, lock: _DirLock) -> None:
+        """Keep ``lock`` until :meth:`close` (or until this run is no longer referenced)."""
+        self._release = weakref.finalize(self, lock.release)
+
+    def close(self) -> None:
+        """Release the output directory: another sweep may write to it from now on."""
+        self._release()
+
+    def __enter__(self) -> "SweepRun":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def summary(self) -> dict:
         statuses: dict[str, int] = {}
@@ -249,18 +266,21 @@ class _DirLock:
         self.path = Path(out_dir) / ".sweep.lock"
         self.fh = None
 
-    def __enter__(self) -> "_DirLock":
+    def acquire(self) -> "_DirLock":
         self.fh = open(self.path, "a")
         try:
             fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             self.fh.close()
+            self.fh = None
             raise InputError(f"another sweep is writing to {self.path.parent}; use another --out") from None
         return self
 
-    def __exit__(self, *exc):
-        fcntl.flock(self.fh, fcntl.LOCK_UN)
-        self.fh.close()
+    def release(self) -> None:
+        if self.fh is not None:
+            fcntl.flock(self.fh, fcntl.LOCK_UN)
+            self.fh.close()
+            self.fh = None
 
 
 def _clean_out_dir(out_dir: Path) -> None:
@@ -293,7 +313,11 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
               progress: bool = True, retry_failed: bool = False, write: bool = True,
               plots: bool = True, pool: LocalPool | None = None) -> SweepRun:
     """Run ``spec``; results in ``out_dir``. ``pool``: run on a :class:`LocalPool`'s workers
-    (its engine; ``workers`` must be None or the pool's size)."""
+    (its engine; ``workers`` must be None or the pool's size).
+
+    One sweep at a time writes to ``out_dir``: it is locked until the last result file is in
+    place. With ``write=False`` the caller writes them, so the returned run keeps the lock
+    until ``run.close()`` (``with run:``), or until the run is no longer referenced."""
     from cosim.sweep import analysis
 
     if workers is not None and workers < 1:
@@ -340,11 +364,11 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
     cache_dir = Path(cache_dir) if cache_dir else default_cache_dir(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        lock = _DirLock(out_dir).__enter__()
+        lock = _DirLock(out_dir).acquire()
     except BaseException:
         abandon()
         raise
-    with lock:
+    try:
         _clean_out_dir(out_dir)
         cache = ResultCache(cache_dir)
         cache.clean_stale_temporaries()
@@ -400,4 +424,10 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
         run.wall_s = time.perf_counter() - start
         if write:
             analysis.write_outputs(run, plots=plots)
+        else:
+            run.hold(lock)  # the caller's writes are still to come
+            lock = None
+    finally:
+        if lock is not None:
+            lock.release()
     return run
