@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import time
 import traceback
 from typing import Sequence
@@ -173,17 +174,23 @@ def _plot_type(ng, plot_name: str) -> str:
 
 
 def _worker_main(conn, env: dict, parent_end=None) -> None:
+    # Ctrl-C is the parent's to handle: it stops this worker (or leaves, closing the pipe)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parent_end is not None:  # forked: our copy of the parent's end would hide the parent's exit
         parent_end.close()
     os.environ.update(env)  # before the library loads: it reads SPICE_SCRIPTS at init
     ng, ffi = _make_ngspice()
     _command(ng, ONE_THREAD)
+    try:
+        _serve(conn, ng, ffi)
+    except (EOFError, OSError):  # the parent left (broken pipe, reset): no one to tell, exit quietly
+        pass
+
+
+def _serve(conn, ng, ffi) -> None:
     conn.send(("ready", os.getpid(), "\n".join(type(ng).log)))
     while True:
-        try:
-            message = conn.recv()
-        except EOFError:
-            return
+        message = conn.recv()
         if message is None:
             return
         try:

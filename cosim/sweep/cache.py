@@ -116,8 +116,7 @@ def cache_key(material: str, engine: str, version: str) -> str:
 
 class ResultCache:
     def __init__(self, root: Path):
-        self.root = Path(root)
-        (self.root / "objects").mkdir(parents=True, exist_ok=True)
+        self.root = Path(root)  # created by the first put: a sweep refused early writes nothing
         self.hits = 0
         self.writes = 0
         self.invalid = 0

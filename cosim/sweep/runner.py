@@ -260,13 +260,22 @@ class SweepRun:
 
 
 class _DirLock:
-    """An exclusive lock on the output directory (released by the kernel if we are killed)."""
+    """An exclusive lock on the output directory (released by the kernel if we are killed).
+
+    Taking it creates the directory and the lock file if missing; ``release(undo=True)``
+    removes what it created (a sweep refused before any point ran leaves nothing)."""
 
     def __init__(self, out_dir: Path):
         self.path = Path(out_dir) / ".sweep.lock"
         self.fh = None
+        self._created: list[Path] = []
 
     def acquire(self) -> "_DirLock":
+        out_dir = self.path.parent
+        created = [d for d in (out_dir, *out_dir.parents) if not d.exists()]
+        out_dir.mkdir(parents=True, exist_ok=True)
+        if not self.path.exists():
+            created.insert(0, self.path)
         self.fh = open(self.path, "a")
         try:
             fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -274,13 +283,21 @@ class _DirLock:
             self.fh.close()
             self.fh = None
             raise InputError(f"another sweep is writing to {self.path.parent}; use another --out") from None
+        self._created = created  # deepest first
         return self
 
-    def release(self) -> None:
-        if self.fh is not None:
-            fcntl.flock(self.fh, fcntl.LOCK_UN)
-            self.fh.close()
-            self.fh = None
+    def release(self, undo: bool = False) -> None:
+        if self.fh is None:
+            return
+        if undo:
+            for path in self._created:
+                try:
+                    path.unlink() if path == self.path else path.rmdir()
+                except OSError:  # no longer empty: someone else's now
+                    break
+        fcntl.flock(self.fh, fcntl.LOCK_UN)
+        self.fh.close()
+        self.fh = None
 
 
 def _clean_out_dir(out_dir: Path) -> None:
@@ -289,23 +306,27 @@ def _clean_out_dir(out_dir: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def prepare(spec: SweepSpec, engine: str, points: list[Point] | None = None
-            ) -> tuple[list[Point], list[str], list[dict], str]:
-    """Points, cache keys and tasks; every input error surfaces here, before any file is written."""
-    points = spec.points() if points is None else points
+def point_tasks(spec: SweepSpec, engine: str, points: list[Point], version: str
+                ) -> Iterator[tuple[str, dict]]:
+    """Each point's cache key and task, in order (rendering the netlists as it goes)."""
     target = spec.target()
-    version = ngspice_version()
     mc = spec.montecarlo
-    keys, tasks = [], []
     for p in points:
         mismatch = {"model": mc.model.as_dict(), "seed": p.seed} if mc else None
         material = target.cache_material(p.values, mismatch)
         key = cache_key(material, engine, version)
-        keys.append(key)
-        tasks.append({"kind": spec.kind, "name": spec.name, "options": spec.options,
-                      "values": p.values, "mismatch": mismatch, "engine": engine,
-                      "timeout_s": spec.timeout_s, "key": key, "version": version})
-    return points, keys, tasks, version
+        yield key, {"kind": spec.kind, "name": spec.name, "options": spec.options,
+                    "values": p.values, "mismatch": mismatch, "engine": engine,
+                    "timeout_s": spec.timeout_s, "key": key, "version": version}
+
+
+def prepare(spec: SweepSpec, engine: str, points: list[Point] | None = None
+            ) -> tuple[list[Point], list[str], list[dict], str]:
+    """Points, cache keys and tasks; every input error surfaces here, before any file is written."""
+    points = spec.points() if points is None else points
+    version = ngspice_version()
+    pairs = list(point_tasks(spec, engine, points, version))
+    return points, [k for k, _ in pairs], [t for _, t in pairs], version
 
 
 def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, dask: str | None = None,
@@ -337,60 +358,60 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
     check_engine(engine)
     prefetch_ngspice_version()  # runs while the points are validated
     points = spec.points()  # validation first: bad input starts nothing
-    backend = None
-    if use_dask:
-        from cosim.sweep.dask_backend import DaskBackend
-
-        backend = DaskBackend(dask or "", client=dask_client)
-    elif pool is not None:
-        backend = pool.backend
-    else:
-        backend = LocalBackend(workers)
-        if points:  # workers start up while the keys are computed
-            backend.start(len(points), engine, (spec.kind, spec.name, spec.options))
-
-    def abandon() -> None:  # before any point ran: a pool stays usable
-        if use_dask:
-            backend.close()
-        elif pool is None:
-            backend.cancel()
-
-    try:
-        points, keys, tasks, version = prepare(spec, engine, points)
-    except BaseException:
-        abandon()
-        raise
     out_dir = Path(out_dir)
     cache_dir = Path(cache_dir) if cache_dir else default_cache_dir(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    # Locked before any worker starts, so a sweep refused here has started none.
+    lock = _DirLock(out_dir).acquire()
+    backend = None
     try:
-        lock = _DirLock(out_dir).acquire()
-    except BaseException:
-        abandon()
-        raise
-    try:
-        _clean_out_dir(out_dir)
+        if use_dask:
+            from cosim.sweep.dask_backend import DaskBackend
+
+            backend = DaskBackend(dask or "", client=dask_client)
+        elif pool is not None:
+            backend = pool.backend
+        else:
+            backend = LocalBackend(workers)
+        version = ngspice_version()
         cache = ResultCache(cache_dir)
-        cache.clean_stale_temporaries()
         records: list[dict | None] = [None] * len(points)
+        keys: list[str] = []
         by_key: dict[str, list[int]] = {}
-        for i, k in enumerate(keys):
-            by_key.setdefault(k, []).append(i)
+        found: dict[str, dict] = {}
         pending = []
-        cached_failed = 0
-        for key, idx in by_key.items():
+        for i, (key, task) in enumerate(point_tasks(spec, engine, points, version)):
+            keys.append(key)
+            if key in by_key:
+                by_key[key].append(i)
+                continue
+            by_key[key] = [i]
             record = cache.get(key)
             if record is not None and retry_failed and record["status"] != "ok":
                 record = None
             if record is not None:
-                for i in idx:
-                    records[i] = {**record, "cached": True}
-                cached_failed += len(idx) * (record["status"] != "ok")
-            else:
-                pending.append((key, tasks[idx[0]]))
+                found[key] = record
+                continue
+            pending.append((key, task))
+            if not use_dask and pool is None and not backend.running:
+                # the first point to compute: the workers start up while the other keys are
+                # computed; a sweep the cache has whole starts none
+                backend.start(len(points) - i, engine, (spec.kind, spec.name, spec.options))
+    except BaseException:  # bad input or Ctrl-C before any point ran: a pool stays usable
+        if use_dask and backend is not None:
+            backend.close()
+        elif pool is None and backend is not None:
+            backend.cancel()
+        lock.release(undo=True)
+        raise
+    try:
+        _clean_out_dir(out_dir)
+        cache.clean_stale_temporaries()
+        cached_failed = 0
+        for key, record in found.items():
+            for i in by_key[key]:
+                records[i] = {**record, "cached": True}
+            cached_failed += len(by_key[key]) * (record["status"] != "ok")
         n_cached = sum(r is not None for r in records)
-        if not pending and not use_dask and pool is None:
-            backend.cancel()  # everything cached: the warm workers are not needed
         run = SweepRun(spec, points, keys, records, engine, version, out_dir, cache_dir,
                        cached=n_cached, backend="dask" if use_dask else "local",
                        workers=backend.workers)
