@@ -53,11 +53,18 @@ class Axis:
     hi: float = 0.0
     num: int | None = None
 
-    def grid_values(self) -> tuple[float, ...]:
+    def size(self) -> int:
+        """How many values :meth:`grid_values` gives, without making them."""
         if self.kind == "list":
-            return self.values
+            return len(self.values)
         if self.num is None:
             raise InputError(f"params.{self.name}: a grid sweep needs num (points in the range)")
+        return self.num
+
+    def grid_values(self) -> tuple[float, ...]:
+        self.size()  # refuses a range without num
+        if self.kind == "list":
+            return self.values
         if self.kind == "lin":
             return tuple(float(v) for v in np.linspace(self.lo, self.hi, self.num))
         return tuple(float(v) for v in np.geomspace(self.lo, self.hi, self.num))
@@ -227,14 +234,17 @@ class SweepSpec:
                 "montecarlo": self.montecarlo.describe() if self.montecarlo else None,
                 "source": self.source}
 
+    def count(self) -> int:
+        """How many points :meth:`points` gives, from the sizes alone (nothing is built)."""
+        rows = (1 if not self.axes else math.prod(a.size() for a in self.axes)
+                if self.method == "grid" else self.samples)
+        return rows * (self.montecarlo.samples if self.montecarlo else 1)
+
     def _sweep_rows(self) -> list[dict[str, float]]:
         if not self.axes:
             return [{}]
         if self.method == "grid":
             grids = [a.grid_values() for a in self.axes]
-            count = math.prod(len(g) for g in grids)
-            if count > MAX_POINTS:
-                raise InputError(f"the grid has {count} points (more than {MAX_POINTS})")
             return [dict(zip((a.name for a in self.axes), combo)) for combo in itertools.product(*grids)]
         n = self.samples
         rng = np.random.default_rng(self.seed)
@@ -246,7 +256,13 @@ class SweepSpec:
 
     def points(self) -> list[Point]:
         """Every point, validated: unknown names, out-of-range values and broken constraints
-        are refused (ParameterError naming the parameter) before anything runs."""
+        are refused (ParameterError naming the parameter) before anything runs. The count is
+        checked first, so that a sweep over the limit is refused before any memory is used."""
+        count = self.count()
+        if count > MAX_POINTS:
+            mc = self.montecarlo
+            each = f" ({count // mc.samples} x {mc.samples} Monte-Carlo samples)" if mc else ""
+            raise InputError(f"the sweep has {count} points{each}; at most {MAX_POINTS} are allowed")
         target = self.target()
         for axis in self.axes:
             param = target.param(axis.name)
@@ -258,8 +274,6 @@ class SweepSpec:
         rows = self._sweep_rows()
         mc = self.montecarlo
         samples = [(k, mc.seed + k) for k in range(mc.samples)] if mc else [(None, None)]
-        if len(rows) * len(samples) > MAX_POINTS:
-            raise InputError(f"{len(rows) * len(samples)} points is more than {MAX_POINTS}")
         points = []
         for row in rows:
             overrides = {**self.fixed, **row}
