@@ -29,11 +29,19 @@ MAX_POINTS = 1_000_000
 
 
 def _number(raw: object, name: str) -> float:
+    """A number of the spec: text with SPICE suffixes, or a TOML number; finite (TOML has
+    nan and inf, which no bound, value or limit can mean)."""
     if isinstance(raw, str):
         return parse_number(raw, name)
     if isinstance(raw, bool) or not isinstance(raw, (int, float)):
         raise InputError(f"{name}: expected a number, got {raw!r}")
-    return float(raw)
+    try:
+        value = float(raw)
+    except OverflowError:  # an integer beyond any float
+        value = math.inf
+    if not math.isfinite(value):
+        raise InputError(f"{name}: {str(raw)[:40]} is not a finite number")
+    return value
 
 
 def _int(raw: object, name: str, minimum: int = 0) -> int:
