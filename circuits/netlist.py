@@ -6,10 +6,11 @@ circuit. Every value is formatted by :func:`circuits.params.spice_number`.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Sequence
 
-from circuits.params import spice_identifier, spice_number
+from circuits.params import ParameterError, spice_identifier, spice_number
 
 
 @dataclass(frozen=True)
@@ -90,15 +91,37 @@ def _print_cards(analyses: Sequence[Analysis]) -> list[str]:
     return cards
 
 
+# Line breaks to Python's str.splitlines() but not to ngspice -b, which splits its file at
+# "\n" only (and takes "\r\n" as one break); NUL ends a line early in the shared library.
+_NOT_A_LINE_BREAK_TO_NGSPICE = re.compile("[\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029\x00]")
+
+
+def netlist_text(circuit: str) -> str:
+    """``circuit`` with "\n" as its only line break ("\r\n" becomes "\n"), so that both
+    engines see the same lines; other line-break characters and a blank title are refused."""
+    text = circuit.replace("\r\n", "\n")
+    bad = _NOT_A_LINE_BREAK_TO_NGSPICE.search(text)
+    if bad:
+        line = text.count("\n", 0, bad.start()) + 1
+        raise ParameterError(
+            f"netlist line {line}: character U+{ord(bad.group()):04X} is not allowed (the two "
+            "engines would split the netlist into different lines); break lines with \\n only")
+    if not text.split("\n", 1)[0].strip():
+        raise ParameterError("netlist line 1 is blank: the first line is the title (the shared "
+                             "library would take the next line as the title, ngspice -b would not)")
+    return text
+
+
 def compose(circuit: str, analyses: Sequence[Analysis], for_file: bool = False) -> str:
     """Full netlist: ``circuit`` (title line first), analysis cards, ``.end``.
 
     ``for_file`` adds ``.print`` cards so that ``ngspice -b FILE`` runs the file
-    (batch mode without ``-r`` needs one); the engines run without them.
+    (batch mode without ``-r`` needs one); the engines run without them. The text is
+    checked by :func:`netlist_text`: both engines run this text, line for line.
     """
     if not circuit.strip():
         raise ValueError("empty circuit")
-    body = circuit.rstrip("\n")
+    body = netlist_text(circuit).rstrip("\n")
     if body.lower().rstrip().endswith(".end"):
         raise ValueError("circuit text must not contain .end; compose() adds it")
     cards = [a.card() for a in analyses]

@@ -100,7 +100,8 @@ def _command(ng, text: str) -> int:
 
 
 def _load(ng, ffi, netlist: str) -> int:
-    lines = [line for line in netlist.splitlines() if line.strip()] + [""]
+    # the lines ngspice -b reads from the same text: compose() leaves "\n" the only break
+    lines = [line for line in netlist.split("\n") if line.strip()] + [""]
     keep = [ffi.new("char[]", line.encode("utf8")) for line in lines] + [ffi.NULL]
     return ng._ngspice_shared.ngSpice_Circ(ffi.new("char *[]", keep))
 
