@@ -15,7 +15,8 @@ _CONVERGENCE = re.compile(
 _NETLIST = re.compile(
     r"^(?:\s*error[: ].*|.*\berror on line\b.*|.*unknown (?:model|subckt|device|parameter).*|"
     r".*could not find .*|.*undefined (?:parameter|variable|symbol).*|.*unable to find definition.*|"
-    r".*can't find .*|.*no such (?:vector|file).*|.*syntax error.*|.*there is no circuit.*|"
+    r".*can't find .*|.*no such (?:vector|file|device).*|.*is not in the circuit.*|"
+    r".*syntax error.*|.*there is no circuit.*|"
     r".*fatal error.*|.*cannot recover.*|.*circuit not parsed.*|.*instance .* not found.*|"
     r".*too few nodes.*|.*not enough parameters.*|.*unrecognized .*|.*unknown device.*|"
     r".*unsupported.*|.*cannot open.*|.*mismatch.*)$",
@@ -28,6 +29,11 @@ _ABORTED = re.compile(
     r"op(?:erating point)? failed|gmin stepping failed.*\n.*source stepping failed",
     re.I,
 )
+
+
+# An analysis that names a device the circuit lacks (a DC sweep of "vinp" for "vin"): ngspice
+# aborts the analysis, which is the netlist's fault, not non-convergence.
+_MISSING_DEVICE = re.compile(r"no such device|is not in the circuit", re.I)
 
 
 def analysis_aborted(log: str) -> bool:
@@ -50,6 +56,9 @@ def offending_lines(log: str) -> list[str]:
 
 def classify_failure(log: str, what: str = "simulation") -> SimulationError:
     """The typed error a failed run's log points to."""
+    if _MISSING_DEVICE.search(log):
+        return NetlistError(f"the {what} names a device that is not in the circuit",
+                            offending_lines(log), log)
     conv = [m.group(0) for m in _ABORTED.finditer(log)] + [m.group(0) for m in _CONVERGENCE.finditer(log)]
     if conv:
         lines = [l.strip()[:200] for l in log.splitlines() if _ABORTED.search(l) or _CONVERGENCE.search(l)]
