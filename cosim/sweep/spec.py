@@ -28,7 +28,7 @@ METHODS = ("grid", "lhs")
 MAX_POINTS = 1_000_000
 
 
-def _number(raw: object, name: str) -> float:
+def spec_number(raw: object, name: str) -> float:
     """A number of the spec: text with SPICE suffixes, or a TOML number; finite (TOML has
     nan and inf, which no bound, value or limit can mean)."""
     if isinstance(raw, str):
@@ -106,9 +106,9 @@ def parse_axis(name: str, raw: object) -> Axis:
     if isinstance(raw, (list, tuple)):
         if not raw:
             raise InputError(f"{where}: empty list of values")
-        return Axis(name, "list", tuple(_number(v, where) for v in raw))
+        return Axis(name, "list", tuple(spec_number(v, where) for v in raw))
     if isinstance(raw, (int, float, str)) and not isinstance(raw, bool):
-        return Axis(name, "list", (_number(raw, where),))
+        return Axis(name, "list", (spec_number(raw, where),))
     if isinstance(raw, Mapping):
         kinds = [k for k in ("lin", "log") if k in raw]
         extra = set(raw) - {"lin", "log", "num"}
@@ -119,7 +119,7 @@ def parse_axis(name: str, raw: object) -> Axis:
         span = raw[kind]
         if not isinstance(span, (list, tuple)) or len(span) != 2:
             raise InputError(f"{where}: {kind} must be [lo, hi]")
-        lo, hi = (_number(v, where) for v in span)
+        lo, hi = (spec_number(v, where) for v in span)
         num = _int(raw["num"], f"{where}.num", 1) if "num" in raw else None
         if kind == "log" and (lo <= 0 or hi <= 0):
             raise InputError(f"{where}: a log range needs positive ends, got [{spice_number(lo)}, "
@@ -193,8 +193,8 @@ def parse_yields(raw: object) -> tuple[YieldSpec, ...]:
     for metric, bounds in raw.items():
         if not isinstance(bounds, Mapping) or not bounds or set(bounds) - {"min", "max"}:
             raise InputError(f"montecarlo.yield.{metric}: expected {{min = X}} and/or {{max = Y}}")
-        lo = _number(bounds["min"], f"yield {metric}.min") if "min" in bounds else None
-        hi = _number(bounds["max"], f"yield {metric}.max") if "max" in bounds else None
+        lo = spec_number(bounds["min"], f"yield {metric}.min") if "min" in bounds else None
+        hi = spec_number(bounds["max"], f"yield {metric}.max") if "max" in bounds else None
         if lo is not None and hi is not None and lo > hi:
             raise InputError(f"montecarlo.yield.{metric}: min {lo:g} > max {hi:g}")
         out.append(YieldSpec(metric, lo, hi))
@@ -318,7 +318,7 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpe
     if not isinstance(params, Mapping) or not isinstance(fixed_raw, Mapping):
         raise InputError(f"{source}: params and fixed must be tables")
     axes = tuple(parse_axis(k, v) for k, v in params.items())
-    fixed = {k: _number(v, f"fixed.{k}") for k, v in fixed_raw.items()}
+    fixed = {k: spec_number(v, f"fixed.{k}") for k, v in fixed_raw.items()}
     both = set(fixed) & {a.name for a in axes}
     if both:
         raise InputError(f"{source}: {', '.join(sorted(both))} both swept and fixed")
@@ -340,7 +340,7 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpe
         metrics = [metrics]
     if not isinstance(metrics, (list, tuple)) or not all(isinstance(m, str) for m in metrics):
         raise InputError(f"{source}: metrics must be a list of metric names")
-    timeout = _number(data.get("timeout_s", 120.0), "timeout_s")
+    timeout = spec_number(data.get("timeout_s", 120.0), "timeout_s")
     if not (0 < timeout <= 86400):
         raise InputError(f"timeout_s = {timeout:g}: allowed range (0, 86400] s")
     options = data.get("target_options", {})

@@ -46,15 +46,22 @@ class CosimTarget:
         unknown = set(options) - _OPTIONS
         if unknown:
             raise InputError(f"cosim target options: unknown {sorted(unknown)}; allowed: {sorted(_OPTIONS)}")
+        from cosim.sweep.spec import spec_number
+
         self.name = name or "current"
         self.options = dict(options)
         start, stop = parse_iterations(str(options.get("iterations", "0:50")))
         t_sample = options.get("t_sample")
+        for key, what in (("mnist", "a directory"), ("pulse", "a pulse width such as \"5ns\"")):
+            if options.get(key) is not None and not isinstance(options[key], str):
+                raise InputError(f"target_options.{key}: expected {what}, got {options[key]!r}")
+        mnist = options.get("mnist")
         self.config = harness.CosimConfig(
             neuron=self.name, pulse=options.get("pulse"), start=start, stop=stop,
-            t_sample=parse_number(str(t_sample), "t_sample") if t_sample is not None else None,
-            sample_fraction=float(options.get("sample_fraction", 0.9)))
-        self.stream, self.source = harness.load_stream(self.config, options.get("mnist"))
+            t_sample=None if t_sample is None else spec_number(t_sample, "target_options.t_sample"),
+            sample_fraction=spec_number(options.get("sample_fraction", 0.9),
+                                        "target_options.sample_fraction"))
+        self.stream, self.source = harness.load_stream(self.config, mnist)
         from circuits.registry import get_block
 
         self.blocks = {"neuron": get_block(self.config.neuron_block), "feedback": get_block(harness.FEEDBACK)}
