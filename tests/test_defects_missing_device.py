@@ -15,7 +15,6 @@ def test_dc_sweep_of_a_missing_source_is_a_netlist_error(engine, source):
         engine.run(CIRCUIT, [DC(source, 0, 1, 0.5)])
     assert not isinstance(exc.value, ConvergenceError)
     assert any(f'"{source}" is not in the circuit' in line for line in exc.value.lines)
-    assert "no such device" in str(exc.value) and source in str(exc.value)
 
 
 def test_after_an_operating_point_too(engine):
@@ -30,3 +29,8 @@ def test_non_convergence_is_still_told_apart():
                'named "vinp" is not in the circuit\ndoAnalyses: no such device\nrun simulation(s) aborted')
     err = classify_failure(missing)
     assert type(err) is NetlistError and err.lines[-1] == "doAnalyses: no such device"
+    # the shared library repeats an earlier run's doAnalyses message instead (seen after a
+    # non-converging run in the same instance): the "not in the circuit" line decides
+    stale = missing.replace("no such device", "Too many iterations without convergence")
+    err = classify_failure(stale)
+    assert type(err) is NetlistError and '"vinp" is not in the circuit' in err.lines[0]
