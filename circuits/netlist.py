@@ -97,7 +97,7 @@ _NOT_A_LINE_BREAK_TO_NGSPICE = re.compile("[\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u20
 
 
 def netlist_text(circuit: str) -> str:
-    """``circuit`` with "\n" as its only line break ("\r\n" becomes "\n"), so that both
+    r"""``circuit`` with "\n" as its only line break ("\r\n" becomes "\n"), so that both
     engines see the same lines; other line-break characters and a blank title are refused."""
     text = circuit.replace("\r\n", "\n")
     bad = _NOT_A_LINE_BREAK_TO_NGSPICE.search(text)

@@ -42,6 +42,6 @@ def test_blank_title_line_is_refused(engine, title):
         engine.run(f"{title}\nr1 a 0 1k\nv1 a 0 dc 1", [Op()])
 
 
-def test_netlist_files_carry_the_same_check(tmp_path):
+def test_netlist_files_carry_the_same_check():
     with pytest.raises(ParameterError, match="netlist line 3"):
         compose("* t\nr1 a 0 1k\nv1 a 0 dc 1\u2028", [Op()], for_file=True)

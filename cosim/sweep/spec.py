@@ -244,8 +244,12 @@ class SweepSpec:
 
     def count(self) -> int:
         """How many points :meth:`points` gives, from the sizes alone (nothing is built)."""
-        rows = (1 if not self.axes else math.prod(a.size() for a in self.axes)
-                if self.method == "grid" else self.samples)
+        if not self.axes:
+            rows = 1
+        elif self.method == "grid":
+            rows = math.prod(a.size() for a in self.axes)
+        else:
+            rows = self.samples
         return rows * (self.montecarlo.samples if self.montecarlo else 1)
 
     def _sweep_rows(self) -> list[dict[str, float]]:
