@@ -30,12 +30,20 @@ METHODS = ("grid", "lhs")
 MAX_POINTS = 1_000_000
 
 
-def _number(raw: object, name: str) -> float:
+def spec_number(raw: object, name: str) -> float:
+    """A number of the spec: text with SPICE suffixes, or a TOML number; finite (TOML has
+    nan and inf, which no bound, value or limit can mean)."""
     if isinstance(raw, str):
         return parse_number(raw, name)
     if isinstance(raw, bool) or not isinstance(raw, (int, float)):
         raise InputError(f"{name}: expected a number, got {raw!r}")
-    return float(raw)
+    try:
+        value = float(raw)
+    except OverflowError:  # an integer beyond any float
+        value = math.inf
+    if not math.isfinite(value):
+        raise InputError(f"{name}: {str(raw)[:40]} is not a finite number")
+    return value
 
 
 def _int(raw: object, name: str, minimum: int = 0) -> int:
@@ -55,11 +63,18 @@ class Axis:
     hi: float = 0.0
     num: int | None = None
 
-    def grid_values(self) -> tuple[float, ...]:
+    def size(self) -> int:
+        """How many values :meth:`grid_values` gives, without making them."""
         if self.kind == "list":
-            return self.values
+            return len(self.values)
         if self.num is None:
             raise InputError(f"params.{self.name}: a grid sweep needs num (points in the range)")
+        return self.num
+
+    def grid_values(self) -> tuple[float, ...]:
+        self.size()  # refuses a range without num
+        if self.kind == "list":
+            return self.values
         if self.kind == "lin":
             return tuple(float(v) for v in np.linspace(self.lo, self.hi, self.num))
         return tuple(float(v) for v in np.geomspace(self.lo, self.hi, self.num))
@@ -70,8 +85,11 @@ class Axis:
             idx = np.minimum((u * len(self.values)).astype(int), len(self.values) - 1)
             return np.asarray(self.values)[idx]
         if self.kind == "lin":
-            return self.lo + u * (self.hi - self.lo)
-        return np.exp(np.log(self.lo) + u * (np.log(self.hi) - np.log(self.lo)))
+            values = self.lo + u * (self.hi - self.lo)
+        else:
+            values = np.exp(np.log(self.lo) + u * (np.log(self.hi) - np.log(self.lo)))
+        # rounding (exp of log above all) must not step past the ends the user gave
+        return np.clip(values, min(self.lo, self.hi), max(self.lo, self.hi))
 
     def describe(self) -> dict:
         if self.kind == "list":
@@ -90,9 +108,9 @@ def parse_axis(name: str, raw: object) -> Axis:
     if isinstance(raw, (list, tuple)):
         if not raw:
             raise InputError(f"{where}: empty list of values")
-        return Axis(name, "list", tuple(_number(v, where) for v in raw))
+        return Axis(name, "list", tuple(spec_number(v, where) for v in raw))
     if isinstance(raw, (int, float, str)) and not isinstance(raw, bool):
-        return Axis(name, "list", (_number(raw, where),))
+        return Axis(name, "list", (spec_number(raw, where),))
     if isinstance(raw, Mapping):
         kinds = [k for k in ("lin", "log") if k in raw]
         extra = set(raw) - {"lin", "log", "num"}
@@ -103,7 +121,7 @@ def parse_axis(name: str, raw: object) -> Axis:
         span = raw[kind]
         if not isinstance(span, (list, tuple)) or len(span) != 2:
             raise InputError(f"{where}: {kind} must be [lo, hi]")
-        lo, hi = (_number(v, where) for v in span)
+        lo, hi = (spec_number(v, where) for v in span)
         num = _int(raw["num"], f"{where}.num", 1) if "num" in raw else None
         if kind == "log" and (lo <= 0 or hi <= 0):
             raise InputError(f"{where}: a log range needs positive ends, got [{spice_number(lo)}, "
@@ -177,8 +195,8 @@ def parse_yields(raw: object) -> tuple[YieldSpec, ...]:
     for metric, bounds in raw.items():
         if not isinstance(bounds, Mapping) or not bounds or set(bounds) - {"min", "max"}:
             raise InputError(f"montecarlo.yield.{metric}: expected {{min = X}} and/or {{max = Y}}")
-        lo = _number(bounds["min"], f"yield {metric}.min") if "min" in bounds else None
-        hi = _number(bounds["max"], f"yield {metric}.max") if "max" in bounds else None
+        lo = spec_number(bounds["min"], f"yield {metric}.min") if "min" in bounds else None
+        hi = spec_number(bounds["max"], f"yield {metric}.max") if "max" in bounds else None
         if lo is not None and hi is not None and lo > hi:
             raise InputError(f"montecarlo.yield.{metric}: min {lo:g} > max {hi:g}")
         out.append(YieldSpec(metric, lo, hi))
@@ -226,14 +244,21 @@ class SweepSpec:
                 "montecarlo": self.montecarlo.describe() if self.montecarlo else None,
                 "source": self.source}
 
+    def count(self) -> int:
+        """How many points :meth:`points` gives, from the sizes alone (nothing is built)."""
+        if not self.axes:
+            rows = 1
+        elif self.method == "grid":
+            rows = math.prod(a.size() for a in self.axes)
+        else:
+            rows = self.samples
+        return rows * (self.montecarlo.samples if self.montecarlo else 1)
+
     def _sweep_rows(self) -> list[dict[str, float]]:
         if not self.axes:
             return [{}]
         if self.method == "grid":
             grids = [a.grid_values() for a in self.axes]
-            count = math.prod(len(g) for g in grids)
-            if count > MAX_POINTS:
-                raise InputError(f"the grid has {count} points (more than {MAX_POINTS})")
             return [dict(zip((a.name for a in self.axes), combo)) for combo in itertools.product(*grids)]
         n = self.samples
         rng = np.random.default_rng(self.seed)
@@ -245,7 +270,13 @@ class SweepSpec:
 
     def points(self) -> list[Point]:
         """Every point, validated: unknown names, out-of-range values and broken constraints
-        are refused (ParameterError naming the parameter) before anything runs."""
+        are refused (ParameterError naming the parameter) before anything runs. The count is
+        checked first, so that a sweep over the limit is refused before any memory is used."""
+        count = self.count()
+        if count > MAX_POINTS:
+            mc = self.montecarlo
+            each = f" ({count // mc.samples} x {mc.samples} Monte-Carlo samples)" if mc else ""
+            raise InputError(f"the sweep has {count} points{each}; at most {MAX_POINTS} are allowed")
         target = self.target()
         for axis in self.axes:
             param = target.param(axis.name)
@@ -257,8 +288,6 @@ class SweepSpec:
         rows = self._sweep_rows()
         mc = self.montecarlo
         samples = [(k, mc.seed + k) for k in range(mc.samples)] if mc else [(None, None)]
-        if len(rows) * len(samples) > MAX_POINTS:
-            raise InputError(f"{len(rows) * len(samples)} points is more than {MAX_POINTS}")
         points = []
         for row in rows:
             overrides = {**self.fixed, **row}
@@ -295,7 +324,7 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpe
     if not isinstance(params, Mapping) or not isinstance(fixed_raw, Mapping):
         raise InputError(f"{source}: params and fixed must be tables")
     axes = tuple(parse_axis(k, v) for k, v in params.items())
-    fixed = {k: _number(v, f"fixed.{k}") for k, v in fixed_raw.items()}
+    fixed = {k: spec_number(v, f"fixed.{k}") for k, v in fixed_raw.items()}
     both = set(fixed) & {a.name for a in axes}
     if both:
         raise InputError(f"{source}: {', '.join(sorted(both))} both swept and fixed")
@@ -317,7 +346,7 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpe
         metrics = [metrics]
     if not isinstance(metrics, (list, tuple)) or not all(isinstance(m, str) for m in metrics):
         raise InputError(f"{source}: metrics must be a list of metric names")
-    timeout = _number(data.get("timeout_s", 120.0), "timeout_s")
+    timeout = spec_number(data.get("timeout_s", 120.0), "timeout_s")
     if not (0 < timeout <= 86400):
         raise InputError(f"timeout_s = {timeout:g}: allowed range (0, 86400] s")
     options = data.get("target_options", {})
