@@ -155,8 +155,18 @@ class Param:
             shown = value.strip() if isinstance(value, str) else spice_number(value)
             raise ParameterError(
                 f"{self.name} = {shown}: outside the allowed range {self.range_text()}"
+                + self._mega_hint(value, decimal)
             )
         return float(decimal) if isinstance(value, str) else float(value)
+
+    def _mega_hint(self, value: object, decimal) -> str:
+        """SPICE reads 'M' as milli: when the mega reading would be in range, say so."""
+        if not (isinstance(value, str) and value.strip()[-1:] in "mM" and not value.strip().lower().endswith("meg")):
+            return ""
+        low, high = self._decimal_range
+        if low <= decimal * 10 ** 9 <= high:
+            return f" ({value.strip()} is milli in SPICE; for mega write {value.strip()[:-1]}meg)"
+        return ""
 
     def as_dict(self) -> dict:
         return {"name": self.name, "unit": self.unit, "default": self.default,

@@ -64,6 +64,15 @@ def _real_range(lo, hi, lo_open, hi_open, unit) -> str:
     return ""
 
 
+#: Longest time limit a run accepts (s): a week.
+MAX_TIMEOUT_S = 7 * 86400.0
+
+
+def check_timeout(value: object, field: str = "timeout_s") -> float:
+    """A finite time limit in (0, a week] seconds (inf and nan are refused: they would never end)."""
+    return check_real(field, value, 0.0, MAX_TIMEOUT_S, lo_open=True, unit="s")
+
+
 def check_choice(field: str, value: object, choices: Iterable[str]) -> str:
     """One of ``choices`` (compared as given: no case folding)."""
     allowed = tuple(choices)

@@ -180,3 +180,83 @@ def test_without_any_location_cosim_and_streams_fall_back_to_the_golden_stream(t
     assert "fetch-mnist" in capsys.readouterr().err
     assert main(["cosim", "--neuron", "current", "--iterations", "0:3", "--out", str(tmp_path / "c"), "--json"]) == 0
     assert "committed golden stream" in json.loads(capsys.readouterr().out)["stream_source"]
+
+
+@pytest.mark.parametrize("spec, shown", [
+    ('block = "diffpair_neuron"\nparams = 5\n', "params must be a table, got int 5"),
+    ('block = "diffpair_neuron"\nfixed = [1]\n', "fixed must be a table, got list [1]"),
+    ('target = ".."\n', "target: '..' is not a target kind; known target kinds: block, cosim"),
+    ('target = "cosim"\nname = "current"\ntarget_options = { sample_fraction = "abc" }\n', "sample_fraction"),
+    ('target = "cosim"\nname = "current"\ntarget_options = { mnist = [1] }\n', "mnist"),
+])
+def test_malformed_sweep_specs_are_exit_2(spec, shown, tmp_path, capsys):
+    path = tmp_path / "spec.toml"
+    path.write_text(spec)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = _one_line_error(capsys, "dwcosim sweep: error: ")
+    assert shown in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "0", "-5"])
+def test_closed_loop_timeout_must_be_finite_and_positive(value, tmp_path, capsys):
+    assert main(["closed-loop", "--timeout", value, "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "dwcosim closed-loop: error: --timeout: must be a finite number in (0, 604800] s")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("which", ["shared", "batch"])
+@pytest.mark.parametrize("timeout", [float("inf"), float("nan"), 0.0])
+def test_engines_refuse_a_timeout_that_never_ends(which, timeout, shared_engine, batch_engine):
+    engine = shared_engine if which == "shared" else batch_engine
+    from circuits.netlist import Op
+
+    with pytest.raises(InputError, match="^timeout_s: must be a finite number"):
+        engine.run("* t\nr1 a 0 1k\nv1 a 0 dc 1\n", [Op()], timeout_s=timeout)
+    assert float(engine.run("* t\nr1 a 0 1k\nv1 a 0 dc 1\n", [Op()])["i(v1)"][0]) == pytest.approx(-1e-3)
+
+
+@pytest.mark.parametrize("address", ["garbage", "inproc://x", "tcp://host", "tcp://host:99999", "http://h:1"])
+def test_bad_dask_addresses_are_refused_at_once(address, tmp_path, capsys):
+    t0 = time.perf_counter()
+    assert main(["sweep", "--block", "diffpair_neuron", "--vary", "w_in=60n", "--dask", address,
+                 "--out", str(tmp_path / "o")]) == 2
+    assert time.perf_counter() - t0 < 2.0  # not a 60 s connection attempt
+    _one_line_error(capsys, f"dwcosim sweep: error: --dask: {address!r}: expected SCHEME://HOST:PORT")
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_unreachable_dask_scheduler_is_a_setup_error(tmp_path, capsys, monkeypatch):
+    import socket
+
+    from cosim.sweep import dask_backend
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    monkeypatch.setattr(dask_backend, "CONNECT_TIMEOUT_S", 2)
+    assert main(["sweep", "--block", "diffpair_neuron", "--vary", "w_in=60n", "--dask", f"tcp://127.0.0.1:{port}",
+                 "--out", str(tmp_path / "o"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port} within 2 s" in err and "Traceback" not in err
+
+
+def test_sweep_cache_variable_pointing_at_a_file_is_exit_2(tmp_path, capsys, monkeypatch):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("x")
+    monkeypatch.setenv("DWCOSIM_SWEEP_CACHE", str(blocker))
+    assert main(["sweep", "--block", "diffpair_neuron", "--vary", "w_in=60n", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, f"dwcosim sweep: error: DWCOSIM_SWEEP_CACHE: {blocker} is a file, not a directory")
+    assert not (tmp_path / "o").exists()
+
+
+def test_mega_written_as_M_gets_a_hint(tmp_path, capsys):
+    assert main(["netlist", "diffpair_neuron", "--set", "r_load=1M", "--out", str(tmp_path)]) == 2
+    _one_line_error(capsys, "dwcosim netlist: error: r_load = 1M: outside the allowed range [100, 10meg] ohm "
+                            "(1M is milli in SPICE; for mega write 1meg)")
+
+
+def test_a_bad_yield_bound_is_reported_as_yield(tmp_path, capsys):
+    assert main(["sweep", "--block", "diffpair_neuron", "--vary", "w_in=60n", "--yield", "x<=nan",
+                 "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "dwcosim sweep: error: --yield: x: 'nan' is not a number")

@@ -97,7 +97,7 @@ def test_a_pool_refuses_what_it_cannot_run(tmp_path, ngspice_available):
     from cosim.sweep import LocalPool
 
     spec = spec_from_mapping(SMALL)
-    with pytest.raises(InputError, match="workers 0: must be at least 1"):
+    with pytest.raises(InputError, match="^workers: must be an integer >= 1, got 0"):
         LocalPool(workers=0)
     with pytest.raises(InputError, match="engine 'xyce'"):
         LocalPool(workers=1, engine="xyce")

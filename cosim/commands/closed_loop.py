@@ -8,6 +8,7 @@ from circuits.params import parse_number
 from cosim.commands._common import add_engine_option
 from cosim.output.files import to_json
 from circuits.errors import InputError
+from circuits.validate import check_timeout
 
 
 def _seconds(text: str, name: str) -> float:
@@ -29,8 +30,7 @@ def _cmd_closed_loop(args) -> int:
         w_max=None if args.w_max is None else parse_number(args.w_max, "--w-max"),
         init_scale=args.init_scale, seed=args.seed, opamp_macro=args.opamp_macro, start=args.start,
         synapse=args.synapse)
-    if args.timeout <= 0:
-        raise InputError(f"--timeout must be > 0 s, got {args.timeout}")
+    check_timeout(args.timeout, "timeout")  # before the inputs are read and the behaviour extracted
     cl.load_inputs(config, args.mnist, args.builtin)  # refuse bad input before ngspice starts
     out = Path(args.out)
     with get_engine(args.engine) as engine:

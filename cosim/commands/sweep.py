@@ -28,9 +28,9 @@ or no point satisfies --best, 2 bad input (nothing is run or written), 130 inter
 def _parse_yield(text: str) -> tuple[str, dict]:
     from cosim.sweep.analysis import parse_constraint
 
-    name, op, value = parse_constraint(text)
+    name, op, value = parse_constraint(text, "yield_spec")
     if op not in ("<=", ">="):
-        raise InputError(f"--yield {text!r}: use METRIC<=X or METRIC>=X")
+        raise InputError(f"{text!r}: use METRIC<=X or METRIC>=X", "yield_spec")
     return name, {"max" if op == "<=" else "min": value}
 
 
@@ -42,6 +42,9 @@ def build_spec(args):
     if args.block:
         data.pop("target", None)
         data["block"] = args.block
+    for table in ("params", "fixed", "montecarlo"):
+        if not isinstance(data.get(table, {}), dict):
+            raise InputError(f"{table} must be a table, got {type(data[table]).__name__} {data[table]!r}", source)
     params = dict(data.get("params", {}))
     fixed = dict(data.get("fixed", {}))
     for text in args.vary:
@@ -131,12 +134,13 @@ def handler(args) -> int:
         return 130
     best = None
     objective = args.minimize or args.maximize
-    if objective:
-        best = analysis.select_best(run, args.best, objective, maximize=bool(args.maximize))
-    doc = analysis.write_outputs(run, plots=not args.no_plots,
-                                 extra={"best": best} if objective else None)
-    if objective:
-        write_json(run.out_dir / "best.json", best)
+    with run:  # --out stays locked until the last file is in place
+        if objective:
+            best = analysis.select_best(run, args.best, objective, maximize=bool(args.maximize))
+        doc = analysis.write_outputs(run, plots=not args.no_plots,
+                                     extra={"best": best} if objective else None)
+        if objective:
+            write_json(run.out_dir / "best.json", best)
     if args.json:
         print(to_json({k: v for k, v in doc.items() if k != "points"}))
     else:

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Sequence
 
+from circuits.validate import check_timeout
 from circuits.netlist import Analysis, compose
 from cosim.engines.errors import SimulationTimeout
 from cosim.engines.log import classify_failure
@@ -31,6 +32,7 @@ class BatchEngine:
 
     def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0,
             workdir: Path | None = None) -> SimulationResult:
+        timeout_s = check_timeout(timeout_s)
         netlist = compose(circuit, analyses)
         start = time.perf_counter()
         with tempfile.TemporaryDirectory(prefix="dwcosim-batch-") as tmp:

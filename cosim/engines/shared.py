@@ -24,6 +24,7 @@ import time
 import traceback
 from typing import Sequence
 
+from circuits.validate import check_timeout
 from circuits.netlist import Analysis, compose
 from cosim.engines.errors import EngineCrash, SimulationTimeout
 from cosim.engines.log import analysis_aborted, classify_failure
@@ -303,6 +304,7 @@ class SharedEngine:
 
     def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0,
             workdir=None) -> SimulationResult:
+        timeout_s = check_timeout(timeout_s)
         if workdir is not None:
             raise ValueError("the shared engine runs in its worker's directory; use absolute paths")
         netlist = compose(circuit, analyses)

@@ -137,13 +137,18 @@ _CONSTRAINT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_:]*)\s*(<=|>=|<|>)\s*(\S+)\s
 _OPS = {"<=": np.less_equal, ">=": np.greater_equal, "<": np.less, ">": np.greater}
 
 
-def parse_constraint(text: str) -> tuple[str, str, float]:
+def parse_constraint(text: str, field: str = "best") -> tuple[str, str, float]:
+    """``METRIC<=X`` (or >=, <, >) as (metric, operator, finite X); ``field`` names the setting
+    (best, yield) in the error."""
     m = _CONSTRAINT.match(text)
     if not m:
-        raise InputError(f"--best {text!r}: expected METRIC<=X, METRIC>=X, METRIC<X or METRIC>X "
-                         "(X a number, SPICE suffixes allowed, e.g. 'max_deviation_pct<=3')")
+        raise InputError(f"{text!r}: expected METRIC<=X, METRIC>=X, METRIC<X or METRIC>X "
+                         "(X a number, SPICE suffixes allowed, e.g. 'max_deviation_pct<=3')", field)
     name, op, raw = m.groups()
-    return name, op, parse_number(raw, f"--best {name}")
+    try:
+        return name, op, parse_number(raw, name)
+    except InputError as exc:
+        raise InputError(str(exc), field) from None
 
 
 def select_best(run, constraints: Sequence[str], objective: str, maximize: bool = False) -> dict | None:

@@ -12,16 +12,32 @@ false`` on the workers to use ``--engine shared``).
 
 from __future__ import annotations
 
+import re
 from typing import Iterator
 
-from circuits.errors import InputError
+from circuits.errors import InputError, SetupError
+
+#: Schemes of a scheduler this client can reach over the network (inproc:// is in-process only).
+DASK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+_ADDRESS = re.compile(r"(?P<scheme>[a-z]+)://(?P<host>[A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:]+\]):(?P<port>\d{1,5})\Z")
+#: Seconds to wait for the scheduler before giving up.
+CONNECT_TIMEOUT_S = 20
+
+
+def check_dask_address(address: str) -> str:
+    """``SCHEME://HOST:PORT`` with a network scheme and a port in 1..65535, before any connection."""
+    m = _ADDRESS.match(address) if isinstance(address, str) else None
+    if not m or m["scheme"] not in DASK_SCHEMES or not 1 <= int(m["port"]) <= 65535:
+        raise InputError(f"{address!r}: expected SCHEME://HOST:PORT with SCHEME one of {', '.join(DASK_SCHEMES)} "
+                         "and PORT in 1..65535, e.g. tcp://10.0.0.5:8786", "dask")
+    return address
 
 
 def _distributed():
     try:
         import distributed
     except ImportError:
-        raise InputError("--dask needs dask.distributed: pip install 'dwcosim[dask]'") from None
+        raise SetupError("a Dask sweep needs dask.distributed: pip install 'dwcosim[dask]'") from None
     return distributed
 
 
@@ -31,10 +47,12 @@ class DaskBackend:
         self.address = address
         self._own = client is None
         if client is None:
+            check_dask_address(address)
             try:
-                client = distributed.Client(address, timeout=30, set_as_default=False)
-            except (OSError, TimeoutError) as exc:
-                raise InputError(f"--dask {address}: cannot connect to the scheduler ({exc})") from None
+                client = distributed.Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+            except Exception as exc:  # OSError, TimeoutError and distributed's own: unreachable
+                raise SetupError(f"cannot reach the Dask scheduler at {address} within {CONNECT_TIMEOUT_S} s "
+                                 f"({type(exc).__name__}: {exc}); is it running?") from None
         self.client = client
         self._futures: list = []
         workers = client.scheduler_info().get("workers", {})

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from circuits.errors import InputError
+from circuits.validate import check_int
 from cosim.engines.version import ngspice_version, prefetch_ngspice_version
 from cosim.sweep.cache import ResultCache, cache_key, default_cache_dir
 from cosim.sweep.progress import Progress
@@ -175,8 +176,8 @@ class LocalPool:
     """
 
     def __init__(self, workers: int | None = None, engine: str = "shared"):
-        if workers is not None and workers < 1:
-            raise InputError(f"workers {workers}: must be at least 1")
+        if workers is not None:
+            check_int("workers", workers, 1)
         check_engine(engine, "engine")
         self.backend = LocalBackend(workers)
         self.backend.keep_open = True
@@ -341,9 +342,15 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
     until ``run.close()`` (``with run:``), or until the run is no longer referenced."""
     import cosim.sweep.analysis as analysis
 
-    if workers is not None and workers < 1:
-        raise InputError(f"--workers {workers}: must be at least 1")
+    from cosim.output.files import check_output_dir
+
+    if workers is not None:
+        check_int("workers", workers, 1)
     use_dask = dask is not None or dask_client is not None
+    if dask is not None:
+        from cosim.sweep.dask_backend import check_dask_address
+
+        check_dask_address(dask)
     if pool is not None:
         if use_dask:
             raise InputError("a sweep runs on a LocalPool or on Dask, not both")
@@ -358,8 +365,13 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
     check_engine(engine)
     prefetch_ngspice_version()  # runs while the points are validated
     points = spec.points()  # validation first: bad input starts nothing
-    out_dir = Path(out_dir)
-    cache_dir = Path(cache_dir) if cache_dir else default_cache_dir(out_dir)
+    out_dir = check_output_dir(out_dir, "out")
+    if cache_dir:
+        cache_dir = check_output_dir(cache_dir, "cache")
+    elif os.environ.get("DWCOSIM_SWEEP_CACHE"):
+        cache_dir = check_output_dir(default_cache_dir(out_dir), "DWCOSIM_SWEEP_CACHE")
+    else:
+        cache_dir = default_cache_dir(out_dir)
     # Locked before any worker starts, so a sweep refused here has started none.
     lock = _DirLock(out_dir).acquire()
     backend = None

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import inspect
 import shlex
 from pathlib import Path
 from typing import Mapping
@@ -114,11 +113,12 @@ class CosimTarget:
         if mismatch:
             circuit = apply_mismatch(circuit, MismatchModel.from_mapping(mismatch["model"]), mismatch["seed"]).text
         import circuits.blocks as blocks_pkg
+        from cosim.sweep.fingerprint import code_fingerprint
 
-        # The harness, every block module (children included) and every template.
-        code = [inspect.getsource(harness)]
-        for path in sorted(Path(blocks_pkg.__file__).parent.glob("*.py")):
-            code.append(hashlib.sha256(path.read_bytes()).hexdigest())
+        # The import closure of the harness and of every block module (children included), and
+        # every template.
+        blocks = [f"circuits.blocks.{p.stem}" for p in sorted(Path(blocks_pkg.__file__).parent.glob("*.py"))]
+        code = [code_fingerprint("cosim.cosimulation.harness", *blocks)]
         for template in sorted(TEMPLATE_DIR.glob("*.j2")):
             code.append(hashlib.sha256(template.read_bytes()).hexdigest())
         stream_hash = hashlib.sha256(np.ascontiguousarray(self.stream["I_read_A"]).tobytes()

@@ -37,7 +37,6 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
-import inspect
 import shlex
 from pathlib import Path
 from typing import Callable, Mapping
@@ -57,11 +56,16 @@ def register_target_kind(kind: str, factory: TargetFactory) -> None:
 
 
 def target_kinds() -> list[str]:
-    return sorted(_KINDS)
+    """Registered kinds and those a ``cosim/sweep/target_<kind>.py`` module provides."""
+    here = Path(__file__).parent
+    return sorted(set(_KINDS) | {p.stem[len("target_"):] for p in here.glob("target_*.py")})
 
 
 def make_target(kind: str, name: str | None, options: Mapping[str, object] | None = None):
     """The target of a spec; unknown kinds are refused with the known ones."""
+    if not isinstance(kind, str) or not kind.isidentifier() or not kind.islower():
+        raise InputError(f"{kind!r} is not a target kind; known target kinds: {', '.join(target_kinds())}",
+                         "target")
     if kind not in _KINDS:
         try:
             module = importlib.import_module(f"cosim.sweep.target_{kind}")
@@ -114,7 +118,7 @@ class BlockTarget:
             raise InputError(f"block targets take no target options (got {', '.join(options)})")
         self.block = get_block(name)  # ParameterError listing known blocks
         if name not in characterizable():
-            raise InputError(f"block {name!r} has no characterization (cosim/characterize/{name}.py); "
+            raise InputError(f"block {name!r} names no characterizer; "
                              f"sweepable blocks: {', '.join(characterizable())}")
         self.name = name
         self.options: dict = {}
@@ -124,7 +128,7 @@ class BlockTarget:
         before its first point, so that the first point costs what the others cost)."""
         from circuits.render import render
 
-        importlib.import_module(f"cosim.characterize.{self.name}")
+        importlib.import_module(self.block.characterizer)
         render(self.name, {}, kind="testbench")
 
     def param(self, name: str) -> Param:
@@ -143,13 +147,16 @@ class BlockTarget:
 
     def _compute_code_hash(self) -> str:
         from circuits.model_cards import models_dir
-        import cosim.characterize as characterize_pkg
-
         from circuits.render import TEMPLATE_DIR
+        from cosim.sweep.fingerprint import code_fingerprint
 
-        # Read, not imported: the client needs no characterizer's dependencies (scipy) to hash it.
-        parts = [_module_source(f"cosim.characterize.{self.name}"), inspect.getsource(characterize_pkg),
-                 _module_source(f"circuits.blocks.{self.name}")]
+        # The import closure of the characterizer and of every block module (children are
+        # found by name, not by import), read, not imported: the client needs none of a
+        # characterizer's dependencies (scipy) to hash it.
+        import circuits.blocks as blocks_pkg
+
+        blocks = [f"circuits.blocks.{p.stem}" for p in sorted(Path(blocks_pkg.__file__).parent.glob("*.py"))]
+        parts = [code_fingerprint(self.block.characterizer, *blocks)]
         # Characterizers may render more than the testbench (other templates, harnesses):
         # every template counts, so no edit can leave a stale result in the cache.
         for template in sorted(TEMPLATE_DIR.glob("*.j2")):

@@ -1,0 +1,38 @@
+"""A cached sweep result is keyed by the whole import closure of the code that computed it
+(issue 11, item 11): editing a module a characterizer imports, not just its own file, misses
+the cache."""
+
+import pytest
+
+from cosim.sweep import fingerprint
+from cosim.sweep.targets import BlockTarget
+
+
+def test_the_closure_follows_imports_inside_functions_and_packages():
+    current = fingerprint.import_closure("cosim.characterize.current_neuron")
+    assert "cosim.characterize.fitting" in current  # the tan-sigmoid fit it borrows
+    assert "circuits.blocks.current_neuron" in current and "circuits.params" in current
+    assert "cosim.characterize" in current  # the package's __init__ runs on import
+    opamp = fingerprint.import_closure("cosim.characterize.opamp")
+    assert {"cosim.characterize.opamp_metrics", "cosim.characterize.measures"} <= set(opamp)
+    assert all(m.split(".")[0] in ("circuits", "cosim") for m in opamp)  # numpy, scipy not followed
+
+
+@pytest.mark.parametrize("block, edited", [("current_neuron", "cosim.characterize.fitting"),
+                                           ("opamp", "cosim.characterize.measures"),
+                                           ("gain_chain", "circuits.validate")])
+def test_editing_any_module_of_the_closure_changes_the_cache_key(block, edited, tmp_path, monkeypatch):
+    before = BlockTarget(block, {})._compute_code_hash()
+    original = fingerprint._origin(edited)
+    copy = tmp_path / original.name
+    copy.write_text(original.read_text() + "\n# an edit\n")
+    real = fingerprint._origin.__wrapped__
+    fingerprint._origin.cache_clear()
+    fingerprint._imports_of.cache_clear()
+    monkeypatch.setattr(fingerprint, "_origin", lambda m: copy if m == edited else real(m))
+    try:
+        assert BlockTarget(block, {})._compute_code_hash() != before
+    finally:
+        monkeypatch.undo()
+        fingerprint._imports_of.cache_clear()
+    assert BlockTarget(block, {})._compute_code_hash() == before
