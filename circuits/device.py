@@ -137,5 +137,11 @@ def check_w_max(w_max: float) -> float:
     return check_real("w_max", w_max, 0.0, lo_open=True)
 
 
+#: Boltzmann constant (J/K, exact in SI since 2019) and the nominal temperature of every
+#: simulation (27 C, ngspice's default TNOM and TEMP), for thermal noise 4 k T G.
+BOLTZMANN_J_PER_K = 1.380649e-23
+T_NOMINAL_K = 300.15
+
+
 #: The paper's device (Dankar et al. 2019, sections II-III).
 PAPER = DeviceConstants()

@@ -6,6 +6,7 @@ w_max and gives:
 
     eq. 3   C_nm  = scale * w_nm + C_parallel,   scale = (C_max - C_min)/(2 w_max)  [S]
     eq. 7   I_read_n = V_source * scale * z_n                                       [A]
+            (the column's short-circuit current; its conductance G_col = 2 N C_par + scale sum w)
     eq. 8   V_read_n = G * I_read_n * R_load,    G = lambda/(V_source scale R_load lambda_c)
     eq. 9   V_neuron = 2/(1+exp(-lambda_c V_read)) - 1  (= y_n)                     [V]
     eq. 13  dC = scale * dw                                                         [S]
@@ -68,6 +69,12 @@ class HardwareModel:
     def neuron_V(self, v_read):
         """Eq. 9: differential-pair output (V), equal to y_n."""
         return 2.0 / (1.0 + np.exp(-self.device.lambda_circuit * np.asarray(v_read, float))) - 1.0
+
+    def column_conductance_S(self, sum_w, n_rows: int = 785):
+        """Output conductance of one output node's column (S): every weight cell (eq. 3) and its
+        C_parallel cell (eq. 4) end on the column, so G_col = 2 n_rows C_parallel + scale sum_m w_nm.
+        It depends on the weights only through their sum, not on the inputs."""
+        return 2 * n_rows * self.device.C_parallel_S + self.scale_S * np.asarray(sum_w, dtype=float)
 
     # -- write path ------------------------------------------------------------
     def delta_C_S(self, dw):

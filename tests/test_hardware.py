@@ -88,3 +88,12 @@ def test_bad_device_values():
         DeviceConstants(RA_ohm_m2=-1.0)
     with pytest.raises(InputError, match="w_max"):
         HardwareModel(0.0)
+
+
+def test_column_conductance_is_every_cell_of_the_column():
+    """7.07 S at zero weights (785 x 2 cells of about 4.5 mS); +-w_max everywhere gives the bounds."""
+    hw = HardwareModel(21.54153507143805)
+    assert hw.column_conductance_S(0.0) == pytest.approx(2 * 785 * PAPER.C_parallel_S)
+    assert hw.column_conductance_S(0.0) == pytest.approx(7.0657, rel=1e-4)
+    assert hw.column_conductance_S(785 * hw.w_max) == pytest.approx(785 * (PAPER.C_max_S + PAPER.C_parallel_S))
+    assert hw.column_conductance_S(-785 * hw.w_max) == pytest.approx(785 * (PAPER.C_min_S + PAPER.C_parallel_S))
