@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import sys
 import tempfile
 from pathlib import Path
 
+from circuits.errors import InputError
 from circuits.params import parse_assignments, parse_number
+from circuits.validate import check_real
 from cosim.commands._common import add_engine_option
 from cosim.output.files import to_json
 
@@ -18,6 +21,27 @@ def _parse_pulse(text: str) -> str:
     return pulse_key(text.strip().replace(" ", ""))
 
 
+def _read_path(args):
+    from circuits.device import PAPER
+    from cosim.cosimulation.read_path import ReadPath
+
+    return ReadPath(model=args.read,
+                    v_source_V=parse_number(args.v_source, "v_source_V") if args.v_source else PAPER.V_source_V,
+                    front_end=args.front_end,
+                    c_cell_F=parse_number(args.c_cell, "c_cell_F") if args.c_cell else None,
+                    parasitics=args.parasitics, noise=args.noise, noise_seed=args.noise_seed)
+
+
+def _metric_line(name: str, m: dict, spread: dict | None, unit: str = "") -> str:
+    over = ""
+    if spread and spread.get(f"{name}.nrmse", {}).get("n", 1) > 1:
+        s = spread[f"{name}.nrmse"]
+        over = f" (mean over {s['n']} noise seeds {s['mean']:.4f} +- {s['std']:.4f})"
+    err = m.get(f"max_abs_error_{unit}", m.get("max_abs_error"))
+    return (f"NRMSE {m['nrmse']:.4f}{over}, over RMS {m['nrmse_rms']:.4f}, median rel. error "
+            f"{m['median_rel_error']:.3g}, max |error| {err:.3g}{' ' + unit if unit else ''}, r {m['pearson_r']:.4f}")
+
+
 def _cmd_cosim(args) -> int:
     from cosim.cosimulation import harness
     from cosim.engines import get_engine
@@ -28,38 +52,96 @@ def _cmd_cosim(args) -> int:
         neuron=args.neuron, pulse=_parse_pulse(args.t_pulse) if args.t_pulse else None,
         node=check_node(args.node), epoch=args.epoch, start=start, stop=stop, inputs=tuple(args.input),
         sample_fraction=args.sample_fraction,
-        t_sample=parse_number(args.t_sample, "--t-sample") if args.t_sample else None,
+        t_sample=parse_number(args.t_sample, "t_sample") if args.t_sample else None,
         neuron_overrides=parse_assignments(args.set_neuron), feedback_overrides=parse_assignments(args.set_feedback),
+        read=_read_path(args),
     )
+    if args.require_nrmse is not None:
+        check_real("require_nrmse", args.require_nrmse, 0.0, lo_open=True)
+    n = stop - start
+    if config.read.noise and n > args.chunk:
+        raise InputError(f"noise is simulated in one window of up to --chunk samples; {n} samples were asked "
+                         "for: give a shorter --iterations or a larger --chunk", "noise")
+    if args.read_ladder and n > args.chunk:
+        raise InputError(f"the read-path ladder runs one window of up to --chunk samples; {n} were asked for",
+                         "read_ladder")
     out = Path(args.out)
     stream, source = harness.load_stream(config, args.mnist)
     harness.block_values(config, stream)  # refuse bad --set values before ngspice starts
     harness.print_progress(f"stream: {source}")
-    n = stop - start
     with get_engine(args.engine) as engine, tempfile.TemporaryDirectory(prefix="dwcosim-cosim-") as tmp:
+        if args.read_ladder:
+            return _ladder(args, config, engine, stream, source, out)
+        spread = None
         if n > args.chunk:
             result = harness.run_chunked(config, engine, stream, args.chunk, out / "samples.csv",
                                          progress=harness.print_progress, data_dir=Path(tmp))
         else:
-            result = harness.run(config, engine, stream=stream, progress=harness.print_progress,
-                                 data_dir=Path(tmp))
+            runs, spread = harness.run_seeds(config, engine, stream, args.noise_seeds, harness.print_progress,
+                                             data_dir=Path(tmp))
+            result = runs[0]
     result.source = source
-    paths = harness.write_outputs(result, out)
+    paths = harness.write_outputs(result, out, over_seeds=spread)
     data = harness.results_dict(result)
+    if spread:
+        data["over_noise_seeds"] = spread
+    m = result.metrics
+    nrmse = spread["i_write.nrmse"]["mean"] if spread else m["i_write"]["nrmse"]
     if args.json:
         print(to_json(data))
     else:
-        m = result.metrics
-        print(f"{config.neuron_block} + sgd_feedback, {config.pulse} per sample, node {config.node}, "
-              f"iterations {start}:{stop} ({source})")
-        print(f"  i_write: NRMSE {m['i_write']['nrmse']:.4f}, max |error| {m['i_write']['max_abs_error_A']:.3g} A, "
-              f"r {m['i_write']['pearson_r']:.4f}")
-        print(f"  y:       NRMSE {m['y']['nrmse']:.4f}, max |error| {m['y']['max_abs_error']:.3g}, "
-              f"r {m['y']['pearson_r']:.4f}")
+        print(f"{config.neuron_block} + sgd_feedback, {config.pulse} pulses, {config.t_sample_s * 1e9:g} ns per sample, "
+              f"node {config.node}, iterations {start}:{stop} ({source})")
+        rp = data["read_path"]
+        print(f"  read path: {rp['label']}" + (f", front end {rp['front_end']}" if rp.get("front_end") else "")
+              + f", V_source {config.read.v_source_V:g} V; leaves out: {'; '.join(rp['leaves_out'])}")
+        print(f"  i_write: {_metric_line('i_write', m['i_write'], spread, 'A')}")
+        print(f"  y:       {_metric_line('y', m['y'], spread)}")
         print(f"  settling margin: min {m['settling_margin_s']['min'] * 1e9:.3f} ns, "
-              f"{m['settling_margin_s']['samples_unsettled']} samples unsettled at the sampling point")
+              f"{m['settling_margin_s']['samples_unsettled']} of {len(result.samples)} samples unsettled "
+              "(not settled to 1 % of full scale, or late)")
         print(f"  wall {result.wall_s:.2f} s (ngspice {result.ngspice_s:.2f} s); wrote " + ", ".join(map(str, paths)))
-    return 0
+    return _require(args, nrmse)
+
+
+def _require(args, nrmse: float) -> int:
+    if args.require_nrmse is None:
+        return 0
+    ok = nrmse <= args.require_nrmse
+    print(f"{'PASS' if ok else 'FAIL'}: i_write NRMSE {nrmse:.4f} {'<=' if ok else '>'} {args.require_nrmse:g} "
+          "(--require-nrmse)", file=sys.stderr)
+    return 0 if ok else 1
+
+
+def _ladder(args, config, engine, stream, source, out: Path) -> int:
+    """The honest Fig. 7: ideal, norton, + parasitics, + noise, side by side."""
+    from cosim.cosimulation import harness
+    from cosim.output.files import write_json
+
+    rows = harness.read_ladder(config, engine, stream, args.noise_seeds, harness.print_progress)
+    paths = []
+    for row in rows:
+        row["result"].source = source
+        slug = row["label"].replace(" + ", "_")
+        paths += harness.write_outputs(row["result"], out / slug, over_seeds=row["over_seeds"])
+    data = {"configuration": {"neuron": config.neuron_block, "t_pulse": config.pulse, "t_sample_s": config.t_sample_s,
+                              "node": config.node, "iterations": [config.start, config.stop], "stream_source": source},
+            "ladder": [{k: v for k, v in row.items() if k != "result"} for row in rows]}
+    paths.append(out / "read_ladder.json")
+    write_json(paths[-1], data)
+    paths.append(harness.ladder_png(rows, config, out / "read_ladder.png"))
+    if args.json:
+        print(to_json(data))
+    else:
+        print(f"{config.neuron_block}, {config.pulse} pulses, {config.t_sample_s * 1e9:g} ns per sample ({source}): "
+              "what the ideal read path hides")
+        for row in rows:
+            s = row["over_seeds"]["i_write.nrmse"]
+            spread = f" +- {s['std']:.4f} over {s['n']} seeds" if s["n"] > 1 else ""
+            print(f"  {row['label']:<30} i_write NRMSE {s['mean']:.4f}{spread}, y NRMSE "
+                  f"{row['over_seeds']['y.nrmse']['mean']:.4f}; leaves out: {'; '.join(row['read_path']['leaves_out'])}")
+        print("  wrote " + ", ".join(map(str, paths)))
+    return _require(args, rows[-1]["over_seeds"]["i_write.nrmse"]["mean"])
 
 
 def register(sub) -> None:
@@ -96,6 +178,33 @@ def register(sub) -> None:
     p.add_argument("--mnist", default=None, metavar="DIR",
                    help="MNIST directory (else $MNIST_DIR, else the cache; without MNIST the committed golden "
                         "stream is used when it covers the request)")
+    r = p.add_argument_group("read path (docs/read_path.md)")
+    r.add_argument("--read", choices=("ideal", "norton", "column"), default="ideal",
+                   help="ideal: the analytic I_read as an ideal current source (the paper's assumption; default); "
+                        "norton: the column's short-circuit current with its output conductance G_col (about 7 S) "
+                        "and capacitance; column: the node's real 785-row column (slow: validation windows)")
+    r.add_argument("--v-source", default=None, metavar="VOLTS",
+                   help="read voltage per unit input, 100u .. 500m (default 1m, the paper's); the neuron's input scale "
+                        "follows it")
+    r.add_argument("--front-end", default=None, metavar="NAME",
+                   help="between the column and the neuron: voltage neuron 'recalibrated' (default: eq. 8's gain x "
+                        "(1 + G_col R_load), trims solved on the loaded input) or 'direct'; current neuron 'direct'")
+    r.add_argument("--c-cell", default=None, metavar="FARADS",
+                   help="capacitance per cell on the column line, 0 .. 20f (default 1.25f, an assumption)")
+    r.add_argument("--parasitics", action="store_true",
+                   help="put the neuron's c_in and c_load (--set-neuron) in the circuit")
+    r.add_argument("--noise", action="store_true",
+                   help="thermal noise of the column (and R_load) and the front end's input noise, seeded")
+    r.add_argument("--noise-seed", type=int, default=0, metavar="S", help="first noise seed (default 0)")
+    r.add_argument("--noise-seeds", type=int, default=5, metavar="N",
+                   help="noise seeds to run; NRMSE reported as mean and spread (default 5)")
+    r.add_argument("--read-ladder", action="store_true",
+                   help="run ideal, norton, norton + parasitics and norton + parasitics + noise side by side "
+                        "(the honest Fig. 7)")
+    p.add_argument("--require-nrmse", type=float, default=None, metavar="X",
+                   help="exit 1 when the i_write NRMSE (mean over noise seeds) is above X (for scripts and CI)")
     p.add_argument("--json", action="store_true", help="print results as JSON on stdout")
     p.add_argument("--out", default="dwcosim-out", metavar="DIR", help="output directory (default ./dwcosim-out)")
-    p.set_defaults(func=_cmd_cosim, field_flags={"pulse": "--t-pulse", "inputs": "--input"})
+    p.set_defaults(func=_cmd_cosim, field_flags={"pulse": "--t-pulse", "inputs": "--input", "v_source_V": "--v-source",
+                                                 "c_cell_F": "--c-cell", "neuron_overrides": "--set-neuron",
+                                                 "feedback_overrides": "--set-feedback"})

@@ -26,6 +26,7 @@ import csv
 import importlib
 import io
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,10 +41,12 @@ from circuits.render import instance_card, model_include, port_nets, render_subc
 from circuits.device import PAPER, PULSE_WIDTHS_S, pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
-from cosim.presets import NEURONS, PAPER_PULSE
+from cosim.presets import NEURONS, PAPER_PULSE, PRESETS
 from circuits.hardware import HardwareModel
+from cosim.cosimulation.read_path import (ReadPath, build_read_path, calibrate_loaded_chain,
+                                           column_conductance_per_sample, loaded_voltage_neuron_overrides)
 from cosim.cosimulation.stimulus import HeldStream, source_card
-from cosim.cosimulation.waveform import compare, sample, settling_margins
+from cosim.cosimulation.waveform import compare, sample, settling_margins, unsettled_samples
 
 FEEDBACK = "sgd_feedback"
 R_WRITE_OHM = PAPER.R_write_ohm
@@ -65,9 +68,13 @@ class CosimConfig:
     t_sample: float | None = None  # time per sample (s); None: the write pulse width
     neuron_overrides: Mapping[str, object] = field(default_factory=dict)
     feedback_overrides: Mapping[str, object] = field(default_factory=dict)
+    read: ReadPath = field(default_factory=ReadPath)  # what feeds the neuron (cosim.cosimulation.read_path)
 
     def __post_init__(self) -> None:
         check_choice("neuron", self.neuron, NEURONS)
+        if not isinstance(self.read, ReadPath):
+            raise InputError(f"must be a ReadPath, got {type(self.read).__name__}", "read")
+        self.read.front_end_for(self.neuron)  # a front end of another neuron is refused here
         object.__setattr__(self, "pulse", pulse_key(self.pulse or PAPER_PULSE[self.neuron]))
         check_int("node", self.node, 1, 10)
         check_int("epoch", self.epoch, 1)
@@ -131,13 +138,42 @@ def neuron_input_overrides(block_name: str, w_max: float) -> dict:
     return dict(adapter(w_max)) if adapter else {"w_max": w_max}
 
 
+#: Neuron parameters the co-simulation puts in its circuit although their block uses them only in
+#: its testbench: the input and output capacitances, with ``read.parasitics``.
+PARASITIC_PARAMS = ("c_in", "c_load")
+
+
+def _refuse_unused(block, overrides: Mapping[str, object], field_name: str, parasitics: bool) -> None:
+    """A parameter the co-simulated circuit never sees is refused, not echoed into the results."""
+    for name in overrides:
+        if name not in block.schema:
+            continue  # resolve() names the unknown parameter
+        description = block.schema[name].description
+        if description.startswith("testbench:") or description.startswith("characterization:"):
+            if name in PARASITIC_PARAMS and not parasitics:
+                raise InputError(f"{name} is a parasitic capacitance: it is in the co-simulated circuit only with "
+                                 "parasitics on (cosim --parasitics)", field_name)
+            if name not in PARASITIC_PARAMS:
+                raise InputError(f"{name} is a {block.name} testbench setting ({description}); the "
+                                 "co-simulation does not use it", field_name)
+
+
 def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
-    """Validated parameters of the neuron and feedback blocks for this stream."""
+    """Validated parameters of the neuron and feedback blocks for this stream.
+
+    The neuron's input scale follows w_max (eq. 7) and the read path: a larger V_source gives
+    v_scale times the current per unit z, and the loaded R_load path recalibrates eq. 8's gain."""
     hw = HardwareModel(float(stream["w_max"]))
     neuron = get_block(config.neuron_block)
-    neuron_values = neuron.resolve({**neuron_input_overrides(neuron.name, hw.w_max), **config.neuron_overrides})
-    y_scale = neuron.scales(neuron_values)["y_V"]
     feedback = get_block(FEEDBACK)
+    _refuse_unused(neuron, config.neuron_overrides, "neuron_overrides", config.read.parasitics)
+    _refuse_unused(feedback, config.feedback_overrides, "feedback_overrides", False)
+    inputs = neuron_input_overrides(neuron.name, hw.w_max / config.read.v_scale)
+    if config.read.front_end_for(config.neuron) == "recalibrated":
+        g_col = float(np.mean(column_conductance_per_sample(stream)))
+        inputs.update(loaded_voltage_neuron_overrides(inputs, g_col, 1.0))
+    neuron_values = neuron.resolve({**inputs, **config.neuron_overrides})
+    y_scale = neuron.scales(neuron_values)["y_V"]
     feedback_values = feedback.resolve({
         "y_scale_v": y_scale,
         "n_inputs": len(config.inputs),
@@ -147,11 +183,17 @@ def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
     return neuron_values, feedback_values
 
 
-def build_circuit(config: CosimConfig, stream: Mapping, data_dir: Path | None = None) -> tuple[str, list]:
-    """The co-simulation netlist (title first, no .end) and its transient analysis."""
+def build_circuit(config: CosimConfig, stream: Mapping, data_dir: Path | None = None,
+                  values: tuple[dict, dict] | None = None) -> tuple[str, list]:
+    """The co-simulation netlist (title first, no .end) and its transient analysis.
+    ``values``: the (neuron, feedback) values to use, default :func:`block_values`."""
+    return _build(config, stream, data_dir, values)[:2]
+
+
+def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values) -> tuple[str, list, dict]:
     neuron = get_block(config.neuron_block)
     feedback = get_block(FEEDBACK)
-    nv, fv = block_values(config, stream)
+    nv, fv = values if values is not None else block_values(config, stream)
     T = config.t_sample_s
     edge = config.edge_fraction * T
 
@@ -163,14 +205,25 @@ def build_circuit(config: CosimConfig, stream: Mapping, data_dir: Path | None = 
              f".include {model_include()}",
              render_subckt(neuron, nv, "neuron"),
              render_subckt(feedback, fv, "feedback")]
+    r_load = None
+    if config.read.front_end_for(config.neuron) == "recalibrated":
+        from circuits.blocks.gain_chain import BLOCK as CHAIN
+
+        r_load = CHAIN.resolve({})["r_load"]
+    read = build_read_path(config.read, config.neuron, stream, T, edge, data_dir, r_load)
     nets_n = port_nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
-    nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = "iin"
+    nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = read.input_node
     nets_f = port_nets(feedback, fv, "f", {})
     for block, values, tag in ((neuron, nv, "n"), (feedback, fv, "f")):
         for port in block.port_list(values):
             if port.kind == "supply":
                 lines.append(f"v{port.name}_{tag} {port.name}_{tag} 0 dc {spice_number(values[port.bias_param])}")
-    lines.append(source_card("iread", "0", "iin", held(stream["I_read_A"]), "i", data_dir))
+    lines += read.lines
+    if config.read.parasitics:  # the neuron's capacitances, as its testbench has them
+        if "c_in" in nv:
+            lines.append(f"cin_n {read.input_node} 0 {spice_number(nv['c_in'])}")
+        if "c_load" in nv:
+            lines += [f"cload_p yp 0 {spice_number(nv['c_load'])}", f"cload_n yn 0 {spice_number(nv['c_load'])}"]
     lines.append(source_card("vytgt", "ytgt", "0", held(np.asarray(stream["Y"]) * fv["ytgt_scale_v"]), "v", data_dir))
     for k, m in enumerate(config.inputs, start=1):
         x = np.asarray(stream["x_input"][str(m)]) * fv["x_scale_v"]
@@ -182,25 +235,34 @@ def build_circuit(config: CosimConfig, stream: Mapping, data_dir: Path | None = 
         # i(vm_<w>) is the write current through that synapse's heavy-metal layer.
         lines.append(f"vm_{w} {w} {w}_hm 0")
         lines.append(f"rwrite_{w} {w}_hm 0 {spice_number(R_WRITE_OHM)}")
-    lines.append(".save v(yp) v(yn) v(iin) v(dw) " + " ".join(f"i(vm_{w})" for w in writes))
+    lines.append(f".save v(yp) v(yn) v({read.input_node}) v(dw) " + " ".join(f"i(vm_{w})" for w in writes))
     n = len(stream["I_read_A"])
-    # The filesource adds no breakpoints: bound the step so every edge is resolved.
+    # The filesource adds no breakpoints: bound the step so every edge (and noise point) is resolved.
     tran = Tran(step_s=T / 50, stop_s=n * T, start_s=0.0, max_step_s=min(edge, T / 50))
-    return "\n".join(lines) + "\n", [tran]
+    return "\n".join(lines) + "\n", [tran], read.notes
 
 
-#: A sample counts as settled when its write current stayed within 1 % of the analytic
-#: range for at least this fraction of the sample period before it was read.
+#: A sample counts as settled when its write current stayed within 1 % of full scale (the
+#: analytic range) of its end-of-sample value for at least this fraction of the sample period
+#: before it was read, and moved towards the sample's own analytic value (waveform.unsettled_samples).
 SETTLED_FRACTION = 0.05
+SETTLING_BAND = 0.01
+
+
+def _full_scale(i_a) -> float:
+    return float(np.ptp(i_a)) or float(np.max(np.abs(i_a))) or 1.0
 
 
 def _metrics(config: CosimConfig, i_c, i_a, y_c, y_a, margins) -> dict:
     T = config.t_sample_s
+    unsettled = unsettled_samples(margins, i_c, i_a, T, SETTLING_BAND * _full_scale(i_a), SETTLED_FRACTION)
     return {"i_write": compare(i_c, i_a).as_dict("A"), "y": compare(y_c, y_a).as_dict(),
             "settling_margin_s": {"min": float(np.min(margins)), "median": float(np.median(margins)),
-                                  "samples_unsettled": int(np.sum(margins < SETTLED_FRACTION * T)),
-                                  "settled_means": f"within 1 % of the analytic range for the last "
-                                                   f"{100 * SETTLED_FRACTION:g} % of the period before sampling"},
+                                  "samples_unsettled": int(np.sum(unsettled)),
+                                  "settled_means": f"within {100 * SETTLING_BAND:g} % of full scale of its "
+                                                   f"end-of-sample value for the last {100 * SETTLED_FRACTION:g} % "
+                                                   "of the period before sampling, and moved towards the "
+                                                   "sample's own analytic value"},
             "sample_point_s": config.sample_fraction * T}
 
 
@@ -216,6 +278,7 @@ class CosimResult:
     feedback_values: dict
     wall_s: float
     ngspice_s: float
+    read_path: dict = field(default_factory=dict)  # what the read path was built with (G_col, noise, ...)
 
 
 def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, progress=None,
@@ -226,10 +289,20 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
     if stream is None:
         stream, source = load_stream(config, mnist)
     nv, fv = block_values(config, stream)
-    circuit, analyses = build_circuit(config, stream, data_dir)
-    if progress:
-        progress(f"simulating {len(stream['I_read_A'])} samples of {config.pulse} ({source})")
-    result = engine.run(circuit, analyses, timeout_s=timeout_s)
+    calibration = None
+    if config.read.front_end_for(config.neuron) == "recalibrated":
+        g_col = float(np.mean(column_conductance_per_sample(stream)))
+        if progress:
+            progress(f"calibrating the loaded R_load path (G_col {g_col:.4g} S): offset trim and gain correction")
+        calibration = calibrate_loaded_chain(engine, nv, g_col)
+        trims = {k: v for k, v in calibration.items() if k in nv}
+        nv = get_block(config.neuron_block).resolve({**nv, **trims, **config.neuron_overrides})
+    with tempfile.TemporaryDirectory(prefix="dwcosim-cosim-") as scratch:
+        circuit, analyses, notes = _build(config, stream, Path(data_dir or scratch), (nv, fv))
+        if progress:
+            progress(f"simulating {len(stream['I_read_A'])} samples of {config.pulse} ({source}; "
+                     f"read path {config.read.label()})")
+        result = engine.run(circuit, analyses, timeout_s=timeout_s)
     t = result["time"]
     T = config.t_sample_s
     held = HeldStream(np.asarray(stream["I_read_A"], float), T, config.edge_fraction * T)
@@ -241,8 +314,7 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
     i_c = sample(t, i_wave, at)
     i_a = np.asarray(stream["i_write_bias_A"][config.pulse], float)
     y_a = np.asarray(stream["y"], float)
-    span = float(np.ptp(i_a)) or float(np.max(np.abs(i_a))) or 1.0
-    margins = settling_margins(t, i_wave, T, config.sample_fraction, 0.01 * span)
+    margins = settling_margins(t, i_wave, T, config.sample_fraction, SETTLING_BAND * _full_scale(i_a))
     samples = [{"iteration": int(it), "I_read_A": float(ir), "Y": float(Y), "y_analytic": float(ya),
                 "y_circuit": float(yc), "i_write_analytic_A": float(ia), "i_write_circuit_A": float(ic),
                 "settling_margin_s": float(mg)}
@@ -258,9 +330,11 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
         for s, v in zip(samples, ia):
             s[f"i_write_input_{m}_analytic_A"] = float(v)
     waveforms = {"time_s": t, "y": y_wave, "i_write_A": i_wave}
+    if calibration is not None:
+        notes["calibration"] = calibration
     return CosimResult(config=config, source=source, stream=stream, samples=samples, metrics=metrics,
                        waveforms=waveforms, neuron_values=nv, feedback_values=fv,
-                       wall_s=time.perf_counter() - start, ngspice_s=result.elapsed_s)
+                       wall_s=time.perf_counter() - start, ngspice_s=result.elapsed_s, read_path=notes)
 
 
 def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path: Path,
@@ -313,6 +387,65 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
                        ngspice_s=ngspice_s)
 
 
+#: Noise seeds a noisy read path is run with by default: the NRMSE is reported as mean and spread.
+NOISE_SEEDS = 5
+#: Metrics summarised over the noise seeds (mean, standard deviation, min, max).
+SEED_METRICS = (("i_write", "nrmse"), ("i_write", "nrmse_rms"), ("i_write", "median_rel_error"),
+                ("y", "nrmse"), ("y", "nrmse_rms"))
+
+
+def run_seeds(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SEEDS, progress=None,
+              data_dir: Path | None = None) -> tuple[list[CosimResult], dict]:
+    """A noisy read path over ``seeds`` noise seeds (``config.read.noise_seed`` and the next ones):
+    the runs and the spread of their metrics {"i_write.nrmse": {"mean", "std", "min", "max", "n"}, ...}.
+    Without noise: one run (spread 0)."""
+    import dataclasses
+
+    check_int("noise_seeds", seeds, 1, 1000)
+    n = seeds if config.read.noise else 1
+    runs = []
+    for k in range(n):
+        read = dataclasses.replace(config.read, noise_seed=config.read.noise_seed + k)
+        runs.append(run(dataclasses.replace(config, read=read), engine, stream=stream, data_dir=data_dir))
+        if progress and n > 1:
+            progress(f"noise seed {read.noise_seed}: i_write NRMSE {runs[-1].metrics['i_write']['nrmse']:.4f} "
+                     f"({k + 1}/{n})")
+    spread = {}
+    for group, name in SEED_METRICS:
+        values = np.array([r.metrics[group][name] for r in runs], float)
+        spread[f"{group}.{name}"] = {"mean": float(np.mean(values)), "std": float(np.std(values, ddof=1)) if n > 1
+                                     else 0.0, "min": float(values.min()), "max": float(values.max()), "n": n}
+    return runs, spread
+
+
+#: The read-path ladder of the honest Fig. 7: what each step adds to the paper's ideal source.
+LADDER = (("ideal", {}), ("norton", {"model": "norton"}),
+          ("norton + parasitics", {"model": "norton", "parasitics": True}),
+          ("norton + parasitics + noise", {"model": "norton", "parasitics": True, "noise": True}))
+
+
+def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SEEDS, progress=None) -> list[dict]:
+    """``config`` with each read path of :data:`LADDER` (keeping its V_source, front end and cell
+    capacitance for the loaded steps): label, read-path notes, metrics of the first run, and the
+    spread over noise seeds."""
+    import dataclasses
+
+    rows = []
+    base = config.read
+    for label, changes in LADDER:
+        if changes:
+            read = ReadPath(v_source_V=base.v_source_V, front_end=base.front_end, c_cell_F=base.c_cell_F,
+                            noise_seed=base.noise_seed, **changes)
+        else:
+            read = ReadPath(v_source_V=base.v_source_V)
+        if progress:
+            progress(f"read path: {label}")
+        runs, spread = run_seeds(dataclasses.replace(config, read=read), engine, stream, seeds, progress)
+        rows.append({"label": label, "read_path": results_dict(runs[0])["read_path"],
+                     "metrics": runs[0].metrics, "over_seeds": spread, "result": runs[0]})
+    return rows
+
+
 _WORKER_ENGINE = None
 
 
@@ -360,6 +493,8 @@ def results_dict(res: CosimResult) -> dict:
         "iterations": [c.start, c.stop], "inputs": list(c.inputs), "stream_source": res.source,
         "w_max": float(res.stream["w_max"]), "sample_fraction": c.sample_fraction,
         "neuron_parameters": res.neuron_values, "feedback_parameters": res.feedback_values,
+        "read_path": {"label": c.read.label(), "model": c.read.model, "parasitics": c.read.parasitics,
+                      "noise": c.read.noise, **res.read_path, "leaves_out": c.read.idealisations(c.neuron)},
         "metrics": res.metrics, "samples": res.samples, "wall_time_s": res.wall_s, "ngspice_time_s": res.ngspice_s,
     }
 
@@ -380,15 +515,19 @@ def output_tag(config: CosimConfig) -> str:
     return tag
 
 
-def write_outputs(res: CosimResult, out: Path) -> list[Path]:
+def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None) -> list[Path]:
     """results.json, samples.csv, fig7a_iread.png and fig7b_iwrite.png (voltage neuron) or
-    fig7c_iwrite.png (current neuron) under ``out``."""
+    fig7c_iwrite.png (current neuron) under ``out``; ``over_seeds``: the metrics' spread over
+    noise seeds (:func:`run_seeds`), written into results.json."""
     from cosim.output.files import atomic_write_text, write_json
     from cosim.output.plotting import new_figure, save_figure
 
     out = Path(out)
     paths = [out / "results.json", out / "samples.csv"]
-    write_json(paths[0], results_dict(res))
+    data = results_dict(res)
+    if over_seeds:
+        data["over_noise_seeds"] = over_seeds
+    write_json(paths[0], data)
     atomic_write_text(paths[1], samples_csv(res.samples))
     T = res.config.t_sample_s
     it = np.array([s["iteration"] for s in res.samples])
@@ -409,17 +548,43 @@ def write_outputs(res: CosimResult, out: Path) -> list[Path]:
             label="analytic (eq. 14)")
     m = res.metrics["i_write"]
     ax.set_ylabel("i_write bias (uA)")
-    ax.set_title(f"{res.config.neuron_block}, {res.config.pulse}: NRMSE {m['nrmse']:.3f}, r {m['pearson_r']:.3f}")
+    ax.set_title(f"{res.config.neuron_block}, {res.config.pulse}, read path {res.config.read.label()}: "
+                 f"NRMSE {m['nrmse']:.3f}, r {m['pearson_r']:.3f}", fontsize=9)
     ax.legend(loc="best", fontsize=8)
     ax2.plot(tw, res.waveforms["y"], "-", lw=1.2, label="circuit y")
     ax2.plot(t_ns + res.config.sample_fraction * T * 1e9, [s["y_analytic"] for s in res.samples], "--o", ms=3,
              lw=1, label="analytic y")
-    ax2.set_xlabel("time (ns)")
+    ax2.set_xlabel("time (ns); leaves out: " + "; ".join(res.config.read.idealisations(res.config.neuron)),
+                   fontsize=7)
     ax2.set_ylabel("y")
     ax2.legend(loc="best", fontsize=8)
     fig_name = "fig7b" if res.config.neuron == "voltage" else "fig7c"
     paths.append(save_figure(fig, out / f"{fig_name}_iwrite.png"))
     return paths
+
+
+def ladder_png(rows: list[dict], config: CosimConfig, path: Path) -> Path:
+    """Bars of i_write and y NRMSE (mean, and the spread over noise seeds) for each read-path step."""
+    from cosim.output.plotting import new_figure, save_figure
+
+    fig, ax = new_figure(size=(7.5, 4.2))
+    labels = [r["label"] for r in rows]
+    x = np.arange(len(rows))
+    for k, (group, colour) in enumerate((("i_write", "C0"), ("y", "C1"))):
+        s = [r["over_seeds"][f"{group}.nrmse"] for r in rows]
+        ax.bar(x + (k - 0.5) * 0.38, [v["mean"] for v in s], 0.38, yerr=[v["std"] for v in s], capsize=3,
+               color=colour, label=f"{group} NRMSE")
+    ax.set_yscale("log")
+    ax.set_xticks(x, [lbl.replace(" + ", "\n+ ") for lbl in labels], fontsize=8)
+    ax.set_ylabel("NRMSE (over the analytic range)")
+    target = next((p.i_write_nrmse_target for p in PRESETS.values()
+                   if (p.neuron, p.pulse, p.sample_time_s) == (config.neuron, config.pulse, config.t_sample_s)), None)
+    if target:
+        ax.axhline(target, color="k", ls=":", lw=1, label=f"the figure's target {target:g}")
+    ax.set_title(f"What the ideal read path hides: {config.neuron_block}, {config.pulse} pulses, "
+                 f"{config.t_sample_s * 1e9:g} ns per sample", fontsize=9)
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
 
 
 def print_progress(message: str) -> None:

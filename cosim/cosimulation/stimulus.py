@@ -103,3 +103,69 @@ def source_card(element: str, node_p: str, node_n: str, stream: HeldStream, kind
     if data_dir is None:
         raise ValueError(f"streams over {PWL_MAX_SAMPLES} samples need a data_dir for the filesource")
     return filesource_card(element, node_p, node_n, stream, kind, Path(data_dir) / f"{element}.txt")
+
+
+@dataclass(frozen=True)
+class SampledWaveform:
+    """Values on a uniform time grid ``t_k = k dt``, linearly interpolated between them (a noise
+    waveform: unlike :class:`HeldStream`, nothing is held)."""
+
+    values: np.ndarray
+    dt_s: float
+
+    def __post_init__(self) -> None:
+        values = np.asarray(self.values, dtype=float)
+        if values.ndim != 1 or len(values) < 2 or not np.all(np.isfinite(values)):
+            raise ValueError("waveform values must be a 1-D array of at least 2 finite numbers")
+        if not self.dt_s > 0:
+            raise ValueError(f"time step {self.dt_s} must be > 0")
+        object.__setattr__(self, "values", values)
+
+    def corners(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.arange(len(self.values)) * self.dt_s, self.values
+
+    def filesource_card(self, element: str, node_p: str, node_n: str, kind: str, data_file: Path) -> str:
+        """The waveform as an XSPICE filesource (no breakpoints: the transient's maximum step must
+        resolve ``dt_s``)."""
+        return filesource_card(element, node_p, node_n, self, kind, data_file)
+
+
+#: Outputs per XSPICE filesource: ngspice 39 reads each data line into a buffer of about 512
+#: characters and misreads longer lines (measured: 30 columns at 12 digits gave the last output
+#: the value of its neighbour; 400 columns crashed ngspice), so wide sources are split into
+#: groups whose lines stay near 420 characters.
+FILESOURCE_MAX_OUTPUTS = 20
+
+
+def filesource_vector_card(element: str, nodes: list[str], streams: list[HeldStream], data_file: Path) -> str:
+    """XSPICE filesources driving every node of ``nodes`` (each to ground, as voltages), in groups of
+    :data:`FILESOURCE_MAX_OUTPUTS` (one data file ``<data_file stem>_<k>.txt`` each, columns
+    ``time v1 v2 ...``); the streams share their sample time and edge."""
+    if not nodes or len(nodes) != len(streams):
+        raise ValueError("one stream per node, at least one")
+    if len(nodes) > FILESOURCE_MAX_OUTPUTS:
+        data_file = Path(data_file)
+        groups = range(0, len(nodes), FILESOURCE_MAX_OUTPUTS)
+        return "\n".join(filesource_vector_card(f"{element}_{k // FILESOURCE_MAX_OUTPUTS}",
+                                                 nodes[k:k + FILESOURCE_MAX_OUTPUTS],
+                                                 streams[k:k + FILESOURCE_MAX_OUTPUTS],
+                                                 data_file.with_name(f"{data_file.stem}_{k // FILESOURCE_MAX_OUTPUTS}"
+                                                                     f"{data_file.suffix}"))
+                          for k in groups)
+    times = streams[0].corners()[0]
+    columns = [times]
+    for s in streams:
+        t, v = s.corners()
+        if len(t) != len(times) or not np.array_equal(t, times):
+            raise ValueError("the streams of one filesource must share their sample times")
+        columns.append(v)
+    name = spice_identifier(element, "source name")
+    data_file = Path(data_file).resolve()
+    path = spice_path(str(data_file), "filesource data file")
+    np.savetxt(data_file, np.column_stack(columns), fmt="%.12e")
+    ports = " ".join(f"{spice_node(n)} 0" for n in nodes)
+    zeros, ones = " ".join("0" for _ in nodes), " ".join("1" for _ in nodes)
+    return "\n".join([f"a{name} %vd([{ports}]) {name}_src",
+                      f".model {name}_src filesource (file=\"{path}\"",
+                      f"+ amploffset=[{zeros}]", f"+ amplscale=[{ones}]",
+                      "+ timeoffset=0 timescale=1 timerelative=false amplstep=false)"])

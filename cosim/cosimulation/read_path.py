@@ -1,0 +1,322 @@
+"""The read path in front of the neuron: what one output node's crossbar column presents to it.
+
+The paper (and dwcosim until now) drives the neuron with the analytic I_read as an ideal
+current source. A real column is 785 rows x 2 cells (eq. 3: the weight cell; eq. 4: the
+C_parallel cell driven by -V) of about 4.5 mS each: about 7 S, 0.14 Ohm. Read-path models
+(:attr:`ReadPath.model`):
+
+- ``ideal``: the analytic I_read (x V_source / 1 mV) as an ideal current source, as before;
+- ``norton``: per sample, the column's short-circuit current I_sc = V_source scale z (eq. 7)
+  in parallel with its output conductance G_col(k) = 2 N C_parallel + scale sum_m w_m(k)
+  (:meth:`circuits.hardware.HardwareModel.column_conductance_S`, per sample from the weights)
+  and the column's capacitance C_col = 2 N c_cell (cell, via and wire per cell; an assumption,
+  stated with the result);
+- ``column``: the node's real column: the bias row at V_source, 784 rows at V_source x_m(k) and
+  their inverted copies, one weight cell per row whose conductance follows that sample's weight
+  (eq. 3), one C_parallel cell per row (eq. 4). For validation windows: ``norton`` equals it.
+
+Front ends between the column node and the neuron (:data:`FRONT_ENDS`):
+
+- ``direct``: the neuron's input on the column node as it is (what the paper's schematic does);
+- ``recalibrated`` (voltage neuron): the paper's R_load path with eq. 8's gain multiplied by
+  (1 + G_col R_load), since the column takes the rest of I_sc, and the chain's offset trim and
+  gain correction solved again for that gain on the loaded input (:func:`calibrate_loaded_chain`).
+
+Parasitics (``parasitics``): the neuron's input capacitance ``c_in`` (current neuron) and output
+loads ``c_load`` (both neurons) in the circuit. Noise (``noise``): the column's thermal noise
+4kT G_col, R_load's 4kT/R_load, and the front end's input voltage noise e_n times the conductance
+it sees, as one seeded current source on the column node (numpy Gaussian samples every T/25,
+linearly interpolated, through the XSPICE filesource: ngspice 39's ``trnoise`` cannot be seeded,
+docs/read_path.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from circuits.device import BOLTZMANN_J_PER_K, PAPER, T_NOMINAL_K
+from circuits.errors import InputError
+from circuits.hardware import HardwareModel
+from circuits.params import spice_number
+from circuits.validate import check_choice, check_int, check_real
+from cosim.cosimulation.stimulus import HeldStream, SampledWaveform, filesource_vector_card, source_card
+
+READ_MODELS = ("ideal", "norton", "column")
+#: Front ends per neuron kind; the first is the default for a loaded column.
+FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct",)}
+#: Rows of one column: the bias row and the 784 inputs.
+N_ROWS = 785
+#: Capacitance per cell on the column line (F): MgO junction 0.25-2.2 fF, column wire 0.1-0.4 fF,
+#: via 0.02-0.1 fF: 1.25 fF is the middle of 0.37..2.7 fF (hand estimate, docs/read_path.md).
+C_CELL_F = 1.25e-15
+#: Noise samples per sample period (the source's bandwidth is about 1/(3 T/25)).
+NOISE_POINTS_PER_SAMPLE = 25
+#: Input voltage noise density of each front end (V/sqrt(Hz)), white part, measured with ngspice
+#: ``.noise`` (docs/read_path.md): the gain chain's first stage (op-amp 7.6 nV plus its ~10 kOhm
+#: gain resistors) is 15.3 nV/sqrt(Hz) referred to its input. The direct current-neuron input adds
+#: none here: its pair's own noise is not modelled (stated with the result).
+FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.3e-9, "direct": 0.0}
+
+
+@dataclass(frozen=True)
+class ReadPath:
+    """How the neuron is fed: read-path model, read voltage, front end, parasitics, noise."""
+
+    model: str = "ideal"
+    v_source_V: float = PAPER.V_source_V
+    front_end: str | None = None  # None: the neuron's default (FRONT_ENDS[neuron][0]) for norton/column
+    c_cell_F: float | None = None  # None: C_CELL_F for norton/column
+    parasitics: bool = False
+    noise: bool = False
+    noise_seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_choice("read", self.model, READ_MODELS)
+        check_real("v_source_V", self.v_source_V, 1e-4, 0.5, unit="V")
+        check_int("noise_seed", self.noise_seed, 0, 2 ** 32 - 1)
+        if self.model == "ideal":
+            for name, value in (("front_end", self.front_end), ("c_cell_F", self.c_cell_F)):
+                if value is not None:
+                    raise InputError("needs a column: give read = norton or column (the ideal read path "
+                                     "is a current source with no column and no front end)", name)
+            if self.noise:
+                raise InputError("needs a column: give read = norton or column (an ideal current source "
+                                 "has no thermal noise to model)", "noise")
+        if self.c_cell_F is not None:
+            check_real("c_cell_F", self.c_cell_F, 0.0, 20e-15, unit="F")
+
+    @property
+    def loaded(self) -> bool:
+        return self.model != "ideal"
+
+    @property
+    def v_scale(self) -> float:
+        """Read current per unit z relative to the paper's 1 mV."""
+        return self.v_source_V / PAPER.V_source_V
+
+    @property
+    def c_col_F(self) -> float:
+        return 2 * N_ROWS * (C_CELL_F if self.c_cell_F is None else self.c_cell_F)
+
+    def front_end_for(self, neuron: str) -> str | None:
+        """The front end of this read path for a neuron kind (None: the ideal source, none)."""
+        if not self.loaded:
+            return None
+        allowed = FRONT_ENDS[neuron]
+        if self.front_end is None:
+            return allowed[0]
+        if self.front_end not in allowed:
+            raise InputError(f"{self.front_end!r} is not a front end of the {neuron} neuron; allowed: "
+                             f"{', '.join(allowed)}", "front_end")
+        return self.front_end
+
+    def label(self) -> str:
+        """Short name of the variant, e.g. ``norton + parasitics + noise``."""
+        parts = [self.model] + (["parasitics"] if self.parasitics else []) + (["noise"] if self.noise else [])
+        return " + ".join(parts)
+
+    def idealisations(self, neuron: str) -> list[str]:
+        """What this read path leaves out, in words (printed beside the figures)."""
+        left = []
+        if not self.loaded:
+            left.append("crossbar as an ideal current source (no column conductance, no front end)")
+        if not self.parasitics:
+            left.append("no neuron input/output capacitance")
+        if not self.noise:
+            left.append("no noise")
+        elif self.front_end_for(neuron) == "direct" and neuron == "current":
+            left.append("the neuron pair's own device noise is not modelled")
+        left.append("no mismatch, nominal temperature 27 C, no wire resistance")
+        return left
+
+
+@dataclass
+class ReadPathCircuit:
+    """The cards of a read path and what the harness connects to them."""
+
+    lines: list[str]
+    input_node: str  # the node the neuron's input port connects to
+    saves: list[str] = field(default_factory=list)
+    notes: dict = field(default_factory=dict)  # numbers reported with the result (G_col, C_col, ...)
+
+
+def column_conductance_per_sample(stream: Mapping) -> np.ndarray:
+    """G_col (S) of every sample, from the weight sum the stream carries."""
+    if "sum_w" not in stream:
+        raise InputError("this stream has no weights (sum_w): the column models need streams computed by "
+                         "this version (regenerate them, or use read = ideal)", "read")
+    return HardwareModel(float(stream["w_max"])).column_conductance_S(np.asarray(stream["sum_w"], float))
+
+
+def noise_density_A2_per_Hz(g_col_S: float, front_end: str, r_load_ohm: float | None) -> float:
+    """One-sided current noise density on the column node (A^2/Hz): the column's 4kT G_col, the
+    front end's 4kT/R_load (R_load path), and its input voltage noise e_n times the conductance it
+    sees (G_col, plus 1/R_load on the R_load path)."""
+    kt4 = 4 * BOLTZMANN_J_PER_K * T_NOMINAL_K
+    g_load = 1.0 / r_load_ohm if r_load_ohm else 0.0
+    e_n = FRONT_END_NOISE_V_PER_RTHZ[front_end]
+    return kt4 * (g_col_S + g_load) + (e_n * (g_col_S + g_load)) ** 2
+
+
+def noise_waveform(n_samples: int, t_sample_s: float, density_A2_per_Hz: float, seed: int) -> SampledWaveform:
+    """Gaussian current samples every T/25 with variance S/(2 dt) (linear interpolation between
+    them, as trnoise does): white noise of one-sided density S up to about 1/(3 dt)."""
+    dt = t_sample_s / NOISE_POINTS_PER_SAMPLE
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x6E6F6973]))
+    values = rng.standard_normal(n_samples * NOISE_POINTS_PER_SAMPLE + 1) * math.sqrt(density_A2_per_Hz / (2 * dt))
+    return SampledWaveform(values, dt)
+
+
+def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: float, t_edge_s: float,
+                    data_dir: Path | None, r_load_ohm: float | None = None) -> ReadPathCircuit:
+    """The read-path cards for ``stream`` (per-sample arrays), the node the neuron connects to, and
+    the numbers it was built with. ``r_load_ohm``: the neuron's input load on the R_load path."""
+    i_read = np.asarray(stream["I_read_A"], float) * read.v_scale
+
+    def held(values) -> HeldStream:
+        return HeldStream(np.asarray(values, dtype=float), t_sample_s, t_edge_s)
+
+    if not read.loaded:
+        return ReadPathCircuit([source_card("iread", "0", "iin", held(i_read), "i", data_dir)], "iin",
+                               notes={"read": "ideal", "v_source_V": read.v_source_V})
+    front_end = read.front_end_for(neuron)
+    g_col = column_conductance_per_sample(stream)
+    lines = [f"* read path: {read.model} column of {N_ROWS} rows x 2 cells, V_source {spice_number(read.v_source_V)} V, "
+             f"front end {front_end}"]
+    if read.model == "norton":
+        lines += [source_card("iread", "0", "col", held(i_read), "i", data_dir),
+                  source_card("vgcol", "gcol", "0", held(g_col), "v", data_dir),
+                  "* the column's output conductance G_col(k): v(gcol) volts = G_col siemens",
+                  "bgcol col 0 i=v(col)*v(gcol)"]
+    else:
+        lines += column_cards(read, stream, held, data_dir)
+    lines.append(f"ccol col 0 {spice_number(read.c_col_F)}")
+    saves = ["v(col)"]
+    notes = {"read": read.model, "front_end": front_end, "v_source_V": read.v_source_V,
+             "g_col_S": {"min": float(g_col.min()), "max": float(g_col.max()), "mean": float(g_col.mean())},
+             "c_col_F": read.c_col_F, "c_cell_F": read.c_col_F / (2 * N_ROWS), "c_cell_assumed": True}
+    if read.noise:
+        density = noise_density_A2_per_Hz(float(g_col.mean()), front_end, r_load_ohm if front_end == "recalibrated"
+                                          else None)
+        wave = noise_waveform(len(i_read), t_sample_s, density, read.noise_seed)
+        if data_dir is None:
+            raise ValueError("noise needs a data_dir for its filesource")
+        lines.append(wave.filesource_card("inoise", "0", "col", "i", Path(data_dir) / "inoise.txt"))
+        notes["noise"] = {"seed": read.noise_seed, "density_A2_per_Hz": density,
+                          "front_end_e_n_V_per_rtHz": FRONT_END_NOISE_V_PER_RTHZ[front_end],
+                          "rms_per_sample_A": math.sqrt(density / (2 * t_sample_s)),
+                          "points_per_sample": NOISE_POINTS_PER_SAMPLE}
+    return ReadPathCircuit(lines, "col", saves, notes)
+
+
+def column_cards(read: ReadPath, stream: Mapping, held, data_dir: Path | None) -> list[str]:
+    """The node's 785-row column: rows at V_source x_m(k) (bias row x_0 = 1), inverted rows at
+    -V_source x_m(k) through C_parallel (eq. 4), weight cells of conductance scale w_m(k) + C_parallel
+    (eq. 3) following each sample's weights (B sources controlled by filesource nodes)."""
+    from cosim.training.streams import weights_per_sample
+
+    if data_dir is None:
+        raise ValueError("the column model needs a data_dir for its filesources")
+    hw = HardwareModel(float(stream["w_max"]))
+    x = np.asarray(stream["x_pixels"], float) / float(stream["pixel_scale"])
+    cells = hw.conductance_S(weights_per_sample(stream))  # (n, 785), eq. 3
+    rows = [f"row{m}" for m in range(1, N_ROWS)]
+    gates = [f"g{m}" for m in range(N_ROWS)]
+    lines = [f"vrow0 row0 0 dc {spice_number(read.v_source_V)}",
+             filesource_vector_card("arows", rows, [held(read.v_source_V * x[:, m]) for m in range(N_ROWS - 1)],
+                                    Path(data_dir) / "rows.txt"),
+             filesource_vector_card("acells", gates, [held(cells[:, m]) for m in range(N_ROWS)],
+                                    Path(data_dir) / "cells.txt")]
+    r_par = spice_number(1.0 / PAPER.C_parallel_S)
+    for m in range(N_ROWS):
+        lines += [f"erowneg{m} rowneg{m} 0 row{m} 0 -1",
+                  f"rpar{m} rowneg{m} col {r_par}",
+                  f"bcell{m} row{m} col i=(v(row{m})-v(col))*v(g{m})"]
+    return lines
+
+
+# ----------------------------------------------------------------- the loaded R_load path
+
+def loaded_voltage_neuron_overrides(nv: Mapping[str, float], g_col_S: float, v_scale: float) -> dict:
+    """Voltage-neuron values with eq. 8's gain recalibrated to the loaded input: the column in
+    parallel with R_load takes G_col R_load / (1 + G_col R_load) of I_sc, so the gain grows by
+    (1 + G_col R_load); a larger V_source gives v_scale times the current, so it shrinks by that.
+    The gain is set through ``w_max`` (G is proportional to it, eq. 8)."""
+    from circuits.blocks.gain_chain import BLOCK as CHAIN
+
+    r_load = CHAIN.resolve({})["r_load"]
+    return {"w_max": float(nv["w_max"]) * (1.0 + g_col_S * r_load) / v_scale}
+
+
+_CALIBRATIONS: dict = {}
+
+
+def calibrate_loaded_chain(engine, neuron_values: Mapping[str, float], g_col_S: float,
+                           passes: int = 4) -> dict:
+    """Cached per process: the windows of one long co-simulation share it (see :func:`_calibrate`)."""
+    key = (tuple(sorted(neuron_values.items())), round(g_col_S, 9), passes)
+    if key not in _CALIBRATIONS:
+        _CALIBRATIONS[key] = _calibrate(engine, neuron_values, g_col_S, passes)
+    return dict(_CALIBRATIONS[key])
+
+
+def _calibrate(engine, neuron_values: Mapping[str, float], g_col_S: float, passes: int) -> dict:
+    """The chain's offset trim and gain correction for the loaded input, solved on the neuron itself.
+
+    The stock trims are calibrated at the unloaded gain; at 8x the gain a trim error of a few
+    tens of nV saturates the chain. Each pass runs a small DC sweep of I_sc around 0 into the
+    neuron with G_col on its input and moves the trim to null the chain output (secant on the
+    trim) and the gain correction to the designed transimpedance. Returns the overrides and the
+    residuals: {"v_trim": ..., "a0_eff": ..., "residual_offset_V": ..., "gain_error_pct": ...}.
+    """
+    from circuits.blocks.gain_chain import BLOCK as CHAIN
+    from circuits.blocks.gain_chain import design
+    from circuits.blocks.voltage_neuron import BLOCK as NEURON
+    from circuits.blocks.voltage_neuron import chain_values
+    from circuits.netlist import DC
+    from circuits.render import model_include, render_subckt
+
+    macro = neuron_values["opamp_macro"] >= 0.5
+    trim_key, a0_key = ("v_trim_macro", "a0_eff_macro") if macro else ("v_trim", "a0_eff")
+    values = dict(neuron_values)
+    chain = design(CHAIN.resolve(chain_values(values)))
+    r_par = chain["r_load"] / (1.0 + g_col_S * chain["r_load"])
+    target = chain["v_per_a"] * r_par / chain["r_load"]  # V of chain output per A of I_sc, loaded
+    i_span = 0.05 / abs(target)  # +-50 mV at the chain output
+
+    def measure(vals) -> tuple[float, float]:
+        text = "\n".join([
+            "* calibration of the loaded R_load path", f".include {model_include()}",
+            render_subckt(NEURON, NEURON.resolve(vals), "neuron"),
+            f"vvdd vdd 0 dc {spice_number(vals['vdd'])}", f"vvss vss 0 dc {spice_number(vals['vss'])}",
+            "isc 0 col dc 0", f"rcol col 0 {spice_number(1.0 / g_col_S)}",
+            "xneuron col outp outn vdd vss neuron", "evread vread 0 xneuron.vread 0 1"]) + "\n"
+        res = engine.run(text, [DC("isc", -i_span, i_span, i_span, printable=("v(vread)",))], timeout_s=120)
+        v = np.asarray(res["v(vread)"], float)
+        return float(v[1]), float((v[2] - v[0]) / (2 * i_span))
+
+    offset, slope = measure(values)
+    for _ in range(passes):
+        # the output offset is linear in the trim: a probe gives the sensitivity, one step nulls it
+        step = 1e-9
+        offset_probe, _ = measure(dict(values, **{trim_key: values[trim_key] + step}))
+        sensitivity = (offset_probe - offset) / step
+        if sensitivity == 0 or not math.isfinite(sensitivity):
+            break
+        values[trim_key] = values[trim_key] - offset / sensitivity
+        offset, slope = measure(values)
+        # the gain moves smoothly with the ratio correction's open-loop gain: a secant in log a0
+        if math.isfinite(slope) and abs(slope / target - 1) > 1e-4:
+            a0 = values[a0_key]
+            _, slope_probe = measure(dict(values, **{a0_key: a0 * 1.05}))
+            d = (math.log(abs(slope_probe)) - math.log(abs(slope))) / math.log(1.05)
+            if d != 0 and math.isfinite(d):
+                values[a0_key] = a0 * math.exp((math.log(abs(target)) - math.log(abs(slope))) / d)
+            offset, slope = measure(values)
+    return {trim_key: values[trim_key], a0_key: values[a0_key], "residual_offset_V": offset,
+            "gain_error_pct": 100 * (slope / target - 1)}
