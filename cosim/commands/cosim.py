@@ -8,7 +8,7 @@ from pathlib import Path
 
 from circuits.errors import InputError
 from circuits.params import parse_assignments, parse_number
-from circuits.validate import check_real
+from circuits.validate import check_int, check_real
 from cosim.commands._common import add_engine_option
 from cosim.output.files import to_json
 
@@ -58,6 +58,7 @@ def _cmd_cosim(args) -> int:
     )
     if args.require_nrmse is not None:
         check_real("require_nrmse", args.require_nrmse, 0.0, lo_open=True)
+    check_int("noise_seeds", args.noise_seeds, 1, 1000)
     n = stop - start
     if config.read.noise and n > args.chunk:
         raise InputError(f"noise is simulated in one window of up to --chunk samples; {n} samples were asked "
@@ -67,7 +68,7 @@ def _cmd_cosim(args) -> int:
                          "read_ladder")
     out = Path(args.out)
     stream, source = harness.load_stream(config, args.mnist)
-    harness.block_values(config, stream)  # refuse bad --set values before ngspice starts
+    harness.refuse_ineffective_overrides(config, stream)  # refuse bad --set values before ngspice starts
     harness.print_progress(f"stream: {source}")
     with get_engine(args.engine) as engine, tempfile.TemporaryDirectory(prefix="dwcosim-cosim-") as tmp:
         if args.read_ladder:

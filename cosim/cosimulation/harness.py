@@ -158,6 +158,24 @@ def _refuse_unused(block, overrides: Mapping[str, object], field_name: str, para
                                  "co-simulation does not use it", field_name)
 
 
+def refuse_ineffective_overrides(config: CosimConfig, stream: Mapping) -> None:
+    """Every --set-neuron / --set-feedback value must change the co-simulated netlist; one that
+    does not (the other op-amp model's calibration, an input scale without inputs, ...) is refused
+    rather than echoed into the results."""
+    import dataclasses
+
+    with tempfile.TemporaryDirectory(prefix="dwcosim-check-") as tmp:
+        full = _build(config, stream, Path(tmp), None)[0]
+        for which in ("neuron_overrides", "feedback_overrides"):
+            overrides = getattr(config, which)
+            for name in overrides:
+                rest = {k: v for k, v in overrides.items() if k != name}
+                without = _build(dataclasses.replace(config, **{which: rest}), stream, Path(tmp), None)[0]
+                if without == full:
+                    raise InputError(f"{name} = {overrides[name]} does not change the co-simulated circuit "
+                                     "(it only matters to another configuration of the block)", which)
+
+
 def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
     """Validated parameters of the neuron and feedback blocks for this stream.
 

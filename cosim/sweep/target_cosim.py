@@ -98,7 +98,7 @@ class CosimTarget:
         from cosim.cosimulation import harness
 
         parts = self._split(overrides)
-        harness.block_values(self._config(overrides), self.stream)  # validates both blocks
+        harness.refuse_ineffective_overrides(self._config(overrides), self.stream)  # validates both blocks
         return {f"{PREFIXES[p]}{k}": parse_number(v, k) if isinstance(v, str) else float(v)
                 for p, d in parts.items() for k, v in d.items()}
 

@@ -1,0 +1,243 @@
+"""The read path of the co-simulation (cosim.cosimulation.read_path, docs/read_path.md).
+
+Tolerances: the Norton model equals the full 785-row column within 1 % (of full scale for
+i_write, absolute for y) on the golden stream; a load on the Norton source gets
+G_load/(G_load + G_col) of I_sc to 1e-6; the seeded noise's per-sample rms is sqrt(S/(2T)) to
+within its statistical error (4 sigma).
+"""
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from circuits.device import BOLTZMANN_J_PER_K, T_NOMINAL_K
+from circuits.errors import InputError
+from circuits.hardware import HardwareModel
+from circuits.netlist import Op
+from circuits.registry import get_block
+from cosim.cli import main
+from cosim.cosimulation import harness
+from cosim.cosimulation.read_path import (C_CELL_F, N_ROWS, ReadPath, build_read_path, column_conductance_per_sample,
+                                          noise_density_A2_per_Hz, noise_waveform)
+from cosim.cosimulation.waveform import compare, unsettled_samples
+from cosim.training.streams import load_golden, slice_stream
+
+
+@pytest.fixture(scope="module")
+def golden():
+    return load_golden()
+
+
+def test_column_conductance_follows_the_weights_of_each_sample(golden):
+    g = column_conductance_per_sample(golden)
+    hw = HardwareModel(golden["w_max"])
+    np.testing.assert_allclose(g, 2 * N_ROWS * hw.device.C_parallel_S + hw.scale_S * golden["sum_w"], rtol=1e-15)
+    assert 7.0 < g.min() < g.max() < 7.1  # the window's weights move G_col by < 0.1 %
+
+
+@pytest.mark.parametrize("load_ohm", [1.0, 646e3, 1e-6])
+def test_a_load_on_the_norton_source_gets_its_share_and_the_column_gives_the_same(load_ohm, golden, tmp_path,
+                                                                                 shared_engine):
+    """Op at one sample: the load current is I_sc G_L/(G_L + G_col) (1 Ohm: about 1/8; 646 kOhm, the
+    current neuron's input: 2e-7; 1 uOhm, a virtual ground: all of it), for both models."""
+    one = slice_stream(golden, 7, 8)
+    i_sc = float(one["I_read_A"][0])
+    g_col = float(column_conductance_per_sample(one)[0])
+    shares = {}
+    for model in ("norton", "column"):
+        rp = build_read_path(ReadPath(model), "current", one, 5e-9, 1e-10, tmp_path)
+        text = "* load on the column\n" + "\n".join(rp.lines) + f"\nvm col mid 0\nrl mid 0 {load_ohm}\n"
+        shares[model] = float(np.ravel(shared_engine.run(text, [Op()])["i(vm)"])[0]) / i_sc
+    expected = (1 / load_ohm) / (1 / load_ohm + g_col)
+    assert shares["norton"] == pytest.approx(expected, rel=1e-6)
+    assert shares["column"] == pytest.approx(expected, rel=1e-3)
+
+
+@pytest.mark.slow
+def test_norton_equals_the_full_column_in_the_cosimulation(golden, shared_engine):
+    """Voltage neuron on the recalibrated R_load path, 200 ns per sample (time to settle), 20 samples."""
+    window = slice_stream(golden, 0, 20)
+    runs = {m: harness.run(harness.CosimConfig(neuron="voltage", t_sample=200e-9, stop=20, read=ReadPath(m)),
+                           shared_engine, stream=window) for m in ("norton", "column")}
+    fs = float(np.ptp([s["i_write_analytic_A"] for s in runs["norton"].samples]))
+    for key, scale in (("i_write_circuit_A", fs), ("y_circuit", 1.0)):
+        a = np.array([s[key] for s in runs["norton"].samples])
+        b = np.array([s[key] for s in runs["column"].samples])
+        assert np.max(np.abs(a - b)) <= 0.01 * scale, key
+
+
+def test_the_loaded_r_load_path_is_recalibrated(golden, shared_engine):
+    """The column takes 7/8 of I_sc from the 1 Ohm R_load: uncorrected the voltage neuron misses
+    (y NRMSE 0.7 at 200 ns per sample), recalibrated it nearly matches the ideal source."""
+    runs = {}
+    for fe in ("direct", "recalibrated"):
+        read = ReadPath("norton", front_end=fe)
+        runs[fe] = harness.run(harness.CosimConfig(neuron="voltage", t_sample=200e-9, read=read), shared_engine,
+                               stream=golden)
+    assert runs["direct"].metrics["y"]["nrmse"] > 0.5
+    cal = runs["recalibrated"].read_path["calibration"]
+    assert abs(cal["gain_error_pct"]) < 0.1 and abs(cal["residual_offset_V"]) < 1e-6
+    g_col = runs["recalibrated"].read_path["g_col_S"]["mean"]
+    assert runs["recalibrated"].neuron_values["w_max"] == pytest.approx(golden["w_max"] * (1 + g_col * 1.0))
+    assert runs["recalibrated"].metrics["y"]["nrmse"] < 0.1
+
+
+def test_parasitics_enter_the_circuit_and_change_the_result(golden, shared_engine):
+    """c_in = 2 fF and c_load = 5 fF behind the ideal source slow the current neuron: i_write NRMSE
+    0.0052 -> about 0.05 at 5 ns per sample."""
+    plain = harness.run(harness.CosimConfig(neuron="current"), shared_engine, stream=golden)
+    loaded = harness.run(harness.CosimConfig(neuron="current", read=ReadPath(parasitics=True)), shared_engine,
+                         stream=golden)
+    assert plain.metrics["i_write"]["nrmse"] < 0.01
+    assert 0.03 < loaded.metrics["i_write"]["nrmse"] < 0.08
+    more = harness.CosimConfig(neuron="current", read=ReadPath(parasitics=True), neuron_overrides={"c_in": "20f"})
+    text, _ = harness.build_circuit(more, golden)
+    assert "cin_n iin 0 20f" in text
+
+
+def _netlist(config, stream, tmp_path):
+    return harness.build_circuit(config, stream, tmp_path)[0]
+
+
+@pytest.mark.parametrize("neuron", ["voltage", "current"])
+def test_every_parameter_cosim_accepts_changes_the_circuit_or_is_refused(neuron, golden, tmp_path):
+    """Per neuron and feedback parameter: a different valid value changes the netlist, or is refused
+    with an input error (nothing is echoed that the circuit never saw)."""
+    window = slice_stream(golden, 0, 3)
+    base = harness.CosimConfig(neuron=neuron, stop=3, read=ReadPath(parasitics=True))
+    reference = _netlist(base, window, tmp_path)
+    nv, fv = harness.block_values(base, window)
+    for which, block, values in (("neuron", get_block(base.neuron_block), nv), ("feedback", get_block("sgd_feedback"), fv)):
+        for p in block.params:
+            current = values[p.name]
+            other = p.min if current != p.min else p.max
+            config = dataclasses.replace(base, **{f"{which}_overrides": {p.name: other}})
+            try:
+                harness.refuse_ineffective_overrides(config, window)  # what the CLI and the sweep target run
+                changed = _netlist(config, window, tmp_path)
+            except InputError:
+                continue  # refused: a testbench setting, no effect here, or a value the others do not allow
+            assert changed != reference, f"{which} parameter {p.name} = {other} left the circuit unchanged"
+
+
+def test_read_path_options_change_the_circuit(golden, tmp_path):
+    window = slice_stream(golden, 0, 3)
+
+    def net(**read):
+        return _netlist(harness.CosimConfig(neuron="voltage", t_sample=20e-9, stop=3, read=ReadPath(**read)), window,
+                        tmp_path)
+
+    variants = [net(), net(model="norton"), net(model="norton", v_source_V=0.1), net(model="norton", c_cell_F=2e-15),
+                net(model="norton", front_end="direct"), net(model="column"), net(model="norton", noise=True)]
+    assert len(set(variants)) == len(variants)
+    assert f"ccol col 0 {2 * N_ROWS * C_CELL_F * 1e12:g}p" in variants[1]
+    seeded = [net(model="norton", noise=True, noise_seed=s) for s in (0, 0, 1)]
+    noise_file = Path(tmp_path) / "inoise.txt"
+    assert noise_file.is_file() and seeded[0] == seeded[1]  # the card points at the same file
+    a = noise_waveform(3, 20e-9, 1e-20, 0).values
+    assert np.array_equal(a, noise_waveform(3, 20e-9, 1e-20, 0).values)
+    assert not np.array_equal(a, noise_waveform(3, 20e-9, 1e-20, 1).values)
+
+
+def test_noise_has_the_density_it_claims():
+    """The per-sample mean of the noise current over T has rms sqrt(S/(2T)): what a sample sees."""
+    g_col = 7.0657
+    density = noise_density_A2_per_Hz(g_col, "direct", None)
+    assert density == pytest.approx(4 * BOLTZMANN_J_PER_K * T_NOMINAL_K * g_col)
+    T, n = 5e-9, 4000
+    wave = noise_waveform(n, T, density, seed=3)
+    t, v = wave.corners()
+    per_sample = [np.trapezoid(v[k * 25:(k + 1) * 25 + 1], t[k * 25:(k + 1) * 25 + 1]) / T for k in range(n)]
+    expected = math.sqrt(density / (2 * T))  # 3.4 uA at 5 ns: the issue's ~17 uA is the 2.5 GHz figure
+    assert expected == pytest.approx(3.42e-6, rel=0.01)
+    # sinc-shaped interpolation passes a little more than 1/(2T): within 10 %, 4 sigma of the estimate
+    assert np.std(per_sample) == pytest.approx(expected, rel=0.10)
+    with_fe = noise_density_A2_per_Hz(g_col, "recalibrated", 1.0)
+    assert with_fe > density * 1e3  # the chain's 15.3 nV/sqrt(Hz) across 8 S dominates the thermal noise
+
+
+def test_noise_runs_are_seeded_and_reported_over_seeds(golden, shared_engine):
+    config = harness.CosimConfig(neuron="current", stop=10, read=ReadPath("norton", noise=True, noise_seed=4))
+    window = slice_stream(golden, 0, 10)
+    runs, spread = harness.run_seeds(config, shared_engine, window, seeds=3)
+    again = harness.run(config, shared_engine, stream=window)
+    assert [s["y_circuit"] for s in again.samples] == [s["y_circuit"] for s in runs[0].samples]  # same seed
+    assert [s["y_circuit"] for s in runs[1].samples] != [s["y_circuit"] for s in runs[0].samples]
+    assert [r.read_path["noise"]["seed"] for r in runs] == [4, 5, 6]
+    s = spread["i_write.nrmse"]
+    assert s["n"] == 3 and s["min"] <= s["mean"] <= s["max"] and s["std"] > 0
+
+
+def test_metrics_over_the_rms_and_median_relative_error():
+    analytic = np.array([100.0, -0.4, -0.4, -0.4, 0.5])
+    circuit = analytic + np.array([0.0, 0.1, 0.1, 0.1, 0.1])
+    c = compare(circuit, analytic)
+    assert c.nrmse == pytest.approx(np.sqrt(0.008) / 100.4)  # over the range: the small samples are hidden
+    assert c.nrmse_rms == pytest.approx(np.sqrt(0.008) / np.sqrt(np.mean(analytic ** 2)))
+    assert c.median_rel_error == pytest.approx(0.25)  # 0.1 / 0.4 on most samples
+
+
+def test_an_output_that_has_not_started_moving_is_unsettled():
+    """The old margin test called a flat (late) output settled; the sample's own target decides now."""
+    T = 5e-9
+    analytic = np.array([0.0, 1.0, 1.0, 1.0])
+    late = np.array([0.0, 0.0, 1.0, 1.0])  # sample 1 still reads sample 0's value
+    static = np.array([0.0, 1.03, 1.03, 1.03])  # 3 % static error, settled
+    flat_margins = np.full(4, T)  # flat within each period
+    assert list(unsettled_samples(flat_margins, late, analytic, T, 0.01, 0.05)) == [False, True, False, False]
+    assert not unsettled_samples(flat_margins, static, analytic, T, 0.01, 0.05).any()
+    moving = np.array([T, 0.0, T, T])
+    assert list(unsettled_samples(moving, static, analytic, T, 0.01, 0.05)) == [False, True, False, False]
+
+
+@pytest.mark.parametrize("argv, shown", [
+    (["--v-source", "2"], "--v-source: must be a finite number in [0.0001, 0.5] V"),
+    (["--read", "norton", "--c-cell", "1p"], "--c-cell: must be a finite number in [0, 2e-14] F"),
+    (["--read", "norton", "--noise", "--noise-seed", "-1"], "--noise-seed: must be an integer"),
+    (["--noise"], "--noise: needs a column"),
+    (["--front-end", "direct"], "--front-end: needs a column"),
+    (["--neuron", "current", "--read", "norton", "--front-end", "recalibrated"],
+     "--front-end: 'recalibrated' is not a front end of the current neuron"),
+    (["--set-neuron", "c_in=20f", "--neuron", "current"], "--set-neuron: c_in is a parasitic capacitance"),
+    (["--set-neuron", "i_sweep=1u", "--neuron", "current"], "--set-neuron: i_sweep is a current_neuron testbench"),
+    (["--set-feedback", "tb_t_hold=50n"], "--set-feedback: tb_t_hold is a sgd_feedback testbench"),
+    (["--set-neuron", "a0_eff_macro=800"], "--set-neuron: a0_eff_macro = 800 does not change the co-simulated circuit"),
+    (["--set-feedback", "x_scale_v=0.1"], "--set-feedback: x_scale_v = 0.1 does not change the co-simulated circuit"),
+    (["--read", "norton", "--noise", "--iterations", "0:3", "--noise-seeds", "0"], "--noise-seeds: must be an integer"),
+    (["--require-nrmse", "nan"], "--require-nrmse: must be a finite number"),
+])
+def test_bad_read_path_input_is_exit_2_and_writes_nothing(argv, shown, tmp_path, capsys):
+    assert main(["cosim", *argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert shown in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_require_nrmse_exits_1_when_missed(tmp_path, capsys, ngspice_available):
+    args = ["cosim", "--neuron", "current", "--iterations", "0:10", "--json"]
+    assert main([*args, "--require-nrmse", "0.05", "--out", str(tmp_path / "a")]) == 0
+    assert "PASS: i_write NRMSE" in capsys.readouterr().err
+    assert main([*args, "--require-nrmse", "1e-6", "--out", str(tmp_path / "b")]) == 1
+    assert "FAIL: i_write NRMSE" in capsys.readouterr().err
+    data = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert data["read_path"]["label"] == "ideal"
+    assert "crossbar as an ideal current source" in " ".join(data["read_path"]["leaves_out"])
+
+
+@pytest.mark.slow
+def test_read_ladder_writes_the_four_steps_side_by_side(tmp_path, capsys, ngspice_available):
+    assert main(["cosim", "--neuron", "current", "--iterations", "0:10", "--read-ladder", "--noise-seeds", "2",
+                 "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    data = json.loads((tmp_path / "read_ladder.json").read_text())
+    labels = [row["label"] for row in data["ladder"]]
+    assert labels == ["ideal", "norton", "norton + parasitics", "norton + parasitics + noise"]
+    assert all(label in out for label in labels) and "what the ideal read path hides" in out
+    assert data["ladder"][-1]["over_seeds"]["i_write.nrmse"]["n"] == 2
+    assert (tmp_path / "read_ladder.png").read_bytes()[:4] == b"\x89PNG"
+    for slug in ("ideal", "norton", "norton_parasitics", "norton_parasitics_noise"):
+        assert (tmp_path / slug / "results.json").is_file()
