@@ -6,7 +6,9 @@ Measured side by side in one run:
 - bare ``ngspice -b -r`` on the very same window netlists and data files, wall time;
 - the harness overhead = harness / bare - 1 (target: at most 10 %);
 - peak resident memory of this process (bounded: windows, not the whole transient);
-- two windows in parallel (2 workers) against the same two serially.
+- two windows in parallel (2 workers) against the same two serially;
+- the same full epoch on the ``norton`` read path (the column's current and output conductance
+  per sample) against the ideal source, as a ratio (target: at most 1.5x).
 
 Needs MNIST (``--mnist DIR`` or ``$MNIST_DIR``) for the full-epoch stream.
 Run: ``python benchmarks/bench_cosim.py [--mnist DIR] [--samples 5000]``.
@@ -30,6 +32,7 @@ from cosim.engines.spinit import ngspice_environment
 
 CHUNK = 2000
 TARGET_OVERHEAD = 0.10
+TARGET_NORTON_RATIO = 1.5
 
 
 def bare_ngspice_s(config, stream, chunk: int, workdir: Path) -> float:
@@ -69,12 +72,22 @@ def main(argv=None) -> int:
         harness_s = time.perf_counter() - t0
         (tmp / "bare").mkdir()
         bare_s = bare_ngspice_s(config, stream, CHUNK, tmp / "bare")
+        from cosim.cosimulation.read_path import ReadPath
+
+        norton = harness.CosimConfig(neuron="current", start=0, stop=args.samples, read=ReadPath("norton"))
+        t0 = time.perf_counter()
+        harness.run_chunked(norton, engine, stream, CHUNK, tmp / "norton.csv", progress=harness.print_progress,
+                            data_dir=tmp)
+        norton_s = time.perf_counter() - t0
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     overhead = harness_s / bare_s - 1
     print(f"full epoch, harness:        {harness_s:8.2f} s  (i_write NRMSE {result.metrics['i_write']['nrmse']:.4f})")
     print(f"same netlists, ngspice -b:  {bare_s:8.2f} s")
     print(f"harness overhead:           {100 * overhead:8.2f} %  (target <= {100 * TARGET_OVERHEAD:.0f} %)")
     print(f"peak RSS of this process:   {rss_mb:8.1f} MB")
+    ratio = norton_s / harness_s
+    print(f"full epoch, norton read:    {norton_s:8.2f} s  = {ratio:.2f}x the ideal source "
+          f"(target <= {TARGET_NORTON_RATIO:g}x)")
 
     half = min(1000, args.samples // 2)
     jobs = [(harness.CosimConfig(neuron="current", start=a, stop=a + half), slice_stream(stream, a, a + half))
@@ -87,7 +100,7 @@ def main(argv=None) -> int:
     parallel_s = time.perf_counter() - t0
     print(f"two {half}-sample windows: 1 worker {serial_s:.2f} s, 2 workers {parallel_s:.2f} s, "
           f"speed-up {serial_s / parallel_s:.2f}x (efficiency {serial_s / parallel_s / 2:.2f})")
-    return 0 if overhead <= TARGET_OVERHEAD else 1
+    return 0 if overhead <= TARGET_OVERHEAD and ratio <= TARGET_NORTON_RATIO else 1
 
 
 if __name__ == "__main__":

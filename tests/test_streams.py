@@ -161,3 +161,16 @@ def test_read_path_data_reconstructs_the_weights_of_every_sample():
     assert np.all(g["w_start"] == 0)  # epoch 1 from zero weights
     part = streams.slice_stream(g, 20, 30)  # a window starts from the weights of its first sample
     np.testing.assert_allclose(streams.weights_per_sample(part), W[20:30], rtol=1e-12, atol=1e-12)
+
+
+def test_read_path_data_of_a_later_window_rebuilds_its_weights():
+    """A window from iteration 300: its starting weights come from the epoch's start and the
+    updates before it; W(k) [1, x(k)] is the reference's z again."""
+    from cosim.training.reference import TrainConfig
+
+    data = load_dataset(mnist_dir(), per_digit=500)
+    s = streams.compute(data, TrainConfig(), node=3, epoch=2, start=300, stop=320)
+    W = streams.weights_per_sample(s)
+    xa = np.concatenate([np.ones((20, 1)), s["x_pixels"] / s["pixel_scale"]], axis=1)
+    np.testing.assert_allclose((W * xa).sum(axis=1), s["z"], rtol=0, atol=1e-9 * np.max(np.abs(s["z"])))
+    np.testing.assert_allclose(W.sum(axis=1), s["sum_w"], rtol=1e-9)

@@ -9,12 +9,20 @@ Spec::
     pulse = "5ns"                    # default: the paper's pairing for the neuron
     iterations = "0:50"              # default: the golden stream's window
     t_sample = "20n"                 # optional: time per sample (s)
+    read = "norton"                  # read-path model (docs/read_path.md); default "ideal"
+    front_end = "recalibrated"       # default: the neuron's default for a loaded column
+    parasitics = true                # the neuron's c_in / c_load in the circuit
+    noise = true                     # seeded noise; metrics are means over noise_seeds (default 5)
     [params]
     neuron__w_in = ["1u", "2u"]      # neuron block parameters: "neuron__" + name
     feedback__k_mult = [1.55, 1.6]   # sgd_feedback parameters: "feedback__" + name
+    read__v_source = { log = ["1m", "300m"], num = 6 }   # read voltage per unit input (V)
+    read__c_cell = ["0.5f", "2f"]    # capacitance per column cell (F)
+    run__t_sample = ["5n", "200n"]   # time per sample (s)
 
 Parameters are the neuron's and the feedback block's own (validated by their
-schemas), prefixed. The stream comes from :func:`cosim.cosimulation.harness.load_stream`
+schemas), prefixed, and the read path's and the run's (:data:`READ_PARAMS`,
+:data:`RUN_PARAMS`). The stream comes from :func:`cosim.cosimulation.harness.load_stream`
 (MNIST when available, else the golden stream) and is part of the cache key.
 """
 
@@ -33,8 +41,13 @@ from circuits.errors import ParameterError
 from circuits.params import Param, parse_number, spice_number
 from circuits.errors import InputError
 
-PREFIXES = {"neuron": "neuron__", "feedback": "feedback__"}
-_OPTIONS = {"pulse", "iterations", "t_sample", "sample_fraction", "mnist"}
+PREFIXES = {"neuron": "neuron__", "feedback": "feedback__", "read": "read__", "run": "run__"}
+_OPTIONS = {"pulse", "iterations", "t_sample", "sample_fraction", "mnist", "read", "front_end", "parasitics",
+            "noise", "noise_seed", "noise_seeds"}
+#: Sweepable read-path quantities (ReadPath fields) and run quantities (CosimConfig fields).
+READ_PARAMS = {"v_source": Param("v_source", "V", 1e-3, 1e-4, 0.5, "read voltage per unit input (V_source)"),
+               "c_cell": Param("c_cell", "F", 1.25e-15, 0.0, 20e-15, "capacitance per column cell")}
+RUN_PARAMS = {"t_sample": Param("t_sample", "s", 5e-9, 0.1e-9, 1e-6, "time each sample is held")}
 
 
 class CosimTarget:
@@ -57,28 +70,47 @@ class CosimTarget:
             if options.get(key) is not None and not isinstance(options[key], str):
                 raise InputError(f"target_options.{key}: expected {what}, got {options[key]!r}")
         mnist = options.get("mnist")
+        for key in ("read", "front_end"):
+            if options.get(key) is not None and not isinstance(options[key], str):
+                raise InputError(f"target_options.{key}: expected a name, got {options[key]!r}")
+        for key in ("parasitics", "noise"):
+            if not isinstance(options.get(key, False), bool):
+                raise InputError(f"target_options.{key}: expected true or false, got {options[key]!r}")
+        from cosim.cosimulation.read_path import ReadPath
+
+        self.noise_seeds = int(spec_number(options.get("noise_seeds", harness.NOISE_SEEDS), "target_options.noise_seeds"))
+        read = ReadPath(model=options.get("read", "ideal"), front_end=options.get("front_end"),
+                        parasitics=options.get("parasitics", False), noise=options.get("noise", False),
+                        noise_seed=int(spec_number(options.get("noise_seed", 0), "target_options.noise_seed")))
         self.config = harness.CosimConfig(
             neuron=self.name, pulse=options.get("pulse"), start=start, stop=stop,
             t_sample=None if t_sample is None else spec_number(t_sample, "target_options.t_sample"),
             sample_fraction=spec_number(options.get("sample_fraction", 0.9),
-                                        "target_options.sample_fraction"))
+                                        "target_options.sample_fraction"), read=read)
         self.stream, self.source = harness.load_stream(self.config, mnist)
         from circuits.registry import get_block
 
         self.blocks = {"neuron": get_block(self.config.neuron_block), "feedback": get_block(harness.FEEDBACK)}
 
     def _split(self, values: Mapping[str, object]) -> dict[str, dict]:
-        parts = {"neuron": {}, "feedback": {}}
+        parts = {"neuron": {}, "feedback": {}, "read": {}, "run": {}}
         for key, value in values.items():
             for part, prefix in PREFIXES.items():
                 if key.startswith(prefix):
                     parts[part][key[len(prefix):]] = value
                     break
             else:
-                raise ParameterError(f"{key!r}: cosim parameters are neuron__NAME or feedback__NAME")
+                raise ParameterError(f"{key!r}: cosim parameters are neuron__NAME, feedback__NAME, read__NAME "
+                                     "or run__NAME")
         return parts
 
     def param(self, name: str) -> Param:
+        for part, table in (("read", READ_PARAMS), ("run", RUN_PARAMS)):
+            if name.startswith(PREFIXES[part]):
+                inner = name[len(PREFIXES[part]):]
+                if inner not in table:
+                    raise ParameterError(f"{inner!r} is not a {part} parameter; known: {', '.join(table)}")
+                return dataclasses.replace(table[inner], name=name)
         for part, prefix in PREFIXES.items():
             if name.startswith(prefix):
                 block = self.blocks[part]
@@ -87,12 +119,22 @@ class CosimTarget:
                     raise ParameterError(f"{inner!r} is not a parameter of {block.name}; known: "
                                          f"{', '.join(block.schema.names())}")
                 return dataclasses.replace(block.schema[inner], name=name)
-        raise ParameterError(f"{name!r}: cosim parameters are neuron__NAME ({self.blocks['neuron'].name}) "
-                             f"or feedback__NAME (sgd_feedback)")
+        raise ParameterError(f"{name!r}: cosim parameters are neuron__NAME ({self.blocks['neuron'].name}), "
+                             f"feedback__NAME (sgd_feedback), read__NAME ({', '.join(READ_PARAMS)}) or run__NAME "
+                             f"({', '.join(RUN_PARAMS)})")
 
     def _config(self, values: Mapping[str, object]):
         parts = self._split(values)
-        return dataclasses.replace(self.config, neuron_overrides=parts["neuron"], feedback_overrides=parts["feedback"])
+        read = self.config.read
+        if "v_source" in parts["read"]:
+            read = dataclasses.replace(read, v_source_V=READ_PARAMS["v_source"].check(parts["read"]["v_source"]))
+        if "c_cell" in parts["read"]:
+            read = dataclasses.replace(read, c_cell_F=READ_PARAMS["c_cell"].check(parts["read"]["c_cell"]))
+        changes = {}
+        if "t_sample" in parts["run"]:
+            changes["t_sample"] = RUN_PARAMS["t_sample"].check(parts["run"]["t_sample"])
+        return dataclasses.replace(self.config, neuron_overrides=parts["neuron"], feedback_overrides=parts["feedback"],
+                                   read=read, **changes)
 
     def resolve(self, overrides: Mapping[str, object]) -> dict[str, float]:
         from cosim.cosimulation import harness
@@ -109,7 +151,13 @@ class CosimTarget:
         from cosim.cosimulation import harness
         from cosim.sweep.mismatch import MismatchModel, apply_mismatch
 
-        circuit, analyses = harness.build_circuit(self._config(values), self.stream)
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="dwcosim-key-") as tmp:
+            circuit, analyses = harness.build_circuit(self._config(values), self.stream, Path(tmp))
+            # data files (noise, the column's rows) by content, not by their temporary path
+            data = [hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(Path(tmp).iterdir())]
+            circuit = circuit.replace(str(Path(tmp).resolve()), "<data>") + "\n* data " + " ".join(data)
         if mismatch:
             circuit = apply_mismatch(circuit, MismatchModel.from_mapping(mismatch["model"]), mismatch["seed"]).text
         import circuits.blocks as blocks_pkg
@@ -130,13 +178,21 @@ class CosimTarget:
     def evaluate(self, engine, values: Mapping[str, float]) -> dict:
         from cosim.cosimulation import harness
 
-        res = harness.run(self._config(values), engine, stream=self.stream)
+        runs, spread = harness.run_seeds(self._config(values), engine, self.stream, self.noise_seeds)
+        res = runs[0]
         m = res.metrics
         metrics = {"i_write_nrmse": m["i_write"]["nrmse"], "i_write_max_abs_error_A": m["i_write"]["max_abs_error_A"],
                    "i_write_pearson_r": m["i_write"]["pearson_r"], "y_nrmse": m["y"]["nrmse"],
                    "y_max_abs_error": m["y"]["max_abs_error"], "y_pearson_r": m["y"]["pearson_r"],
                    "samples_unsettled": float(m["settling_margin_s"]["samples_unsettled"]),
                    "settling_margin_min_s": m["settling_margin_s"]["min"]}
+        metrics.update({"i_write_nrmse_rms": m["i_write"]["nrmse_rms"],
+                        "i_write_median_rel_error": m["i_write"]["median_rel_error"]})
+        if self.config.read.noise:  # the NRMSE is the mean over the seeds, and its spread
+            for key in ("i_write.nrmse", "y.nrmse", "i_write.nrmse_rms"):
+                name = key.replace(".", "_")
+                metrics[name] = spread[key]["mean"]
+                metrics[f"{name}_std"] = spread[key]["std"]
         units = {"i_write_max_abs_error_A": "A", "settling_margin_min_s": "s"}
         return {"metrics": metrics, "units": units, "checks": {}, "checks_ok": True}
 
@@ -144,8 +200,21 @@ class CosimTarget:
         parts = self._split(values)
         args = [f"--neuron {shlex.quote(self.name)}", f"--t-pulse {self.config.pulse}",
                 f"--iterations {self.config.start}:{self.config.stop}"]
-        if self.config.t_sample is not None:
-            args.append(f"--t-sample {spice_number(self.config.t_sample)}")
+        config = self._config(values)
+        if config.t_sample is not None:
+            args.append(f"--t-sample {spice_number(config.t_sample)}")
+        read = config.read
+        if read.model != "ideal":
+            args.append(f"--read {read.model}")
+        if read.v_source_V != READ_PARAMS["v_source"].default:
+            args.append(f"--v-source {spice_number(read.v_source_V)}")
+        if read.front_end:
+            args.append(f"--front-end {read.front_end}")
+        if read.c_cell_F is not None:
+            args.append(f"--c-cell {spice_number(read.c_cell_F)}")
+        args += (["--parasitics"] if read.parasitics else []) + (["--noise", f"--noise-seed {read.noise_seed}",
+                                                                   f"--noise-seeds {self.noise_seeds}"]
+                                                                  if read.noise else [])
         args += [f"--set-neuron {k}={spice_number(v)}" for k, v in parts["neuron"].items()]
         args += [f"--set-feedback {k}={spice_number(v)}" for k, v in parts["feedback"].items()]
         return "dwcosim cosim " + " ".join(args)

@@ -120,15 +120,19 @@ def read_path_data(rec, x_train: np.ndarray, n: int, start: int, stop: int) -> d
     Only for pixel data (x = pixels / 255); the weights come from the epoch's recorded start."""
     if rec.w_start is None:
         raise InputError(f"epoch {rec.epoch} was recorded without its starting weights", "epoch")
-    x_all = np.asarray(x_train, dtype=float)
-    pixels = np.rint(x_all[rec.order[:stop]] * PAPER_SETUP["pixel_scale"])
-    if not np.allclose(pixels / PAPER_SETUP["pixel_scale"], x_all[rec.order[:stop]], rtol=0, atol=1e-12):
+    scale = PAPER_SETUP["pixel_scale"]
+    x = np.asarray(x_train)[rec.order[:stop]]  # (stop, 784), the samples in iteration order
+    pixels = np.rint(x * scale)
+    if not np.allclose(pixels / scale, x, rtol=0, atol=1e-12):
         return {}  # not the paper's pixel scaling: no read-path data
-    xa = np.concatenate([np.ones((stop, 1)), pixels / PAPER_SETUP["pixel_scale"]], axis=1)
-    steps = rec.dw0[:stop, n, None] * xa  # W(k+1) - W(k), eq. 12
-    w = rec.w_start[n] + np.concatenate([np.zeros((1, xa.shape[1])), np.cumsum(steps, axis=0)])  # W(0..stop)
-    return {"x_pixels": pixels[start:stop].astype(np.uint8), "pixel_scale": PAPER_SETUP["pixel_scale"],
-            "w_start": w[start], "sum_w": w[start:stop].sum(axis=1)}
+    dw0 = rec.dw0[:stop, n]
+    # W(k+1) - W(k) = dw0(k) [1, x(k)] (eq. 12): the window's first weights and every sample's sum,
+    # without the (stop, 785) matrix of all weights
+    w_start = rec.w_start[n] + np.concatenate([[dw0[:start].sum()], dw0[:start] @ (pixels[:start] / scale)])
+    steps_sum = dw0[start:stop] * (1.0 + pixels[start:stop].sum(axis=1) / scale)
+    sum_w = w_start.sum() + np.concatenate([[0.0], np.cumsum(steps_sum)[:-1]])
+    return {"x_pixels": pixels[start:stop].astype(np.uint8), "pixel_scale": scale, "w_start": w_start,
+            "sum_w": sum_w}
 
 
 def weights_per_sample(stream) -> np.ndarray:
