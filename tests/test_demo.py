@@ -18,10 +18,14 @@ def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_avai
     assert html.count("data:image/png;base64,") >= 15  # blocks, Fig. 7(a)-(c) of each run
     assert "src=\"http" not in html and "src='http" not in html  # nothing fetched when opened
     for text in ("The paper&#x27;s claims beside ours", "What limits the match", "Fig. 7(b)", "Fig. 7(c)",
-                 "needs MNIST"):
+                 "needs MNIST", "What the ideal read path hides", "norton + parasitics + noise"):
         assert text in html, text
     summary = json.loads((out / "summary.json").read_text())
     rows = {r["configuration"]: r for r in summary["cosim"]}
     assert rows["current_neuron, 5ns pulses"]["i_write NRMSE"] < 0.02
     assert "golden" in rows["current_neuron, 5ns pulses"]["source"]
     assert len(list((out / "netlists").glob("*.cir"))) >= 18
+    steps = [r for r in summary["read_path"] if r["configuration"].startswith("Fig. 7(c)")]
+    assert [r["read path"] for r in steps] == ["ideal", "norton", "norton + parasitics", "norton + parasitics + noise"]
+    assert steps[0]["i_write NRMSE"] < 0.02 and steps[-1]["seeds"] == 5
+    assert (out / "read_path" / "fig7c" / "read_ladder.png").is_file()

@@ -139,7 +139,8 @@ def _ladder(args, config, engine, stream, source, out: Path) -> int:
         for row in rows:
             s = row["over_seeds"]["i_write.nrmse"]
             spread = f" +- {s['std']:.4f} over {s['n']} seeds" if s["n"] > 1 else ""
-            print(f"  {row['label']:<30} i_write NRMSE {s['mean']:.4f}{spread}, y NRMSE "
+            print(f"  {row['label']:<30} i_write NRMSE {s['mean']:.4f}{spread} (over RMS "
+                  f"{row['over_seeds']['i_write.nrmse_rms']['mean']:.3f}), y NRMSE "
                   f"{row['over_seeds']['y.nrmse']['mean']:.4f}; leaves out: {'; '.join(row['read_path']['leaves_out'])}")
         print("  wrote " + ", ".join(map(str, paths)))
     return _require(args, rows[-1]["over_seeds"]["i_write.nrmse"]["mean"])

@@ -27,6 +27,7 @@ PAPER_CLAIMS = {
     "gain of eq. 8": "42000",
     "write energy, 200 epochs, 0.5 ns / 5 ns": "2.33e-14 J / 1.9e-16 J",
     "Fig. 7 i_write, circuit vs analytic": "\"significant match\" (no number given)",
+    "Fig. 7 i_write with the column, parasitics and noise": "not simulated (ideal current source)",
 }
 
 
@@ -148,6 +149,62 @@ def _limits_section(blocks: dict, rows: list[dict], engine, w_max: float) -> Sec
     return section
 
 
+#: The paper's configurations whose read path the report opens up.
+READ_PATH_PRESETS = ("fig7b", "fig7c")
+
+
+def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
+    """What the ideal read path hides: each paper configuration on ideal, norton, + parasitics,
+    + noise (mean and spread over noise seeds), side by side."""
+    from cosim.cosimulation import harness
+    from cosim.presets import PRESETS
+
+    section = Section("What the ideal read path hides")
+    rows, notes = [], {}
+    for name in READ_PATH_PRESETS:
+        preset = PRESETS[name]
+        config = harness.CosimConfig.from_preset(preset)
+        _log(f"read-path ladder of {preset.figure} ({config.neuron_block}) ...")
+        stream, source = harness.load_stream(config, mnist)
+        ladder = harness.read_ladder(config, engine, stream, progress=_log)
+        where = out / "read_path" / name
+        for step in ladder:
+            step["result"].source = source
+            harness.write_outputs(step["result"], where / step["label"].replace(" + ", "_"),
+                                  over_seeds=step["over_seeds"])
+            s = step["over_seeds"]["i_write.nrmse"]
+            rows.append({"configuration": f"{preset.figure}: {config.neuron_block}, {config.pulse}",
+                         "read path": step["label"], "front end": step["read_path"].get("front_end") or "-",
+                         "i_write NRMSE": s["mean"], "spread (std over seeds)": s["std"], "seeds": s["n"],
+                         "i_write NRMSE over RMS": step["over_seeds"]["i_write.nrmse_rms"]["mean"],
+                         "y NRMSE": step["over_seeds"]["y.nrmse"]["mean"],
+                         "leaves out": "; ".join(step["read_path"]["leaves_out"])})
+            if step["read_path"].get("g_col_S"):
+                notes[name] = step["read_path"]
+        section.figures.append((harness.ladder_png(ladder, config, where / "read_ladder.png"),
+                                f"{preset.figure}: i_write and y NRMSE per read-path step"))
+    header = list(rows[0])
+    section.tables.append((header, [[f"{r[h]:.4g}" if isinstance(r[h], float) else str(r[h]) for h in header]
+                                    for r in rows]))
+    g = next(iter(notes.values()))["g_col_S"]["mean"] if notes else float("nan")
+    section.paragraphs += [
+        f"The paper's figures drive the neuron with the analytic I_read as an ideal current source. The node's "
+        f"real column is 785 rows x 2 cells: on this window G_col = {g:.4g} S ({1 / g:.3g} Ohm) across the neuron's "
+        f"input. The voltage neuron's 1 Ohm R_load then receives {1 / (1 + g):.3f} of I_read, so its eq. 8 gain is "
+        "recalibrated by (1 + G_col R_load) and its trims solved again on the loaded input; the current neuron's "
+        f"input resistor (hundreds of kOhm) receives about {1 / (1 + g * 646e3):.1e} of it: without a virtual-ground "
+        "front end it sees no signal at all.",
+        "Noise: the column's thermal noise 4kT G_col, R_load's, and the front end's input voltage noise times the "
+        "conductance it faces (for the R_load path the gain chain's 15.3 nV/sqrt(Hz) across about 8 S), seeded. "
+        "Cell capacitance 1.25 fF per cell is an assumption (docs/read_path.md). Every row names what it still "
+        "leaves out.",
+        "Read the NRMSE over the range with the NRMSE over the RMS beside it: a write current stuck near 0 (y "
+        "driven into saturation by noise, so 1 - y^2 ~ 0) scores an NRMSE over the range of only rms/range "
+        "(about 0.15 here) but an NRMSE over the RMS of 1: it wrote nothing.",
+    ]
+    return section, rows
+
+
 def _cmd_demo(args) -> int:
     from cosim.engines import get_engine
 
@@ -160,6 +217,7 @@ def _cmd_demo(args) -> int:
         reference, summary = _reference_section(out, args.mnist)
         cosim_sections, rows, w_max = _cosim_sections(out, engine, args.mnist)
         limits = _limits_section(block_metrics, rows, engine, w_max)
+        read_path, read_rows = _read_path_section(out, engine, args.mnist)
     claims = Section("The paper's claims beside ours")
     ours = {
         "train accuracy after 200 epochs": f"{100 * summary['train_accuracy'][-1]:.2f} %" if summary else "needs MNIST",
@@ -168,7 +226,11 @@ def _cmd_demo(args) -> int:
         "write energy, 200 epochs, 0.5 ns / 5 ns": (f"{summary['energy_total_J']['0.5ns']:.3g} J / "
                                                     f"{summary['energy_total_J']['5ns']:.3g} J") if summary else "needs MNIST",
         "Fig. 7 i_write, circuit vs analytic": "; ".join(
-            f"{r['configuration']}: NRMSE {r['i_write NRMSE']:.3f}, r {r['i_write r']:.3f}" for r in rows),
+            f"{r['configuration']}: NRMSE {r['i_write NRMSE']:.3f}, r {r['i_write r']:.3f} (ideal read path)"
+            for r in rows),
+        "Fig. 7 i_write with the column, parasitics and noise": "; ".join(
+            f"{r['configuration']}, front end {r['front end']}: NRMSE {r['i_write NRMSE']:.3f} +- "
+            f"{r['spread (std over seeds)']:.3f}" for r in read_rows if r["read path"] == "norton + parasitics + noise"),
     }
     claims.tables.append((["quantity", "paper", "dwcosim"], [[k, v, ours[k]] for k, v in PAPER_CLAIMS.items()]))
     metrics = Section("Co-simulation metrics")
@@ -176,18 +238,21 @@ def _cmd_demo(args) -> int:
         header = list(rows[0])
         metrics.tables.append((header, [[f"{r[h]:.4g}" if isinstance(r[h], float) else str(r[h]) for h in header]
                                         for r in rows]))
-    metrics.paragraphs.append("NRMSE: RMS error over the analytic range. Settling margin: time between the "
-                              "write current's last excursion beyond 1 % of the analytic range and the sampling "
-                              "instant; a sample is unsettled when that margin is under 5 % of the sample period. "
-                              "Design notes per block: docs/blocks/.")
+    metrics.paragraphs.append("NRMSE: RMS error over the analytic range. The rows above use the ideal read path "
+                              "(the crossbar as an ideal current source, no parasitics, no noise): see 'What the "
+                              "ideal read path hides'. Settling margin: time between the write current's last "
+                              "excursion beyond 1 % of full scale of its end-of-sample value and the sampling "
+                              "instant; a sample is unsettled when that margin is under 5 % of the sample period, "
+                              "or when it is late (its target moved and it did not follow). Design notes per "
+                              "block: docs/blocks/.")
     intro = Section("What this is", paragraphs=[
         "Circuits of the on-chip learning design of Dankar et al. (J. Magn. Magn. Mater. 489, 165434, 2019) on "
         "the public PTM 65 nm models, simulated with ngspice and compared with the analytic SGD reference.",
         f"Netlists of every block: {len(netlists)} files under netlists/ (each runs with ngspice -b).",
     ])
-    sections = [intro, claims, metrics, limits] + cosim_sections + [reference] + block_sections
+    sections = [intro, claims, metrics, limits, read_path] + cosim_sections + [reference] + block_sections
     atomic_write_text(out / "index.html", render_html("dwcosim report", sections))
-    write_json(out / "summary.json", {"cosim": rows, "blocks_ok": blocks_ok,
+    write_json(out / "summary.json", {"cosim": rows, "read_path": read_rows, "blocks_ok": blocks_ok,
                                        "reference": summary if summary else None})
     print(f"wrote {out / 'index.html'}")
     return 0
