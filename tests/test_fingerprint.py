@@ -27,12 +27,13 @@ def test_editing_any_module_of_the_closure_changes_the_cache_key(block, edited, 
     copy = tmp_path / original.name
     copy.write_text(original.read_text() + "\n# an edit\n")
     real = fingerprint._origin.__wrapped__
-    fingerprint._origin.cache_clear()
-    fingerprint._imports_of.cache_clear()
+    for cached in (fingerprint._origin, fingerprint._imports_of, fingerprint.code_fingerprint):
+        cached.cache_clear()
     monkeypatch.setattr(fingerprint, "_origin", lambda m: copy if m == edited else real(m))
     try:
         assert BlockTarget(block, {})._compute_code_hash() != before
     finally:
         monkeypatch.undo()
-        fingerprint._imports_of.cache_clear()
+        for cached in (fingerprint._imports_of, fingerprint.code_fingerprint):
+            cached.cache_clear()
     assert BlockTarget(block, {})._compute_code_hash() == before

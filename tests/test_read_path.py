@@ -167,7 +167,7 @@ def test_noise_runs_are_seeded_and_reported_over_seeds(golden, shared_engine):
     again = harness.run(config, shared_engine, stream=window)
     assert [s["y_circuit"] for s in again.samples] == [s["y_circuit"] for s in runs[0].samples]  # same seed
     assert [s["y_circuit"] for s in runs[1].samples] != [s["y_circuit"] for s in runs[0].samples]
-    assert [r.read_path["noise"]["seed"] for r in runs] == [4, 5, 6]
+    assert [r.read_path["noise_model"]["seed"] for r in runs] == [4, 5, 6]
     s = spread["i_write.nrmse"]
     assert s["n"] == 3 and s["min"] <= s["mean"] <= s["max"] and s["std"] > 0
 
@@ -241,3 +241,22 @@ def test_read_ladder_writes_the_four_steps_side_by_side(tmp_path, capsys, ngspic
     assert (tmp_path / "read_ladder.png").read_bytes()[:4] == b"\x89PNG"
     for slug in ("ideal", "norton", "norton_parasitics", "norton_parasitics_noise"):
         assert (tmp_path / slug / "results.json").is_file()
+
+
+def test_the_ideal_virtual_ground_bound_delivers_the_whole_column_current(golden, tmp_path, shared_engine):
+    """Held at 0 V, the column gives its short-circuit current; the mirror scales it by 1 mV / V_source."""
+    one = slice_stream(golden, 7, 8)
+    read = ReadPath("norton", v_source_V=0.1, front_end="ideal_virtual_ground")
+    rp = build_read_path(read, "current", one, 5e-9, 1e-10, tmp_path)
+    assert rp.input_node == "fe_out"
+    text = "* ideal virtual ground\n" + "\n".join(rp.lines) + "\nvm fe_out 0 0\n"
+    i_neuron = float(np.ravel(shared_engine.run(text, [Op()])["i(vm)"])[0])
+    assert i_neuron == pytest.approx(float(one["I_read_A"][0]), rel=1e-9)  # I_sc = 100 x I_read, / 100
+    assert "an ideal virtual-ground front end" in " ".join(read.idealisations("current"))
+
+
+@pytest.mark.parametrize("spec", sorted(Path(__file__).resolve().parents[1].glob("examples/sweeps/*.toml")),
+                         ids=lambda p: p.stem)
+def test_every_example_sweep_is_valid(spec, capsys):
+    assert main(["sweep", str(spec), "--dry-run"]) == 0
+    assert "all valid; nothing run" in capsys.readouterr().out

@@ -186,7 +186,9 @@ def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
     feedback = get_block(FEEDBACK)
     _refuse_unused(neuron, config.neuron_overrides, "neuron_overrides", config.read.parasitics)
     _refuse_unused(feedback, config.feedback_overrides, "feedback_overrides", False)
-    inputs = neuron_input_overrides(neuron.name, hw.w_max / config.read.v_scale)
+    # the neuron is sized for the current per unit z that reaches it
+    gain = config.read.v_scale * config.read.front_end_current_gain(config.neuron)
+    inputs = neuron_input_overrides(neuron.name, hw.w_max / gain)
     if config.read.front_end_for(config.neuron) == "recalibrated":
         g_col = float(np.mean(column_conductance_per_sample(stream)))
         inputs.update(loaded_voltage_neuron_overrides(inputs, g_col, 1.0))

@@ -20,7 +20,10 @@ Front ends between the column node and the neuron (:data:`FRONT_ENDS`):
 - ``direct``: the neuron's input on the column node as it is (what the paper's schematic does);
 - ``recalibrated`` (voltage neuron): the paper's R_load path with eq. 8's gain multiplied by
   (1 + G_col R_load), since the column takes the rest of I_sc, and the chain's offset trim and
-  gain correction solved again for that gain on the loaded input (:func:`calibrate_loaded_chain`).
+  gain correction solved again for that gain on the loaded input (:func:`calibrate_loaded_chain`);
+- ``ideal_virtual_ground`` (current neuron): a bound, not a design: the column node held at
+  exactly 0 V and its whole current, scaled by 1 mV / V_source, delivered to the neuron by a
+  noiseless, offset-free, infinitely fast current mirror (only the column's own noise remains).
 
 Parasitics (``parasitics``): the neuron's input capacitance ``c_in`` (current neuron) and output
 loads ``c_load`` (both neurons) in the circuit. Noise (``noise``): the column's thermal noise
@@ -48,7 +51,7 @@ from cosim.cosimulation.stimulus import HeldStream, SampledWaveform, filesource_
 
 READ_MODELS = ("ideal", "norton", "column")
 #: Front ends per neuron kind; the first is the default for a loaded column.
-FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct",)}
+FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct", "ideal_virtual_ground")}
 #: Rows of one column: the bias row and the 784 inputs.
 N_ROWS = 785
 #: Capacitance per cell on the column line (F): MgO junction 0.25-2.2 fF, column wire 0.1-0.4 fF,
@@ -60,7 +63,7 @@ NOISE_POINTS_PER_SAMPLE = 25
 #: ``.noise`` (docs/read_path.md): the gain chain's first stage (op-amp 7.6 nV plus its ~10 kOhm
 #: gain resistors) is 15.3 nV/sqrt(Hz) referred to its input. The direct current-neuron input adds
 #: none here: its pair's own noise is not modelled (stated with the result).
-FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.3e-9, "direct": 0.0}
+FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.3e-9, "direct": 0.0, "ideal_virtual_ground": 0.0}
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,11 @@ class ReadPath:
         """Read current per unit z relative to the paper's 1 mV."""
         return self.v_source_V / PAPER.V_source_V
 
+    def front_end_current_gain(self, neuron: str) -> float:
+        """Neuron input current per ampere of the column's short-circuit current (the front end's
+        scaling; the R_load path's loss is recalibrated in its gain instead)."""
+        return 1.0 / self.v_scale if self.front_end_for(neuron) == "ideal_virtual_ground" else 1.0
+
     @property
     def c_col_F(self) -> float:
         return 2 * N_ROWS * (C_CELL_F if self.c_cell_F is None else self.c_cell_F)
@@ -129,8 +137,10 @@ class ReadPath:
             left.append("no neuron input/output capacitance")
         if not self.noise:
             left.append("no noise")
-        elif self.front_end_for(neuron) == "direct" and neuron == "current":
+        elif self.front_end_for(neuron) in ("direct", "ideal_virtual_ground") and neuron == "current":
             left.append("the neuron pair's own device noise is not modelled")
+        if self.front_end_for(neuron) == "ideal_virtual_ground":
+            left.append("an ideal virtual-ground front end (no offset, no noise, no delay: a bound)")
         left.append("no mismatch, nominal temperature 27 C, no wire resistance")
         return left
 
@@ -196,6 +206,11 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
     else:
         lines += column_cards(read, stream, held, data_dir)
     lines.append(f"ccol col 0 {spice_number(read.c_col_F)}")
+    input_node = "col"
+    if front_end == "ideal_virtual_ground":
+        input_node = "fe_out"
+        lines += ["* ideal virtual ground: the column held at 0 V, its current mirrored into the neuron",
+                  "vvg col 0 dc 0", f"fvg 0 fe_out vvg {spice_number(read.front_end_current_gain(neuron))}"]
     saves = ["v(col)"]
     notes = {"read": read.model, "front_end": front_end, "v_source_V": read.v_source_V,
              "g_col_S": {"min": float(g_col.min()), "max": float(g_col.max()), "mean": float(g_col.mean())},
@@ -207,11 +222,11 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
         if data_dir is None:
             raise ValueError("noise needs a data_dir for its filesource")
         lines.append(wave.filesource_card("inoise", "0", "col", "i", Path(data_dir) / "inoise.txt"))
-        notes["noise"] = {"seed": read.noise_seed, "density_A2_per_Hz": density,
+        notes["noise_model"] = {"seed": read.noise_seed, "density_A2_per_Hz": density,
                           "front_end_e_n_V_per_rtHz": FRONT_END_NOISE_V_PER_RTHZ[front_end],
                           "rms_per_sample_A": math.sqrt(density / (2 * t_sample_s)),
                           "points_per_sample": NOISE_POINTS_PER_SAMPLE}
-    return ReadPathCircuit(lines, "col", saves, notes)
+    return ReadPathCircuit(lines, input_node, saves, notes)
 
 
 def column_cards(read: ReadPath, stream: Mapping, held, data_dir: Path | None) -> list[str]:

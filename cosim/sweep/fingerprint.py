@@ -73,8 +73,10 @@ def import_closure(*modules: str) -> list[str]:
     return sorted(seen)
 
 
+@lru_cache(maxsize=64)
 def code_fingerprint(*modules: str) -> str:
-    """SHA-256 over the names and sources of the import closure of ``modules``."""
+    """SHA-256 over the names and sources of the import closure of ``modules`` (once per process:
+    a sweep client keys every point with it)."""
     h = hashlib.sha256()
     for module in import_closure(*modules):
         h.update(module.encode())

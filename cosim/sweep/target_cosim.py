@@ -50,6 +50,22 @@ READ_PARAMS = {"v_source": Param("v_source", "V", 1e-3, 1e-4, 0.5, "read voltage
 RUN_PARAMS = {"t_sample": Param("t_sample", "s", 5e-9, 0.1e-9, 1e-6, "time each sample is held")}
 
 
+_STREAMS: dict = {}
+
+
+def _stream(config, mnist) -> tuple[dict, str]:
+    """The target's stream, once per process: a spec makes its target more than once, and a stream
+    from MNIST trains the 200-epoch reference."""
+    import os
+
+    from cosim.cosimulation import harness
+
+    key = (config.node, config.epoch, config.start, config.stop, config.inputs, mnist, os.environ.get("MNIST_DIR"))
+    if key not in _STREAMS:
+        _STREAMS[key] = harness.load_stream(config, mnist)
+    return _STREAMS[key]
+
+
 class CosimTarget:
     kind = "cosim"
 
@@ -87,7 +103,7 @@ class CosimTarget:
             t_sample=None if t_sample is None else spec_number(t_sample, "target_options.t_sample"),
             sample_fraction=spec_number(options.get("sample_fraction", 0.9),
                                         "target_options.sample_fraction"), read=read)
-        self.stream, self.source = harness.load_stream(self.config, mnist)
+        self.stream, self.source = _stream(self.config, mnist)
         from circuits.registry import get_block
 
         self.blocks = {"neuron": get_block(self.config.neuron_block), "feedback": get_block(harness.FEEDBACK)}
