@@ -147,3 +147,14 @@ def test_dask_cluster_gives_the_local_results(tmp_path, ngspice_available):
     assert dist.keys == local.keys
     assert [r["metrics"] for r in dist.records] == [r["metrics"] for r in local.records]
     assert all(r["status"] == "ok" for r in dist.records)
+
+
+def test_best_can_minimize_a_swept_parameter(tmp_path, capsys, ngspice_available):
+    """The smallest input-pair width that keeps the tanh deviation under 3 %: the objective is an axis."""
+    argv = ["sweep", "--block", "diffpair_neuron", "--vary", "w_in=60n,120n,240n", "--set", "v_step=20m",
+            "--out", str(tmp_path), "--quiet", "--no-plots", "--best", "max_deviation_pct<=3", "--minimize", "w_in"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "best point (smallest w_in = 6e-08 subject to max_deviation_pct<=3)" in out
+    assert json.loads((tmp_path / "best.json").read_text())["objective"] == {"metric": "w_in", "value": 6e-08,
+                                                                           "sense": "min"}

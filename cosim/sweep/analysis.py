@@ -152,15 +152,20 @@ def parse_constraint(text: str, field: str = "best") -> tuple[str, str, float]:
 
 
 def select_best(run, constraints: Sequence[str], objective: str, maximize: bool = False) -> dict | None:
+    """The successful point that meets every constraint with the smallest (largest) objective; the
+    objective may be a metric or a swept parameter (e.g. the smallest read__v_source that meets
+    'i_write_nrmse<=0.05')."""
     parsed = [parse_constraint(c) for c in constraints]
-    check_metrics(run, [n for n, _, _ in parsed] + [objective], "--best/--minimize metric")
+    swept = {a.name for a in run.spec.axes}
+    check_metrics(run, [n for n, _, _ in parsed] + ([] if objective in swept else [objective]),
+                  "--best/--minimize metric")
     best, best_value = None, None
     for p, r in zip(run.points, run.records):
         if not r or r["status"] != "ok":
             continue
         if not all(_OPS[op](_value(r, n), x) for n, op, x in parsed):
             continue
-        v = _value(r, objective)
+        v = float(p.swept[objective]) if objective in swept else _value(r, objective)
         if not math.isfinite(v):
             continue
         if best is None or (v > best_value if maximize else v < best_value):
