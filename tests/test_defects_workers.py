@@ -55,7 +55,7 @@ def test_sweep_refused_by_the_lock_starts_nothing(tmp_path, ngspice_available, n
         fcntl.flock(held, fcntl.LOCK_EX)
         refused = _sweep(out)
         assert refused.returncode == 2
-        assert refused.stderr == f"dwcosim sweep: error: another sweep is writing to {out}; use another --out\n"
+        assert refused.stderr == f"dwcosim sweep: error: --out: another sweep is writing to {out}; use another output directory\n"
         assert main([*ARGS, "--out", str(out)]) == 2  # in-process: LocalBackend.start not called
     assert sorted(p.name for p in out.iterdir()) == [".sweep.lock"]
 

@@ -283,7 +283,7 @@ class _DirLock:
         except BlockingIOError:
             self.fh.close()
             self.fh = None
-            raise InputError(f"another sweep is writing to {self.path.parent}; use another --out") from None
+            raise InputError(f"another sweep is writing to {self.path.parent}; use another output directory", "out") from None
         self._created = created  # deepest first
         return self
 

@@ -137,18 +137,18 @@ def parse_axis_text(text: str) -> Axis:
     name, sep, value = text.partition("=")
     name, value = name.strip(), value.strip()
     if not sep or not name or not value:
-        raise InputError(f"--vary {text!r}: expected NAME=v1,v2,... or NAME=lin:LO:HI:N or NAME=log:LO:HI:N")
+        raise InputError(f"{text!r}: expected NAME=v1,v2,... or NAME=lin:LO:HI:N or NAME=log:LO:HI:N", "vary")
     head, _, rest = value.partition(":")
     if head.lower() in ("lin", "log") and rest:
         parts = rest.split(":")
         if len(parts) not in (2, 3):
-            raise InputError(f"--vary {text!r}: expected {head}:LO:HI[:N]")
+            raise InputError(f"{text!r}: expected {head}:LO:HI[:N]", "vary")
         raw: dict[str, Any] = {head.lower(): parts[:2]}
         if len(parts) == 3:
             try:
                 raw["num"] = int(parts[2])
             except ValueError:
-                raise InputError(f"--vary {text!r}: N must be an integer") from None
+                raise InputError(f"{text!r}: N must be an integer", "vary") from None
         return parse_axis(name, raw)
     return parse_axis(name, [v for v in value.split(",") if v.strip()])
 
@@ -366,7 +366,7 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpe
                         seed=_int(raw.get("seed", 1), "montecarlo.seed"), model=model,
                         yields=parse_yields(raw.get("yield")))
     if "engine" in data:
-        raise InputError(f"{source}: the engine is chosen on the command line (--engine)")
+        raise InputError(f"{source}: the engine is not part of a spec; choose it when running the sweep (engine)")
     return SweepSpec(kind=kind, name=name, options=dict(options), axes=axes, fixed=fixed,
                      method=method, samples=samples, seed=seed, metrics=tuple(metrics),
                      timeout_s=timeout, montecarlo=mc, source=source)
