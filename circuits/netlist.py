@@ -79,7 +79,34 @@ class AC:
                 f"{spice_number(self.f_stop_hz)}")
 
 
-Analysis = Op | DC | Tran | AC
+@dataclass(frozen=True)
+class Noise:
+    """Small-signal noise analysis: the noise density at node ``output`` (against ``reference``) and,
+    referred to the input, at independent source ``source`` (A/sqrtHz for a current source, V/sqrtHz
+    for a voltage source), ``points_per_decade`` from ``f_start_hz`` to ``f_stop_hz``.
+
+    Both engines return two plots: kind ``noise`` (``frequency``, ``onoise_spectrum``,
+    ``inoise_spectrum``) and kind ``noise_total`` (``onoise_total``, ``inoise_total``, integrated
+    over the analysed band).
+    """
+
+    output: str
+    source: str
+    points_per_decade: int
+    f_start_hz: float
+    f_stop_hz: float
+    reference: str = "0"
+    printable: tuple[str, ...] = ("inoise_spectrum", "onoise_spectrum")
+    kind = "noise"
+
+    def card(self) -> str:
+        node = spice_identifier(self.output, "noise output node")
+        ref = "" if self.reference == "0" else "," + spice_identifier(self.reference, "noise reference node")
+        return (f".noise v({node}{ref}) {spice_identifier(self.source, 'noise input source')} "
+                f"dec {int(self.points_per_decade)} {spice_number(self.f_start_hz)} {spice_number(self.f_stop_hz)}")
+
+
+Analysis = Op | DC | Tran | AC | Noise
 
 
 def _print_cards(analyses: Sequence[Analysis]) -> list[str]:

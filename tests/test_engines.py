@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from circuits.netlist import DC, Op, Tran
+from circuits.netlist import DC, Noise, Op, Tran
 from circuits.render import model_include
 from cosim.engines import ConvergenceError, EngineCrash, NetlistError, SimulationTimeout
 from cosim.engines.result import normalise_name
@@ -54,9 +54,32 @@ def test_vector_names_are_normalised(engine):
     assert result.plots[0].kind == "dc"
 
 
+def test_noise_analysis_of_a_resistor(engine):
+    """Both engines return the two noise plots under the same kinds and names; a 1 kohm resistor
+    gives sqrt(4kTR) at its node and sqrt(4kT/R) referred to the current source that drives it."""
+    kT = 1.380649e-23 * 300.15  # ngspice's default temperature, 27 C
+    result = engine.run("* resistor noise\ni1 0 a dc 0 ac 1\nr1 a 0 1k\n", [Noise("a", "i1", 5, 1e3, 1e9)])
+    assert [p.kind for p in result.plots] == ["noise", "noise_total"]
+    density = result.plot("noise").vectors
+    assert set(density) == {"frequency", "onoise_spectrum", "inoise_spectrum"}
+    assert len(density["frequency"]) == 31
+    np.testing.assert_allclose(density["onoise_spectrum"], np.sqrt(4 * kT * 1e3), rtol=1e-6)
+    np.testing.assert_allclose(density["inoise_spectrum"], np.sqrt(4 * kT / 1e3), rtol=1e-6)
+    total = result.plot("noise_total").vectors
+    assert total["inoise_total"][0] == pytest.approx(np.sqrt(4 * kT / 1e3 * (1e9 - 1e3)), rel=1e-3)
+    assert "onoise_total" in total
+
+
+def test_noise_card():
+    assert Noise("out", "isc", 10, 1e3, 1e10).card() == ".noise v(out) isc dec 10 1k 10g"
+    assert Noise("p", "vin", 5, 1.0, 1e6, reference="n").card() == ".noise v(p,n) vin dec 5 1 1meg"
+
+
 @pytest.mark.parametrize("raw, name", [("out", "v(out)"), ("V(OUT)", "v(out)"), ("v1#branch", "i(v1)"),
                                        ("i(v1)", "i(v1)"), ("v-sweep", "sweep"), ("v(v-sweep)", "sweep"),
-                                       ("time", "time"), ("frequency", "frequency")])
+                                       ("time", "time"), ("frequency", "frequency"),
+                                       ("inoise_spectrum", "inoise_spectrum"), ("v(onoise_total)", "onoise_total"),
+                                       ("i(inoise_total)", "inoise_total")])
 def test_normalise_name(raw, name):
     assert normalise_name(raw) == name
 

@@ -59,7 +59,7 @@ def read_raw(data: bytes) -> list[Plot]:
         vectors = {normalise_name(n): np.array(values[:, k]) for k, n in enumerate(names)}
         if complex_data and "frequency" in vectors:
             vectors["frequency"] = vectors["frequency"].real
-        plots.append(Plot(kind=plot_kind(header.get("plotname", "")), vectors=vectors))
+        plots.append(Plot(kind=plot_kind(header.get("plotname", ""), vectors), vectors=vectors))
         while pos < len(data) and data[pos:pos + 1] in (b"\n", b"\r"):
             pos += 1
     return plots

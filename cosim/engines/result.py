@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 _SCALES = {"time", "frequency", "sweep", "temp-sweep", "res-sweep"}
+#: Vectors of a noise analysis: densities and their integrals, named without v()/i() (the library
+#: and the raw file wrap the totals differently).
+NOISE_VECTORS = {"onoise_spectrum", "inoise_spectrum", "onoise_total", "inoise_total"}
 
 
 def normalise_name(raw: str) -> str:
@@ -20,8 +23,10 @@ def normalise_name(raw: str) -> str:
     name = raw.strip().lower()
     if name in ("v-sweep", "i-sweep", "v(v-sweep)", "i(i-sweep)", "v(i-sweep)"):
         return "sweep"
-    if name in _SCALES:
+    if name in _SCALES or name in NOISE_VECTORS:
         return name
+    if name.startswith(("v(", "i(")) and name[2:-1] in NOISE_VECTORS:
+        return name[2:-1]
     if name.startswith(("v(", "i(")) and name.endswith(")"):
         inner = name[2:-1]
         if name[0] == "i" and inner.endswith("#branch"):
@@ -71,9 +76,14 @@ class SimulationResult:
         raise KeyError(f"no {kind} analysis in this result; have {[p.kind for p in self.plots]}")
 
 
-def plot_kind(plot_name: str) -> str:
-    """Analysis kind from an ngspice plot name ('tran1', 'DC transfer characteristic', ...)."""
+def plot_kind(plot_name: str, vectors=()) -> str:
+    """Analysis kind from an ngspice plot name ('tran1', 'DC transfer characteristic', ...) and,
+    for noise, its (normalised) vector names: the library calls both noise plots 'noise<N>', the
+    raw file 'Noise Spectral Density Curves' and 'Integrated Noise'; the integrated one is
+    ``noise_total`` in both."""
     n = plot_name.strip().lower()
+    if n.startswith("integrated noise") or (n.startswith("noise") and "inoise_total" in vectors):
+        return "noise_total"
     for prefix, kind in (("tran", "tran"), ("transient", "tran"), ("dc", "dc"), ("ac", "ac"),
                          ("op", "op"), ("operating point", "op"), ("noise", "noise")):
         if n.startswith(prefix):

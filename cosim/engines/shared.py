@@ -161,7 +161,8 @@ def _simulate(ng, ffi, netlist: str) -> tuple[str, object, str]:
     if cls.exited or any(m in log for m in _FATAL_MARKERS):
         return "fatal", "ngspice hit a fatal error while running", log
     new = [p for p in _plots(ng) if p not in before and p != "const"]
-    plots = [(plot_kind(_plot_type(ng, p)), _plot_vectors(ng, ffi, p)) for p in reversed(new)]
+    vectors = [_plot_vectors(ng, ffi, p) for p in reversed(new)]
+    plots = [(plot_kind(_plot_type(ng, p), v), v) for p, v in zip(reversed(new), vectors)]
     _command(ng, "destroy all")
     _command(ng, "remcirc")
     return "ok", plots, log
