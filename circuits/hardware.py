@@ -25,6 +25,9 @@ import numpy as np
 
 from circuits.device import PAPER, DeviceConstants, check_w_max
 
+#: Crossbar rows of one output node: the 784 pixel inputs plus the bias row (x_0 = 1).
+CROSSBAR_ROWS = 785
+
 
 @dataclass(frozen=True)
 class HardwareModel:
@@ -60,6 +63,15 @@ class HardwareModel:
         """
         xa = np.concatenate([[1.0], np.asarray(x, dtype=float)])
         return (np.asarray(C) - self.device.C_parallel_S) @ (self.device.V_source_V * xa)
+
+    def column_conductance_S(self, sum_w, n_rows: int = CROSSBAR_ROWS):
+        """Norton conductance of one output's column (S): every row's weight cell (eq. 3) and its
+        parallel cell C_parallel, all in parallel, 2 n_rows C_parallel + scale * sum_m w_nm.
+
+        It depends on the weights only through their sum (7.0657 S, 0.1415 ohm, at zero weights;
+        5.74..8.39 S at the hard bounds); the Norton current is :meth:`read_current_A` (eq. 7).
+        """
+        return 2 * n_rows * self.device.C_parallel_S + self.scale_S * np.asarray(sum_w, dtype=float)
 
     def v_read_V(self, I_read):
         """Eq. 8: amplifier output (V)."""

@@ -88,3 +88,23 @@ def test_bad_device_values():
         DeviceConstants(RA_ohm_m2=-1.0)
     with pytest.raises(InputError, match="w_max"):
         HardwareModel(0.0)
+
+
+def test_column_conductance_is_the_sum_of_every_cell():
+    """G_col = sum over the rows of C_nm + C_parallel: 7.0657 S at zero weights, 5.74..8.39 S at the bounds."""
+    from circuits.hardware import CROSSBAR_ROWS
+
+    rng = np.random.default_rng(1)
+    w_max = 21.5415
+    hw = HardwareModel(w_max)
+    W = rng.uniform(-w_max, w_max, size=CROSSBAR_ROWS)
+    assert hw.column_conductance_S(W.sum()) == pytest.approx(np.sum(hw.conductance_S(W) + PAPER.C_parallel_S),
+                                                             rel=1e-12)
+    assert CROSSBAR_ROWS == 785
+    assert hw.column_conductance_S(0.0) == pytest.approx(7.0657, abs=1e-4)
+    # all weights at -w_max: every weight cell at C_min, plus its C_parallel
+    assert hw.column_conductance_S(-w_max * CROSSBAR_ROWS) == pytest.approx(
+        CROSSBAR_ROWS * (PAPER.C_min_S + PAPER.C_parallel_S), rel=1e-12)
+    assert hw.column_conductance_S(-w_max * CROSSBAR_ROWS) == pytest.approx(5.741, abs=1e-3)
+    assert hw.column_conductance_S(w_max * CROSSBAR_ROWS) == pytest.approx(8.391, abs=1e-3)
+    assert hw.column_conductance_S(0.0, n_rows=3) == pytest.approx(6 * PAPER.C_parallel_S, rel=1e-14)
