@@ -96,7 +96,8 @@ class Noise:
     f_start_hz: float
     f_stop_hz: float
     reference: str = "0"
-    printable: tuple[str, ...] = ("inoise_spectrum", "onoise_spectrum")
+    # `ngspice -b FILE` prints noise vectors only as `.print noise all` (names are refused)
+    printable: tuple[str, ...] = ("all",)
     kind = "noise"
 
     def card(self) -> str:
@@ -110,7 +111,9 @@ Analysis = Op | DC | Tran | AC | Noise
 
 
 def _print_cards(analyses: Sequence[Analysis]) -> list[str]:
-    cards = []
+    # With any .print card, `ngspice -b` saves only the printed node vectors, and a noise analysis
+    # then saves nothing ("no data saved for Noise analysis; analysis not run"): save everything.
+    cards = [".save all"] if any(a.kind == "noise" for a in analyses) else []
     for a in analyses:
         if a.printable and a.kind != "op":
             cards.append(f".print {a.kind} " + " ".join(a.printable))
