@@ -37,6 +37,11 @@ PULSE_WIDTHS_S = MappingProxyType({"0.5ns": 0.5e-9, "5ns": 5e-9})
 #: 1 uA*Ohm expressed in A/S (= A*Ohm): the only unit conversion of di/dC.
 UA_OHM_TO_A_PER_S = 1e-6
 
+#: Boltzmann constant (J/K, exact SI) and the temperature ngspice simulates at by default (27 C):
+#: thermal noise densities 4kTG of the read path.
+BOLTZMANN_J_PER_K = 1.380649e-23
+SIMULATION_TEMPERATURE_K = 300.15
+
 
 def pulse_key(key: str) -> str:
     """Validate a pulse-width key ("0.5ns" or "5ns")."""

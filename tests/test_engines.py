@@ -57,7 +57,9 @@ def test_vector_names_are_normalised(engine):
 def test_noise_analysis_of_a_resistor(engine):
     """Both engines return the two noise plots under the same kinds and names; a 1 kohm resistor
     gives sqrt(4kTR) at its node and sqrt(4kT/R) referred to the current source that drives it."""
-    kT = 1.380649e-23 * 300.15  # ngspice's default temperature, 27 C
+    from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
+
+    kT = BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K  # ngspice's default temperature, 27 C
     result = engine.run("* resistor noise\ni1 0 a dc 0 ac 1\nr1 a 0 1k\n", [Noise("a", "i1", 5, 1e3, 1e9)])
     assert [p.kind for p in result.plots] == ["noise", "noise_total"]
     density = result.plot("noise").vectors

@@ -85,3 +85,17 @@ def output_swing(v_in: np.ndarray, v_out: np.ndarray, gain: float, tol: float = 
     while hi < len(good) - 1 and good[hi + 1]:
         hi += 1
     return float(min(v_out[lo], v_out[hi])), float(max(v_out[lo], v_out[hi]))
+
+
+def integrated_rms(freq: np.ndarray, density: np.ndarray, f_lo: float, f_hi: float) -> float:
+    """rms of a one-sided noise density (unit/sqrtHz) over ``[f_lo, f_hi]``: sqrt of the integral of
+    density^2, trapezoidal on the sweep points with log-log interpolation at the band edges."""
+    freq = np.asarray(freq, float)
+    power = np.asarray(density, float) ** 2
+    if not (freq[0] <= f_lo < f_hi <= freq[-1]):
+        raise ValueError(f"band [{f_lo:g}, {f_hi:g}] Hz outside the sweep [{freq[0]:g}, {freq[-1]:g}] Hz")
+    lg, lp = np.log(freq), np.log(power)
+    inside = (freq > f_lo) & (freq < f_hi)
+    f = np.concatenate([[f_lo], freq[inside], [f_hi]])
+    p = np.exp(np.interp(np.log(f), lg, lp))
+    return float(np.sqrt(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(f))))
