@@ -162,30 +162,33 @@ PARAMS = (
     Param("vss", "V", -0.6, -1.2, 0.0, "negative supply (col, ref and out at 0 V)"),
     Param("i_bias", "A", 1e-3, 10 * UM, 5e-3, "bias sink on col: the common gate's quiescent current (sets its gm)"),
     Param("w_cg", "m", 200 * UM, 1 * UM, 2000 * UM, "common-gate NMOS m_cg width (bulk tied to its source)"),
-    Param("l_cg", "m", 80 * NM, 60 * NM, 1 * UM, "common-gate NMOS length"),
+    Param("l_cg", "m", 80 * NM, 60e-9, 1 * UM, "common-gate NMOS length"),
     Param("w_sink", "m", 200 * UM, 1 * UM, 2000 * UM, "bias sink m_sink width"),
-    Param("l_sink", "m", 500 * NM, 60 * NM, 5 * UM, "bias sink length (and its reference diode's)"),
+    Param("l_sink", "m", 500 * NM, 60e-9, 5 * UM, "bias sink length (and its reference diode's)"),
     Param("w_shunt", "m", 200 * UM, 1 * UM, 2000 * UM, "PMOS shunt m_shunt width: i_bias - i_mirror past the mirror"),
-    Param("l_shunt", "m", 200 * NM, 60 * NM, 5 * UM, "PMOS shunt length (and its reference diode's)"),
+    Param("l_shunt", "m", 200 * NM, 60e-9, 5 * UM, "PMOS shunt length (and its reference diode's)"),
     Param("bias_ref_ratio", "1", 10.0, 1.0, 100.0,
-          "sink and shunt mirror ratio: their ideal references carry 1/ratio of the current into diodes of width W/ratio"),
+          "sink and shunt mirror ratio: their ideal references carry 1/ratio of the current "
+          "into diodes of width W/ratio"),
     Param("i_mirror", "A", I_MIRROR_DEFAULT_A, 0.1 * UM, 5e-3,
           "quiescent current of the mirror input diode (must exceed the column's full-scale current)"),
     Param("mirror_ratio", "1", RATIO_DEFAULT, 1e-4, 10.0,
           "PMOS mirror ratio (output / diode width): I(out) = mirror_ratio mirror_gain f I_sc"),
-    Param("w_mirror_out", "m", 0.85 * UM, 120 * NM, 100 * UM,
+    Param("w_mirror_out", "m", 0.85 * UM, 120e-9, 100 * UM,
           "PMOS mirror output m_pm_out width; the diode m_pm_in is w_mirror_out output_multiplier / mirror_ratio"),
-    Param("l_mirror", "m", 100 * NM, 60 * NM, 1 * UM, "PMOS mirror length (short: its diode sets the CG's drain voltage)"),
-    Param("w_nmirror", "m", 0.5 * UM, 120 * NM, 100 * UM, "1:1 NMOS output mirror m_nm_in/m_nm_out width"),
-    Param("l_nmirror", "m", 1 * UM, 60 * NM, 5 * UM, "NMOS output mirror length (output resistance)"),
-    Param("w_cancel", "m", 2 * UM, 120 * NM, 100 * UM, "PMOS cancellation source m_cancel (and its diode) width"),
-    Param("l_cancel", "m", 1 * UM, 60 * NM, 5 * UM, "PMOS cancellation source length (output resistance)"),
+    Param("l_mirror", "m", 100 * NM, 60e-9, 1 * UM,
+          "PMOS mirror length (short: its diode sets the CG's drain voltage)"),
+    Param("w_nmirror", "m", 0.5 * UM, 120e-9, 100 * UM, "1:1 NMOS output mirror m_nm_in/m_nm_out width"),
+    Param("l_nmirror", "m", 1 * UM, 60e-9, 5 * UM, "NMOS output mirror length (output resistance)"),
+    Param("w_cancel", "m", 2 * UM, 120e-9, 100 * UM, "PMOS cancellation source m_cancel (and its diode) width"),
+    Param("l_cancel", "m", 1 * UM, 60e-9, 5 * UM, "PMOS cancellation source length (output resistance)"),
     Param("output_multiplier", "1", 1.0, 0.05, 50.0,
           "devices in parallel (SPICE m) of the output side: m_pm_out, the NMOS mirror, m_cancel and its diode"),
     Param("booster_scale", "1", BOOSTER_SCALE_DEFAULT, 1.0, 30.0,
           "booster = opamp with w_in = w_load = w_tail = 6 um x booster_scale (tail current x booster_scale)"),
     Param("booster_c_c", "F", BOOSTER_C_C_DEFAULT_F, 1e-15, 10e-12,
-          "booster Miller capacitor (1 fF: none; the loop is attenuated by gm/G_col, the opamp's own 80 fF is not needed)"),
+          "booster Miller capacitor (1 fF: none; the loop is attenuated by gm/G_col, "
+          "the opamp's own 80 fF is not needed)"),
     Param("opamp_macro", "1", 0.0, 0.0, 1.0,
           "booster model: 0 = transistor-level opamp, 1 = opamp_macro fitted to the default booster"),
     Param("v_trim", "V", V_TRIM_DEFAULT_V, -20e-3, 20e-3,
@@ -255,7 +258,7 @@ def _checks(values: Mapping[str, float]) -> str | None:
         return (f"i_mirror {values['i_mirror']:.3g} A must stay below 0.95 i_bias ({0.95 * values['i_bias']:.3g} A): "
                 "the shunt carries the difference")
     for name in ("w_mirror_in", "w_sink_ref", "w_shunt_ref"):
-        if not 120 * NM <= d[name] <= 2000 * UM:
+        if not 120e-9 <= d[name] <= 2000 * UM:
             return f"derived width {name} = {d[name]:.3g} m is outside [120n, 2000u] m; change the ratio or the widths"
     for name in ("i_fs", "i_step"):
         if values[name] > values["i_mirror"]:
@@ -300,7 +303,8 @@ BLOCK = register(Block(
             "mirror, 1:1 NMOS mirror, bias cancellation and output trim into out",
     ports=(
         Port("col", "input", "the column node (Norton: I_sc in, G_col to ground); held at V(ref)"),
-        Port("out", "output", "I(out) = mirror_ratio mirror_gain f I_sc into a load held near 0 V (the neuron's input)"),
+        Port("out", "output",
+             "I(out) = mirror_ratio mirror_gain f I_sc into a load held near 0 V (the neuron's input)"),
         Port("ref", "reference", "the column's 0 V reference (the row drivers' ground); the booster holds col there"),
         Port("vdd", "supply", "positive supply", "vdd"),
         Port("vss", "supply", "negative supply", "vss"),
@@ -313,7 +317,8 @@ BLOCK = register(Block(
     signal_scaling=(f"I(out) = mirror_ratio x mirror_gain x f x I_col amperes per ampere of column current "
                     f"(positive into col -> positive into out), f = G_in/(G_in + G_col), G_in {G_IN_S:g} S, "
                     f"mirror_gain {MIRROR_GAIN:g}: {nominal_transfer(RATIO_DEFAULT, G_COL_DEFAULT_S):.4g} A/A at the "
-                    f"defaults (G_col {G_COL_DEFAULT_S:.5g} S), i.e. {PAPER.V_source_V * HardwareModel(W_MAX_GOLDEN).scale_S * 1e9:.1f} nA "
+                    f"defaults (G_col {G_COL_DEFAULT_S:.5g} S), i.e. "
+                    f"{PAPER.V_source_V * HardwareModel(W_MAX_GOLDEN).scale_S * 1e9:.1f} nA "
                     f"out per unit z from a column read at V_source = {V_SOURCE_DESIGN_V:g} V "
                     f"({I_PER_Z_DESIGN_A * 1e6:.1f} uA per z); vdd +0.6 V, vss -0.6 V"),
     children=children,

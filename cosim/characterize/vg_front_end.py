@@ -33,7 +33,7 @@ import numpy as np
 
 from circuits.blocks.vg_front_end import (T_STEP_S, design, nominal_fraction, nominal_transfer, trim_names,
                                           trim_values)
-from circuits.device import BOLTZMANN_J_PER_K, PAPER, PULSE_WIDTHS_S, SIMULATION_TEMPERATURE_K
+from circuits.device import BOLTZMANN_J_PER_K, PULSE_WIDTHS_S, SIMULATION_TEMPERATURE_K
 from circuits.hardware import HardwareModel
 from circuits.netlist import Op
 from circuits.render import render
@@ -45,7 +45,7 @@ BLOCK = "vg_front_end"
 MIN_FRACTION_DC = 0.65            # delivered share of the column current at DC
 MAX_FRACTION_MODEL_ERROR = 0.005  # |f measured - G_in/(G_in + G_col)| (absolute)
 MAX_OFFSET_Z = 0.01               # trimmed offsets (column current drawn from G_col; output at I_sc = 0), units of z
-MAX_NONLINEARITY_PCT = 1.0        # DC transfer over +-i_fs (into 0 V, into r_load): largest deviation from a line, % of the span
+MAX_NONLINEARITY_PCT = 1.0        # DC transfer over +-i_fs (into 0 V, into r_load): worst deviation from a line, % of span
 MAX_LOAD_MODEL_ERROR = 0.01       # |transfer into r_load / transfer into 0 V - R_out/(R_out + r_load)|
 T_SAMPLE_SETTLED_S = 200e-9       # the settled co-simulation sample; 1 % settling within half of it
 SETTLING_FRACTION_OF_SAMPLE = 0.5
@@ -81,8 +81,8 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         for _ in range(CAL_PASSES):
             v = netlist.values
             op = engine.run(netlist.circuit, [Op()], timeout_s=60).plot("op").vectors
-            v_trim, i_out_trim = _solve_trims(v, op, nominal_fraction(v["g_col"]),
-                                              nominal_transfer(v["mirror_ratio"], v["g_col"]) / nominal_fraction(v["g_col"]))
+            fraction = nominal_fraction(v["g_col"])
+            v_trim, i_out_trim = _solve_trims(v, op, fraction, nominal_transfer(v["mirror_ratio"], v["g_col"]) / fraction)
             calibrated = {v_name: v_trim, i_name: i_out_trim}
             netlist = render(BLOCK, {**overrides, **calibrated}, kind="testbench")
     result = _measure(engine, netlist)
@@ -277,8 +277,8 @@ def _measure(engine, netlist) -> Characterization:
         ax_ac.axhline(fraction_model, ls=":", lw=0.8)
         ax_ac.set_xlabel("frequency (Hz)")
         ax_ac.set_ylabel("fraction")
-        ax_ac.set_title(f"AC: G_in {g_in:.2f} S vs G_col {g_col:.4g} S; transfer -3 dB at {bode['f_3db_Hz'] / 1e6:.0f} MHz",
-                        fontsize=9)
+        ax_ac.set_title(f"AC: G_in {g_in:.2f} S vs G_col {g_col:.4g} S; "
+                        f"transfer -3 dB at {bode['f_3db_Hz'] / 1e6:.0f} MHz", fontsize=9)
         ax_ac.legend(fontsize=8)
         tt = (t - T_STEP_S) * 1e9
         ax_t.plot(tt, (y - y0) / step_out, lw=2, label="I(out), 0 V load")
@@ -301,7 +301,8 @@ def _measure(engine, netlist) -> Characterization:
         ax_n.set_xlabel("frequency (Hz)")
         ax_n.set_ylabel("A/sqrtHz")
         ax_n.set_title(f"noise: {metrics['noise_10MHz_A_per_rtHz'] * 1e9:.1f} nA/rtHz at 10 MHz "
-                       f"(= {metrics['noise_equivalent_voltage_10MHz_V_per_rtHz'] * 1e9:.2f} nV/rtHz x G_col)", fontsize=9)
+                       f"(= {metrics['noise_equivalent_voltage_10MHz_V_per_rtHz'] * 1e9:.2f} nV/rtHz x G_col)",
+                       fontsize=9)
         ax_n.legend(fontsize=8, loc="upper right")
         return save_figure(fig, out_dir / f"{BLOCK}_transfer.png")
 
