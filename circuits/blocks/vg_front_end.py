@@ -26,8 +26,8 @@ Topology (regulated common gate, all PTM 65 nm, +-0.6 V):
 
 Every W, L, bias and trim is a parameter; derived widths and reference currents are printed in
 the subcircuit. The defaults are the design point V_source = 0.3 V (I_sc = 23.5 uA per unit z);
-:func:`cosim_overrides` gives the parameters for another V_source (0.1-0.6 V) so that the neuron
-receives the paper's current per unit z.
+:func:`cosim_overrides` gives the parameters for another V_source (0.082-0.6 V at the golden
+w_max) so that the neuron receives the paper's current per unit z.
 """
 
 from __future__ import annotations
