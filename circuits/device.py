@@ -37,6 +37,11 @@ PULSE_WIDTHS_S = MappingProxyType({"0.5ns": 0.5e-9, "5ns": 5e-9})
 #: 1 uA*Ohm expressed in A/S (= A*Ohm): the only unit conversion of di/dC.
 UA_OHM_TO_A_PER_S = 1e-6
 
+#: Boltzmann constant (J/K, exact SI) and the temperature ngspice simulates at by default (27 C):
+#: thermal noise densities 4kTG of the read path.
+BOLTZMANN_J_PER_K = 1.380649e-23
+SIMULATION_TEMPERATURE_K = 300.15
+
 
 def pulse_key(key: str) -> str:
     """Validate a pulse-width key ("0.5ns" or "5ns")."""
@@ -135,12 +140,6 @@ class DeviceConstants:
 
 def check_w_max(w_max: float) -> float:
     return check_real("w_max", w_max, 0.0, lo_open=True)
-
-
-#: Boltzmann constant (J/K, exact in SI since 2019) and the nominal temperature of every
-#: simulation (27 C, ngspice's default TNOM and TEMP), for thermal noise 4 k T G.
-BOLTZMANN_J_PER_K = 1.380649e-23
-T_NOMINAL_K = 300.15
 
 
 #: The paper's device (Dankar et al. 2019, sections II-III).

@@ -80,11 +80,41 @@ class AC:
                 f"{spice_number(self.f_stop_hz)}")
 
 
-Analysis = Op | DC | Tran | AC
+@dataclass(frozen=True)
+class Noise:
+    """Small-signal noise analysis: the noise density at node ``output`` (against ``reference``) and,
+    referred to the input, at independent source ``source`` (A/sqrtHz for a current source, V/sqrtHz
+    for a voltage source), ``points_per_decade`` from ``f_start_hz`` to ``f_stop_hz``.
+
+    Both engines return two plots: kind ``noise`` (``frequency``, ``onoise_spectrum``,
+    ``inoise_spectrum``) and kind ``noise_total`` (``onoise_total``, ``inoise_total``, integrated
+    over the analysed band).
+    """
+
+    output: str
+    source: str
+    points_per_decade: int
+    f_start_hz: float
+    f_stop_hz: float
+    reference: str = "0"
+    # `ngspice -b FILE` prints noise vectors only as `.print noise all` (names are refused)
+    printable: tuple[str, ...] = ("all",)
+    kind = "noise"
+
+    def card(self) -> str:
+        node = spice_identifier(self.output, "noise output node")
+        ref = "" if self.reference == "0" else "," + spice_identifier(self.reference, "noise reference node")
+        return (f".noise v({node}{ref}) {spice_identifier(self.source, 'noise input source')} "
+                f"dec {int(self.points_per_decade)} {spice_number(self.f_start_hz)} {spice_number(self.f_stop_hz)}")
+
+
+Analysis = Op | DC | Tran | AC | Noise
 
 
 def _print_cards(analyses: Sequence[Analysis]) -> list[str]:
-    cards = []
+    # With any .print card, `ngspice -b` saves only the printed node vectors, and a noise analysis
+    # then saves nothing ("no data saved for Noise analysis; analysis not run"): save everything.
+    cards = [".save all"] if any(a.kind == "noise" for a in analyses) else []
     for a in analyses:
         if a.printable and a.kind != "op":
             cards.append(f".print {a.kind} " + " ".join(a.printable))

@@ -164,7 +164,11 @@ class Param:
         if not (isinstance(value, str) and value.strip()[-1:] in "mM" and not value.strip().lower().endswith("meg")):
             return ""
         low, high = self._decimal_range
-        if low <= decimal * 10 ** 9 <= high:
+        try:
+            mega = decimal.scaleb(9)  # the same digits read as mega: exact, no float
+        except ArithmeticError:  # an exponent beyond decimal's range: no reading is in range
+            return ""
+        if low <= mega <= high:
             return f" ({value.strip()} is milli in SPICE; for mega write {value.strip()[:-1]}meg)"
         return ""
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from circuits.device import BOLTZMANN_J_PER_K, T_NOMINAL_K
+from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
 from circuits.hardware import HardwareModel
 from circuits.netlist import Op
@@ -147,7 +147,7 @@ def test_noise_has_the_density_it_claims():
     """The per-sample mean of the noise current over T has rms sqrt(S/(2T)): what a sample sees."""
     g_col = 7.0657
     density = noise_density_A2_per_Hz(g_col, "direct", None)
-    assert density == pytest.approx(4 * BOLTZMANN_J_PER_K * T_NOMINAL_K * g_col)
+    assert density == pytest.approx(4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K * g_col)
     T, n = 5e-9, 4000
     wave = noise_waveform(n, T, density, seed=3)
     t, v = wave.corners()

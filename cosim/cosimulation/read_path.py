@@ -42,9 +42,9 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.device import BOLTZMANN_J_PER_K, PAPER, T_NOMINAL_K
+from circuits.device import BOLTZMANN_J_PER_K, PAPER, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
-from circuits.hardware import HardwareModel
+from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from circuits.params import spice_number
 from circuits.validate import check_choice, check_int, check_real
 from cosim.cosimulation.stimulus import HeldStream, SampledWaveform, filesource_vector_card, source_card
@@ -53,7 +53,7 @@ READ_MODELS = ("ideal", "norton", "column")
 #: Front ends per neuron kind; the first is the default for a loaded column.
 FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct", "ideal_virtual_ground")}
 #: Rows of one column: the bias row and the 784 inputs.
-N_ROWS = 785
+N_ROWS = CROSSBAR_ROWS
 #: Capacitance per cell on the column line (F): MgO junction 0.25-2.2 fF, column wire 0.1-0.4 fF,
 #: via 0.02-0.1 fF: 1.25 fF is the middle of 0.37..2.7 fF (hand estimate, docs/read_path.md).
 C_CELL_F = 1.25e-15
@@ -167,7 +167,7 @@ def noise_density_A2_per_Hz(g_col_S: float, front_end: str, r_load_ohm: float | 
     """One-sided current noise density on the column node (A^2/Hz): the column's 4kT G_col, the
     front end's 4kT/R_load (R_load path), and its input voltage noise e_n times the conductance it
     sees (G_col, plus 1/R_load on the R_load path)."""
-    kt4 = 4 * BOLTZMANN_J_PER_K * T_NOMINAL_K
+    kt4 = 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
     g_load = 1.0 / r_load_ohm if r_load_ohm else 0.0
     e_n = FRONT_END_NOISE_V_PER_RTHZ[front_end]
     return kt4 * (g_col_S + g_load) + (e_n * (g_col_S + g_load)) ** 2
