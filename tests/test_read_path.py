@@ -260,3 +260,29 @@ def test_the_ideal_virtual_ground_bound_delivers_the_whole_column_current(golden
 def test_every_example_sweep_is_valid(spec, capsys):
     assert main(["sweep", str(spec), "--dry-run"]) == 0
     assert "all valid; nothing run" in capsys.readouterr().out
+
+
+def test_the_virtual_ground_front_end_delivers_the_column_to_the_current_neuron(golden, shared_engine):
+    """vg_front_end at V_source 0.3 V, norton column, 25 ns per sample (its 1 % settling into the
+    neuron is about 20 ns): the current neuron matches the analytic write current again (0.005,
+    where the direct connection gives 0.65)."""
+    read = ReadPath("norton", v_source_V=0.3, front_end="virtual_ground")
+    res = harness.run(harness.CosimConfig(neuron="current", t_sample=25e-9, read=read), shared_engine, stream=golden)
+    assert res.metrics["i_write"]["nrmse"] < 0.02 and res.metrics["y"]["nrmse"] < 0.02
+    assert res.read_path["front_end"] == "virtual_ground" and res.read_path["front_end_mirror_ratio"] > 0
+
+
+def test_the_virtual_ground_refuses_the_papers_1mV(tmp_path, capsys):
+    assert main(["cosim", "--neuron", "current", "--read", "norton", "--front-end", "virtual_ground",
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "dwcosim cosim: error: --v-source: v_source = 0.001 V: the front end would need" in err
+    assert "read the column at a larger V_source" in err and not (tmp_path / "o").exists()
+
+
+def test_the_front_end_noise_constant_is_the_blocks_measured_noise():
+    from cosim.cosimulation.read_path import FRONT_END_NOISE_V_PER_RTHZ
+
+    ref = json.loads((Path(__file__).resolve().parent / "reference" / "vg_front_end.json").read_text())
+    measured = ref["metrics"]["noise_equivalent_voltage_10MHz_V_per_rtHz"]["value"]
+    assert FRONT_END_NOISE_V_PER_RTHZ["virtual_ground"] == pytest.approx(measured, rel=0.01)

@@ -190,7 +190,8 @@ def register(sub) -> None:
                         "follows it")
     r.add_argument("--front-end", default=None, metavar="NAME",
                    help="between the column and the neuron: voltage neuron 'recalibrated' (default: eq. 8's gain x "
-                        "(1 + G_col R_load), trims solved on the loaded input) or 'direct'; current neuron 'direct'")
+                        "(1 + G_col R_load), trims solved on the loaded input) or 'direct'; current neuron 'direct' (default), "
+                        "'virtual_ground' (the vg_front_end block, V_source 0.082..0.6 V) or 'ideal_virtual_ground' (a bound)")
     r.add_argument("--c-cell", default=None, metavar="FARADS",
                    help="capacitance per cell on the column line, 0 .. 20f (default 1.25f, an assumption)")
     r.add_argument("--parasitics", action="store_true",
@@ -208,5 +209,6 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print results as JSON on stdout")
     p.add_argument("--out", default="dwcosim-out", metavar="DIR", help="output directory (default ./dwcosim-out)")
     p.set_defaults(func=_cmd_cosim, field_flags={"pulse": "--t-pulse", "inputs": "--input", "v_source_V": "--v-source",
+                                                 "v_source": "--v-source",
                                                  "c_cell_F": "--c-cell", "neuron_overrides": "--set-neuron",
                                                  "feedback_overrides": "--set-feedback"})

@@ -149,8 +149,11 @@ def _limits_section(blocks: dict, rows: list[dict], engine, w_max: float) -> Sec
     return section
 
 
-#: The paper's configurations whose read path the report opens up.
-READ_PATH_PRESETS = ("fig7b", "fig7c")
+#: The paper's configurations whose read path the report opens up: (preset, read voltage (V),
+#: front end or None for the neuron's default, what the variant is). The last is Fig. 7(c) on
+#: a real virtual-ground front end, which needs a larger read voltage than the paper's 1 mV.
+READ_PATH_VARIANTS = (("fig7b", 1e-3, None, ""), ("fig7c", 1e-3, None, ""),
+                      ("fig7c", 0.3, "virtual_ground", ", vg_front_end at V_source 0.3 V"))
 
 
 def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
@@ -159,21 +162,26 @@ def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     from cosim.cosimulation import harness
     from cosim.presets import PRESETS
 
+    from cosim.cosimulation.read_path import ReadPath
+
     section = Section("What the ideal read path hides")
     rows, notes = [], {}
-    for name in READ_PATH_PRESETS:
+    for name, v_source, front_end, what in READ_PATH_VARIANTS:
         preset = PRESETS[name]
-        config = harness.CosimConfig.from_preset(preset)
-        _log(f"read-path ladder of {preset.figure} ({config.neuron_block}) ...")
+        config = harness.CosimConfig.from_preset(preset, read=ReadPath(v_source_V=v_source))
+        if front_end:
+            config = harness.CosimConfig.from_preset(preset, read=ReadPath("norton", v_source_V=v_source,
+                                                                             front_end=front_end))
+        _log(f"read-path ladder of {preset.figure} ({config.neuron_block}{what}) ...")
         stream, source = harness.load_stream(config, mnist)
         ladder = harness.read_ladder(config, engine, stream, progress=_log)
-        where = out / "read_path" / name
+        where = out / "read_path" / (name + (f"_{front_end}" if front_end else ""))
         for step in ladder:
             step["result"].source = source
             harness.write_outputs(step["result"], where / step["label"].replace(" + ", "_"),
                                   over_seeds=step["over_seeds"])
             s = step["over_seeds"]["i_write.nrmse"]
-            rows.append({"configuration": f"{preset.figure}: {config.neuron_block}, {config.pulse}",
+            rows.append({"configuration": f"{preset.figure}: {config.neuron_block}, {config.pulse}{what}",
                          "read path": step["label"], "front end": step["read_path"].get("front_end") or "-",
                          "i_write NRMSE": s["mean"], "spread (std over seeds)": s["std"], "seeds": s["n"],
                          "i_write NRMSE over RMS": step["over_seeds"]["i_write.nrmse_rms"]["mean"],
@@ -182,7 +190,7 @@ def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
             if step["read_path"].get("g_col_S"):
                 notes[name] = step["read_path"]
         section.figures.append((harness.ladder_png(ladder, config, where / "read_ladder.png"),
-                                f"{preset.figure}: i_write and y NRMSE per read-path step"))
+                                f"{preset.figure}{what}: i_write and y NRMSE per read-path step"))
     header = list(rows[0])
     section.tables.append((header, [[f"{r[h]:.4g}" if isinstance(r[h], float) else str(r[h]) for h in header]
                                     for r in rows]))
@@ -193,7 +201,9 @@ def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         f"input. The voltage neuron's 1 Ohm R_load then receives {1 / (1 + g):.3f} of I_read, so its eq. 8 gain is "
         "recalibrated by (1 + G_col R_load) and its trims solved again on the loaded input; the current neuron's "
         f"input resistor (hundreds of kOhm) receives about {1 / (1 + g * 646e3):.1e} of it: without a virtual-ground "
-        "front end it sees no signal at all.",
+        "front end it sees no signal at all. The vg_front_end block (a regulated common gate, docs/blocks/"
+        "vg_front_end.md) holds the column at 0 V but cannot work at 1 mV; the last ladder reads the column at "
+        "0.3 V through it, where the booster's own input noise across G_col is several units of z per sample.",
         "Noise: the column's thermal noise 4kT G_col, R_load's, and the front end's input voltage noise times the "
         "conductance it faces (for the R_load path the gain chain's 15.3 nV/sqrt(Hz) across about 8 S), seeded. "
         "Cell capacitance 1.25 fF per cell is an assumption (docs/read_path.md). Every row names what it still "

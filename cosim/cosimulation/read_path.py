@@ -21,6 +21,11 @@ Front ends between the column node and the neuron (:data:`FRONT_ENDS`):
 - ``recalibrated`` (voltage neuron): the paper's R_load path with eq. 8's gain multiplied by
   (1 + G_col R_load), since the column takes the rest of I_sc, and the chain's offset trim and
   gain correction solved again for that gain on the loaded input (:func:`calibrate_loaded_chain`);
+- ``virtual_ground`` (current neuron): the ``vg_front_end`` block, a regulated common gate that
+  holds the column node at 0 V (G_in about 16 S) and mirrors its current, scaled to the paper's
+  current per unit z, into the neuron (docs/blocks/vg_front_end.md); it works for V_source in
+  0.082..0.6 V and refuses the paper's 1 mV (its output resistance would fall below the neuron's
+  input resistor);
 - ``ideal_virtual_ground`` (current neuron): a bound, not a design: the column node held at
   exactly 0 V and its whole current, scaled by 1 mV / V_source, delivered to the neuron by a
   noiseless, offset-free, infinitely fast current mirror (only the column's own noise remains).
@@ -51,7 +56,7 @@ from cosim.cosimulation.stimulus import HeldStream, SampledWaveform, filesource_
 
 READ_MODELS = ("ideal", "norton", "column")
 #: Front ends per neuron kind; the first is the default for a loaded column.
-FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct", "ideal_virtual_ground")}
+FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct", "virtual_ground", "ideal_virtual_ground")}
 #: Rows of one column: the bias row and the 784 inputs.
 N_ROWS = CROSSBAR_ROWS
 #: Capacitance per cell on the column line (F): MgO junction 0.25-2.2 fF, column wire 0.1-0.4 fF,
@@ -63,7 +68,10 @@ NOISE_POINTS_PER_SAMPLE = 25
 #: ``.noise`` (docs/read_path.md): the gain chain's first stage (op-amp 7.6 nV plus its ~10 kOhm
 #: gain resistors) is 15.3 nV/sqrt(Hz) referred to its input. The direct current-neuron input adds
 #: none here: its pair's own noise is not modelled (stated with the result).
-FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.3e-9, "direct": 0.0, "ideal_virtual_ground": 0.0}
+#: The virtual-ground block's booster: 3.31 nV/sqrt(Hz) at 10 MHz (its characterization's
+#: noise_equivalent_voltage_10MHz_V_per_rtHz; tests/test_read_path.py keeps the two equal).
+FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.3e-9, "direct": 0.0, "ideal_virtual_ground": 0.0,
+                              "virtual_ground": 3.31e-9}
 
 
 @dataclass(frozen=True)
@@ -105,7 +113,7 @@ class ReadPath:
     def front_end_current_gain(self, neuron: str) -> float:
         """Neuron input current per ampere of the column's short-circuit current (the front end's
         scaling; the R_load path's loss is recalibrated in its gain instead)."""
-        return 1.0 / self.v_scale if self.front_end_for(neuron) == "ideal_virtual_ground" else 1.0
+        return 1.0 / self.v_scale if self.front_end_for(neuron) in ("virtual_ground", "ideal_virtual_ground") else 1.0
 
     @property
     def c_col_F(self) -> float:
@@ -211,8 +219,13 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
         input_node = "fe_out"
         lines += ["* ideal virtual ground: the column held at 0 V, its current mirrored into the neuron",
                   "vvg col 0 dc 0", f"fvg 0 fe_out vvg {spice_number(read.front_end_current_gain(neuron))}"]
+    elif front_end == "virtual_ground":
+        input_node = "fe_out"
+        fe_lines, fe_values = virtual_ground_cards(read, stream, float(np.mean(g_col)))
+        lines += fe_lines
     saves = ["v(col)"]
     notes = {"read": read.model, "front_end": front_end, "v_source_V": read.v_source_V,
+             **({"front_end_mirror_ratio": fe_values["mirror_ratio"]} if front_end == "virtual_ground" else {}),
              "g_col_S": {"min": float(g_col.min()), "max": float(g_col.max()), "mean": float(g_col.mean())},
              "c_col_F": read.c_col_F, "c_cell_F": read.c_col_F / (2 * N_ROWS), "c_cell_assumed": True}
     if read.noise:
@@ -227,6 +240,25 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
                           "rms_per_sample_A": math.sqrt(density / (2 * t_sample_s)),
                           "points_per_sample": NOISE_POINTS_PER_SAMPLE}
     return ReadPathCircuit(lines, input_node, saves, notes)
+
+
+def virtual_ground_cards(read: ReadPath, stream: Mapping, g_col_S: float) -> tuple[list[str], dict]:
+    """The vg_front_end block between ``col`` and ``fe_out``, with its supplies; its mirror set for
+    this V_source and this window's mean weight sum (the block refuses V_source it cannot serve)."""
+    from circuits.blocks.vg_front_end import cosim_overrides
+    from circuits.registry import get_block
+    from circuits.render import instance_card, port_nets, render_subckt
+
+    block = get_block("vg_front_end")
+    values = block.resolve(cosim_overrides(read.v_source_V, float(stream["w_max"]),
+                                           float(np.mean(np.asarray(stream["sum_w"], float)))))
+    lines = ["* virtual-ground front end (vg_front_end): holds col at 0 V, mirrors its current into fe_out",
+             render_subckt(block, values, "frontend").rstrip("\n")]
+    nets = port_nets(block, values, "fe", {"col": "col", "out": "fe_out"})
+    lines += [f"v{p.name}_fe {p.name}_fe 0 dc {spice_number(values[p.bias_param])}"
+              for p in block.port_list(values) if p.kind == "supply"]
+    lines.append(instance_card("frontend", block, values, "frontend", nets))
+    return lines, values
 
 
 def column_cards(read: ReadPath, stream: Mapping, held, data_dir: Path | None) -> list[str]:
