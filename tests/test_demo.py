@@ -25,7 +25,12 @@ def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_avai
     assert rows["current_neuron, 5ns pulses"]["i_write NRMSE"] < 0.02
     assert "golden" in rows["current_neuron, 5ns pulses"]["source"]
     assert len(list((out / "netlists").glob("*.cir"))) >= 18
-    steps = [r for r in summary["read_path"] if r["configuration"].startswith("Fig. 7(c)")]
-    assert [r["read path"] for r in steps] == ["ideal", "norton", "norton + parasitics", "norton + parasitics + noise"]
+    ladder = ["ideal", "norton", "norton + parasitics", "norton + parasitics + noise"]
+    steps = [r for r in summary["read_path"] if r["configuration"] == "Fig. 7(c): current_neuron, 5ns"]
+    assert [r["read path"] for r in steps] == ladder
     assert steps[0]["i_write NRMSE"] < 0.02 and steps[-1]["seeds"] == 5
-    assert (out / "read_path" / "fig7c" / "read_ladder.png").is_file()
+    assert steps[1]["i_write NRMSE"] > 0.5  # the column's 7 S take the current neuron's input away
+    vg = [r for r in summary["read_path"] if "vg_front_end" in r["configuration"]]
+    assert [r["read path"] for r in vg] == ladder and vg[1]["front end"] == "virtual_ground"
+    for where in ("fig7b", "fig7c", "fig7c_virtual_ground"):
+        assert (out / "read_path" / where / "read_ladder.png").is_file()

@@ -445,9 +445,9 @@ LADDER = (("ideal", {}), ("norton", {"model": "norton"}),
 
 
 def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SEEDS, progress=None) -> list[dict]:
-    """``config`` with each read path of :data:`LADDER` (keeping its V_source, front end and cell
-    capacitance for the loaded steps): label, read-path notes, metrics of the first run, and the
-    spread over noise seeds."""
+    """``config`` with each read path of :data:`LADDER` (the ideal step is the paper's ideal source at
+    1 mV; the loaded steps keep the config's V_source, front end and cell capacitance): label,
+    read-path notes, metrics of the first run, and the spread over noise seeds."""
     import dataclasses
 
     rows = []
@@ -456,8 +456,8 @@ def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SE
         if changes:
             read = ReadPath(v_source_V=base.v_source_V, front_end=base.front_end, c_cell_F=base.c_cell_F,
                             noise_seed=base.noise_seed, **changes)
-        else:
-            read = ReadPath(v_source_V=base.v_source_V)
+        else:  # the paper's assumption itself: the ideal source at its 1 mV
+            read = ReadPath()
         if progress:
             progress(f"read path: {label}")
         runs, spread = run_seeds(dataclasses.replace(config, read=read), engine, stream, seeds, progress)
