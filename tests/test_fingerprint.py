@@ -2,10 +2,23 @@
 (issue 11, item 11): editing a module a characterizer imports, not just its own file, misses
 the cache."""
 
+import json
+
 import pytest
 
 from cosim.sweep import fingerprint
 from cosim.sweep.targets import BlockTarget
+
+
+@pytest.fixture(autouse=True)
+def own_store(tmp_path, monkeypatch):
+    """Each test its own fingerprint store and empty process caches."""
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    for cached in (fingerprint._origin, fingerprint._imports_of, fingerprint.code_fingerprint):
+        cached.cache_clear()
+    yield
+    for cached in (fingerprint._origin, fingerprint._imports_of, fingerprint.code_fingerprint):
+        cached.cache_clear()
 
 
 def test_the_closure_follows_imports_inside_functions_and_packages():
@@ -37,3 +50,19 @@ def test_editing_any_module_of_the_closure_changes_the_cache_key(block, edited, 
         for cached in (fingerprint._imports_of, fingerprint.code_fingerprint):
             cached.cache_clear()
     assert BlockTarget(block, {})._compute_code_hash() == before
+
+
+def test_the_stored_fingerprint_is_reused_until_a_file_of_the_closure_changes(tmp_path, monkeypatch):
+    first = fingerprint.code_fingerprint("cosim.characterize.current_neuron")
+    store = json.loads((tmp_path / "cache" / "code-fingerprints.json").read_text())
+    entry = store["cosim.characterize.current_neuron"]
+    assert entry["sha256"] == first and "cosim.characterize.fitting" in entry["files"]
+    fingerprint.code_fingerprint.cache_clear()
+    parsed = []
+    real = fingerprint.import_closure
+    monkeypatch.setattr(fingerprint, "import_closure", lambda *m: parsed.append(m) or real(*m))
+    assert fingerprint.code_fingerprint("cosim.characterize.current_neuron") == first and parsed == []  # reused
+    entry["files"]["cosim.characterize.fitting"][2] -= 1  # as if fitting.py had been touched since
+    (tmp_path / "cache" / "code-fingerprints.json").write_text(json.dumps(store))
+    fingerprint.code_fingerprint.cache_clear()
+    assert fingerprint.code_fingerprint("cosim.characterize.current_neuron") == first and len(parsed) == 1

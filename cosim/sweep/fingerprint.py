@@ -20,17 +20,27 @@ PROJECT_PACKAGES = ("circuits", "cosim")
 
 
 @lru_cache(maxsize=None)
+def _package_dir(top: str) -> Path | None:
+    spec = importlib.util.find_spec(top)  # a top-level package: locating it runs nothing else
+    return Path(spec.origin).parent if spec is not None and spec.origin else None
+
+
+@lru_cache(maxsize=None)
 def _origin(module: str) -> Path | None:
-    """The source file of a project module (a package's ``__init__.py``), or None if none."""
-    if module.split(".")[0] not in PROJECT_PACKAGES:
+    """The source file of a project module (a package's ``__init__.py``), or None if none; found on
+    disk from the package's folder, never by importing (``find_spec`` of ``a.b.c`` would run ``a.b``:
+    a name imported from a module, like ``cosim.output.plotting.new_figure``, would import matplotlib)."""
+    top, *rest = module.split(".")
+    if top not in PROJECT_PACKAGES:
         return None
-    try:
-        spec = importlib.util.find_spec(module)
-    except (ImportError, ValueError):  # a parent that is not a package, or a name that is not a module
+    base = _package_dir(top)
+    if base is None:
         return None
-    if spec is None or not spec.has_location or not spec.origin or not spec.origin.endswith(".py"):
-        return None
-    return Path(spec.origin)
+    path = base.joinpath(*rest)
+    for candidate in (path / "__init__.py", path.with_suffix(".py")):
+        if candidate.is_file():
+            return candidate
+    return None
 
 
 @lru_cache(maxsize=None)
@@ -75,12 +85,72 @@ def import_closure(*modules: str) -> list[str]:
 
 @lru_cache(maxsize=64)
 def code_fingerprint(*modules: str) -> str:
-    """SHA-256 over the names and sources of the import closure of ``modules`` (once per process:
-    a sweep client keys every point with it)."""
+    """SHA-256 over the names and sources of the import closure of ``modules``.
+
+    Once per process (a sweep client keys every point with it), and across processes through a
+    small file in the per-user cache: a fingerprint is reused while every file of its closure has
+    the same size and modification time (parsing the ~30 files costs ~85 ms of a sweep's start)."""
+    store_path = _store_path()
+    store = _read_store(store_path)
+    key = "|".join(modules)
+    entry = store.get(key)
+    if _still_valid(entry):
+        return entry["sha256"]
     h = hashlib.sha256()
+    files = {}
     for module in import_closure(*modules):
+        path = _origin(module)
         h.update(module.encode())
         h.update(b"\0")
-        h.update(_origin(module).read_bytes())
+        h.update(path.read_bytes())
         h.update(b"\0")
-    return h.hexdigest()
+        files[module] = [str(path), *_stat(str(path))]
+    store[key] = {"sha256": h.hexdigest(), "files": files}
+    _write_store(store_path, store)
+    return store[key]["sha256"]
+
+
+def _still_valid(entry) -> bool:
+    """Every module of a stored closure is still found in the same file, of the same size and time
+    (an edit that changed a module's imports changed its file, so the closure is re-derived)."""
+    if not (isinstance(entry, dict) and isinstance(entry.get("sha256"), str) and isinstance(entry.get("files"), dict)):
+        return False
+    for module, where in entry["files"].items():
+        path = _origin(module)
+        if path is None or not isinstance(where, list) or where != [str(path), *_stat(str(path))]:
+            return False
+    return True
+
+
+def _stat(path: str) -> list:
+    try:
+        s = Path(path).stat()
+    except OSError:
+        return [None, None]
+    return [s.st_size, s.st_mtime_ns]
+
+
+def _store_path() -> Path:
+    from cosim.paths import cache_dir
+
+    return cache_dir() / "code-fingerprints.json"
+
+
+def _read_store(path: Path) -> dict:
+    import json
+
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def _write_store(path: Path, store: dict) -> None:
+    """Best effort: the store only saves time; an unwritable cache costs the parse, nothing else."""
+    from cosim.output.files import write_json
+
+    try:
+        write_json(path, store)
+    except OSError:
+        pass

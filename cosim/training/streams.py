@@ -111,6 +111,10 @@ def extract(result: TrainResult, x_train: np.ndarray, *, node: int, epoch: int, 
     return out
 
 
+#: Samples converted at a time by :func:`read_path_data` (bounds its memory to a few MB).
+ROWS_PER_BLOCK = 512
+
+
 def read_path_data(rec, x_train: np.ndarray, n: int, start: int, stop: int) -> dict:
     """What a read-path model needs beyond I_read: the inputs of every sample (``x_pixels``, the
     pixel values, with ``pixel_scale``: x = x_pixels / pixel_scale), node n's 785 weights before the
@@ -121,15 +125,24 @@ def read_path_data(rec, x_train: np.ndarray, n: int, start: int, stop: int) -> d
     if rec.w_start is None:
         raise InputError(f"epoch {rec.epoch} was recorded without its starting weights", "epoch")
     scale = PAPER_SETUP["pixel_scale"]
-    x = np.asarray(x_train)[rec.order[:stop]]  # (stop, 784), the samples in iteration order
-    pixels = np.rint(x * scale)
-    if not np.allclose(pixels / scale, x, rtol=0, atol=1e-12):
-        return {}  # not the paper's pixel scaling: no read-path data
+    x_train = np.asarray(x_train)
     dw0 = rec.dw0[:stop, n]
+    pixels = np.empty((stop, x_train.shape[1]), np.uint8)  # the samples in iteration order
+    w_inputs = np.zeros(x_train.shape[1])  # sum over the samples before start of dw0 x
+    for a in range(0, stop, ROWS_PER_BLOCK):  # in blocks: no (stop, 784) float copies of the data
+        b = min(stop, a + ROWS_PER_BLOCK)
+        x = x_train[rec.order[a:b]]
+        block = np.rint(x * scale)
+        if block.min() < 0 or block.max() > 255 or not np.allclose(block / scale, x, rtol=0, atol=1e-12):
+            return {}  # not the paper's pixel scaling: no read-path data
+        pixels[a:b] = block
+        if a < start:
+            k = min(b, start) - a
+            w_inputs += dw0[a:a + k] @ x[:k]
     # W(k+1) - W(k) = dw0(k) [1, x(k)] (eq. 12): the window's first weights and every sample's sum,
     # without the (stop, 785) matrix of all weights
-    w_start = rec.w_start[n] + np.concatenate([[dw0[:start].sum()], dw0[:start] @ (pixels[:start] / scale)])
-    steps_sum = dw0[start:stop] * (1.0 + pixels[start:stop].sum(axis=1) / scale)
+    w_start = rec.w_start[n] + np.concatenate([[dw0[:start].sum()], w_inputs])
+    steps_sum = dw0[start:stop] * (1.0 + pixels[start:stop].sum(axis=1, dtype=np.int64) / scale)
     sum_w = w_start.sum() + np.concatenate([[0.0], np.cumsum(steps_sum)[:-1]])
     return {"x_pixels": pixels[start:stop].astype(np.uint8), "pixel_scale": scale, "w_start": w_start,
             "sum_w": sum_w}
