@@ -29,7 +29,10 @@ def test_spawned_and_forked_workers_give_the_same_results(tmp_path, monkeypatch,
     assert spawned.summary()["ok"] == forked.summary()["ok"] == 4
     assert forked.summary()["computed"] == 4  # its own cache: nothing reused from the spawn run
     assert _metrics(forked) == _metrics(spawned)
-    assert len({r["pid"] for r in forked.records}) == 2 and os.getpid() not in {r["pid"] for r in forked.records}
+    # the work ran in the 2 forked workers, not the client (which of them took how many of 4 short
+    # points depends on the machine's load: one may finish all before the other's first)
+    pids = {r["pid"] for r in forked.records}
+    assert forked.summary()["workers"] == 2 and 1 <= len(pids) <= 2 and os.getpid() not in pids
 
 
 def test_default_start_method_is_fork_on_linux(monkeypatch):
