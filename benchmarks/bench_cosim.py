@@ -70,6 +70,7 @@ def main(argv=None) -> int:
         result = harness.run_chunked(config, engine, stream, CHUNK, tmp / "samples.csv",
                                      progress=harness.print_progress, data_dir=tmp)
         harness_s = time.perf_counter() - t0
+        rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # the high-water mark of that run
         (tmp / "bare").mkdir()
         bare_s = bare_ngspice_s(config, stream, CHUNK, tmp / "bare")
         from cosim.cosimulation.read_path import ReadPath
@@ -79,12 +80,11 @@ def main(argv=None) -> int:
         harness.run_chunked(norton, engine, stream, CHUNK, tmp / "norton.csv", progress=harness.print_progress,
                             data_dir=tmp)
         norton_s = time.perf_counter() - t0
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     overhead = harness_s / bare_s - 1
     print(f"full epoch, harness:        {harness_s:8.2f} s  (i_write NRMSE {result.metrics['i_write']['nrmse']:.4f})")
     print(f"same netlists, ngspice -b:  {bare_s:8.2f} s")
     print(f"harness overhead:           {100 * overhead:8.2f} %  (target <= {100 * TARGET_OVERHEAD:.0f} %)")
-    print(f"peak RSS of this process:   {rss_mb:8.1f} MB")
+    print(f"peak RSS, the harness run:  {rss_mb:8.1f} MB")
     ratio = norton_s / harness_s
     print(f"full epoch, norton read:    {norton_s:8.2f} s  = {ratio:.2f}x the ideal source "
           f"(target <= {TARGET_NORTON_RATIO:g}x)")
