@@ -242,6 +242,16 @@ def spice_path(path: str, name: str = "path") -> str:
     return text
 
 
+def spice_comment(text: str) -> str:
+    """``text`` made safe for one ``*`` comment line: line breaks and every other non-printable or
+    non-ASCII character written as a Python escape (``\\n``, ``\\u2028``), so it can never start a
+    card of its own."""
+    if not isinstance(text, str):
+        raise ParameterError(f"comment text must be a string, got {type(text).__name__}")
+    return "".join(c if (c.isascii() and c.isprintable()) else c.encode("unicode_escape").decode("ascii")
+                   for c in text)
+
+
 def spice_node(text: str, name: str = "node") -> str:
     """A node name: ``0`` (ground) or an identifier."""
     return "0" if text == "0" else spice_identifier(text, name)

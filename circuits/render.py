@@ -8,19 +8,55 @@ Templates receive only strings made by :mod:`circuits.params` (numbers through
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
 import jinja2
 
-from circuits.model_cards import model_card_path
+from circuits.model_cards import MODEL_FILE_NAME, model_card_path
 from circuits.netlist import DC, Analysis, compose
-from circuits.params import spice_identifier, spice_number, spice_path
+from circuits.params import spice_comment, spice_identifier, spice_number, spice_path
 from circuits.registry import Block, get_block
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
 GENERATOR = "dwcosim netlist --all"
+#: Where a deck's copy of the model card goes, relative to the deck's folder.
+DECK_MODEL_PATH = "models/" + MODEL_FILE_NAME
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """What a netlist file says about where it came from (its header; no clock time, so that the
+    same command on the same checkout writes the same bytes)."""
+
+    command: str = GENERATOR  # the exact command that wrote it, with every --set
+    git_commit: str | None = None  # the checkout's commit, when run from one
+    ngspice: str | None = None  # the ngspice version the tool ran with (netlists are checked on it)
+    inline_models: bool = False  # the model card is in the file (else beside it, DECK_MODEL_PATH)
+
+
+_COMMIT_IN_HEADER = re.compile(r" \(git [0-9a-f]{7,40}(\+dirty)?\)")
+
+
+def without_commit(text: str) -> str:
+    """A deck with its header's git commit taken out: what stays the same across commits (the
+    stale-netlist checks compare this)."""
+    return _COMMIT_IN_HEADER.sub("", text, count=1)
+
+
+def model_card_sha256() -> str:
+    import hashlib
+
+    return hashlib.sha256(model_card_path().read_bytes()).hexdigest()
+
+
+def model_card_text() -> str:
+    """The model card's text for inlining in a deck, between comments that say what it is."""
+    text = model_card_path().read_text()
+    return (f"* ---- {MODEL_FILE_NAME} (SHA-256 {model_card_sha256()}), inlined ----\n{text.rstrip()}\n"
+            f"* ---- end of {MODEL_FILE_NAME} ----")
 
 _ENV = jinja2.Environment(
     loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)),
@@ -81,7 +117,8 @@ def _derived(block: Block, values: Mapping[str, float]) -> dict:
     return _formatted_tree(block.derived(values)) if block.derived else {}
 
 
-def _context(block: Block, values: Mapping[str, float], models: str, kind: str) -> dict:
+def _context(block: Block, values: Mapping[str, float], models: str, kind: str,
+             provenance: Provenance | None = None) -> dict:
     subckt_text = render_subckt(block, values)
     for text in (block.title, block.summary):
         if "\n" in text:
@@ -96,8 +133,13 @@ def _context(block: Block, values: Mapping[str, float], models: str, kind: str) 
         "ports": block.port_list(values),
         "subckt": subckt_text,
         "models": models,
+        "models_card": (model_card_text() if provenance and provenance.inline_models
+                        else f".include {models}"),
+        "model_sha256": model_card_sha256(),
         "kind": kind,
-        "generator": GENERATOR,
+        "generator": spice_comment((provenance or Provenance()).command),
+        "git_commit": spice_comment((provenance or Provenance()).git_commit or "") or None,
+        "ngspice": spice_comment((provenance or Provenance()).ngspice or "") or None,
         "version": __version__,
         "param_rows": [(p.name, spice_number(values[p.name]), p.unit, p.description) for p in block.params],
     }
@@ -140,24 +182,26 @@ def _harness_analyses(block: Block, values: Mapping[str, float]) -> tuple[Analys
 
 
 def render(block_name: str, overrides: Mapping[str, object] | None = None, kind: str = "testbench",
-           include_dir: Path | None = None) -> Netlist:
+           include_dir: Path | None = None, provenance: Provenance | None = None) -> Netlist:
     """Render ``block_name`` with validated ``overrides``.
 
     ``kind="block"``: the subcircuit in an operating-point harness (supplies and
     inputs at their bias parameters); ``kind="testbench"``: its characterization
     bench with the block's own analyses. ``include_dir``: write the model path
     relative to that folder (for files), else absolute (for in-process runs).
+    ``provenance``: a file for a reviewer (a deck): the header says which command wrote it,
+    and the model card is included from the deck's own copy (``models/``) or inlined.
     """
     block = get_block(block_name)
     values = block.resolve(overrides)
-    models = model_include(include_dir)
+    models = DECK_MODEL_PATH if provenance is not None else model_include(include_dir)
     if kind == "block":
         template, analyses = "_harness.cir.j2", _harness_analyses(block, values)
     elif kind == "testbench":
         template, analyses = block.testbench, tuple(block.testbench_analyses(values))
     else:
         raise ValueError(f"kind must be 'block' or 'testbench', not {kind!r}")
-    text = _ENV.get_template(template).render(**_context(block, values, models, kind))
+    text = _ENV.get_template(template).render(**_context(block, values, models, kind, provenance))
     return Netlist(block=block.name, kind=kind, circuit=text, analyses=analyses, values=values)
 
 
@@ -165,14 +209,14 @@ def file_name(block_name: str, kind: str) -> str:
     return f"{block_name}.cir" if kind == "block" else f"{block_name}_tb.cir"
 
 
-def render_all(include_dir: Path) -> dict[str, str]:
-    """Every registered block at its defaults and its testbench: file name -> text."""
+def render_all(provenance: Provenance) -> dict[str, str]:
+    """Every registered block at its defaults and its testbench, as decks: file name -> text."""
     from circuits.registry import all_blocks
 
     files = {}
     for block in all_blocks():
         for kind in ("block", "testbench"):
-            files[file_name(block.name, kind)] = render(block.name, None, kind, include_dir).text()
+            files[file_name(block.name, kind)] = render(block.name, None, kind, provenance=provenance).text()
     return files
 
 

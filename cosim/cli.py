@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import shlex
 import sys
 
 from circuits import __version__
@@ -101,6 +102,8 @@ def check_outputs(args) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # the exact command, for the provenance line of every netlist it writes
+    args.command_line = "dwcosim " + shlex.join(sys.argv[1:] if argv is None else argv)
     try:
         check_outputs(args)
         return int(args.func(args) or EXIT_OK)

@@ -39,3 +39,23 @@ def golden_path() -> Path:
         if candidate.is_file():
             return candidate
     return candidates[0]
+
+
+def git_commit() -> str | None:
+    """The checkout's commit (``git rev-parse HEAD``; ``+dirty`` when files differ from it), or None
+    outside a git checkout or without git."""
+    import subprocess
+
+    root = repo_root()
+    if root is None or not (root / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")

@@ -80,3 +80,18 @@ def test_characterize_cli_json_and_png(tmp_path, capsys):
     for check in data["checks"]:
         assert set(check) >= {"name", "value", "limit", "unit", "ok"}
     assert json.loads((tmp_path / "gilbert_multiplier_characterization.json").read_text())["ok"] is True
+
+
+def test_the_stated_signal_scaling_is_the_measured_one():
+    """The header text of every gilbert_multiplier netlist states K and the output per unit x y:
+    to the digits it gives, they are the characterization's (tests/reference)."""
+    import json
+    import re
+    from pathlib import Path
+
+    text = get_block("gilbert_multiplier").signal_scaling
+    k_text, v_text = re.search(r"K about ([0-9.]+) /V at defaults: ([0-9.]+) V per unit", text).groups()
+    ref = json.loads((Path(__file__).resolve().parent / "reference" / "gilbert_multiplier.json").read_text())
+    k, fs = ref["metrics"]["K_per_V"]["value"], ref["metrics"]["full_scale_output_V"]["value"]
+    assert abs(k - float(k_text)) <= 0.5 * 10 ** -(len(k_text.split(".")[1]))  # half a unit of the last digit
+    assert abs(fs - float(v_text)) <= 0.5 * 10 ** -(len(v_text.split(".")[1]))

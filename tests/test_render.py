@@ -31,19 +31,34 @@ def test_every_block_has_a_sane_schema(name):
         assert port.kind in ("supply", "input", "output", "reference")
 
 
+#: What `make netlists` runs: the provenance line of every committed netlist.
+MAKE_NETLISTS = "dwcosim netlist --all --out netlists"
+
+
+@pytest.fixture(scope="module")
+def committed_decks():
+    from cosim.output.files import deck_provenance
+
+    return render_all(deck_provenance(MAKE_NETLISTS))
+
+
 @pytest.mark.parametrize("name", BLOCK_NAMES)
 @pytest.mark.parametrize("kind", ["block", "testbench"])
-def test_committed_netlist_is_current(name, kind):
-    """Fails when netlists/ differs from what the code renders: run `make netlists`."""
+def test_committed_netlist_is_current(name, kind, committed_decks):
+    """Fails when netlists/ differs from what the code renders (its git commit aside): run `make netlists`."""
+    from circuits.render import without_commit
+
     path = NETLISTS / file_name(name, kind)
     assert path.is_file(), f"{path} missing: run `make netlists`"
-    assert path.read_text() == render(name, None, kind, include_dir=NETLISTS).text(), \
+    assert without_commit(path.read_text()) == without_commit(committed_decks[file_name(name, kind)]), \
         f"{path} is stale: run `make netlists`"
 
 
-def test_no_extra_committed_netlists():
-    expected = set(render_all(NETLISTS))
-    assert {p.name for p in NETLISTS.glob("*.cir")} == expected
+def test_no_extra_committed_netlists(committed_decks):
+    from circuits.model_cards import model_card_path
+
+    assert {p.name for p in NETLISTS.glob("*.cir")} == set(committed_decks)
+    assert (NETLISTS / "models" / "ptm65nm_bulk.lib").read_bytes() == model_card_path().read_bytes()
 
 
 @pytest.mark.parametrize("name", BLOCK_NAMES)
@@ -56,7 +71,7 @@ def test_committed_netlist_runs_with_plain_ngspice_from_anywhere(name, kind, tmp
     assert "error" not in (proc.stdout + proc.stderr).lower().replace("error = 7", "")
     header = path.read_text().splitlines()[:6]
     assert header[0].startswith(f"* dwcosim {name}")
-    assert any("dwcosim netlist --all" in line for line in header)
+    assert any(f"with `{MAKE_NETLISTS}`" in line for line in header)
 
 
 def test_netlist_header_lists_parameters():

@@ -13,7 +13,7 @@ Topology (see docs/blocks/gilbert_multiplier.md for the numbers):
   usable single-ended with xn = yn = 0 V) while the stacked devices get the gate
   levels they need: upper-quad gates about +0.33 V, lower-pair gates about +0.03 V.
 - Linearity comes from the choice of attenuation against overdrive and from
-  the short-channel lower pair (L = 100 nm, whose velocity-saturated, nearly
+  the short-channel lower pair (L = 105 nm, whose velocity-saturated, nearly
   linear I-V cancels the MOS quad's compression in y), tuned in ngspice.
 """
 
@@ -85,5 +85,5 @@ BLOCK = register(Block(
     constraints=(supply_span_constraint("vdd", "vss"),),
     signal_scaling="inputs V_x = V(xp)-V(xn), V_y = V(yp)-V(yn) in volts, full scale +-tb_v_fs "
                    "(0.25 V per unit by default, i.e. x, y in [-1, 1]); output V(outp)-V(outn) = K V_x V_y "
-                   "(K about 1.9 /V at defaults: 0.119 V per unit x times unit y)",
+                   "(K about 1.60 /V at defaults: 0.100 V per unit x times unit y)",
 ))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
@@ -10,7 +11,7 @@ from circuits.params import parse_assignments, spice_number
 from circuits.registry import all_blocks, get_block
 from circuits.render import file_name, render, render_all
 from cosim.commands._common import add_engine_option
-from cosim.output.files import atomic_write_text, to_json, write_json
+from cosim.output.files import to_json, write_json
 
 SET_HELP = ("override a block parameter, NAME=VALUE with SI units implied by the parameter "
             "(e.g. w_in=120n for 120 nm, i_bias=5u for 5 uA); repeatable; "
@@ -36,31 +37,37 @@ def _cmd_params(args) -> int:
 
 
 def _cmd_netlist(args) -> int:
+    from circuits.errors import InputError
+    from circuits.model_cards import model_card_path
+    from circuits.render import DECK_MODEL_PATH, without_commit
+    from cosim.output.files import deck_provenance, write_deck
+
     out = Path(args.out)
+    if not model_card_path().is_file():
+        raise InputError(f"the model card {model_card_path()} is missing: reinstall dwcosim", "inline_models")
+    # --check compares with what the same command without --check wrote
+    command = shlex.join([w for w in shlex.split(args.command_line) if w != "--check"])
+    provenance = deck_provenance(command, args.inline_models)
     if args.all:
         if args.block or args.set or args.testbench:
-            from circuits.errors import InputError
-
             raise InputError("--all renders every block at its defaults; give no BLOCK, --set or --testbench")
-        files = render_all(include_dir=out)  # everything rendered before anything is written
+        files = render_all(provenance)  # everything rendered before anything is written
     else:
         if not args.block:
-            from circuits.errors import InputError
-
             raise InputError("give a BLOCK name or --all (blocks: "
                              + ", ".join(b.name for b in all_blocks()) + ")")
         kind = "testbench" if args.testbench else "block"
-        netlist = render(args.block, parse_assignments(args.set), kind, include_dir=out)
+        netlist = render(args.block, parse_assignments(args.set), kind, provenance=provenance)
         files = {file_name(args.block, kind): netlist.text()}
     if args.check:
-        stale = [name for name, text in files.items()
-                 if not (out / name).is_file() or (out / name).read_text() != text]
+        expected = dict(files) if args.inline_models else {**files, DECK_MODEL_PATH: model_card_path().read_text()}
+        stale = [name for name, text in expected.items()
+                 if not (out / name).is_file() or without_commit((out / name).read_text()) != without_commit(text)]
         for name in stale:
             print(f"stale or missing: {out / name}", file=sys.stderr)
         return 1 if stale else 0
-    for name, text in files.items():
-        atomic_write_text(out / name, text)
-        print(out / name)
+    for path in write_deck(out, files, args.inline_models):
+        print(path)
     return 0
 
 
@@ -107,9 +114,13 @@ def register(sub) -> None:
     p.add_argument("--testbench", action="store_true", help="write the characterization testbench of BLOCK")
     _add_set(p)
     p.add_argument("--out", default="netlists", metavar="DIR",
-                   help="output directory (default: ./netlists); model includes are written relative to it")
+                   help="output directory (default: ./netlists); the model card is copied to DIR/models/ and "
+                        "included from there, so the folder runs anywhere with `ngspice -b`")
+    p.add_argument("--inline-models", action="store_true",
+                   help="put the model card's text in every netlist instead (one self-contained file each)")
     p.add_argument("--check", action="store_true",
-                   help="write nothing; exit 1 if any file in DIR differs from what would be rendered")
+                   help="write nothing; exit 1 if any file in DIR differs from what would be rendered "
+                        "(the header's git commit aside)")
     p.set_defaults(func=_cmd_netlist)
 
     p = sub.add_parser("characterize", help="simulate a block and compare it with its analytic model",

@@ -219,9 +219,10 @@ def _cmd_demo(args) -> int:
     from cosim.engines import get_engine
 
     out = Path(args.out)
-    netlists = render_all(include_dir=out / "netlists")
-    for name, text in netlists.items():
-        atomic_write_text(out / "netlists" / name, text)
+    from cosim.output.files import deck_provenance, write_deck
+
+    netlists = render_all(deck_provenance(args.command_line))
+    write_deck(out / "netlists", netlists)
     with get_engine(args.engine) as engine:
         block_sections, blocks_ok, block_metrics = _block_sections(out, engine)
         reference, summary = _reference_section(out, args.mnist)
