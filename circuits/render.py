@@ -16,7 +16,7 @@ from typing import Mapping
 import jinja2
 
 from circuits.model_cards import MODEL_FILE_NAME, model_card_path
-from circuits.netlist import DC, Analysis, compose
+from circuits.netlist import Analysis, Op, compose
 from circuits.params import spice_comment, spice_identifier, spice_number, spice_path
 from circuits.registry import Block, get_block
 
@@ -171,14 +171,9 @@ def render_data_subckt(template: str, derived: Mapping, name: str) -> str:
 
 
 def _harness_analyses(block: Block, values: Mapping[str, float]) -> tuple[Analysis, ...]:
-    ports = block.port_list(values)
-    supply = next(p for p in ports if p.kind == "supply")
-    level = values[supply.bias_param]
-    probes = tuple(f"v({p.name})" for p in ports if p.kind == "output")
-    probes += tuple(f"i(v{p.name})" for p in ports if p.kind == "supply")
-    # A one-point DC sweep of a supply is an operating point whose values ngspice
-    # prints compactly (a plain .op in batch mode lists every model parameter).
-    return (DC(f"v{supply.name}", level, level, 1.0, printable=probes),)
+    """The operating point (``.op``: what a reviewer expects of a bias harness; ngspice -b lists
+    every node, device nodes included)."""
+    return (Op(),)
 
 
 def render(block_name: str, overrides: Mapping[str, object] | None = None, kind: str = "testbench",
