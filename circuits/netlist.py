@@ -152,8 +152,10 @@ def compose(circuit: str, analyses: Sequence[Analysis], for_file: bool = False) 
     if not circuit.strip():
         raise ValueError("empty circuit")
     body = netlist_text(circuit).rstrip("\n")
-    if body.lower().rstrip().endswith(".end"):
-        raise ValueError("circuit text must not contain .end; compose() adds it")
+    for number, line in enumerate(body.split("\n"), start=1):
+        if line.strip().lower() == ".end":  # ngspice -b stops there, the shared library reads on
+            raise ParameterError(f"netlist line {number}: .end is added by dwcosim after the analyses; "
+                                 "the circuit text must not contain it")
     cards = [a.card() for a in analyses]
     if for_file:
         cards += _print_cards(analyses)

@@ -222,8 +222,8 @@ def parse_assignments(items: Iterable[str]) -> dict[str, str]:
         name, sep, value = item.partition("=")
         name = name.strip()
         if not sep or not name or not value.strip():
-            raise ParameterError(f"--set {item!r}: expected NAME=VALUE, e.g. --set w_in=120n")
-        spice_identifier(name, "--set parameter name")
+            raise ParameterError(f"{item!r}: expected NAME=VALUE, e.g. w_in=120n", "set")
+        spice_identifier(name, "parameter name")
         result[name] = value.strip()
     return result
 

@@ -29,6 +29,7 @@ COMMAND_MODULES = (
 )
 
 EXIT_OK = 0  # errors carry their own exit code (DwcosimError.exit_code: 1 or 2)
+EXIT_INTERRUPTED = 130  # Ctrl-C, as a shell reports SIGINT
 
 
 class _Parser(argparse.ArgumentParser):
@@ -107,6 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_outputs(args)
         return int(args.func(args) or EXIT_OK)
+    except KeyboardInterrupt:
+        print(f"dwcosim {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except DwcosimError as exc:
         what = ("error" if isinstance(exc, InputError) else
                 "simulation failed" if isinstance(exc, SimulationError) else "failed")

@@ -260,3 +260,75 @@ def test_a_bad_yield_bound_is_reported_as_yield(tmp_path, capsys):
     assert main(["sweep", "--block", "diffpair_neuron", "--vary", "w_in=60n", "--yield", "x<=nan",
                  "--out", str(tmp_path / "o")]) == 2
     _one_line_error(capsys, "dwcosim sweep: error: --yield: x: 'nan' is not a number")
+
+
+def test_an_output_file_whose_place_is_a_directory_is_exit_2(tmp_path, capsys):
+    """A directory named like a result file: refused in one line (it was an IsADirectoryError traceback)."""
+    (tmp_path / "diffpair_neuron.cir").mkdir()
+    assert main(["netlist", "diffpair_neuron", "--out", str(tmp_path)]) == 2
+    _one_line_error(capsys, f"dwcosim netlist: error: --out: cannot write {tmp_path / 'diffpair_neuron.cir'}")
+
+
+def test_ctrl_c_is_exit_130_with_one_line(monkeypatch, capsys, tmp_path):
+    import cosim.commands.blocks as blocks
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(blocks, "_cmd_characterize", interrupted)
+    from cosim import cli
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["characterize", "diffpair_neuron", "--out", str(tmp_path / "o")])
+    args.func = interrupted
+    monkeypatch.setattr(cli, "build_parser", lambda: _Fixed(parser, args))
+    assert cli.main(["characterize", "diffpair_neuron", "--out", str(tmp_path / "o")]) == 130
+    assert capsys.readouterr().err == "dwcosim characterize: interrupted\n"
+
+
+class _Fixed:
+    """A parser that returns prepared arguments (so a command can be made to raise)."""
+
+    def __init__(self, parser, args):
+        self._parser, self._args = parser, args
+
+    def parse_args(self, argv):
+        return self._args
+
+    def __getattr__(self, name):
+        return getattr(self._parser, name)
+
+
+def test_text_after_a_users_end_card_is_refused_for_both_engines():
+    """ngspice -b stops at .end, the shared library read on: the two saw different circuits."""
+    from circuits.errors import ParameterError
+    from circuits.netlist import Op, compose
+
+    with pytest.raises(ParameterError, match=r"netlist line 4: \.end is added by dwcosim"):
+        compose("* c\nr1 a 0 1k\nv1 a 0 dc 1\n.end\nr2 a 0 1", [Op()])
+
+
+@pytest.mark.parametrize("option, value, shown", [
+    ("noise_seeds", "0", "target_options.noise_seeds: must be an integer in 1..1000, got 0"),
+    ("noise_seeds", "2.7", "target_options.noise_seeds: must be an integer in 1..1000, got 2.7"),
+    ("noise_seed", "1.5", "target_options.noise_seed: must be an integer in 0..4294967295, got 1.5"),
+])
+def test_cosim_sweep_target_integers_are_checked_not_truncated(option, value, shown, tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'target = "cosim"\nname = "current"\n[target_options]\nread = "norton"\nnoise = true\n'
+                    f'{option} = {value}\niterations = "0:3"\n[params]\nread__v_source = ["1m"]\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--dry-run"]) == 2
+    _one_line_error(capsys, f"dwcosim sweep: error: {shown}")
+
+
+def test_cosim_sweep_metrics_are_checked_before_anything_runs(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text('target = "cosim"\nname = "current"\n[target_options]\niterations = "0:3"\n'
+                    '[params]\nneuron__i_bias = ["5u"]\n')
+    for extra, shown in ((["--best", "nosuch<=1", "--minimize", "i_write_nrmse"], "--best: metric 'nosuch'"),
+                         (["--minimize", "nosuch"], "--minimize: objective 'nosuch'"),
+                         (["--metric", "nosuch"], "--metric: metric 'nosuch'")):
+        assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), *extra]) == 2
+        err = _one_line_error(capsys, f"dwcosim sweep: error: {shown} is not reported by cosim:current")
+        assert "i_write_nrmse_rms" in err
+        assert not (tmp_path / "o").exists()  # no lock, no cache: nothing ran

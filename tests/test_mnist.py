@@ -66,9 +66,10 @@ def test_missing_data_says_what_to_do(tmp_path):
     with pytest.raises(mnist.MnistError) as exc:
         mnist.load_dataset()
     text = str(exc.value)
-    assert "--mnist" in text and "MNIST_DIR" in text and "fetch-mnist" in text
-    with pytest.raises(mnist.MnistError, match="--mnist"):
+    assert "a directory with the IDX files" in text and "MNIST_DIR" in text and "fetch-mnist" in text
+    with pytest.raises(mnist.MnistError, match="^mnist: ") as exc:
         mnist.locate(tmp_path / "nowhere")
+    assert "no such directory" in str(exc.value)
 
 
 def test_locate_order_and_relative_paths(tmp_path, monkeypatch):

@@ -102,7 +102,7 @@ def test_a_pool_refuses_what_it_cannot_run(tmp_path, ngspice_available):
     spec = spec_from_mapping(SMALL)
     with pytest.raises(InputError, match="^workers: must be an integer >= 1, got 0"):
         LocalPool(workers=0)
-    with pytest.raises(InputError, match="engine 'xyce'"):
+    with pytest.raises(InputError, match="^engine: 'xyce': allowed values are"):
         LocalPool(workers=1, engine="xyce")
     with LocalPool(workers=1, engine="batch") as pool:
         with pytest.raises(InputError, match="this LocalPool's workers run the 'batch' engine"):

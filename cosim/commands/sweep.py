@@ -119,6 +119,7 @@ def handler(args) -> int:
     for c in args.best:
         analysis.parse_constraint(c)  # syntax checked before anything runs
     spec = build_spec(args)
+    analysis.check_requested_metrics(spec, args.best, args.minimize or args.maximize, bool(args.maximize))
     if args.dry_run:
         points, keys, _, _ = prepare(spec, args.engine or ("batch" if args.dask else "shared"))
         print(f"{spec.label}: {len(points)} points, all valid; nothing run")
@@ -231,4 +232,4 @@ def register(sub) -> None:
     p.add_argument("--dry-run", action="store_true", help="validate the spec and count points; run nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary (and statistics, best point) as JSON")
-    p.set_defaults(func=handler)
+    p.set_defaults(func=handler, field_flags={"timeout_s": "--timeout", "block": "--block", "metrics": "--metric"})

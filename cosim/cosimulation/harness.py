@@ -410,8 +410,8 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
 #: Noise seeds a noisy read path is run with by default: the NRMSE is reported as mean and spread.
 NOISE_SEEDS = 5
 #: Metrics summarised over the noise seeds (mean, standard deviation, min, max).
-SEED_METRICS = (("i_write", "nrmse"), ("i_write", "nrmse_rms"), ("i_write", "median_rel_error"),
-                ("y", "nrmse"), ("y", "nrmse_rms"))
+SEED_METRICS = tuple((group, name) for group, unit in (("i_write", "_A"), ("y", "")) for name in
+                     ("nrmse", "nrmse_rms", "median_rel_error", f"max_abs_error{unit}", "pearson_r"))
 
 
 def run_seeds(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SEEDS, progress=None,

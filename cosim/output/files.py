@@ -10,6 +10,17 @@ from typing import Any
 
 import numpy as np
 
+from circuits.errors import InputError
+
+
+class OutputError(InputError, OSError):
+    """An output file that cannot be written where it was asked for (a directory in its place,
+    no permission): the request is at fault (exit 2); an OSError too, for callers that treat any
+    file-system failure alike."""
+
+    def __init__(self, message: str):
+        InputError.__init__(self, message, "out")
+
 
 def _json_default(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
@@ -34,13 +45,19 @@ os.umask(_UMASK)
 def atomic_write_bytes(path: Path, payload: bytes) -> None:
     """Write ``payload`` to ``path`` via a temporary file and rename: never half-written."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except (NotADirectoryError, FileExistsError, PermissionError) as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(payload)
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual mode
         os.replace(tmp, path)
+    except (IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+        Path(tmp).unlink(missing_ok=True)  # e.g. a directory where the file should go
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -27,7 +27,7 @@ def available_metrics(records: Sequence[dict | None]) -> list[str]:
     return list(names)
 
 
-def check_metrics(run, names: Sequence[str], what: str = "metric") -> None:
+def check_metrics(run, names: Sequence[str], what: str = "metric", field: str | None = None) -> None:
     """Refuse metric names that no successful point produced (listing the ones that exist)."""
     have = available_metrics(run.records)
     if not have:
@@ -35,7 +35,7 @@ def check_metrics(run, names: Sequence[str], what: str = "metric") -> None:
     unknown = [m for m in names if m not in have]
     if unknown:
         raise InputError(f"{what} {', '.join(repr(m) for m in unknown)} not produced by "
-                         f"{run.spec.label}; available: {', '.join(have)}")
+                         f"{run.spec.label}; available: {', '.join(have)}", field)
 
 
 def selected_metrics(run) -> list[str]:
@@ -151,14 +151,41 @@ def parse_constraint(text: str, field: str = "best") -> tuple[str, str, float]:
         raise InputError(str(exc), field) from None
 
 
+def check_requested_metrics(spec, constraints: Sequence[str] = (), objective: str | None = None,
+                            maximize: bool = False) -> None:
+    """Before anything runs: every metric a spec, a constraint, a yield or an objective names must
+    be one the target reports (when the target knows its metrics beforehand, as the cosim target
+    does; a block's are known only from its characterization) or, for an objective, a swept axis."""
+    target = spec.target()
+    known = getattr(target, "metric_names", None)
+    if known is None:
+        return
+    have = set(known())
+    listing = ", ".join(sorted(have))
+
+    def need(names, field, what):
+        unknown = [n for n in names if n not in have]
+        if unknown:
+            raise InputError(f"{what} {', '.join(map(repr, unknown))} is not reported by {spec.label}; "
+                             f"available: {listing}", field)
+
+    need(spec.metrics, "metrics", "metric")
+    need([n for n, _, _ in (parse_constraint(c) for c in constraints)], "best", "metric")
+    if spec.montecarlo is not None:
+        need([y.metric for y in spec.montecarlo.yields], "yield_spec", "yield metric")
+    if objective is not None and objective not in {a.name for a in spec.axes}:
+        need([objective], "maximize" if maximize else "minimize", "objective")
+
+
 def select_best(run, constraints: Sequence[str], objective: str, maximize: bool = False) -> dict | None:
     """The successful point that meets every constraint with the smallest (largest) objective; the
     objective may be a metric or a swept parameter (e.g. the smallest read__v_source that meets
     'i_write_nrmse<=0.05')."""
     parsed = [parse_constraint(c) for c in constraints]
     swept = {a.name for a in run.spec.axes}
-    check_metrics(run, [n for n, _, _ in parsed] + ([] if objective in swept else [objective]),
-                  "--best/--minimize metric")
+    check_metrics(run, [n for n, _, _ in parsed], "metric", "best")
+    if objective not in swept:
+        check_metrics(run, [objective], "objective", "maximize" if maximize else "minimize")
     best, best_value = None, None
     for p, r in zip(run.points, run.records):
         if not r or r["status"] != "ok":

@@ -56,6 +56,8 @@ def record_problem(record: object, key: str) -> str | None:
     metrics = record.get("metrics")
     if not isinstance(metrics, dict):
         return "no metrics table"
+    if record["status"] == "ok" and not metrics:
+        return "an ok record with an empty metrics table (a successful point always has metrics)"
     bad = [name for name, value in metrics.items() if not _is_number(value)]
     if bad:
         return f"metric(s) {', '.join(bad[:3])} not a number"

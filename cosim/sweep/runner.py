@@ -27,12 +27,12 @@ from cosim.sweep.progress import Progress
 from cosim.sweep.spec import Point, SweepSpec
 
 
-def check_engine(engine: str, option: str = "--engine") -> None:
-    """Refuse an engine name that is not one of ``cosim.engines.ENGINES``, naming ``option``."""
+def check_engine(engine: str, field: str = "engine") -> None:
+    """Refuse an engine name that is not one of ``cosim.engines.ENGINES``, naming ``field``."""
     from cosim.engines import ENGINES
 
     if engine not in ENGINES:
-        raise InputError(f"{option} {engine!r}: allowed values are {', '.join(ENGINES)}")
+        raise InputError(f"{engine!r}: allowed values are {', '.join(ENGINES)}", field)
 
 
 def local_start_method() -> str:

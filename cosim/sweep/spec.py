@@ -348,7 +348,7 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpe
         raise InputError(f"{source}: metrics must be a list of metric names")
     timeout = spec_number(data.get("timeout_s", 120.0), "timeout_s")
     if not (0 < timeout <= 86400):
-        raise InputError(f"timeout_s = {timeout:g}: allowed range (0, 86400] s")
+        raise InputError(f"{timeout:g}: allowed range (0, 86400] s", "timeout_s")
     options = data.get("target_options", {})
     if not isinstance(options, Mapping):
         raise InputError(f"{source}: target_options must be a table")

@@ -53,6 +53,17 @@ RUN_PARAMS = {"t_sample": Param("t_sample", "s", 5e-9, 0.1e-9, 1e-6, "time each 
 _STREAMS: dict = {}
 
 
+def _integer(raw: object, field: str, lo: int, hi: int) -> int:
+    """A whole number in lo..hi from a spec value (2.7 is refused, not truncated)."""
+    from circuits.validate import check_int
+    from cosim.sweep.spec import spec_number
+
+    value = spec_number(raw, field)
+    if value != int(value):
+        raise InputError(f"must be an integer in {lo}..{hi}, got {raw!r}", field)
+    return check_int(field, int(value), lo, hi)
+
+
 def _stream(config, mnist) -> tuple[dict, str]:
     """The target's stream, once per process: a spec makes its target more than once, and a stream
     from MNIST trains the 200-epoch reference."""
@@ -94,10 +105,14 @@ class CosimTarget:
                 raise InputError(f"target_options.{key}: expected true or false, got {options[key]!r}")
         from cosim.cosimulation.read_path import ReadPath
 
-        self.noise_seeds = int(spec_number(options.get("noise_seeds", harness.NOISE_SEEDS), "target_options.noise_seeds"))
+        for key in ("noise_seeds", "noise_seed"):
+            if key in options and not options.get("noise", False):
+                raise InputError("applies only with noise = true", f"target_options.{key}")
+        self.noise_seeds = _integer(options.get("noise_seeds", harness.NOISE_SEEDS), "target_options.noise_seeds",
+                                    1, 1000)
         read = ReadPath(model=options.get("read", "ideal"), front_end=options.get("front_end"),
                         parasitics=options.get("parasitics", False), noise=options.get("noise", False),
-                        noise_seed=int(spec_number(options.get("noise_seed", 0), "target_options.noise_seed")))
+                        noise_seed=_integer(options.get("noise_seed", 0), "target_options.noise_seed", 0, 2 ** 32 - 1))
         self.config = harness.CosimConfig(
             neuron=self.name, pulse=options.get("pulse"), start=start, stop=stop,
             t_sample=None if t_sample is None else spec_number(t_sample, "target_options.t_sample"),
@@ -182,7 +197,8 @@ class CosimTarget:
         # The import closure of the harness and of every block module (children included), and
         # every template.
         blocks = [f"circuits.blocks.{p.stem}" for p in sorted(Path(blocks_pkg.__file__).parent.glob("*.py"))]
-        code = [code_fingerprint("cosim.cosimulation.harness", *blocks)]
+        code = [code_fingerprint("cosim.cosimulation.harness", "cosim.sweep.target_cosim", "cosim.sweep.worker",
+                                 "cosim.engines", *blocks)]
         for template in sorted(TEMPLATE_DIR.glob("*.j2")):
             code.append(hashlib.sha256(template.read_bytes()).hexdigest())
         stream_hash = hashlib.sha256(np.ascontiguousarray(self.stream["I_read_A"]).tobytes()
@@ -195,22 +211,32 @@ class CosimTarget:
         from cosim.cosimulation import harness
 
         runs, spread = harness.run_seeds(self._config(values), engine, self.stream, self.noise_seeds)
-        res = runs[0]
-        m = res.metrics
-        metrics = {"i_write_nrmse": m["i_write"]["nrmse"], "i_write_max_abs_error_A": m["i_write"]["max_abs_error_A"],
-                   "i_write_pearson_r": m["i_write"]["pearson_r"], "y_nrmse": m["y"]["nrmse"],
-                   "y_max_abs_error": m["y"]["max_abs_error"], "y_pearson_r": m["y"]["pearson_r"],
-                   "samples_unsettled": float(m["settling_margin_s"]["samples_unsettled"]),
+        m = runs[0].metrics
+        metrics = {"samples_unsettled": float(m["settling_margin_s"]["samples_unsettled"]),
                    "settling_margin_min_s": m["settling_margin_s"]["min"]}
-        metrics.update({"i_write_nrmse_rms": m["i_write"]["nrmse_rms"],
-                        "i_write_median_rel_error": m["i_write"]["median_rel_error"]})
-        if self.config.read.noise:  # the NRMSE is the mean over the seeds, and its spread
-            for key in ("i_write.nrmse", "y.nrmse", "i_write.nrmse_rms"):
-                name = key.replace(".", "_")
-                metrics[name] = spread[key]["mean"]
-                metrics[f"{name}_std"] = spread[key]["std"]
+        # the comparison metrics: with noise, each is the mean over the seeds, with its spread
+        for group, name in harness.SEED_METRICS:
+            key = f"{group}_{name}"
+            metrics[key] = spread[f"{group}.{name}"]["mean"]
+            if self.config.read.noise:
+                metrics[f"{key}_std"] = spread[f"{group}.{name}"]["std"]
+        if self.config.read.noise:  # the figures of one seed are not the result: only the spread says it
+            metrics["samples_unsettled"] = float(np.mean([r.metrics["settling_margin_s"]["samples_unsettled"]
+                                                          for r in runs]))
+            metrics["settling_margin_min_s"] = float(np.min([r.metrics["settling_margin_s"]["min"] for r in runs]))
+        assert set(metrics) == set(self.metric_names())
         units = {"i_write_max_abs_error_A": "A", "settling_margin_min_s": "s"}
         return {"metrics": metrics, "units": units, "checks": {}, "checks_ok": True}
+
+    def metric_names(self) -> list[str]:
+        """Every metric a point of this target reports (known before anything runs)."""
+        from cosim.cosimulation import harness
+
+        names = ["samples_unsettled", "settling_margin_min_s"]
+        for group, name in harness.SEED_METRICS:
+            key = f"{group}_{name}"
+            names += [key] + ([f"{key}_std"] if self.config.read.noise else [])
+        return names
 
     def render_command(self, values: Mapping[str, float]) -> str:
         parts = self._split(values)

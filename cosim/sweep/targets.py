@@ -156,7 +156,9 @@ class BlockTarget:
         import circuits.blocks as blocks_pkg
 
         blocks = [f"circuits.blocks.{p.stem}" for p in sorted(Path(blocks_pkg.__file__).parent.glob("*.py"))]
-        parts = [code_fingerprint(self.block.characterizer, *blocks)]
+        # with the code that runs the point: the sweep worker, the target, the engines
+        parts = [code_fingerprint(self.block.characterizer, "cosim.sweep.worker", "cosim.sweep.targets",
+                                  "cosim.engines", *blocks)]
         # Characterizers may render more than the testbench (other templates, harnesses):
         # every template counts, so no edit can leave a stale result in the cache.
         for template in sorted(TEMPLATE_DIR.glob("*.j2")):

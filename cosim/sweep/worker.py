@@ -45,7 +45,7 @@ def thread_engine(name: str):
         if name == "shared" and mp.current_process().daemon:
             raise EngineCrash("the shared-library engine needs to start a worker process, which this "
                               "daemonic worker may not (Dask: set distributed.worker.daemon: false, "
-                              "or use --engine batch)")
+                              "or use the batch engine)")
         from cosim.engines import get_engine
 
         _adopt_engine(name, get_engine(name))

@@ -130,7 +130,7 @@ def read_idx(path: Path) -> np.ndarray:
 # ---------------------------------------------------------------------- locating
 
 def _how_to_get() -> str:
-    return (f"pass --mnist DIR (a directory with the IDX files), set MNIST_DIR, or run "
+    return (f"give a directory with the IDX files (mnist), set MNIST_DIR, or run "
             f"`dwcosim fetch-mnist` to download them into {cache_dir() / 'mnist'}")
 
 
@@ -372,5 +372,5 @@ def fetch_mnist(dest: Path | None = None, *, mirrors: Iterable[str] | None = Non
             break
         else:
             raise FetchError(f"could not fetch {name}: " + "; ".join(errors) +
-                             ". Offline? Use --mnist DIR or MNIST_DIR with local IDX files.")
+                             ". Offline? Give a directory with local IDX files (mnist) or set MNIST_DIR.")
     return status

@@ -142,8 +142,8 @@ def load_inputs(config: ClosedLoopConfig, mnist=None, builtin: bool = False) -> 
     need = config.start + config.samples
     if files is None:
         x, labels = builtin_images(need, config.outputs, seed=config.seed)
-        source = ("built-in bar patterns (no MNIST found: give --mnist DIR, set MNIST_DIR or run "
-                  "`dwcosim fetch-mnist`)" if not builtin else "built-in bar patterns (--builtin)")
+        source = ("built-in bar patterns (no MNIST found: give an MNIST directory, set MNIST_DIR or run "
+                  "`dwcosim fetch-mnist`)" if not builtin else "built-in bar patterns (asked for)")
     else:
         images, labels = mnist_mod.load_pair(files.train_images, files.train_labels)
         keep = np.nonzero(labels < config.outputs)[0][:need]
