@@ -21,7 +21,7 @@ from circuits.errors import DwcosimError, InputError, SimulationError
 # Order here is the order in ``dwcosim --help``.
 COMMAND_MODULES = (
     "cosim.commands.blocks",
-    "cosim.commands.reference",
+    "cosim.commands.training",
     "cosim.commands.cosim",
     "cosim.commands.sweep",
     "cosim.commands.demo",

@@ -19,7 +19,8 @@ from circuits.errors import InputError
 
 from _mnist import mnist_dir
 
-pytestmark = pytest.mark.slow  # long SPICE or subprocess runs (CI runs them: `make test`)
+# The SPICE runs are marked slow (CI runs them: `make test`); the pure-Python pieces are not.
+slow = pytest.mark.slow
 
 SMALL = dict(inputs_side=2, outputs=2, samples=20)
 
@@ -117,6 +118,7 @@ def small_run(shared_engine, cache_root):
     return cl.run(cl.ClosedLoopConfig(**SMALL), shared_engine, builtin=True, cache=cache_root / "behavioural")
 
 
+@slow
 def test_closed_loop_matches_python_model(small_run):
     c = small_run.comparison
     assert small_run.spice.weights.shape == (21, 2, 5)
@@ -133,6 +135,7 @@ def test_closed_loop_matches_python_model(small_run):
     assert c["nrmse_overall_vs_analytic"] > 2 * max(c["nrmse_overall"], 0.005), c
 
 
+@slow
 def test_write_does_not_disturb_the_read(small_run):
     """Every sample's z (held at the end of the read) is the one of the state before its write:
     z_spice(k) = w_spice(k) . x(k) from the recorded trajectory."""
@@ -141,6 +144,7 @@ def test_write_does_not_disturb_the_read(small_run):
     np.testing.assert_allclose(small_run.spice.z_read, z_from_states, rtol=0, atol=2e-3)
 
 
+@slow
 def test_both_synapse_subcircuits_give_the_same_loop(shared_engine, small_run, cache_root):
     """dw_synapse (the block, state = wall position) and cl_synapse (state = weight change):
     same trajectories (measured identical to 1e-6 of the range), 8 samples."""
@@ -151,6 +155,7 @@ def test_both_synapse_subcircuits_give_the_same_loop(shared_engine, small_run, c
     np.testing.assert_allclose(other.weights, ref, rtol=0, atol=1e-3 * np.ptp(ref, axis=0).max())
 
 
+@slow
 def test_outputs_written(small_run, tmp_path):
     paths = cl.write_outputs(small_run, tmp_path)
     names = {p.name for p in paths}
@@ -164,6 +169,7 @@ def test_outputs_written(small_run, tmp_path):
         np.testing.assert_array_equal(d["w_spice"], small_run.spice.weights)
 
 
+@slow
 def test_cli_closed_loop(shared_engine, cache_root, small_run, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("DWCOSIM_CACHE", str(cache_root))
     rc = main(["closed-loop", "--builtin", "--inputs-side", "1", "--outputs", "2", "--samples", "3",
@@ -182,6 +188,7 @@ def test_cli_bad_input_exit_2(argv, tmp_path):
     assert main(["closed-loop", *argv, "--out", str(tmp_path)]) == 2
 
 
+@slow
 def test_closed_loop_on_mnist(shared_engine, cache_root, small_run):
     """The reduced network on real MNIST digits 0 and 1 (2 x 2 block means), 20 samples."""
     directory = mnist_dir()

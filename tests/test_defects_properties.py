@@ -7,6 +7,7 @@ traceback, nothing written on 2.
 
 import contextlib
 import io
+import json
 import math
 import subprocess
 import sys
@@ -24,6 +25,8 @@ from cosim.cli import main
 from circuits.errors import InputError
 from cosim.sweep.mismatch import MISMATCH_PARAMS
 from cosim.sweep.spec import parse_axis_text, spec_from_mapping
+from cosim.sweep.target_cosim import READ_PARAMS, RUN_PARAMS
+from cosim.cosimulation.read_path import FRONT_ENDS
 
 REPO = Path(__file__).resolve().parents[1]
 BLOCKS = all_blocks()
@@ -158,6 +161,8 @@ def specs(draw):
         blocks = {"neuron__": next(b for b in BLOCKS if b.name == NEURONS[neuron]), "feedback__": FEEDBACK}
         data = {"target": "cosim", "name": neuron}
         choices = [(prefix + p.name, p) for prefix, b in blocks.items() for p in b.params]
+        choices += [("read__" + n, p) for n, p in READ_PARAMS.items()]
+        choices += [("run__" + n, p) for n, p in RUN_PARAMS.items()]
         if draw(st.booleans()):
             data["target_options"] = draw(st.fixed_dictionaries({}, optional={
                 "pulse": st.one_of(st.sampled_from(["5ns", "0.5ns"]), TOML_VALUES),
@@ -165,7 +170,15 @@ def specs(draw):
                 "t_sample": st.one_of(st.sampled_from(["20n", "50n"]), NUMBERS),
                 "sample_fraction": st.one_of(st.floats(0.05, 1.0), NUMBERS, TOML_VALUES),
                 "t_edge_fraction": NUMBERS,
-                "mnist": TOML_VALUES}))
+                "mnist": TOML_VALUES,
+                # the read path (issue 13): models, front ends, parasitics, noise and its seeds
+                "read": st.one_of(st.sampled_from(["ideal", "norton", "column", "wire"]), TOML_VALUES),
+                "front_end": st.one_of(st.sampled_from(sorted({f for fs in FRONT_ENDS.values() for f in fs})
+                                                      + ["bogus"]), TOML_VALUES),
+                "parasitics": st.one_of(st.booleans(), TOML_VALUES),
+                "noise": st.one_of(st.booleans(), TOML_VALUES),
+                "noise_seed": st.one_of(st.integers(-1, 2 ** 33), TOML_VALUES),
+                "noise_seeds": st.one_of(st.integers(-1, 1001), TOML_VALUES)}))
     else:
         block = draw(st.sampled_from(BLOCKS))
         data = {"block": block.name}
@@ -244,6 +257,49 @@ def _check_specs(data):
         return
     assert len(points) == spec.count() <= 10**6
     assert all(all(math.isfinite(v) for v in p.values.values()) for p in points)
+
+
+def _toml(value) -> str:
+    """``value`` as a TOML expression (basic strings are JSON's; tables inline): the spec files
+    a user might write, junk included (integers past 64 bits are TOML the loader must refuse)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml(v)}" for k, v in value.items()) + "}"
+
+
+def test_sweep_dry_run_through_the_cli_exits_0_or_2_and_writes_nothing(quick_stream):
+    """The same specs as files through ``dwcosim sweep SPEC --dry-run --out DIR``: exit 0 or 2,
+    one line on 2, no traceback, and nothing under DIR either way (a dry run writes nothing)."""
+    from cosim.cosimulation import harness
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(harness, "load_stream", quick_stream)
+        _check_specs_through_cli()
+
+
+@settings(max_examples=120, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+@given(specs())
+@example({"target": "cosim", "name": "voltage", "params": {"read__v_source": ["1m", "0.3"]},
+          "target_options": {"read": "norton", "noise_seed": 3}})
+@example({"target": "cosim", "name": "current", "target_options": {"front_end": "recalibrated"}})
+def _check_specs_through_cli(data):
+    with tempfile.TemporaryDirectory() as tmp:
+        spec_file, out = Path(tmp) / "spec.toml", Path(tmp) / "out"
+        spec_file.write_text("".join(f"{json.dumps(k)} = {_toml(v)}\n" for k, v in data.items()))
+        rc, err = _run_cli(["sweep", str(spec_file), "--dry-run", "--out", str(out)])
+        assert rc in (0, 2), (rc, err)
+        assert "Traceback" not in err
+        if rc == 2:
+            assert err.startswith("dwcosim sweep: error: ") and err.count("\n") == 1, err
+        assert not out.exists(), f"written by a dry run (exit {rc}): {list(out.iterdir())}"
 
 
 AXIS_TEXTS = st.one_of(

@@ -61,6 +61,7 @@ def test_no_extra_committed_netlists(committed_decks):
     assert (NETLISTS / "models" / "ptm65nm_bulk.lib").read_bytes() == model_card_path().read_bytes()
 
 
+@pytest.mark.slow  # one ngspice process per committed deck
 @pytest.mark.parametrize("name", BLOCK_NAMES)
 @pytest.mark.parametrize("kind", ["block", "testbench"])
 def test_committed_netlist_runs_with_plain_ngspice_from_anywhere(name, kind, tmp_path, ngspice_available):
