@@ -21,6 +21,7 @@ printed in the netlist header and in the subcircuit comments.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Mapping
 
 from circuits.netlist import AC, DC, Op, Tran
@@ -63,6 +64,32 @@ def ratio_for(kind: str, gain: float, a0: float) -> float:
     if kind == "ni":
         return gain / (1.0 - gain / a0) - 1.0
     return gain * (1.0 + 1.0 / a0) / (1.0 - gain / a0)
+
+
+def a0_for_gain(values: Mapping[str, float], gain_measured: float) -> float:
+    """The open-loop gain A (the same for every stage) for which this design's stage ratios give the
+    total gain ``gain_measured``: the inverse of the product of :func:`closed_loop` (which rises with A),
+    by bisection in log A over (1.01 g_stage, 1e9). NaN when no A in that range explains it."""
+    d = design(values)
+
+    def total(a0: float) -> float:
+        g = 1.0
+        for s in d["stages"]:
+            g *= closed_loop(s["kind"], s["ratio"], a0)
+        return g
+
+    lo, hi = math.log(d["g_stage"] * 1.01), math.log(1e9)
+    if not total(math.exp(lo)) <= gain_measured <= total(math.exp(hi)):
+        return float("nan")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if total(math.exp(mid)) < gain_measured:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-15:
+            break
+    return math.exp(0.5 * (lo + hi))
 
 
 def trim_voltage(values: Mapping[str, float]) -> float:

@@ -23,7 +23,7 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.blocks.gain_chain import (a0_used, calibration_names, closed_loop, design, offset_factor,
+from circuits.blocks.gain_chain import (a0_for_gain, a0_used, calibration_names, design, offset_factor,
                                         trim_voltage)
 from circuits.render import render
 from cosim.characterize import Characterization, Check
@@ -51,21 +51,6 @@ def linear_range(x: np.ndarray, y: np.ndarray, slope: float, tol: float) -> tupl
     while hi < len(x) - 1 and good[hi + 1]:
         hi += 1
     return lo, hi
-
-
-def solve_a0(values: Mapping[str, float], g_measured: float) -> float:
-    """Open-loop gain A (same for every stage) that explains the measured total gain."""
-    from scipy.optimize import brentq  # here, not at import: sweep workers start 0.4 s faster
-
-    d = design(values)
-
-    def total(a0):
-        return np.prod([closed_loop(s["kind"], s["ratio"], a0) for s in d["stages"]]) - g_measured
-
-    try:
-        return float(brentq(total, d["g_stage"] * 1.01, 1e9))
-    except ValueError:
-        return float("nan")
 
 
 CAL_PASSES = 3
@@ -147,7 +132,7 @@ def _measure(engine, netlist) -> Characterization:
         "gain_error_pct": float((g_meas / g_eq8 - 1) * 100),
         "gain_ac_1kHz": float(mag[0] / v["r_load"]),
         "a0_eff_used": a0_used(v),
-        "a0_eff_solved": solve_a0(v, g_meas),
+        "a0_eff_solved": a0_for_gain(v, g_meas),
         "offset_opamp_input_V": -trim_solved,
         "offset_input_referred_untrimmed_V": -factor * trim_solved,
         "offset_trim_solved_V": trim_solved,
