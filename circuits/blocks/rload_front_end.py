@@ -177,6 +177,10 @@ def design(values: Mapping[str, float]) -> dict:
 def _checks(values: Mapping[str, float]) -> str | None:
     if values["auto_cal"] not in (0.0, 1.0):
         return f"auto_cal must be 0 or 1, not {values['auto_cal']:g}"
+    w_neuron, allowed = neuron_w_max(values), _NEURON_PARAMS["w_max"]
+    if not allowed.min <= w_neuron <= allowed.max:
+        return (f"the voltage neuron inside would need w_max (1 + g_col R_load) / (v_source / 1 mV) = {w_neuron:.5g}, "
+                f"beyond its {allowed.min:g}..{allowed.max:g}: lower w_max or g_col, or raise v_source")
     try:  # the child neuron and its chain refuse what they cannot do (stage gain, attenuator, ...)
         chain_values(values)
     except ParameterError as exc:  # name the loaded w_max that caused it
