@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from circuits.blocks import rload_front_end
 from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
 from circuits.hardware import HardwareModel
@@ -81,8 +82,11 @@ def test_the_loaded_r_load_path_is_recalibrated(golden, shared_engine):
     assert runs["direct"].metrics["y"]["nrmse"] > 0.5
     cal = runs["recalibrated"].read_path["calibration"]
     assert abs(cal["gain_error_pct"]) < 0.1 and abs(cal["residual_offset_V"]) < 1e-6
+    # the rload_front_end block, its gain set for the window's G_col: the neuron's w_max x (1 + G_col R_load)
     g_col = runs["recalibrated"].read_path["g_col_S"]["mean"]
-    assert runs["recalibrated"].neuron_values["w_max"] == pytest.approx(golden["w_max"] * (1 + g_col * 1.0))
+    nv = runs["recalibrated"].neuron_values
+    assert runs["recalibrated"].config.neuron_block == "rload_front_end" and nv["g_col"] == pytest.approx(g_col)
+    assert rload_front_end.neuron_w_max(nv) == pytest.approx(golden["w_max"] * (1 + g_col * 1.0))
     assert runs["recalibrated"].metrics["y"]["nrmse"] < 0.1
 
 
@@ -103,12 +107,13 @@ def _netlist(config, stream, tmp_path):
     return harness.build_circuit(config, stream, tmp_path)[0]
 
 
-@pytest.mark.parametrize("neuron", ["voltage", "current"])
-def test_every_parameter_cosim_accepts_changes_the_circuit_or_is_refused(neuron, golden, tmp_path):
+@pytest.mark.parametrize("neuron, read", [("voltage", "ideal"), ("current", "ideal"), ("voltage", "norton")])
+def test_every_parameter_cosim_accepts_changes_the_circuit_or_is_refused(neuron, read, golden, tmp_path):
     """Per neuron and feedback parameter: a different valid value changes the netlist, or is refused
-    with an input error (nothing is echoed that the circuit never saw)."""
+    with an input error (nothing is echoed that the circuit never saw). On the loaded column the voltage
+    neuron is rload_front_end; its g_col and v_source are the read path's, refused as neuron settings."""
     window = slice_stream(golden, 0, 3)
-    base = harness.CosimConfig(neuron=neuron, stop=3, read=ReadPath(parasitics=True))
+    base = harness.CosimConfig(neuron=neuron, stop=3, read=ReadPath(read, parasitics=True))
     reference = _netlist(base, window, tmp_path)
     nv, fv = harness.block_values(base, window)
     for which, block, values in (("neuron", get_block(base.neuron_block), nv), ("feedback", get_block("sgd_feedback"), fv)):
@@ -122,6 +127,11 @@ def test_every_parameter_cosim_accepts_changes_the_circuit_or_is_refused(neuron,
             except InputError:
                 continue  # refused: a testbench setting, no effect here, or a value the others do not allow
             assert changed != reference, f"{which} parameter {p.name} = {other} left the circuit unchanged"
+    if read == "norton":
+        assert base.neuron_block == "rload_front_end"
+        for name in ("g_col", "v_source"):
+            with pytest.raises(InputError, match="set by the read path"):
+                harness.block_values(dataclasses.replace(base, neuron_overrides={name: 1.0}), window)
 
 
 def test_read_path_options_change_the_circuit(golden, tmp_path):
@@ -280,9 +290,10 @@ def test_the_virtual_ground_refuses_the_papers_1mV(tmp_path, capsys):
     assert "read the column at a larger V_source" in err and not (tmp_path / "o").exists()
 
 
-def test_the_front_end_noise_constant_is_the_blocks_measured_noise():
+@pytest.mark.parametrize("front_end, block", [("virtual_ground", "vg_front_end"), ("recalibrated", "rload_front_end")])
+def test_the_front_end_noise_constant_is_the_blocks_measured_noise(front_end, block):
     from cosim.cosimulation.read_path import FRONT_END_NOISE_V_PER_RTHZ
 
-    ref = json.loads((Path(__file__).resolve().parent / "reference" / "vg_front_end.json").read_text())
+    ref = json.loads((Path(__file__).resolve().parent / "reference" / f"{block}.json").read_text())
     measured = ref["metrics"]["noise_equivalent_voltage_10MHz_V_per_rtHz"]["value"]
-    assert FRONT_END_NOISE_V_PER_RTHZ["virtual_ground"] == pytest.approx(measured, rel=0.01)
+    assert FRONT_END_NOISE_V_PER_RTHZ[front_end] == pytest.approx(measured, rel=0.01)

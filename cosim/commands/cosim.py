@@ -189,8 +189,9 @@ def register(sub) -> None:
                    help="read voltage per unit input, 100u .. 500m (default 1m, the paper's); the neuron's input scale "
                         "follows it")
     r.add_argument("--front-end", default=None, metavar="NAME",
-                   help="between the column and the neuron: voltage neuron 'recalibrated' (default: eq. 8's gain x "
-                        "(1 + G_col R_load), trims solved on the loaded input) or 'direct'; current neuron 'direct' (default), "
+                   help="between the column and the neuron: voltage neuron 'recalibrated' (default: the rload_front_end block, "
+                        "eq. 8's gain x (1 + G_col R_load), trims solved for the window's G_col) or 'direct'; current "
+                        "neuron 'direct' (default), "
                         "'virtual_ground' (the vg_front_end block, V_source 0.082..0.6 V) or 'ideal_virtual_ground' (a bound)")
     r.add_argument("--c-cell", default=None, metavar="FARADS",
                    help="capacitance per cell on the column line, 0 .. 20f (default 1.25f, an assumption)")

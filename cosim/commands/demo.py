@@ -162,7 +162,7 @@ def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     from cosim.cosimulation import harness
     from cosim.presets import PRESETS
 
-    from cosim.cosimulation.read_path import ReadPath
+    from cosim.cosimulation.read_path import FRONT_END_NOISE_V_PER_RTHZ, ReadPath
 
     section = Section("What the ideal read path hides")
     rows, notes = [], {}
@@ -199,13 +199,15 @@ def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         f"The paper's figures drive the neuron with the analytic I_read as an ideal current source. The node's "
         f"real column is 785 rows x 2 cells: on this window G_col = {g:.4g} S ({1 / g:.3g} Ohm) across the neuron's "
         f"input. The voltage neuron's 1 Ohm R_load then receives {1 / (1 + g):.3f} of I_read, so its eq. 8 gain is "
-        "recalibrated by (1 + G_col R_load) and its trims solved again on the loaded input; the current neuron's "
+        "recalibrated by (1 + G_col R_load) and its trims solved again on the loaded input (the rload_front_end "
+        "block, docs/blocks/rload_front_end.md); the current neuron's "
         f"input resistor (hundreds of kOhm) receives about {1 / (1 + g * 646e3):.1e} of it: without a virtual-ground "
         "front end it sees no signal at all. The vg_front_end block (a regulated common gate, docs/blocks/"
         "vg_front_end.md) holds the column at 0 V but cannot work at 1 mV; the last ladder reads the column at "
         "0.3 V through it, where the booster's own input noise across G_col is several units of z per sample.",
         "Noise: the column's thermal noise 4kT G_col, R_load's, and the front end's input voltage noise times the "
-        "conductance it faces (for the R_load path the gain chain's 15.3 nV/sqrt(Hz) across about 8 S), seeded. "
+        "conductance it faces (for the R_load path the gain chain's "
+        f"{FRONT_END_NOISE_V_PER_RTHZ['recalibrated'] * 1e9:.1f} nV/sqrt(Hz) across about 8 S), seeded. "
         "Cell capacitance 1.25 fF per cell is an assumption (docs/read_path.md). Every row names what it still "
         "leaves out.",
         "Read the NRMSE over the range with the NRMSE over the RMS beside it: a write current stuck near 0 (y "

@@ -43,8 +43,8 @@ from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
 from cosim.presets import NEURONS, PAPER_PULSE, PRESETS
 from circuits.hardware import HardwareModel
-from cosim.cosimulation.read_path import (ReadPath, build_read_path, calibrate_loaded_chain,
-                                           column_conductance_per_sample, loaded_voltage_neuron_overrides)
+from cosim.cosimulation.read_path import (READ_PATH_SET, ReadPath, build_read_path, calibrate_rload_front_end,
+                                           neuron_block_for, recalibrated_overrides)
 from cosim.cosimulation.stimulus import HeldStream, source_card
 from cosim.cosimulation.waveform import compare, sample, settling_margins, unsettled_samples
 
@@ -102,7 +102,9 @@ class CosimConfig:
 
     @property
     def neuron_block(self) -> str:
-        return NEURONS[self.neuron]
+        """The block in the neuron's place: the neuron's own, or the front end block that contains it
+        (the recalibrated R_load path: rload_front_end, the voltage neuron set for the column)."""
+        return neuron_block_for(self.read, self.neuron) or NEURONS[self.neuron]
 
 
 def load_stream(config: CosimConfig, mnist=None) -> tuple[dict, str]:
@@ -143,11 +145,16 @@ def neuron_input_overrides(block_name: str, w_max: float) -> dict:
 PARASITIC_PARAMS = ("c_in", "c_load")
 
 
-def _refuse_unused(block, overrides: Mapping[str, object], field_name: str, parasitics: bool) -> None:
-    """A parameter the co-simulated circuit never sees is refused, not echoed into the results."""
+def _refuse_unused(block, overrides: Mapping[str, object], field_name: str, parasitics: bool,
+                   set_by_read_path: tuple[str, ...] = ()) -> None:
+    """A parameter the co-simulated circuit never sees is refused, not echoed into the results; so is
+    one the read path sets (``set_by_read_path``)."""
     for name in overrides:
         if name not in block.schema:
             continue  # resolve() names the unknown parameter
+        if name in set_by_read_path:
+            raise InputError(f"{name} is set by the read path ({block.name}: the window's column and the read "
+                             "voltage, --v-source); it is not a neuron setting", field_name)
         description = block.schema[name].description
         if description.startswith("testbench:") or description.startswith("characterization:"):
             if name in PARASITIC_PARAMS and not parasitics:
@@ -180,18 +187,21 @@ def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
     """Validated parameters of the neuron and feedback blocks for this stream.
 
     The neuron's input scale follows w_max (eq. 7) and the read path: a larger V_source gives
-    v_scale times the current per unit z, and the loaded R_load path recalibrates eq. 8's gain."""
+    v_scale times the current per unit z; on the loaded R_load path the neuron is rload_front_end,
+    eq. 8's gain set for the window's G_col and V_source (its cosim_overrides; :func:`run` solves its
+    trims)."""
     hw = HardwareModel(float(stream["w_max"]))
     neuron = get_block(config.neuron_block)
     feedback = get_block(FEEDBACK)
-    _refuse_unused(neuron, config.neuron_overrides, "neuron_overrides", config.read.parasitics)
+    recalibrated = config.read.front_end_for(config.neuron) == "recalibrated"
+    _refuse_unused(neuron, config.neuron_overrides, "neuron_overrides", config.read.parasitics,
+                   READ_PATH_SET if recalibrated else ())
     _refuse_unused(feedback, config.feedback_overrides, "feedback_overrides", False)
-    # the neuron is sized for the current per unit z that reaches it
-    gain = config.read.v_scale * config.read.front_end_current_gain(config.neuron)
-    inputs = neuron_input_overrides(neuron.name, hw.w_max / gain)
-    if config.read.front_end_for(config.neuron) == "recalibrated":
-        g_col = float(np.mean(column_conductance_per_sample(stream)))
-        inputs.update(loaded_voltage_neuron_overrides(inputs, g_col, 1.0))
+    if recalibrated:  # rload_front_end: eq. 8's gain set for the window's G_col and V_source
+        inputs = recalibrated_overrides(config.read, stream)
+    else:  # the neuron is sized for the current per unit z that reaches it
+        gain = config.read.v_scale * config.read.front_end_current_gain(config.neuron)
+        inputs = neuron_input_overrides(neuron.name, hw.w_max / gain)
     neuron_values = neuron.resolve({**inputs, **config.neuron_overrides})
     y_scale = neuron.scales(neuron_values)["y_V"]
     feedback_values = feedback.resolve({
@@ -227,9 +237,9 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values) 
              render_subckt(feedback, fv, "feedback")]
     r_load = None
     if config.read.front_end_for(config.neuron) == "recalibrated":
-        from circuits.blocks.gain_chain import BLOCK as CHAIN
+        from circuits.blocks.rload_front_end import R_LOAD_OHM
 
-        r_load = CHAIN.resolve({})["r_load"]
+        r_load = R_LOAD_OHM
     read = build_read_path(config.read, config.neuron, stream, T, edge, data_dir, r_load)
     nets_n = port_nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
     nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = read.input_node
@@ -311,11 +321,11 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
     nv, fv = block_values(config, stream)
     calibration = None
     if config.read.front_end_for(config.neuron) == "recalibrated":
-        g_col = float(np.mean(column_conductance_per_sample(stream)))
         if progress:
-            progress(f"calibrating the loaded R_load path (G_col {g_col:.4g} S): offset trim and gain correction")
-        calibration = calibrate_loaded_chain(engine, nv, g_col)
-        trims = {k: v for k, v in calibration.items() if k in nv}
+            progress(f"calibrating {config.neuron_block} for G_col {nv['g_col']:.6g} S, V_source {nv['v_source']:g} V: "
+                     "offset trim and gain correction")
+        calibration = calibrate_rload_front_end(engine, nv)
+        trims = {k: calibration[k] for k in calibration["start"]}
         nv = get_block(config.neuron_block).resolve({**nv, **trims, **config.neuron_overrides})
     with tempfile.TemporaryDirectory(prefix="dwcosim-cosim-") as scratch:
         circuit, analyses, notes = _build(config, stream, Path(data_dir or scratch), (nv, fv))

@@ -18,9 +18,10 @@ C_parallel cell driven by -V) of about 4.5 mS each: about 7 S, 0.14 Ohm. Read-pa
 Front ends between the column node and the neuron (:data:`FRONT_ENDS`):
 
 - ``direct``: the neuron's input on the column node as it is (what the paper's schematic does);
-- ``recalibrated`` (voltage neuron): the paper's R_load path with eq. 8's gain multiplied by
-  (1 + G_col R_load), since the column takes the rest of I_sc, and the chain's offset trim and
-  gain correction solved again for that gain on the loaded input (:func:`calibrate_loaded_chain`);
+- ``recalibrated`` (voltage neuron): the paper's R_load path as the ``rload_front_end`` block, the
+  voltage neuron with eq. 8's gain multiplied by (1 + G_col R_load), since the column takes the rest
+  of I_sc, for the window's G_col and V_source, and the chain's offset trim and gain correction
+  solved for that gain on the loaded input by the block's search (:func:`calibrate_rload_front_end`);
 - ``virtual_ground`` (current neuron): the ``vg_front_end`` block, a regulated common gate that
   holds the column node at 0 V (G_in about 16 S) and mirrors its current, scaled to the paper's
   current per unit z, into the neuron (docs/blocks/vg_front_end.md); it works for V_source in
@@ -64,13 +65,16 @@ N_ROWS = CROSSBAR_ROWS
 C_CELL_F = 1.25e-15
 #: Noise samples per sample period (the source's bandwidth is about 1/(3 T/25)).
 NOISE_POINTS_PER_SAMPLE = 25
-#: Input voltage noise density of each front end (V/sqrt(Hz)), white part, measured with ngspice
-#: ``.noise`` (docs/read_path.md): the gain chain's first stage (op-amp 7.6 nV plus its ~10 kOhm
-#: gain resistors) is 15.3 nV/sqrt(Hz) referred to its input. The direct current-neuron input adds
-#: none here: its pair's own noise is not modelled (stated with the result).
-#: The virtual-ground block's booster: 3.31 nV/sqrt(Hz) at 10 MHz (its characterization's
-#: noise_equivalent_voltage_10MHz_V_per_rtHz; tests/test_read_path.py keeps the two equal).
-FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.3e-9, "direct": 0.0, "ideal_virtual_ground": 0.0,
+#: Input voltage noise density of each front end (V/sqrt(Hz)) at 10 MHz (the white part), measured with
+#: ngspice ``.noise`` by the front end block's characterization (noise_equivalent_voltage_10MHz_V_per_rtHz;
+#: tests/test_read_path.py keeps each equal to the stored reference):
+#: - the R_load path (rload_front_end, the gain chain's first stage: op-amp plus its ~10 kOhm gain
+#:   resistors), 15.30 nV/sqrt(Hz) referred to its input, its 1/f part (38 nV/sqrt(Hz) at 0.1 MHz) not
+#:   in the transient;
+#: - the virtual-ground block's booster, 3.31 nV/sqrt(Hz).
+#: The direct current-neuron input adds none here: its pair's own noise is not modelled (stated with
+#: the result).
+FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.30e-9, "direct": 0.0, "ideal_virtual_ground": 0.0,
                               "virtual_ground": 3.31e-9}
 
 
@@ -289,81 +293,43 @@ def column_cards(read: ReadPath, stream: Mapping, held, data_dir: Path | None) -
 
 # ----------------------------------------------------------------- the loaded R_load path
 
-def loaded_voltage_neuron_overrides(nv: Mapping[str, float], g_col_S: float, v_scale: float) -> dict:
-    """Voltage-neuron values with eq. 8's gain recalibrated to the loaded input: the column in
-    parallel with R_load takes G_col R_load / (1 + G_col R_load) of I_sc, so the gain grows by
-    (1 + G_col R_load); a larger V_source gives v_scale times the current, so it shrinks by that.
-    The gain is set through ``w_max`` (G is proportional to it, eq. 8)."""
-    from circuits.blocks.gain_chain import BLOCK as CHAIN
+#: Front ends that are a block containing the neuron (rather than a circuit in front of its input):
+#: the recalibrated R_load path is the ``rload_front_end`` block, the voltage neuron with eq. 8's gain
+#: set for the column (docs/blocks/rload_front_end.md).
+NEURON_FRONT_END_BLOCKS = {"recalibrated": "rload_front_end"}
+#: rload_front_end parameters the read path sets (the window's G_col, the read voltage): not neuron overrides.
+READ_PATH_SET = ("g_col", "v_source")
 
-    r_load = CHAIN.resolve({})["r_load"]
-    return {"w_max": float(nv["w_max"]) * (1.0 + g_col_S * r_load) / v_scale}
+
+def neuron_block_for(read: ReadPath, neuron: str) -> str | None:
+    """The block that stands for the neuron with this read path's front end, or None: the neuron's own."""
+    return NEURON_FRONT_END_BLOCKS.get(read.front_end_for(neuron))
+
+
+def recalibrated_overrides(read: ReadPath, stream: Mapping) -> dict:
+    """rload_front_end's parameters for this window: eq. 8's gain set for V_source and the window's mean
+    G_col (its mean weight sum; G_col is linear in it), the block's calibrated trims as the start."""
+    from circuits.blocks.rload_front_end import cosim_overrides
+
+    return cosim_overrides(read.v_source_V, float(stream["w_max"]), float(np.mean(np.asarray(stream["sum_w"], float))))
 
 
 _CALIBRATIONS: dict = {}
 
 
-def calibrate_loaded_chain(engine, neuron_values: Mapping[str, float], g_col_S: float,
-                           passes: int = 4) -> dict:
-    """Cached per process: the windows of one long co-simulation share it (see :func:`_calibrate`)."""
-    key = (tuple(sorted(neuron_values.items())), round(g_col_S, 9), passes)
+def calibrate_rload_front_end(engine, values: Mapping[str, float]) -> dict:
+    """The chain's trim and ratio correction for this window's G_col and V_source, solved on the block's
+    testbench by its operating-point search (:func:`circuits.blocks.rload_front_end.solve_trims`, from the
+    values given: the block's calibrated defaults unless overridden). Cached per process: the windows of
+    one long co-simulation share it. Returns the solved values (named as the parameters), what was
+    measured with them (``residual_offset_V`` at the chain output and in units of z, ``gain_error_pct``),
+    the passes, and the starting values (``start``)."""
+    from circuits.blocks.rload_front_end import calibration_names, solve_trims
+
+    key = tuple(sorted(values.items()))
     if key not in _CALIBRATIONS:
-        _CALIBRATIONS[key] = _calibrate(engine, neuron_values, g_col_S, passes)
+        names = calibration_names(values)
+        solved = solve_trims(lambda text, analyses: engine.run(text, analyses, timeout_s=120), values)
+        _CALIBRATIONS[key] = {**solved, "g_col_S": values["g_col"], "v_source_V": values["v_source"],
+                              "start": {k: values[k] for k in names}}
     return dict(_CALIBRATIONS[key])
-
-
-def _calibrate(engine, neuron_values: Mapping[str, float], g_col_S: float, passes: int) -> dict:
-    """The chain's offset trim and gain correction for the loaded input, solved on the neuron itself.
-
-    The stock trims are calibrated at the unloaded gain; at 8x the gain a trim error of a few
-    tens of nV saturates the chain. Each pass runs a small DC sweep of I_sc around 0 into the
-    neuron with G_col on its input and moves the trim to null the chain output (secant on the
-    trim) and the gain correction to the designed transimpedance. Returns the overrides and the
-    residuals: {"v_trim": ..., "a0_eff": ..., "residual_offset_V": ..., "gain_error_pct": ...}.
-    """
-    from circuits.blocks.gain_chain import BLOCK as CHAIN
-    from circuits.blocks.gain_chain import design
-    from circuits.blocks.voltage_neuron import BLOCK as NEURON
-    from circuits.blocks.voltage_neuron import chain_values
-    from circuits.netlist import DC
-    from circuits.render import model_include, render_subckt
-
-    macro = neuron_values["opamp_macro"] >= 0.5
-    trim_key, a0_key = ("v_trim_macro", "a0_eff_macro") if macro else ("v_trim", "a0_eff")
-    values = dict(neuron_values)
-    chain = design(CHAIN.resolve(chain_values(values)))
-    r_par = chain["r_load"] / (1.0 + g_col_S * chain["r_load"])
-    target = chain["v_per_a"] * r_par / chain["r_load"]  # V of chain output per A of I_sc, loaded
-    i_span = 0.05 / abs(target)  # +-50 mV at the chain output
-
-    def measure(vals) -> tuple[float, float]:
-        text = "\n".join([
-            "* calibration of the loaded R_load path", f".include {model_include()}",
-            render_subckt(NEURON, NEURON.resolve(vals), "neuron"),
-            f"vvdd vdd 0 dc {spice_number(vals['vdd'])}", f"vvss vss 0 dc {spice_number(vals['vss'])}",
-            "isc 0 col dc 0", f"rcol col 0 {spice_number(1.0 / g_col_S)}",
-            "xneuron col outp outn vdd vss neuron", "evread vread 0 xneuron.vread 0 1"]) + "\n"
-        res = engine.run(text, [DC("isc", -i_span, i_span, i_span, printable=("v(vread)",))], timeout_s=120)
-        v = np.asarray(res["v(vread)"], float)
-        return float(v[1]), float((v[2] - v[0]) / (2 * i_span))
-
-    offset, slope = measure(values)
-    for _ in range(passes):
-        # the output offset is linear in the trim: a probe gives the sensitivity, one step nulls it
-        step = 1e-9
-        offset_probe, _ = measure(dict(values, **{trim_key: values[trim_key] + step}))
-        sensitivity = (offset_probe - offset) / step
-        if sensitivity == 0 or not math.isfinite(sensitivity):
-            break
-        values[trim_key] = values[trim_key] - offset / sensitivity
-        offset, slope = measure(values)
-        # the gain moves smoothly with the ratio correction's open-loop gain: a secant in log a0
-        if math.isfinite(slope) and abs(slope / target - 1) > 1e-4:
-            a0 = values[a0_key]
-            _, slope_probe = measure(dict(values, **{a0_key: a0 * 1.05}))
-            d = (math.log(abs(slope_probe)) - math.log(abs(slope))) / math.log(1.05)
-            if d != 0 and math.isfinite(d):
-                values[a0_key] = a0 * math.exp((math.log(abs(target)) - math.log(abs(slope))) / d)
-            offset, slope = measure(values)
-    return {trim_key: values[trim_key], a0_key: values[a0_key], "residual_offset_V": offset,
-            "gain_error_pct": 100 * (slope / target - 1)}
