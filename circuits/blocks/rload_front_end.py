@@ -72,29 +72,35 @@ _NEURON_PARAMS = {p.name: p for p in vn.PARAMS}
 PASSED = ("vdd", "vss", "v_read_scale", "n_stages", "r_in", "opamp_macro", "pair_w_in", "pair_l_in",
           "pair_w_tail", "pair_l_tail", "pair_i_bias", "pair_r_load", "pair_gm_id", "r_att_total")
 CALIBRATION = ("a0_eff", "a0_eff_macro", "v_trim", "v_trim_macro")
-
+#: This block's own parameters in the voltage neuron's place (w_max, its calibration) or beside them.
+_OWN = {
+    "w_max": (
+        Param("w_max", "1", W_MAX_GOLDEN, 0.05, 1000.0,
+              "largest |w| of training: the column's eq. 3 scale (I_sc per unit z = v_source scale); eq. 8 is "
+              "designed for it, the neuron gets w_max (1 + g_col R_load) / (v_source / 1 mV)"),
+        Param("g_col", "S", G_COL_DEFAULT_S, 0.0, 10.0,
+              "column (Norton) conductance in parallel with R_load (7.0657 S at zero weights, 5.74..8.39 S at "
+              "the weight bounds); 0 = the unloaded voltage neuron"),
+        Param("v_source", "V", PAPER.V_source_V, 1e-4, 0.5,
+              "read voltage per unit x (the paper's 1 mV): I_sc per unit z is v_source scale, eq. 8's gain / "
+              "(v_source / 1 mV)")),
+    "a0_eff": (Param("a0_eff", "V/V", A0_EFF_LOADED, 50.0, 1e6,
+                     "chain: open-loop gain of the ratio correction at the loaded gain (opamp; calibrated: "
+                     "a0_eff_solved)"),),
+    "a0_eff_macro": (Param("a0_eff_macro", "V/V", A0_EFF_MACRO_LOADED, 50.0, 1e6,
+                           "chain: the same for opamp_macro (calibrated)"),),
+    "v_trim": (Param("v_trim", "V", V_TRIM_LOADED, -20e-3, 20e-3,
+                     "chain: offset trim at every op-amp input at the loaded gain (opamp; calibrated: "
+                     "v_trim_solved_V)"),),
+    "v_trim_macro": (Param("v_trim_macro", "V", V_TRIM_MACRO_LOADED, -20e-3, 20e-3,
+                           "chain: the same for opamp_macro (calibrated)"),),
+    # the voltage neuron's bench sweeps I_read in amperes; this one the Norton current in units of z
+    "i_sweep": (Param("z_sweep", "1", 6.4, 0.1, 20.0,
+                      "testbench: the Norton current is swept over +-z_sweep units of z (golden stream: -6.1 .. 0)"),
+                Param("z_step", "1", 1.0, 0.01, 10.0, "testbench: Norton current step 0 -> z_step units of z at 1 ns")),
+}
 PARAMS = (
-    *(_NEURON_PARAMS[k] for k in PASSED[:2]),
-    Param("w_max", "1", W_MAX_GOLDEN, 0.05, 1000.0,
-          "largest |w| of training: the column's eq. 3 scale (I_sc per unit z = v_source scale); eq. 8 is "
-          "designed for it, the neuron gets w_max (1 + g_col R_load) / (v_source / 1 mV)"),
-    Param("g_col", "S", G_COL_DEFAULT_S, 0.0, 10.0,
-          "column (Norton) conductance in parallel with R_load (7.0657 S at zero weights, 5.74..8.39 S at the "
-          "weight bounds); 0 = the unloaded voltage neuron"),
-    Param("v_source", "V", PAPER.V_source_V, 1e-4, 0.5,
-          "read voltage per unit x (the paper's 1 mV): I_sc per unit z is v_source scale, eq. 8's gain / (v_source / 1 mV)"),
-    *(_NEURON_PARAMS[k] for k in PASSED[2:5]),
-    Param("a0_eff", "V/V", A0_EFF_LOADED, 50.0, 1e6,
-          "chain: open-loop gain of the ratio correction at the loaded gain (opamp; calibrated: a0_eff_solved)"),
-    Param("a0_eff_macro", "V/V", A0_EFF_MACRO_LOADED, 50.0, 1e6, "chain: the same for opamp_macro (calibrated)"),
-    Param("v_trim", "V", V_TRIM_LOADED, -20e-3, 20e-3,
-          "chain: offset trim at every op-amp input at the loaded gain (opamp; calibrated: v_trim_solved_V)"),
-    Param("v_trim_macro", "V", V_TRIM_MACRO_LOADED, -20e-3, 20e-3, "chain: the same for opamp_macro (calibrated)"),
-    *(_NEURON_PARAMS[k] for k in PASSED[5:]),
-    Param("z_sweep", "1", 6.4, 0.1, 20.0,
-          "testbench: the Norton current is swept over +-z_sweep units of z (golden stream: -6.1 .. +3)"),
-    Param("z_step", "1", 1.0, 0.01, 10.0, "testbench: Norton current step 0 -> z_step units of z at 1 ns"),
-    _NEURON_PARAMS["c_load"],
+    *(q for p in vn.PARAMS for q in _OWN.get(p.name, (p,))),
     Param("t_stop", "s", 600 * NS, 50 * NS, 5e-6, "testbench: transient length (settling is measured to its end)"),
     Param("auto_cal", "1", 0.0, 0.0, 1.0,
           "characterization: 1 = first re-solve v_trim and a0_eff (passes) and measure with the values found"),
