@@ -37,7 +37,7 @@ MAKE_NETLISTS = "dwcosim netlist --all --out netlists"
 
 @pytest.fixture(scope="module")
 def committed_decks():
-    from cosim.output.files import deck_provenance
+    from cosim.engines.version import deck_provenance
 
     return render_all(deck_provenance(MAKE_NETLISTS))
 

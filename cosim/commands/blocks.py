@@ -40,7 +40,8 @@ def _cmd_netlist(args) -> int:
     from circuits.errors import InputError
     from circuits.model_cards import model_card_path
     from circuits.render import DECK_MODEL_PATH, without_commit
-    from cosim.output.files import deck_provenance, write_deck
+    from cosim.engines.version import deck_provenance
+    from cosim.output.files import write_deck
 
     out = Path(args.out)
     if not model_card_path().is_file():

@@ -221,7 +221,8 @@ def _cmd_demo(args) -> int:
     from cosim.engines import get_engine
 
     out = Path(args.out)
-    from cosim.output.files import deck_provenance, write_deck
+    from cosim.engines.version import deck_provenance
+    from cosim.output.files import write_deck
 
     netlists = render_all(deck_provenance(args.command_line))
     write_deck(out / "netlists", netlists)

@@ -46,3 +46,13 @@ def ngspice_version() -> str:
         if "ngspice-" in line.lower():
             return line.strip("* ").strip()
     return stdout.strip().splitlines()[0] if stdout.strip() else "ngspice-unknown"
+
+
+def deck_provenance(command: str, inline_models: bool = False):
+    """The provenance a netlist file written by ``command`` carries: the checkout's git commit
+    (when run from one) and the installed ngspice's version."""
+    from circuits.render import Provenance
+    from cosim.paths import git_commit
+
+    return Provenance(command=command, git_commit=git_commit(), ngspice=ngspice_version(),
+                      inline_models=inline_models)

@@ -100,17 +100,6 @@ def check_output_dir(path, field: str = "out") -> Path:
     return target
 
 
-def deck_provenance(command: str, inline_models: bool = False):
-    """The provenance a netlist file written by ``command`` carries: the checkout's git commit
-    (when run from one) and the installed ngspice's version."""
-    from circuits.render import Provenance
-    from cosim.engines.version import ngspice_version
-    from cosim.paths import git_commit
-
-    return Provenance(command=command, git_commit=git_commit(), ngspice=ngspice_version(),
-                      inline_models=inline_models)
-
-
 def write_deck(out_dir: Path, files: dict[str, str], inline_models: bool = False) -> list[Path]:
     """Netlist files under ``out_dir`` that run anywhere with plain ``ngspice -b``: with the model
     card copied to ``out_dir/models/`` (where the decks include it from) unless it is inlined."""
