@@ -41,6 +41,8 @@ UA_OHM_TO_A_PER_S = 1e-6
 #: thermal noise densities 4kTG of the read path.
 BOLTZMANN_J_PER_K = 1.380649e-23
 SIMULATION_TEMPERATURE_K = 300.15
+#: Elementary charge (C), exact in SI 2019.
+ELEMENTARY_CHARGE_C = 1.602176634e-19
 
 
 def pulse_key(key: str) -> str:

@@ -34,3 +34,16 @@ def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_avai
     assert [r["read path"] for r in vg] == ladder and vg[1]["front end"] == "virtual_ground"
     for where in ("fig7b", "fig7c", "fig7c_virtual_ground"):
         assert (out / "read_path" / where / "read_ladder.png").is_file()
+    # The numbers README.md and docs/read_path.md quote (ngspice 39, golden stream, seeds 0-4): 5 %
+    # on the noiseless steps, 15 % on the noise means (seeded, but y saturates, so small solver
+    # differences move a seed's write), so a stale table fails here.
+    documented = {"Fig. 7(c): current_neuron, 5ns": (0.0052, 0.646, 0.646, 0.646),
+                  "Fig. 7(b): voltage_neuron, 0.5ns": (0.538, 0.688, 0.688, 0.157),
+                  "Fig. 7(c): current_neuron, 5ns, vg_front_end at V_source 0.3 V": (0.0052, 0.113, 0.110, 0.290)}
+    for key, numbers in documented.items():
+        got = [r["i_write NRMSE"] for r in summary["read_path"] if r["configuration"] == key]
+        assert got[:3] == pytest.approx(numbers[:3], rel=0.05), (key, got)
+        assert got[3] == pytest.approx(numbers[3], rel=0.15), (key, got)
+    fig7b_noise = next(r for r in summary["read_path"] if r["configuration"] == "Fig. 7(b): voltage_neuron, 0.5ns"
+                       and r["read path"].endswith("noise"))
+    assert fig7b_noise["i_write NRMSE over RMS"] == pytest.approx(1.05, rel=0.1)  # the no-write floor

@@ -58,6 +58,24 @@ def test_a_load_on_the_norton_source_gets_its_share_and_the_column_gives_the_sam
     assert shares["column"] == pytest.approx(expected, rel=1e-3)
 
 
+def test_the_column_model_gives_the_crossbar_blocks_current(golden, tmp_path, shared_engine):
+    """The read path's column is written in read_path.py (its cells follow each sample's weights), not
+    an instance of the crossbar block (fixed conductances); at one sample, shorted into 0 V, the two
+    give the same current for the same weights and pixels (both eqs 3-4; the block is eq. 7 to 1e-8)."""
+    from cosim.devices.crossbar_array import simulate
+    from cosim.training.streams import weights_per_sample
+
+    one = slice_stream(golden, 7, 8)
+    weights = weights_per_sample(one)[0]
+    x = np.asarray(one["x_pixels"], float)[0] / float(one["pixel_scale"])
+    block = simulate(shared_engine, weights[None, :], x, float(one["w_max"]))
+    rp = build_read_path(ReadPath("column"), "current", one, 5e-9, 1e-10, tmp_path)
+    text = "* column shorted\n" + "\n".join(rp.lines) + "\nvm col 0 0\n"
+    i_column = float(np.ravel(shared_engine.run(text, [Op()])["i(vm)"])[0])
+    assert i_column == pytest.approx(float(block["I_spice_A"][0]), rel=1e-6)
+    assert i_column == pytest.approx(float(one["I_read_A"][0]), rel=1e-6)
+
+
 @pytest.mark.slow
 def test_norton_equals_the_full_column_in_the_cosimulation(golden, shared_engine):
     """Voltage neuron on the recalibrated R_load path, 200 ns per sample (time to settle), 20 samples."""
@@ -130,7 +148,7 @@ def test_every_parameter_cosim_accepts_changes_the_circuit_or_is_refused(neuron,
     if read == "norton":
         assert base.neuron_block == "rload_front_end"
         for name in ("g_col", "v_source"):
-            with pytest.raises(InputError, match="set by the read path"):
+            with pytest.raises(InputError, match=r"set by the co-simulation \(the read path"):
                 harness.block_values(dataclasses.replace(base, neuron_overrides={name: 1.0}), window)
 
 
@@ -219,6 +237,28 @@ def test_an_output_that_has_not_started_moving_is_unsettled():
     (["--set-feedback", "x_scale_v=0.1"], "--set-feedback: x_scale_v = 0.1 does not change the co-simulated circuit"),
     (["--read", "norton", "--noise", "--iterations", "0:3", "--noise-seeds", "0"], "--noise-seeds: must be an integer"),
     (["--require-nrmse", "nan"], "--require-nrmse: must be a finite number"),
+    # seeds, ladder and empty values: refused, never silently ignored
+    (["--noise-seed", "3"], "--noise-seed: applies only with --noise (or --read-ladder)"),
+    (["--read", "norton", "--noise-seeds", "2"], "--noise-seeds: applies only with --noise (or --read-ladder)"),
+    (["--read-ladder", "--read", "column"], "--read: not with --read-ladder"),
+    (["--read-ladder", "--parasitics"], "--parasitics: not with --read-ladder"),
+    (["--read-ladder", "--noise"], "--noise: not with --read-ladder"),
+    (["--v-source="], "--v-source: '' is not a number"),
+    (["--read", "norton", "--c-cell="], "--c-cell: '' is not a number"),
+    (["--t-sample="], "--t-sample: '' is not a number"),
+    # a V_source the neuron cannot be sized for: the range it can, for this neuron and front end
+    (["--neuron", "current", "--v-source", "0.3"],
+     "--v-source: 300 mV: the current neuron can be sized for V_source 0.216 .. 43.1 mV only"),
+    (["--read", "norton", "--v-source", "100u"],
+     "--v-source: 0.1 mV: the voltage neuron with the recalibrated front end can be sized for V_source 0.27 .. 500 mV"),
+    (["--neuron", "current", "--read", "norton", "--front-end", "virtual_ground", "--v-source", "50m"],
+     "--v-source: 50 mV: the current neuron with the virtual_ground front end can be sized for V_source 81.7 .. 500 mV"),
+    # what the co-simulation sets itself is not a setting
+    (["--set-feedback", "n_inputs=2"], "--set-feedback: n_inputs is set by the co-simulation"),
+    (["--set-feedback", "y_scale_v=0.2"], "--set-feedback: y_scale_v is set by the co-simulation"),
+    (["--set-feedback", "i_write_per_dw_a=1u"], "--set-feedback: i_write_per_dw_a is set by the co-simulation"),
+    (["--neuron", "current", "--set-neuron", "r_in=100k"], "--set-neuron: r_in is set by the co-simulation"),
+    (["--set-neuron", "w_max=10"], "--set-neuron: w_max is set by the co-simulation"),
 ])
 def test_bad_read_path_input_is_exit_2_and_writes_nothing(argv, shown, tmp_path, capsys):
     assert main(["cosim", *argv, "--out", str(tmp_path / "o")]) == 2
@@ -286,7 +326,9 @@ def test_the_virtual_ground_refuses_the_papers_1mV(tmp_path, capsys):
     assert main(["cosim", "--neuron", "current", "--read", "norton", "--front-end", "virtual_ground",
                  "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "dwcosim cosim: error: --v-source: v_source = 0.001 V: the front end would need" in err
+    assert ("dwcosim cosim: error: --v-source: 1 mV: the current neuron with the virtual_ground front end can be "
+            "sized for V_source 81.7 .. 500 mV only at this stream's w_max 21.54 (v_source = 0.001 V: the front end "
+            "would need") in err
     assert "read the column at a larger V_source" in err and not (tmp_path / "o").exists()
 
 
@@ -297,3 +339,37 @@ def test_the_front_end_noise_constant_is_the_blocks_measured_noise(front_end, bl
     ref = json.loads((Path(__file__).resolve().parent / "reference" / f"{block}.json").read_text())
     measured = ref["metrics"]["noise_equivalent_voltage_10MHz_V_per_rtHz"]["value"]
     assert FRONT_END_NOISE_V_PER_RTHZ[front_end] == pytest.approx(measured, rel=0.01)
+
+
+def test_an_override_equal_to_the_default_is_accepted(golden):
+    """Effect is probed with other values in the parameter's place: a value equal to the default
+    reaches the circuit and is accepted; one the circuit never sees is refused whatever its value."""
+    window = slice_stream(golden, 0, 3)
+    for value in ("50k", "60k"):  # current_neuron r_load: the default, and another
+        harness.refuse_ineffective_overrides(
+            harness.CosimConfig(neuron="current", stop=3, neuron_overrides={"r_load": value}), window)
+    default = get_block("voltage_neuron").schema["a0_eff_macro"].default
+    with pytest.raises(InputError, match="does not change the co-simulated circuit"):
+        harness.refuse_ineffective_overrides(
+            harness.CosimConfig(stop=3, neuron_overrides={"a0_eff_macro": default}), window)
+
+
+def test_v_source_range_follows_the_neuron_and_front_end(golden):
+    """The interval the blocks can be sized for (refined to 0.1 %): eq. 7's w_max / (V_source / 1 mV)
+    within the current neuron's [0.5, 100] gives 0.2154 .. 43.08 mV at the golden w_max 21.54."""
+    window = slice_stream(golden, 0, 3)
+    w_max = float(window["w_max"])
+    lo, hi = harness.v_source_range(harness.CosimConfig(neuron="current", stop=3), window)
+    assert lo == pytest.approx(w_max / 100 * 1e-3, rel=2e-3) and hi == pytest.approx(w_max / 0.5 * 1e-3, rel=2e-3)
+    bound = harness.CosimConfig(neuron="current", stop=3, read=ReadPath("norton", front_end="ideal_virtual_ground"))
+    assert harness.v_source_range(bound, window) == pytest.approx((1e-4, 0.5))  # the bound rescales: all of it
+
+
+def test_leaves_out_names_what_the_noise_model_omits():
+    quiet = ReadPath().idealisations("voltage")
+    assert "no read disturb of the domain walls by the read current" in quiet and "no noise" in quiet
+    low = ReadPath("norton", noise=True).idealisations("voltage")
+    assert "no tunnel shot noise" in low and any("1/f" in x for x in low)
+    high = ReadPath("norton", v_source_V=0.3, noise=True, front_end="virtual_ground").idealisations("current")
+    shot = next(x for x in high if x.startswith("no tunnel shot noise"))
+    assert "above 2kT/q = 51.7 mV" in shot and "optimistic" in shot

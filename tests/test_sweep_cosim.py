@@ -40,7 +40,20 @@ def test_cosim_sweep_refuses_bad_parameters_before_running(tmp_path):
         run_sweep(spec_from_mapping({**SPEC, "params": {"r_load": ["50k"]}}), tmp_path / "b", progress=False)
     with pytest.raises(InputError, match="unknown"):
         run_sweep(spec_from_mapping({**SPEC, "target_options": {"bogus": 1}}), tmp_path / "c", progress=False)
-    assert not any((tmp_path / d).exists() for d in "abc")
+    with pytest.raises(InputError, match=r"^read__v_source: 300 mV: the current neuron can be sized for V_source "
+                                         r"0\.216 \.\. 43\.1 mV only"):
+        run_sweep(spec_from_mapping({**SPEC, "params": {"read__v_source": ["1m", "0.3"]}}), tmp_path / "d",
+                  progress=False)
+    with pytest.raises(InputError, match="feedback__n_inputs|n_inputs is set by the co-simulation"):
+        run_sweep(spec_from_mapping({**SPEC, "params": {"feedback__n_inputs": [0, 1]}}), tmp_path / "e",
+                  progress=False)
+    assert not any((tmp_path / d).exists() for d in "abcde")
+
+
+def test_cosim_sweep_accepts_the_default_as_a_swept_value(tmp_path):
+    """An axis through the default (50k is current_neuron's r_load) is a sweep, not an echo."""
+    spec = spec_from_mapping({**SPEC, "params": {"neuron__r_load": ["45k", "50k"]}})
+    assert [p.values["neuron__r_load"] for p in spec.points()] == [45e3, 50e3]
 
 
 def test_render_command_reproduces_the_point(tmp_path):

@@ -22,24 +22,41 @@ def _parse_pulse(text: str) -> str:
 
 
 def _read_path(args):
+    """The read path the flags ask for. With --read-ladder it is the ladder's loaded base (norton:
+    its V_source, front end and cell capacitance; the ladder adds parasitics and noise itself)."""
     from circuits.device import PAPER
     from cosim.cosimulation.read_path import ReadPath
 
-    return ReadPath(model=args.read,
-                    v_source_V=parse_number(args.v_source, "v_source_V") if args.v_source else PAPER.V_source_V,
+    if args.read_ladder:
+        for flag, given in (("read", args.read != "ideal"), ("parasitics", args.parasitics), ("noise", args.noise)):
+            if given:
+                raise InputError("not with --read-ladder: the ladder runs ideal, norton, + parasitics and "
+                                 "+ noise itself", flag)
+    seeded = args.noise or args.read_ladder
+    for flag, given in (("noise_seed", args.noise_seed), ("noise_seeds", args.noise_seeds)):
+        if given is not None and not seeded:
+            raise InputError("applies only with --noise (or --read-ladder)", flag)
+    return ReadPath(model="norton" if args.read_ladder else args.read,
+                    v_source_V=PAPER.V_source_V if args.v_source is None else parse_number(args.v_source, "--v-source"),
                     front_end=args.front_end,
-                    c_cell_F=parse_number(args.c_cell, "c_cell_F") if args.c_cell else None,
-                    parasitics=args.parasitics, noise=args.noise, noise_seed=args.noise_seed)
+                    c_cell_F=None if args.c_cell is None else parse_number(args.c_cell, "--c-cell"),
+                    parasitics=args.parasitics, noise=args.noise,
+                    noise_seed=0 if args.noise_seed is None else args.noise_seed)
 
 
 def _metric_line(name: str, m: dict, spread: dict | None, unit: str = "") -> str:
-    over = ""
-    if spread and spread.get(f"{name}.nrmse", {}).get("n", 1) > 1:
+    """One metric group; over several noise seeds the mean of each figure (the seed-0 run's own
+    NRMSE in brackets: its waveforms are the ones written)."""
+    err_key = f"max_abs_error{'_' + unit if unit else ''}"
+    if spread and spread[f"{name}.nrmse"]["n"] > 1:
+        mean = {k: spread[f"{name}.{k}"]["mean"] for k in ("nrmse", "nrmse_rms", "median_rel_error", err_key,
+                                                           "pearson_r")}
         s = spread[f"{name}.nrmse"]
-        over = f" (mean over {s['n']} noise seeds {s['mean']:.4f} +- {s['std']:.4f})"
-    err = m.get(f"max_abs_error_{unit}", m.get("max_abs_error"))
-    return (f"NRMSE {m['nrmse']:.4f}{over}, over RMS {m['nrmse_rms']:.4f}, median rel. error "
-            f"{m['median_rel_error']:.3g}, max |error| {err:.3g}{' ' + unit if unit else ''}, r {m['pearson_r']:.4f}")
+        return (f"NRMSE {mean['nrmse']:.4f} +- {s['std']:.4f} (mean over {s['n']} noise seeds; the written seed's "
+                f"{m['nrmse']:.4f}), over RMS {mean['nrmse_rms']:.4f}, median rel. error {mean['median_rel_error']:.3g}, "
+                f"max |error| {mean[err_key]:.3g}{' ' + unit if unit else ''}, r {mean['pearson_r']:.4f} (means)")
+    return (f"NRMSE {m['nrmse']:.4f}, over RMS {m['nrmse_rms']:.4f}, median rel. error "
+            f"{m['median_rel_error']:.3g}, max |error| {m[err_key]:.3g}{' ' + unit if unit else ''}, r {m['pearson_r']:.4f}")
 
 
 def _cmd_cosim(args) -> int:
@@ -52,12 +69,14 @@ def _cmd_cosim(args) -> int:
         neuron=args.neuron, pulse=_parse_pulse(args.t_pulse) if args.t_pulse else None,
         node=check_node(args.node), epoch=args.epoch, start=start, stop=stop, inputs=tuple(args.input),
         sample_fraction=args.sample_fraction,
-        t_sample=parse_number(args.t_sample, "t_sample") if args.t_sample else None,
+        t_sample=None if args.t_sample is None else parse_number(args.t_sample, "--t-sample"),
         neuron_overrides=parse_assignments(args.set_neuron), feedback_overrides=parse_assignments(args.set_feedback),
         read=_read_path(args),
     )
     if args.require_nrmse is not None:
         check_real("require_nrmse", args.require_nrmse, 0.0, lo_open=True)
+    if args.noise_seeds is None:
+        args.noise_seeds = harness.NOISE_SEEDS
     check_int("noise_seeds", args.noise_seeds, 1, 1000)
     n = stop - start
     if config.read.noise and n > args.chunk:
@@ -83,11 +102,9 @@ def _cmd_cosim(args) -> int:
             result = runs[0]
     result.source = source
     paths = harness.write_outputs(result, out, over_seeds=spread)
-    data = harness.results_dict(result)
-    if spread:
-        data["over_noise_seeds"] = spread
+    data = harness.results_dict(result, spread)
     m = result.metrics
-    nrmse = spread["i_write.nrmse"]["mean"] if spread else m["i_write"]["nrmse"]
+    nrmse = data["headline"]["i_write_nrmse"]
     if args.json:
         print(to_json(data))
     else:
@@ -199,12 +216,15 @@ def register(sub) -> None:
                    help="put the neuron's c_in and c_load (--set-neuron) in the circuit")
     r.add_argument("--noise", action="store_true",
                    help="thermal noise of the column (and R_load) and the front end's input noise, seeded")
-    r.add_argument("--noise-seed", type=int, default=0, metavar="S", help="first noise seed (default 0)")
-    r.add_argument("--noise-seeds", type=int, default=5, metavar="N",
-                   help="noise seeds to run; NRMSE reported as mean and spread (default 5)")
+    r.add_argument("--noise-seed", type=int, default=None, metavar="S",
+                   help="first noise seed (default 0; with --noise or --read-ladder)")
+    r.add_argument("--noise-seeds", type=int, default=None, metavar="N",
+                   help="noise seeds to run, from --noise-seed; NRMSE reported as their mean and spread (default 5; "
+                        "with --noise or --read-ladder)")
     r.add_argument("--read-ladder", action="store_true",
                    help="run ideal, norton, norton + parasitics and norton + parasitics + noise side by side "
-                        "(the honest Fig. 7)")
+                        "(the honest Fig. 7); --v-source, --front-end and --c-cell set its loaded steps; not with "
+                        "--read, --parasitics or --noise")
     p.add_argument("--require-nrmse", type=float, default=None, metavar="X",
                    help="exit 1 when the i_write NRMSE (mean over noise seeds) is above X (for scripts and CI)")
     p.add_argument("--json", action="store_true", help="print results as JSON on stdout")

@@ -43,7 +43,8 @@ from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
 from cosim.presets import NEURONS, PAPER_PULSE, PRESETS
 from circuits.hardware import HardwareModel
-from cosim.cosimulation.read_path import (READ_PATH_SET, ReadPath, build_read_path, calibrate_rload_front_end,
+from cosim.cosimulation.read_path import (READ_PATH_SET, V_SOURCE_RANGE_V, ReadPath, build_read_path,
+                                           calibrate_rload_front_end, virtual_ground_values,
                                            neuron_block_for, recalibrated_overrides)
 from cosim.cosimulation.stimulus import HeldStream, source_card
 from cosim.cosimulation.waveform import compare, sample, settling_margins, unsettled_samples
@@ -146,15 +147,12 @@ PARASITIC_PARAMS = ("c_in", "c_load")
 
 
 def _refuse_unused(block, overrides: Mapping[str, object], field_name: str, parasitics: bool,
-                   set_by_read_path: tuple[str, ...] = ()) -> None:
+                   set_by_cosim: Mapping[str, str] | None = None) -> None:
     """A parameter the co-simulated circuit never sees is refused, not echoed into the results; so is
-    one the read path sets (``set_by_read_path``)."""
+    one the co-simulation sets itself (``set_by_cosim``: name -> where its value comes from)."""
     for name in overrides:
         if name not in block.schema:
             continue  # resolve() names the unknown parameter
-        if name in set_by_read_path:
-            raise InputError(f"{name} is set by the read path ({block.name}: the window's column and the read "
-                             "voltage, --v-source); it is not a neuron setting", field_name)
         description = block.schema[name].description
         if description.startswith("testbench:") or description.startswith("characterization:"):
             if name in PARASITIC_PARAMS and not parasitics:
@@ -163,24 +161,122 @@ def _refuse_unused(block, overrides: Mapping[str, object], field_name: str, para
             if name not in PARASITIC_PARAMS:
                 raise InputError(f"{name} is a {block.name} testbench setting ({description}); the "
                                  "co-simulation does not use it", field_name)
+        elif name in (set_by_cosim or {}):
+            raise InputError(f"{name} is set by the co-simulation ({set_by_cosim[name]}); it is not a "
+                             f"{block.name} setting here", field_name)
+
+
+#: sgd_feedback parameters the co-simulation sets so that the blocks and the reference agree.
+FEEDBACK_SET_BY_COSIM = {
+    "y_scale_v": "the neuron's output volts per unit y",
+    "n_inputs": "one synapse input per x of the stream; other counts leave inputs floating",
+    "i_write_per_dw_a": "eqs 13-14 for the stream's w_max and --pulse",
+}
+
+
+def _probe_values(param, value: float) -> list[float]:
+    """Other valid values of ``param`` near ``value`` first (1 % either side), then its bounds:
+    what :func:`refuse_ineffective_overrides` tries in the place of ``value``."""
+    step = (param.max - param.min) * 0.01
+    tries = [value * 1.01, value * 0.99, value + step, value - step, param.min, param.max]
+    return [v for v in tries if v != value and param.min <= v <= param.max]
+
+
+def _sized(config: CosimConfig, stream: Mapping) -> None:
+    """Raises where the blocks cannot be sized for this read path: the neuron's input scale (or
+    rload_front_end's loaded gain), the feedback, the virtual-ground front end's mirror."""
+    block_values(config, stream)
+    if config.read.model != "ideal" and config.read.front_end_for(config.neuron) == "virtual_ground":
+        virtual_ground_values(config.read, stream)
+
+
+def v_source_range(config: CosimConfig, stream: Mapping) -> tuple[float, float] | None:
+    """The V_source interval (V) within the read path's own limits where the blocks can be sized for
+    ``config`` (the rest of it as given), or None where no V_source can: a log grid, its edges refined
+    by bisection to 0.1 %."""
+    import dataclasses
+
+    from circuits.errors import ParameterError
+
+    lo_limit, hi_limit = V_SOURCE_RANGE_V
+
+    def ok(v: float) -> bool:
+        try:
+            _sized(dataclasses.replace(config, read=dataclasses.replace(config.read, v_source_V=v)), stream)
+        except (InputError, ParameterError):
+            return False
+        return True
+
+    grid = np.geomspace(lo_limit, hi_limit, 97)
+    good = [i for i, v in enumerate(grid) if ok(float(v))]
+    if not good:
+        return None
+
+    def edge(inside: float, outside: float) -> float:
+        while abs(outside / inside - 1) > 1e-3:
+            mid = float(np.sqrt(inside * outside))
+            inside, outside = (mid, outside) if ok(mid) else (inside, mid)
+        return inside
+
+    lo = float(grid[good[0]]) if good[0] == 0 else edge(float(grid[good[0]]), float(grid[good[0] - 1]))
+    hi = float(grid[good[-1]]) if good[-1] == len(grid) - 1 else edge(float(grid[good[-1]]), float(grid[good[-1] + 1]))
+    return lo, hi
+
+
+def check_v_source(config: CosimConfig, stream: Mapping) -> None:
+    """A V_source the blocks cannot be sized for is refused naming v_source_V (--v-source) and the
+    range they can (for this neuron, front end and stream), with the block's own reason."""
+    from circuits.errors import ParameterError
+
+    try:
+        _sized(config, stream)
+    except (InputError, ParameterError) as exc:
+        span = v_source_range(config, stream)
+        if span is None or span[0] <= config.read.v_source_V <= span[1]:
+            raise
+        front_end = config.read.front_end_for(config.neuron) if config.read.model != "ideal" else None
+        reason = exc.detail if getattr(exc, "field", None) in ("v_source", "v_source_V") else str(exc)
+        raise InputError(
+            f"{config.read.v_source_V * 1e3:.4g} mV: the {config.neuron} neuron"
+            f"{f' with the {front_end} front end' if front_end else ''} can be sized for V_source "
+            f"{span[0] * 1e3:.3g} .. {span[1] * 1e3:.3g} mV only at this stream's "
+            f"w_max {float(stream['w_max']):.4g} ({reason})", "v_source_V") from None
 
 
 def refuse_ineffective_overrides(config: CosimConfig, stream: Mapping) -> None:
     """Every --set-neuron / --set-feedback value must change the co-simulated netlist; one that
     does not (the other op-amp model's calibration, an input scale without inputs, ...) is refused
-    rather than echoed into the results."""
+    rather than echoed into the results.
+
+    "Changes" is probed with other valid values of the parameter in its place (not by leaving it
+    out), so a value equal to the default is accepted when the parameter reaches the circuit."""
     import dataclasses
 
+    from circuits.errors import ParameterError
+    from circuits.params import parse_number
+
+    blocks = {"neuron_overrides": get_block(config.neuron_block), "feedback_overrides": get_block(FEEDBACK)}
+    check_v_source(config, stream)
     with tempfile.TemporaryDirectory(prefix="dwcosim-check-") as tmp:
-        full = _build(config, stream, Path(tmp), None)[0]
-        for which in ("neuron_overrides", "feedback_overrides"):
+        full = _build(config, stream, Path(tmp), None)[0]  # also validates every value given
+        for which, block in blocks.items():
             overrides = getattr(config, which)
-            for name in overrides:
-                rest = {k: v for k, v in overrides.items() if k != name}
-                without = _build(dataclasses.replace(config, **{which: rest}), stream, Path(tmp), None)[0]
-                if without == full:
-                    raise InputError(f"{name} = {overrides[name]} does not change the co-simulated circuit "
-                                     "(it only matters to another configuration of the block)", which)
+            for name, given in overrides.items():
+                value = parse_number(given, name) if isinstance(given, str) else float(given)
+                probed = False
+                for other in _probe_values(block.schema[name], value):
+                    try:
+                        changed = _build(dataclasses.replace(config, **{which: {**overrides, name: other}}),
+                                         stream, Path(tmp), None)[0]
+                    except (InputError, ParameterError):  # a value the other parameters do not allow
+                        continue
+                    probed = True
+                    if changed != full:
+                        break
+                else:
+                    if probed:
+                        raise InputError(f"{name} = {given} does not change the co-simulated circuit "
+                                         "(it only matters to another configuration of the block)", which)
 
 
 def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
@@ -194,14 +290,17 @@ def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
     neuron = get_block(config.neuron_block)
     feedback = get_block(FEEDBACK)
     recalibrated = config.read.front_end_for(config.neuron) == "recalibrated"
-    _refuse_unused(neuron, config.neuron_overrides, "neuron_overrides", config.read.parasitics,
-                   READ_PATH_SET if recalibrated else ())
-    _refuse_unused(feedback, config.feedback_overrides, "feedback_overrides", False)
     if recalibrated:  # rload_front_end: eq. 8's gain set for the window's G_col and V_source
         inputs = recalibrated_overrides(config.read, stream)
+        origin = {name: "the read path: the window's column and the read voltage, --v-source"
+                  for name in READ_PATH_SET}
     else:  # the neuron is sized for the current per unit z that reaches it
         gain = config.read.v_scale * config.read.front_end_current_gain(config.neuron)
         inputs = neuron_input_overrides(neuron.name, hw.w_max / gain)
+        origin = {}
+    origin = {**{name: "eq. 7's input scale for the stream's w_max and the read path" for name in inputs}, **origin}
+    _refuse_unused(neuron, config.neuron_overrides, "neuron_overrides", config.read.parasitics, origin)
+    _refuse_unused(feedback, config.feedback_overrides, "feedback_overrides", False, FEEDBACK_SET_BY_COSIM)
     neuron_values = neuron.resolve({**inputs, **config.neuron_overrides})
     y_scale = neuron.scales(neuron_values)["y_V"]
     feedback_values = feedback.resolve({
@@ -515,9 +614,23 @@ def run_parallel(jobs: list[tuple[CosimConfig, dict]], workers: int, engine_name
 
 # ----------------------------------------------------------------- outputs
 
-def results_dict(res: CosimResult) -> dict:
+def headline(res: CosimResult, over_seeds: dict | None = None) -> dict:
+    """The figures to quote: with noise over several seeds, their mean (and spread) rather than
+    one seed's; ``basis`` says which."""
+    if over_seeds and over_seeds["i_write.nrmse"]["n"] > 1:
+        n, first = over_seeds["i_write.nrmse"]["n"], res.config.read.noise_seed
+        return {"basis": f"mean over {n} noise seeds {first}..{first + n - 1}",
+                **{f"{g}_{m}": over_seeds[f"{g}.{m}"]["mean"] for g, m in SEED_METRICS},
+                "i_write_nrmse_std": over_seeds["i_write.nrmse"]["std"], "y_nrmse_std": over_seeds["y.nrmse"]["std"]}
+    basis = f"one run (noise seed {res.config.read.noise_seed})" if res.config.read.noise else "one run"
+    return {"basis": basis, **{f"{g}_{m}": res.metrics[g][m] for g, m in SEED_METRICS}}
+
+
+def results_dict(res: CosimResult, over_seeds: dict | None = None) -> dict:
+    """What results.json holds. ``metrics``, ``samples`` and the figures are this run's (with noise:
+    its seed's); ``headline`` is what to quote (the mean over seeds when several ran)."""
     c = res.config
-    return {
+    data = {
         "neuron": c.neuron, "neuron_block": c.neuron_block, "feedback_block": FEEDBACK,
         "t_pulse": c.pulse, "t_pulse_s": c.t_pulse_s, "t_sample_s": c.t_sample_s, "node": c.node, "epoch": c.epoch,
         "iterations": [c.start, c.stop], "inputs": list(c.inputs), "stream_source": res.source,
@@ -525,8 +638,13 @@ def results_dict(res: CosimResult) -> dict:
         "neuron_parameters": res.neuron_values, "feedback_parameters": res.feedback_values,
         "read_path": {"label": c.read.label(), "model": c.read.model, "parasitics": c.read.parasitics,
                       "noise": c.read.noise, **res.read_path, "leaves_out": c.read.idealisations(c.neuron)},
+        "headline": headline(res, over_seeds),
         "metrics": res.metrics, "samples": res.samples, "wall_time_s": res.wall_s, "ngspice_time_s": res.ngspice_s,
     }
+    if over_seeds:
+        data["metrics_seed"] = c.read.noise_seed  # metrics, samples and figures: this seed's run
+        data["over_noise_seeds"] = over_seeds
+    return data
 
 
 def samples_csv(samples: list[dict]) -> str:
@@ -554,9 +672,7 @@ def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None) -
 
     out = Path(out)
     paths = [out / "results.json", out / "samples.csv"]
-    data = results_dict(res)
-    if over_seeds:
-        data["over_noise_seeds"] = over_seeds
+    data = results_dict(res, over_seeds)
     write_json(paths[0], data)
     atomic_write_text(paths[1], samples_csv(res.samples))
     T = res.config.t_sample_s
@@ -578,8 +694,12 @@ def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None) -
             label="analytic (eq. 14)")
     m = res.metrics["i_write"]
     ax.set_ylabel("i_write bias (uA)")
-    ax.set_title(f"{res.config.neuron_block}, {res.config.pulse}, read path {res.config.read.label()}: "
-                 f"NRMSE {m['nrmse']:.3f}, r {m['pearson_r']:.3f}", fontsize=9)
+    quoted = headline(res, over_seeds)
+    score = (f"NRMSE {m['nrmse']:.3f}, r {m['pearson_r']:.3f}" if quoted["basis"].startswith("one run") else
+             f"NRMSE {quoted['i_write_nrmse']:.3f} +- {quoted['i_write_nrmse_std']:.3f} ({quoted['basis']}; "
+             f"shown: seed {res.config.read.noise_seed}, {m['nrmse']:.3f})")
+    ax.set_title(f"{res.config.neuron_block}, {res.config.pulse}, read path {res.config.read.label()}: {score}",
+                 fontsize=9 if quoted["basis"].startswith("one run") else 7)
     ax.legend(loc="best", fontsize=8)
     ax2.plot(tw, res.waveforms["y"], "-", lw=1.2, label="circuit y")
     ax2.plot(t_ns + res.config.sample_fraction * T * 1e9, [s["y_analytic"] for s in res.samples], "--o", ms=3,

@@ -48,7 +48,7 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.device import BOLTZMANN_J_PER_K, PAPER, SIMULATION_TEMPERATURE_K
+from circuits.device import BOLTZMANN_J_PER_K, ELEMENTARY_CHARGE_C, PAPER, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from circuits.params import spice_number
@@ -58,6 +58,9 @@ from cosim.cosimulation.stimulus import HeldStream, SampledWaveform, filesource_
 READ_MODELS = ("ideal", "norton", "column")
 #: Front ends per neuron kind; the first is the default for a loaded column.
 FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct", "virtual_ground", "ideal_virtual_ground")}
+#: The read voltage above which a biased tunnel junction's shot noise 2qGV exceeds its thermal
+#: noise 4kTG (V): 2kT/q, 51.7 mV at 27 C. The co-simulation's noise is the thermal part only.
+SHOT_NOISE_CROSSOVER_V = 2 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K / ELEMENTARY_CHARGE_C
 #: Rows of one column: the bias row and the 784 inputs.
 N_ROWS = CROSSBAR_ROWS
 #: Capacitance per cell on the column line (F): MgO junction 0.25-2.2 fF, column wire 0.1-0.4 fF,
@@ -78,6 +81,13 @@ FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.30e-9, "direct": 0.0, "ideal_vi
                               "virtual_ground": 3.31e-9}
 
 
+#: Read voltages per unit input the read path accepts (V): a tenth of the paper's 1 mV to 0.5 V, below
+#: the 0.6 V supply; which part of it a neuron can be sized for: harness.v_source_range.
+V_SOURCE_RANGE_V = (1e-4, 0.5)
+#: Capacitances per column cell the read path accepts (F).
+C_CELL_RANGE_F = (0.0, 20e-15)
+
+
 @dataclass(frozen=True)
 class ReadPath:
     """How the neuron is fed: read-path model, read voltage, front end, parasitics, noise."""
@@ -92,7 +102,7 @@ class ReadPath:
 
     def __post_init__(self) -> None:
         check_choice("read", self.model, READ_MODELS)
-        check_real("v_source_V", self.v_source_V, 1e-4, 0.5, unit="V")
+        check_real("v_source_V", self.v_source_V, *V_SOURCE_RANGE_V, unit="V")
         check_int("noise_seed", self.noise_seed, 0, 2 ** 32 - 1)
         if self.model == "ideal":
             for name, value in (("front_end", self.front_end), ("c_cell_F", self.c_cell_F)):
@@ -103,7 +113,7 @@ class ReadPath:
                 raise InputError("needs a column: give read = norton or column (an ideal current source "
                                  "has no thermal noise to model)", "noise")
         if self.c_cell_F is not None:
-            check_real("c_cell_F", self.c_cell_F, 0.0, 20e-15, unit="F")
+            check_real("c_cell_F", self.c_cell_F, *C_CELL_RANGE_F, unit="F")
 
     @property
     def loaded(self) -> bool:
@@ -143,16 +153,26 @@ class ReadPath:
     def idealisations(self, neuron: str) -> list[str]:
         """What this read path leaves out, in words (printed beside the figures)."""
         left = []
+        front_end = self.front_end_for(neuron)
         if not self.loaded:
             left.append("crossbar as an ideal current source (no column conductance, no front end)")
         if not self.parasitics:
             left.append("no neuron input/output capacitance")
         if not self.noise:
             left.append("no noise")
-        elif self.front_end_for(neuron) in ("direct", "ideal_virtual_ground") and neuron == "current":
-            left.append("the neuron pair's own device noise is not modelled")
-        if self.front_end_for(neuron) == "ideal_virtual_ground":
+        else:
+            if front_end in ("direct", "ideal_virtual_ground") and neuron == "current":
+                left.append("the neuron pair's own device noise is not modelled")
+            if front_end in ("recalibrated", "virtual_ground"):
+                left.append("the front end's 1/f noise (below about 1 MHz) is not in the transient: optimistic")
+            shot = "no tunnel shot noise"
+            if self.v_source_V > SHOT_NOISE_CROSSOVER_V:
+                shot += (f" (at V_source {self.v_source_V * 1e3:.3g} mV above 2kT/q = "
+                         f"{SHOT_NOISE_CROSSOVER_V * 1e3:.3g} mV it exceeds the cells' thermal noise: optimistic)")
+            left.append(shot)
+        if front_end == "ideal_virtual_ground" and self.loaded:
             left.append("an ideal virtual-ground front end (no offset, no noise, no delay: a bound)")
+        left.append("no read disturb of the domain walls by the read current")
         left.append("no mismatch, nominal temperature 27 C, no wire resistance")
         return left
 
@@ -246,16 +266,24 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
     return ReadPathCircuit(lines, input_node, saves, notes)
 
 
+def virtual_ground_values(read: ReadPath, stream: Mapping) -> dict:
+    """vg_front_end's parameters for this V_source and the window's mean weight sum (refused, naming
+    v_source, where the block cannot serve it)."""
+    from circuits.blocks.vg_front_end import cosim_overrides
+    from circuits.registry import get_block
+
+    return get_block("vg_front_end").resolve(cosim_overrides(read.v_source_V, float(stream["w_max"]),
+                                                             float(np.mean(np.asarray(stream["sum_w"], float)))))
+
+
 def virtual_ground_cards(read: ReadPath, stream: Mapping, g_col_S: float) -> tuple[list[str], dict]:
     """The vg_front_end block between ``col`` and ``fe_out``, with its supplies; its mirror set for
     this V_source and this window's mean weight sum (the block refuses V_source it cannot serve)."""
-    from circuits.blocks.vg_front_end import cosim_overrides
     from circuits.registry import get_block
     from circuits.render import instance_card, port_nets, render_subckt
 
     block = get_block("vg_front_end")
-    values = block.resolve(cosim_overrides(read.v_source_V, float(stream["w_max"]),
-                                           float(np.mean(np.asarray(stream["sum_w"], float)))))
+    values = virtual_ground_values(read, stream)
     lines = ["* virtual-ground front end (vg_front_end): holds col at 0 V, mirrors its current into fe_out",
              render_subckt(block, values, "frontend").rstrip("\n")]
     nets = port_nets(block, values, "fe", {"col": "col", "out": "fe_out"})

@@ -38,15 +38,20 @@ import numpy as np
 
 from circuits.errors import ParameterError
 
+from circuits.device import PAPER
 from circuits.params import Param, parse_number, spice_number
 from circuits.errors import InputError
+from cosim.cosimulation.read_path import C_CELL_F, C_CELL_RANGE_F, V_SOURCE_RANGE_V
 
 PREFIXES = {"neuron": "neuron__", "feedback": "feedback__", "read": "read__", "run": "run__"}
 _OPTIONS = {"pulse", "iterations", "t_sample", "sample_fraction", "mnist", "read", "front_end", "parasitics",
             "noise", "noise_seed", "noise_seeds"}
+#: Library field names as the spec's parameters (for error messages).
+_SPEC_NAMES = {"v_source_V": "read__v_source", "c_cell_F": "read__c_cell", "t_sample": "run__t_sample"}
 #: Sweepable read-path quantities (ReadPath fields) and run quantities (CosimConfig fields).
-READ_PARAMS = {"v_source": Param("v_source", "V", 1e-3, 1e-4, 0.5, "read voltage per unit input (V_source)"),
-               "c_cell": Param("c_cell", "F", 1.25e-15, 0.0, 20e-15, "capacitance per column cell")}
+READ_PARAMS = {"v_source": Param("v_source", "V", PAPER.V_source_V, *V_SOURCE_RANGE_V,
+                                  "read voltage per unit input (V_source)"),
+               "c_cell": Param("c_cell", "F", C_CELL_F, *C_CELL_RANGE_F, "capacitance per column cell")}
 RUN_PARAMS = {"t_sample": Param("t_sample", "s", 5e-9, 0.1e-9, 1e-6, "time each sample is held")}
 
 
@@ -171,7 +176,12 @@ class CosimTarget:
         from cosim.cosimulation import harness
 
         parts = self._split(overrides)
-        harness.refuse_ineffective_overrides(self._config(overrides), self.stream)  # validates both blocks
+        try:
+            harness.refuse_ineffective_overrides(self._config(overrides), self.stream)  # validates both blocks
+        except InputError as exc:  # the library's read-path names as this target's parameters
+            if exc.field in _SPEC_NAMES:
+                raise InputError(exc.detail, _SPEC_NAMES[exc.field]) from None
+            raise
         return {f"{PREFIXES[p]}{k}": parse_number(v, k) if isinstance(v, str) else float(v)
                 for p, d in parts.items() for k, v in d.items()}
 
