@@ -8,7 +8,9 @@ Measured side by side in one run:
 - peak resident memory of this process (bounded: windows, not the whole transient);
 - two windows in parallel (2 workers) against the same two serially;
 - the same full epoch on the ``norton`` read path (the column's current and output conductance
-  per sample) against the ideal source, as a ratio (target: at most 1.5x).
+  per sample) against the ideal source, as a ratio (target: at most 1.5x);
+- the whole ``dwcosim cosim`` command for the same epoch (start-up, decks, results, figures)
+  against the harness's run, as a ratio.
 
 Needs MNIST (``--mnist DIR`` or ``$MNIST_DIR``) for the full-epoch stream.
 Run: ``python benchmarks/bench_cosim.py [--mnist DIR] [--samples 5000]``.
@@ -88,6 +90,18 @@ def main(argv=None) -> int:
     ratio = norton_s / harness_s
     print(f"full epoch, norton read:    {norton_s:8.2f} s  = {ratio:.2f}x the ideal source "
           f"(target <= {TARGET_NORTON_RATIO:g}x)")
+
+    # The whole command as a user runs it: start-up, stream, the run, its decks (data files copied
+    # beside them), results, CSV and figures; against the harness's inner loop measured above.
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, "-m", "cosim.cli", "cosim", "--neuron", "current", "--iterations",
+                   f"0:{args.samples}", "--out", str(Path(tmp) / "out")] + (["--mnist", args.mnist] if args.mnist else [])
+        t0 = time.perf_counter()
+        subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+        command_s = time.perf_counter() - t0
+        decks_mb = sum(f.stat().st_size for f in (Path(tmp) / "out" / "netlists").rglob("*") if f.is_file()) / 1e6
+    print(f"the whole command:          {command_s:8.2f} s  = {command_s / harness_s:.2f}x the harness's run "
+          f"(start-up, decks {decks_mb:.1f} MB, results and figures included)")
 
     half = min(1000, args.samples // 2)
     jobs = [(harness.CosimConfig(neuron="current", start=a, stop=a + half), slice_stream(stream, a, a + half))

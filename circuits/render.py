@@ -138,6 +138,7 @@ def _context(block: Block, values: Mapping[str, float], models: str, kind: str,
         "model_sha256": model_card_sha256(),
         "kind": kind,
         "generator": spice_comment((provenance or Provenance()).command),
+        "for_file": provenance is not None,  # a deck for a reviewer, or text for an in-process run
         "git_commit": spice_comment((provenance or Provenance()).git_commit or "") or None,
         "ngspice": spice_comment((provenance or Provenance()).ngspice or "") or None,
         "version": __version__,

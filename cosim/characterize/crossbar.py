@@ -55,7 +55,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         ax.set_xlabel("wire resistance per cell (ohm)")
         ax.set_ylabel("max |I - I_eq7| / max |I_eq7| (%)")
         ax.set_title(f"crossbar {n_in}+1 x {n_out}: error from wire resistance")
-        return save_figure(fig, out_dir / "crossbar_wire_error.png")
+        return save_figure(fig, out_dir / "crossbar_wire_error.png", curves_csv=True)
 
     return Characterization(block="crossbar", parameters=dict(v), metrics=metrics, units=units,
                             checks=checks, engine=result.engine, plot=plot)

@@ -143,7 +143,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         ax_t.set_ylabel("V_out (V)")
         ax_t.set_title(f"1 % settling: rise {t_rise * 1e9:.2f} ns, fall {t_fall * 1e9:.2f} ns")
         ax_t.legend(loc="lower right", fontsize=8)
-        return save_figure(fig, out_dir / "current_neuron_transfer.png")
+        return save_figure(fig, out_dir / "current_neuron_transfer.png", curves_csv=True)
 
     return Characterization(block="current_neuron", parameters=dict(values), metrics=metrics,
                             units=units, checks=checks, engine=result.engine, plot=plot)

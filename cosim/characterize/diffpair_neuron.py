@@ -58,7 +58,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         ax_err.plot(v_in, (v_out - tan_sigmoid(v_in, a, lam)) / (v_out.max() - v_out.min()) * 100)
         ax_err.set_ylabel("dev. (% swing)")
         ax_err.set_xlabel("V_read (V)")
-        return save_figure(fig, out_dir / "diffpair_neuron_transfer.png")
+        return save_figure(fig, out_dir / "diffpair_neuron_transfer.png", curves_csv=True)
 
     return Characterization(block="diffpair_neuron", parameters=dict(netlist.values), metrics=metrics,
                             units=units, checks=checks, engine=result.engine, plot=plot)

@@ -96,7 +96,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         ax_i.plot(t * 1e9, result["v(hm)"] / values["r_write"] * 1e6)
         ax_i.set_ylabel("i_write (uA)")
         ax_i.set_xlabel("time (ns)")
-        return save_figure(fig, out_dir / "dw_synapse_write.png")
+        return save_figure(fig, out_dir / "dw_synapse_write.png", curves_csv=True)
 
     return Characterization(block="dw_synapse", parameters=dict(values), metrics=metrics, units=units,
                             checks=checks, engine=result.engine, plot=plot)

@@ -217,7 +217,7 @@ def _measure(engine, netlist) -> Characterization:
         ax_t.set_ylabel("fraction of the final step")
         ax_t.set_title(f"step: 1 % settling {metrics['settling_1pct_s'] * 1e9:.1f} ns", fontsize=9)
         ax_t.legend(fontsize=8)
-        return save_figure(fig, out_dir / "gain_chain_transfer.png")
+        return save_figure(fig, out_dir / "gain_chain_transfer.png", curves_csv=True)
 
     return Characterization(block="gain_chain", parameters=dict(v), metrics=metrics, units=units,
                             checks=checks, engine=result.engine, plot=plot)

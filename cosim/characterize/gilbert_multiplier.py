@@ -176,7 +176,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         ax_ac.set_ylabel("|H| / |H(0)| (dB)")
         ax_ac.set_title(f"AC, other input at +{v_fs:g} V; C_load = {values['tb_c_load'] * 1e15:g} fF")
         ax_ac.legend(fontsize=8)
-        return save_figure(fig, out_dir / "gilbert_multiplier_transfer.png")
+        return save_figure(fig, out_dir / "gilbert_multiplier_transfer.png", curves_csv=True)
 
     return Characterization(block="gilbert_multiplier", parameters=dict(values), metrics=metrics,
                             units=units, checks=checks, engine=result.engine, plot=plot)

@@ -116,7 +116,7 @@ def characterize_opamp(block: str, engine, overrides: Mapping[str, object] | Non
         ax_t.set_title(f"1 % settling {metrics['settling_1pct_s'] * 1e12:.0f} ps, "
                        f"SR {metrics['slew_rate_V_per_s'] / 1e9:.2f} V/ns", fontsize=9)
         ax_t.legend(fontsize=8)
-        return save_figure(fig, out_dir / f"{block}_transfer.png")
+        return save_figure(fig, out_dir / f"{block}_transfer.png", curves_csv=True)
 
     return Characterization(block=block, parameters=dict(v), metrics=metrics, units=dict(UNITS),
                             checks=checks, engine=result.engine, plot=plot)

@@ -173,7 +173,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
             axis.set_ylabel("i_write (uA)")
             axis.set_title(title, fontsize=9)
             axis.legend(fontsize=7)
-        return save_figure(fig, out_dir / "sgd_feedback_transfer.png")
+        return save_figure(fig, out_dir / "sgd_feedback_transfer.png", curves_csv=True)
 
     return Characterization(block="sgd_feedback", parameters=dict(v), metrics=metrics, units=units,
                             checks=checks, engine=result.engine, plot=plot)

@@ -102,7 +102,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         ax_te.axhline(-1, color="r", lw=0.8)
         ax_te.set_xlabel("time (ns)")
         ax_te.set_ylabel("error (% of step)")
-        return save_figure(fig, out_dir / "subtractor_transfer.png")
+        return save_figure(fig, out_dir / "subtractor_transfer.png", curves_csv=True)
 
     return Characterization(block="subtractor", parameters=dict(v), metrics=metrics, units=units,
                             checks=checks, engine=result.engine, plot=plot)

@@ -304,7 +304,7 @@ def _measure(engine, netlist) -> Characterization:
                        f"(= {metrics['noise_equivalent_voltage_10MHz_V_per_rtHz'] * 1e9:.2f} nV/rtHz x G_col)",
                        fontsize=9)
         ax_n.legend(fontsize=8, loc="upper right")
-        return save_figure(fig, out_dir / f"{BLOCK}_transfer.png")
+        return save_figure(fig, out_dir / f"{BLOCK}_transfer.png", curves_csv=True)
 
     return Characterization(block=BLOCK, parameters=dict(v), metrics=metrics, units=units, checks=checks,
                             engine=result.engine, plot=plot)

@@ -101,7 +101,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         ax_err.axhline(-MAX_DEVIATION_PCT, color="r", lw=0.8)
         ax_err.set_ylabel("dev. (% swing)")
         ax_err.set_xlabel("I_read (uA)")
-        return save_figure(fig, out_dir / "voltage_neuron_transfer.png")
+        return save_figure(fig, out_dir / "voltage_neuron_transfer.png", curves_csv=True)
 
     return Characterization(block="voltage_neuron", parameters=dict(v), metrics=metrics, units=units,
                             checks=checks, engine=result.engine, plot=plot)

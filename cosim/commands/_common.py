@@ -9,3 +9,10 @@ def add_engine_option(parser) -> None:
 
     parser.add_argument("--engine", default="shared", choices=tuple(ENGINES),
                         help="ngspice shared library in a worker process (default) or `ngspice -b` subprocess")
+
+
+def add_keep_raw_option(parser) -> None:
+    """``--keep-raw``: ngspice's binary raw file of every simulation, beside the decks."""
+    parser.add_argument("--keep-raw", action="store_true",
+                        help="keep ngspice's binary raw file of every simulation (DIR/netlists/raw/NAME.raw, "
+                             "beside the decks; readable by any raw-file reader)")

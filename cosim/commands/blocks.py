@@ -10,7 +10,7 @@ from pathlib import Path
 from circuits.params import parse_assignments, spice_number
 from circuits.registry import all_blocks, get_block
 from circuits.render import file_name, render, render_all
-from cosim.commands._common import add_engine_option
+from cosim.commands._common import add_engine_option, add_keep_raw_option
 from cosim.output.files import to_json, write_json
 
 SET_HELP = ("override a block parameter, NAME=VALUE with SI units implied by the parameter "
@@ -75,15 +75,19 @@ def _cmd_netlist(args) -> int:
 def _cmd_characterize(args) -> int:
     from cosim.characterize import characterize
     from cosim.engines import get_engine
+    from cosim.engines.recorder import DeckRecorder
 
     overrides = parse_assignments(args.set)
     get_block(args.block).resolve(overrides)  # refuse bad input before starting ngspice
     out = Path(args.out)
     with get_engine(args.engine) as engine:
-        result = characterize(args.block, engine, overrides)
+        recorder = DeckRecorder(engine, out / "netlists", args.command_line, args.keep_raw)
+        result = characterize(args.block, recorder, overrides)
     data = result.as_dict()
     png = result.plot(out) if result.plot else None
     data["figure"] = str(png) if png else None
+    data["curves"] = str(png.with_suffix(".csv")) if png else None
+    data["decks"] = recorder.summary()
     write_json(out / f"{args.block}_characterization.json", data)
     if args.json:
         print(to_json(data))
@@ -95,7 +99,9 @@ def _cmd_characterize(args) -> int:
             op = ">=" if check.at_least else "<="
             print(f"  check {check.name:<28} {check.value:.4g} {op} {check.limit:g} {check.unit}: "
                   f"{'ok' if check.ok else 'FAIL'}")
-        print(f"  wrote {out / f'{args.block}_characterization.json'}" + (f" and {png}" if png else ""))
+        print(f"  wrote {out / f'{args.block}_characterization.json'}"
+              + (f", {png} and its curves {png.with_suffix('.csv')}" if png else "")
+              + f"; the {len(recorder.decks)} simulated decks in {out / 'netlists'}")
     return 0
 
 
@@ -130,7 +136,9 @@ def register(sub) -> None:
     p.add_argument("block", metavar="BLOCK", help="registered block name, e.g. diffpair_neuron")
     _add_set(p)
     add_engine_option(p)
+    add_keep_raw_option(p)
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.add_argument("--out", default="dwcosim-out", metavar="DIR",
-                   help="directory for BLOCK_characterization.json and the PNG (default: ./dwcosim-out)")
+                   help="directory for BLOCK_characterization.json, the PNG and its curves as CSV (default: "
+                        "./dwcosim-out); the decks simulated go to DIR/netlists/")
     p.set_defaults(func=_cmd_characterize)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from circuits.params import parse_number
-from cosim.commands._common import add_engine_option
+from cosim.commands._common import add_engine_option, add_keep_raw_option
 from cosim.output.files import to_json
 from circuits.errors import InputError
 from circuits.validate import check_timeout
@@ -19,6 +19,7 @@ def _cmd_closed_loop(args) -> int:
     from cosim.cosimulation import closed_loop as cl
     from circuits.device import pulse_key
     from cosim.engines import get_engine
+    from cosim.engines.recorder import DeckRecorder
     from cosim.cosimulation.harness import print_progress
 
     if args.mnist is not None and args.builtin:
@@ -34,10 +35,11 @@ def _cmd_closed_loop(args) -> int:
     cl.load_inputs(config, args.mnist, args.builtin)  # refuse bad input before ngspice starts
     out = Path(args.out)
     with get_engine(args.engine) as engine:
-        res = cl.run(config, engine, mnist=args.mnist, builtin=args.builtin, progress=print_progress,
+        recorder = DeckRecorder(engine, out / "netlists", args.command_line, args.keep_raw)
+        res = cl.run(config, recorder, mnist=args.mnist, builtin=args.builtin, progress=print_progress,
                      timeout_s=args.timeout)
-    paths = cl.write_outputs(res, out)
-    data = cl.summary(res)
+    paths = cl.write_outputs(res, out, decks=recorder.summary())
+    data = {**cl.summary(res), "decks": recorder.summary()}
     if args.json:
         print(to_json(data))
     else:
@@ -51,7 +53,8 @@ def _cmd_closed_loop(args) -> int:
         print(f"  max |z_spice - z_python| {c['z_read_max_abs_diff']:.3g}, "
               f"max |y_spice - y_python| {c['y_read_max_abs_diff']:.3g}")
         print(f"  wall {res.wall_s:.1f} s (ngspice {res.spice.ngspice_s:.1f} s, "
-              f"{res.spice.netlist_lines} netlist lines); wrote " + ", ".join(map(str, paths)))
+              f"{res.spice.netlist_lines} netlist lines); wrote " + ", ".join(map(str, paths))
+              + f"; the {len(recorder.decks)} simulated decks in {out / 'netlists'}")
     return 0
 
 
@@ -99,8 +102,9 @@ def register(sub) -> None:
     p.add_argument("--timeout", type=float, default=7200.0, metavar="SECONDS",
                    help="ngspice time limit in seconds (default 7200)")
     add_engine_option(p)
+    add_keep_raw_option(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--out", default="dwcosim-closed-loop", metavar="DIR",
-                   help="output directory (default ./dwcosim-closed-loop)")
+                   help="output directory (default ./dwcosim-closed-loop); the decks simulated go to DIR/netlists/")
     p.set_defaults(func=_cmd_closed_loop,
                    field_flags={"pulse": "--t-pulse", "t_read_s": "--t-read", "t_edge_s": "--t-edge"})

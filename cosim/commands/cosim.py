@@ -9,7 +9,8 @@ from pathlib import Path
 from circuits.errors import InputError
 from circuits.params import parse_assignments, parse_number
 from circuits.validate import check_int, check_real
-from cosim.commands._common import add_engine_option
+from cosim.commands._common import add_engine_option, add_keep_raw_option
+from cosim.engines.recorder import DeckRecorder
 from cosim.output.files import to_json
 
 DEFAULT_CHUNK = 2000
@@ -92,6 +93,7 @@ def _cmd_cosim(args) -> int:
     with get_engine(args.engine) as engine, tempfile.TemporaryDirectory(prefix="dwcosim-cosim-") as tmp:
         if args.read_ladder:
             return _ladder(args, config, engine, stream, source, out)
+        engine = DeckRecorder(engine, out / "netlists", args.command_line, args.keep_raw)
         spread = None
         if n > args.chunk:
             result = harness.run_chunked(config, engine, stream, args.chunk, out / "samples.csv",
@@ -101,7 +103,7 @@ def _cmd_cosim(args) -> int:
                                              data_dir=Path(tmp))
             result = runs[0]
     result.source = source
-    paths = harness.write_outputs(result, out, over_seeds=spread)
+    paths = harness.write_outputs(result, out, over_seeds=spread, decks=engine.summary())
     data = harness.results_dict(result, spread)
     m = result.metrics
     nrmse = data["headline"]["i_write_nrmse"]
@@ -118,7 +120,8 @@ def _cmd_cosim(args) -> int:
         print(f"  settling margin: min {m['settling_margin_s']['min'] * 1e9:.3f} ns, "
               f"{m['settling_margin_s']['samples_unsettled']} of {len(result.samples)} samples unsettled "
               "(not settled to 1 % of full scale, or late)")
-        print(f"  wall {result.wall_s:.2f} s (ngspice {result.ngspice_s:.2f} s); wrote " + ", ".join(map(str, paths)))
+        print(f"  wall {result.wall_s:.2f} s (ngspice {result.ngspice_s:.2f} s); wrote " + ", ".join(map(str, paths))
+              + f"; the {len(engine.decks)} simulated decks in {out / 'netlists'} (ngspice -b -r NAME.raw NAME.cir)")
     return _require(args, nrmse)
 
 
@@ -136,12 +139,18 @@ def _ladder(args, config, engine, stream, source, out: Path) -> int:
     from cosim.cosimulation import harness
     from cosim.output.files import write_json
 
-    rows = harness.read_ladder(config, engine, stream, args.noise_seeds, harness.print_progress)
+    recorders = {}
+
+    def step_engine(label: str):
+        return recorders.setdefault(label, DeckRecorder(engine, out / harness.ladder_slug(label) / "netlists",
+                                                        args.command_line, args.keep_raw))
+
+    rows = harness.read_ladder(config, engine, stream, args.noise_seeds, harness.print_progress, step_engine)
     paths = []
     for row in rows:
         row["result"].source = source
-        slug = row["label"].replace(" + ", "_")
-        paths += harness.write_outputs(row["result"], out / slug, over_seeds=row["over_seeds"])
+        paths += harness.write_outputs(row["result"], out / harness.ladder_slug(row["label"]),
+                                       over_seeds=row["over_seeds"], decks=recorders[row["label"]].summary())
     data = {"configuration": {"neuron": config.neuron_block, "t_pulse": config.pulse, "t_sample_s": config.t_sample_s,
                               "node": config.node, "iterations": [config.start, config.stop], "stream_source": source},
             "ladder": [{k: v for k, v in row.items() if k != "result"} for row in rows]}
@@ -227,8 +236,10 @@ def register(sub) -> None:
                         "--read, --parasitics or --noise")
     p.add_argument("--require-nrmse", type=float, default=None, metavar="X",
                    help="exit 1 when the i_write NRMSE (mean over noise seeds) is above X (for scripts and CI)")
+    add_keep_raw_option(p)
     p.add_argument("--json", action="store_true", help="print results as JSON on stdout")
-    p.add_argument("--out", default="dwcosim-out", metavar="DIR", help="output directory (default ./dwcosim-out)")
+    p.add_argument("--out", default="dwcosim-out", metavar="DIR",
+                   help="output directory (default ./dwcosim-out); the decks simulated go to DIR/netlists/")
     p.set_defaults(func=_cmd_cosim, field_flags={"pulse": "--t-pulse", "inputs": "--input", "v_source_V": "--v-source",
                                                  "v_source": "--v-source",
                                                  "c_cell_F": "--c-cell", "neuron_overrides": "--set-neuron",

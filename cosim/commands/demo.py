@@ -178,7 +178,7 @@ def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         where = out / "read_path" / (name + (f"_{front_end}" if front_end else ""))
         for step in ladder:
             step["result"].source = source
-            harness.write_outputs(step["result"], where / step["label"].replace(" + ", "_"),
+            harness.write_outputs(step["result"], where / harness.ladder_slug(step["label"]),
                                   over_seeds=step["over_seeds"])
             s = step["over_seeds"]["i_write.nrmse"]
             rows.append({"configuration": f"{preset.figure}: {config.neuron_block}, {config.pulse}{what}",

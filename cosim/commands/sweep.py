@@ -108,6 +108,26 @@ def _print_summary(run, doc) -> None:
           + (f" and {len(doc.get('plots', []))} plots in {run.out_dir / 'plots'}" if doc.get("plots") else ""))
 
 
+def _best_decks(run, best: dict, args) -> dict:
+    """The best point simulated again with its decks written to DIR/best/netlists (mismatch draws
+    applied); says how close the rerun's metrics came to the sweep's (they are the same netlists)."""
+    import math
+
+    from cosim.sweep.runner import point_tasks
+    from cosim.sweep.worker import evaluate_recorded
+
+    if not args.quiet:
+        print(f"  writing the best point's decks to {run.out_dir / 'best' / 'netlists'} ...", file=sys.stderr)
+    point = next(p for p in run.points if p.index == best["point"] and p.sample == best["sample"])
+    _, task = next(point_tasks(run.spec, run.engine, [point], run.ngspice))
+    out, decks = evaluate_recorded(task, run.out_dir / "best" / "netlists", args.command_line, args.keep_raw,
+                                   base=run.out_dir)
+    differences = [abs(out["metrics"][m] - v) / max(abs(v), 1e-300) for m, v in best["metrics"].items()
+                   if m in out["metrics"] and math.isfinite(v) and math.isfinite(out["metrics"][m])]
+    decks["rerun_max_relative_difference"] = max(differences, default=0.0)
+    return decks
+
+
 def handler(args) -> int:
     from cosim.sweep import analysis
     from cosim.sweep.runner import prepare, run_sweep
@@ -116,6 +136,9 @@ def handler(args) -> int:
         raise InputError("--best needs an objective: --minimize METRIC or --maximize METRIC")
     if args.minimize and args.maximize:
         raise InputError("give --minimize or --maximize, not both")
+    if args.keep_raw and (args.minimize or args.maximize) is None:
+        raise InputError("keeps the raw files of the best point's decks: give --minimize or --maximize",
+                         "keep_raw")
     for c in args.best:
         analysis.parse_constraint(c)  # syntax checked before anything runs
     spec = build_spec(args)
@@ -138,6 +161,8 @@ def handler(args) -> int:
     with run:  # --out stays locked until the last file is in place
         if objective:
             best = analysis.select_best(run, args.best, objective, maximize=bool(args.maximize))
+        if best is not None:
+            best["decks"] = _best_decks(run, best, args)
         doc = analysis.write_outputs(run, plots=not args.no_plots,
                                      extra={"best": best} if objective else None)
         if objective:
@@ -151,6 +176,7 @@ def handler(args) -> int:
             print(f"no successful point satisfies {' and '.join(args.best) or 'the selection'}",
                   file=sys.stderr)
             return 1
+    if objective and not args.json:  # with --json the best point is in the JSON printed above
         sense = "largest" if args.maximize else "smallest"
         swept = ", ".join(f"{k}={spice_number(v)}" for k, v in best["swept"].items())
         print(f"best point ({sense} {objective} = {best['objective']['value']:.6g}"
@@ -159,9 +185,11 @@ def handler(args) -> int:
         for m, v in best["metrics"].items():
             print(f"    {m:<26} {v:.6g}")
         print(f"  render its netlist: {best['command']}")
+        print(f"  its simulated decks: {run.out_dir / best['decks']['dir']} ({len(best['decks']['files'])} decks; "
+              f"rerun metrics within {best['decks']['rerun_max_relative_difference']:.2g} relative of the sweep's)")
         if best["seed"] is not None:
-            print("  (the netlist command renders the nominal circuit; the mismatch draws of this "
-                  "sample are in results.json)")
+            print("  (the netlist command renders the nominal circuit; the decks have this sample's "
+                  "mismatch draws applied)")
     summary = run.summary()
     return 1 if summary["points"] and summary["ok"] == 0 else 0
 
@@ -229,6 +257,9 @@ def register(sub) -> None:
                    "(within --best constraints) and the command that renders its netlist")
     p.add_argument("--maximize", metavar="METRIC", help="as --minimize, largest METRIC")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    p.add_argument("--keep-raw", action="store_true",
+                   help="with --minimize/--maximize: keep ngspice's binary raw files of the best point's decks "
+                        "(DIR/best/netlists/raw/)")
     p.add_argument("--dry-run", action="store_true", help="validate the spec and count points; run nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary (and statistics, best point) as JSON")

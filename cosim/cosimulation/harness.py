@@ -553,10 +553,12 @@ LADDER = (("ideal", {}), ("norton", {"model": "norton"}),
           ("norton + parasitics + noise", {"model": "norton", "parasitics": True, "noise": True}))
 
 
-def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SEEDS, progress=None) -> list[dict]:
+def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SEEDS, progress=None,
+                engine_for=None) -> list[dict]:
     """``config`` with each read path of :data:`LADDER` (the ideal step is the paper's ideal source at
     1 mV; the loaded steps keep the config's V_source, front end and cell capacitance): label,
-    read-path notes, metrics of the first run, and the spread over noise seeds."""
+    read-path notes, metrics of the first run, and the spread over noise seeds. ``engine_for(label)``,
+    when given, is the engine of each step (e.g. one that records that step's decks)."""
     import dataclasses
 
     rows = []
@@ -569,7 +571,8 @@ def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SE
             read = ReadPath()
         if progress:
             progress(f"read path: {label}")
-        runs, spread = run_seeds(dataclasses.replace(config, read=read), engine, stream, seeds, progress)
+        step_engine = engine_for(label) if engine_for else engine
+        runs, spread = run_seeds(dataclasses.replace(config, read=read), step_engine, stream, seeds, progress)
         rows.append({"label": label, "read_path": results_dict(runs[0])["read_path"],
                      "metrics": runs[0].metrics, "over_seeds": spread, "result": runs[0]})
     return rows
@@ -663,7 +666,13 @@ def output_tag(config: CosimConfig) -> str:
     return tag
 
 
-def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None) -> list[Path]:
+def ladder_slug(label: str) -> str:
+    """The folder of a read-ladder step: "norton + parasitics" -> "norton_parasitics"."""
+    return label.replace(" + ", "_")
+
+
+def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None,
+                  decks: dict | None = None) -> list[Path]:
     """results.json, samples.csv, fig7a_iread.png and fig7b_iwrite.png (voltage neuron) or
     fig7c_iwrite.png (current neuron) under ``out``; ``over_seeds``: the metrics' spread over
     noise seeds (:func:`run_seeds`), written into results.json."""
@@ -673,6 +682,8 @@ def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None) -
     out = Path(out)
     paths = [out / "results.json", out / "samples.csv"]
     data = results_dict(res, over_seeds)
+    if decks:  # what was simulated, runnable with plain ngspice (DeckRecorder.summary)
+        data["decks"] = decks
     write_json(paths[0], data)
     atomic_write_text(paths[1], samples_csv(res.samples))
     T = res.config.t_sample_s

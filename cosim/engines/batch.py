@@ -31,7 +31,8 @@ class BatchEngine:
         self._env = ngspice_environment()
 
     def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0,
-            workdir: Path | None = None) -> SimulationResult:
+            workdir: Path | None = None, raw_path: Path | None = None) -> SimulationResult:
+        """Simulate; with ``raw_path`` the raw file ngspice wrote is kept there."""
         timeout_s = check_timeout(timeout_s)
         netlist = compose(circuit, analyses)
         start = time.perf_counter()
@@ -55,6 +56,8 @@ class BatchEngine:
                     plots = read_raw(raw.read_bytes())
                 except RawFileError as exc:
                     raise classify_failure(log + f"\n{exc}") from exc
+                if raw_path is not None and proc.returncode == 0:
+                    shutil.copyfile(raw, raw_path)
         expected = sum(1 for a in analyses)
         if proc.returncode != 0 or len(plots) < expected:
             raise classify_failure(log)

@@ -22,6 +22,7 @@ import os
 import signal
 import time
 import traceback
+from pathlib import Path
 from typing import Sequence
 
 from circuits.validate import check_timeout
@@ -147,8 +148,18 @@ def _plots(ng) -> list[str]:
     return names
 
 
-def _simulate(ng, ffi, netlist: str) -> tuple[str, object, str]:
-    """One run in the worker: ('ok', plots, log) | ('error', message, log) | ('fatal', ...)."""
+def _write_raw(ng, plots: list[str], raw_path: str) -> None:
+    """ngspice's own binary raw file of this run's plots (oldest first), as ``ngspice -b -r`` writes."""
+    _command(ng, "set appendwrite")
+    for plot in plots:
+        _command(ng, f"setplot {plot}")
+        _command(ng, f"write {raw_path}")
+    _command(ng, "unset appendwrite")
+
+
+def _simulate(ng, ffi, netlist: str, raw_path: str | None = None) -> tuple[str, object, str]:
+    """One run in the worker: ('ok', plots, log) | ('error', message, log) | ('fatal', ...);
+    with ``raw_path``, ngspice also writes the run's plots there (binary raw)."""
     cls = type(ng)
     cls.log.clear()
     rc = _load(ng, ffi, netlist)
@@ -164,6 +175,8 @@ def _simulate(ng, ffi, netlist: str) -> tuple[str, object, str]:
     if cls.exited or any(m in log for m in _FATAL_MARKERS):
         return "fatal", "ngspice hit a fatal error while running", log
     new = [p for p in _plots(ng) if p not in before and p != "const"]
+    if raw_path:
+        _write_raw(ng, list(reversed(new)), raw_path)
     vectors = [_plot_vectors(ng, ffi, p) for p in reversed(new)]
     plots = [(plot_kind(_plot_type(ng, p), v), v) for p, v in zip(reversed(new), vectors)]
     _command(ng, "destroy all")
@@ -196,8 +209,9 @@ def _serve(conn, ng, ffi) -> None:
         message = conn.recv()
         if message is None:
             return
+        netlist, raw_path = message if isinstance(message, tuple) else (message, None)
         try:
-            status, payload, log = _simulate(ng, ffi, message)
+            status, payload, log = _simulate(ng, ffi, netlist, raw_path)
         except Exception:  # report, then let the parent replace this worker
             conn.send(("fatal", traceback.format_exc(), "\n".join(type(ng).log)))
             return
@@ -304,15 +318,19 @@ class SharedEngine:
             self.replacements += 1
 
     def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0,
-            workdir=None) -> SimulationResult:
+            workdir=None, raw_path: Path | None = None) -> SimulationResult:
+        """Simulate; with ``raw_path`` ngspice also writes the run's binary raw file there."""
         timeout_s = check_timeout(timeout_s)
         if workdir is not None:
             raise ValueError("the shared engine runs in its worker's directory; use absolute paths")
         netlist = compose(circuit, analyses)
         worker = self._ensure_worker()
         start = time.perf_counter()
+        if raw_path is not None:
+            raw_path = Path(raw_path).resolve()
+            raw_path.unlink(missing_ok=True)  # ngspice appends the plots
         try:
-            worker.conn.send(netlist)
+            worker.conn.send((netlist, str(raw_path)) if raw_path is not None else netlist)
             if not worker.conn.poll(timeout_s):
                 self._replace()
                 raise SimulationTimeout(f"ngspice ran past its {timeout_s:g} s limit and was killed")

@@ -69,7 +69,7 @@ class PointEngine:
         self.sim_s = 0.0
         self.draws: list = []
 
-    def run(self, circuit, analyses, timeout_s: float | None = None, workdir=None):
+    def run(self, circuit, analyses, timeout_s: float | None = None, workdir=None, **kwargs):
         if self.mismatch:
             from cosim.sweep.mismatch import MismatchModel, apply_mismatch
 
@@ -81,7 +81,8 @@ class PointEngine:
         if remaining <= 0:
             raise SimulationTimeout(f"the point's simulations ran past its {self.timeout_s:g} s limit")
         limit = remaining if timeout_s is None else min(timeout_s, remaining)
-        kwargs = {"workdir": workdir} if workdir is not None else {}
+        if workdir is not None:
+            kwargs["workdir"] = workdir
         start = time.perf_counter()
         try:
             result = self.inner.run(circuit, analyses, timeout_s=limit, **kwargs)
@@ -234,3 +235,18 @@ def warm_up(hold_s: float = 0.0, target: tuple | None = None) -> int:
     warm_target(target)
     time.sleep(hold_s)
     return os.getpid()
+
+
+def evaluate_recorded(task: dict, deck_dir, command: str, keep_raw: bool = False, base=None) -> tuple[dict, dict]:
+    """``task`` evaluated again here with every netlist it simulates written under ``deck_dir``
+    (``sweep --best``: the chosen point's exact decks, its mismatch draws applied): the target's
+    output and the decks' summary (cosim.engines.recorder)."""
+    from cosim.engines import get_engine
+    from cosim.engines.recorder import DeckRecorder
+    from cosim.sweep.targets import make_target
+
+    target = make_target(task["kind"], task["name"], task["options"])
+    with get_engine(task["engine"]) as engine:
+        recorder = DeckRecorder(engine, deck_dir, command, keep_raw)
+        out = target.evaluate(PointEngine(recorder, task.get("mismatch"), task["timeout_s"]), task["values"])
+    return out, recorder.summary(base)

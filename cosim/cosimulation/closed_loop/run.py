@@ -98,8 +98,9 @@ def trajectories_csv(res: ClosedLoopResult) -> str:
     return buf.getvalue()
 
 
-def write_outputs(res: ClosedLoopResult, out: Path) -> list[Path]:
-    """closed_loop.json, trajectories.csv, trajectories.npz, trajectories.png, nrmse_hist.png."""
+def write_outputs(res: ClosedLoopResult, out: Path, decks: dict | None = None) -> list[Path]:
+    """closed_loop.json, trajectories.csv, trajectories.npz, trajectories.png, nrmse_hist.png;
+    ``decks``: where the simulated decks are (DeckRecorder.summary), recorded in closed_loop.json."""
     from cosim.output.files import atomic_write_bytes, atomic_write_text, write_json
     from cosim.output.plotting import new_figure, save_figure
 
@@ -108,6 +109,8 @@ def write_outputs(res: ClosedLoopResult, out: Path) -> list[Path]:
     paths = [out / "closed_loop.json", out / "trajectories.csv", out / "trajectories.npz"]
     data = summary(res)
     data["nrmse_per_weight"] = res.comparison["nrmse_per_weight"]
+    if decks:
+        data["decks"] = decks
     write_json(paths[0], data)
     atomic_write_text(paths[1], trajectories_csv(res))
     buf = io.BytesIO()
