@@ -53,6 +53,12 @@ PRESETS = MappingProxyType({p.name: p for p in (
               "voltage neuron with 0.5 ns write pulses, 200 ns per sample (time to settle)"),
 )})
 
+def preset_for(neuron: str, pulse: str, t_sample_s: float) -> RunPreset | None:
+    """The preset a run configuration is (same neuron, pulse and time per sample), or None."""
+    return next((p for p in PRESETS.values() if (p.neuron, p.pulse, p.sample_time_s) == (neuron, pulse, t_sample_s)),
+                None)
+
+
 #: The paper's pairings, both ways.
 PAPER_PULSE = MappingProxyType({PRESETS["fig7b"].neuron: PRESETS["fig7b"].pulse,
                                 PRESETS["fig7c"].neuron: PRESETS["fig7c"].pulse})

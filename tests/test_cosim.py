@@ -79,7 +79,8 @@ def test_cli_cosim_json_and_files(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
     rc = main(["cosim", "--neuron", "current", "--iterations", "0:10", "--json", "--out", str(tmp_path / "o")])
     assert rc == 0
-    data = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
     assert "golden" in data["stream_source"]
     for key in ("nrmse", "max_abs_error_A", "pearson_r"):
         assert key in data["metrics"]["i_write"]
@@ -88,6 +89,10 @@ def test_cli_cosim_json_and_files(tmp_path, capsys, monkeypatch):
                                        "i_write_analytic_A", "i_write_circuit_A"}
     for name in ("results.json", "samples.csv", "fig7a_iread.png", "fig7c_iwrite.png"):
         assert (tmp_path / "o" / name).is_file(), name
+    # the configuration is Fig. 7(c)'s: the verdict against its implied target, on stderr
+    nrmse = data["headline"]["i_write_nrmse"]
+    assert ("PASS" if nrmse <= 0.05 else "FAIL") + f": i_write NRMSE {nrmse:.4f}" in captured.err
+    assert "the match Fig. 7(c) implies (informational" in captured.err
 
 
 def test_cli_refuses_bad_input(tmp_path, capsys, monkeypatch):

@@ -211,8 +211,11 @@ def test_cli_short_run_writes_the_reference_outputs_and_the_table(tmp_path, monk
         assert key in summary
     assert len(summary["train_accuracy"]) == 2 and summary["hardware"]["row"] == "circuits and devices (noisy)"
     for name in ("fig6_accuracy.png", "fig8_energy.png", "hardware_table.png", "hardware_table.md",
-                 "energy_per_synapse_J.npz"):
+                 "energy_per_synapse_J.npz", "epochs.csv", "ideal/epochs.csv"):
         assert (out / name).stat().st_size > 0
+    epochs = (out / "epochs.csv").read_text().splitlines()
+    assert epochs[0].startswith("epoch,train_accuracy [%],test_accuracy [%],ideal_train_accuracy [%]")
+    assert len(epochs) == 3
     table = json.loads((out / "hardware_table.json").read_text())
     rows = [r["row"] for r in table["rows"]]
     assert rows[0] == "ideal" and rows[1] == "circuits only" and rows[-1] == "circuits and devices (noisy)"

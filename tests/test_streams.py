@@ -87,6 +87,36 @@ def test_cli_train_json_and_files(synth, tmp_path, capsys):
     assert npz["0.5ns"].sum() == pytest.approx(result["energy_total_J"]["0.5ns"], rel=1e-9)
 
 
+def test_cli_train_epochs_csv_and_accuracy_targets(synth, tmp_path, capsys):
+    """epochs.csv holds what train.json holds per epoch (units in the header); --require-*-accuracy
+    print PASS / FAIL and a miss exits 1 (the files are still written: the run finished)."""
+    import csv
+
+    out = tmp_path / "out"
+    # inputs scaled to ~0 leave only the bias to learn: about chance accuracy, so 90 % is missed
+    rc = main(["train", "--mnist", str(synth), "--per-digit", "5", "--epochs", "3", "--out", str(out),
+               "--pixel-scale", "1e9", "--require-train-accuracy", "1", "--require-test-accuracy", "90"])
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "train.json").read_text())
+    assert rc == 1
+    got = 100 * summary["train_accuracy"][-1]
+    assert f"PASS: train accuracy {got:.2f} % >= 1 % (--require-train-accuracy)" in printed
+    assert "FAIL: test accuracy" in printed and "< 90 % (--require-test-accuracy)" in printed
+    rows = list(csv.DictReader((out / "epochs.csv").open()))
+    assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
+    for k, r in enumerate(rows):
+        assert float(r["train_accuracy [%]"]) == pytest.approx(100 * summary["train_accuracy"][k], abs=1e-4)
+        assert float(r["test_accuracy [%]"]) == pytest.approx(100 * summary["test_accuracy"][k], abs=1e-4)
+        assert float(r["write_energy_0.5ns [J]"]) == pytest.approx(summary["energy_per_epoch_J"]["0.5ns"][k], rel=1e-5)
+    assert main(["train", "--mnist", str(synth), "--per-digit", "5", "--epochs", "1", "--out", str(out),
+                 "--require-test-accuracy", "1"]) == 0
+    capsys.readouterr()
+    for bad in ("0", "101", "nan"):
+        assert main(["train", "--require-test-accuracy", bad, "--out", str(tmp_path / "bad")]) == 2
+        assert "--require-test-accuracy: must be a finite number in (0, 100]" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
 def test_cli_streams_json(synth, tmp_path, capsys):
     out = tmp_path / "s"
     rc = main(["streams", "--mnist", str(synth), "--per-digit", "5", "--epochs", "2",

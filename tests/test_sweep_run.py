@@ -25,8 +25,9 @@ def test_local_sweep_writes_csv_json_and_plots(local_run):
     assert (s["points"], s["ok"], s["failed"], s["computed"], s["cached"]) == (4, 4, 0, 4, 0)
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert len(rows) == 4
-    assert {"point", "w_in", "i_bias", "lambda_circuit", "status", "wall_s"} <= set(rows[0])
-    assert all(r["status"] == "ok" and float(r["wall_s"]) > 0 for r in rows)
+    # headers carry the units: the parameters' from the block, the metrics' as reported
+    assert {"point", "w_in [m]", "i_bias [A]", "lambda_circuit [1/V]", "status", "wall_s [s]"} <= set(rows[0])
+    assert all(r["status"] == "ok" and float(r["wall_s [s]"]) > 0 for r in rows)
     doc = json.loads((out / "results.json").read_text())
     assert doc["summary"]["ok"] == 4 and len(doc["points"]) == 4
     # larger tail current -> larger supply current, by about the ratio of i_bias
@@ -68,7 +69,7 @@ def test_failed_points_are_recorded_and_the_sweep_goes_on(tmp_path, ngspice_avai
     assert run.summary()["failed"] == 1 and run.summary()["statuses"] == {"ok": 1, "timeout": 1}
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert rows[1]["status"] == "timeout" and "limit" in rows[1]["error"]
-    assert rows[1]["lambda_circuit"] == "nan" and float(rows[0]["lambda_circuit"]) > 0
+    assert rows[1]["lambda_circuit [1/V]"] == "nan" and float(rows[0]["lambda_circuit [1/V]"]) > 0
 
     def no_nan(constant):
         raise AssertionError(f"results.json is not strict JSON: {constant}")

@@ -295,7 +295,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
 
     from cosim.cosimulation.behavioural import ExtractionSpec, load_or_extract
     from cosim.output.files import atomic_write_bytes, to_json
-    from cosim.training.outputs import reference_figures, train_and_write
+    from cosim.training.outputs import epochs_csv, reference_figures, train_and_write
     from cosim.training.summary import comparison_markdown
     from circuits.hardware import HardwareModel
     from cosim.training.reference import train
@@ -339,7 +339,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                                 "circuit_model": None if "circuits" not in hardware else {
                                     "key": model.meta["key"], "fit": model.meta["fit"],
                                     "extraction_wall_s": model.meta["extraction_wall_s"], "cached": cached}})
-    files = {"train.json": (to_json(summary) + "\n").encode()}
+    files = {"train.json": (to_json(summary) + "\n").encode(), "epochs.csv": epochs_csv(summary).encode()}
     files.update(reference_figures(summary))
     files["paper_comparison.md"] = comparison_markdown(summary, config.epochs).encode()
     buf = io.BytesIO()

@@ -122,11 +122,21 @@ def _cmd_cosim(args) -> int:
               "(not settled to 1 % of full scale, or late)")
         print(f"  wall {result.wall_s:.2f} s (ngspice {result.ngspice_s:.2f} s); wrote " + ", ".join(map(str, paths))
               + f"; the {len(engine.decks)} simulated decks in {out / 'netlists'} (ngspice -b -r NAME.raw NAME.cir)")
-    return _require(args, nrmse)
+    return _require(args, nrmse, config)
 
 
-def _require(args, nrmse: float) -> int:
+def _require(args, nrmse: float, config=None) -> int:
+    """PASS / FAIL (stderr): against --require-nrmse, which sets the exit status (a miss exits 1), or,
+    without it, against the target of the paper's figure this configuration is (informational)."""
     if args.require_nrmse is None:
+        from cosim.presets import preset_for
+
+        preset = config and preset_for(config.neuron, config.pulse, config.t_sample_s)
+        if preset and preset.i_write_nrmse_target is not None:
+            ok = nrmse <= preset.i_write_nrmse_target
+            print(f"{'PASS' if ok else 'FAIL'}: i_write NRMSE {nrmse:.4f} {'<=' if ok else '>'} "
+                  f"{preset.i_write_nrmse_target:g}, the match {preset.figure} implies (informational: "
+                  "--require-nrmse X sets the exit status)", file=sys.stderr)
         return 0
     ok = nrmse <= args.require_nrmse
     print(f"{'PASS' if ok else 'FAIL'}: i_write NRMSE {nrmse:.4f} {'<=' if ok else '>'} {args.require_nrmse:g} "
@@ -169,7 +179,7 @@ def _ladder(args, config, engine, stream, source, out: Path) -> int:
                   f"{row['over_seeds']['i_write.nrmse_rms']['mean']:.3f}), y NRMSE "
                   f"{row['over_seeds']['y.nrmse']['mean']:.4f}; leaves out: {'; '.join(row['read_path']['leaves_out'])}")
         print("  wrote " + ", ".join(map(str, paths)))
-    return _require(args, rows[-1]["over_seeds"]["i_write.nrmse"]["mean"])
+    return _require(args, rows[-1]["over_seeds"]["i_write.nrmse"]["mean"], config)
 
 
 def register(sub) -> None:

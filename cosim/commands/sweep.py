@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import textwrap
 from pathlib import Path
@@ -18,19 +19,46 @@ examples:
       --set v_step=20m --metric lambda_circuit --metric max_deviation_pct
   dwcosim sweep examples/sweeps/diffpair_sizing.toml --out sizing \\
       --best 'max_deviation_pct<=3' --best 'lambda_circuit_error_pct<=10' --minimize supply_current_A
-  dwcosim sweep examples/sweeps/diffpair_montecarlo.toml --out mc --yield 'output_offset_V<=20m'
+  dwcosim sweep examples/sweeps/diffpair_montecarlo.toml --out mc --yield '|output_offset_V|<=20m'
   dwcosim sweep SPEC --dask tcp://10.0.0.5:8786 --out DIR
 exit codes: 0 sweep finished (failed points are recorded, see the summary), 1 every point failed
 or no point satisfies --best, 2 bad input (nothing is run or written), 130 interrupted.
 """
 
 
+_TWO_SIDED = re.compile(r"^\s*(\S+?)\s*<=\s*([A-Za-z_][A-Za-z0-9_:]*)\s*<=\s*(\S+)\s*$")
+_ABSOLUTE = re.compile(r"^\s*\|\s*([A-Za-z_][A-Za-z0-9_:]*)\s*\|\s*<=\s*(\S+)\s*$")
+
+
 def _parse_yield(text: str) -> tuple[str, dict]:
+    """A yield spec from the command line: ``METRIC<=X``, ``METRIC>=X`` (one-sided),
+    ``LO<=METRIC<=HI`` or ``|METRIC|<=X`` (two-sided: -X .. X), as the TOML table's min/max."""
+    from circuits.params import parse_number
     from cosim.sweep.analysis import parse_constraint
 
+    def number(raw: str, name: str) -> float:
+        try:
+            return parse_number(raw, name)
+        except InputError as exc:
+            raise InputError(str(exc), "yield_spec") from None
+
+    two, absolute = _TWO_SIDED.match(text), _ABSOLUTE.match(text)
+    if two:
+        lo_text, name, hi_text = two.groups()
+        lo, hi = number(lo_text, name), number(hi_text, name)
+        if lo > hi:
+            raise InputError(f"{text!r}: the lower bound {lo:g} is above the upper bound {hi:g}", "yield_spec")
+        return name, {"min": lo, "max": hi}
+    if absolute:
+        name, raw = absolute.groups()
+        bound = number(raw, name)
+        if bound < 0:
+            raise InputError(f"{text!r}: |{name}| <= {bound:g} can never hold (the bound must be >= 0)",
+                             "yield_spec")
+        return name, {"min": -bound, "max": bound}
     name, op, value = parse_constraint(text, "yield_spec")
     if op not in ("<=", ">="):
-        raise InputError(f"{text!r}: use METRIC<=X or METRIC>=X", "yield_spec")
+        raise InputError(f"{text!r}: use METRIC<=X, METRIC>=X, LO<=METRIC<=HI or |METRIC|<=X", "yield_spec")
     return name, {"max" if op == "<=" else "min": value}
 
 
@@ -104,8 +132,12 @@ def _print_summary(run, doc) -> None:
             y = entry["yield"]
             specs = "; ".join(f"{v['spec']}: {v['yield'] * 100:.1f} %" for v in y["per_metric"].values())
             print(f"    yield {y['overall'] * 100:.1f} % ({specs})")
+            for v in y["per_metric"].values():
+                if v.get("note"):
+                    print(f"    note: {v['note']}")
     print(f"  wrote {run.out_dir / 'results.csv'}, {run.out_dir / 'results.json'}"
-          + (f" and {len(doc.get('plots', []))} plots in {run.out_dir / 'plots'}" if doc.get("plots") else ""))
+          + (f" and {len(doc.get('plots', []))} plots in {run.out_dir / 'plots'} ({doc['plots_wall_s']:.1f} s)"
+             if doc.get("plots") else ""))
 
 
 def _best_decks(run, best: dict, args) -> dict:
@@ -230,7 +262,8 @@ def register(sub) -> None:
                    help="Pelgrom coefficient: avt_n / avt_p in mV*um (default 3.5), abeta_n / abeta_p "
                         "in %%*um (default 1.0); pair-difference convention, see docs/sweeps.md")
     p.add_argument("--yield", dest="yield_spec", action="append", default=[], metavar="SPEC",
-                   help="Monte-Carlo yield spec 'METRIC<=X' or 'METRIC>=X' (units of the metric); repeatable")
+                   help="Monte-Carlo yield spec, in the metric's units: one-sided 'METRIC<=X' or 'METRIC>=X', "
+                        "two-sided 'LO<=METRIC<=HI' or '|METRIC|<=X' (e.g. '|output_offset_V|<=20m'); repeatable")
     p.add_argument("--timeout", type=float, metavar="S",
                    help="ngspice time limit per point in seconds, all its simulations together (default 120); "
                         "a point past it is recorded as failed (status timeout)")

@@ -69,10 +69,34 @@ def _log(args, msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _check_requirements(args) -> None:
+    from circuits.validate import check_real
+
+    for name in ("require_train_accuracy", "require_test_accuracy"):
+        if getattr(args, name) is not None:
+            check_real(name, getattr(args, name), 0.0, 100.0, lo_open=True)
+
+
+def _verdict(args, summary: dict) -> int:
+    """PASS / FAIL of each --require-*-accuracy (stdout, after the summary); 1 when one is missed."""
+    code = 0
+    for which in ("train", "test"):
+        need = getattr(args, f"require_{which}_accuracy")
+        if need is None:
+            continue
+        got = 100 * summary[f"{which}_accuracy"][-1]
+        ok = got >= need
+        code |= not ok
+        print(f"{'PASS' if ok else 'FAIL'}: {which} accuracy {got:.2f} % {'>=' if ok else '<'} {need:g} % "
+              f"(--require-{which}-accuracy)", file=sys.stderr if args.json else sys.stdout)
+    return int(code)
+
+
 def _cmd_train(args) -> int:
     from cosim.training.outputs import train_and_write
     from cosim.training.reference import console_progress
 
+    _check_requirements(args)
     config = _config(args)
     if getattr(args, "hardware", None):
         return _cmd_train_hardware(args, config)
@@ -92,7 +116,7 @@ def _cmd_train(args) -> int:
             print(f"write energy {p}: total {summary['energy_total_J'][p]:.4g} J, per synapse "
                   f"{summary['energy_per_synapse_J'][p]:.4g} J")
         print(f"wrote {', '.join(sorted(files))} in {out}")
-    return 0
+    return _verdict(args, summary)
 
 
 def _cmd_train_hardware(args, config) -> int:
@@ -121,7 +145,7 @@ def _cmd_train_hardware(args, config) -> int:
         if "table" in hw:
             print((out / "hardware_table.md").read_text())
         print(f"wrote {', '.join(files)} in {out}")
-    return 0
+    return _verdict(args, summary)
 
 
 # -------------------------------------------------------------------- streams
@@ -183,7 +207,8 @@ def register(subparsers) -> None:
             "accuracy after every epoch, w_max (largest |w| at any iteration), the device "
             "scale factors and the write energy of eq. 15 for 0.5 ns and 5 ns pulses. "
             "Writes train.json (accuracies as fractions 0..1, conductances in S, energies in "
-            "J), fig6_accuracy.png, fig8_energy.png, paper_comparison.png/.md and "
+            "J), epochs.csv (accuracy and write energy per epoch), fig6_accuracy.png, fig8_energy.png, "
+            "paper_comparison.png/.md and "
             "energy_per_synapse_J.npz (10 x 785 arrays, column 0 = bias) under --out."),
     )
     _add_training_options(p)
@@ -203,6 +228,11 @@ def register(subparsers) -> None:
                    help="w_max of the eq. 3 device scale (default: the ideal run's largest |w|)")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
+    r = p.add_argument_group("targets (each prints PASS or FAIL; a miss exits 1)")
+    r.add_argument("--require-train-accuracy", type=float, default=None, metavar="PCT",
+                   help="the final train accuracy must reach PCT %% (0 < PCT <= 100)")
+    r.add_argument("--require-test-accuracy", type=float, default=None, metavar="PCT",
+                   help="the final test accuracy must reach PCT %% (0 < PCT <= 100)")
     p.add_argument("--out", default="dwcosim-out/train", metavar="DIR",
                    help="output directory (default dwcosim-out/train)")
     p.add_argument("--json", action="store_true",

@@ -41,7 +41,7 @@ from circuits.render import instance_card, model_include, port_nets, render_subc
 from circuits.device import PAPER, PULSE_WIDTHS_S, pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
-from cosim.presets import NEURONS, PAPER_PULSE, PRESETS
+from cosim.presets import NEURONS, PAPER_PULSE, preset_for
 from circuits.hardware import HardwareModel
 from cosim.cosimulation.read_path import (READ_PATH_SET, V_SOURCE_RANGE_V, ReadPath, build_read_path,
                                            calibrate_rload_front_end, virtual_ground_values,
@@ -738,8 +738,8 @@ def ladder_png(rows: list[dict], config: CosimConfig, path: Path) -> Path:
     ax.set_yscale("log")
     ax.set_xticks(x, [lbl.replace(" + ", "\n+ ") for lbl in labels], fontsize=8)
     ax.set_ylabel("NRMSE (over the analytic range)")
-    target = next((p.i_write_nrmse_target for p in PRESETS.values()
-                   if (p.neuron, p.pulse, p.sample_time_s) == (config.neuron, config.pulse, config.t_sample_s)), None)
+    preset = preset_for(config.neuron, config.pulse, config.t_sample_s)
+    target = preset.i_write_nrmse_target if preset else None
     if target:
         ax.axhline(target, color="k", ls=":", lw=1, label=f"the figure's target {target:g}")
     ax.set_title(f"What the ideal read path hides: {config.neuron_block}, {config.pulse} pulses, "

@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from cosim.output.files import atomic_write_bytes
 
@@ -16,10 +16,28 @@ from cosim.output.files import atomic_write_bytes
 def new_figure(rows: int = 1, cols: int = 1, height_ratios=None, sharex: bool = False,
                size=(7.0, 5.0)):
     kw = {"gridspec_kw": {"height_ratios": height_ratios}} if height_ratios else {}
-    fig, axes = plt.subplots(rows, cols, figsize=size, sharex=sharex, **kw)
+    # A bare Figure (no pyplot): nothing to register or close, and a little faster to draw.
+    fig = Figure(figsize=size)
+    axes = fig.subplots(rows, cols, sharex=sharex, squeeze=True, **kw)
     for ax in (axes.flat if hasattr(axes, "flat") else [axes]):
         ax.grid(True, alpha=0.3)
     return fig, axes
+
+
+#: Units an axis shows with engineering prefixes (100 nm, 2.5 uA); others keep plain numbers.
+SI_UNITS = frozenset({"m", "V", "A", "s", "Hz", "W", "J", "F", "S", "ohm", "Ohm", "C"})
+
+
+def axis_label(name: str, unit: str | None, axis) -> str:
+    """Give ``axis`` (ax.xaxis / ax.yaxis) engineering-prefix ticks when ``unit`` is an SI unit
+    (the ticks then carry the unit: '100 nm', '2.5 uA') and return the label to set: the name alone,
+    or ``name [unit]`` for other units ('%', '/V')."""
+    if unit in SI_UNITS:
+        from matplotlib.ticker import EngFormatter
+
+        axis.set_major_formatter(EngFormatter(unit="\u03a9" if unit.lower() == "ohm" else unit))
+        return name
+    return f"{name} [{unit}]" if unit else name
 
 
 def figure_curves(fig) -> list[dict]:
@@ -64,6 +82,5 @@ def save_figure(fig, path: Path, dpi: int = 120, curves_csv: bool = False) -> Pa
         atomic_write_text(Path(path).with_suffix(".csv"), buf.getvalue())
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    plt.close(fig)
     atomic_write_bytes(Path(path), buf.getvalue())
     return Path(path)

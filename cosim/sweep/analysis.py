@@ -6,6 +6,7 @@ import csv
 import io
 import math
 import re
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -79,12 +80,26 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def csv_text(table: list[dict]) -> str:
+def column_units(run, metrics: Sequence[str]) -> dict[str, str]:
+    """The unit of every results.csv column that has one: swept parameters (the target's), metrics
+    (as the points reported them), wall_s."""
+    target = run.spec.target()
+    units = {a.name: target.param(a.name).unit for a in run.spec.axes}
+    for r in run.records:
+        if r and r["status"] == "ok":
+            units.update({k: v for k, v in r.get("units", {}).items() if k in metrics})
+    units["wall_s"] = "s"
+    return {k: v for k, v in units.items() if v}
+
+
+def csv_text(table: list[dict], units: dict[str, str] | None = None) -> str:
+    """The table as CSV; a column with a unit in ``units`` is headed ``name [unit]``."""
     if not table:
         return ""
+    units = units or {}
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(list(table[0]))
+    writer.writerow([f"{k} [{units[k]}]" if k in units else k for k in table[0]])
     for row in table:
         writer.writerow([_fmt(v) for v in row.values()])
     return buf.getvalue()
@@ -122,13 +137,36 @@ def montecarlo_stats(run, metrics: Sequence[str]) -> list[dict]:
             per = {}
             passing = np.ones(len(recs), dtype=bool)
             for y in mc.yields:
-                ok = np.array([y.ok(_value(r, y.metric)) for r in recs])
+                values = np.array([_value(r, y.metric) for r in recs])
+                ok = np.array([y.ok(v) for v in values])
                 passing &= ok
                 per[y.metric] = {"spec": y.text(), "yield": float(ok.mean())}
+                loose = _one_sided_passes(y, values)
+                if loose:
+                    per[y.metric]["note"] = loose
             entry["yield"] = {"overall": float(passing.mean()), "per_metric": per,
                               "note": "failed samples count as out of spec"}
         out.append(entry)
     return out
+
+
+def _one_sided_passes(y, values: np.ndarray) -> str:
+    """A one-sided spec on a metric that takes both signs (an offset) passes samples far out on the
+    unbounded side: say how many passed beyond the mirrored bound, and the two-sided form."""
+    if (y.min is None) == (y.max is None):
+        return ""
+    v = values[np.isfinite(values)]
+    if y.max is not None and y.max > 0:
+        far = int(np.sum(v < -y.max))
+        if far:
+            return (f"one-sided: {far} sample(s) below -{y.max:g} pass; for a two-sided limit write "
+                    f"'|{y.metric}|<={y.max:g}' or '-{y.max:g}<={y.metric}<={y.max:g}'")
+    if y.min is not None and y.min < 0:
+        far = int(np.sum(v > -y.min))
+        if far:
+            return (f"one-sided: {far} sample(s) above {-y.min:g} pass; for a two-sided limit write "
+                    f"'|{y.metric}|<={-y.min:g}'")
+    return ""
 
 
 # --------------------------------------------------------------- best point
@@ -214,8 +252,44 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
 
 
-def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
-    from cosim.output.plotting import new_figure, save_figure
+#: Below this many metrics the plots are drawn in this process (forking costs more than it saves).
+PARALLEL_PLOTS_FROM = 4
+_PLOT_RUN = None  # the run a forked plot worker draws from (inherited, never pickled)
+
+
+def _plot_worker(args) -> list[str]:
+    metrics, plot_dir = args
+    return [str(p) for p in _write_plots_of(_PLOT_RUN, metrics, Path(plot_dir))]
+
+
+def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None = None) -> list[Path]:
+    """The sweep's plots (one or more per metric: :func:`_write_plots_of`). With several metrics
+    they are drawn in forked processes, ``workers`` of them (default: the CPUs this process may
+    use, at most 4): drawing is CPU-bound matplotlib work, about 60 ms a figure."""
+    global _PLOT_RUN
+    import multiprocessing
+    import os
+
+    metrics = list(metrics)
+    if workers is None:
+        workers = min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    workers = max(1, min(workers, len(metrics)))
+    if workers == 1 or len(metrics) < PARALLEL_PLOTS_FROM or "fork" not in multiprocessing.get_all_start_methods():
+        return _write_plots_of(run, metrics, plot_dir)
+    import cosim.output.plotting  # noqa: F401  (matplotlib imported once, before the fork)
+
+    chunks = [(metrics[k::workers], str(plot_dir)) for k in range(workers)]
+    _PLOT_RUN = run
+    try:
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            done = pool.map(_plot_worker, chunks)
+    finally:
+        _PLOT_RUN = None
+    return [Path(f) for files in done for f in files]
+
+
+def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
+    from cosim.output.plotting import axis_label, new_figure, save_figure
 
     files: list[Path] = []
     spec = run.spec
@@ -223,10 +297,9 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
     for r in run.records:
         if r and r["status"] == "ok":
             units.update(r.get("units", {}))
-    label = lambda m: f"{m} ({units[m]})" if units.get(m) else m  # noqa: E731
     target = spec.target()
     punit = {a.name: target.param(a.name).unit for a in spec.axes}
-    plabel = lambda n: f"{n} ({punit[n]})" if punit.get(n) else n  # noqa: E731
+    yields = {y.metric: y for y in spec.montecarlo.yields} if spec.montecarlo else {}
     if spec.montecarlo:
         groups: dict[tuple, list[int]] = {}
         for i, p in enumerate(run.points):
@@ -240,12 +313,16 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
                     name = ", ".join(f"{k}={spice_number(x)}" for k, x in swept) or "samples"
                     ax.hist(v, bins=min(40, max(5, v.size // 4)), alpha=0.6,
                             label=f"{name} (mean {v.mean():.4g}, sigma {v.std(ddof=1) if v.size > 1 else 0:.3g})")
-            ax.set_xlabel(label(m))
+            y = yields.get(m)
+            for bound, side in ((y.min, "min"), (y.max, "max")) if y else ():
+                if bound is not None:  # the spec limits the yield counts against
+                    ax.axvline(bound, color="tab:red", ls="--", lw=1.2, label=f"spec {side} {bound:g}")
+            ax.set_xlabel(axis_label(m, units.get(m), ax.xaxis))
             ax.set_ylabel("samples")
             ax.set_title(f"{spec.label}: Monte-Carlo mismatch, {len(run.points)} samples")
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=8)
-            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_hist.png"))
+            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_hist.png", curves_csv=True))
         return files
     axes = spec.axes
     for m in metrics:
@@ -268,10 +345,10 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
                 ax.plot(x, y, "o", alpha=0.7)
             if axis.kind == "log":
                 ax.set_xscale("log")
-            ax.set_xlabel(plabel(axis.name))
-            ax.set_ylabel(label(m))
+            ax.set_xlabel(axis_label(axis.name, punit.get(axis.name), ax.xaxis))
+            ax.set_ylabel(axis_label(m, units.get(m), ax.yaxis))
             ax.set_title(f"{spec.label}: {m} vs {axis.name}")
-            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_vs_{_safe(axis.name)}.png"))
+            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_vs_{_safe(axis.name)}.png", curves_csv=True))
         if len(axes) == 2:
             a1, a2 = axes
             fig, ax = new_figure()
@@ -294,9 +371,14 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
                     ax.set_xscale("log")
                 if a2.kind == "log":
                     ax.set_yscale("log")
-            fig.colorbar(im, ax=ax, label=label(m))
-            ax.set_xlabel(plabel(a1.name))
-            ax.set_ylabel(plabel(a2.name))
+            bar = fig.colorbar(im, ax=ax)
+            bar.set_label(axis_label(m, units.get(m), bar.ax.yaxis))
+            if spec.method == "grid":  # the ticks are the grid values, already in SPICE notation
+                ax.set_xlabel(f"{a1.name} [{punit[a1.name]}]" if punit.get(a1.name) else a1.name)
+                ax.set_ylabel(f"{a2.name} [{punit[a2.name]}]" if punit.get(a2.name) else a2.name)
+            else:
+                ax.set_xlabel(axis_label(a1.name, punit.get(a1.name), ax.xaxis))
+                ax.set_ylabel(axis_label(a2.name, punit.get(a2.name), ax.yaxis))
             ax.set_title(f"{spec.label}: {m}")
             files.append(save_figure(fig, plot_dir / f"{_safe(m)}_heatmap.png"))
     return files
@@ -339,8 +421,11 @@ def write_outputs(run, plots: bool = True, extra: dict | None = None) -> dict:
     doc = results_document(run, metrics)  # may refuse unknown yield metrics: before any write
     if extra:
         doc.update(extra)
-    atomic_write_text(run.out_dir / "results.csv", csv_text(rows(run, metrics)))
+    atomic_write_text(run.out_dir / "results.csv", csv_text(rows(run, metrics), column_units(run, metrics)))
     write_json(run.out_dir / "results.json", doc)
     if plots and metrics and any(r and r["status"] == "ok" for r in run.records):
+        start = time.perf_counter()
         doc["plots"] = [str(p) for p in write_plots(run, metrics, run.out_dir / "plots")]
+        doc["plots_wall_s"] = time.perf_counter() - start  # what the user waits for beyond the simulation
+        write_json(run.out_dir / "results.json", doc)  # again, now with the plots and their time
     return doc

@@ -1,4 +1,4 @@
-"""Files of a training run: train.json, the Fig. 6 / Fig. 8 PNGs, the paper comparison."""
+"""Files of a training run: train.json, epochs.csv, the Fig. 6 / Fig. 8 PNGs, the paper comparison."""
 
 from __future__ import annotations
 
@@ -76,6 +76,28 @@ def reference_figures(summary: dict) -> dict[str, bytes]:
             "paper_comparison.png": table_png}
 
 
+def epochs_csv(summary: dict) -> str:
+    """One row per epoch: accuracies (%) and the write energy of the epoch at each pulse width (J);
+    with a circuit-in-the-loop summary also the ideal run's accuracies beside them."""
+    import csv
+
+    hw = summary.get("hardware", {})
+    pulses = list(summary["energy_per_epoch_J"])
+    header = ["epoch", "train_accuracy [%]", "test_accuracy [%]"]
+    columns = [summary["train_accuracy"], summary["test_accuracy"]]
+    if "ideal_train_accuracy" in hw:
+        header += ["ideal_train_accuracy [%]", "ideal_test_accuracy [%]"]
+        columns += [hw["ideal_train_accuracy"], hw["ideal_test_accuracy"]]
+    header += [f"write_energy_{p} [J]" for p in pulses]
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    for k in range(len(summary["train_accuracy"])):
+        writer.writerow([k + 1, *(f"{100 * c[k]:.4f}" for c in columns),
+                         *(f"{summary['energy_per_epoch_J'][p][k]:.6g}" for p in pulses)])
+    return buf.getvalue()
+
+
 def train_and_write(data, config, out: Path, progress=None, result=None) -> tuple[dict, list[str]]:
     """Train, then write train.json, the Fig. 6/8 PNGs, the paper comparison and the
     per-synapse energies under ``out`` (all computed before anything is written).
@@ -85,7 +107,7 @@ def train_and_write(data, config, out: Path, progress=None, result=None) -> tupl
     if result is None:
         result = train(data.x_train, data.y_train, data.x_test, data.y_test, config, progress=progress)
     summary, energy = train_summary(result)
-    files = {"train.json": (to_json(summary) + "\n").encode()}
+    files = {"train.json": (to_json(summary) + "\n").encode(), "epochs.csv": epochs_csv(summary).encode()}
     files.update(reference_figures(summary))
     files["paper_comparison.md"] = comparison_markdown(summary, config.epochs).encode()
     buf = io.BytesIO()
