@@ -17,6 +17,7 @@ import sys
 
 from circuits import __version__
 from circuits.errors import DwcosimError, InputError, SimulationError
+from cosim.output.messages import configure_cli
 
 # Order here is the order in ``dwcosim --help``.
 COMMAND_MODULES = (
@@ -30,6 +31,7 @@ COMMAND_MODULES = (
 
 EXIT_OK = 0  # errors carry their own exit code (DwcosimError.exit_code: 1 or 2)
 EXIT_INTERRUPTED = 130  # Ctrl-C, as a shell reports SIGINT
+EXIT_BROKEN_PIPE = 141  # the reader of stdout went away, as a shell reports SIGPIPE
 
 
 class _Parser(argparse.ArgumentParser):
@@ -55,6 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         module.register(sub)
+    for command in sub.choices.values():  # every command: how much it says on stderr
+        group = command.add_argument_group("messages (stderr)")
+        group.add_argument("-q", "--quiet", action="store_true",
+                           help="warnings and errors only: no progress lines or progress bar")
+        group.add_argument("-v", "--verbose", action="store_true",
+                           help="also debug messages: every ngspice run, every sweep point")
     return parser
 
 
@@ -105,12 +113,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     # the exact command, for the provenance line of every netlist it writes
     args.command_line = "dwcosim " + shlex.join(sys.argv[1:] if argv is None else argv)
+    if args.quiet and args.verbose:
+        parser.error("--quiet and --verbose exclude each other")
+    configure_cli(verbose=args.verbose, quiet=args.quiet)
     try:
         check_outputs(args)
         return int(args.func(args) or EXIT_OK)
     except KeyboardInterrupt:
         print(f"dwcosim {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # stdout closed early (`dwcosim params X | head`): stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except DwcosimError as exc:
         what = ("error" if isinstance(exc, InputError) else
                 "simulation failed" if isinstance(exc, SimulationError) else "failed")

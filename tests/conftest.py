@@ -24,6 +24,12 @@ def require(condition: bool, reason: str) -> None:
     pytest.skip(reason)
 
 
+def pytest_configure(config) -> None:
+    """In CI the plugin's own rule agrees with ours: a test that needs ngspice fails without it."""
+    if os.environ.get("CI") and config.pluginmanager.hasplugin("dwcosim"):
+        config.option.dwcosim_simulator = "required"
+
+
 @pytest.fixture(scope="session")
 def shared_dir() -> Path:
     path = Path(os.environ.get("DWCOSIM_SHARED", REPO.parent / "shared")).resolve()

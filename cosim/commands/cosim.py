@@ -126,7 +126,7 @@ def _cmd_cosim(args) -> int:
 
 
 def _require(args, nrmse: float, config=None) -> int:
-    """PASS / FAIL (stderr): against --require-nrmse, which sets the exit status (a miss exits 1), or,
+    """PASS / FAIL (stdout; stderr with --json): against --require-nrmse, which sets the exit status (a miss exits 1), or,
     without it, against the target of the paper's figure this configuration is (informational)."""
     if args.require_nrmse is None:
         from cosim.presets import preset_for
@@ -136,11 +136,11 @@ def _require(args, nrmse: float, config=None) -> int:
             ok = nrmse <= preset.i_write_nrmse_target
             print(f"{'PASS' if ok else 'FAIL'}: i_write NRMSE {nrmse:.4f} {'<=' if ok else '>'} "
                   f"{preset.i_write_nrmse_target:g}, the match {preset.figure} implies (informational: "
-                  "--require-nrmse X sets the exit status)", file=sys.stderr)
+                  "--require-nrmse X sets the exit status)", file=sys.stderr if args.json else sys.stdout)
         return 0
     ok = nrmse <= args.require_nrmse
     print(f"{'PASS' if ok else 'FAIL'}: i_write NRMSE {nrmse:.4f} {'<=' if ok else '>'} {args.require_nrmse:g} "
-          "(--require-nrmse)", file=sys.stderr)
+          "(--require-nrmse)", file=sys.stderr if args.json else sys.stdout)
     return 0 if ok else 1
 
 

@@ -11,7 +11,8 @@
 
 from __future__ import annotations
 
-import sys
+from cosim.output.messages import get_logger
+
 from pathlib import Path
 
 from circuits.render import render_all
@@ -32,7 +33,7 @@ PAPER_CLAIMS = {
 
 
 def _log(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
+    get_logger("demo").info(message)
 
 
 def _block_sections(out: Path, engine) -> tuple[list[Section], bool, dict]:

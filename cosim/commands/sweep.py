@@ -10,6 +10,7 @@ from pathlib import Path
 
 from circuits.params import parse_assignments, spice_number
 from cosim.output.files import to_json, write_json
+from cosim.output.messages import get_logger, progress_wanted
 from circuits.errors import InputError
 
 EXAMPLES = """\
@@ -148,8 +149,7 @@ def _best_decks(run, best: dict, args) -> dict:
     from cosim.sweep.runner import point_tasks
     from cosim.sweep.worker import evaluate_recorded
 
-    if not args.quiet:
-        print(f"  writing the best point's decks to {run.out_dir / 'best' / 'netlists'} ...", file=sys.stderr)
+    get_logger("sweep").info(f"  writing the best point's decks to {run.out_dir / 'best' / 'netlists'} ...")
     point = next(p for p in run.points if p.index == best["point"] and p.sample == best["sample"])
     _, task = next(point_tasks(run.spec, run.engine, [point], run.ngspice))
     out, decks = evaluate_recorded(task, run.out_dir / "best" / "netlists", args.command_line, args.keep_raw,
@@ -182,7 +182,7 @@ def handler(args) -> int:
     try:
         run = run_sweep(spec, Path(args.out), workers=args.workers, dask=args.dask,
                         cache_dir=Path(args.cache) if args.cache else None, engine=args.engine,
-                        progress=not args.quiet, retry_failed=args.retry_failed,
+                        progress=progress_wanted(), retry_failed=args.retry_failed,
                         write=False)
     except KeyboardInterrupt:
         print("dwcosim sweep: interrupted; finished points are cached in the cache directory, "
@@ -294,6 +294,5 @@ def register(sub) -> None:
                    help="with --minimize/--maximize: keep ngspice's binary raw files of the best point's decks "
                         "(DIR/best/netlists/raw/)")
     p.add_argument("--dry-run", action="store_true", help="validate the spec and count points; run nothing")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary (and statistics, best point) as JSON")
     p.set_defaults(func=handler, field_flags={"timeout_s": "--timeout", "block": "--block", "metrics": "--metric"})

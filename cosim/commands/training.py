@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from cosim.output.messages import get_logger
+
 import argparse
 import sys
 from pathlib import Path
@@ -66,7 +68,7 @@ def _dataset(args):
 
 
 def _log(args, msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+    get_logger("training").info(msg)
 
 
 def _check_requirements(args) -> None:

@@ -25,7 +25,6 @@ from __future__ import annotations
 import csv
 import importlib
 import io
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -48,6 +47,9 @@ from cosim.cosimulation.read_path import (READ_PATH_SET, V_SOURCE_RANGE_V, ReadP
                                            neuron_block_for, recalibrated_overrides)
 from cosim.cosimulation.stimulus import HeldStream, source_card
 from cosim.cosimulation.waveform import compare, sample, settling_margins, unsettled_samples
+from cosim.output.messages import get_logger
+
+_LOG = get_logger("cosim")
 
 FEEDBACK = "sgd_feedback"
 R_WRITE_OHM = PAPER.R_write_ohm
@@ -409,6 +411,14 @@ class CosimResult:
     ngspice_s: float
     read_path: dict = field(default_factory=dict)  # what the read path was built with (G_col, noise, ...)
 
+    def to_dataframe(self):
+        """samples.csv as a pandas DataFrame indexed by iteration (units: the column names' suffix,
+        ``_A``, ``_s``; y and Y are in units of the neuron's output)."""
+        from cosim.output.tables import dataframe
+
+        units = {k: k.rsplit("_", 1)[1] for k in (self.samples[0] if self.samples else {}) if k.endswith(("_A", "_s"))}
+        return dataframe(self.samples, units, index="iteration")
+
 
 def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, progress=None,
         data_dir: Path | None = None, timeout_s: float = 3600.0) -> CosimResult:
@@ -749,5 +759,6 @@ def ladder_png(rows: list[dict], config: CosimConfig, path: Path) -> Path:
 
 
 def print_progress(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
+    """A ``progress`` callback: the message to the ``dwcosim.cosim`` logger (INFO)."""
+    _LOG.info(message)
 

@@ -12,7 +12,7 @@ from typing import Sequence
 from circuits.validate import check_timeout
 from circuits.netlist import Analysis, compose
 from cosim.engines.errors import SimulationTimeout
-from cosim.engines.log import classify_failure
+from cosim.engines.log import classify_failure, log_run
 from cosim.engines.rawfile import RawFileError, read_raw
 from cosim.engines.result import SimulationResult
 from cosim.engines.spinit import INSTALL_HINT, NgspiceNotFound, ngspice_environment
@@ -61,8 +61,9 @@ class BatchEngine:
         expected = sum(1 for a in analyses)
         if proc.returncode != 0 or len(plots) < expected:
             raise classify_failure(log)
-        return SimulationResult(plots=plots, log=log, engine=self.name,
-                                elapsed_s=time.perf_counter() - start)
+        elapsed = time.perf_counter() - start
+        log_run(self.name, circuit, analyses, elapsed)
+        return SimulationResult(plots=plots, log=log, engine=self.name, elapsed_s=elapsed)
 
     def close(self) -> None:
         """Nothing to release (one process per run)."""

@@ -71,3 +71,14 @@ def classify_failure(log: str, what: str = "simulation") -> SimulationError:
         return NetlistError(f"ngspice refused the netlist of the {what}", lines, log)
     tail = "\n".join(f"    {l}" for l in log.strip().splitlines()[-8:])
     return SimulationError(f"{what} produced no results; last lines of the ngspice log:\n{tail}", log)
+
+
+def log_run(engine: str, circuit: str, analyses, elapsed_s: float) -> None:
+    """One DEBUG line per finished simulation (``dwcosim --verbose``): engine, title, analyses, time."""
+    from cosim.output.messages import get_logger
+
+    logger = get_logger("engines")
+    if logger.isEnabledFor(10):  # logging.DEBUG; build the line only when it is shown
+        title = circuit.split("\n", 1)[0].lstrip("* ").strip()[:90]
+        kinds = ", ".join(type(a).__name__.lower() for a in analyses)
+        logger.debug(f"ngspice ({engine}): {title} [{kinds}] {elapsed_s * 1e3:.1f} ms")

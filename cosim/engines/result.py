@@ -69,11 +69,37 @@ class SimulationResult:
             raise KeyError(f"no vector {name!r}; have: {', '.join(sorted(vectors))}")
         return vectors[key]
 
-    def plot(self, kind: str) -> Plot:
+    def analysis(self, kind: str) -> Plot:
+        """The vectors of the ``kind`` analysis (op, dc, tran, ac, noise)."""
         for p in self.plots:
             if p.kind == kind:
                 return p
         raise KeyError(f"no {kind} analysis in this result; have {[p.kind for p in self.plots]}")
+
+    def plot(self, kind: str) -> Plot:
+        """The same as :meth:`analysis` (it selects; :meth:`draw` draws)."""
+        return self.analysis(kind)
+
+    def draw(self, *names: str, ax=None, kind: str | None = None):
+        """Draw vectors (default: every node voltage outside subcircuits) against the analysis' axis
+        (sweep, time or frequency) on ``ax`` (a new figure if None); returns the axes."""
+        vectors = (self.analysis(kind) if kind else self.plots[-1]).vectors
+        axis = next((n for n in ("sweep", "time", "frequency") if n in vectors), None)
+        if axis is None:
+            raise ValueError("this analysis has no sweep axis to draw against (an operating point?)")
+        names = names or tuple(n for n in sorted(vectors) if n.startswith("v(") and "." not in n and "#" not in n)
+        if ax is None:
+            from cosim.output.plotting import new_figure
+
+            _, ax = new_figure()
+        for name in names:
+            key = normalise_name(name)
+            if key not in vectors:
+                raise KeyError(f"no vector {name!r}; have: {', '.join(sorted(vectors))}")
+            ax.plot(np.real(vectors[axis]), np.real(vectors[key]), label=key)
+        ax.set_xlabel(axis)
+        ax.legend(fontsize=8)
+        return ax
 
 
 def plot_kind(plot_name: str, vectors=()) -> str:

@@ -28,7 +28,7 @@ from typing import Sequence
 from circuits.validate import check_timeout
 from circuits.netlist import Analysis, compose
 from cosim.engines.errors import EngineCrash, SimulationTimeout
-from cosim.engines.log import analysis_aborted, classify_failure
+from cosim.engines.log import analysis_aborted, classify_failure, log_run
 from cosim.engines.result import Plot, SimulationResult, normalise_name, plot_kind
 from cosim.engines.spinit import ONE_THREAD, ngspice_environment
 
@@ -349,6 +349,7 @@ class SharedEngine:
         plots = [Plot(kind=k, vectors=v) for k, v in payload]
         if len(plots) < len(analyses):
             raise classify_failure(log)
+        log_run(self.name, circuit, analyses, elapsed)
         return SimulationResult(plots=plots, log=log, engine=self.name, elapsed_s=elapsed)
 
     def close(self) -> None:

@@ -274,7 +274,11 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None
     if workers is None:
         workers = min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     workers = max(1, min(workers, len(metrics)))
-    if workers == 1 or len(metrics) < PARALLEL_PLOTS_FROM or "fork" not in multiprocessing.get_all_start_methods():
+    # Fork only a single-threaded process: a lock another thread holds would stay locked in the child.
+    import threading
+
+    if (workers == 1 or len(metrics) < PARALLEL_PLOTS_FROM or threading.active_count() > 1
+            or "fork" not in multiprocessing.get_all_start_methods()):
         return _write_plots_of(run, metrics, plot_dir)
     import cosim.output.plotting  # noqa: F401  (matplotlib imported once, before the fork)
 

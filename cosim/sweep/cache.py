@@ -27,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -114,8 +113,10 @@ class ResultCache:
             raise InputError(f"cache entry {path} is invalid ({problem}) and cannot be moved "
                              f"aside ({exc}); remove it") from None
         self.invalid += 1
-        print(f"dwcosim sweep: cache entry {path} is invalid ({problem}); moved it to {aside}, "
-              "its point is computed again", file=sys.stderr)
+        from cosim.output.messages import get_logger
+
+        get_logger("sweep").warning(f"dwcosim sweep: cache entry {path} is invalid ({problem}); moved it to "
+                                    f"{aside}, its point is computed again")
 
     def put(self, key: str, record: dict) -> bool:
         """Store ``record`` if its status is cacheable; returns whether it was stored."""

@@ -17,11 +17,12 @@ import weakref
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Sequence
 
 from circuits.errors import InputError
 from circuits.validate import check_int
 from cosim.engines.version import ngspice_version, prefetch_ngspice_version
+from cosim.output.messages import get_logger
 from cosim.sweep.cache import ResultCache, cache_key, default_cache_dir
 from cosim.sweep.progress import Progress
 from cosim.sweep.spec import Point, SweepSpec
@@ -73,6 +74,9 @@ def worker_cpus(n: int) -> list[int] | None:
         return None
     allowed = sorted(os.sched_getaffinity(0))
     return allowed[:n] if n < len(allowed) else None
+
+
+_LOG = get_logger("sweep")
 
 
 class LocalBackend:
@@ -245,6 +249,15 @@ class SweepRun:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    def to_dataframe(self, metrics: Sequence[str] | None = None):
+        """The results.csv table as a pandas DataFrame, one row per point (``metrics``: these,
+        default the spec's or every reported one); units in ``attrs["units"]``."""
+        from cosim.output.tables import dataframe
+        from cosim.sweep.analysis import column_units, rows, selected_metrics
+
+        metrics = list(metrics) if metrics is not None else selected_metrics(self)
+        return dataframe(rows(self, metrics), column_units(self, metrics), index="point")
 
     def summary(self) -> dict:
         statuses: dict[str, int] = {}
@@ -439,6 +452,9 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, workers: int | None = None, das
                         f"worker ngspice ({record['ngspice']}) differs from the client's ({version})"))
                 cache.put(key, record)
                 for i in by_key[key]:
+                    _LOG.debug(f"point {points[i].index}: {record['status']}, {record.get('wall_s') or 0:.3f} s"
+                               + (f" ({(record.get('error') or '').strip().splitlines()[0][:120]})"
+                                  if record.get("error") else ""))
                     records[i] = record
                     run.computed += 1
                     bar.update(failed=record["status"] != "ok")

@@ -18,7 +18,6 @@ import gzip
 import hashlib
 import math
 import os
-import sys
 import urllib.error
 import urllib.request
 import zlib
@@ -327,15 +326,19 @@ def _download(url: str, timeout_s: float) -> bytes:
 def fetch_mnist(dest: Path | None = None, *, mirrors: Iterable[str] | None = None,
                 expected_sha256: Mapping[str, str] = STANDARD_SHA256, force: bool = False,
                 timeout_s: float = 60.0,
-                log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr)
-                ) -> dict[str, str]:
+                log: Callable[[str], None] | None = None) -> dict[str, str]:
     """Download the standard files into ``dest`` (default ``<cache>/mnist``).
 
     Each ``<name>.gz`` is fetched from the first mirror that serves it, decompressed,
     its SHA-256 checked against ``expected_sha256[name]``, and written uncompressed
     atomically as ``dest/<name>``. Files already present with the right sum are kept.
-    Returns {name: status}. Raises FetchError (nothing half-written) on failure.
+    Returns {name: status}. Raises FetchError (nothing half-written) on failure. ``log``: where the
+    progress lines go (default the ``dwcosim.training`` logger).
     """
+    if log is None:  # default: the dwcosim.training logger (INFO)
+        from cosim.output.messages import get_logger
+
+        log = get_logger("training").info
     dest = Path(dest) if dest is not None else cache_dir() / "mnist"
     mirrors = tuple(mirrors) if mirrors else mirrors_from_env()
     for base in mirrors:

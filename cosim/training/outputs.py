@@ -76,26 +76,44 @@ def reference_figures(summary: dict) -> dict[str, bytes]:
             "paper_comparison.png": table_png}
 
 
-def epochs_csv(summary: dict) -> str:
+def epochs_table(summary: dict) -> tuple[list[dict], dict[str, str]]:
     """One row per epoch: accuracies (%) and the write energy of the epoch at each pulse width (J);
-    with a circuit-in-the-loop summary also the ideal run's accuracies beside them."""
-    import csv
-
+    with a circuit-in-the-loop summary also the ideal run's accuracies. Returns (rows, units)."""
     hw = summary.get("hardware", {})
     pulses = list(summary["energy_per_epoch_J"])
-    header = ["epoch", "train_accuracy [%]", "test_accuracy [%]"]
-    columns = [summary["train_accuracy"], summary["test_accuracy"]]
+    columns = {"train_accuracy": summary["train_accuracy"], "test_accuracy": summary["test_accuracy"]}
     if "ideal_train_accuracy" in hw:
-        header += ["ideal_train_accuracy [%]", "ideal_test_accuracy [%]"]
-        columns += [hw["ideal_train_accuracy"], hw["ideal_test_accuracy"]]
-    header += [f"write_energy_{p} [J]" for p in pulses]
+        columns.update(ideal_train_accuracy=hw["ideal_train_accuracy"], ideal_test_accuracy=hw["ideal_test_accuracy"])
+    rows = []
+    for k in range(len(summary["train_accuracy"])):
+        row = {"epoch": k + 1, **{name: 100 * float(c[k]) for name, c in columns.items()}}
+        row.update({f"write_energy_{p}": float(summary["energy_per_epoch_J"][p][k]) for p in pulses})
+        rows.append(row)
+    units = {**{name: "%" for name in columns}, **{f"write_energy_{p}": "J" for p in pulses}}
+    return rows, units
+
+
+def epochs_csv(summary: dict) -> str:
+    """epochs.csv: :func:`epochs_table` with the units in the headers."""
+    import csv
+
+    rows, units = epochs_table(summary)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(header)
-    for k in range(len(summary["train_accuracy"])):
-        writer.writerow([k + 1, *(f"{100 * c[k]:.4f}" for c in columns),
-                         *(f"{summary['energy_per_epoch_J'][p][k]:.6g}" for p in pulses)])
+    writer.writerow([f"{k} [{units[k]}]" if k in units else k for k in rows[0]])
+    for row in rows:
+        writer.writerow([f"{v:.6g}" if k.startswith("write_energy") else (f"{v:.4f}" if isinstance(v, float) else v)
+                         for k, v in row.items()])
     return buf.getvalue()
+
+
+def epochs_dataframe(summary: dict):
+    """:func:`epochs_table` as a pandas DataFrame indexed by epoch (units in ``attrs["units"]``);
+    ``summary``: train.json's content (as :func:`train_and_write` returns it)."""
+    from cosim.output.tables import dataframe
+
+    rows, units = epochs_table(summary)
+    return dataframe(rows, units, index="epoch")
 
 
 def train_and_write(data, config, out: Path, progress=None, result=None) -> tuple[dict, list[str]]:

@@ -24,7 +24,6 @@ a zero pixel neither contributes to z nor receives an update, so this is exact).
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -335,8 +334,11 @@ def train_numpy_baseline(x_train: np.ndarray, y_train: np.ndarray,
 
 
 def console_progress(stream=None, every: int | None = None):
-    """A ``progress`` callback printing "epoch k/N train .. test .." to stderr."""
-    stream = stream or sys.stderr
+    """A ``progress`` callback reporting "epoch k/N train .. test ..": to ``stream`` when given, else
+    to the ``dwcosim.training`` logger (INFO)."""
+    from cosim.output.messages import get_logger
+
+    log = get_logger("training")
 
     def report(epoch: int, total: int, train_acc: float, test_acc: float) -> None:
         step = every or max(1, total // 20)
@@ -346,6 +348,9 @@ def console_progress(stream=None, every: int | None = None):
                 text += f": train {100 * train_acc:.2f} %"
             if test_acc == test_acc:
                 text += f"  test {100 * test_acc:.2f} %"
-            print(text, file=stream, flush=True)
+            if stream is None:
+                log.info(text)
+            else:
+                print(text, file=stream, flush=True)
     return report
 
