@@ -35,6 +35,13 @@ def test_local_sweep_writes_csv_json_and_plots(local_run):
     assert by[(60, 10)]["supply_current_A"] / by[(60, 2)]["supply_current_A"] == pytest.approx(5, rel=0.05)
     assert (out / "plots" / "lambda_circuit_heatmap.png").stat().st_size > 1000
     assert (out / "plots" / "lambda_circuit_vs_w_in.png").is_file()
+    # two-axis grid: the heat map and the curves against the first axis; the second axis' view on request
+    assert not (out / "plots" / "lambda_circuit_vs_i_bias.png").exists()
+    from cosim.sweep.analysis import write_plots
+
+    more = write_plots(run, ["lambda_circuit"], out / "all_views", all_views=True)
+    assert {p.name for p in more} == {"lambda_circuit_vs_w_in.png", "lambda_circuit_vs_i_bias.png",
+                                      "lambda_circuit_heatmap.png"}
     assert not list(out.rglob("*.tmp"))
 
 

@@ -195,7 +195,7 @@ def handler(args) -> int:
             best = analysis.select_best(run, args.best, objective, maximize=bool(args.maximize))
         if best is not None:
             best["decks"] = _best_decks(run, best, args)
-        doc = analysis.write_outputs(run, plots=not args.no_plots,
+        doc = analysis.write_outputs(run, plots=not args.no_plots, all_plots=args.all_plots,
                                      extra={"best": best} if objective else None)
         if objective:
             write_json(run.out_dir / "best.json", best)
@@ -289,7 +289,11 @@ def register(sub) -> None:
     p.add_argument("--minimize", metavar="METRIC", help="print the point with the smallest METRIC "
                    "(within --best constraints) and the command that renders its netlist")
     p.add_argument("--maximize", metavar="METRIC", help="as --minimize, largest METRIC")
-    p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    plots = p.add_mutually_exclusive_group()
+    plots.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    plots.add_argument("--all-plots", action="store_true",
+                       help="on a two-axis grid also plot each metric against the second axis (by default the "
+                            "heat map and the curves against the first axis show it)")
     p.add_argument("--keep-raw", action="store_true",
                    help="with --minimize/--maximize: keep ngspice's binary raw files of the best point's decks "
                         "(DIR/best/netlists/raw/)")

@@ -258,14 +258,17 @@ _PLOT_RUN = None  # the run a forked plot worker draws from (inherited, never pi
 
 
 def _plot_worker(args) -> list[str]:
-    metrics, plot_dir = args
-    return [str(p) for p in _write_plots_of(_PLOT_RUN, metrics, Path(plot_dir))]
+    metrics, plot_dir, all_views = args
+    return [str(p) for p in _write_plots_of(_PLOT_RUN, metrics, Path(plot_dir), all_views)]
 
 
-def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None = None) -> list[Path]:
-    """The sweep's plots (one or more per metric: :func:`_write_plots_of`). With several metrics
-    they are drawn in forked processes, ``workers`` of them (default: the CPUs this process may
-    use, at most 4): drawing is CPU-bound matplotlib work, about 60 ms a figure."""
+def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None = None,
+                all_views: bool = False) -> list[Path]:
+    """The sweep's plots (one or more per metric: :func:`_write_plots_of`; ``all_views``: on a
+    two-axis grid also each metric against the second axis, which the heat map and the first
+    axis' curves already show). With several metrics they are drawn in forked processes,
+    ``workers`` of them (default: the CPUs this process may use, at most 4): drawing is CPU-bound
+    matplotlib work, 60-170 ms a figure."""
     global _PLOT_RUN
     import multiprocessing
     import os
@@ -279,10 +282,10 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None
 
     if (workers == 1 or len(metrics) < PARALLEL_PLOTS_FROM or threading.active_count() > 1
             or "fork" not in multiprocessing.get_all_start_methods()):
-        return _write_plots_of(run, metrics, plot_dir)
+        return _write_plots_of(run, metrics, plot_dir, all_views)
     import cosim.output.plotting  # noqa: F401  (matplotlib imported once, before the fork)
 
-    chunks = [(metrics[k::workers], str(plot_dir)) for k in range(workers)]
+    chunks = [(metrics[k::workers], str(plot_dir), all_views) for k in range(workers)]
     _PLOT_RUN = run
     try:
         with multiprocessing.get_context("fork").Pool(workers) as pool:
@@ -292,7 +295,7 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None
     return [Path(f) for files in done for f in files]
 
 
-def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
+def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path, all_views: bool = False) -> list[Path]:
     from cosim.output.plotting import axis_label, new_figure, save_figure
 
     files: list[Path] = []
@@ -326,12 +329,13 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
             ax.set_title(f"{spec.label}: Monte-Carlo mismatch, {len(run.points)} samples")
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=8)
-            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_hist.png", curves_csv=True))
+            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_hist.png", dpi=100, curves_csv=True))
         return files
     axes = spec.axes
     for m in metrics:
         y = np.array([_value(r, m) for r in run.records])
-        for axis in axes:
+        line_axes = axes if all_views or len(axes) != 2 or spec.method != "grid" else axes[:1]
+        for axis in line_axes:
             x = np.array([p.swept[axis.name] for p in run.points])
             fig, ax = new_figure()
             others = [a for a in axes if a.name != axis.name]
@@ -352,7 +356,7 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
             ax.set_xlabel(axis_label(axis.name, punit.get(axis.name), ax.xaxis))
             ax.set_ylabel(axis_label(m, units.get(m), ax.yaxis))
             ax.set_title(f"{spec.label}: {m} vs {axis.name}")
-            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_vs_{_safe(axis.name)}.png", curves_csv=True))
+            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_vs_{_safe(axis.name)}.png", dpi=100, curves_csv=True))
         if len(axes) == 2:
             a1, a2 = axes
             fig, ax = new_figure()
@@ -384,7 +388,7 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
                 ax.set_xlabel(axis_label(a1.name, punit.get(a1.name), ax.xaxis))
                 ax.set_ylabel(axis_label(a2.name, punit.get(a2.name), ax.yaxis))
             ax.set_title(f"{spec.label}: {m}")
-            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_heatmap.png"))
+            files.append(save_figure(fig, plot_dir / f"{_safe(m)}_heatmap.png", dpi=100))
     return files
 
 
@@ -419,8 +423,9 @@ def results_document(run, metrics: Sequence[str]) -> dict:
     return doc
 
 
-def write_outputs(run, plots: bool = True, extra: dict | None = None) -> dict:
-    """Check metric names, then write results.csv, results.json and PNGs (each atomically)."""
+def write_outputs(run, plots: bool = True, extra: dict | None = None, all_plots: bool = False) -> dict:
+    """Check metric names, then write results.csv, results.json and PNGs (each atomically);
+    ``all_plots``: every view (:func:`write_plots`)."""
     metrics = selected_metrics(run)
     doc = results_document(run, metrics)  # may refuse unknown yield metrics: before any write
     if extra:
@@ -429,7 +434,7 @@ def write_outputs(run, plots: bool = True, extra: dict | None = None) -> dict:
     write_json(run.out_dir / "results.json", doc)
     if plots and metrics and any(r and r["status"] == "ok" for r in run.records):
         start = time.perf_counter()
-        doc["plots"] = [str(p) for p in write_plots(run, metrics, run.out_dir / "plots")]
+        doc["plots"] = [str(p) for p in write_plots(run, metrics, run.out_dir / "plots", all_views=all_plots)]
         doc["plots_wall_s"] = time.perf_counter() - start  # what the user waits for beyond the simulation
         write_json(run.out_dir / "results.json", doc)  # again, now with the plots and their time
     return doc
