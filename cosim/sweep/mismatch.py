@@ -39,6 +39,7 @@ import numpy as np
 
 from circuits.errors import ParameterError
 
+from circuits import mosfet_lines
 from circuits.params import Param, parse_number, spice_number
 
 # Coefficients are given in the units designers quote them in.
@@ -55,13 +56,8 @@ MISMATCH_PARAMS = (
 )
 MISMATCH_SCHEMA = {p.name: p for p in MISMATCH_PARAMS}
 
-# Model names of the PTM card (models/ptm65nm_bulk.lib); .model cards found in
-# the circuit or its .include files extend this.
-KNOWN_MODELS = {"ptm65n": "n", "ptm65p": "p"}
-
-_MODEL_CARD = re.compile(r"^\s*\.model\s+([a-z0-9_.]+)\s+(nmos|pmos)\b", re.I | re.M)
-_INCLUDE = re.compile(r"^\s*\.(?:include|lib)\s+(\S+)", re.I | re.M)
-_ASSIGN = re.compile(r"([a-z_][a-z0-9_]*)\s*=\s*(\S+)", re.I)
+# MOSFET lines are found and rewritten as the global corner shifts do (circuits.mosfet_lines).
+KNOWN_MODELS = mosfet_lines.KNOWN_MODELS
 
 
 @dataclass(frozen=True)
@@ -129,34 +125,10 @@ def draw_device(model: MismatchModel, seed: int, device: str, kind: str, w: floa
     return DeviceDraw(device, kind, w, l, mult, float(sigma_vt * z_vt), float(mulu0))
 
 
-def _join_continuations(text: str) -> list[str]:
-    lines: list[str] = []
-    for line in text.splitlines():
-        if line.startswith("+") and lines:
-            lines[-1] = lines[-1].rstrip() + " " + line[1:].strip()
-        else:
-            lines.append(line)
-    return lines
-
-
-def _model_kinds(text: str, base_dir: Path | None) -> dict[str, str]:
-    kinds = dict(KNOWN_MODELS)
-    sources = [text]
-    for match in _INCLUDE.finditer(text):
-        path = Path(match.group(1).strip("'\""))
-        if not path.is_absolute() and base_dir is not None:
-            path = base_dir / path
-        if path.is_file():
-            sources.append(path.read_text(errors="replace"))
-    for source in sources:
-        for name, kind in _MODEL_CARD.findall(source):
-            kinds[name.lower()] = kind.lower()[0]
-    return kinds
-
-
-def _is_element(line: str, letter: str) -> bool:
-    s = line.lstrip()
-    return bool(s) and s[0].lower() == letter and not s.startswith(("*", "."))
+_join_continuations = mosfet_lines.join_continuations
+_model_kinds = mosfet_lines.model_kinds
+_is_element = mosfet_lines.is_element
+_ASSIGN = mosfet_lines.ASSIGNMENT
 
 
 def _subckt_ref(tokens: list[str]) -> int:
@@ -227,17 +199,15 @@ def apply_mismatch(circuit: str, model: MismatchModel, seed: int,
     copies: dict[str, list[str]] = {name: [] for name in subckts}
 
     def mos_line(line: str, device: str) -> str:
-        toks = line.split()
-        if len(toks) < 6:
-            raise ParameterError(f"mismatch: MOSFET line {line.strip()!r} has too few fields")
-        model_name = toks[5].lower()
-        if model_name not in kinds:
-            raise ParameterError(f"mismatch: device {device}: model {model_name!r} is not a known "
-                                 f"NMOS/PMOS model (known: {', '.join(sorted(kinds))})")
-        params = {k.lower(): v for k, v in _ASSIGN.findall(" ".join(toks[6:]))}
+        try:
+            kind = mosfet_lines.mosfet_model(line, kinds, device)
+        except ParameterError as exc:
+            raise ParameterError(f"mismatch: {exc}") from None
+        params = mosfet_lines.instance_values(line)
         for forbidden in ("delvto", "mulu0"):
             if forbidden in params:
-                raise ParameterError(f"mismatch: device {device} already sets {forbidden}")
+                raise ParameterError(f"mismatch: device {device} already sets {forbidden} (mismatch is applied "
+                                     "to the rendered circuit, before the corner's global shifts)")
         try:
             w = parse_number(params["w"], f"{device} w")
             l = parse_number(params["l"], f"{device} l")
@@ -248,7 +218,7 @@ def apply_mismatch(circuit: str, model: MismatchModel, seed: int,
         except ParameterError as exc:
             raise ParameterError(f"mismatch: device {device}: W, L and m must be plain numbers "
                                  f"({exc})") from None
-        d = draw_device(model, seed, device, kinds[model_name], w, l, mult)
+        d = draw_device(model, seed, device, kind, w, l, mult)
         draws.append(d)
         return (f"{line.rstrip()} delvto={spice_number(d.delvto, 'delvto')} "
                 f"mulu0={spice_number(d.mulu0, 'mulu0')}")
