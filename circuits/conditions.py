@@ -39,8 +39,10 @@ against published measured corner lots of another process:
   resistance, junction and gate leakage. Within-die mismatch is separate (Monte-Carlo,
   ``cosim.sweep.mismatch``) and adds to the corner shifts.
 
-At W = 60 nm, L = 80 nm, |Vgs| = |Vds| = 1.1 V these shifts give NMOS / PMOS on-currents of
-+6.4 % / +13 % (FF) and -6.2 % / -12 % (SS) against TT (tests/test_conditions.py measures them).
+At W = 60 nm, L = 80 nm, |Vgs| = |Vds| = 1.1 V (27 C) these shifts give NMOS / PMOS on-currents of
++6.4 % / +10.9 % (FF) and -6.2 % / -10.4 % (SS) against TT (48.6 uA / 15.7 uA); FS and SF mix them
+(tests/test_conditions.py measures them). Temperature moves them more: NMOS 59.3 / 48.6 / 32.7 uA,
+PMOS 31.7 / 15.7 / 7.4 uA at -40 / 27 / 125 C.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
 
-from circuits.errors import ParameterError
+from circuits.errors import InputError, ParameterError
 from circuits.mosfet_lines import is_element, join_continuations, model_kinds, mosfet_model, shift_mosfet
 from circuits.params import spice_number
 from circuits.validate import check_choice, check_real
@@ -62,6 +64,10 @@ TEMP_DEFAULT_C = 27.0
 TEMP_RANGE_C = (-40.0, 125.0)
 #: The temperatures the report shows every block's checks at (C).
 REPORT_TEMPS_C = (-40.0, 27.0, 125.0)
+#: The names of the conditions where parameters are given (sweep axes, fixed values).
+CONDITION_NAMES = ("temp_C", "corner")
+#: Their units (as a block parameter's unit is shown).
+CONDITION_UNITS = MappingProxyType({"temp_C": "C", "corner": ""})
 #: 0 C in kelvin (what ngspice adds to .temp).
 ZERO_C_K = 273.15
 
@@ -163,7 +169,7 @@ class Conditions:
     def from_mapping(cls, data: Mapping | None) -> "Conditions":
         """From ``{"temp_C": ..., "corner": ...}`` (either may be missing; None: the defaults)."""
         data = dict(data or {})
-        unknown = set(data) - {"temp_C", "corner"}
+        unknown = set(data) - set(CONDITION_NAMES)
         if unknown:
             raise ParameterError(f"operating conditions are temp_C and corner, not {', '.join(sorted(unknown))}")
         return cls(**data)
@@ -216,6 +222,21 @@ def conditions_in(circuit: str) -> Conditions | None:
     """The conditions :func:`apply_conditions` wrote into ``circuit``, or None."""
     found = _MARKER_LINE.search(circuit)
     return None if found is None else Conditions(float(found.group(1)), found.group(2))
+
+
+def has_mosfets(circuit: str) -> bool:
+    """Whether ``circuit`` has a MOSFET instance (the only devices temperature and corner act on)."""
+    return any(is_element(line, "m") for line in circuit.splitlines())
+
+
+def check_effective(circuit: str, conditions: Conditions) -> None:
+    """Refuse conditions off 27 C / TT for a circuit they cannot change (no MOSFET: resistors,
+    capacitors and behavioural models have no temperature or corner dependence here)."""
+    if not conditions.nominal and not has_mosfets(circuit):
+        field = "temp_C" if conditions.temp_C != TEMP_DEFAULT_C else "corner"
+        raise InputError(f"{conditions.label()} would change nothing: the circuit simulated has no MOSFET "
+                         "(resistors, capacitors and the behavioural models have no temperature or corner "
+                         "dependence in dwcosim)", field)
 
 
 def apply_conditions(circuit: str, conditions: Conditions, base_dir: Path | None = None) -> str:

@@ -15,6 +15,7 @@ from typing import Mapping
 
 import jinja2
 
+from circuits.conditions import NOMINAL, Conditions, apply_conditions
 from circuits.model_cards import MODEL_FILE_NAME, model_card_path
 from circuits.netlist import Analysis, Op, compose
 from circuits.params import spice_comment, spice_identifier, spice_number, spice_path
@@ -118,7 +119,7 @@ def _derived(block: Block, values: Mapping[str, float]) -> dict:
 
 
 def _context(block: Block, values: Mapping[str, float], models: str, kind: str,
-             provenance: Provenance | None = None) -> dict:
+             provenance: Provenance | None = None, conditions: Conditions | None = None) -> dict:
     subckt_text = render_subckt(block, values)
     for text in (block.title, block.summary):
         if "\n" in text:
@@ -142,6 +143,7 @@ def _context(block: Block, values: Mapping[str, float], models: str, kind: str,
         "git_commit": spice_comment((provenance or Provenance()).git_commit or "") or None,
         "ngspice": spice_comment((provenance or Provenance()).ngspice or "") or None,
         "version": __version__,
+        "conditions": spice_comment(conditions.text()) if conditions is not None else None,
         "param_rows": [(p.name, spice_number(values[p.name]), p.unit, p.description) for p in block.params],
     }
 
@@ -178,7 +180,8 @@ def _harness_analyses(block: Block, values: Mapping[str, float]) -> tuple[Analys
 
 
 def render(block_name: str, overrides: Mapping[str, object] | None = None, kind: str = "testbench",
-           include_dir: Path | None = None, provenance: Provenance | None = None) -> Netlist:
+           include_dir: Path | None = None, provenance: Provenance | None = None,
+           conditions: Conditions | None = None) -> Netlist:
     """Render ``block_name`` with validated ``overrides``.
 
     ``kind="block"``: the subcircuit in an operating-point harness (supplies and
@@ -187,6 +190,8 @@ def render(block_name: str, overrides: Mapping[str, object] | None = None, kind:
     relative to that folder (for files), else absolute (for in-process runs).
     ``provenance``: a file for a reviewer (a deck): the header says which command wrote it,
     and the model card is included from the deck's own copy (``models/``) or inlined.
+    ``conditions``: written into the netlist (``.temp``, the corner's shifts) and its header; None for
+    in-process renders, whose engine applies the run's conditions (cosim.engines.conditions).
     """
     block = get_block(block_name)
     values = block.resolve(overrides)
@@ -197,7 +202,9 @@ def render(block_name: str, overrides: Mapping[str, object] | None = None, kind:
         template, analyses = block.testbench, tuple(block.testbench_analyses(values))
     else:
         raise ValueError(f"kind must be 'block' or 'testbench', not {kind!r}")
-    text = _ENV.get_template(template).render(**_context(block, values, models, kind, provenance))
+    text = _ENV.get_template(template).render(**_context(block, values, models, kind, provenance, conditions))
+    if conditions is not None:
+        text = apply_conditions(text, conditions)
     return Netlist(block=block.name, kind=kind, circuit=text, analyses=analyses, values=values)
 
 
@@ -205,14 +212,16 @@ def file_name(block_name: str, kind: str) -> str:
     return f"{block_name}.cir" if kind == "block" else f"{block_name}_tb.cir"
 
 
-def render_all(provenance: Provenance) -> dict[str, str]:
-    """Every registered block at its defaults and its testbench, as decks: file name -> text."""
+def render_all(provenance: Provenance, conditions: Conditions = NOMINAL) -> dict[str, str]:
+    """Every registered block at its defaults and its testbench, as decks at ``conditions``: file
+    name -> text."""
     from circuits.registry import all_blocks
 
     files = {}
     for block in all_blocks():
         for kind in ("block", "testbench"):
-            files[file_name(block.name, kind)] = render(block.name, None, kind, provenance=provenance).text()
+            files[file_name(block.name, kind)] = render(block.name, None, kind, provenance=provenance,
+                                                            conditions=conditions).text()
     return files
 
 

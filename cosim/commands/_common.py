@@ -16,3 +16,38 @@ def add_keep_raw_option(parser) -> None:
     parser.add_argument("--keep-raw", action="store_true",
                         help="keep ngspice's binary raw file of every simulation (DIR/netlists/raw/NAME.raw, "
                              "beside the decks; readable by any raw-file reader)")
+
+
+def add_conditions_options(parser) -> None:
+    """``--temp C`` and ``--corner NAME``: the operating conditions of every simulation the command
+    runs (circuits.conditions; checked, exit 2 naming the flag, before anything is simulated)."""
+    from circuits.conditions import CORNERS, TEMP_DEFAULT_C, TEMP_RANGE_C
+
+    lo, hi = TEMP_RANGE_C
+    parser.add_argument("--temp", dest="temp_C", default=None, metavar="C",
+                        help=f"temperature in degrees C, {lo:g} .. {hi:g} (default {TEMP_DEFAULT_C:g}: the "
+                             "model card's tnom); written as .temp into every netlist")
+    parser.add_argument("--corner", default=None, metavar="|".join(CORNERS),
+                        help="global process corner (default TT, the card as published; FF/SS/FS/SF are assumed "
+                             "NMOS/PMOS threshold and mobility shifts, see docs/conditions.md)")
+
+
+def conditions_from_args(args):
+    """The :class:`circuits.conditions.Conditions` of ``--temp``/``--corner`` (InputError naming
+    ``temp_C`` or ``corner``, which the CLI shows as the flag)."""
+    from circuits.conditions import TEMP_DEFAULT_C, Conditions
+    from circuits.errors import InputError
+    from circuits.params import parse_number
+
+    raw = getattr(args, "temp_C", None)
+    if raw is None:
+        temp = TEMP_DEFAULT_C
+    else:
+        try:
+            temp = parse_number(str(raw), "temp_C")
+        except InputError:
+            from circuits.conditions import TEMP_RANGE_C
+
+            raise InputError(f"must be a number of degrees C in [{TEMP_RANGE_C[0]:g}, {TEMP_RANGE_C[1]:g}], "
+                             f"got {raw!r}", "temp_C") from None
+    return Conditions(temp, getattr(args, "corner", None) or "TT")

@@ -10,7 +10,8 @@ from pathlib import Path
 from circuits.params import parse_assignments, spice_number
 from circuits.registry import all_blocks, get_block
 from circuits.render import file_name, render, render_all
-from cosim.commands._common import add_engine_option, add_keep_raw_option
+from cosim.commands._common import (add_conditions_options, add_engine_option, add_keep_raw_option,
+                                   conditions_from_args)
 from cosim.output.files import to_json, write_json
 
 SET_HELP = ("override a block parameter, NAME=VALUE with SI units implied by the parameter "
@@ -44,6 +45,7 @@ def _cmd_netlist(args) -> int:
     from cosim.output.files import write_deck
 
     out = Path(args.out)
+    conditions = conditions_from_args(args)
     if not model_card_path().is_file():
         raise InputError(f"the model card {model_card_path()} is missing: reinstall dwcosim", "inline_models")
     # --check compares with what the same command without --check wrote
@@ -52,13 +54,13 @@ def _cmd_netlist(args) -> int:
     if args.all:
         if args.block or args.set or args.testbench:
             raise InputError("--all renders every block at its defaults; give no BLOCK, --set or --testbench")
-        files = render_all(provenance)  # everything rendered before anything is written
+        files = render_all(provenance, conditions)  # everything rendered before anything is written
     else:
         if not args.block:
             raise InputError("give a BLOCK name or --all (blocks: "
                              + ", ".join(b.name for b in all_blocks()) + ")")
         kind = "testbench" if args.testbench else "block"
-        netlist = render(args.block, parse_assignments(args.set), kind, provenance=provenance)
+        netlist = render(args.block, parse_assignments(args.set), kind, provenance=provenance, conditions=conditions)
         files = {file_name(args.block, kind): netlist.text()}
     if args.check:
         expected = dict(files) if args.inline_models else {**files, DECK_MODEL_PATH: model_card_path().read_text()}
@@ -75,15 +77,18 @@ def _cmd_netlist(args) -> int:
 def _cmd_characterize(args) -> int:
     from cosim.characterize import characterize
     from cosim.engines import get_engine
+    from cosim.engines.conditions import AtConditions
     from cosim.engines.recorder import DeckRecorder
 
     overrides = parse_assignments(args.set)
     get_block(args.block).resolve(overrides)  # refuse bad input before starting ngspice
+    conditions = conditions_from_args(args)
     out = Path(args.out)
     with get_engine(args.engine) as engine:
         recorder = DeckRecorder(engine, out / "netlists", args.command_line, args.keep_raw)
-        result = characterize(args.block, recorder, overrides)
+        result = characterize(args.block, AtConditions(recorder, conditions), overrides)
     data = result.as_dict()
+    data["conditions"] = conditions.describe()
     png = result.plot(out) if result.plot else None
     data["figure"] = str(png) if png else None
     data["curves"] = str(png.with_suffix(".csv")) if png else None
@@ -92,7 +97,8 @@ def _cmd_characterize(args) -> int:
     if args.json:
         print(to_json(data))
     else:
-        print(f"{args.block} on the {result.engine} engine:")
+        print(f"{args.block} on the {result.engine} engine at {conditions.label()}"
+              + ("" if conditions.nominal else " (the checks' limits are stated for 27 C, TT)") + ":")
         for key, value in result.metrics.items():
             print(f"  {key:<22} {value:.6g} {result.units.get(key, '')}")
         for check in result.checks:
@@ -120,6 +126,7 @@ def register(sub) -> None:
     p.add_argument("--all", action="store_true", help="every registered block and its testbench at defaults")
     p.add_argument("--testbench", action="store_true", help="write the characterization testbench of BLOCK")
     _add_set(p)
+    add_conditions_options(p)
     p.add_argument("--out", default="netlists", metavar="DIR",
                    help="output directory (default: ./netlists); the model card is copied to DIR/models/ and "
                         "included from there, so the folder runs anywhere with `ngspice -b`")
@@ -136,6 +143,7 @@ def register(sub) -> None:
     p.add_argument("block", metavar="BLOCK", help="registered block name, e.g. diffpair_neuron")
     _add_set(p)
     add_engine_option(p)
+    add_conditions_options(p)
     add_keep_raw_option(p)
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.add_argument("--out", default="dwcosim-out", metavar="DIR",

@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from circuits.params import parse_number
-from cosim.commands._common import add_engine_option, add_keep_raw_option
+from cosim.commands._common import (add_conditions_options, add_engine_option, add_keep_raw_option,
+                                   conditions_from_args)
 from cosim.output.files import to_json
 from circuits.errors import InputError
 from circuits.validate import check_timeout
@@ -19,6 +20,7 @@ def _cmd_closed_loop(args) -> int:
     from cosim.cosimulation import closed_loop as cl
     from circuits.device import pulse_key
     from cosim.engines import get_engine
+    from cosim.engines.conditions import AtConditions
     from cosim.engines.recorder import DeckRecorder
     from cosim.cosimulation.harness import print_progress
 
@@ -32,14 +34,15 @@ def _cmd_closed_loop(args) -> int:
         init_scale=args.init_scale, seed=args.seed, opamp_macro=args.opamp_macro, start=args.start,
         synapse=args.synapse)
     check_timeout(args.timeout, "timeout")  # before the inputs are read and the behaviour extracted
+    conditions = conditions_from_args(args)
     cl.load_inputs(config, args.mnist, args.builtin)  # refuse bad input before ngspice starts
     out = Path(args.out)
     with get_engine(args.engine) as engine:
         recorder = DeckRecorder(engine, out / "netlists", args.command_line, args.keep_raw)
-        res = cl.run(config, recorder, mnist=args.mnist, builtin=args.builtin, progress=print_progress,
+        res = cl.run(config, AtConditions(recorder, conditions), mnist=args.mnist, builtin=args.builtin, progress=print_progress,
                      timeout_s=args.timeout)
-    paths = cl.write_outputs(res, out, decks=recorder.summary())
-    data = {**cl.summary(res), "decks": recorder.summary()}
+    paths = cl.write_outputs(res, out, decks=recorder.summary(), conditions=conditions.describe())
+    data = {**cl.summary(res), "decks": recorder.summary(), "conditions": conditions.describe()}
     if args.json:
         print(to_json(data))
     else:
@@ -102,6 +105,7 @@ def register(sub) -> None:
     p.add_argument("--timeout", type=float, default=7200.0, metavar="SECONDS",
                    help="ngspice time limit in seconds (default 7200)")
     add_engine_option(p)
+    add_conditions_options(p)
     add_keep_raw_option(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--out", default="dwcosim-closed-loop", metavar="DIR",

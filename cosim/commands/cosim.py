@@ -9,7 +9,9 @@ from pathlib import Path
 from circuits.errors import InputError
 from circuits.params import parse_assignments, parse_number
 from circuits.validate import check_int, check_real
-from cosim.commands._common import add_engine_option, add_keep_raw_option
+from cosim.commands._common import (add_conditions_options, add_engine_option, add_keep_raw_option,
+                                   conditions_from_args)
+from cosim.engines.conditions import AtConditions
 from cosim.engines.recorder import DeckRecorder
 from cosim.output.files import to_json
 
@@ -86,14 +88,15 @@ def _cmd_cosim(args) -> int:
     if args.read_ladder and n > args.chunk:
         raise InputError(f"the read-path ladder runs one window of up to --chunk samples; {n} were asked for",
                          "read_ladder")
+    conditions = conditions_from_args(args)
     out = Path(args.out)
     stream, source = harness.load_stream(config, args.mnist)
     harness.refuse_ineffective_overrides(config, stream)  # refuse bad --set values before ngspice starts
     harness.print_progress(f"stream: {source}")
     with get_engine(args.engine) as engine, tempfile.TemporaryDirectory(prefix="dwcosim-cosim-") as tmp:
         if args.read_ladder:
-            return _ladder(args, config, engine, stream, source, out)
-        engine = DeckRecorder(engine, out / "netlists", args.command_line, args.keep_raw)
+            return _ladder(args, config, engine, stream, source, out, conditions)
+        engine = AtConditions(DeckRecorder(engine, out / "netlists", args.command_line, args.keep_raw), conditions)
         spread = None
         if n > args.chunk:
             result = harness.run_chunked(config, engine, stream, args.chunk, out / "samples.csv",
@@ -103,7 +106,8 @@ def _cmd_cosim(args) -> int:
                                              data_dir=Path(tmp))
             result = runs[0]
     result.source = source
-    paths = harness.write_outputs(result, out, over_seeds=spread, decks=engine.summary())
+    paths = harness.write_outputs(result, out, over_seeds=spread, decks=engine.summary(),
+                                  conditions=conditions.describe())
     data = harness.results_dict(result, spread)
     m = result.metrics
     nrmse = data["headline"]["i_write_nrmse"]
@@ -134,7 +138,7 @@ def _require(args, nrmse: float) -> int:
     return 0 if ok else 1
 
 
-def _ladder(args, config, engine, stream, source, out: Path) -> int:
+def _ladder(args, config, engine, stream, source, out: Path, conditions) -> int:
     """The honest Fig. 7: ideal, norton, + parasitics, + noise, side by side."""
     from cosim.cosimulation import harness
     from cosim.output.files import write_json
@@ -142,17 +146,19 @@ def _ladder(args, config, engine, stream, source, out: Path) -> int:
     recorders = {}
 
     def step_engine(label: str):
-        return recorders.setdefault(label, DeckRecorder(engine, out / harness.ladder_slug(label) / "netlists",
-                                                        args.command_line, args.keep_raw))
+        return recorders.setdefault(label, AtConditions(DeckRecorder(
+            engine, out / harness.ladder_slug(label) / "netlists", args.command_line, args.keep_raw), conditions))
 
     rows = harness.read_ladder(config, engine, stream, args.noise_seeds, harness.print_progress, step_engine)
     paths = []
     for row in rows:
         row["result"].source = source
         paths += harness.write_outputs(row["result"], out / harness.ladder_slug(row["label"]),
-                                       over_seeds=row["over_seeds"], decks=recorders[row["label"]].summary())
+                                       over_seeds=row["over_seeds"], decks=recorders[row["label"]].summary(),
+                                       conditions=conditions.describe())
     data = {"configuration": {"neuron": config.neuron_block, "t_pulse": config.pulse, "t_sample_s": config.t_sample_s,
-                              "node": config.node, "iterations": [config.start, config.stop], "stream_source": source},
+                              "node": config.node, "iterations": [config.start, config.stop], "stream_source": source,
+                              "conditions": conditions.describe()},
             "ladder": [{k: v for k, v in row.items() if k != "result"} for row in rows]}
     paths.append(out / "read_ladder.json")
     write_json(paths[-1], data)
@@ -203,6 +209,7 @@ def register(sub) -> None:
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, metavar="N",
                    help=f"simulate streams longer than N samples in windows of N (bounded memory; default {DEFAULT_CHUNK})")
     add_engine_option(p)
+    add_conditions_options(p)
     p.add_argument("--mnist", default=None, metavar="DIR",
                    help="MNIST directory (else $MNIST_DIR, else the cache; without MNIST the committed golden "
                         "stream is used when it covers the request)")

@@ -7,9 +7,11 @@ import sys
 import textwrap
 from pathlib import Path
 
-from circuits.params import parse_assignments, spice_number
+from circuits.params import parse_assignments
 from cosim.output.files import to_json, write_json
 from circuits.errors import InputError
+from cosim.commands._common import add_conditions_options, conditions_from_args
+from cosim.sweep.analysis import axis_text
 
 EXAMPLES = """\
 examples:
@@ -54,6 +56,11 @@ def build_spec(args):
     for name, value in parse_assignments(args.set).items():
         fixed[name] = value
         params.pop(name, None)
+    if args.temp_C is not None or args.corner is not None:  # every point's conditions (checked here)
+        conditions = conditions_from_args(args)
+        for name in (["temp_C"] if args.temp_C is not None else []) + (["corner"] if args.corner else []):
+            fixed[name] = conditions.as_dict()[name]
+            params.pop(name, None)
     if params:
         data["params"] = params
     if fixed:
@@ -93,7 +100,7 @@ def _print_summary(run, doc) -> None:
           + (f", {rate:.0f} points/min" if rate else "")
           + f" ({s['backend']}, {s['workers']} workers, {s['engine']} engine)")
     for entry in doc.get("montecarlo", []):
-        where = ", ".join(f"{k}={spice_number(v)}" for k, v in entry["swept"].items())
+        where = ", ".join(f"{k}={axis_text(v)}" for k, v in entry["swept"].items())
         print(f"  Monte-Carlo{' at ' + where if where else ''}: {entry['samples']} samples, "
               f"{entry['failed']} failed")
         for m, st in entry["metrics"].items():
@@ -178,7 +185,7 @@ def handler(args) -> int:
             return 1
     if objective and not args.json:  # with --json the best point is in the JSON printed above
         sense = "largest" if args.maximize else "smallest"
-        swept = ", ".join(f"{k}={spice_number(v)}" for k, v in best["swept"].items())
+        swept = ", ".join(f"{k}={axis_text(v)}" for k, v in best["swept"].items())
         print(f"best point ({sense} {objective} = {best['objective']['value']:.6g}"
               + (f" subject to {' and '.join(args.best)}" if args.best else "") + f"): point {best['point']}"
               + (f", {swept}" if swept else "") + (f", Monte-Carlo seed {best['seed']}" if best["seed"] is not None else ""))
@@ -217,6 +224,7 @@ def register(sub) -> None:
                         "repeatable")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="fixed override for every point, e.g. v_step=20m (20 mV); repeatable")
+    add_conditions_options(p)
     p.add_argument("--metric", action="append", default=[], metavar="NAME",
                    help="metric to record (repeatable or comma-separated; default: all the target gives)")
     p.add_argument("--method", choices=("grid", "lhs"),

@@ -672,7 +672,7 @@ def ladder_slug(label: str) -> str:
 
 
 def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None,
-                  decks: dict | None = None) -> list[Path]:
+                  decks: dict | None = None, conditions: dict | None = None) -> list[Path]:
     """results.json, samples.csv, fig7a_iread.png and fig7b_iwrite.png (voltage neuron) or
     fig7c_iwrite.png (current neuron) under ``out``; ``over_seeds``: the metrics' spread over
     noise seeds (:func:`run_seeds`), written into results.json."""
@@ -684,6 +684,8 @@ def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None,
     data = results_dict(res, over_seeds)
     if decks:  # what was simulated, runnable with plain ngspice (DeckRecorder.summary)
         data["decks"] = decks
+    if conditions:  # the temperature and corner it ran at (circuits.conditions.Conditions.describe)
+        data["conditions"] = conditions
     write_json(paths[0], data)
     atomic_write_text(paths[1], samples_csv(res.samples))
     T = res.config.t_sample_s

@@ -11,9 +11,22 @@ from typing import Sequence
 
 import numpy as np
 
+from circuits.conditions import CONDITION_UNITS
 from circuits.params import parse_number, spice_number
+
 from cosim.output.files import atomic_write_text, write_json
 from circuits.errors import InputError
+
+
+def _with_conditions(command: str, conditions: dict) -> str:
+    from circuits.conditions import Conditions
+
+    return " ".join([command, *Conditions.from_mapping(conditions).cli_args()])
+
+
+def axis_text(value) -> str:
+    """A swept value as text: numbers as SPICE numbers, names (the corner axis) as they are."""
+    return value if isinstance(value, str) else spice_number(value)
 
 PERCENTILES = (1, 5, 50, 95, 99)
 
@@ -205,7 +218,7 @@ def select_best(run, constraints: Sequence[str], objective: str, maximize: bool 
             "objective": {"metric": objective, "value": best_value,
                           "sense": "max" if maximize else "min"},
             "constraints": list(constraints), "metrics": r["metrics"], "values": p.values,
-            "command": target.render_command(p.values)}
+            "conditions": p.conditions, "command": _with_conditions(target.render_command(p.values), p.conditions)}
 
 
 # --------------------------------------------------------------- plots
@@ -225,7 +238,8 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
             units.update(r.get("units", {}))
     label = lambda m: f"{m} ({units[m]})" if units.get(m) else m  # noqa: E731
     target = spec.target()
-    punit = {a.name: target.param(a.name).unit for a in spec.axes}
+    punit = {a.name: (CONDITION_UNITS[a.name] if a.name in CONDITION_UNITS else target.param(a.name).unit)
+             for a in spec.axes}
     plabel = lambda n: f"{n} ({punit[n]})" if punit.get(n) else n  # noqa: E731
     if spec.montecarlo:
         groups: dict[tuple, list[int]] = {}
@@ -237,7 +251,7 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
                 v = np.array([_value(run.records[i], m) for i in idx])
                 v = v[np.isfinite(v)]
                 if v.size:
-                    name = ", ".join(f"{k}={spice_number(x)}" for k, x in swept) or "samples"
+                    name = ", ".join(f"{k}={axis_text(x)}" for k, x in swept) or "samples"
                     ax.hist(v, bins=min(40, max(5, v.size // 4)), alpha=0.6,
                             label=f"{name} (mean {v.mean():.4g}, sigma {v.std(ddof=1) if v.size > 1 else 0:.3g})")
             ax.set_xlabel(label(m))
@@ -259,7 +273,7 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
                 for ov in other.grid_values():
                     sel = np.array([p.swept[other.name] == ov for p in run.points])
                     order = np.argsort(x[sel])
-                    ax.plot(x[sel][order], y[sel][order], "o-", label=f"{other.name}={spice_number(ov)}")
+                    ax.plot(x[sel][order], y[sel][order], "o-", label=f"{other.name}={axis_text(ov)}")
                 ax.legend(fontsize=8)
             elif spec.method == "grid" and not others:
                 order = np.argsort(x)
@@ -281,8 +295,8 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
                 for p, v in zip(run.points, y):
                     grid[g2.index(p.swept[a2.name]), g1.index(p.swept[a1.name])] = v
                 im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap="viridis")
-                ax.set_xticks(range(len(g1)), [spice_number(v) for v in g1], rotation=45)
-                ax.set_yticks(range(len(g2)), [spice_number(v) for v in g2])
+                ax.set_xticks(range(len(g1)), [axis_text(v) for v in g1], rotation=45)
+                ax.set_yticks(range(len(g2)), [axis_text(v) for v in g2])
                 for (j, i), v in np.ndenumerate(grid):
                     if np.isfinite(v) and grid.size <= 100:
                         ax.text(i, j, f"{v:.3g}", ha="center", va="center", fontsize=7, color="w")
@@ -317,7 +331,7 @@ def results_document(run, metrics: Sequence[str]) -> dict:
     points = []
     for p, key, r in zip(run.points, run.keys, run.records):
         r = r or {"status": "not_run"}
-        entry = {"point": p.index, "swept": p.swept, "values": p.values,
+        entry = {"point": p.index, "swept": p.swept, "values": p.values, "conditions": p.conditions,
                  "metrics": {m: _finite_or_none(_value(r, m)) for m in metrics},
                  "all_metrics": {k: _finite_or_none(v) for k, v in r.get("metrics", {}).items()}, "checks": r.get("checks", {}),
                  "checks_ok": r.get("checks_ok"), "status": r["status"], "error": r.get("error"),

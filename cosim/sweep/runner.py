@@ -8,6 +8,8 @@ result files at the end; all writes are atomic.
 
 from __future__ import annotations
 
+from circuits.conditions import NOMINAL
+
 import concurrent.futures as cf
 import fcntl
 import multiprocessing as mp
@@ -315,9 +317,11 @@ def point_tasks(spec: SweepSpec, engine: str, points: list[Point], version: str
     for p in points:
         mismatch = {"model": mc.model.as_dict(), "seed": p.seed} if mc else None
         material = target.cache_material(p.values, mismatch)
+        if p.conditions != NOMINAL.as_dict():  # the point's .temp and corner shifts (circuits.conditions)
+            material += f"\nconditions={sorted(p.conditions.items())}"
         key = cache_key(material, engine, version)
         yield key, {"kind": spec.kind, "name": spec.name, "options": spec.options,
-                    "values": p.values, "mismatch": mismatch, "engine": engine,
+                    "values": p.values, "mismatch": mismatch, "conditions": p.conditions, "engine": engine,
                     "timeout_s": spec.timeout_s, "key": key, "version": version}
 
 

@@ -18,8 +18,10 @@ import numpy as np
 
 from circuits.errors import ParameterError
 
+from circuits.conditions import CONDITION_NAMES, CORNERS, Conditions
 from circuits.params import parse_number, spice_number
 from circuits.errors import InputError
+from circuits.validate import check_choice
 from cosim.sweep.mismatch import MISMATCH_SCHEMA, MismatchModel
 from cosim.sweep.targets import make_target
 
@@ -105,6 +107,11 @@ def parse_axis(name: str, raw: object) -> Axis:
     where = f"params.{name}"
     if isinstance(raw, Axis):
         return raw
+    if name == "corner":  # the one axis of names (circuits.conditions.CORNERS)
+        names = [raw] if isinstance(raw, str) else raw
+        if not isinstance(names, (list, tuple)) or not names:
+            raise InputError(f"expected a list of corners out of {', '.join(CORNERS)}, got {raw!r}", where)
+        return Axis(name, "list", tuple(check_choice(where, str(v).strip(), CORNERS) for v in names))
     if isinstance(raw, (list, tuple)):
         if not raw:
             raise InputError(f"{where}: empty list of values")
@@ -212,6 +219,8 @@ class Point:
     values: dict[str, float]
     sample: int | None = None
     seed: int | None = None
+    #: temperature and corner (``temp_C``, ``corner``; swept or fixed like parameters, not block values)
+    conditions: dict = field(default_factory=lambda: Conditions().as_dict())
 
 
 @dataclass
@@ -266,7 +275,7 @@ class SweepSpec:
         for axis in self.axes:  # one stratified permutation per axis: a Latin hypercube
             u = (rng.permutation(n) + rng.random(n)) / n
             columns[axis.name] = axis.from_unit(u)
-        return [{name: float(col[i]) for name, col in columns.items()} for i in range(n)]
+        return [{name: col[i].item() for name, col in columns.items()} for i in range(n)]
 
     def points(self) -> list[Point]:
         """Every point, validated: unknown names, out-of-range values and broken constraints
@@ -279,26 +288,41 @@ class SweepSpec:
             raise InputError(f"the sweep has {count} points{each}; at most {MAX_POINTS} are allowed")
         target = self.target()
         for axis in self.axes:
-            param = target.param(axis.name)
             values = axis.values if axis.kind == "list" else (axis.lo, axis.hi)
             for v in values:
-                param.check(v)
+                if axis.name in CONDITION_NAMES:
+                    _conditions({axis.name: v}, f"params.{axis.name}")
+                else:
+                    target.param(axis.name).check(v)
         for name, value in self.fixed.items():
-            target.param(name).check(value)
+            if name in CONDITION_NAMES:
+                _conditions({name: value}, f"fixed.{name}")
+            else:
+                target.param(name).check(value)
         rows = self._sweep_rows()
         mc = self.montecarlo
         samples = [(k, mc.seed + k) for k in range(mc.samples)] if mc else [(None, None)]
         points = []
         for row in rows:
             overrides = {**self.fixed, **row}
+            conditions = _conditions({k: overrides.pop(k) for k in CONDITION_NAMES if k in overrides}, "conditions")
             try:
                 values = target.resolve(overrides)
             except ParameterError as exc:
                 where = ", ".join(f"{k}={spice_number(v)}" for k, v in row.items())
                 raise ParameterError(f"{exc} (at the sweep point {where})") from None
             for sample, seed in samples:
-                points.append(Point(len(points), dict(row), values, sample, seed))
+                points.append(Point(len(points), dict(row), values, sample, seed, conditions))
         return points
+
+
+def _conditions(data: dict, where: str) -> dict:
+    """Validated temperature / corner of a sweep point (InputError naming where it was given)."""
+    try:
+        return Conditions.from_mapping(data).as_dict()
+    except InputError as exc:
+        raise InputError(exc.detail, f"{where}" if exc.field is None else
+                         (where if where.endswith(exc.field) else f"{where}.{exc.field}")) from None
 
 
 def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpec:
@@ -324,7 +348,7 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpe
     if not isinstance(params, Mapping) or not isinstance(fixed_raw, Mapping):
         raise InputError(f"{source}: params and fixed must be tables")
     axes = tuple(parse_axis(k, v) for k, v in params.items())
-    fixed = {k: spec_number(v, f"fixed.{k}") for k, v in fixed_raw.items()}
+    fixed = {k: (v if k == "corner" else spec_number(v, f"fixed.{k}")) for k, v in fixed_raw.items()}
     both = set(fixed) & {a.name for a in axes}
     if both:
         raise InputError(f"{source}: {', '.join(sorted(both))} both swept and fixed")

@@ -53,15 +53,19 @@ def thread_engine(name: str):
 
 
 class PointEngine:
-    """Wraps an engine for one point: applies its mismatch, enforces its time budget, counts runs.
+    """Wraps an engine for one point: applies its mismatch, then its temperature and corner
+    (circuits.conditions), enforces its time budget, counts runs.
 
     The budget ``timeout_s`` is for the point's simulations together (ngspice time as the
     engine measures it, the sum over all its ``run()`` calls); rendering and fitting in
     Python are not counted.
     """
 
-    def __init__(self, inner, mismatch: dict | None, timeout_s: float):
+    def __init__(self, inner, mismatch: dict | None, timeout_s: float, conditions: dict | None = None):
+        from circuits.conditions import Conditions
+
         self.inner = inner
+        self.conditions = Conditions.from_mapping(conditions)
         self.name = inner.name
         self.mismatch = mismatch
         self.timeout_s = timeout_s
@@ -77,6 +81,10 @@ class PointEngine:
                                 self.mismatch["seed"])
             circuit = mm.text
             self.draws.extend(d.as_dict() for d in mm.draws)
+        from circuits.conditions import apply_conditions, check_effective
+
+        check_effective(circuit, self.conditions)
+        circuit = apply_conditions(circuit, self.conditions)  # after the mismatch: the corner adds to it
         remaining = self.timeout_s - self.sim_s
         if remaining <= 0:
             raise SimulationTimeout(f"the point's simulations ran past its {self.timeout_s:g} s limit")
@@ -125,7 +133,8 @@ def evaluate_task(task: dict) -> dict:
     try:
         record["ngspice"] = ngspice_version()
         target = make_target(task["kind"], task["name"], task["options"])
-        point = PointEngine(thread_engine(task["engine"]), task.get("mismatch"), task["timeout_s"])
+        point = PointEngine(thread_engine(task["engine"]), task.get("mismatch"), task["timeout_s"],
+                            task.get("conditions"))
         out = target.evaluate(point, task["values"])
         record.update(out)
         bad = [k for k, v in record["metrics"].items() if not math.isfinite(v)]
@@ -248,5 +257,6 @@ def evaluate_recorded(task: dict, deck_dir, command: str, keep_raw: bool = False
     target = make_target(task["kind"], task["name"], task["options"])
     with get_engine(task["engine"]) as engine:
         recorder = DeckRecorder(engine, deck_dir, command, keep_raw)
-        out = target.evaluate(PointEngine(recorder, task.get("mismatch"), task["timeout_s"]), task["values"])
+        out = target.evaluate(PointEngine(recorder, task.get("mismatch"), task["timeout_s"],
+                                               task.get("conditions")), task["values"])
     return out, recorder.summary(base)

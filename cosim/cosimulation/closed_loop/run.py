@@ -98,7 +98,8 @@ def trajectories_csv(res: ClosedLoopResult) -> str:
     return buf.getvalue()
 
 
-def write_outputs(res: ClosedLoopResult, out: Path, decks: dict | None = None) -> list[Path]:
+def write_outputs(res: ClosedLoopResult, out: Path, decks: dict | None = None,
+                  conditions: dict | None = None) -> list[Path]:
     """closed_loop.json, trajectories.csv, trajectories.npz, trajectories.png, nrmse_hist.png;
     ``decks``: where the simulated decks are (DeckRecorder.summary), recorded in closed_loop.json."""
     from cosim.output.files import atomic_write_bytes, atomic_write_text, write_json
@@ -111,6 +112,8 @@ def write_outputs(res: ClosedLoopResult, out: Path, decks: dict | None = None) -
     data["nrmse_per_weight"] = res.comparison["nrmse_per_weight"]
     if decks:
         data["decks"] = decks
+    if conditions:  # the temperature and corner it ran at (circuits.conditions)
+        data["conditions"] = conditions
     write_json(paths[0], data)
     atomic_write_text(paths[1], trajectories_csv(res))
     buf = io.BytesIO()

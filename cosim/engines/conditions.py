@@ -1,0 +1,43 @@
+"""An engine at operating conditions: every netlist it simulates gets the conditions' ``.temp`` card
+and, off the typical corner, the corner's global ``delvto``/``mulu0`` shifts
+(:func:`circuits.conditions.apply_conditions`).
+
+Wrap it outside a :class:`cosim.engines.recorder.DeckRecorder` (``AtConditions(DeckRecorder(engine),
+conditions)``) so that the recorded decks are what was simulated; conditions off 27 C / TT on a
+circuit without MOSFETs are refused (InputError: they would change nothing); inside a sweep's per-point engine
+the point's Monte-Carlo mismatch is applied first and the corner's shifts add to it.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from circuits.conditions import NOMINAL, Conditions, apply_conditions, check_effective
+from circuits.netlist import Analysis
+
+
+class AtConditions:
+    """``inner`` (any engine) running every circuit at ``conditions``; the rest is ``inner``'s."""
+
+    def __init__(self, inner, conditions: Conditions = NOMINAL):
+        if not isinstance(conditions, Conditions):
+            raise TypeError(f"conditions must be a Conditions, not {type(conditions).__name__}")
+        self.inner = inner
+        self.name = inner.name
+        self.conditions = conditions
+
+    def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0, **kwargs):
+        check_effective(circuit, self.conditions)  # --temp on a circuit without MOSFETs is refused
+        return self.inner.run(apply_conditions(circuit, self.conditions), analyses, timeout_s=timeout_s, **kwargs)
+
+    def __getattr__(self, name):  # summary(), decks, replacements, ... of the wrapped engine
+        return getattr(self.inner, name)
+
+    def close(self) -> None:  # the inner engine belongs to whoever made it
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
