@@ -170,3 +170,38 @@ def test_sweep_temp_and_corner_axes_and_montecarlo(shared_engine, tmp_path, caps
     capsys.readouterr()
     assert all(abs(a) > 1e-4 for a in offsets["27"])  # the mismatch is there
     assert offsets["27"] != offsets["125"]
+
+
+def test_cosim_temp_changes_the_write_current(shared_engine, tmp_path, capsys):
+    nrmse = {}
+    for t in ("27", "125"):
+        assert main(["cosim", "--iterations", "0:3", "--temp", t, "--json", "--out", str(tmp_path / t)]) == 0
+        capsys.readouterr()
+        data = json.loads((tmp_path / t / "results.json").read_text())
+        assert data["conditions"]["temp_C"] == float(t)
+        nrmse[t] = data["headline"]["i_write_nrmse"]
+        assert any(f".temp {t}\n" in p.read_text() for p in (tmp_path / t / "netlists").glob("*.cir"))
+    assert nrmse["27"] != nrmse["125"]
+
+
+def test_train_hardware_extracts_at_the_conditions(shared_engine):
+    from cosim.cosimulation.behavioural import ExtractionSpec, cache_key, extract
+
+    w_max = 21.54153507143805
+    nominal, hot = ExtractionSpec(w_max=w_max), ExtractionSpec(w_max=w_max, temp_C=125.0)
+    assert cache_key(nominal) != cache_key(hot)
+    y27, y125 = extract(nominal, shared_engine).y, extract(hot, shared_engine).y
+    assert np.max(np.abs(y27 - y125)) > 0.1  # at 125 C the neuron (trimmed at 27 C) saturates
+    with pytest.raises(InputError) as exc:
+        ExtractionSpec(w_max=w_max, corner="XX")
+    assert exc.value.field == "corner"
+
+
+def test_train_refuses_conditions_it_would_not_use(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["train", "--temp", "85", "--out", str(out)]) == 2  # software training simulates nothing
+    assert "--temp" in capsys.readouterr().err and not out.exists()
+    assert main(["train", "--hardware", "devices", "--no-table", "--corner", "SS", "--out", str(out)]) == 2
+    assert "--corner" in capsys.readouterr().err and not out.exists()
+    assert main(["train", "--hardware", "circuits", "--temp", "200", "--out", str(out)]) == 2
+    assert "[-40, 125]" in capsys.readouterr().err and not out.exists()

@@ -39,6 +39,7 @@ from typing import Callable
 
 import numpy as np
 
+from circuits.conditions import NOMINAL
 from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants, pulse_key
 from circuits.errors import InputError
 from cosim.circuit_training.kernels import device_write_many, hw_epoch, hw_epoch_lazy, seed_kernel_rng
@@ -287,9 +288,10 @@ def hardware_summary(result: HardwareResult, ideal_summary: dict, device: Device
 def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str, ...], preset_name: str,
                              pulse: str = "0.5ns", neuron: str | None = None, w_max: float | None = None,
                              table: bool = True, progress=None, log=None, device_seed: int = 0,
-                             cache=None) -> tuple[dict, list[str]]:
+                             cache=None, conditions=None) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
-    hardware run (train.json, PNGs, npz under ``out``) and the table of all rows."""
+    hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
+    (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at."""
     import io
     from pathlib import Path
 
@@ -318,7 +320,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
         f"from w_max {w_max:.6g}")
     model, cached = None, None
     if "circuits" in hardware or table:
-        model, cached = load_or_extract(ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse), cache=cache,
+        at = {} if conditions is None else conditions.as_dict()  # the extraction's temperature and corner
+        model, cached = load_or_extract(ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, **at), cache=cache,
                                         progress=log)
         log(f"behavioural model ({'cached' if cached else 'extracted'}): extraction "
             f"{model.meta['extraction_wall_s']:.1f} s; quadratic-in-x fit residual "
@@ -338,7 +341,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     summary["hardware"].update({"parts": list(hardware), "device_preset": preset.name, "neuron": neuron,
                                 "circuit_model": None if "circuits" not in hardware else {
                                     "key": model.meta["key"], "fit": model.meta["fit"],
-                                    "extraction_wall_s": model.meta["extraction_wall_s"], "cached": cached}})
+                                    "extraction_wall_s": model.meta["extraction_wall_s"], "cached": cached},
+                                "conditions": None if model is None else (conditions or NOMINAL).describe()})
     files = {"train.json": (to_json(summary) + "\n").encode()}
     files.update(reference_figures(summary))
     files["paper_comparison.md"] = comparison_markdown(summary, config.epochs).encode()

@@ -8,6 +8,8 @@ from pathlib import Path
 
 
 from circuits.device import PULSE_WIDTHS_S
+from circuits.errors import InputError
+from cosim.commands._common import add_conditions_options, conditions_from_args
 from cosim.output.files import to_json
 
 _MNIST_HELP = ("directory with MNIST IDX files (.gz or raw: train-images-idx3-ubyte etc. or the "
@@ -76,6 +78,9 @@ def _cmd_train(args) -> int:
     config = _config(args)
     if getattr(args, "hardware", None):
         return _cmd_train_hardware(args, config)
+    if args.temp_C is not None or args.corner is not None:
+        raise InputError("software training simulates no circuit; --temp/--corner apply with --hardware (the "
+                         "extracted circuit behaviour)", "temp_C" if args.temp_C is not None else "corner")
     data = _dataset(args)
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
@@ -103,13 +108,18 @@ def _cmd_train_hardware(args, config) -> int:
     hardware = parse_hardware(args.hardware)
     preset = args.device_preset or ("paper" if "devices" not in hardware else "all_effects")
     get_preset(preset)  # unknown name: InputError before any work
+    conditions = conditions_from_args(args)
+    if not conditions.nominal and "circuits" not in hardware and args.no_table:
+        raise InputError("the circuits are simulated (extracted) only with --hardware circuits or the hardware "
+                         "table; --temp/--corner would change nothing here", "temp_C" if conditions.temp_C != 27
+                         else "corner")
     data = _dataset(args)
     _log(args, f"train --hardware {','.join(hardware)}: {data.n_train} training / {data.n_test} test images "
                f"from {data.source}; {config.epochs} epochs; {args.pulse} pulses; device preset {preset}")
     out = Path(args.out)
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
-        table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m))
+        table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions)
     if args.json:
         print(to_json(summary))
     else:
@@ -197,6 +207,7 @@ def register(subparsers) -> None:
                         "'devices', else paper)")
     h.add_argument("--pulse", choices=tuple(PULSE_WIDTHS_S), default="0.5ns",
                    help="write pulse width: sets di/dC and the feedback's write-current scale (default 0.5ns)")
+    add_conditions_options(h)
     h.add_argument("--neuron", choices=("voltage", "current"), default=None,
                    help="neuron circuit (default: the paper's pairing, voltage for 0.5ns, current for 5ns)")
     h.add_argument("--w-max", type=float, default=None, metavar="W",

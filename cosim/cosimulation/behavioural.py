@@ -67,9 +67,19 @@ class ExtractionSpec:
     n_z: int = 601
     neuron_overrides: tuple = ()  # ((name, value), ...) - hashable
     feedback_overrides: tuple = ()
+    temp_C: float = 27.0  # operating conditions of the extraction (circuits.conditions)
+    corner: str = "TT"
+
+    @property
+    def conditions(self):
+        from circuits.conditions import Conditions
+
+        return Conditions(self.temp_C, self.corner)
 
     def __post_init__(self) -> None:
         from cosim.presets import NEURONS
+
+        self.conditions  # validated: InputError naming temp_C or corner
 
         check_choice("neuron", self.neuron, NEURONS)
         pulse_key(self.pulse)
@@ -266,7 +276,10 @@ def cache_key(spec: ExtractionSpec) -> str:
     import circuits
 
     nv, fv = spec.block_values()
-    payload = json.dumps({"spec": asdict(spec), "neuron": nv, "feedback": fv, "x": X_LEVELS,
+    fields = asdict(spec)
+    if spec.conditions.nominal:  # the keys of caches made before conditions existed stay valid
+        fields.pop("temp_C"), fields.pop("corner")
+    payload = json.dumps({"spec": fields, "neuron": nv, "feedback": fv, "x": X_LEVELS,
                           "version": circuits.__version__, "format": FORMAT_VERSION},
                          sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:20]
@@ -288,8 +301,10 @@ def extract(spec: ExtractionSpec, engine=None, timeout_s: float = 900.0) -> Circ
         from cosim.engines import SharedEngine
 
         engine = SharedEngine()
+    from cosim.engines.conditions import AtConditions
+
     try:
-        result = engine.run(circuit, analyses, timeout_s=timeout_s)
+        result = AtConditions(engine, spec.conditions).run(circuit, analyses, timeout_s=timeout_s)
     finally:
         if own:
             engine.close()
