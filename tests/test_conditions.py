@@ -205,3 +205,37 @@ def test_train_refuses_conditions_it_would_not_use(tmp_path, capsys):
     assert "--corner" in capsys.readouterr().err and not out.exists()
     assert main(["train", "--hardware", "circuits", "--temp", "200", "--out", str(out)]) == 2
     assert "[-40, 125]" in capsys.readouterr().err and not out.exists()
+
+
+# ------------------------------------------------------------------ the conditions table
+
+def test_conditions_table_command_on_one_block(shared_engine, tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["conditions", "diffpair_neuron", "dw_synapse", "--corners", "TT,SS", "--temps=-40,27",
+                 "--json", "--out", str(out)]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert table == json.loads((out / "conditions_table.json").read_text())
+    dp = table["blocks"]["diffpair_neuron"]["cells"]
+    assert set(dp) == {"TT@-40C", "TT@27C", "SS@-40C", "SS@27C"}
+    assert dp["TT@27C"]["status"] == "ok" and dp["TT@27C"]["passed"] == 2
+    # lambda_circuit follows gm/Id ~ 1/T: at -40 C its error against the 27 C model fails the 10 % check
+    assert dp["TT@-40C"]["checks"]["lambda_circuit_error_pct"]["ok"] is False
+    assert dp["TT@-40C"]["checks"]["lambda_circuit_error_pct"]["value"] == pytest.approx(20.7, abs=0.5)
+    syn = table["blocks"]["dw_synapse"]["cells"]  # behavioural: only the nominal cell is simulated
+    assert syn["TT@27C"]["status"] == "ok" and syn["SS@-40C"]["status"] == "n/a"
+    md = (out / "conditions_table.md").read_text()
+    assert "| diffpair_neuron | TT | 1/2: fails lambda_circuit_error_pct | ok 2/2 |" in md
+    assert "| diffpair_neuron | lambda_circuit_error_pct | <= 10 % | 20.67 FAIL | 0.2078 ok |" in md
+    assert (out / "conditions_table.html").read_text().startswith("<!doctype html>")
+
+
+@pytest.mark.parametrize("argv, flag, allowed", [
+    (["--corners", "TT,XX"], "--corners", "TT, FF, SS, FS, SF"),
+    (["--temps", "27,130"], "--temps", "[-40, 125]"),
+    (["--temps", "warm"], "--temps", "separated by commas"),
+])
+def test_conditions_table_bad_input(tmp_path, capsys, argv, flag, allowed):
+    out = tmp_path / "t"
+    assert main(["conditions", "diffpair_neuron", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert flag in err and allowed in err and not out.exists()

@@ -7,7 +7,9 @@ import shlex
 import sys
 from pathlib import Path
 
-from circuits.params import parse_assignments, spice_number
+from circuits.errors import InputError
+from circuits.params import parse_assignments, parse_number, spice_number
+from circuits.validate import check_choice
 from circuits.registry import all_blocks, get_block
 from circuits.render import file_name, render, render_all
 from cosim.commands._common import (add_conditions_options, add_engine_option, add_keep_raw_option,
@@ -111,6 +113,50 @@ def _cmd_characterize(args) -> int:
     return 0
 
 
+def _cmd_conditions(args) -> int:
+    from circuits.conditions import CORNERS
+    from cosim.characterize.conditions_table import check_rows, conditions_table, markdown, summary_rows
+    from cosim.engines import get_engine
+    from cosim.output.files import atomic_write_text
+    from cosim.output.report import Section, render_html
+
+    corners = [c.strip() for c in args.corners.split(",") if c.strip()]
+    for c in corners:
+        check_choice("corners", c, CORNERS)
+    try:
+        temps = [parse_number(t.strip(), "temps") for t in args.temps.split(",") if t.strip()]
+    except InputError:
+        raise InputError(f"expected temperatures in C separated by commas, got {args.temps!r}", "temps") from None
+    if not corners or not temps:
+        raise InputError("give at least one corner and one temperature", "corners" if not corners else "temps")
+    from circuits.conditions import Conditions
+
+    for t in temps:  # range-checked before anything runs (the message names --temps)
+        try:
+            Conditions(t)
+        except InputError as exc:
+            raise InputError(exc.detail, "temps") from None
+    out = Path(args.out)
+    with get_engine(args.engine) as engine:
+        table = conditions_table(engine, args.block or None, corners, temps,
+                                 progress=None if args.json else (lambda m: print(f"  {m}", file=sys.stderr)))
+    write_json(out / "conditions_table.json", table)
+    atomic_write_text(out / "conditions_table.md", markdown(table) + "\n")
+    sections = [Section("Corner x temperature", [f"Limits as stated for {table['limits_at']}; corners are "
+                                                 "assumed shifts (circuits/conditions.py); n/a: no MOSFET."],
+                        [summary_rows(table)])]
+    if "TT" in corners:
+        sections.append(Section("Each check at TT", [], [check_rows(table, "TT")]))
+    atomic_write_text(out / "conditions_table.html", render_html("dwcosim: checks across operating conditions",
+                                                                 sections))
+    if args.json:
+        print(to_json(table))
+    else:
+        print(markdown(table))
+        print(f"wrote {out / 'conditions_table.json'}, {out / 'conditions_table.md'} and {out / 'conditions_table.html'}")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("params", help="list a block's parameters (unit, default, allowed range)",
                        description="List every parameter of BLOCK with its unit, default and allowed range.")
@@ -150,3 +196,15 @@ def register(sub) -> None:
                    help="directory for BLOCK_characterization.json, the PNG and its curves as CSV (default: "
                         "./dwcosim-out); the decks simulated go to DIR/netlists/")
     p.set_defaults(func=_cmd_characterize)
+
+    p = sub.add_parser("conditions", help="every block's checks at every corner and temperature (a table)",
+                       description="Characterize blocks at their defaults at each corner and temperature and "
+                                   "tabulate which checks pass where (limits as stated for 27 C, TT). Writes "
+                                   "DIR/conditions_table.json, .md and .html.")
+    p.add_argument("block", metavar="BLOCK", nargs="*", help="blocks to include (default: every characterized block)")
+    p.add_argument("--corners", default="TT,FF,SS,FS,SF", metavar="LIST", help="corners (default TT,FF,SS,FS,SF)")
+    p.add_argument("--temps", default="-40,27,125", metavar="LIST", help="temperatures in C (default -40,27,125; a list starting with a minus sign needs --temps=-40,85)")
+    add_engine_option(p)
+    p.add_argument("--json", action="store_true", help="print the table as JSON on stdout")
+    p.add_argument("--out", default="dwcosim-out", metavar="DIR", help="output directory (default ./dwcosim-out)")
+    p.set_defaults(func=_cmd_conditions)
