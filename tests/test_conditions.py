@@ -239,3 +239,17 @@ def test_conditions_table_bad_input(tmp_path, capsys, argv, flag, allowed):
     assert main(["conditions", "diffpair_neuron", *argv, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert flag in err and allowed in err and not out.exists()
+
+
+def test_conditions_table_recalibrate_solves_the_trims_again(shared_engine, tmp_path, capsys):
+    """gain_chain's stored trim nulls the op-amp offset at 27 C, TT: at 125 C the 2e6 chain saturates;
+    with the trims solved again there (auto_cal) it passes (measured gain error 100 % vs 0.20 %)."""
+    cells = {}
+    for flag in ([], ["--recalibrate"]):
+        assert main(["conditions", "gain_chain", "--corners", "TT", "--temps", "125", *flag, "--json",
+                     "--out", str(tmp_path / str(len(flag)))]) == 0
+        table = json.loads(capsys.readouterr().out)
+        cells[bool(flag)] = table["blocks"]["gain_chain"]["cells"]["TT@125C"]
+        assert table["recalibrated"] == (["gain_chain"] if flag else [])
+    assert cells[False]["status"] == "fail" and cells[True]["status"] == "ok"
+    assert cells[True]["checks"]["abs_gain_error_pct"]["value"] == pytest.approx(0.20, abs=0.05)

@@ -3,8 +3,12 @@
 :func:`conditions_table` characterizes each block (at its defaults) at every corner and temperature
 asked for (default: the five corners at -40 / 27 / 125 C, :data:`circuits.conditions.REPORT_TEMPS_C`)
 and records each check's value and whether it passes. The checks' limits are the ones stated for
-27 C, TT (each characterizer's own); characterizers that solve trims or calibrations solve them
-again at each condition, as a designer trimming at that condition would. Blocks without a MOSFET
+27 C, TT (each characterizer's own). Trims and calibrations stored in a block's parameter defaults
+were found at 27 C, TT and stay as they are: the table shows the circuit as designed, so a
+high-gain chain whose offset trim nulls the op-amp offset at 27 C saturates elsewhere (gain_chain,
+voltage_neuron, rload_front_end). ``recalibrate`` runs the blocks that have an ``auto_cal``
+parameter with it on (their characterizers solve the trims again at each condition, as trimming
+each part at its operating point would). Blocks without a MOSFET
 (behavioural models, resistive arrays) have no temperature or corner dependence here: their cells
 off 27 C / TT say so ("n/a") instead of repeating the nominal result.
 """
@@ -15,6 +19,7 @@ from typing import Callable, Sequence
 
 from circuits.conditions import CORNERS, REPORT_TEMPS_C, Conditions
 from circuits.errors import InputError, RunError
+from circuits.registry import get_block
 from cosim.characterize import characterizable, characterize
 from cosim.engines.conditions import AtConditions
 
@@ -25,7 +30,7 @@ def cell_key(conditions: Conditions) -> str:
 
 def conditions_table(engine, blocks: Sequence[str] | None = None, corners: Sequence[str] = tuple(CORNERS),
                      temps_C: Sequence[float] = REPORT_TEMPS_C,
-                     progress: Callable[[str], None] | None = None) -> dict:
+                     progress: Callable[[str], None] | None = None, recalibrate: bool = False) -> dict:
     """``{"corners", "temps_C", "blocks": {block: {"checks": {name: {"limit", "unit", "kind"}},
     "cells": {"TT@27C": {"status", "checks": {name: {"value", "ok"}}, "passed", "total"}}}}}``;
     ``status`` is "ok" (every check passes), "fail", "n/a" (no MOSFET) or "error" (the run failed)."""
@@ -36,15 +41,19 @@ def conditions_table(engine, blocks: Sequence[str] | None = None, corners: Seque
             raise InputError(f"{b!r} has no characterization; blocks: {', '.join(known)}", "block")
     conditions = [Conditions(float(t), c) for c in corners for t in temps_C]  # validated before any run
     table = {"corners": list(corners), "temps_C": [float(t) for t in temps_C], "blocks": {},
-             "limits_at": "27 C, TT (each characterizer's own limits)"}
+             "limits_at": "27 C, TT (each characterizer's own limits)", "recalibrated": []}
     for block in blocks:
         entry = {"checks": {}, "cells": {}}
+        overrides = {}
+        if recalibrate and "auto_cal" in get_block(block).schema.names():
+            overrides = {"auto_cal": 1.0}
+            table["recalibrated"].append(block)
         for cond in conditions:
             key = cell_key(cond)
             if progress:
                 progress(f"{block} at {cond.label()}")
             try:
-                result = characterize(block, AtConditions(engine, cond), {})
+                result = characterize(block, AtConditions(engine, cond), overrides)
             except InputError as exc:
                 if "no MOSFET" in str(exc):
                     entry["cells"][key] = {"status": "n/a", "note": "no MOSFET: no temperature or corner dependence"}
@@ -113,7 +122,9 @@ def markdown(table: dict) -> str:
 
     parts = ["# Checks across operating conditions", "",
              f"Limits as stated for {table['limits_at']}; corners are assumed shifts (circuits/conditions.py). "
-             "Cell: checks passed / checks, and which fail; n/a: the block has no MOSFET.", "",
+             "Cell: checks passed / checks, and which fail; n/a: the block has no MOSFET."
+             + (f" Trims solved again at each condition (auto_cal = 1): {', '.join(table['recalibrated'])}."
+                if table.get("recalibrated") else " Trims as stored (found at 27 C, TT)."), "",
              "## Corner x temperature", "", md(*summary_rows(table)), ""]
     if "TT" in table["corners"]:
         parts += ["## Each check at TT", "", md(*check_rows(table, "TT")), ""]

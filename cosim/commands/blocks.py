@@ -139,7 +139,8 @@ def _cmd_conditions(args) -> int:
     out = Path(args.out)
     with get_engine(args.engine) as engine:
         table = conditions_table(engine, args.block or None, corners, temps,
-                                 progress=None if args.json else (lambda m: print(f"  {m}", file=sys.stderr)))
+                                 progress=None if args.json else (lambda m: print(f"  {m}", file=sys.stderr)),
+                                 recalibrate=args.recalibrate)
     write_json(out / "conditions_table.json", table)
     atomic_write_text(out / "conditions_table.md", markdown(table) + "\n")
     sections = [Section("Corner x temperature", [f"Limits as stated for {table['limits_at']}; corners are "
@@ -203,6 +204,9 @@ def register(sub) -> None:
                                    "DIR/conditions_table.json, .md and .html.")
     p.add_argument("block", metavar="BLOCK", nargs="*", help="blocks to include (default: every characterized block)")
     p.add_argument("--corners", default="TT,FF,SS,FS,SF", metavar="LIST", help="corners (default TT,FF,SS,FS,SF)")
+    p.add_argument("--recalibrate", action="store_true",
+                   help="solve the stored trims again at each condition (blocks with an auto_cal parameter: "
+                        "gain_chain, rload_front_end, vg_front_end); default: the trims as stored, found at 27 C, TT")
     p.add_argument("--temps", default="-40,27,125", metavar="LIST", help="temperatures in C (default -40,27,125; a list starting with a minus sign needs --temps=-40,85)")
     add_engine_option(p)
     p.add_argument("--json", action="store_true", help="print the table as JSON on stdout")
