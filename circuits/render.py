@@ -15,7 +15,7 @@ from typing import Mapping
 
 import jinja2
 
-from circuits.conditions import NOMINAL, Conditions, apply_conditions
+from circuits.conditions import NOMINAL, Conditions, apply_conditions, check_effective
 from circuits.model_cards import MODEL_FILE_NAME, model_card_path
 from circuits.netlist import Analysis, Op, compose
 from circuits.params import spice_comment, spice_identifier, spice_number, spice_path
@@ -204,6 +204,7 @@ def render(block_name: str, overrides: Mapping[str, object] | None = None, kind:
         raise ValueError(f"kind must be 'block' or 'testbench', not {kind!r}")
     text = _ENV.get_template(template).render(**_context(block, values, models, kind, provenance, conditions))
     if conditions is not None:
+        check_effective(text, conditions)  # --temp/--corner on a block without MOSFETs is refused
         text = apply_conditions(text, conditions)
     return Netlist(block=block.name, kind=kind, circuit=text, analyses=analyses, values=values)
 

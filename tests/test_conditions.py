@@ -253,3 +253,20 @@ def test_conditions_table_recalibrate_solves_the_trims_again(shared_engine, tmp_
         assert table["recalibrated"] == (["gain_chain"] if flag else [])
     assert cells[False]["status"] == "fail" and cells[True]["status"] == "ok"
     assert cells[True]["checks"]["abs_gain_error_pct"]["value"] == pytest.approx(0.20, abs=0.05)
+
+
+@pytest.mark.parametrize("command", [["characterize", "dw_synapse"], ["netlist", "crossbar"],
+                                     ["netlist", "--all"]])
+def test_conditions_on_blocks_without_mosfets_are_refused(shared_engine, tmp_path, capsys, command):
+    out = tmp_path / "out"
+    assert main([*command, "--temp", "85", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--temp" in err and "no MOSFET" in err and not out.exists()
+    assert main([*command, "--out", str(out)]) == 0  # at 27 C, TT they run
+
+
+def test_sweep_of_a_block_without_mosfets_at_other_conditions_is_refused(tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert main(["sweep", "--block", "dw_synapse", "--vary", "temp_C=27,85", "--out", str(out),
+                 "--cache", str(tmp_path / "cache")]) == 2
+    assert "no MOSFET" in capsys.readouterr().err and not out.exists()

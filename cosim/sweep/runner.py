@@ -8,7 +8,7 @@ result files at the end; all writes are atomic.
 
 from __future__ import annotations
 
-from circuits.conditions import NOMINAL
+from circuits.conditions import NOMINAL, Conditions, check_effective
 
 import concurrent.futures as cf
 import fcntl
@@ -318,6 +318,8 @@ def point_tasks(spec: SweepSpec, engine: str, points: list[Point], version: str
         mismatch = {"model": mc.model.as_dict(), "seed": p.seed} if mc else None
         material = target.cache_material(p.values, mismatch)
         if p.conditions != NOMINAL.as_dict():  # the point's .temp and corner shifts (circuits.conditions)
+            if spec.kind == "block":  # its material is the testbench: one without MOSFETs is refused up front
+                check_effective(material, Conditions.from_mapping(p.conditions))
             material += f"\nconditions={sorted(p.conditions.items())}"
         key = cache_key(material, engine, version)
         yield key, {"kind": spec.kind, "name": spec.name, "options": spec.options,
