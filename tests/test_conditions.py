@@ -150,9 +150,12 @@ def test_bad_conditions_exit_2_named_nothing_written(tmp_path, capsys, command, 
 def test_sweep_temp_and_corner_axes_and_montecarlo(shared_engine, tmp_path, capsys):
     out = tmp_path / "sw"
     assert main(["sweep", "--block", "diffpair_neuron", "--vary", "temp_C=-40,125", "--vary", "corner=TT,FF",
-                 "--metric", "lambda_circuit", "--workers", "1", "--quiet", "--no-plots", "--json",
+                 "--metric", "lambda_circuit", "--workers", "1", "--quiet", "--json",
                  "--out", str(out), "--cache", str(tmp_path / "cache")]) == 0
     capsys.readouterr()
+    for name in ("lambda_circuit_vs_corner", "lambda_circuit_vs_temp_C"):  # a categorical axis plots too
+        assert (out / "plots" / f"{name}.png").is_file() and (out / "plots" / f"{name}.csv").is_file()
+    assert (out / "plots" / "lambda_circuit_heatmap.png").is_file()
     rows = json.loads((out / "results.json").read_text())
     points = {(p["swept"]["temp_C"], p["swept"]["corner"]): p for p in rows["points"]}
     assert set(points) == {(-40.0, "TT"), (-40.0, "FF"), (125.0, "TT"), (125.0, "FF")}

@@ -40,6 +40,11 @@ def axis_label(name: str, unit: str | None, axis) -> str:
     return f"{name} [{unit}]" if unit else name
 
 
+def _x_value(x):
+    """A curve's x as a number, or as text on a categorical axis (a sweep over corner names)."""
+    return str(x) if isinstance(x, str) else float(x)
+
+
 def figure_curves(fig) -> list[dict]:
     """Every curve drawn in ``fig`` as rows (panel, its title and axis labels, series, x, y): the
     data behind the picture, for a CSV a person can open. Lines, markers (scatter) and bars."""
@@ -60,7 +65,7 @@ def figure_curves(fig) -> list[dict]:
                                [b.get_height() for b in bars]))
         for label, k, xs, ys in series:
             name = label if label and not str(label).startswith("_") else f"series {k}"
-            rows += [{**where, "series": name, "x": float(x), "y": float(y)} for x, y in zip(xs, ys)]
+            rows += [{**where, "series": name, "x": _x_value(x), "y": float(y)} for x, y in zip(xs, ys)]
     return rows
 
 
