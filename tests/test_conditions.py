@@ -273,3 +273,20 @@ def test_sweep_of_a_block_without_mosfets_at_other_conditions_is_refused(tmp_pat
     assert main(["sweep", "--block", "dw_synapse", "--vary", "temp_C=27,85", "--out", str(out),
                  "--cache", str(tmp_path / "cache")]) == 2
     assert "no MOSFET" in capsys.readouterr().err and not out.exists()
+
+
+def test_demo_report_sections_show_each_blocks_checks_across_conditions(shared_engine):
+    from cosim.characterize.conditions_table import conditions_table
+    from cosim.commands.demo import conditions_sections
+    from cosim.output.report import Section, render_html
+
+    table = conditions_table(shared_engine, ["diffpair_neuron"], ["TT", "FF"], [-40.0, 27.0, 125.0])
+    blocks = [Section("Block diffpair_neuron"), Section("Block opamp")]
+    overview = conditions_sections(table, blocks)
+    header, rows = blocks[0].tables[-1]
+    assert header == ["check", "limit", "-40 C", "27 C", "125 C"]
+    assert rows[1] == ["lambda_circuit_error_pct", "<= 10 %", "20.67 FAIL", "0.2078 ok", "23.79 FAIL"]
+    assert not blocks[1].tables  # not in the table: nothing added
+    assert overview.tables[0][1][1] == ["diffpair_neuron", "FF", "1/2: fails lambda_circuit_error_pct", "ok 2/2",
+                                        "1/2: fails lambda_circuit_error_pct"]
+    assert "20.67 FAIL" in render_html("r", [overview] + blocks)

@@ -217,6 +217,26 @@ def _read_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     return section, rows
 
 
+def conditions_sections(table: dict, block_sections: list[Section]) -> Section:
+    """Each block's section gets its checks at the table's temperatures (TT); returns the corner x
+    temperature section (circuits.conditions: corners are assumptions)."""
+    from cosim.characterize.conditions_table import check_rows, summary_rows
+
+    header, rows = check_rows(table, "TT")
+    for section in block_sections:
+        block = section.title.removeprefix("Block ")
+        mine = [r[1:] for r in rows if r[0] == block]
+        if mine:
+            section.tables.append((header[1:], mine))
+            section.paragraphs.append("Checks at " + " / ".join(f"{t:g}" for t in table["temps_C"])
+                                      + " C (TT; limits stated for 27 C): the last table.")
+    return Section("Checks across operating conditions", paragraphs=[
+        f"Every block at its defaults at each corner and temperature; limits as stated for {table['limits_at']}. "
+        "Corners are assumed NMOS/PMOS threshold and mobility shifts (circuits/conditions.py, docs/conditions.md); "
+        "n/a: the block has no MOSFET. Trims stored in the defaults were found at 27 C, TT."],
+        tables=[summary_rows(table)])
+
+
 def _cmd_demo(args) -> int:
     from cosim.engines import get_engine
 
@@ -228,6 +248,14 @@ def _cmd_demo(args) -> int:
     write_deck(out / "netlists", netlists)
     with get_engine(args.engine) as engine:
         block_sections, blocks_ok, block_metrics = _block_sections(out, engine)
+        conditions = None
+        if args.conditions:
+            from cosim.characterize.conditions_table import conditions_table
+
+            _log("checks at every corner and temperature ...")
+            table = conditions_table(engine)
+            write_json(out / "conditions_table.json", table)
+            conditions = conditions_sections(table, block_sections)
         reference, summary = _reference_section(out, args.mnist)
         cosim_sections, rows, w_max = _cosim_sections(out, engine, args.mnist)
         limits = _limits_section(block_metrics, rows, engine, w_max)
@@ -264,7 +292,12 @@ def _cmd_demo(args) -> int:
         "the public PTM 65 nm models, simulated with ngspice and compared with the analytic SGD reference.",
         f"Netlists of every block: {len(netlists)} files under netlists/ (each runs with ngspice -b).",
     ])
-    sections = [intro, claims, metrics, limits, read_path] + cosim_sections + [reference] + block_sections
+    if conditions is None:
+        intro.paragraphs.append("Operating conditions: everything here is at 27 C, TT. `dwcosim demo --conditions` "
+                                "adds every block's checks at -40 / 27 / 125 C and the corner x temperature table "
+                                "(`dwcosim conditions`; docs/conditions.md).")
+    sections = ([intro, claims, metrics, limits, read_path] + cosim_sections + [reference]
+                + ([conditions] if conditions is not None else []) + block_sections)
     atomic_write_text(out / "index.html", render_html("dwcosim report", sections))
     write_json(out / "summary.json", {"cosim": rows, "read_path": read_rows, "blocks_ok": blocks_ok,
                                        "reference": summary if summary else None})
@@ -280,5 +313,7 @@ def register(sub) -> None:
     p.add_argument("--out", default="report", metavar="DIR", help="report directory (default: ./report)")
     p.add_argument("--mnist", default=None, metavar="DIR",
                    help="MNIST directory (else $MNIST_DIR, else the cache; without it the golden stream is used)")
+    p.add_argument("--conditions", action="store_true",
+                   help="also every block's checks at -40 / 27 / 125 C and at each corner (a few minutes more)")
     add_engine_option(p)
     p.set_defaults(func=_cmd_demo)
