@@ -12,9 +12,27 @@ from typing import Sequence
 
 import numpy as np
 
+from circuits.conditions import CONDITION_UNITS
 from circuits.params import parse_number, spice_number
+
 from cosim.output.files import atomic_write_text, write_json
 from circuits.errors import InputError
+
+
+def _with_conditions(command: str, conditions: dict) -> str:
+    from circuits.conditions import Conditions
+
+    return " ".join([command, *Conditions.from_mapping(conditions).cli_args()])
+
+
+def axis_unit(target, name: str) -> str:
+    """The unit of a swept axis: a target parameter's, or an operating condition's (temp_C, corner)."""
+    return CONDITION_UNITS[name] if name in CONDITION_UNITS else target.param(name).unit
+
+
+def axis_text(value) -> str:
+    """A swept value as text: numbers as SPICE numbers, names (the corner axis) as they are."""
+    return value if isinstance(value, str) else spice_number(value)
 
 PERCENTILES = (1, 5, 50, 95, 99)
 
@@ -84,7 +102,7 @@ def column_units(run, metrics: Sequence[str]) -> dict[str, str]:
     """The unit of every results.csv column that has one: swept parameters (the target's), metrics
     (as the points reported them), wall_s."""
     target = run.spec.target()
-    units = {a.name: target.param(a.name).unit for a in run.spec.axes}
+    units = {a.name: axis_unit(target, a.name) for a in run.spec.axes}
     for r in run.records:
         if r and r["status"] == "ok":
             units.update({k: v for k, v in r.get("units", {}).items() if k in metrics})
@@ -243,7 +261,7 @@ def select_best(run, constraints: Sequence[str], objective: str, maximize: bool 
             "objective": {"metric": objective, "value": best_value,
                           "sense": "max" if maximize else "min"},
             "constraints": list(constraints), "metrics": r["metrics"], "values": p.values,
-            "command": target.render_command(p.values)}
+            "conditions": p.conditions, "command": _with_conditions(target.render_command(p.values), p.conditions)}
 
 
 # --------------------------------------------------------------- plots
@@ -305,7 +323,7 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path, all_views: bool
         if r and r["status"] == "ok":
             units.update(r.get("units", {}))
     target = spec.target()
-    punit = {a.name: target.param(a.name).unit for a in spec.axes}
+    punit = {a.name: axis_unit(target, a.name) for a in spec.axes}
     yields = {y.metric: y for y in spec.montecarlo.yields} if spec.montecarlo else {}
     if spec.montecarlo:
         groups: dict[tuple, list[int]] = {}
@@ -317,7 +335,7 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path, all_views: bool
                 v = np.array([_value(run.records[i], m) for i in idx])
                 v = v[np.isfinite(v)]
                 if v.size:
-                    name = ", ".join(f"{k}={spice_number(x)}" for k, x in swept) or "samples"
+                    name = ", ".join(f"{k}={axis_text(x)}" for k, x in swept) or "samples"
                     ax.hist(v, bins=min(40, max(5, v.size // 4)), alpha=0.6,
                             label=f"{name} (mean {v.mean():.4g}, sigma {v.std(ddof=1) if v.size > 1 else 0:.3g})")
             y = yields.get(m)
@@ -344,7 +362,7 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path, all_views: bool
                 for ov in other.grid_values():
                     sel = np.array([p.swept[other.name] == ov for p in run.points])
                     order = np.argsort(x[sel])
-                    ax.plot(x[sel][order], y[sel][order], "o-", label=f"{other.name}={spice_number(ov)}")
+                    ax.plot(x[sel][order], y[sel][order], "o-", label=f"{other.name}={axis_text(ov)}")
                 ax.legend(fontsize=8)
             elif spec.method == "grid" and not others:
                 order = np.argsort(x)
@@ -366,8 +384,8 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path, all_views: bool
                 for p, v in zip(run.points, y):
                     grid[g2.index(p.swept[a2.name]), g1.index(p.swept[a1.name])] = v
                 im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap="viridis")
-                ax.set_xticks(range(len(g1)), [spice_number(v) for v in g1], rotation=45)
-                ax.set_yticks(range(len(g2)), [spice_number(v) for v in g2])
+                ax.set_xticks(range(len(g1)), [axis_text(v) for v in g1], rotation=45)
+                ax.set_yticks(range(len(g2)), [axis_text(v) for v in g2])
                 for (j, i), v in np.ndenumerate(grid):
                     if np.isfinite(v) and grid.size <= 100:
                         ax.text(i, j, f"{v:.3g}", ha="center", va="center", fontsize=7, color="w")
@@ -407,7 +425,7 @@ def results_document(run, metrics: Sequence[str]) -> dict:
     points = []
     for p, key, r in zip(run.points, run.keys, run.records):
         r = r or {"status": "not_run"}
-        entry = {"point": p.index, "swept": p.swept, "values": p.values,
+        entry = {"point": p.index, "swept": p.swept, "values": p.values, "conditions": p.conditions,
                  "metrics": {m: _finite_or_none(_value(r, m)) for m in metrics},
                  "all_metrics": {k: _finite_or_none(v) for k, v in r.get("metrics", {}).items()}, "checks": r.get("checks", {}),
                  "checks_ok": r.get("checks_ok"), "status": r["status"], "error": r.get("error"),
