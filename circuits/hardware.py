@@ -12,6 +12,8 @@ w_max and gives:
     eq. 13  dC = scale * dw                                                         [S]
     eq. 14  i_write = (di/dC) * dC                                                  [A]
     eq. 15  E = i_write^2 R_write t_pulse                                           [J]
+            read power of one column (rows at V_source x_m, inverted rows at -V_source x_m, eqs 3-4):
+            P_rows = V_source^2 sum_m x_m^2 (C_nm + C_parallel) - V_col I_read             [W]
 
 Energy of a whole run is computed from the sum of dw^2 (the reference kernel
 accumulates it): E = (di/dC * scale)^2 * R_write * t_pulse * sum dw^2
@@ -73,6 +75,30 @@ class HardwareModel:
         5.74..8.39 S at the hard bounds); the Norton current is :meth:`read_current_A` (eq. 7).
         """
         return 2 * n_rows * self.device.C_parallel_S + self.scale_S * np.asarray(sum_w, dtype=float)
+
+    def read_power_from_sums_W(self, sum_x2, sum_x2_w, v_source_V: float | None = None):
+        """Power the row drivers deliver into one column held at 0 V (W), from the sums over its rows
+        (bias row x_0 = 1 included) of x_m^2 and of x_m^2 w_m: every row m at V_m = V_source x_m feeds
+        its weight cell C_nm = scale w_m + C_parallel (eq. 3) and its inverted row -V_m the parallel
+        cell C_parallel (eq. 4), so P = V_source^2 (2 C_parallel sum x^2 + scale sum x^2 w).
+        Summed over several columns, the sums are over their rows too."""
+        v = self.device.V_source_V if v_source_V is None else float(v_source_V)
+        return v * v * (2.0 * self.device.C_parallel_S * np.asarray(sum_x2, float)
+                        + self.scale_S * np.asarray(sum_x2_w, float))
+
+    def column_read_power_W(self, w, x, v_source_V: float | None = None, v_col_V=0.0):
+        """Power the row drivers deliver into one output's column (W): ``w`` (..., 785) its weights
+        (column 0 the bias), ``x`` (..., 784) the inputs, the column node at ``v_col_V``:
+        V_source^2 sum_m x_m^2 (C_nm + C_parallel) - V_col I_read (what the cells take with the column at
+        V_col; I_read, eq. 7, the column's short-circuit current)."""
+        v = self.device.V_source_V if v_source_V is None else float(v_source_V)
+        w = np.asarray(w, float)
+        x = np.asarray(x, float)
+        xa = np.concatenate([np.ones(x.shape[:-1] + (1,)), x], axis=-1)
+        xa2 = xa * xa
+        p0 = self.read_power_from_sums_W(xa2.sum(axis=-1), (xa2 * w).sum(axis=-1), v)
+        i_sc = v * self.scale_S * (xa * w).sum(axis=-1)
+        return p0 - np.asarray(v_col_V, float) * i_sc
 
     def v_read_V(self, I_read):
         """Eq. 8: amplifier output (V)."""

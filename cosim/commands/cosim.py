@@ -120,6 +120,10 @@ def _cmd_cosim(args) -> int:
         print(f"  settling margin: min {m['settling_margin_s']['min'] * 1e9:.3f} ns, "
               f"{m['settling_margin_s']['samples_unsettled']} of {len(result.samples)} samples unsettled "
               "(not settled to 1 % of full scale, or late)")
+        if data.get("energy"):
+            from cosim.cosimulation.energy import summary_line
+
+            print(f"  {summary_line(data['energy'])}; leaves out: {'; '.join(data['energy']['leaves_out'])}")
         print(f"  wall {result.wall_s:.2f} s (ngspice {result.ngspice_s:.2f} s); wrote " + ", ".join(map(str, paths))
               + f"; the {len(engine.decks)} simulated decks in {out / 'netlists'} (ngspice -b -r NAME.raw NAME.cir)")
     return _require(args, nrmse)

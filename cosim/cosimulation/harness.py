@@ -46,6 +46,7 @@ from circuits.hardware import HardwareModel
 from cosim.cosimulation.read_path import (READ_PATH_SET, V_SOURCE_RANGE_V, ReadPath, build_read_path,
                                            calibrate_rload_front_end, virtual_ground_values,
                                            neuron_block_for, recalibrated_overrides)
+from cosim.cosimulation import energy as energy_mod
 from cosim.cosimulation.stimulus import HeldStream, source_card
 from cosim.cosimulation.waveform import compare, sample, settling_margins, unsettled_samples
 
@@ -313,13 +314,24 @@ def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
 
 
 def build_circuit(config: CosimConfig, stream: Mapping, data_dir: Path | None = None,
-                  values: tuple[dict, dict] | None = None) -> tuple[str, list]:
+                  values: tuple[dict, dict] | None = None, energy: bool = True) -> tuple[str, list]:
     """The co-simulation netlist (title first, no .end) and its transient analysis.
-    ``values``: the (neuron, feedback) values to use, default :func:`block_values`."""
-    return _build(config, stream, data_dir, values)[:2]
+    ``values``: the (neuron, feedback) values to use, default :func:`block_values`; ``energy``: also
+    save what the energy bookkeeping needs (every supply's current, the stimulus, the column node)."""
+    return _build(config, stream, data_dir, values, energy)[:2]
 
 
-def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values) -> tuple[str, list, dict]:
+@dataclass(frozen=True)
+class _Built:
+    """What :func:`_build` knows about the netlist it wrote that the energy bookkeeping needs."""
+
+    sources: list  # cosim.cosimulation.energy.Source
+    writes: list[str]  # the 0 V meters of the write currents
+    read_node: str  # the column node (loaded) or the neuron's input (ideal)
+
+
+def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
+           energy: bool = True) -> tuple[str, list, dict, _Built]:
     neuron = get_block(config.neuron_block)
     feedback = get_block(FEEDBACK)
     nv, fv = values if values is not None else block_values(config, stream)
@@ -343,10 +355,14 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values) 
     nets_n = port_nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
     nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = read.input_node
     nets_f = port_nets(feedback, fv, "f", {})
-    for block, values, tag in ((neuron, nv, "n"), (feedback, fv, "f")):
+    sources = []
+    for block, values, tag, term in ((neuron, nv, "n", "neuron"), (feedback, fv, "f", "feedback")):
         for port in block.port_list(values):
             if port.kind == "supply":
                 lines.append(f"v{port.name}_{tag} {port.name}_{tag} 0 dc {spice_number(values[port.bias_param])}")
+                sources.append(energy_mod.Source(term, f"v{port.name}_{tag}", f"{port.name}_{tag}",
+                                                 float(values[port.bias_param])))
+    sources += [energy_mod.Source("front_end", element, node, volts) for element, node, volts in read.supplies]
     lines += read.lines
     if config.read.parasitics:  # the neuron's capacitances, as its testbench has them
         if "c_in" in nv:
@@ -354,9 +370,11 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values) 
         if "c_load" in nv:
             lines += [f"cload_p yp 0 {spice_number(nv['c_load'])}", f"cload_n yn 0 {spice_number(nv['c_load'])}"]
     lines.append(source_card("vytgt", "ytgt", "0", held(np.asarray(stream["Y"]) * fv["ytgt_scale_v"]), "v", data_dir))
+    sources.append(energy_mod.Source("stimulus", "vytgt", "ytgt"))
     for k, m in enumerate(config.inputs, start=1):
         x = np.asarray(stream["x_input"][str(m)]) * fv["x_scale_v"]
         lines.append(source_card(f"vx{k}", f"x{k}", "0", held(x), "v", data_dir))
+        sources.append(energy_mod.Source("stimulus", f"vx{k}", f"x{k}"))
     lines.append(instance_card("neuron", neuron, nv, "neuron", nets_n))
     lines.append(instance_card("feedback", feedback, fv, "feedback", nets_f))
     writes = ["wbias"] + [f"w{k}" for k in range(1, len(config.inputs) + 1)]
@@ -364,11 +382,16 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values) 
         # i(vm_<w>) is the write current through that synapse's heavy-metal layer.
         lines.append(f"vm_{w} {w} {w}_hm 0")
         lines.append(f"rwrite_{w} {w}_hm 0 {spice_number(R_WRITE_OHM)}")
-    lines.append(f".save v(yp) v(yn) v({read.input_node}) v(dw) " + " ".join(f"i(vm_{w})" for w in writes))
+    saves = [f"v(yp) v(yn) v({read.input_node}) v(dw)"] + [f"i(vm_{w})" for w in writes]
+    read_node = read.column_node or read.input_node
+    if energy:  # every supply's and stimulus source's current, and the column node's voltage
+        extra = [v for src in sources for v in src.saves()] + [f"v({read_node})"]
+        saves += [v for v in dict.fromkeys(extra) if v not in saves[0].split()]
+    lines.append(".save " + " ".join(saves))
     n = len(stream["I_read_A"])
     # The filesource adds no breakpoints: bound the step so every edge (and noise point) is resolved.
     tran = Tran(step_s=T / 50, stop_s=n * T, start_s=0.0, max_step_s=min(edge, T / 50))
-    return "\n".join(lines) + "\n", [tran], read.notes
+    return "\n".join(lines) + "\n", [tran], read.notes, _Built(sources, [f"vm_{w}" for w in writes], read_node)
 
 
 #: A sample counts as settled when its write current stayed within 1 % of full scale (the
@@ -408,11 +431,13 @@ class CosimResult:
     wall_s: float
     ngspice_s: float
     read_path: dict = field(default_factory=dict)  # what the read path was built with (G_col, noise, ...)
+    energy: dict = field(default_factory=dict)  # energy.summary (per-sample terms are in samples)
 
 
 def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, progress=None,
-        data_dir: Path | None = None, timeout_s: float = 3600.0) -> CosimResult:
-    """Run one co-simulation and compare it with the analytic streams."""
+        data_dir: Path | None = None, timeout_s: float = 3600.0, energy: bool = True) -> CosimResult:
+    """Run one co-simulation and compare it with the analytic streams; ``energy``: also its energy
+    per sample and per block (:mod:`cosim.cosimulation.energy`)."""
     start = time.perf_counter()
     source = "given stream"
     if stream is None:
@@ -427,7 +452,7 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
         trims = {k: calibration[k] for k in calibration["start"]}
         nv = get_block(config.neuron_block).resolve({**nv, **trims, **config.neuron_overrides})
     with tempfile.TemporaryDirectory(prefix="dwcosim-cosim-") as scratch:
-        circuit, analyses, notes = _build(config, stream, Path(data_dir or scratch), (nv, fv))
+        circuit, analyses, notes, built = _build(config, stream, Path(data_dir or scratch), (nv, fv), energy)
         if progress:
             progress(f"simulating {len(stream['I_read_A'])} samples of {config.pulse} ({source}; "
                      f"read path {config.read.label()})")
@@ -461,9 +486,37 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
     waveforms = {"time_s": t, "y": y_wave, "i_write_A": i_wave}
     if calibration is not None:
         notes["calibration"] = calibration
+    energy_data = {}
+    if energy:
+        per, e_notes = energy_mod.cosim_energy(config, stream, result, built.sources, built.writes, R_WRITE_OHM,
+                                               built.read_node)
+        for k, s in enumerate(samples):
+            s.update({energy_mod.COLUMNS[term]: float(per[term][k]) for term in energy_mod.COLUMNS})
+        energy_data = energy_mod.summary(config, per, e_notes, _energy_blocks(config), _write_eq15_J(config, stream))
     return CosimResult(config=config, source=source, stream=stream, samples=samples, metrics=metrics,
                        waveforms=waveforms, neuron_values=nv, feedback_values=fv,
-                       wall_s=time.perf_counter() - start, ngspice_s=result.elapsed_s, read_path=notes)
+                       wall_s=time.perf_counter() - start, ngspice_s=result.elapsed_s, read_path=notes,
+                       energy=energy_data)
+
+
+def _energy_blocks(config: CosimConfig) -> dict:
+    """The block each energy term's supplies belong to (None: no block)."""
+    fe = config.read.front_end_for(config.neuron)
+    return {"neuron": config.neuron_block, "front_end": "vg_front_end" if fe == "virtual_ground" else None,
+            "feedback": FEEDBACK, "write": "dw_synapse R_write (heavy-metal layer)",
+            "read": "crossbar (read-path model)", "stimulus": None}
+
+
+def _write_eq15_J(config: CosimConfig, stream: Mapping) -> dict:
+    """Eq. 15 over the window, i_write^2 R_write t_pulse of the analytic write currents (J): the
+    paper's write energy of the synapses simulated (bias, and the inputs given)."""
+    hw = HardwareModel(float(stream["w_max"]))
+    total = float(np.sum(hw.write_energy_J(np.asarray(stream["i_write_bias_A"][config.pulse], float), config.pulse)))
+    for m in config.inputs:
+        total += float(np.sum(hw.write_energy_J(np.asarray(stream["i_write_input_A"][config.pulse][str(m)], float),
+                                                config.pulse)))
+    return {"window_total_J": total, "per_sample_mean_J": total / len(stream["I_read_A"]),
+            "basis": "eq. 15, i^2 R_write t_pulse of the analytic write currents, one t_pulse pulse per sample"}
 
 
 def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path: Path,
@@ -510,10 +563,13 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     metrics = _metrics(config, i_c, i_a, y_c, y_a, margins)
     nv, fv = block_values(config, stream)
     times = (np.array([s["iteration"] for s in samples]) - config.start + config.sample_fraction) * config.t_sample_s
+    per = {term: np.array([s[col] for s in samples]) for term, col in energy_mod.COLUMNS.items()}
+    energy = energy_mod.summary(config, per, {"stream_has_inputs": bool(np.all(np.isfinite(per["read"])))},
+                                _energy_blocks(config), _write_eq15_J(config, stream))
     return CosimResult(config=config, source="", stream=stream, samples=samples, metrics=metrics,
                        waveforms={"time_s": times, "y": y_c, "i_write_A": i_c},
                        neuron_values=nv, feedback_values=fv, wall_s=time.perf_counter() - t0,
-                       ngspice_s=ngspice_s)
+                       ngspice_s=ngspice_s, energy=energy)
 
 
 #: Noise seeds a noisy read path is run with by default: the NRMSE is reported as mean and spread.
@@ -644,6 +700,8 @@ def results_dict(res: CosimResult, over_seeds: dict | None = None) -> dict:
         "headline": headline(res, over_seeds),
         "metrics": res.metrics, "samples": res.samples, "wall_time_s": res.wall_s, "ngspice_time_s": res.ngspice_s,
     }
+    if res.energy:
+        data["energy"] = res.energy
     if over_seeds:
         data["metrics_seed"] = c.read.noise_seed  # metrics, samples and figures: this seed's run
         data["over_noise_seeds"] = over_seeds

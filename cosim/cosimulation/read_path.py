@@ -185,6 +185,10 @@ class ReadPathCircuit:
     input_node: str  # the node the neuron's input port connects to
     saves: list[str] = field(default_factory=list)
     notes: dict = field(default_factory=dict)  # numbers reported with the result (G_col, C_col, ...)
+    #: the front end's supply sources: (element, node, volts), counted by the co-simulation's energy
+    supplies: list[tuple[str, str, float]] = field(default_factory=list)
+    #: the column node (loaded paths; the read energy takes its voltage), or None on the ideal path
+    column_node: str | None = None
 
 
 def column_conductance_per_sample(stream: Mapping) -> np.ndarray:
@@ -239,13 +243,14 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
         lines += column_cards(read, stream, held, data_dir)
     lines.append(f"ccol col 0 {spice_number(read.c_col_F)}")
     input_node = "col"
+    supplies = []
     if front_end == "ideal_virtual_ground":
         input_node = "fe_out"
         lines += ["* ideal virtual ground: the column held at 0 V, its current mirrored into the neuron",
                   "vvg col 0 dc 0", f"fvg 0 fe_out vvg {spice_number(read.front_end_current_gain(neuron))}"]
     elif front_end == "virtual_ground":
         input_node = "fe_out"
-        fe_lines, fe_values = virtual_ground_cards(read, stream, float(np.mean(g_col)))
+        fe_lines, fe_values, supplies = virtual_ground_cards(read, stream, float(np.mean(g_col)))
         lines += fe_lines
     saves = ["v(col)"]
     notes = {"read": read.model, "front_end": front_end, "v_source_V": read.v_source_V,
@@ -263,7 +268,7 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
                           "front_end_e_n_V_per_rtHz": FRONT_END_NOISE_V_PER_RTHZ[front_end],
                           "rms_per_sample_A": math.sqrt(density / (2 * t_sample_s)),
                           "points_per_sample": NOISE_POINTS_PER_SAMPLE}
-    return ReadPathCircuit(lines, input_node, saves, notes)
+    return ReadPathCircuit(lines, input_node, saves, notes, supplies, "col")
 
 
 def virtual_ground_values(read: ReadPath, stream: Mapping) -> dict:
@@ -276,9 +281,10 @@ def virtual_ground_values(read: ReadPath, stream: Mapping) -> dict:
                                                              float(np.mean(np.asarray(stream["sum_w"], float)))))
 
 
-def virtual_ground_cards(read: ReadPath, stream: Mapping, g_col_S: float) -> tuple[list[str], dict]:
+def virtual_ground_cards(read: ReadPath, stream: Mapping, g_col_S: float) -> tuple[list[str], dict, list]:
     """The vg_front_end block between ``col`` and ``fe_out``, with its supplies; its mirror set for
-    this V_source and this window's mean weight sum (the block refuses V_source it cannot serve)."""
+    this V_source and this window's mean weight sum (the block refuses V_source it cannot serve).
+    Returns the cards, the block's values and its supply sources (element, node, volts)."""
     from circuits.registry import get_block
     from circuits.render import instance_card, port_nets, render_subckt
 
@@ -287,10 +293,11 @@ def virtual_ground_cards(read: ReadPath, stream: Mapping, g_col_S: float) -> tup
     lines = ["* virtual-ground front end (vg_front_end): holds col at 0 V, mirrors its current into fe_out",
              render_subckt(block, values, "frontend").rstrip("\n")]
     nets = port_nets(block, values, "fe", {"col": "col", "out": "fe_out"})
-    lines += [f"v{p.name}_fe {p.name}_fe 0 dc {spice_number(values[p.bias_param])}"
-              for p in block.port_list(values) if p.kind == "supply"]
+    supplies = [(f"v{p.name}_fe", f"{p.name}_fe", float(values[p.bias_param]))
+                for p in block.port_list(values) if p.kind == "supply"]
+    lines += [f"{element} {node} 0 dc {spice_number(volts)}" for element, node, volts in supplies]
     lines.append(instance_card("frontend", block, values, "frontend", nets))
-    return lines, values
+    return lines, values, supplies
 
 
 def column_cards(read: ReadPath, stream: Mapping, held, data_dir: Path | None) -> list[str]:
