@@ -24,6 +24,10 @@ def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_avai
     rows = {r["configuration"]: r for r in summary["cosim"]}
     assert rows["current_neuron, 5ns pulses"]["i_write NRMSE"] < 0.02
     assert "golden" in rows["current_neuron, 5ns pulses"]["source"]
+    # energy per sample from the transient, beside what it leaves out (issue 14)
+    e = rows["current_neuron, 5ns pulses"]
+    assert e["E/sample total (J)"] > e["E/sample feedback (J)"] > e["E/sample write (J)"] > 0
+    assert "Energy per sample, from the transient" in html and "Leaves out: clocking" in html
     assert len(list((out / "netlists").glob("*.cir"))) >= 18
     ladder = ["ideal", "norton", "norton + parasitics", "norton + parasitics + noise"]
     steps = [r for r in summary["read_path"] if r["configuration"] == "Fig. 7(c): current_neuron, 5ns"]

@@ -63,3 +63,30 @@ def test_render_command_reproduces_the_point(tmp_path):
     command = target.render_command({"neuron__r_load": 55e3, "feedback__k_mult": 1.6})
     assert command == ("dwcosim cosim --neuron current --t-pulse 5ns --iterations 0:12 "
                        "--set-neuron r_load=55k --set-feedback k_mult=1.6")
+
+
+def test_cosim_sweep_reports_energy_and_draws_the_pareto_plot(tmp_path, ngspice_available):
+    """Energy per sample is a metric (issue 14): a sweep over the sample time shows it against the
+    NRMSE, with a Pareto plot when both are metrics."""
+    spec = {"target": "cosim", "name": "current", "metrics": ["i_write_nrmse", "energy_per_sample_J"],
+            "target_options": {"iterations": "0:8"}, "params": {"run__t_sample": ["5n", "10n"]}}
+    out = tmp_path / "sw"
+    run_sweep(spec_from_mapping(spec), out, workers=1, progress=False, cache_dir=tmp_path / "c")
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["units"]["energy_per_sample_J"] == "J"
+    e = {p["swept"]["run__t_sample"]: p["metrics"]["energy_per_sample_J"] for p in doc["points"]}
+    # the supplies draw about constant power: twice the sample time, about twice the energy
+    assert e[10e-9] / e[5e-9] == pytest.approx(2.0, rel=0.05)
+    terms = doc["points"][0]["all_metrics"]
+    parts = sum(terms[f"energy_{t}_per_sample_J"] for t in ("neuron", "front_end", "feedback", "write", "read",
+                                                            "stimulus"))
+    assert parts == pytest.approx(terms["energy_per_sample_J"], rel=1e-9)
+    assert (out / "plots" / "pareto_energy_per_sample_J_vs_i_write_nrmse.png").is_file()
+
+
+def test_pareto_front_keeps_the_points_nothing_beats():
+    from cosim.sweep.analysis import pareto_front
+
+    cost = [1.0, 2.0, 3.0, 2.5, float("nan"), 0.5]
+    error = [0.5, 0.2, 0.1, 0.3, 0.0, 0.9]
+    assert pareto_front(cost, error).tolist() == [5, 0, 1, 2]

@@ -107,15 +107,28 @@ def _cosim_sections(out: Path, engine, mnist) -> tuple[list[Section], list[dict]
                      "i_write NRMSE": m["i_write"]["nrmse"], "i_write r": m["i_write"]["pearson_r"],
                      "i_write max |err| (A)": m["i_write"]["max_abs_error_A"], "y NRMSE": m["y"]["nrmse"],
                      "unsettled samples": m["settling_margin_s"]["samples_unsettled"],
-                     "min settling margin (ns)": m["settling_margin_s"]["min"] * 1e9})
+                     "min settling margin (ns)": m["settling_margin_s"]["min"] * 1e9,
+                     **{f"E/sample {k.replace('_', ' ')} (J)": v
+                        for k, v in result.energy["per_sample_mean_J"].items()}})
         title = (f"Co-simulation, paper {preset.figure}: {config.neuron_block} at {config.pulse} per sample"
                  if preset.t_sample_s is None else f"Co-simulation: {label} (what longer samples give)")
         section = Section(title)
         section.paragraphs.append(f"Stream: {result.source}. The circuit is read at "
                                   f"{100 * config.sample_fraction:.0f} % of each sample period.")
+        section.paragraphs.append(_energy_paragraph(result.energy))
         section.figures += [(p, f"{label}: {p.stem}") for p in paths if p.suffix == ".png"]
         sections.append(section)
     return sections, rows, float(result.stream["w_max"])
+
+
+def _energy_paragraph(energy: dict) -> str:
+    """A co-simulation's energy per sample, each term with what it covers, and what it leaves out."""
+    e = energy["per_sample_mean_J"]
+    terms = "; ".join(f"{k.replace('_', ' ')} {e[k]:.3g} J ({energy['terms'][k]})" for k in energy["parts"])
+    return (f"Energy per sample, from the transient: total {e['total']:.4g} J ({energy['mean_power_W']['total']:.4g} W "
+            f"over the window): {terms}. Eq. 15 (one t_pulse write pulse per sample) gives "
+            f"{energy['write_eq15_J']['per_sample_mean_J']:.3g} J for the same synapses. Leaves out: "
+            + "; ".join(energy["leaves_out"]) + ".")
 
 
 def _limits_section(blocks: dict, rows: list[dict], engine, w_max: float) -> Section:

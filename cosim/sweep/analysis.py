@@ -248,6 +248,7 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
             files.append(save_figure(fig, plot_dir / f"{_safe(m)}_hist.png"))
         return files
     axes = spec.axes
+    files += _pareto_plots(run, metrics, plot_dir, label)
     for m in metrics:
         y = np.array([_value(r, m) for r in run.records])
         for axis in axes:
@@ -299,6 +300,54 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
             ax.set_ylabel(plabel(a2.name))
             ax.set_title(f"{spec.label}: {m}")
             files.append(save_figure(fig, plot_dir / f"{_safe(m)}_heatmap.png"))
+    return files
+
+
+#: The energy metric a Pareto plot sets against every error metric (cosim target).
+PARETO_ENERGY = "energy_per_sample_J"
+
+
+def pareto_front(cost, error) -> np.ndarray:
+    """Indices of the points no other point beats in both (lower is better in each; NaN points are
+    never on the front), in order of increasing cost."""
+    cost, error = np.asarray(cost, float), np.asarray(error, float)
+    ok = np.flatnonzero(np.isfinite(cost) & np.isfinite(error))
+    front, best = [], math.inf
+    for i in ok[np.lexsort((error[ok], cost[ok]))]:
+        if error[i] < best:
+            front.append(int(i))
+            best = error[i]
+    return np.array(front, int)
+
+
+def _pareto_plots(run, metrics: Sequence[str], plot_dir: Path, label) -> list[Path]:
+    """When energy per sample and an NRMSE are both metrics: energy against each NRMSE, every point,
+    its Pareto front joined (the points no other beats in both)."""
+    from cosim.output.plotting import new_figure, save_figure
+
+    if PARETO_ENERGY not in metrics:
+        return []
+    files = []
+    energy = np.array([_value(r, PARETO_ENERGY) for r in run.records])
+    for m in [m for m in metrics if m.endswith("_nrmse")]:
+        error = np.array([_value(r, m) for r in run.records])
+        front = pareto_front(energy, error)
+        if not front.size:
+            continue
+        fig, ax = new_figure()
+        ax.plot(error, energy, "o", alpha=0.5, label="points")
+        ax.plot(error[front], energy[front], "s-", color="C3", label=f"Pareto front ({front.size} points)")
+        for i in front:
+            swept = run.points[i].swept
+            ax.annotate(", ".join(f"{k.split('__')[-1]}={spice_number(v)}" for k, v in swept.items()),
+                        (error[i], energy[i]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        ax.set_xlabel(label(m))
+        ax.set_ylabel(label(PARETO_ENERGY))
+        if np.nanmin(energy) > 0:
+            ax.set_yscale("log")
+        ax.set_title(f"{run.spec.label}: energy per sample vs {m}")
+        ax.legend(fontsize=8)
+        files.append(save_figure(fig, plot_dir / f"pareto_{_safe(PARETO_ENERGY)}_vs_{_safe(m)}.png"))
     return files
 
 

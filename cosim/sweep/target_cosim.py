@@ -4,7 +4,7 @@ Spec::
 
     target = "cosim"
     name = "current"                 # the neuron: "voltage" or "current"
-    metrics = ["i_write_nrmse", "y_nrmse"]
+    metrics = ["i_write_nrmse", "y_nrmse", "energy_per_sample_J"]   # energy: also a Pareto plot
     [target_options]
     pulse = "5ns"                    # default: the paper's pairing for the neuron
     iterations = "0:50"              # default: the golden stream's window
@@ -41,6 +41,7 @@ from circuits.errors import ParameterError
 from circuits.device import PAPER
 from circuits.params import Param, parse_number, spice_number
 from circuits.errors import InputError
+from cosim.cosimulation.energy import TERMS
 from cosim.cosimulation.read_path import C_CELL_F, C_CELL_RANGE_F, V_SOURCE_RANGE_V
 
 PREFIXES = {"neuron": "neuron__", "feedback": "feedback__", "read": "read__", "run": "run__"}
@@ -53,6 +54,13 @@ READ_PARAMS = {"v_source": Param("v_source", "V", PAPER.V_source_V, *V_SOURCE_RA
                                   "read voltage per unit input (V_source)"),
                "c_cell": Param("c_cell", "F", C_CELL_F, *C_CELL_RANGE_F, "capacitance per column cell")}
 RUN_PARAMS = {"t_sample": Param("t_sample", "s", 5e-9, 0.1e-9, 1e-6, "time each sample is held")}
+#: The energy metrics: the total and every term of cosim.cosimulation.energy, per sample (J).
+ENERGY_TERMS = ("total", *TERMS)
+
+
+def energy_metric(term: str) -> str:
+    """The sweep metric of an energy term: "energy_per_sample_J" (the total), "energy_read_per_sample_J", ..."""
+    return "energy_per_sample_J" if term == "total" else f"energy_{term}_per_sample_J"
 
 
 _STREAMS: dict = {}
@@ -234,8 +242,12 @@ class CosimTarget:
             metrics["samples_unsettled"] = float(np.mean([r.metrics["settling_margin_s"]["samples_unsettled"]
                                                           for r in runs]))
             metrics["settling_margin_min_s"] = float(np.min([r.metrics["settling_margin_s"]["min"] for r in runs]))
+        # energy per sample from the transient (cosim.cosimulation.energy); with noise, the mean over seeds
+        for term in ENERGY_TERMS:
+            metrics[energy_metric(term)] = float(np.mean([r.energy["per_sample_mean_J"][term] for r in runs]))
         assert set(metrics) == set(self.metric_names())
-        units = {"i_write_max_abs_error_A": "A", "settling_margin_min_s": "s"}
+        units = {"i_write_max_abs_error_A": "A", "settling_margin_min_s": "s",
+                 **{energy_metric(term): "J" for term in ENERGY_TERMS}}
         return {"metrics": metrics, "units": units, "checks": {}, "checks_ok": True}
 
     def metric_names(self) -> list[str]:
@@ -246,7 +258,7 @@ class CosimTarget:
         for group, name in harness.SEED_METRICS:
             key = f"{group}_{name}"
             names += [key] + ([f"{key}_std"] if self.config.read.noise else [])
-        return names
+        return names + [energy_metric(term) for term in ENERGY_TERMS]
 
     def render_command(self, values: Mapping[str, float]) -> str:
         parts = self._split(values)
