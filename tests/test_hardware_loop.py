@@ -211,8 +211,13 @@ def test_cli_short_run_writes_the_reference_outputs_and_the_table(tmp_path, monk
         assert key in summary
     assert len(summary["train_accuracy"]) == 2 and summary["hardware"]["row"] == "circuits and devices (noisy)"
     for name in ("fig6_accuracy.png", "fig8_energy.png", "hardware_table.png", "hardware_table.md",
-                 "energy_per_synapse_J.npz"):
+                 "energy_per_synapse_J.npz", "energy.csv", "energy.json", "fig8_breakdown.png"):
         assert (out / name).stat().st_size > 0
+    # the energy by term of the run's own configuration (voltage neuron at 0.5 ns), per epoch
+    energy = json.loads((out / "energy.json").read_text())
+    assert [b["pulse"] for b in energy["breakdowns"]] == ["0.5ns"]
+    assert len((out / "energy.csv").read_text().splitlines()) == 1 + 2
+    assert summary["hardware"]["energy_breakdown"]["total_J"]["feedback"] > 0
     table = json.loads((out / "hardware_table.json").read_text())
     rows = [r["row"] for r in table["rows"]]
     assert rows[0] == "ideal" and rows[1] == "circuits only" and rows[-1] == "circuits and devices (noisy)"

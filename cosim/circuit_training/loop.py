@@ -44,7 +44,7 @@ from circuits.errors import InputError
 from cosim.circuit_training.kernels import device_write_many, hw_epoch, hw_epoch_lazy, seed_kernel_rng
 from cosim.circuit_training.tables import accuracy_png, table_markdown, table_png, table_row
 from cosim.presets import NEURON_FOR_PULSE
-from cosim.training.reference import N_OUT, SparseInputs, TrainConfig, accuracy
+from cosim.training.reference import N_OUT, SparseInputs, TrainConfig, accuracy, read_x2_per_input
 
 #: The device non-idealities that can be switched on one at a time (fields of SynapseDeviceConfig).
 NONIDEALITIES = ("n_states", "edge_nonlinearity", "asymmetry", "cycle_noise_rel", "d2d_didc_rel",
@@ -137,6 +137,8 @@ class HardwareResult:
     n_train: int = 0
     n_test: int = 0
     w_range_run: tuple[float, float] = (0.0, 0.0)  # min, max weight over the epochs' ends
+    read_sum_x2: float = 0.0  # as cosim.training.reference.TrainResult's
+    read_sum_x2_w_per_epoch: np.ndarray | None = None
 
     def energy_per_epoch_J(self, pulse: str | None = None, device: DeviceConstants = PAPER) -> np.ndarray:
         p = pulse or self.pulse
@@ -194,8 +196,11 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
         for j in range(2, N + 2):
             lg[j] = lg[j // 2] + 1
         last = np.zeros(tr.n_inputs, dtype=np.int64)
+    x2 = read_x2_per_input(tr)
+    x2w = np.zeros(config.epochs)
     for epoch in range(1, config.epochs + 1):
         order = config.epoch_order(epoch, tr.n_samples)
+        x2w_start = float(np.sum(W.T @ x2))
         if use_lazy:
             s, c = hw_epoch_lazy(W, dev.lo, dev.hi, tr.indptr, tr.indices, tr.values, y_train, order, z0,
                                   inv_dz, T, dev.read_noise_rel, dev.c_parallel_w, esyn, C0, P, Q, MX, MN,
@@ -206,6 +211,7 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
                              T, dev.ideal, dev.n_states, dev.asymmetry, dev.edge_nonlinearity,
                              dev.cycle_noise_rel, dev.read_noise_rel, dev.c_parallel_w, xbuf, esyn)
         sumsq[epoch - 1] = s
+        x2w[epoch - 1] = 0.5 * (x2w_start + float(np.sum(W.T @ x2)))
         clipped[epoch - 1] = c if dev.ideal else -1
         lo_w, hi_w = min(lo_w, float(W.min())), max(hi_w, float(W.max()))
         if evaluate:
@@ -218,7 +224,7 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
                           train_accuracy=train_acc, test_accuracy=test_acc, sumsq_dw_per_epoch=sumsq,
                           sumsq_dw_per_synapse=np.ascontiguousarray(esyn.T), clipped_per_epoch=clipped, pulse=pulse, wall_s=time.perf_counter() - start,
                           n_train=tr.n_samples, n_test=0 if te is None else te.n_samples,
-                          w_range_run=(lo_w, hi_w))
+                          w_range_run=(lo_w, hi_w), read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w)
 
 
 # ------------------------------------------------------------------------------ the table
@@ -334,7 +340,12 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                               device_seed=device_seed, progress=prog, inputs=inputs)
 
     main = run(main_spec, progress)
+    from cosim.cosimulation import training_energy as energy
+
+    breakdowns, skipped = energy.training_breakdowns(main, [(pulse, neuron)], w_max, progress=log)
     summary = hardware_summary(main, ideal_summary)
+    summary["hardware"]["energy_breakdown"] = {"lines": energy.breakdown_lines(breakdowns, skipped),
+                                               "total_J": breakdowns[0]["total_J"] if breakdowns else None}
     summary["hardware"].update({"parts": list(hardware), "device_preset": preset.name, "neuron": neuron,
                                 "circuit_model": None if "circuits" not in hardware else {
                                     "key": model.meta["key"], "fit": model.meta["fit"],
@@ -381,4 +392,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
         summary["hardware"]["table"] = [{k2: v for k2, v in r.items() if not isinstance(v, list)} for r in rows]
     for name, payload in files.items():
         atomic_write_bytes(out / name, payload)
-    return summary, sorted(files) + ["ideal/"]
+    from cosim.training.summary import PAPER_NUMBERS
+
+    names = energy.write_training_energy(out, breakdowns, skipped, summary["train_accuracy"], summary["test_accuracy"],
+                                         PAPER_NUMBERS["energy_total_J"])
+    return summary, sorted(list(files) + names) + ["ideal/"]

@@ -70,8 +70,11 @@ def _log(args, msg: str) -> None:
 
 
 def _cmd_train(args) -> int:
+    from cosim.cosimulation import training_energy as energy
+    from cosim.presets import NEURON_FOR_PULSE
     from cosim.training.outputs import train_and_write
-    from cosim.training.reference import console_progress
+    from cosim.training.reference import console_progress, train
+    from cosim.training.summary import PAPER_NUMBERS
 
     config = _config(args)
     if getattr(args, "hardware", None):
@@ -80,7 +83,13 @@ def _cmd_train(args) -> int:
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
     out = Path(args.out)
-    summary, files = train_and_write(data, config, out, progress=console_progress())
+    result = train(data.x_train, data.y_train, data.x_test, data.y_test, config, progress=console_progress())
+    # energy by term for the paper's two configurations (voltage neuron at 0.5 ns, current neuron at 5 ns)
+    breakdowns, skipped = energy.training_breakdowns(result, [(p, NEURON_FOR_PULSE[p]) for p in PULSE_WIDTHS_S],
+                                                     progress=lambda m: _log(args, m))
+    summary, files = train_and_write(data, config, out, result=result)
+    files = sorted(files + energy.write_training_energy(out, breakdowns, skipped, summary["train_accuracy"],
+                                                        summary["test_accuracy"], PAPER_NUMBERS["energy_total_J"]))
     if args.json:
         print(to_json(summary))
     else:
@@ -91,6 +100,7 @@ def _cmd_train(args) -> int:
         for p in PULSE_WIDTHS_S:
             print(f"write energy {p}: total {summary['energy_total_J'][p]:.4g} J, per synapse "
                   f"{summary['energy_per_synapse_J'][p]:.4g} J")
+        print("\n".join(energy.breakdown_lines(breakdowns, skipped)))
         print(f"wrote {', '.join(sorted(files))} in {out}")
     return 0
 
@@ -118,6 +128,7 @@ def _cmd_train_hardware(args, config) -> int:
               f"{100 * summary['test_accuracy'][-1]:.2f} % after {config.epochs} epochs (ideal "
               f"{100 * hw['ideal_train_accuracy'][-1]:.2f} / {100 * hw['ideal_test_accuracy'][-1]:.2f} %)")
         print(f"write energy {args.pulse}: total {summary['energy_total_J'][args.pulse]:.4g} J")
+        print("\n".join(hw["energy_breakdown"]["lines"]))
         if "table" in hw:
             print((out / "hardware_table.md").read_text())
         print(f"wrote {', '.join(files)} in {out}")

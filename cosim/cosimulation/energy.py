@@ -197,3 +197,4 @@ def summary_line(energy: Mapping) -> str:
     e = energy["per_sample_mean_J"]
     parts = ", ".join(f"{k.replace('_', ' ')} {e[k]:.3g}" for k in TERMS if e[k] != 0.0)
     return f"energy per sample (J): {parts}; total {e['total']:.4g} ({energy['mean_power_W']['total']:.4g} W)"
+

@@ -220,6 +220,11 @@ class TrainResult:
     records: dict[int, EpochRecord] = field(default_factory=dict)
     n_train: int = 0
     n_test: int = 0
+    #: what the read energy needs (cosim.cosimulation.energy.training_energy): per epoch, sum over the
+    #: samples and the 10 nodes of sum_m x_m^2 (the bias x_0 = 1 included) and of sum_m x_m^2 w_nm, the
+    #: weights taken as the mean of the epoch's first and last (trapezoid: they move during the epoch)
+    read_sum_x2: float = 0.0
+    read_sum_x2_w_per_epoch: np.ndarray | None = None
 
 
 def accuracy(weights: np.ndarray, inputs: SparseInputs, labels: np.ndarray) -> float:
@@ -264,9 +269,12 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
     train_acc: list[float] = []
     test_acc: list[float] = []
     records: dict[int, EpochRecord] = {}
+    x2 = read_x2_per_input(tr)
+    x2w = np.zeros(config.epochs)
     for epoch in range(1, config.epochs + 1):
         order = config.epoch_order(epoch, n)
         rec = epoch in record_epochs
+        x2w_start = float(np.sum(Wt.T @ x2))
         rz, ry, rd = ((np.empty((n, N_OUT)), np.empty((n, N_OUT)), np.empty((n, N_OUT)))
                       if rec else (empty, empty, empty))
         w_start = Wt.T.copy() if rec else None
@@ -274,6 +282,7 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
                               float(config.lam), float(config.eta), w_max, track_energy,
                               dw0_sq_acc, rec, rz, ry, rd)
         sumsq[epoch - 1] = s
+        x2w[epoch - 1] = 0.5 * (x2w_start + float(np.sum(Wt.T @ x2)))
         if rec:
             records[epoch] = EpochRecord(epoch, order, y_train[order], rz, ry, rd, w_start)
         if evaluate:
@@ -291,7 +300,14 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
                        train_accuracy=train_acc, test_accuracy=test_acc,
                        sumsq_dw_per_epoch=sumsq, sumsq_dw_per_synapse=per_synapse,
                        records=records, n_train=n,
-                       n_test=0 if te is None else te.n_samples)
+                       n_test=0 if te is None else te.n_samples,
+                       read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w)
+
+
+def read_x2_per_input(inputs: SparseInputs) -> np.ndarray:
+    """(785,) sum over the samples of x_m^2 (m = 0 the bias, x_0 = 1): with a node's weights w,
+    w . this is the sum over an epoch of sum_m x_m^2 w_m the read power needs."""
+    return np.bincount(inputs.indices, weights=inputs.values * inputs.values, minlength=inputs.n_inputs)
 
 
 def train_numpy_baseline(x_train: np.ndarray, y_train: np.ndarray,
