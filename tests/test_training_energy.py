@@ -106,3 +106,17 @@ def test_cli_train_writes_energy_csv(tmp_path, monkeypatch, capsys):
         assert 0 <= float(r["train_accuracy"]) <= 1
     assert "feedback: 10 nodes x 196 sgd_feedback copies" in text and "leaves out: clocking" in text
     assert (out / "fig8_breakdown.png").stat().st_size > 0
+
+
+def test_report_claims_rows_name_the_total_and_its_largest_term(small_data, power):
+    from cosim.commands.demo import PAPER_CLAIMS, _energy_claim
+
+    result = train(small_data.x_train, small_data.y_train, config=TrainConfig(epochs=1), evaluate=False)
+    b = te.training_energy(result, power, "0.5ns", w_max=21.54153507143805)
+    summary = {"energy_breakdown": {"0.5ns": {"total_J": b["total_J"], "per_synapse_J": b["per_synapse_J"]}},
+               "energy_not_computed": {"5ns": "not computed: test"}}
+    cell = _energy_claim(summary, "total_J")
+    assert f"0.5ns: {b['total_J']['total']:.3g} J (feedback" in cell and "5ns: not computed: test" in cell
+    assert f"write {b['per_synapse_J']['write']:.3g} J" in _energy_claim(summary, "per_synapse_J")
+    assert "needs MNIST" in _energy_claim(None, "total_J")
+    assert any(k.startswith("total energy per synapse") for k in PAPER_CLAIMS)

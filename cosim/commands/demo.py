@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from circuits.device import PULSE_WIDTHS_S
 from circuits.render import render_all
 from cosim.commands._common import add_engine_option
 from cosim.output.files import atomic_write_text, write_json
@@ -26,6 +27,9 @@ PAPER_CLAIMS = {
     "test accuracy after 200 epochs": "~72 %",
     "gain of eq. 8": "42000",
     "write energy, 200 epochs, 0.5 ns / 5 ns": "2.33e-14 J / 1.9e-16 J",
+    "total energy (write + read + neurons + feedback), 200 epochs, 0.5 ns / 5 ns":
+        "not reported (the write energy only: 2.33e-14 J / 1.9e-16 J)",
+    "total energy per synapse, 200 epochs, 0.5 ns / 5 ns": "not reported (write only: 3e-18 J / 2.4e-20 J)",
     "Fig. 7 i_write, circuit vs analytic": "\"significant match\" (no number given)",
     "Fig. 7 i_write with the column, parasitics and noise": "not simulated (ideal current source)",
 }
@@ -73,13 +77,28 @@ def _reference_section(out: Path, mnist) -> tuple[Section, dict | None]:
                                   "the co-simulation below uses the committed golden stream.")
         return section, None
     _log(f"training the reference on {data.source} ...")
-    summary, _ = train_and_write(data, TrainConfig(), out / "reference", progress=console_progress())
+    from cosim.cosimulation import training_energy
+    from cosim.presets import NEURON_FOR_PULSE
+    from cosim.training.reference import train
+    from cosim.training.summary import PAPER_NUMBERS
+
+    result = train(data.x_train, data.y_train, data.x_test, data.y_test, TrainConfig(), progress=console_progress())
+    breakdowns, skipped = training_energy.training_breakdowns(
+        result, [(p, NEURON_FOR_PULSE[p]) for p in PULSE_WIDTHS_S], progress=_log)
+    summary, _ = train_and_write(data, TrainConfig(), out / "reference", result=result)
+    training_energy.write_training_energy(out / "reference", breakdowns, skipped, summary["train_accuracy"],
+                                          summary["test_accuracy"], PAPER_NUMBERS["energy_total_J"])
+    summary = {**summary, "energy_breakdown": {b["pulse"]: {"total_J": b["total_J"], "per_synapse_J": b["per_synapse_J"],
+                                                            "assumptions": b["assumptions"]} for b in breakdowns},
+               "energy_not_computed": skipped}
     section.paragraphs.append(f"{summary['n_train']} training and {summary['n_test']} test images, 200 epochs: "
                               f"train {100 * summary['train_accuracy'][-1]:.2f} %, test "
                               f"{100 * summary['test_accuracy'][-1]:.2f} %, w_max {summary['w_max']:.4g}, "
                               f"gain of eq. 8 {summary['gain_eq8']:.4g}.")
+    section.paragraphs += training_energy.breakdown_lines(breakdowns, skipped)
     for name, caption in (("fig6_accuracy.png", "accuracy vs epoch (paper Fig. 6)"),
                           ("fig8_energy.png", "write energy per epoch (paper Fig. 8)"),
+                          ("fig8_breakdown.png", "energy by term beside the paper's write-only number"),
                           ("paper_comparison.png", "reference beside the paper's numbers")):
         section.figures.append((out / "reference" / name, caption))
     return section, summary
@@ -119,6 +138,22 @@ def _cosim_sections(out: Path, engine, mnist) -> tuple[list[Section], list[dict]
         section.figures += [(p, f"{label}: {p.stem}") for p in paths if p.suffix == ".png"]
         sections.append(section)
     return sections, rows, float(result.stream["w_max"])
+
+
+def _energy_claim(summary: dict | None, key: str) -> str:
+    """The claims table's energy cell: per pulse our total (or per synapse), with its largest term."""
+    if not summary:
+        return "needs MNIST (the co-simulation's energy per sample is in 'Co-simulation metrics')"
+    cells = []
+    for pulse in PULSE_WIDTHS_S:
+        b = summary["energy_breakdown"].get(pulse)
+        if b is None:
+            cells.append(f"{pulse}: {summary['energy_not_computed'].get(pulse, 'not computed')}")
+            continue
+        e = b[key]
+        top = max(("write", "read", "neurons", "feedback"), key=lambda t: e[t])
+        cells.append(f"{pulse}: {e['total']:.3g} J ({top} {100 * e[top] / e['total']:.1f} %, write {e['write']:.3g} J)")
+    return "; ".join(cells) + " (assumptions: reference/energy.json; leaves out clocking, control, wires)"
 
 
 def _energy_paragraph(energy: dict) -> str:
@@ -252,6 +287,8 @@ def _cmd_demo(args) -> int:
         "gain of eq. 8": f"{summary['gain_eq8']:.4g}" if summary else "see the golden stream (2.13e6)",
         "write energy, 200 epochs, 0.5 ns / 5 ns": (f"{summary['energy_total_J']['0.5ns']:.3g} J / "
                                                     f"{summary['energy_total_J']['5ns']:.3g} J") if summary else "needs MNIST",
+        "total energy (write + read + neurons + feedback), 200 epochs, 0.5 ns / 5 ns": _energy_claim(summary, "total_J"),
+        "total energy per synapse, 200 epochs, 0.5 ns / 5 ns": _energy_claim(summary, "per_synapse_J"),
         "Fig. 7 i_write, circuit vs analytic": "; ".join(
             f"{r['configuration']}: NRMSE {r['i_write NRMSE']:.3f}, r {r['i_write r']:.3f} (ideal read path)"
             for r in rows),
