@@ -274,7 +274,7 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
     for epoch in range(1, config.epochs + 1):
         order = config.epoch_order(epoch, n)
         rec = epoch in record_epochs
-        x2w_start = float(np.sum(Wt.T @ x2))
+        x2w_start = float(np.sum(Wt.T @ x2)) if track_energy else 0.0
         rz, ry, rd = ((np.empty((n, N_OUT)), np.empty((n, N_OUT)), np.empty((n, N_OUT)))
                       if rec else (empty, empty, empty))
         w_start = Wt.T.copy() if rec else None
@@ -282,7 +282,8 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
                               float(config.lam), float(config.eta), w_max, track_energy,
                               dw0_sq_acc, rec, rz, ry, rd)
         sumsq[epoch - 1] = s
-        x2w[epoch - 1] = 0.5 * (x2w_start + float(np.sum(Wt.T @ x2)))
+        if track_energy:
+            x2w[epoch - 1] = 0.5 * (x2w_start + float(np.sum(Wt.T @ x2)))
         if rec:
             records[epoch] = EpochRecord(epoch, order, y_train[order], rz, ry, rd, w_start)
         if evaluate:
@@ -301,7 +302,7 @@ def train(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray | None = 
                        sumsq_dw_per_epoch=sumsq, sumsq_dw_per_synapse=per_synapse,
                        records=records, n_train=n,
                        n_test=0 if te is None else te.n_samples,
-                       read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w)
+                       read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w if track_energy else None)
 
 
 def read_x2_per_input(inputs: SparseInputs) -> np.ndarray:
