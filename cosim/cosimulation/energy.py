@@ -162,7 +162,9 @@ def cosim_energy(config, stream: Mapping, vectors: Mapping[str, np.ndarray], sou
         v = np.asarray(vectors[f"v({read_node})"], float)
         sign = 1.0 if config.read.loaded else -1.0  # loaded: rows lose V_col I_sc; ideal: the source adds v i
         per["read"] = per_sample_J(t, read_power_waveform_W(t, static, i_sc, T, edge, sign * v), T, n)
-    per["total"] = sum(per[term] for term in TERMS)
+    # a term that could not be computed (NaN: the read without the stream's inputs) is left out of the
+    # total, and leaves_out says so
+    per["total"] = np.nansum([per[term] for term in TERMS], axis=0)
     return per, {"supplies": supplies, "stream_has_inputs": static is not None}
 
 
