@@ -211,8 +211,12 @@ def test_cli_short_run_writes_the_reference_outputs_and_the_table(tmp_path, monk
         assert key in summary
     assert len(summary["train_accuracy"]) == 2 and summary["hardware"]["row"] == "circuits and devices (noisy)"
     for name in ("fig6_accuracy.png", "fig8_energy.png", "hardware_table.png", "hardware_table.md",
-                 "energy_per_synapse_J.npz", "energy.csv", "energy.json", "fig8_breakdown.png"):
+                 "energy_per_synapse_J.npz", "epochs.csv", "ideal/epochs.csv", "energy.csv", "energy.json",
+                 "fig8_breakdown.png"):
         assert (out / name).stat().st_size > 0
+    epochs = (out / "epochs.csv").read_text().splitlines()
+    assert epochs[0].startswith("epoch,train_accuracy [%],test_accuracy [%],ideal_train_accuracy [%]")
+    assert len(epochs) == 3
     # the energy by term of the run's own configuration (voltage neuron at 0.5 ns), per epoch
     energy = json.loads((out / "energy.json").read_text())
     assert [b["pulse"] for b in energy["breakdowns"]] == ["0.5ns"]
