@@ -134,3 +134,14 @@ def test_energy_off_saves_only_the_metrics_vectors(golden):
     save_off = next(line for line in off.splitlines() if line.startswith(".save"))
     assert "i(vvdd_n)" in save_on.split() and "i(vvdd_f)" in save_on.split()
     assert "i(vvdd_n)" not in save_off.split() and set(save_off.split()) < set(save_on.split())
+
+
+def test_the_numbers_docs_energy_md_quotes(shared_engine, golden):
+    """docs/energy.md's first row (dwcosim cosim's default: voltage neuron, 0.5 ns, node 1, 0:50)."""
+    res = harness.run(harness.CosimConfig(), shared_engine, stream=golden)
+    e = res.energy["per_sample_mean_J"]
+    documented = {"neuron": 8.13e-13, "feedback": 1.67e-12, "read": 3.7e-16, "stimulus": 1.05e-15,
+                  "total": 2.484e-12}
+    for term, value in documented.items():
+        assert e[term] == pytest.approx(value, rel=0.02), term
+    assert e["write"] == pytest.approx(2.16e-20, rel=0.05) and e["front_end"] == 0.0

@@ -68,10 +68,12 @@ def test_render_command_reproduces_the_point(tmp_path):
 def test_cosim_sweep_reports_energy_and_draws_the_pareto_plot(tmp_path, ngspice_available):
     """Energy per sample is a metric (issue 14): a sweep over the sample time shows it against the
     NRMSE, with a Pareto plot when both are metrics."""
-    spec = {"target": "cosim", "name": "current", "metrics": ["i_write_nrmse", "energy_per_sample_J"],
+    # four metrics: the plots are drawn in forked workers; the Pareto plots once, over all of them
+    spec = {"target": "cosim", "name": "current", "metrics": ["i_write_nrmse", "y_nrmse", "energy_per_sample_J",
+                                                               "energy_read_per_sample_J"],
             "target_options": {"iterations": "0:8"}, "params": {"run__t_sample": ["5n", "10n"]}}
     out = tmp_path / "sw"
-    run_sweep(spec_from_mapping(spec), out, workers=1, progress=False, cache_dir=tmp_path / "c")
+    run_sweep(spec_from_mapping(spec), out, workers=2, progress=False, cache_dir=tmp_path / "c")
     doc = json.loads((out / "results.json").read_text())
     assert doc["units"]["energy_per_sample_J"] == "J"
     e = {p["swept"]["run__t_sample"]: p["metrics"]["energy_per_sample_J"] for p in doc["points"]}
@@ -81,7 +83,9 @@ def test_cosim_sweep_reports_energy_and_draws_the_pareto_plot(tmp_path, ngspice_
     parts = sum(terms[f"energy_{t}_per_sample_J"] for t in ("neuron", "front_end", "feedback", "write", "read",
                                                             "stimulus"))
     assert parts == pytest.approx(terms["energy_per_sample_J"], rel=1e-9)
-    assert (out / "plots" / "pareto_energy_per_sample_J_vs_i_write_nrmse.png").is_file()
+    assert sorted(p.name for p in (out / "plots").glob("pareto_*.png")) == [
+        "pareto_energy_per_sample_J_vs_i_write_nrmse.png", "pareto_energy_per_sample_J_vs_y_nrmse.png"]
+    assert doc["plots"].count(str(out / "plots" / "pareto_energy_per_sample_J_vs_y_nrmse.png")) == 1
 
 
 def test_pareto_front_keeps_the_points_nothing_beats():

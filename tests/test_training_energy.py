@@ -120,3 +120,17 @@ def test_report_claims_rows_name_the_total_and_its_largest_term(small_data, powe
     assert f"write {b['per_synapse_J']['write']:.3g} J" in _energy_claim(summary, "per_synapse_J")
     assert "needs MNIST" in _energy_claim(None, "total_J")
     assert any(k.startswith("total energy per synapse") for k in PAPER_CLAIMS)
+
+
+def test_a_failed_measurement_is_named_and_the_training_stands(small_data, tmp_path):
+    from circuits.errors import SetupError
+
+    class NoNgspice:
+        def run(self, *a, **k):
+            raise SetupError("ngspice not found (test)")
+
+    result = train(small_data.x_train[:20], small_data.y_train[:20], config=TrainConfig(epochs=1), evaluate=False)
+    done, skipped = te.training_breakdowns(result, [("0.5ns", "voltage")], w_max=21.54153507143805,
+                                           engine=NoNgspice(), cache=tmp_path)
+    assert done == [] and "could not be measured with ngspice" in skipped["0.5ns"]
+    assert not list(tmp_path.iterdir())  # nothing cached

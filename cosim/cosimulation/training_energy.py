@@ -221,16 +221,20 @@ def fig8_breakdown_png(breakdowns, path, paper_write_J: Mapping[str, float]):
 def training_breakdowns(result, configs, w_max: float | None = None, engine=None, progress=None,
                         cache=None) -> tuple[list[dict], dict]:
     """The breakdown of a training run for each (pulse, neuron) of ``configs``, and {pulse: why not}
-    for a configuration whose blocks cannot be sized for this run's w_max (a short run's small w_max)."""
-    from circuits.errors import InputError, ParameterError
+    for a configuration whose blocks cannot be sized for this run's w_max (a short run's small w_max)
+    or whose power ngspice could not measure (the training's own results stand without it)."""
+    from circuits.errors import InputError, SetupError, SimulationError
 
     done, skipped = [], {}
     w = float(result.w_max if w_max is None else w_max)
     for pulse, neuron in configs:
         try:
             power = block_power_W(neuron, pulse, w, engine, cache, progress)
-        except (InputError, ParameterError) as exc:
+        except InputError as exc:
             skipped[pulse] = f"not computed: the {neuron} neuron's blocks cannot be built for w_max {w:.4g} ({exc})"
+            continue
+        except (SetupError, SimulationError) as exc:  # no ngspice here, or it failed: the training stands
+            skipped[pulse] = f"not computed: the blocks' power could not be measured with ngspice ({exc})"
             continue
         done.append(training_energy(result, power, pulse, w))
     return done, skipped
