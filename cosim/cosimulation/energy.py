@@ -34,6 +34,8 @@ from typing import Mapping
 
 import numpy as np
 
+from circuits.hardware import CROSSBAR_ROWS
+
 #: The parts of the total, in reporting order.
 TERMS = ("neuron", "front_end", "feedback", "write", "read", "stimulus")
 #: What each term covers (results.json ``energy.terms``, docs/energy.md).
@@ -116,8 +118,8 @@ def leaves_out(config, stream_has_inputs: bool = True) -> list[str]:
     left = ["clocking, control and sequencing logic",
             "wires: row and column line resistance and capacitance (C V^2 per sample), and the row drivers' "
             "own losses (the read term is what the cells take)",
-            f"the node's other {784 - k} input stages of the feedback (an sgd_feedback instance drives at most 4) "
-            "and the other 9 nodes: per node and per chip, `dwcosim train` adds them up",
+            f"the node's other {CROSSBAR_ROWS - 1 - k} input stages of the feedback (an sgd_feedback instance drives "
+            "at most 4) and the other nodes: per node and per chip, `dwcosim train` adds them up",
             "power gating: every circuit is on for the whole sample (write currents flow for the whole sample, "
             "not only for t_pulse)",
             "ideal bias and trim sources inside the blocks (the op-amps' bias references, the chain's and the "

@@ -12,13 +12,17 @@ from typing import Mapping
 
 import numpy as np
 
+from circuits.hardware import CROSSBAR_ROWS
+from cosim.cosimulation.behavioural import INPUTS_PER_COPY
+from cosim.training.reference import N_OUT
+
 
 #: Parts of a training run's energy per epoch (energy.csv), in reporting order; they add up to ``total``.
 TRAIN_TERMS = ("write", "read", "neurons", "feedback")
 #: Inputs a feedback copy serves (sgd_feedback's n_inputs limit) and a node's inputs (MNIST pixels).
-FEEDBACK_INPUTS_PER_COPY = 4
-NODE_INPUTS = 784
-N_NODES = 10
+FEEDBACK_INPUTS_PER_COPY = INPUTS_PER_COPY
+NODE_INPUTS = CROSSBAR_ROWS - 1  # the pixel inputs (a run's own count is taken from its weights)
+N_NODES = N_OUT
 #: The operating point the blocks' power is measured at (DC): I_read = 0 (z = 0), the 4 inputs at x = 0.5,
 #: the mean over the targets Y = -1 and +1.
 POWER_POINT = {"z": 0.0, "x": 0.5, "Y": (-1.0, 1.0)}
@@ -124,35 +128,37 @@ def training_energy(result, power: Mapping, pulse: str, w_max: float | None = No
     T = PAPER.t_pulse_s(pulse) if t_sample_s is None else float(t_sample_s)
     v = PAPER.V_source_V if v_source_V is None else float(v_source_V)
     n = int(result.n_train)
-    copies = feedback_copies_per_node()
+    n_nodes, n_rows = np.shape(result.weights)  # 10 nodes, 785 rows (the bias row 0 and the inputs)
+    n_in = n_rows - 1
+    copies = feedback_copies_per_node(n_in)
     per = {
         "write": hw.energy_from_sumsq_dw_J(np.asarray(result.sumsq_dw_per_epoch, float), pulse),
         "read": T * hw.read_power_from_sums_W(result.read_sum_x2, np.asarray(result.read_sum_x2_w_per_epoch, float),
                                               v),
-        "neurons": np.full(len(result.sumsq_dw_per_epoch), N_NODES * power["neuron_W"] * n * T),
-        "feedback": np.full(len(result.sumsq_dw_per_epoch), N_NODES * copies * power["feedback_copy_W"] * n * T),
+        "neurons": np.full(len(result.sumsq_dw_per_epoch), n_nodes * power["neuron_W"] * n * T),
+        "feedback": np.full(len(result.sumsq_dw_per_epoch), n_nodes * copies * power["feedback_copy_W"] * n * T),
     }
     per["total"] = sum(per[t] for t in TRAIN_TERMS)
     assumptions = {
         "write": f"eq. 15, i_write^2 R_write t_pulse per update, one {pulse} pulse per sample and synapse "
-                 f"({N_NODES * (NODE_INPUTS + 1)} synapses); the feedback's continuous write current outside the "
+                 f"({n_nodes * n_rows} synapses); the feedback's continuous write current outside the "
                  "pulse not counted",
-        "read": f"the crossbar's row drivers into the {N_NODES} columns held at 0 V: V_source^2 sum_m x_m^2 (C_nm + "
+        "read": f"the crossbar's row drivers into the {n_nodes} columns held at 0 V: V_source^2 sum_m x_m^2 (C_nm + "
                 f"C_parallel) x T with V_source = {v:g} V and T = {T:g} s per sample; the weights of each epoch "
                 "the mean of its first and last (trapezoid); lines, drivers' own losses and a front end not counted",
-        "neurons": f"{N_NODES} x {power['neuron_block']} at {power['neuron_W']:.4g} W (measured: {power['point']}) "
+        "neurons": f"{n_nodes} x {power['neuron_block']} at {power['neuron_W']:.4g} W (measured: {power['point']}) "
                    f"x {n} samples x {T:g} s",
-        "feedback": f"{N_NODES} nodes x {copies} sgd_feedback copies (ceil({NODE_INPUTS}/"
-                    f"{FEEDBACK_INPUTS_PER_COPY}); each serves 4 inputs and a bias output, {copies - 1} bias outputs "
+        "feedback": f"{n_nodes} nodes x {copies} sgd_feedback copies (ceil({n_in}/"
+                    f"{FEEDBACK_INPUTS_PER_COPY}); each serves {FEEDBACK_INPUTS_PER_COPY} inputs and a bias output, {copies - 1} bias outputs "
                     f"per node unused) at {power['feedback_copy_W']:.4g} W (measured: the same point, write into "
                     f"R_write excluded) x {n} samples x {T:g} s",
     }
     return {"pulse": pulse, "t_sample_s": T, "v_source_V": v, "w_max": w_max, "n_train": n,
-            "neuron_block": power["neuron_block"], "feedback_copies_per_node": copies, "nodes": N_NODES,
+            "neuron_block": power["neuron_block"], "feedback_copies_per_node": copies, "nodes": n_nodes,
             "power_W": {"neuron": power["neuron_W"], "feedback_copy": power["feedback_copy_W"]},
             "per_epoch_J": {k: np.asarray(v_, float) for k, v_ in per.items()},
             "total_J": {k: float(np.sum(v_)) for k, v_ in per.items()},
-            "per_synapse_J": {k: float(np.sum(v_)) / (N_NODES * (NODE_INPUTS + 1)) for k, v_ in per.items()},
+            "per_synapse_J": {k: float(np.sum(v_)) / (n_nodes * n_rows) for k, v_ in per.items()},
             "assumptions": assumptions,
             "leaves_out": ["clocking, control and sequencing logic", "wires (row/column lines, C V^2)",
                            "the input and label drivers (the co-simulation's stimulus term)",
