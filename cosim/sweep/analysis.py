@@ -292,6 +292,7 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None
     import os
 
     metrics = list(metrics)
+    pareto = [] if run.spec.montecarlo else _pareto_plots(run, metrics, plot_dir)  # over all the metrics, once
     if workers is None:
         workers = min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     workers = max(1, min(workers, len(metrics)))
@@ -300,7 +301,7 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None
 
     if (workers == 1 or len(metrics) < PARALLEL_PLOTS_FROM or threading.active_count() > 1
             or "fork" not in multiprocessing.get_all_start_methods()):
-        return _write_plots_of(run, metrics, plot_dir, all_views)
+        return pareto + _write_plots_of(run, metrics, plot_dir, all_views)
     import cosim.output.plotting  # noqa: F401  (matplotlib imported once, before the fork)
 
     chunks = [(metrics[k::workers], str(plot_dir), all_views) for k in range(workers)]
@@ -310,7 +311,7 @@ def write_plots(run, metrics: Sequence[str], plot_dir: Path, workers: int | None
             done = pool.map(_plot_worker, chunks)
     finally:
         _PLOT_RUN = None
-    return [Path(f) for files in done for f in files]
+    return pareto + [Path(f) for files in done for f in files]
 
 
 def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path, all_views: bool = False) -> list[Path]:
@@ -407,6 +408,60 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path, all_views: bool
                 ax.set_ylabel(axis_label(a2.name, punit.get(a2.name), ax.yaxis))
             ax.set_title(f"{spec.label}: {m}")
             files.append(save_figure(fig, plot_dir / f"{_safe(m)}_heatmap.png", dpi=100))
+    return files
+
+
+#: The energy metric a Pareto plot sets against every error metric (cosim target).
+PARETO_ENERGY = "energy_per_sample_J"
+
+
+def pareto_front(cost, error) -> np.ndarray:
+    """Indices of the points no other point beats in both (lower is better in each; NaN points are
+    never on the front), in order of increasing cost."""
+    cost, error = np.asarray(cost, float), np.asarray(error, float)
+    ok = np.flatnonzero(np.isfinite(cost) & np.isfinite(error))
+    front, best = [], math.inf
+    for i in ok[np.lexsort((error[ok], cost[ok]))]:
+        if error[i] < best:
+            front.append(int(i))
+            best = error[i]
+    return np.array(front, int)
+
+
+def _pareto_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
+    """When energy per sample and an NRMSE are both metrics: energy against each NRMSE, every point,
+    its Pareto front joined (the points no other beats in both)."""
+    from cosim.output.plotting import axis_label, new_figure, save_figure
+
+    if PARETO_ENERGY not in metrics:
+        return []
+    units = {}
+    for r in run.records:
+        if r and r["status"] == "ok":
+            units.update(r.get("units", {}))
+    files = []
+    energy = np.array([_value(r, PARETO_ENERGY) for r in run.records])
+    for m in [m for m in metrics if m.endswith("_nrmse")]:
+        error = np.array([_value(r, m) for r in run.records])
+        front = pareto_front(energy, error)
+        if not front.size:
+            continue
+        fig, ax = new_figure()
+        ax.plot(error, energy, "o", alpha=0.5, label="points")
+        ax.plot(error[front], energy[front], "s-", color="C3", label=f"Pareto front ({front.size} points)")
+        for i in front:
+            swept = run.points[i].swept
+            ax.annotate(", ".join(f"{k.split('__')[-1]}={spice_number(v)}" for k, v in swept.items()),
+                        (error[i], energy[i]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        if np.nanmin(energy) > 0:
+            ax.set_yscale("log")
+        ax.set_xlabel(axis_label(m, units.get(m), ax.xaxis))
+        ax.set_ylabel(axis_label(PARETO_ENERGY, units.get(PARETO_ENERGY), ax.yaxis))
+        if ax.get_yscale() == "log":  # the minor (2x, 5x) ticks in the same engineering form
+            ax.yaxis.set_minor_formatter(ax.yaxis.get_major_formatter())
+        ax.set_title(f"{run.spec.label}: energy per sample vs {m}")
+        ax.legend(fontsize=8)
+        files.append(save_figure(fig, plot_dir / f"pareto_{_safe(PARETO_ENERGY)}_vs_{_safe(m)}.png", curves_csv=True))
     return files
 
 
