@@ -150,7 +150,7 @@ def test_bad_conditions_exit_2_named_nothing_written(tmp_path, capsys, command, 
 def test_sweep_temp_and_corner_axes_and_montecarlo(shared_engine, tmp_path, capsys):
     out = tmp_path / "sw"
     assert main(["sweep", "--block", "diffpair_neuron", "--vary", "temp_C=-40,125", "--vary", "corner=TT,FF",
-                 "--metric", "lambda_circuit", "--workers", "1", "--quiet", "--json",
+                 "--metric", "lambda_circuit", "--workers", "1", "--quiet", "--json", "--all-plots",
                  "--out", str(out), "--cache", str(tmp_path / "cache")]) == 0
     capsys.readouterr()
     for name in ("lambda_circuit_vs_corner", "lambda_circuit_vs_temp_C"):  # a categorical axis plots too

@@ -51,3 +51,20 @@ def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_avai
     fig7b_noise = next(r for r in summary["read_path"] if r["configuration"] == "Fig. 7(b): voltage_neuron, 0.5ns"
                        and r["read path"].endswith("noise"))
     assert fig7b_noise["i_write NRMSE over RMS"] == pytest.approx(1.05, rel=0.1)  # the no-write floor
+
+
+def test_demo_at_another_temperature(tmp_path, monkeypatch, ngspice_available, capsys):
+    """--temp reaches every circuit with MOSFETs (netlists/ included), the report says which parts have
+    no temperature model, and the result moves (the trims were solved at 27 C)."""
+    monkeypatch.delenv("MNIST_DIR", raising=False)
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    assert main(["demo", "--out", str(tmp_path / "bad"), "--temp", "200"]) == 2
+    assert "--temp" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+    out = tmp_path / "hot"
+    assert main(["demo", "--out", str(out), "--temp", "85", "--quiet"]) == 0
+    html = (out / "index.html").read_text()
+    assert "Operating conditions: 85 C, TT" in html and "the blocks crossbar, dw_synapse, opamp_macro" in html
+    assert ".temp 85\n" in (out / "netlists" / "diffpair_neuron_tb.cir").read_text()
+    assert ".temp 27\n" in (out / "netlists" / "dw_synapse_tb.cir").read_text()  # no temperature model
+    rows = {r["configuration"]: r for r in json.loads((out / "summary.json").read_text())["cosim"]}
+    assert rows["current_neuron, 5ns pulses"]["i_write NRMSE"] > 5 * 0.0052  # measured 0.090 (0.0052 at 27 C)

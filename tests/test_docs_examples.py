@@ -38,9 +38,18 @@ def test_api_examples_run(tmp_path, monkeypatch, ngspice_available, capsys):
     blocks = code_blocks(DOCS / "api.md", "python")
     assert len(blocks) >= 6
     monkeypatch.chdir(tmp_path)
+    import logging
+
+    root, engines = logging.getLogger(), logging.getLogger("dwcosim.engines")
+    saved = (list(root.handlers), root.level, engines.level)
     namespace = {"__name__": "__main__"}
-    for k, code in enumerate(blocks):
-        exec(compile(code, f"docs/api.md block {k + 1}", "exec"), namespace)
+    try:
+        for k, code in enumerate(blocks):
+            exec(compile(code, f"docs/api.md block {k + 1}", "exec"), namespace)
+    finally:  # the examples configure logging as a program would: undo it for the other tests
+        root.handlers[:] = saved[0]
+        root.setLevel(saved[1])
+        engines.setLevel(saved[2])
     printed = capsys.readouterr().out
     assert "points, output swing" in printed and "lambda_circuit" in printed
     assert "i_write NRMSE" in printed and "lowest supply current within 3 % of eq. 9" in printed

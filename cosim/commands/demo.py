@@ -16,8 +16,8 @@ from cosim.output.messages import get_logger
 from pathlib import Path
 
 from circuits.device import PULSE_WIDTHS_S
-from circuits.render import render_all
-from cosim.commands._common import add_engine_option
+from circuits.render import file_name, render, render_all
+from cosim.commands._common import add_conditions_options, add_engine_option, conditions_from_args
 from cosim.output.files import atomic_write_text, write_json
 from circuits.errors import InputError
 from cosim.output.report import Section, render_html
@@ -289,13 +289,28 @@ def conditions_sections(table: dict, block_sections: list[Section]) -> Section:
 def _cmd_demo(args) -> int:
     from cosim.engines import get_engine
 
-    out = Path(args.out)
+    from circuits.conditions import has_mosfets
+    from circuits.registry import all_blocks
+    from cosim.engines.conditions import AtConditions
     from cosim.engines.version import deck_provenance
     from cosim.output.files import write_deck
 
-    netlists = render_all(deck_provenance(args.command_line))
+    out = Path(args.out)
+    at = conditions_from_args(args)  # --temp / --corner: checked before anything runs
+    provenance = deck_provenance(args.command_line)
+    netlists = render_all(provenance)
+    as_is = []  # blocks with no temperature or corner model: their decks stay at 27 C, TT
+    if not at.nominal:
+        for block in all_blocks():
+            for kind in ("block", "testbench"):
+                name = file_name(block.name, kind)
+                if has_mosfets(netlists[name]):
+                    netlists[name] = render(block.name, None, kind, provenance=provenance, conditions=at).text()
+                elif block.name not in as_is:
+                    as_is.append(block.name)
     write_deck(out / "netlists", netlists)
-    with get_engine(args.engine) as engine:
+    with get_engine(args.engine) as plain:
+        engine = plain if at.nominal else AtConditions(plain, at, mosfet_free_as_is=True)
         block_sections, blocks_ok, block_metrics = _block_sections(out, engine)
         conditions = None
         if args.conditions:
@@ -343,7 +358,14 @@ def _cmd_demo(args) -> int:
         "the public PTM 65 nm models, simulated with ngspice and compared with the analytic SGD reference.",
         f"Netlists of every block: {len(netlists)} files under netlists/ (each runs with ngspice -b).",
     ])
-    if conditions is None:
+    if not at.nominal:
+        intro.paragraphs.append(
+            f"Operating conditions: {at.label()} (--temp/--corner; corners are assumed shifts, docs/conditions.md) "
+            "for every circuit with MOSFETs, netlists/ included. Without a temperature or corner model, and so as at "
+            f"27 C, TT: the blocks {', '.join(as_is) or 'none'} and the behavioural parts of the co-simulations "
+            "(the synapses' write resistors, the read path's sources). The paper's claims and the documented "
+            "numbers are at 27 C, TT: expect them to differ here.")
+    elif conditions is None:
         intro.paragraphs.append("Operating conditions: everything here is at 27 C, TT. `dwcosim demo --conditions` "
                                 "adds every block's checks at -40 / 27 / 125 C and the corner x temperature table "
                                 "(`dwcosim conditions`; docs/conditions.md).")
@@ -366,5 +388,6 @@ def register(sub) -> None:
                    help="MNIST directory (else $MNIST_DIR, else the cache; without it the golden stream is used)")
     p.add_argument("--conditions", action="store_true",
                    help="also every block's checks at -40 / 27 / 125 C and at each corner (a few minutes more)")
+    add_conditions_options(p)
     add_engine_option(p)
     p.set_defaults(func=_cmd_demo)

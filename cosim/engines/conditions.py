@@ -12,21 +12,31 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from circuits.conditions import NOMINAL, Conditions, apply_conditions, check_effective
+from circuits.conditions import NOMINAL, Conditions, apply_conditions, check_effective, has_mosfets
 from circuits.netlist import Analysis
 
 
 class AtConditions:
     """``inner`` (any engine) running every circuit at ``conditions``; the rest is ``inner``'s."""
 
-    def __init__(self, inner, conditions: Conditions = NOMINAL):
+    def __init__(self, inner, conditions: Conditions = NOMINAL, mosfet_free_as_is: bool = False):
+        """``mosfet_free_as_is``: run a circuit without MOSFETs unchanged instead of refusing it (for a
+        command that runs many circuits, some of which have no temperature or corner model: their
+        titles are collected in ``ran_as_is`` so the output can name them)."""
         if not isinstance(conditions, Conditions):
             raise TypeError(f"conditions must be a Conditions, not {type(conditions).__name__}")
         self.inner = inner
         self.name = inner.name
         self.conditions = conditions
+        self.mosfet_free_as_is = mosfet_free_as_is
+        self.ran_as_is: list[str] = []
 
     def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0, **kwargs):
+        if self.mosfet_free_as_is and not has_mosfets(circuit):
+            title = circuit.split("\n", 1)[0].lstrip("* ").strip()
+            if title not in self.ran_as_is:
+                self.ran_as_is.append(title)
+            return self.inner.run(circuit, analyses, timeout_s=timeout_s, **kwargs)
         check_effective(circuit, self.conditions)  # --temp on a circuit without MOSFETs is refused
         return self.inner.run(apply_conditions(circuit, self.conditions), analyses, timeout_s=timeout_s, **kwargs)
 

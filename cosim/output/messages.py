@@ -46,6 +46,9 @@ def configure_cli(verbose: bool = False, quiet: bool = False) -> None:
     logger.addHandler(handler)
     logger.setLevel(logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO)
     logger.propagate = False
+    for name, child in logging.Logger.manager.loggerDict.items():  # the flags decide, not an earlier setLevel
+        if name.startswith(ROOT + ".") and isinstance(child, logging.Logger):
+            child.setLevel(logging.NOTSET)
 
 
 def progress_wanted() -> bool:
