@@ -108,6 +108,26 @@ def test_chunked_run_adds_up_the_windows(shared_engine, golden, tmp_path):
                                                                        rel=0.02), term
 
 
+def test_long_streams_through_filesources_count_the_same_energy(shared_engine, golden, tmp_path, monkeypatch):
+    """Over PWL_MAX_SAMPLES samples the stimuli are XSPICE filesources, which have no branch current of
+    their own: a 0 V meter of the source's name carries it, so the stimulus energy (and everything
+    else) is the PWL run's (a long `dwcosim cosim` failed on a missing i(vytgt) before)."""
+    from cosim.cosimulation import stimulus
+
+    config = harness.CosimConfig(neuron="current", stop=12)
+    stream = slice_stream(golden, 0, 12)
+    pwl = harness.run(config, shared_engine, stream=stream)
+    monkeypatch.setattr(stimulus, "PWL_MAX_SAMPLES", 4)
+    netlist, _ = harness.build_circuit(config, stream, tmp_path)
+    assert "avytgt %vd([vytgt_fs 0])" in netlist and "\nvytgt ytgt vytgt_fs 0\n" in netlist
+    files = harness.run(config, shared_engine, stream=stream, data_dir=tmp_path)
+    for term in ("neuron", "feedback", "stimulus", "read", "total"):
+        assert files.energy["window_total_J"][term] == pytest.approx(pwl.energy["window_total_J"][term],
+                                                                     rel=1e-3), term
+    # the filesource sets no breakpoints at the edges: the waveform differs a little (0.2 % here)
+    assert files.metrics["i_write"]["nrmse"] == pytest.approx(pwl.metrics["i_write"]["nrmse"], rel=0.01)
+
+
 def test_read_power_is_the_sum_over_the_cells(golden):
     hw = HardwareModel(float(golden["w_max"]))
     w = weights_per_sample(golden)[3]

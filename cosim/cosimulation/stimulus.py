@@ -89,8 +89,14 @@ def filesource_card(element: str, node_p: str, node_n: str, stream: HeldStream, 
     path = spice_path(str(data_file), "filesource data file")
     np.savetxt(data_file, np.column_stack([times, values]), fmt="%.12e")
     port = "%vd" if kind == "v" else "%id"
+    meter = ""
+    if kind == "v" and name[0] == "v":
+        # An XSPICE output has no branch current: a 0 V source of the element's own name carries it, so
+        # i(<element>) means what it means for a PWL source (the energy bookkeeping reads it).
+        meter = f"{name} {spice_node(node_p)} {name}_fs 0\n"
+        node_p = f"{name}_fs"
     # Like an I source "i a b": the current flows into node b (checked in tests).
-    return (f"a{name} {port}([{spice_node(node_p)} {spice_node(node_n)}]) {model}\n"
+    return (meter + f"a{name} {port}([{spice_node(node_p)} {spice_node(node_n)}]) {model}\n"
             f".model {model} filesource (file=\"{path}\" amploffset=[0] amplscale=[1] "
             f"timeoffset=0 timescale=1 timerelative=false amplstep=false)")
 
