@@ -118,7 +118,9 @@ def main(argv: list[str] | None = None) -> int:
     configure_cli(verbose=args.verbose, quiet=args.quiet)
     try:
         check_outputs(args)
-        return int(args.func(args) or EXIT_OK)
+        code = int(args.func(args) or EXIT_OK)
+        sys.stdout.flush()  # a closed stdout shows here, inside the handler below, not at exit
+        return code
     except KeyboardInterrupt:
         print(f"dwcosim {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -60,3 +60,16 @@ def test_library_messages_reach_a_programs_logging():
         logger.removeHandler(handler)
         logger.setLevel(level)
     assert seen == [("dwcosim.cosim", logging.INFO, "window 1/3")]
+
+
+def test_a_closed_stdout_ends_quietly():
+    """`dwcosim params X | head -0`: the reader is gone; exit 141 (as a shell reports SIGPIPE), no traceback."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "params", "gilbert_multiplier"],
+                            cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141 and "Traceback" not in err and "BrokenPipe" not in err, err
