@@ -14,9 +14,10 @@ from typing import Sequence
 
 from circuits.conditions import NOMINAL, Conditions, apply_conditions, check_effective, has_mosfets
 from circuits.netlist import Analysis
+from cosim.engines.wrapper import WrappedEngine
 
 
-class AtConditions:
+class AtConditions(WrappedEngine):
     """``inner`` (any engine) running every circuit at ``conditions``; the rest is ``inner``'s."""
 
     def __init__(self, inner, conditions: Conditions = NOMINAL, mosfet_free_as_is: bool = False):
@@ -25,8 +26,7 @@ class AtConditions:
         titles are collected in ``ran_as_is`` so the output can name them)."""
         if not isinstance(conditions, Conditions):
             raise TypeError(f"conditions must be a Conditions, not {type(conditions).__name__}")
-        self.inner = inner
-        self.name = inner.name
+        super().__init__(inner)
         self.conditions = conditions
         self.mosfet_free_as_is = mosfet_free_as_is
         self.ran_as_is: list[str] = []
@@ -39,15 +39,3 @@ class AtConditions:
             return self.inner.run(circuit, analyses, timeout_s=timeout_s, **kwargs)
         check_effective(circuit, self.conditions)  # --temp on a circuit without MOSFETs is refused
         return self.inner.run(apply_conditions(circuit, self.conditions), analyses, timeout_s=timeout_s, **kwargs)
-
-    def __getattr__(self, name):  # summary(), decks, replacements, ... of the wrapped engine
-        return getattr(self.inner, name)
-
-    def close(self) -> None:  # the inner engine belongs to whoever made it
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

@@ -25,6 +25,7 @@ from circuits.netlist import Analysis, compose
 from circuits.params import spice_comment
 from circuits.render import DECK_MODEL_PATH, model_card_sha256
 from cosim.output.files import atomic_write_text, write_deck, write_json
+from cosim.engines.wrapper import WrappedEngine
 
 #: A quoted file path in a card (filesource's file="..."): rewritten to the deck's copy.
 _QUOTED_FILE = re.compile(r'(\bfile\s*=\s*")([^"]+)(")', re.IGNORECASE)
@@ -38,15 +39,14 @@ def _slug(title: str) -> str:
     return "_".join(words[:6]) or "deck"
 
 
-class DeckRecorder:
+class DeckRecorder(WrappedEngine):
     """An engine that writes every netlist it simulates under ``deck_dir`` (see the module).
 
     ``command``: the command line the decks' headers name; ``keep_raw``: keep ngspice's binary
     raw file of every run (``deck_dir/raw/``)."""
 
     def __init__(self, inner, deck_dir: Path, command: str, keep_raw: bool = False):
-        self.inner = inner
-        self.name = inner.name
+        super().__init__(inner)
         self.deck_dir = Path(deck_dir)
         self.command = command
         self.keep_raw = keep_raw
@@ -118,13 +118,4 @@ class DeckRecorder:
         return {"dir": where, "files": [d["deck"] for d in self.decks],
                 "run": f"ngspice -b -r NAME.raw NAME.cir (in {where}/)",
                 **({"raw": [d["raw"] for d in self.decks]} if self.keep_raw else {})}
-
-    def close(self) -> None:  # the inner engine belongs to whoever made it
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
