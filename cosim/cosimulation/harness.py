@@ -323,6 +323,13 @@ def build_circuit(config: CosimConfig, stream: Mapping, data_dir: Path | None = 
     return _build(config, stream, data_dir, values, energy)[:2]
 
 
+def build_parts(config: CosimConfig, stream: Mapping, data_dir: Path | None = None,
+                values: tuple[dict, dict] | None = None, energy: bool = True):
+    """As :func:`build_circuit`, with the read path's notes and what the energy bookkeeping needs
+    (its sources, write meters and read node): (circuit, analyses, notes, built)."""
+    return _build(config, stream, data_dir, values, energy)
+
+
 @dataclass(frozen=True)
 class _Built:
     """What :func:`_build` knows about the netlist it wrote that the energy bookkeeping needs."""

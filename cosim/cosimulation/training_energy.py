@@ -48,7 +48,7 @@ def _power_circuits(neuron: str, pulse: str, w_max: float):
         stream = {"w_max": float(w_max), "I_read_A": np.zeros(2), "Y": np.full(2, Y),
                   "x_input": {str(m): np.full(2, POWER_POINT["x"]) for m in config.inputs}}
         with tempfile.TemporaryDirectory(prefix="dwcosim-power-") as tmp:
-            circuit, _, _, built = harness._build(config, stream, Path(tmp), None)
+            circuit, _, _, built = harness.build_parts(config, stream, Path(tmp))
             if any(Path(tmp).iterdir()):
                 raise RuntimeError("the power point's circuit should need no data files")
             out.append((Y, circuit, built))
