@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from circuits.device import PAPER, DeviceConstants, check_w_max
+from circuits.device import PAPER, W_MAX_GOLDEN, DeviceConstants, check_w_max
 
 #: Crossbar rows of one output node: the 784 pixel inputs plus the bias row (x_0 = 1).
 CROSSBAR_ROWS = 785
@@ -117,6 +117,11 @@ class HardwareModel:
         """Eq. 14: write current for weight change dw with a "0.5ns" or "5ns" pulse (A)."""
         return self.device.di_dC_A_per_S(pulse) * self.delta_C_S(dw)
 
+    def i_write_per_dw_A(self, pulse: str) -> float:
+        """Eqs 13-14 write current per unit dw, di/dC scale, for a "0.5ns" or "5ns" pulse (A, signed):
+        the write-current scale of the SGD feedback circuit (its ``i_write_per_dw_a``)."""
+        return float(self.i_write_A(1.0, pulse))
+
     def write_energy_J(self, i_write, pulse: str):
         """Eq. 15: E = i^2 R_write t_pulse (J), elementwise."""
         i = np.asarray(i_write, dtype=float)
@@ -126,3 +131,9 @@ class HardwareModel:
         """Eq. 15 summed over pulses: (di/dC * scale)^2 R_write t_pulse * sum dw^2 (J)."""
         k = self.device.di_dC_A_per_S(pulse) * self.scale_S
         return k * k * self.device.R_write_ohm * self.device.t_pulse_s(pulse) * np.asarray(sumsq_dw)
+
+
+def block_write_scale_A(pulse: str) -> float:
+    """The write-current scale per unit dw (A) a block default and ``--pulse`` use: eqs 13-14 at the
+    golden stream's w_max (circuits.device.W_MAX_GOLDEN) for a "0.5ns" or "5ns" pulse."""
+    return HardwareModel(W_MAX_GOLDEN).i_write_per_dw_A(pulse)

@@ -73,6 +73,10 @@ class Block:
     # analytic model, e.g. "cosim.characterize.opamp". A name, not an import: circuits never imports
     # cosim; cosim.characterize resolves it. None: the block has no characterization.
     characterizer: str | None = None
+    # Overrides the testbench is rendered with unless the caller sets them (the configuration the
+    # characterization simulates, e.g. sgd_feedback's three input synapses); the block harness
+    # renders the parameter defaults.
+    testbench_overrides: Mapping[str, object] | None = None
     schema: ParamSchema = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

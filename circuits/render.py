@@ -194,6 +194,8 @@ def render(block_name: str, overrides: Mapping[str, object] | None = None, kind:
     in-process renders, whose engine applies the run's conditions (cosim.engines.conditions).
     """
     block = get_block(block_name)
+    if kind == "testbench" and block.testbench_overrides:
+        overrides = {**block.testbench_overrides, **(overrides or {})}
     values = block.resolve(overrides)
     models = DECK_MODEL_PATH if provenance is not None else model_include(include_dir)
     if kind == "block":

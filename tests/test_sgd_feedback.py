@@ -96,3 +96,73 @@ def test_characterize_cli_json_and_png(tmp_path, capsys):
     data = characterize_cli(capsys, tmp_path, "sgd_feedback", "--set", "n_inputs=1", keys=(
         "bias_max_error_pct_fs", "settling_1pct_fs_s", "full_scale_A", "units", "checks"))
     assert data["units"]["bias_max_error_pct_fs"] == "%"
+
+
+class _CapturingEngine:
+    """Answers the offset-trim operating points with 0 V and stops at the testbench run, keeping
+    the deck characterize would simulate."""
+
+    class Stop(Exception):
+        pass
+
+    def __init__(self):
+        self.decks = []
+
+    def run(self, circuit, analyses, timeout_s=None):
+        from collections import defaultdict
+
+        self.decks.append(circuit)
+        if any(type(a).__name__ == "Op" for a in analyses):
+            return defaultdict(lambda: [0.0])
+        raise self.Stop
+
+
+def test_the_testbench_renders_what_characterize_simulates():
+    # issue 17: `netlist sgd_feedback --testbench` rendered no input synapses while characterize
+    # silently used three; the testbench's default is now the characterized configuration
+    from circuits.blocks.sgd_feedback import TB_INPUTS
+
+    engine = _CapturingEngine()
+    with pytest.raises(_CapturingEngine.Stop):
+        characterize("sgd_feedback", engine)
+    tb = render("sgd_feedback", None, kind="testbench")
+    assert engine.decks[-1] == tb.circuit
+    assert tb.values["n_inputs"] == TB_INPUTS == 3
+    assert all(f"vm_w{k}_0" in tb.circuit for k in (1, 2, 3))
+    # the block harness keeps the parameter's default (no input synapses)
+    assert render("sgd_feedback", None, kind="block").values["n_inputs"] == 0
+    # an explicit n_inputs still wins, in both
+    engine = _CapturingEngine()
+    with pytest.raises(_CapturingEngine.Stop):
+        characterize("sgd_feedback", engine, {"n_inputs": 1})
+    assert engine.decks[-1] == render("sgd_feedback", {"n_inputs": 1}, kind="testbench").circuit
+
+
+def test_pulse_sets_the_write_scale_from_the_device_constants(tmp_path, capsys):
+    from circuits.device import W_MAX_GOLDEN
+    from circuits.hardware import HardwareModel, block_write_scale_A
+    from cosim.cli import main
+
+    five = block_write_scale_A("5ns")
+    assert five == pytest.approx(470.0692e-9, rel=1e-6)  # the value the issue had to compute by hand
+    assert block_write_scale_A("0.5ns") == I_WRITE_PER_DW_0P5NS_A
+    assert five == HardwareModel(W_MAX_GOLDEN).i_write_A(1.0, "5ns")
+    assert main(["netlist", "sgd_feedback", "--testbench", "--pulse", "5ns", "--out", str(tmp_path / "p")]) == 0
+    assert main(["netlist", "sgd_feedback", "--testbench", "--set", f"i_write_per_dw_a={five!r}",
+                 "--out", str(tmp_path / "s")]) == 0
+    assert main(["netlist", "sgd_feedback", "--testbench", "--out", str(tmp_path / "d")]) == 0
+    body = {d: [ln for ln in (tmp_path / d / "sgd_feedback_tb.cir").read_text().splitlines()
+                if not ln.startswith("*")] for d in "psd"}
+    assert body["p"] == body["s"] != body["d"]
+    capsys.readouterr()
+    for argv in (["netlist", "sgd_feedback", "--pulse", "5ns", "--set", "i_write_per_dw_a=1u"],
+                 ["netlist", "opamp", "--pulse", "5ns"],
+                 ["characterize", "opamp", "--pulse", "5ns"],
+                 ["characterize", "sgd_feedback", "--pulse", "5ns", "--set", "i_write_per_dw_a=1u"],
+                 ["netlist", "--all", "--pulse", "0.5ns"]):
+        assert main([*argv, "--out", str(tmp_path / "x")]) == 2, argv
+        assert "--pulse" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["netlist", "sgd_feedback", "--pulse", "1ns"])
+    assert exc.value.code == 2
+    assert "0.5ns" in capsys.readouterr().err

@@ -30,8 +30,7 @@ from __future__ import annotations
 from circuits.netlist import DC, Tran
 from circuits.params import Param
 from circuits.registry import Block, Port, register, supply_span_constraint
-from circuits.device import W_MAX_GOLDEN
-from circuits.hardware import HardwareModel
+from circuits.hardware import block_write_scale_A
 
 NM, UM, K_OHM = 1e-9, 1e-6, 1e3
 
@@ -53,8 +52,11 @@ V_TRIM_YS_V = -1.0761e-3
 V_TRIM_DW_V = -4.1031e-3
 V_TRIM_X_V = -1.9166e-3
 
-#: Default write-current scale: 0.5 ns pulses at the golden stream's w_max (eqs 13-14).
-I_WRITE_PER_DW_0P5NS_A = HardwareModel(W_MAX_GOLDEN).i_write_A(1.0, "0.5ns").item()
+#: Default write-current scale: 0.5 ns pulses at the golden stream's w_max (eqs 13-14); `--pulse 5ns`
+#: on netlist/characterize sets the 5 ns one (circuits.hardware.block_write_scale_A).
+I_WRITE_PER_DW_0P5NS_A = block_write_scale_A("0.5ns")
+#: Input synapses the testbench (and so the characterization) drives unless n_inputs is set.
+TB_INPUTS = 3
 
 PARAMS = (
     Param("vdd", "V", 0.6, 0.3, 1.2, "positive supply"),
@@ -224,4 +226,5 @@ BLOCK = register(Block(
     extra_ports=extra_ports,
     scales=scales,
     derived=derived,
+    testbench_overrides={"n_inputs": TB_INPUTS},
 ))

@@ -3,7 +3,8 @@
 One testbench run (circuits/templates/sgd_feedback_tb.cir.j2):
 - DC grid: y swept over [-1, 1] (41 points, differential on yp/yn at tb_y_cm through
   tb_r_y_src), Y in {-1, +1} (two DUT copies), x_k in {0, 0.5, 1, 0.25} for inputs
-  k = 1..n_inputs (n_inputs = 3 unless overridden). Analytic:
+  k = 1..n_inputs (n_inputs = TB_INPUTS = 3 unless overridden: the block's testbench_overrides,
+  so `dwcosim netlist sgd_feedback --testbench` renders this same deck). Analytic:
   dw = eta_lambda_half (Y - y)(1 - y^2), i_bias = i_write_per_dw_a dw, i_k = i_bias x_k.
   Full scale FS = the largest |analytic bias i_write| over the grid
   (|i_write_per_dw_a| eta_lambda_half 32/27); errors in % of FS.
@@ -26,7 +27,6 @@ from cosim.characterize.measures import settling_time
 MAX_ERROR_PCT_FS = 5.0  # issue 4: i_write within 5 % of full scale at DC over the (y, Y, x) grid
 MAX_SETTLING_S = 5e-9   # the paper's 5 ns sample (Fig. 7(c)); the 0.5 ns budget is reported, not met
 SETTLE_BAND = 0.01      # settling band: 1 % of full scale (the harness's settling margin uses the same)
-TB_INPUTS = 3           # input synapses in the characterization unless n_inputs is overridden
 
 
 def analytic(v: Mapping[str, float], y: np.ndarray, Y: float) -> np.ndarray:
@@ -68,7 +68,7 @@ def solve_offset_trims(engine, overrides: Mapping[str, object] | None = None) ->
 
 
 def characterize(engine, overrides: Mapping[str, object] | None = None) -> Characterization:
-    overrides = {"n_inputs": TB_INPUTS, **(overrides or {})}
+    overrides = dict(overrides or {})  # the testbench's n_inputs default: circuits' testbench_overrides
     solved_ys, solved_dw, solved_x = solve_offset_trims(engine, overrides)
     if float(overrides.get("auto_trim", 0)) >= 0.5:
         overrides = {**overrides, "v_trim_ys": solved_ys, "v_trim_dw": solved_dw, "v_trim_x": solved_x}

@@ -25,6 +25,36 @@ def _add_set(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help=SET_HELP)
 
 
+#: The block parameter ``--pulse`` sets (the write-current scale per unit dw of sgd_feedback).
+WRITE_SCALE_PARAM = "i_write_per_dw_a"
+
+
+def _add_pulse(parser: argparse.ArgumentParser) -> None:
+    from circuits.device import PULSE_WIDTHS_S
+
+    parser.add_argument("--pulse", default=None, choices=tuple(PULSE_WIDTHS_S),
+                        help=f"write-pulse width whose eqs 13-14 scale sets {WRITE_SCALE_PARAM} (blocks that "
+                             "have it: sgd_feedback; default: the parameter's default, 0.5 ns); refused with "
+                             f"--set {WRITE_SCALE_PARAM}=...")
+
+
+def _overrides(args) -> dict:
+    """``--set`` assignments plus the write scale of ``--pulse`` (InputError naming ``pulse`` when the
+    block has no write scale or ``--set`` gives it too)."""
+    from circuits.hardware import block_write_scale_A
+
+    overrides = parse_assignments(args.set)
+    pulse = getattr(args, "pulse", None)
+    if pulse is None:
+        return overrides
+    if WRITE_SCALE_PARAM not in get_block(args.block).schema:
+        raise InputError(f"{args.block} has no write-current scale ({WRITE_SCALE_PARAM}); --pulse applies to "
+                         "sgd_feedback", "pulse")
+    if WRITE_SCALE_PARAM in overrides:
+        raise InputError(f"give --pulse or --set {WRITE_SCALE_PARAM}=..., not both", "pulse")
+    return {**overrides, WRITE_SCALE_PARAM: block_write_scale_A(pulse)}
+
+
 def _cmd_params(args) -> int:
     block = get_block(args.block)
     rows = [p.as_dict() for p in block.params]
@@ -54,15 +84,16 @@ def _cmd_netlist(args) -> int:
     command = shlex.join([w for w in shlex.split(args.command_line) if w != "--check"])
     provenance = deck_provenance(command, args.inline_models)
     if args.all:
-        if args.block or args.set or args.testbench:
-            raise InputError("--all renders every block at its defaults; give no BLOCK, --set or --testbench")
+        if args.block or args.set or args.testbench or args.pulse:
+            raise InputError("--all renders every block at its defaults; give no BLOCK, --set, --pulse or "
+                             "--testbench")
         files = render_all(provenance, conditions)  # everything rendered before anything is written
     else:
         if not args.block:
             raise InputError("give a BLOCK name or --all (blocks: "
                              + ", ".join(b.name for b in all_blocks()) + ")")
         kind = "testbench" if args.testbench else "block"
-        netlist = render(args.block, parse_assignments(args.set), kind, provenance=provenance, conditions=conditions)
+        netlist = render(args.block, _overrides(args), kind, provenance=provenance, conditions=conditions)
         files = {file_name(args.block, kind): netlist.text()}
     if args.check:
         expected = dict(files) if args.inline_models else {**files, DECK_MODEL_PATH: model_card_path().read_text()}
@@ -82,7 +113,7 @@ def _cmd_characterize(args) -> int:
     from cosim.engines.conditions import AtConditions
     from cosim.engines.recorder import DeckRecorder
 
-    overrides = parse_assignments(args.set)
+    overrides = _overrides(args)
     get_block(args.block).resolve(overrides)  # refuse bad input before starting ngspice
     conditions = conditions_from_args(args)
     out = Path(args.out)
@@ -171,8 +202,10 @@ def register(sub) -> None:
                                    "as an ngspice netlist that runs with `ngspice -b FILE` from any directory.")
     p.add_argument("block", metavar="BLOCK", nargs="?", help="registered block name")
     p.add_argument("--all", action="store_true", help="every registered block and its testbench at defaults")
-    p.add_argument("--testbench", action="store_true", help="write the characterization testbench of BLOCK")
+    p.add_argument("--testbench", action="store_true",
+                   help="write the characterization testbench of BLOCK (the deck `characterize BLOCK` simulates)")
     _add_set(p)
+    _add_pulse(p)
     add_conditions_options(p)
     p.add_argument("--out", default="netlists", metavar="DIR",
                    help="output directory (default: ./netlists); the model card is copied to DIR/models/ and "
@@ -189,6 +222,7 @@ def register(sub) -> None:
                                    "its analytic model, print metrics and pass/fail checks, write JSON and PNG.")
     p.add_argument("block", metavar="BLOCK", help="registered block name, e.g. diffpair_neuron")
     _add_set(p)
+    _add_pulse(p)
     add_engine_option(p)
     add_conditions_options(p)
     add_keep_raw_option(p)
