@@ -37,7 +37,7 @@ against published measured corner lots of another process:
   magnitudes; FreePDK45 has no skewed corners.
 - Not varied: the oxide thickness and L_eff themselves (capacitances stay typical), series
   resistance, junction and gate leakage. Within-die mismatch is separate (Monte-Carlo,
-  ``cosim.sweep.mismatch``) and adds to the corner shifts.
+  ``circuits.mismatch``) and adds to the corner shifts.
 
 At W = 60 nm, L = 80 nm, |Vgs| = |Vds| = 1.1 V (27 C) these shifts give NMOS / PMOS on-currents of
 +6.4 % / +10.9 % (FF) and -6.2 % / -10.4 % (SS) against TT (48.6 uA / 15.7 uA); FS and SF mix them

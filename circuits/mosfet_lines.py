@@ -1,5 +1,5 @@
 """MOSFET instance lines in netlist text: what global corner shifts (:mod:`circuits.conditions`) and
-per-device Monte-Carlo mismatch (``cosim.sweep.mismatch``) both rewrite.
+per-device Monte-Carlo mismatch (``circuits.mismatch``) both rewrite.
 
 Both work the same way: every MOSFET instance line (``m<name> d g s b <model> w=... l=...``) gets
 the BSIM4 instance parameters ``delvto`` (a threshold shift in V, added to the model's ``vth0``)

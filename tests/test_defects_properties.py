@@ -23,7 +23,7 @@ from circuits.params import spice_number
 from circuits.registry import all_blocks
 from cosim.cli import main
 from circuits.errors import InputError
-from cosim.sweep.mismatch import MISMATCH_PARAMS
+from circuits.mismatch import MISMATCH_PARAMS
 from cosim.sweep.spec import parse_axis_text, spec_from_mapping
 from cosim.sweep.target_cosim import READ_PARAMS, RUN_PARAMS
 from cosim.cosimulation.read_path import FRONT_ENDS

@@ -10,7 +10,7 @@ from circuits.errors import ParameterError
 from circuits.params import Param, parse_number, spice_number
 from circuits.registry import all_blocks
 from cosim.cli import main
-from cosim.sweep.mismatch import MISMATCH_PARAMS
+from circuits.mismatch import MISMATCH_PARAMS
 from cosim.sweep.spec import parse_axis_text, spec_from_mapping
 
 

@@ -8,7 +8,7 @@ import pytest
 from circuits.netlist import Op
 from circuits.errors import ParameterError
 from circuits.render import model_include, render
-from cosim.sweep.mismatch import MismatchModel, apply_mismatch, draw_device
+from circuits.mismatch import MismatchModel, apply_mismatch, draw_device
 
 TWO_INSTANCES = """* two instances of one subcircuit
 .include {models}

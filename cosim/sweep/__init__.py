@@ -3,7 +3,7 @@
 - :mod:`cosim.sweep.spec`: the sweep specification (TOML / command line), validated up front;
 - :mod:`cosim.sweep.targets`: what a point evaluates, and the registry of target kinds;
 - :mod:`cosim.sweep.runner`: local process pool or Dask, content-addressed cache;
-- :mod:`cosim.sweep.mismatch`: Pelgrom mismatch applied to netlist text;
+- :mod:`circuits.mismatch` (used here; in circuits so the training loop can use it too): Pelgrom mismatch applied to netlist text;
 - :mod:`cosim.sweep.analysis`: result files, plots, statistics, best-point selection.
 """
 

@@ -22,7 +22,7 @@ from circuits.conditions import CONDITION_NAMES, CORNERS, Conditions
 from circuits.params import parse_number, spice_number
 from circuits.errors import InputError
 from circuits.validate import check_choice
-from cosim.sweep.mismatch import MISMATCH_SCHEMA, MismatchModel
+from circuits.mismatch import MISMATCH_SCHEMA, MismatchModel
 from cosim.sweep.targets import make_target
 
 TOP_KEYS = {"block", "target", "name", "target_options", "method", "samples", "seed", "metrics",

@@ -198,7 +198,7 @@ class CosimTarget:
         from circuits.render import TEMPLATE_DIR
         from circuits import __version__
         from cosim.cosimulation import harness
-        from cosim.sweep.mismatch import MismatchModel, apply_mismatch
+        from circuits.mismatch import MismatchModel, apply_mismatch
 
         import tempfile
 

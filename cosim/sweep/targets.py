@@ -171,7 +171,7 @@ class BlockTarget:
         """Rendered testbench (with this point's mismatch applied) + the characterizer's and the
         block module's source + every template + the model card."""
         from circuits.render import render
-        from cosim.sweep.mismatch import MismatchModel, apply_mismatch
+        from circuits.mismatch import MismatchModel, apply_mismatch
 
         netlist = render(self.name, dict(values), kind="testbench")
         circuit = netlist.circuit

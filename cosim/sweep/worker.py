@@ -75,7 +75,7 @@ class PointEngine:
 
     def run(self, circuit, analyses, timeout_s: float | None = None, workdir=None, **kwargs):
         if self.mismatch:
-            from cosim.sweep.mismatch import MismatchModel, apply_mismatch
+            from circuits.mismatch import MismatchModel, apply_mismatch
 
             mm = apply_mismatch(circuit, MismatchModel.from_mapping(self.mismatch["model"]),
                                 self.mismatch["seed"])
