@@ -85,8 +85,9 @@ def _grid_index(zn, z0, inv_dz, nz):
 
 
 @njit_cached(nogil=True, inline="always")
-def _lerp(T, j, f, yt, col):
-    return T[j, yt, col] + f * (T[j + 1, yt, col] - T[j, yt, col])
+def _lerp(T, n, j, f, yt, col):
+    """Output node n's table T[n] (n_z, 2, 4) at cell j, fraction f, target yt, column col."""
+    return T[n, j, yt, col] + f * (T[n, j + 1, yt, col] - T[n, j, yt, col])
 
 
 @njit_cached(nogil=True)
@@ -103,7 +104,7 @@ def hw_epoch(W, LO, HI, LVL, GAIN, indptr, indices, values, sumsq_x, labels, ord
     number of pulses clipped at an edge)."""
     n_in = W.shape[0]
     n_out = W.shape[1]
-    nz = T.shape[0]
+    nz = T.shape[1]
     z = np.empty(n_out)
     dwb = np.empty(n_out)
     c0 = np.empty(n_out)
@@ -123,10 +124,10 @@ def hw_epoch(W, LO, HI, LVL, GAIN, indptr, indices, values, sumsq_x, labels, ord
             yt = 1 if n == lab else 0
             if circ:
                 j, f = _grid_index(z[n], z0, inv_dz, nz)
-                dwb[n] = _lerp(T, j, f, yt, 0)
-                c0[n] = _lerp(T, j, f, yt, 1)
-                c1[n] = _lerp(T, j, f, yt, 2)
-                c2[n] = _lerp(T, j, f, yt, 3)
+                dwb[n] = _lerp(T, n, j, f, yt, 0)
+                c0[n] = _lerp(T, n, j, f, yt, 1)
+                c1[n] = _lerp(T, n, j, f, yt, 2)
+                c2[n] = _lerp(T, n, j, f, yt, 3)
             else:
                 y = 2.0 / (1.0 + np.exp(-lam * z[n])) - 1.0
                 target = 1.0 if yt == 1 else -1.0
@@ -237,7 +238,7 @@ def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz,
     up to rounding (the offset sum is added at once); tests check against the dense kernel."""
     n_in = W.shape[0]
     n_out = W.shape[1]
-    nz = T.shape[0]
+    nz = T.shape[1]
     N = order.shape[0]
     z = np.empty(n_out)
     dwb = np.empty(n_out)
@@ -266,10 +267,10 @@ def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz,
         for n in range(n_out):
             yt = 1 if n == lab else 0
             j, f = _grid_index(z[n], z0, inv_dz, nz)
-            dwb[n] = _lerp(T, j, f, yt, 0)
-            c = _lerp(T, j, f, yt, 1)
-            c1[n] = _lerp(T, j, f, yt, 2)
-            c2[n] = _lerp(T, j, f, yt, 3)
+            dwb[n] = _lerp(T, n, j, f, yt, 0)
+            c = _lerp(T, n, j, f, yt, 1)
+            c1[n] = _lerp(T, n, j, f, yt, 2)
+            c2[n] = _lerp(T, n, j, f, yt, 3)
             C0[k, n] = c
             s0 += c * c
         # synapses written explicitly at sample k (the non-zero inputs and the bias)

@@ -112,12 +112,27 @@ class DeviceArrays:
 
 # ------------------------------------------------------------------------------ training
 
+def node_tables(circuits, pulse: str) -> tuple[float, float, np.ndarray]:
+    """The kernel's (z0, 1/dz, T) with T (10, n_z, 2, 4): output node n's tables T[n]. ``circuits`` is
+    one CircuitModel (every node the nominal circuit) or one per output node (a chip's instances)."""
+    models = list(circuits) if isinstance(circuits, (list, tuple)) else [circuits] * N_OUT
+    if len(models) != N_OUT:
+        raise InputError(f"one circuit model per output node ({N_OUT}) or one for all, got {len(models)}")
+    if any(m.meta.get("spec", {}).get("pulse", pulse) != pulse for m in models):
+        raise InputError("the circuit model was extracted for another pulse width")
+    tables = [m.kernel_tables() for m in models]
+    z0, inv_dz = tables[0][0], tables[0][1]
+    if any((t[0], t[1], t[2].shape) != (z0, inv_dz, tables[0][2].shape) for t in tables):
+        raise InputError("the output nodes' circuit models were extracted on different z grids")
+    return z0, inv_dz, np.ascontiguousarray(np.stack([t[2] for t in tables]))
+
+
 @dataclass(frozen=True)
 class HardwareSpec:
     """What is non-ideal: the circuits (an extracted CircuitModel or None) and the device config."""
 
     label: str
-    circuits: object | None  # cosim.cosimulation.behavioural.CircuitModel
+    circuits: object | None  # a cosim.cosimulation.behavioural.CircuitModel, or a tuple of one per output node
     device_config: object  # cosim.devices.synapse.SynapseDeviceConfig
     pulse: str = "0.5ns"
 
@@ -171,11 +186,9 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
     W = dev.initial(config.initial_weights(tr.n_inputs))
     circ = spec.circuits is not None
     if circ:
-        if spec.circuits.meta.get("spec", {}).get("pulse", pulse) != pulse:
-            raise InputError("the circuit model was extracted for another pulse width")
-        z0, inv_dz, T = spec.circuits.kernel_tables()
+        z0, inv_dz, T = node_tables(spec.circuits, pulse)
     else:
-        z0, inv_dz, T = 0.0, 1.0, np.zeros((2, 2, 4))
+        z0, inv_dz, T = 0.0, 1.0, np.zeros((N_OUT, 2, 2, 4))
     seed_kernel_rng(np.uint32(np.random.SeedSequence([config.seed, device_seed, 7]).generate_state(1)[0]))
     xbuf = np.zeros(tr.n_inputs)
     esyn = np.zeros((tr.n_inputs, N_OUT))
@@ -294,10 +307,20 @@ def hardware_summary(result: HardwareResult, ideal_summary: dict, device: Device
 def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str, ...], preset_name: str,
                              pulse: str = "0.5ns", neuron: str | None = None, w_max: float | None = None,
                              table: bool = True, progress=None, log=None, device_seed: int = 0,
-                             cache=None, conditions=None) -> tuple[dict, list[str]]:
+                             cache=None, conditions=None, chips: int | None = None) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
-    (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at."""
+    (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
+    ``chips``: also train that many simulated chips, each output node's circuits with their own
+    Pelgrom draws (cosim.circuit_training.chips; seeded by ``config.seed``): chips.csv and
+    train.json's ``hardware.chips``."""
+    if chips is not None:
+        from cosim.circuit_training.chips import check_chips
+
+        check_chips(chips)
+        if "circuits" not in hardware:
+            raise InputError("simulated chips differ in their circuits' mismatch: give --hardware circuits "
+                             "(or circuits,devices)", "chips")
     import io
     from pathlib import Path
 
@@ -343,6 +366,16 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                               device_seed=device_seed, progress=prog, inputs=inputs)
 
     main = run(main_spec, progress)
+    chips_section = None
+    if chips is not None:
+        from dataclasses import replace
+
+        from cosim.circuit_training.chips import chips_csv, train_chips
+
+        base = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, **at)
+        chips_section = train_chips(
+            chips, config.seed, base, lambda models: run(replace(main_spec, circuits=models)),
+            float(ideal_summary["test_accuracy"][-1]), cache=cache, log=log)
     from cosim.cosimulation import training_energy as energy
 
     breakdowns, skipped = energy.training_breakdowns(main, [(pulse, neuron)], w_max, progress=log)
@@ -354,7 +387,11 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                                     "key": model.meta["key"], "fit": model.meta["fit"],
                                     "extraction_wall_s": model.meta["extraction_wall_s"], "cached": cached},
                                 "conditions": None if model is None else (conditions or NOMINAL).describe()})
+    if chips_section is not None:
+        summary["hardware"]["chips"] = chips_section
     files = {"train.json": (to_json(summary) + "\n").encode(), "epochs.csv": epochs_csv(summary).encode()}
+    if chips_section is not None:
+        files["chips.csv"] = chips_csv(chips_section).encode()
     files.update(reference_figures(summary))
     files["paper_comparison.md"] = comparison_markdown(summary, config.epochs).encode()
     buf = io.BytesIO()

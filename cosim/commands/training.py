@@ -50,7 +50,8 @@ def _add_training_options(p: argparse.ArgumentParser, epochs_default: int = 200)
     t.add_argument("--shuffle", action="store_true",
                    help="shuffle the samples every epoch from --seed (default: file order)")
     t.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="integer >= 0 seeding --init normal and --shuffle (default 0)")
+                   help="integer >= 0 seeding --init normal, --shuffle and the chips' mismatch draws of "
+                        "--chips (default 0)")
 
 
 def _config(args):
@@ -105,6 +106,14 @@ def _cmd_train(args) -> int:
 
     _check_requirements(args)
     config = _config(args)
+    if args.chips is not None:
+        from cosim.circuit_training.chips import check_chips
+        from cosim.circuit_training.loop import parse_hardware
+
+        if not args.hardware or "circuits" not in parse_hardware(args.hardware):
+            raise InputError("simulated chips differ in their circuits' mismatch: give --hardware circuits "
+                             "(or circuits,devices)", "chips")
+        check_chips(args.chips)
     if getattr(args, "hardware", None):
         return _cmd_train_hardware(args, config)
     if args.temp_C is not None or args.corner is not None:
@@ -155,7 +164,8 @@ def _cmd_train_hardware(args, config) -> int:
     out = Path(args.out)
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
-        table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions)
+        table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
+        chips=args.chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -167,6 +177,10 @@ def _cmd_train_hardware(args, config) -> int:
         print("\n".join(hw["energy_breakdown"]["lines"]))
         if "table" in hw:
             print((out / "hardware_table.md").read_text())
+        if "chips" in hw:
+            from cosim.circuit_training.chips import distribution_lines
+
+            print("\n".join(distribution_lines(hw["chips"])))
         print(f"wrote {', '.join(files)} in {out}")
     return _verdict(args, summary)
 
@@ -250,6 +264,10 @@ def register(subparsers) -> None:
                    help="neuron circuit (default: the paper's pairing, voltage for 0.5ns, current for 5ns)")
     h.add_argument("--w-max", type=float, default=None, metavar="W",
                    help="w_max of the eq. 3 device scale (default: the ideal run's largest |w|)")
+    h.add_argument("--chips", type=int, default=None, metavar="N",
+                   help="also train N simulated chips (1 .. 200), each output node's neuron and feedback with "
+                        "its own Pelgrom mismatch draw seeded by --seed; writes chips.csv and reports the "
+                        "accuracy distribution (needs --hardware circuits)")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
     r = p.add_argument_group("targets (each prints PASS or FAIL; a miss exits 1)")

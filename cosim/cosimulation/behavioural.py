@@ -69,6 +69,11 @@ class ExtractionSpec:
     feedback_overrides: tuple = ()
     temp_C: float = 27.0  # operating conditions of the extraction (circuits.conditions)
     corner: str = "TT"
+    # Per-instance Pelgrom mismatch (circuits.mismatch): None = the nominal circuit; else the seed of
+    # one draw for the neuron and one for the feedback (every feedback copy of the extraction is the
+    # same mismatched circuit, so the tables are those of one output node's circuits).
+    mismatch_seed: int | None = None
+    mismatch: tuple = ()  # ((coefficient, value), ...) overriding circuits.mismatch.MismatchModel's defaults
 
     @property
     def conditions(self):
@@ -86,6 +91,15 @@ class ExtractionSpec:
         check_real("w_max", self.w_max, 0.0, lo_open=True)
         check_real("z_max", self.z_max, 0.0, lo_open=True)
         check_int("n_z", self.n_z, 11, 20001)
+        if self.mismatch_seed is not None:
+            check_int("mismatch_seed", self.mismatch_seed, 0, 2 ** 63 - 1)
+        self.mismatch_model  # validated: ParameterError naming an unknown coefficient
+
+    @property
+    def mismatch_model(self):
+        from circuits.mismatch import MismatchModel
+
+        return MismatchModel.from_mapping(dict(self.mismatch))
 
     def cosim_config(self):
         from cosim.cosimulation.harness import CosimConfig
@@ -269,7 +283,32 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     i_max = spec.z_max * i_per_z
     step = 2 * i_max / (spec.n_z - 1)
     dc = DC("iread", -i_max, i_max + 0.25 * step, step)
-    return "\n".join(lines) + "\n", [dc], nv, fv, i_per_z
+    text = "\n".join(lines) + "\n"
+    if spec.mismatch_seed is not None:
+        text = mismatch_one_node(text, spec.mismatch_model, spec.mismatch_seed)
+    return text, [dc], nv, fv, i_per_z
+
+
+#: The feedback copy whose mismatched circuit every copy of a mismatched extraction uses.
+_DRAWN_COPY = "xfb_0_0"
+
+
+def mismatch_one_node(text: str, model, seed: int) -> str:
+    """The extraction netlist with Pelgrom draws (circuits.mismatch) for one output node: the neuron
+    gets its own draw and every feedback copy the one of ``xfb_0_0`` (the copies stand for one
+    circuit seen at other targets Y and input levels x)."""
+    import re
+
+    from circuits.mismatch import apply_mismatch
+
+    mism = apply_mismatch(text, model, int(seed)).text
+    drawn = f"feedback__mc_{_DRAWN_COPY}"
+    out = []
+    for line in mism.splitlines():
+        if line.lower().startswith("xfb_"):
+            line = re.sub(r"\bfeedback__mc_xfb_\d+_\d+\b", drawn, line)
+        out.append(line)
+    return "\n".join(out) + "\n"
 
 
 def cache_key(spec: ExtractionSpec) -> str:
@@ -279,6 +318,8 @@ def cache_key(spec: ExtractionSpec) -> str:
     fields = asdict(spec)
     if spec.conditions.nominal:  # the keys of caches made before conditions existed stay valid
         fields.pop("temp_C"), fields.pop("corner")
+    if spec.mismatch_seed is None:  # so do those of nominal extractions made before mismatch existed
+        fields.pop("mismatch_seed"), fields.pop("mismatch")
     payload = json.dumps({"spec": fields, "neuron": nv, "feedback": fv, "x": X_LEVELS,
                           "version": circuits.__version__, "format": FORMAT_VERSION},
                          sort_keys=True, default=str)
@@ -289,7 +330,8 @@ def cache_path(spec: ExtractionSpec, cache: Path | None = None) -> Path:
     from cosim.paths import cache_dir
 
     base = Path(cache) if cache is not None else cache_dir() / CACHE_SUBDIR
-    return base / f"{spec.neuron}_{spec.pulse}_{cache_key(spec)}.npz"
+    tag = "" if spec.mismatch_seed is None else f"_mc{spec.mismatch_seed}"
+    return base / f"{spec.neuron}_{spec.pulse}{tag}_{cache_key(spec)}.npz"
 
 
 def extract(spec: ExtractionSpec, engine=None, timeout_s: float = 900.0) -> CircuitModel:

@@ -1,0 +1,145 @@
+"""Simulated chips: circuit-in-the-loop training with per-instance Pelgrom mismatch.
+
+A chip is the 784 x 10 network whose 10 output nodes each have their own neuron and SGD
+feedback circuit. Chip c's node n gets one Monte-Carlo draw (circuits.mismatch, the sweep's
+Pelgrom coefficients) seeded by (seed, c, n); its behaviour is extracted by the same DC
+extraction as the nominal model (cosim.cosimulation.behavioural, ``ExtractionSpec.mismatch_seed``),
+cached by that seed, and the kernel reads node n's tables for node n (loop.node_tables).
+
+Assumptions (stated in train.json): the neuron of a node is one draw; its feedback is one draw,
+shared by the bias stage and every input stage (the extraction's feedback copies are the same
+mismatched circuit, so all 784 input stages of a node write through one mismatched s_x and Gilbert
+cell); the synapse devices are the same on every chip (the run's device preset and seed). The
+offset trims are the nominal ones (solved once on the mismatch-free circuit, as the block defaults).
+
+Cost: one extraction per node and chip (10 N), about 2.7 s each on one core here; a cache hit is a
+file read.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from circuits.errors import InputError
+from cosim.training.reference import N_OUT
+
+#: ``--chips`` range: chips trained per run.
+CHIPS_RANGE = (1, 200)
+#: A chip is "within" when its final test accuracy is at most this many points below the ideal run's.
+WITHIN_POINTS = 3.0
+#: Percentile reported as the low tail of the distribution.
+LOW_PERCENTILE = 10.0
+ASSUMPTIONS = (
+    "one Pelgrom draw per output node's neuron and one per its feedback (bias and every input stage "
+    "share it: the feedback copies of the extraction are one mismatched circuit)",
+    "synapse devices identical on every chip (the run's device preset and device seed)",
+    "offset trims: the block defaults, solved once on the nominal mismatch-free circuit at 27 C",
+)
+
+
+def check_chips(n) -> int:
+    lo, hi = CHIPS_RANGE
+    if isinstance(n, bool) or int(n) != n or not lo <= int(n) <= hi:
+        raise InputError(f"must be an integer in [{lo}, {hi}], got {n!r}", "chips")
+    return int(n)
+
+
+def node_seed(seed: int, chip: int, node: int) -> int:
+    """The mismatch seed of chip ``chip``'s output node ``node`` (independent streams per node)."""
+    state = np.random.SeedSequence([int(seed), int(chip), int(node)]).generate_state(2)
+    return int((int(state[0]) << 31 | int(state[1])) & (2 ** 63 - 1))
+
+
+def chip_models(base, chip: int, seed: int, cache=None, engine=None) -> tuple[list, int, float]:
+    """The 10 per-node CircuitModels of chip ``chip`` (extracted or cached): (models, cache hits, wall s)."""
+    from cosim.cosimulation.behavioural import load_or_extract
+
+    start = time.perf_counter()
+    models, hits = [], 0
+    for node in range(N_OUT):
+        model, cached = load_or_extract(replace(base, mismatch_seed=node_seed(seed, chip, node)), cache=cache,
+                                        engine=engine)
+        models.append(model)
+        hits += bool(cached)
+    return models, hits, time.perf_counter() - start
+
+
+def extraction_errors(models) -> dict:
+    """Per-chip summary of its nodes' extractions (% of the feedback's full scale): the quadratic-in-x
+    fit residual (the extraction's own error: the tables are exact at the grid points) and what the
+    mismatch does (bias error vs the analytic update, write at x = 0, y at z = 0)."""
+    fits = [m.meta["fit"] for m in models]
+    return {
+        "quadratic_fit_max_residual_pct_fs": max(f["quadratic_fit_max_residual_pct_fs"] for f in fits),
+        "quadratic_fit_rms_residual_pct_fs": max(f["quadratic_fit_rms_residual_pct_fs"] for f in fits),
+        "bias_max_error_pct_fs": max(f["bias_max_error_pct_fs"] for f in fits),
+        "input_offset_x0_max_pct_fs": max(f["input_offset_x0_max_pct_fs"] for f in fits),
+        "y_at_z0_per_node": [f["y_at_z0"] for f in fits],
+    }
+
+
+def distribution(final_test: list[float], ideal_test: float) -> dict:
+    """Median, 10th percentile and how many chips are within WITHIN_POINTS of the ideal (fractions)."""
+    acc = np.asarray(final_test, float)
+    return {"n_chips": int(acc.size), "median_test_accuracy": float(np.median(acc)),
+            "p10_test_accuracy": float(np.percentile(acc, LOW_PERCENTILE)),
+            "min_test_accuracy": float(acc.min()), "max_test_accuracy": float(acc.max()),
+            "ideal_test_accuracy": float(ideal_test), "within_points": WITHIN_POINTS,
+            "n_within": int(np.sum(100 * (ideal_test - acc) <= WITHIN_POINTS + 1e-9))}
+
+
+def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=None, log=None) -> dict:
+    """Train ``n_chips`` chips: ``run(models)`` trains with one CircuitModel per node and returns a
+    HardwareResult. Returns the chips section of train.json (rows, distribution, costs)."""
+    from cosim.engines import SharedEngine
+
+    n_chips = check_chips(n_chips)
+    log = log or (lambda msg: None)
+    rows = []
+    engine = SharedEngine()
+    try:
+        for chip in range(n_chips):
+            models, hits, ext_s = chip_models(base, chip, seed, cache, engine)
+            res = run(tuple(models))
+            errs = extraction_errors(models)
+            rows.append({"chip": chip, "final_train_accuracy": float(res.train_accuracy[-1]),
+                         "final_test_accuracy": float(res.test_accuracy[-1]),
+                         "best_test_accuracy": float(np.nanmax(res.test_accuracy)),
+                         "extraction_wall_s": ext_s, "extractions_cached": hits, "train_wall_s": res.wall_s,
+                         "node_seeds": [node_seed(seed, chip, n) for n in range(N_OUT)], **errs})
+            log(f"chip {chip}: train {100 * rows[-1]['final_train_accuracy']:.2f} %, test "
+                f"{100 * rows[-1]['final_test_accuracy']:.2f} %; extraction {ext_s:.1f} s ({hits}/{N_OUT} cached; "
+                f"quadratic fit residual <= {errs['quadratic_fit_max_residual_pct_fs']:.3g} % FS, bias error vs "
+                f"analytic <= {errs['bias_max_error_pct_fs']:.3g} % FS), training {res.wall_s:.1f} s")
+    finally:
+        engine.close()
+    dist = distribution([r["final_test_accuracy"] for r in rows], ideal_test)
+    return {"seed": int(seed), "mismatch": dict(base.mismatch_model.as_dict()), "assumptions": list(ASSUMPTIONS),
+            "distribution": dist, "rows": rows,
+            "extraction_wall_s_total": float(sum(r["extraction_wall_s"] for r in rows)),
+            "train_wall_s_total": float(sum(r["train_wall_s"] for r in rows))}
+
+
+CSV_COLUMNS = ("chip", "final_train_accuracy", "final_test_accuracy", "best_test_accuracy",
+               "quadratic_fit_max_residual_pct_fs", "bias_max_error_pct_fs", "input_offset_x0_max_pct_fs",
+               "extraction_wall_s", "extractions_cached", "train_wall_s")
+
+
+def chips_csv(section: dict) -> str:
+    lines = [",".join(CSV_COLUMNS)]
+    for r in section["rows"]:
+        lines.append(",".join(f"{r[c]:.6g}" if isinstance(r[c], float) else str(r[c]) for c in CSV_COLUMNS))
+    return "\n".join(lines) + "\n"
+
+
+def distribution_lines(section: dict) -> list[str]:
+    d = section["distribution"]
+    return [f"{d['n_chips']} chips (seed {section['seed']}): test accuracy median {100 * d['median_test_accuracy']:.2f} %, "
+            f"10th percentile {100 * d['p10_test_accuracy']:.2f} %, range {100 * d['min_test_accuracy']:.2f} .. "
+            f"{100 * d['max_test_accuracy']:.2f} %; {d['n_within']}/{d['n_chips']} within {d['within_points']:g} "
+            f"points of the ideal {100 * d['ideal_test_accuracy']:.2f} %",
+            f"  extraction {section['extraction_wall_s_total']:.1f} s, training {section['train_wall_s_total']:.1f} s "
+            "in total"]

@@ -1,0 +1,100 @@
+"""Simulated chips (cosim.circuit_training.chips): per-node Pelgrom mismatch in the learning loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.circuit_training.chips import check_chips, distribution, node_seed, train_chips
+from cosim.circuit_training.loop import HardwareSpec, node_tables, train_hardware
+from cosim.cosimulation.behavioural import ExtractionSpec, cache_path, load_or_extract
+from cosim.devices.synapse import get_preset
+from cosim.training.reference import TrainConfig
+from tests.test_hardware_loop import _data, _toy_circuits
+
+W_MAX = 21.54153507143805
+SPEC = ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49)
+ZERO = tuple((k, 0.0) for k in ("avt_n", "avt_p", "abeta_n", "abeta_p"))
+
+
+def test_node_seeds_are_distinct_and_reproducible():
+    seeds = {node_seed(s, c, n) for s in (0, 1) for c in range(3) for n in range(10)}
+    assert len(seeds) == 60 and node_seed(0, 1, 2) == node_seed(0, 1, 2)
+    assert all(0 <= s < 2 ** 63 for s in seeds)
+
+
+def test_per_node_tables_reach_the_kernel():
+    x, y, xt, yt = _data()
+    cfg = TrainConfig(epochs=2)
+    paper = get_preset("paper")
+    toy = _toy_circuits()
+    one = train_hardware(x, y, xt, yt, cfg, HardwareSpec("c", toy, paper), 1.0)
+    same = train_hardware(x, y, xt, yt, cfg, HardwareSpec("c", (toy,) * 10, paper), 1.0)
+    assert np.array_equal(one.weights, same.weights) and one.test_accuracy == same.test_accuracy
+    nodes = tuple(_toy_circuits(offset=2e-3 * (1 + n)) for n in range(10))
+    other = train_hardware(x, y, xt, yt, cfg, HardwareSpec("c", nodes, paper), 1.0)
+    assert not np.array_equal(one.weights, other.weights)
+    T = node_tables(nodes, "0.5ns")[2]
+    assert T.shape == (10, toy.z.size, 2, 4) and not np.array_equal(T[0], T[1])
+
+
+def test_distribution_counts():
+    d = distribution([0.88, 0.85, 0.90, 0.60], 0.90)
+    assert d["median_test_accuracy"] == pytest.approx(0.865) and d["n_within"] == 2
+    assert d["p10_test_accuracy"] == pytest.approx(np.percentile([0.88, 0.85, 0.9, 0.6], 10))
+
+
+@pytest.mark.parametrize("bad", [0, 201, 1.5, True])
+def test_chips_range(bad):
+    from circuits.errors import InputError
+
+    with pytest.raises(InputError, match=r"chips: must be an integer in \[1, 200\]"):
+        check_chips(bad)
+
+
+def test_mismatched_extractions(ngspice_available, tmp_path):
+    nominal, _ = load_or_extract(SPEC, cache=tmp_path)
+    zero, _ = load_or_extract(ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49, mismatch_seed=5, mismatch=ZERO),
+                              cache=tmp_path)
+    a, _ = load_or_extract(ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49, mismatch_seed=1), cache=tmp_path)
+    b, cached = load_or_extract(ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49, mismatch_seed=2), cache=tmp_path)
+    assert not cached
+    # zero coefficients: delvto = 0, mulu0 = 1 on every device, the nominal circuit
+    np.testing.assert_allclose(zero.kernel_tables()[2], nominal.kernel_tables()[2], rtol=0, atol=1e-12)
+    # two seeds: two different circuits, neither the nominal one
+    assert np.max(np.abs(a.kernel_tables()[2] - b.kernel_tables()[2])) > 1e-3
+    assert np.max(np.abs(a.kernel_tables()[2] - nominal.kernel_tables()[2])) > 1e-3
+    # every feedback copy of a node is the same mismatched circuit: the bias writes agree
+    assert a.meta["bias_copy_spread_A"] < 1e-3 * a.full_scale_A
+    # cached by seed, nominal key unchanged
+    assert cache_path(SPEC, tmp_path).name.count("_mc") == 0 and "_mc1_" in cache_path(
+        ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49, mismatch_seed=1), tmp_path).name
+
+
+def test_a_chip_without_mismatch_trains_as_the_nominal_run(ngspice_available, tmp_path):
+    x, y, xt, yt = _data(n_train=80, n_test=40)
+    cfg = TrainConfig(epochs=1)
+    paper = get_preset("paper")
+    nominal, _ = load_or_extract(SPEC, cache=tmp_path)
+
+    def run(models):
+        return train_hardware(x, y, xt, yt, cfg, HardwareSpec("chip", models, paper), W_MAX)
+
+    ref = run(nominal)
+    zero = train_chips(1, 0, ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49, mismatch=ZERO), run,
+                       ref.test_accuracy[-1], cache=tmp_path)
+    row = zero["rows"][0]
+    assert row["final_test_accuracy"] == ref.test_accuracy[-1]
+    assert row["final_train_accuracy"] == ref.train_accuracy[-1]
+    assert zero["distribution"]["n_within"] == 1
+
+
+@pytest.mark.parametrize("argv", [["--chips", "2"], ["--hardware", "devices", "--chips", "2"],
+                                  ["--hardware", "circuits", "--chips", "0"]])
+def test_chips_refused_without_circuits_or_out_of_range(argv, capsys, tmp_path):
+    from cosim.cli import main
+
+    assert main(["train", *argv, "--epochs", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--chips" in err
+    assert "--hardware circuits" in err or "[1, 200]" in err
