@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.circuit_training.chips import check_chips, distribution, node_seed, train_chips
+from cosim.circuit_training.chips import check_chips, distribution, mismatch_coefficients, node_seed, train_chips
 from cosim.circuit_training.loop import HardwareSpec, node_tables, train_hardware
 from cosim.cosimulation.behavioural import ExtractionSpec, cache_path, load_or_extract
 from cosim.devices.synapse import get_preset
@@ -14,7 +14,7 @@ from tests.test_hardware_loop import _data, _toy_circuits
 
 W_MAX = 21.54153507143805
 SPEC = ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49)
-ZERO = tuple((k, 0.0) for k in ("avt_n", "avt_p", "abeta_n", "abeta_p"))
+ZERO = mismatch_coefficients(0.0)
 
 
 def test_node_seeds_are_distinct_and_reproducible():
@@ -81,8 +81,8 @@ def test_a_chip_without_mismatch_trains_as_the_nominal_run(ngspice_available, tm
         return train_hardware(x, y, xt, yt, cfg, HardwareSpec("chip", models, paper), W_MAX)
 
     ref = run(nominal)
-    zero = train_chips(1, 0, ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49, mismatch=ZERO), run,
-                       ref.test_accuracy[-1], cache=tmp_path)
+    zero = train_chips(1, 0, ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49), run,
+                       ref.test_accuracy[-1], cache=tmp_path, mismatch_scale=0.0)
     row = zero["rows"][0]
     assert row["final_test_accuracy"] == ref.test_accuracy[-1]
     assert row["final_train_accuracy"] == ref.train_accuracy[-1]
@@ -98,3 +98,22 @@ def test_chips_refused_without_circuits_or_out_of_range(argv, capsys, tmp_path):
     err = capsys.readouterr().err
     assert "--chips" in err
     assert "--hardware circuits" in err or "[1, 200]" in err
+
+
+@pytest.mark.parametrize("argv,flag", [(["--hardware", "circuits", "--mismatch-scale", "0.5"], "--mismatch-scale"),
+                                       (["--hardware", "circuits", "--chips", "1", "--mismatch-scale", "4"],
+                                        "--mismatch-scale")])
+def test_mismatch_scale_needs_chips_and_its_range(argv, flag, capsys, tmp_path):
+    from cosim.cli import main
+
+    assert main(["train", *argv, "--epochs", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert flag in err and ("--chips" in err or "3" in err)
+
+
+def test_mismatch_coefficients_scale_the_sweeps():
+    from circuits.mismatch import MismatchModel
+
+    base = MismatchModel().as_dict()
+    assert dict(mismatch_coefficients(2.0)) == {k: 2 * v for k, v in base.items()}
+    assert dict(mismatch_coefficients()) == base

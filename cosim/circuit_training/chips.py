@@ -40,6 +40,21 @@ ASSUMPTIONS = (
 )
 
 
+#: ``--mismatch-scale`` range: the Pelgrom coefficients (and so every sigma) times this factor.
+MISMATCH_SCALE_RANGE = (0.0, 3.0)
+
+
+def mismatch_coefficients(scale: float = 1.0) -> tuple:
+    """The sweep's Pelgrom coefficients (circuits.mismatch.MismatchModel defaults) times ``scale``, as
+    ExtractionSpec.mismatch pairs."""
+    from circuits.mismatch import MismatchModel
+    from circuits.validate import check_real
+
+    lo, hi = MISMATCH_SCALE_RANGE
+    scale = check_real("mismatch_scale", scale, lo, hi)
+    return tuple((name, value * scale) for name, value in MismatchModel().as_dict().items())
+
+
 def check_chips(n) -> int:
     lo, hi = CHIPS_RANGE
     if isinstance(n, bool) or int(n) != n or not lo <= int(n) <= hi:
@@ -91,12 +106,16 @@ def distribution(final_test: list[float], ideal_test: float) -> dict:
             "n_within": int(np.sum(100 * (ideal_test - acc) <= WITHIN_POINTS + 1e-9))}
 
 
-def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=None, log=None) -> dict:
+def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=None, log=None,
+                mismatch_scale: float | None = 1.0) -> dict:
     """Train ``n_chips`` chips: ``run(models)`` trains with one CircuitModel per node and returns a
-    HardwareResult. Returns the chips section of train.json (rows, distribution, costs)."""
+    HardwareResult. ``mismatch_scale``: the Pelgrom coefficients times this (None: ``base.mismatch`` as
+    given). Returns the chips section of train.json (rows, distribution, costs)."""
     from cosim.engines import SharedEngine
 
     n_chips = check_chips(n_chips)
+    if mismatch_scale is not None:
+        base = replace(base, mismatch=mismatch_coefficients(mismatch_scale))
     log = log or (lambda msg: None)
     rows = []
     engine = SharedEngine()
@@ -117,7 +136,8 @@ def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=Non
     finally:
         engine.close()
     dist = distribution([r["final_test_accuracy"] for r in rows], ideal_test)
-    return {"seed": int(seed), "mismatch": dict(base.mismatch_model.as_dict()), "assumptions": list(ASSUMPTIONS),
+    return {"seed": int(seed), "mismatch": dict(base.mismatch_model.as_dict()),
+            "mismatch_scale": float(mismatch_scale), "assumptions": list(ASSUMPTIONS),
             "distribution": dist, "rows": rows,
             "extraction_wall_s_total": float(sum(r["extraction_wall_s"] for r in rows)),
             "train_wall_s_total": float(sum(r["train_wall_s"] for r in rows))}
@@ -137,7 +157,8 @@ def chips_csv(section: dict) -> str:
 
 def distribution_lines(section: dict) -> list[str]:
     d = section["distribution"]
-    return [f"{d['n_chips']} chips (seed {section['seed']}): test accuracy median {100 * d['median_test_accuracy']:.2f} %, "
+    scale = section["mismatch_scale"]
+    return [f"{d['n_chips']} chips (seed {section['seed']}, Pelgrom sigma x {'as given' if scale is None else f'{scale:g}'}): test accuracy median {100 * d['median_test_accuracy']:.2f} %, "
             f"10th percentile {100 * d['p10_test_accuracy']:.2f} %, range {100 * d['min_test_accuracy']:.2f} .. "
             f"{100 * d['max_test_accuracy']:.2f} %; {d['n_within']}/{d['n_chips']} within {d['within_points']:g} "
             f"points of the ideal {100 * d['ideal_test_accuracy']:.2f} %",

@@ -114,6 +114,12 @@ def _cmd_train(args) -> int:
             raise InputError("simulated chips differ in their circuits' mismatch: give --hardware circuits "
                              "(or circuits,devices)", "chips")
         check_chips(args.chips)
+    if args.mismatch_scale is not None:
+        from cosim.circuit_training.chips import mismatch_coefficients
+
+        if args.chips is None:
+            raise InputError("scales the chips' mismatch draws: give --chips N", "mismatch_scale")
+        mismatch_coefficients(args.mismatch_scale)
     if getattr(args, "hardware", None):
         return _cmd_train_hardware(args, config)
     if args.temp_C is not None or args.corner is not None:
@@ -165,7 +171,7 @@ def _cmd_train_hardware(args, config) -> int:
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
-        chips=args.chips)
+        chips=args.chips, mismatch_scale=1.0 if args.mismatch_scale is None else args.mismatch_scale)
     if args.json:
         print(to_json(summary))
     else:
@@ -268,6 +274,9 @@ def register(subparsers) -> None:
                    help="also train N simulated chips (1 .. 200), each output node's neuron and feedback with "
                         "its own Pelgrom mismatch draw seeded by --seed; writes chips.csv and reports the "
                         "accuracy distribution (needs --hardware circuits)")
+    h.add_argument("--mismatch-scale", type=float, default=None, metavar="K",
+                   help="with --chips: every Pelgrom sigma times K, 0 .. 3 (default 1: the sweep's coefficients, "
+                        "docs/sweeps.md; 0: every chip is the nominal circuit)")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
     r = p.add_argument_group("targets (each prints PASS or FAIL; a miss exits 1)")
