@@ -117,3 +117,34 @@ def test_mismatch_coefficients_scale_the_sweeps():
     base = MismatchModel().as_dict()
     assert dict(mismatch_coefficients(2.0)) == {k: 2 * v for k, v in base.items()}
     assert dict(mismatch_coefficients()) == base
+
+
+def test_mismatch_parts_leave_the_other_circuit_nominal():
+    from cosim.cosimulation.behavioural import build_netlist
+
+    def instances(parts):
+        spec = ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49, mismatch_seed=3, mismatch_parts=parts)
+        lines = build_netlist(spec)[0].splitlines()
+        return ({ln.split()[-1] for ln in lines if ln.startswith("xneuron ")},
+                {ln.split()[-1] for ln in lines if ln.startswith("xfb_")})
+
+    assert instances(("neuron", "feedback")) == ({"neuron__mc_xneuron"}, {"feedback__mc_xfb_0_0"})
+    assert instances(("feedback",)) == ({"neuron"}, {"feedback__mc_xfb_0_0"})
+    assert instances(("neuron",)) == ({"neuron__mc_xneuron"}, {"feedback"})
+    from circuits.errors import InputError
+    from cosim.circuit_training.chips import parse_mismatch_parts
+
+    assert parse_mismatch_parts("feedback,neuron") == ("neuron", "feedback")
+    with pytest.raises(InputError, match="mismatch_parts"):
+        parse_mismatch_parts("opamp")
+
+
+def test_mismatch_parts_needs_chips(capsys, tmp_path):
+    from cosim.cli import main
+
+    assert main(["train", "--hardware", "circuits", "--mismatch-parts", "neuron", "--epochs", "1",
+                 "--out", str(tmp_path)]) == 2
+    assert "--mismatch-parts" in capsys.readouterr().err
+    assert main(["train", "--hardware", "circuits", "--chips", "1", "--mismatch-parts", "opamp", "--epochs", "1",
+                 "--out", str(tmp_path)]) == 2
+    assert "--mismatch-parts" in capsys.readouterr().err

@@ -106,6 +106,17 @@ def distribution(final_test: list[float], ideal_test: float) -> dict:
             "n_within": int(np.sum(100 * (ideal_test - acc) <= WITHIN_POINTS + 1e-9))}
 
 
+def parse_mismatch_parts(text: str) -> tuple[str, ...]:
+    """``--mismatch-parts``: a comma-separated subset of neuron, feedback (InputError naming it)."""
+    from cosim.cosimulation.behavioural import MISMATCH_PARTS
+
+    parts = tuple(p.strip() for p in str(text).split(",") if p.strip())
+    if not parts or any(p not in MISMATCH_PARTS for p in parts):
+        raise InputError(f"takes a comma-separated subset of {', '.join(MISMATCH_PARTS)}, got {text!r}",
+                         "mismatch_parts")
+    return tuple(p for p in MISMATCH_PARTS if p in parts)
+
+
 def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=None, log=None,
                 mismatch_scale: float | None = 1.0) -> dict:
     """Train ``n_chips`` chips: ``run(models)`` trains with one CircuitModel per node and returns a
@@ -137,7 +148,8 @@ def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=Non
         engine.close()
     dist = distribution([r["final_test_accuracy"] for r in rows], ideal_test)
     return {"seed": int(seed), "mismatch": dict(base.mismatch_model.as_dict()),
-            "mismatch_scale": float(mismatch_scale), "assumptions": list(ASSUMPTIONS),
+            "mismatch_scale": None if mismatch_scale is None else float(mismatch_scale),
+            "mismatch_parts": list(base.mismatch_parts), "assumptions": list(ASSUMPTIONS),
             "distribution": dist, "rows": rows,
             "extraction_wall_s_total": float(sum(r["extraction_wall_s"] for r in rows)),
             "train_wall_s_total": float(sum(r["train_wall_s"] for r in rows))}
@@ -158,7 +170,8 @@ def chips_csv(section: dict) -> str:
 def distribution_lines(section: dict) -> list[str]:
     d = section["distribution"]
     scale = section["mismatch_scale"]
-    return [f"{d['n_chips']} chips (seed {section['seed']}, Pelgrom sigma x {'as given' if scale is None else f'{scale:g}'}): test accuracy median {100 * d['median_test_accuracy']:.2f} %, "
+    return [f"{d['n_chips']} chips (seed {section['seed']}, Pelgrom sigma x {'as given' if scale is None else f'{scale:g}'} on "
+            f"{'+'.join(section['mismatch_parts'])}): test accuracy median {100 * d['median_test_accuracy']:.2f} %, "
             f"10th percentile {100 * d['p10_test_accuracy']:.2f} %, range {100 * d['min_test_accuracy']:.2f} .. "
             f"{100 * d['max_test_accuracy']:.2f} %; {d['n_within']}/{d['n_chips']} within {d['within_points']:g} "
             f"points of the ideal {100 * d['ideal_test_accuracy']:.2f} %",

@@ -308,13 +308,15 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                              pulse: str = "0.5ns", neuron: str | None = None, w_max: float | None = None,
                              table: bool = True, progress=None, log=None, device_seed: int = 0,
                              cache=None, conditions=None, chips: int | None = None,
-                             mismatch_scale: float = 1.0) -> tuple[dict, list[str]]:
+                             mismatch_scale: float = 1.0,
+                             mismatch_parts: tuple = ("neuron", "feedback")) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
     (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
     ``chips``: also train that many simulated chips, each output node's circuits with their own
     Pelgrom draws (cosim.circuit_training.chips; seeded by ``config.seed``, sigmas times
-    ``mismatch_scale``): chips.csv and train.json's ``hardware.chips``."""
+    ``mismatch_scale``, drawn for the circuits in ``mismatch_parts``): chips.csv and train.json's
+    ``hardware.chips``."""
     if chips is not None:
         from cosim.circuit_training.chips import check_chips, mismatch_coefficients
 
@@ -374,7 +376,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
 
         from cosim.circuit_training.chips import chips_csv, train_chips
 
-        base = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, **at)
+        base = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, mismatch_parts=tuple(mismatch_parts), **at)
         chips_section = train_chips(
             chips, config.seed, base, lambda models: run(replace(main_spec, circuits=models)),
             float(ideal_summary["test_accuracy"][-1]), cache=cache, log=log, mismatch_scale=mismatch_scale)

@@ -97,15 +97,9 @@ def _verdict(args, summary: dict) -> int:
     return int(code)
 
 
-def _cmd_train(args) -> int:
-    from cosim.cosimulation import training_energy as energy
-    from cosim.presets import NEURON_FOR_PULSE
-    from cosim.training.outputs import train_and_write
-    from cosim.training.reference import console_progress, train
-    from cosim.training.summary import PAPER_NUMBERS
-
-    _check_requirements(args)
-    config = _config(args)
+def _chips_options(args) -> dict:
+    """``--chips``, ``--mismatch-scale``, ``--mismatch-parts``, checked (each refused, naming it, without
+    what it needs) as keyword arguments of hardware_train_and_write."""
     if args.chips is not None:
         from cosim.circuit_training.chips import check_chips
         from cosim.circuit_training.loop import parse_hardware
@@ -120,8 +114,30 @@ def _cmd_train(args) -> int:
         if args.chips is None:
             raise InputError("scales the chips' mismatch draws: give --chips N", "mismatch_scale")
         mismatch_coefficients(args.mismatch_scale)
+    parts = ("neuron", "feedback")
+    if args.mismatch_parts is not None:
+        from cosim.circuit_training.chips import parse_mismatch_parts
+
+        if args.chips is None:
+            raise InputError("chooses which circuits of the chips get mismatch draws: give --chips N",
+                             "mismatch_parts")
+        parts = parse_mismatch_parts(args.mismatch_parts)
+    return {"chips": args.chips, "mismatch_scale": 1.0 if args.mismatch_scale is None else args.mismatch_scale,
+            "mismatch_parts": parts}
+
+
+def _cmd_train(args) -> int:
+    from cosim.cosimulation import training_energy as energy
+    from cosim.presets import NEURON_FOR_PULSE
+    from cosim.training.outputs import train_and_write
+    from cosim.training.reference import console_progress, train
+    from cosim.training.summary import PAPER_NUMBERS
+
+    _check_requirements(args)
+    config = _config(args)
+    chips = _chips_options(args)
     if getattr(args, "hardware", None):
-        return _cmd_train_hardware(args, config)
+        return _cmd_train_hardware(args, config, chips)
     if args.temp_C is not None or args.corner is not None:
         raise InputError("software training simulates no circuit; --temp/--corner apply with --hardware (the "
                          "extracted circuit behaviour)", "temp_C" if args.temp_C is not None else "corner")
@@ -151,7 +167,7 @@ def _cmd_train(args) -> int:
     return _verdict(args, summary)
 
 
-def _cmd_train_hardware(args, config) -> int:
+def _cmd_train_hardware(args, config, chips: dict) -> int:
     from cosim.circuit_training.loop import hardware_train_and_write, parse_hardware
     from cosim.training.reference import console_progress
     from cosim.devices.synapse import get_preset
@@ -171,7 +187,7 @@ def _cmd_train_hardware(args, config) -> int:
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
-        chips=args.chips, mismatch_scale=1.0 if args.mismatch_scale is None else args.mismatch_scale)
+        **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -277,6 +293,9 @@ def register(subparsers) -> None:
     h.add_argument("--mismatch-scale", type=float, default=None, metavar="K",
                    help="with --chips: every Pelgrom sigma times K, 0 .. 3 (default 1: the sweep's coefficients, "
                         "docs/sweeps.md; 0: every chip is the nominal circuit)")
+    h.add_argument("--mismatch-parts", default=None, metavar="PARTS",
+                   help="with --chips: which circuits of each output node get their draw, 'neuron', 'feedback' "
+                        "or 'neuron,feedback' (default); the others stay nominal")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
     r = p.add_argument_group("targets (each prints PASS or FAIL; a miss exits 1)")

@@ -53,6 +53,8 @@ from circuits.validate import check_choice, check_int, check_real
 X_LEVELS = tuple(float(v) for v in np.linspace(0.0, 1.0, 12))
 INPUTS_PER_COPY = 4  # sgd_feedback's n_inputs limit
 CACHE_SUBDIR = "behavioural"
+#: The circuits of one output node a mismatched extraction can draw for.
+MISMATCH_PARTS = ("neuron", "feedback")
 FORMAT_VERSION = 1
 
 
@@ -74,6 +76,7 @@ class ExtractionSpec:
     # same mismatched circuit, so the tables are those of one output node's circuits).
     mismatch_seed: int | None = None
     mismatch: tuple = ()  # ((coefficient, value), ...) overriding circuits.mismatch.MismatchModel's defaults
+    mismatch_parts: tuple = MISMATCH_PARTS  # which circuits get the draw; the others stay nominal
 
     @property
     def conditions(self):
@@ -94,6 +97,12 @@ class ExtractionSpec:
         if self.mismatch_seed is not None:
             check_int("mismatch_seed", self.mismatch_seed, 0, 2 ** 63 - 1)
         self.mismatch_model  # validated: ParameterError naming an unknown coefficient
+        for part in self.mismatch_parts:
+            check_choice("mismatch_parts", part, MISMATCH_PARTS)
+        if not self.mismatch_parts:
+            from circuits.errors import InputError
+
+            raise InputError(f"name at least one of {', '.join(MISMATCH_PARTS)}", "mismatch_parts")
 
     @property
     def mismatch_model(self):
@@ -285,7 +294,7 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     dc = DC("iread", -i_max, i_max + 0.25 * step, step)
     text = "\n".join(lines) + "\n"
     if spec.mismatch_seed is not None:
-        text = mismatch_one_node(text, spec.mismatch_model, spec.mismatch_seed)
+        text = mismatch_one_node(text, spec.mismatch_model, spec.mismatch_seed, spec.mismatch_parts)
     return text, [dc], nv, fv, i_per_z
 
 
@@ -293,20 +302,23 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
 _DRAWN_COPY = "xfb_0_0"
 
 
-def mismatch_one_node(text: str, model, seed: int) -> str:
+def mismatch_one_node(text: str, model, seed: int, parts: tuple = MISMATCH_PARTS) -> str:
     """The extraction netlist with Pelgrom draws (circuits.mismatch) for one output node: the neuron
     gets its own draw and every feedback copy the one of ``xfb_0_0`` (the copies stand for one
-    circuit seen at other targets Y and input levels x)."""
+    circuit seen at other targets Y and input levels x). A circuit not in ``parts`` stays nominal."""
     import re
 
     from circuits.mismatch import apply_mismatch
 
     mism = apply_mismatch(text, model, int(seed)).text
-    drawn = f"feedback__mc_{_DRAWN_COPY}"
+    drawn = f"feedback__mc_{_DRAWN_COPY}" if "feedback" in parts else "feedback"
     out = []
     for line in mism.splitlines():
-        if line.lower().startswith("xfb_"):
+        low = line.lower()
+        if low.startswith("xfb_"):
             line = re.sub(r"\bfeedback__mc_xfb_\d+_\d+\b", drawn, line)
+        elif low.startswith("xneuron ") and "neuron" not in parts:
+            line = re.sub(r"\bneuron__mc_xneuron\b", "neuron", line)
         out.append(line)
     return "\n".join(out) + "\n"
 
@@ -319,7 +331,7 @@ def cache_key(spec: ExtractionSpec) -> str:
     if spec.conditions.nominal:  # the keys of caches made before conditions existed stay valid
         fields.pop("temp_C"), fields.pop("corner")
     if spec.mismatch_seed is None:  # so do those of nominal extractions made before mismatch existed
-        fields.pop("mismatch_seed"), fields.pop("mismatch")
+        fields.pop("mismatch_seed"), fields.pop("mismatch"), fields.pop("mismatch_parts")
     payload = json.dumps({"spec": fields, "neuron": nv, "feedback": fv, "x": X_LEVELS,
                           "version": circuits.__version__, "format": FORMAT_VERSION},
                          sort_keys=True, default=str)
