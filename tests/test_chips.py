@@ -148,3 +148,29 @@ def test_mismatch_parts_needs_chips(capsys, tmp_path):
     assert main(["train", "--hardware", "circuits", "--chips", "1", "--mismatch-parts", "opamp", "--epochs", "1",
                  "--out", str(tmp_path)]) == 2
     assert "--mismatch-parts" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_cli_chips_writes_the_distribution(tmp_path, monkeypatch, capsys, ngspice_available):
+    import json
+
+    from cosim.cli import main
+    from tests._mnist import mnist_dir
+
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    assert main(["train", "--mnist", str(mnist_dir()), "--hardware", "circuits", "--chips", "1", "--seed", "3",
+                 "--mismatch-scale", "0", "--epochs", "1", "--n-train", "100", "--n-test", "100", "--no-table",
+                 "--w-max", "21.54153507143805",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "1 chips (seed 3, Pelgrom sigma x 0 on neuron+feedback): test accuracy median" in text
+    summary = json.loads((out / "train.json").read_text())
+    chips = summary["hardware"]["chips"]
+    assert chips["distribution"]["n_chips"] == 1 and len(chips["rows"][0]["node_seeds"]) == 10
+    # no mismatch: the chip is the nominal circuits run
+    assert chips["rows"][0]["final_test_accuracy"] == summary["test_accuracy"][-1]
+    assert chips["distribution"]["n_within"] == int(100 * abs(summary["test_accuracy"][-1]
+                                                             - summary["hardware"]["ideal_test_accuracy"][-1]) <= 3)
+    rows = (out / "chips.csv").read_text().splitlines()
+    assert rows[0].startswith("chip,final_train_accuracy,final_test_accuracy") and len(rows) == 2
