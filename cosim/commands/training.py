@@ -50,7 +50,8 @@ def _add_training_options(p: argparse.ArgumentParser, epochs_default: int = 200)
     t.add_argument("--shuffle", action="store_true",
                    help="shuffle the samples every epoch from --seed (default: file order)")
     t.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="integer >= 0 seeding --init normal and --shuffle (default 0)")
+                   help="integer >= 0 seeding --init normal, --shuffle and the chips' mismatch draws of "
+                        "--chips (default 0)")
 
 
 def _config(args):
@@ -96,6 +97,35 @@ def _verdict(args, summary: dict) -> int:
     return int(code)
 
 
+def _chips_options(args) -> dict:
+    """``--chips``, ``--mismatch-scale``, ``--mismatch-parts``, checked (each refused, naming it, without
+    what it needs) as keyword arguments of hardware_train_and_write."""
+    if args.chips is not None:
+        from cosim.circuit_training.chips import check_chips
+        from cosim.circuit_training.loop import parse_hardware
+
+        if not args.hardware or "circuits" not in parse_hardware(args.hardware):
+            raise InputError("simulated chips differ in their circuits' mismatch: give --hardware circuits "
+                             "(or circuits,devices)", "chips")
+        check_chips(args.chips)
+    if args.mismatch_scale is not None:
+        from cosim.circuit_training.chips import mismatch_coefficients
+
+        if args.chips is None:
+            raise InputError("scales the chips' mismatch draws: give --chips N", "mismatch_scale")
+        mismatch_coefficients(args.mismatch_scale)
+    parts = ("neuron", "feedback")
+    if args.mismatch_parts is not None:
+        from cosim.circuit_training.chips import parse_mismatch_parts
+
+        if args.chips is None:
+            raise InputError("chooses which circuits of the chips get mismatch draws: give --chips N",
+                             "mismatch_parts")
+        parts = parse_mismatch_parts(args.mismatch_parts)
+    return {"chips": args.chips, "mismatch_scale": 1.0 if args.mismatch_scale is None else args.mismatch_scale,
+            "mismatch_parts": parts}
+
+
 def _cmd_train(args) -> int:
     from cosim.cosimulation import training_energy as energy
     from cosim.presets import NEURON_FOR_PULSE
@@ -105,8 +135,9 @@ def _cmd_train(args) -> int:
 
     _check_requirements(args)
     config = _config(args)
+    chips = _chips_options(args)
     if getattr(args, "hardware", None):
-        return _cmd_train_hardware(args, config)
+        return _cmd_train_hardware(args, config, chips)
     if args.temp_C is not None or args.corner is not None:
         raise InputError("software training simulates no circuit; --temp/--corner apply with --hardware (the "
                          "extracted circuit behaviour)", "temp_C" if args.temp_C is not None else "corner")
@@ -136,7 +167,7 @@ def _cmd_train(args) -> int:
     return _verdict(args, summary)
 
 
-def _cmd_train_hardware(args, config) -> int:
+def _cmd_train_hardware(args, config, chips: dict) -> int:
     from cosim.circuit_training.loop import hardware_train_and_write, parse_hardware
     from cosim.training.reference import console_progress
     from cosim.devices.synapse import get_preset
@@ -155,7 +186,8 @@ def _cmd_train_hardware(args, config) -> int:
     out = Path(args.out)
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
-        table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions)
+        table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
+        **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -167,6 +199,10 @@ def _cmd_train_hardware(args, config) -> int:
         print("\n".join(hw["energy_breakdown"]["lines"]))
         if "table" in hw:
             print((out / "hardware_table.md").read_text())
+        if "chips" in hw:
+            from cosim.circuit_training.chips import distribution_lines
+
+            print("\n".join(distribution_lines(hw["chips"])))
         print(f"wrote {', '.join(files)} in {out}")
     return _verdict(args, summary)
 
@@ -250,6 +286,16 @@ def register(subparsers) -> None:
                    help="neuron circuit (default: the paper's pairing, voltage for 0.5ns, current for 5ns)")
     h.add_argument("--w-max", type=float, default=None, metavar="W",
                    help="w_max of the eq. 3 device scale (default: the ideal run's largest |w|)")
+    h.add_argument("--chips", type=int, default=None, metavar="N",
+                   help="also train N simulated chips (1 .. 200), each output node's neuron and feedback with "
+                        "its own Pelgrom mismatch draw seeded by --seed; writes chips.csv and reports the "
+                        "accuracy distribution (needs --hardware circuits)")
+    h.add_argument("--mismatch-scale", type=float, default=None, metavar="K",
+                   help="with --chips: every Pelgrom sigma times K, 0 .. 3 (default 1: the sweep's coefficients, "
+                        "docs/sweeps.md; 0: every chip is the nominal circuit)")
+    h.add_argument("--mismatch-parts", default=None, metavar="PARTS",
+                   help="with --chips: which circuits of each output node get their draw, 'neuron', 'feedback' "
+                        "or 'neuron,feedback' (default); the others stay nominal")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
     r = p.add_argument_group("targets (each prints PASS or FAIL; a miss exits 1)")

@@ -53,6 +53,8 @@ from circuits.validate import check_choice, check_int, check_real
 X_LEVELS = tuple(float(v) for v in np.linspace(0.0, 1.0, 12))
 INPUTS_PER_COPY = 4  # sgd_feedback's n_inputs limit
 CACHE_SUBDIR = "behavioural"
+#: The circuits of one output node a mismatched extraction can draw for.
+MISMATCH_PARTS = ("neuron", "feedback")
 FORMAT_VERSION = 1
 
 
@@ -69,6 +71,12 @@ class ExtractionSpec:
     feedback_overrides: tuple = ()
     temp_C: float = 27.0  # operating conditions of the extraction (circuits.conditions)
     corner: str = "TT"
+    # Per-instance Pelgrom mismatch (circuits.mismatch): None = the nominal circuit; else the seed of
+    # one draw for the neuron and one for the feedback (every feedback copy of the extraction is the
+    # same mismatched circuit, so the tables are those of one output node's circuits).
+    mismatch_seed: int | None = None
+    mismatch: tuple = ()  # ((coefficient, value), ...) overriding circuits.mismatch.MismatchModel's defaults
+    mismatch_parts: tuple = MISMATCH_PARTS  # which circuits get the draw; the others stay nominal
 
     @property
     def conditions(self):
@@ -86,6 +94,21 @@ class ExtractionSpec:
         check_real("w_max", self.w_max, 0.0, lo_open=True)
         check_real("z_max", self.z_max, 0.0, lo_open=True)
         check_int("n_z", self.n_z, 11, 20001)
+        if self.mismatch_seed is not None:
+            check_int("mismatch_seed", self.mismatch_seed, 0, 2 ** 63 - 1)
+        self.mismatch_model  # validated: ParameterError naming an unknown coefficient
+        for part in self.mismatch_parts:
+            check_choice("mismatch_parts", part, MISMATCH_PARTS)
+        if not self.mismatch_parts:
+            from circuits.errors import InputError
+
+            raise InputError(f"name at least one of {', '.join(MISMATCH_PARTS)}", "mismatch_parts")
+
+    @property
+    def mismatch_model(self):
+        from circuits.mismatch import MismatchModel
+
+        return MismatchModel.from_mapping(dict(self.mismatch))
 
     def cosim_config(self):
         from cosim.cosimulation.harness import CosimConfig
@@ -269,7 +292,35 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     i_max = spec.z_max * i_per_z
     step = 2 * i_max / (spec.n_z - 1)
     dc = DC("iread", -i_max, i_max + 0.25 * step, step)
-    return "\n".join(lines) + "\n", [dc], nv, fv, i_per_z
+    text = "\n".join(lines) + "\n"
+    if spec.mismatch_seed is not None:
+        text = mismatch_one_node(text, spec.mismatch_model, spec.mismatch_seed, spec.mismatch_parts)
+    return text, [dc], nv, fv, i_per_z
+
+
+#: The feedback copy whose mismatched circuit every copy of a mismatched extraction uses.
+_DRAWN_COPY = "xfb_0_0"
+
+
+def mismatch_one_node(text: str, model, seed: int, parts: tuple = MISMATCH_PARTS) -> str:
+    """The extraction netlist with Pelgrom draws (circuits.mismatch) for one output node: the neuron
+    gets its own draw and every feedback copy the one of ``xfb_0_0`` (the copies stand for one
+    circuit seen at other targets Y and input levels x). A circuit not in ``parts`` stays nominal."""
+    import re
+
+    from circuits.mismatch import apply_mismatch
+
+    mism = apply_mismatch(text, model, int(seed)).text
+    drawn = f"feedback__mc_{_DRAWN_COPY}" if "feedback" in parts else "feedback"
+    out = []
+    for line in mism.splitlines():
+        low = line.lower()
+        if low.startswith("xfb_"):
+            line = re.sub(r"\bfeedback__mc_xfb_\d+_\d+\b", drawn, line)
+        elif low.startswith("xneuron ") and "neuron" not in parts:
+            line = re.sub(r"\bneuron__mc_xneuron\b", "neuron", line)
+        out.append(line)
+    return "\n".join(out) + "\n"
 
 
 def cache_key(spec: ExtractionSpec) -> str:
@@ -279,6 +330,8 @@ def cache_key(spec: ExtractionSpec) -> str:
     fields = asdict(spec)
     if spec.conditions.nominal:  # the keys of caches made before conditions existed stay valid
         fields.pop("temp_C"), fields.pop("corner")
+    if spec.mismatch_seed is None:  # so do those of nominal extractions made before mismatch existed
+        fields.pop("mismatch_seed"), fields.pop("mismatch"), fields.pop("mismatch_parts")
     payload = json.dumps({"spec": fields, "neuron": nv, "feedback": fv, "x": X_LEVELS,
                           "version": circuits.__version__, "format": FORMAT_VERSION},
                          sort_keys=True, default=str)
@@ -289,7 +342,8 @@ def cache_path(spec: ExtractionSpec, cache: Path | None = None) -> Path:
     from cosim.paths import cache_dir
 
     base = Path(cache) if cache is not None else cache_dir() / CACHE_SUBDIR
-    return base / f"{spec.neuron}_{spec.pulse}_{cache_key(spec)}.npz"
+    tag = "" if spec.mismatch_seed is None else f"_mc{spec.mismatch_seed}"
+    return base / f"{spec.neuron}_{spec.pulse}{tag}_{cache_key(spec)}.npz"
 
 
 def extract(spec: ExtractionSpec, engine=None, timeout_s: float = 900.0) -> CircuitModel:
