@@ -32,7 +32,7 @@ def _cmd_closed_loop(args) -> int:
         t_read_s=_seconds(args.t_read, "--t-read"), t_edge_s=_seconds(args.t_edge, "--t-edge"),
         w_max=None if args.w_max is None else parse_number(args.w_max, "--w-max"),
         init_scale=args.init_scale, seed=args.seed, opamp_macro=args.opamp_macro, start=args.start,
-        synapse=args.synapse)
+        synapse=args.synapse, y_buffer=args.y_buffer)
     check_timeout(args.timeout, "timeout")  # before the inputs are read and the behaviour extracted
     conditions = conditions_from_args(args)
     cl.load_inputs(config, args.mnist, args.builtin)  # refuse bad input before ngspice starts
@@ -95,6 +95,11 @@ def register(sub) -> None:
     p.add_argument("--opamp-macro", action="store_true",
                    help="feedback op-amps as the behavioural opamp_macro (faster) instead of transistor level; "
                         "the Python model is extracted with the same setting")
+    p.add_argument("--y-buffer", action="store_true",
+                   help="drive each output's ceil(K/4) feedback copies through a unity-gain follower per neuron "
+                        "output (yp, yn) instead of from the neuron directly (whose 50 kOhm outputs then settle "
+                        "slowly into the copies' gates at large K); the Python model is extracted with the "
+                        "same buffer")
     p.add_argument("--synapse", choices=("dw_synapse", "behavioural"), default="dw_synapse",
                    help="synapse subcircuit: dw_synapse (the registered block, default) or behavioural "
                         "(cosim.cosimulation.closed_loop's cl_synapse, state = weight change)")

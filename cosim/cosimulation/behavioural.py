@@ -7,8 +7,15 @@ input scale follows ``w_max`` through :func:`cosim.cosimulation.harness.neuron_i
     I_read (DC sweep, z grid) -> neuron -> (yp, yn) -> sgd_feedback copies, Y = -1 and +1,
                                                       each with 4 input synapses at fixed x
 
-There is one neuron; its differential output drives all feedback copies (their
-inputs are source-follower gates, so at DC the extra copies do not load it).
+There is one neuron; its differential output drives all EXTRACTION_FANOUT = 6 feedback
+copies (their inputs are source-follower gates, so at DC the extra copies do not load it).
+In a transient they do: each copy adds its followers' gate capacitance to the neuron's
+50 kOhm output loads, and a neuron driving ceil(K/4) copies of a K-input closed loop
+settles with tau ~ 4 ns at K = 196 (50 copies, docs/closed_loop.md). With
+``ExtractionSpec.y_buffer`` the copies are driven through the y buffer
+(``y_buffer_cards``: a unity-gain follower per output, Y_BUFFER_BLOCK), exactly as the
+closed loop's ``y_buffer`` option wires it, so y still is V(yp) - V(yn) at the neuron and
+the tables include the buffer's gain and offset.
 Three copies per target Y carry the 12 input levels ``X_LEVELS`` (0 .. 1). Every
 write pin drives R_write = 100 Ohm to ground through a 0 V meter, as in the harness.
 
@@ -47,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from circuits.device import pulse_key
+from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
 
 #: x levels of the 12 input synapses in the extraction (3 feedback copies x 4 inputs per Y).
@@ -54,6 +62,16 @@ X_LEVELS = tuple(float(v) for v in np.linspace(0.0, 1.0, 12))
 INPUTS_PER_COPY = 4  # sgd_feedback's n_inputs limit
 CACHE_SUBDIR = "behavioural"
 FORMAT_VERSION = 1
+#: Feedback copies one neuron output drives in the extraction (3 per target Y).
+EXTRACTION_FANOUT = 2 * (len(X_LEVELS) // INPUTS_PER_COPY)
+
+#: The y buffer (``ExtractionSpec.y_buffer``, the closed loop's ``y_buffer``): one unity-gain
+#: follower per neuron output (yp, yn) between the neuron and the feedback copies, so the
+#: neuron's 50 kOhm loads see no fan-out. Block and overrides: ``opamp_macro`` as a follower
+#: with a rail-to-rail output (no output headroom: yp/yn swing up to vdd at y = -+1).
+Y_BUFFER_BLOCK = "opamp_macro"
+Y_BUFFER_OVERRIDES = (("v_head_hi", 0.0), ("v_head_lo", 0.0))
+Y_BUFFER_SUBCKT = "ybuf"
 
 
 @dataclass(frozen=True)
@@ -69,6 +87,7 @@ class ExtractionSpec:
     feedback_overrides: tuple = ()
     temp_C: float = 27.0  # operating conditions of the extraction (circuits.conditions)
     corner: str = "TT"
+    y_buffer: bool = False  # the feedback copies see y through the y buffer (Y_BUFFER_BLOCK)
 
     @property
     def conditions(self):
@@ -86,6 +105,8 @@ class ExtractionSpec:
         check_real("w_max", self.w_max, 0.0, lo_open=True)
         check_real("z_max", self.z_max, 0.0, lo_open=True)
         check_int("n_z", self.n_z, 11, 20001)
+        if not isinstance(self.y_buffer, bool):
+            raise InputError(f"must be True or False, got {self.y_buffer!r}", "y_buffer")
 
     def cosim_config(self):
         from cosim.cosimulation.harness import CosimConfig
@@ -218,6 +239,33 @@ def fit_quadratic(x_levels: np.ndarray, i_input: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(c.T.reshape(i_input.shape[0], i_input.shape[1], 3))
 
 
+# -------------------------------------------------------------------- y buffer
+
+def y_buffer_values() -> dict:
+    """Resolved parameters of the y buffer's op-amp (Y_BUFFER_BLOCK with Y_BUFFER_OVERRIDES)."""
+    from circuits.registry import get_block
+
+    return get_block(Y_BUFFER_BLOCK).resolve(dict(Y_BUFFER_OVERRIDES))
+
+
+def y_buffer_header() -> list[str]:
+    """The y buffer's subcircuit and its supplies (nets vdd_yb, vss_yb), once per netlist."""
+    from circuits.params import spice_number
+    from circuits.registry import get_block
+    from circuits.render import render_subckt
+
+    values = y_buffer_values()
+    return [render_subckt(get_block(Y_BUFFER_BLOCK), values, Y_BUFFER_SUBCKT),
+            f"vvdd_yb vdd_yb 0 dc {spice_number(values['vdd'])}",
+            f"vvss_yb vss_yb 0 dc {spice_number(values['vss'])}"]
+
+
+def y_buffer_cards(tag: str, yp: str, yn: str, ypb: str, ynb: str) -> list[str]:
+    """Two unity-gain followers: neuron outputs yp, yn -> buffered ypb, ynb (ports inp inn out vdd vss)."""
+    return [f"xyb{tag}p {yp} {ypb} {ypb} vdd_yb vss_yb {Y_BUFFER_SUBCKT}",
+            f"xyb{tag}n {yn} {ynb} {ynb} vdd_yb vss_yb {Y_BUFFER_SUBCKT}"]
+
+
 # -------------------------------------------------------------------- extraction
 
 def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
@@ -247,6 +295,10 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     nets_n = port_nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
     nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = "iin"
     lines.append(instance_card("neuron", neuron, nv, "neuron", nets_n))
+    y_nets = {"yp": "yp", "yn": "yn"}
+    if spec.y_buffer:
+        lines += y_buffer_header() + y_buffer_cards("", "yp", "yn", "ypb", "ynb")
+        y_nets = {"yp": "ypb", "yn": "ynb"}
     n_copies = len(X_LEVELS) // INPUTS_PER_COPY
     for j in range(n_copies):
         for k in range(INPUTS_PER_COPY):
@@ -256,7 +308,7 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     for t, Y in ((0, -1.0), (1, 1.0)):
         lines.append(f"vytgt_{t} ytgt_{t} 0 dc {spice_number(Y * fv['ytgt_scale_v'])}")
         for j in range(n_copies):
-            rename = {"ytgt": f"ytgt_{t}", "dw": f"dw_{t}_{j}", "wbias": f"wb_{t}_{j}"}
+            rename = {**y_nets, "ytgt": f"ytgt_{t}", "dw": f"dw_{t}_{j}", "wbias": f"wb_{t}_{j}"}
             for k in range(1, INPUTS_PER_COPY + 1):
                 rename[f"x{k}"] = f"x_{j}_{k}"
                 rename[f"w{k}"] = f"w_{t}_{j}_{k}"
@@ -279,6 +331,10 @@ def cache_key(spec: ExtractionSpec) -> str:
     fields = asdict(spec)
     if spec.conditions.nominal:  # the keys of caches made before conditions existed stay valid
         fields.pop("temp_C"), fields.pop("corner")
+    if not spec.y_buffer:  # and those made before the y buffer existed
+        fields.pop("y_buffer")
+    else:
+        fields["y_buffer_values"] = y_buffer_values()
     payload = json.dumps({"spec": fields, "neuron": nv, "feedback": fv, "x": X_LEVELS,
                           "version": circuits.__version__, "format": FORMAT_VERSION},
                          sort_keys=True, default=str)

@@ -44,6 +44,7 @@ class ClosedLoopConfig:
     opamp_macro: bool = False  # feedback op-amps: transistor level (False) or opamp_macro
     start: int = 0  # first sample of the selection
     synapse: str = "dw_synapse"  # dw_synapse (part A's block) or behavioural (cl_synapse, this module)
+    y_buffer: bool = False  # a unity-gain follower per neuron output drives the feedback copies
 
     def __post_init__(self) -> None:
         if self.inputs_side not in SIDES:
@@ -59,6 +60,8 @@ class ClosedLoopConfig:
         check_choice("synapse", self.synapse, SYNAPSES)
         check_int("seed", self.seed, 0)
         check_int("start", self.start, 0)
+        if not isinstance(self.y_buffer, bool):
+            raise InputError(f"must be True or False, got {self.y_buffer!r}", "y_buffer")
 
     @property
     def n_inputs(self) -> int:
@@ -77,6 +80,11 @@ class ClosedLoopConfig:
         if self.w_max is not None:
             return float(self.w_max)
         return W_MAX_GOLDEN
+
+    @property
+    def feedback_copies(self) -> int:
+        """sgd_feedback instances per output: ceil(K / FEEDBACK_STAGES), all driven by its neuron's y."""
+        return -(-self.n_inputs // FEEDBACK_STAGES)
 
     @property
     def n_synapses(self) -> int:
@@ -170,7 +178,8 @@ def extraction_spec(config: ClosedLoopConfig):
     from cosim.cosimulation.behavioural import ExtractionSpec
 
     fo = (("opamp_macro", 1.0),) if config.opamp_macro else ()
-    return ExtractionSpec(w_max=config.w_max_value, neuron=CLOSED_LOOP_NEURON, pulse=config.pulse, feedback_overrides=fo)
+    return ExtractionSpec(w_max=config.w_max_value, neuron=CLOSED_LOOP_NEURON, pulse=config.pulse, feedback_overrides=fo,
+                          y_buffer=config.y_buffer)
 
 
 def block_values(config: ClosedLoopConfig) -> tuple[dict, dict]:

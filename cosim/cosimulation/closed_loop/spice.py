@@ -145,6 +145,7 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     from circuits.registry import get_block
     from circuits.render import instance_card, model_include, render_subckt
     from circuits.render import port_nets
+    from cosim.cosimulation.behavioural import y_buffer_cards, y_buffer_header
     from cosim.cosimulation.harness import FEEDBACK
     from cosim.presets import NEURONS
 
@@ -179,7 +180,9 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
             lines.append(_const_or_pwl(f"vxf{m}", f"xf{m}", "0", fv["x_scale_v"] * xa[:, m], T, edge))
     state = np.empty((N, K + 1), dtype=object)
     ics, saves, dummies = [], [], []
-    n_groups = -(-K // FEEDBACK_STAGES)
+    n_groups = config.feedback_copies
+    if config.y_buffer:
+        lines += y_buffer_header()
     g_track = 1e-12 / TAU_TRACK_S  # 1 pF hold capacitor
     for o in range(N):
         lines.append(_const_or_pwl(f"vyt{o}", f"ytgt{o}", "0", fv["ytgt_scale_v"] * Y[:, o], T, edge))
@@ -202,11 +205,15 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
         nets_n = port_nets(neuron, nv, "n", {"outp": f"yp{o}", "outn": f"yn{o}"})
         nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = f"inp{o}"
         lines.append(instance_card(f"neu{o}", neuron, nv, "neuron", nets_n))
+        y_nets = {"yp": f"yp{o}", "yn": f"yn{o}"}
+        if config.y_buffer:  # the copies see y through the buffer; the neuron drives only its inputs
+            lines += y_buffer_cards(str(o), f"yp{o}", f"yn{o}", f"ypb{o}", f"ynb{o}")
+            y_nets = {"yp": f"ypb{o}", "yn": f"ynb{o}"}
         # ceil(K/4) feedback instances, each exactly the extracted one (4 input stages), sharing y
         # and Y: instance g writes the bias (g = 0 only) and inputs 4g+1..4g+4; stages beyond K
         # get x = 0 and a dummy R_write, bias writes of g > 0 go to a dummy R_write
         for g in range(n_groups):
-            rename = {"yp": f"yp{o}", "yn": f"yn{o}", "ytgt": f"ytgt{o}", "dw": f"dw{o}_{g}",
+            rename = {**y_nets, "ytgt": f"ytgt{o}", "dw": f"dw{o}_{g}",
                       "wbias": f"w{o}_0" if g == 0 else f"wu{o}_{g}_b"}
             if g > 0:
                 dummies.append(rename["wbias"])
@@ -234,6 +241,7 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     tran = Tran(step_s=T / 100, stop_s=n * T, start_s=0.0, max_step_s=min(edge * 2, T / 40))
     return "\n".join(lines) + "\n", [tran], {"state_nodes": state, "neuron_values": nv, "feedback_values": fv,
                                               "synapse": synapse.name, "feedback_instances_per_output": n_groups,
+                                              "y_buffer": config.y_buffer,
                                               "unused_write_stages_per_output": n_groups * FEEDBACK_STAGES - K}
 
 
