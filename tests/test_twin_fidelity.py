@@ -3,10 +3,13 @@ in the closed loop's netlist and in the behavioural extraction (docs/closed_loop
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from circuits.errors import InputError
 from cosim.cosimulation import behavioural as bh
+from cosim.cli import main
 from cosim.cosimulation import closed_loop as cl
 
 from _mnist import mnist_dir
@@ -86,3 +89,17 @@ def test_twin_tracks_spice_at_14x14_with_the_y_buffer(shared_engine, tmp_path):
     assert c["y_read_max_abs_diff"] < 2e-3, c  # measured 1.1e-4
     assert c["z_read_max_abs_diff"] < 1e-3, c
     assert c["mean_abs_change"] > 1e-3  # the weights move (measured 3.5e-3)
+
+
+@pytest.mark.slow
+def test_cli_y_buffer_changes_the_simulated_netlist(shared_engine, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    rc = main(["closed-loop", "--builtin", "--inputs-side", "2", "--samples", "2", "--opamp-macro", "--y-buffer",
+               "--json", "--out", str(tmp_path / "out")])
+    assert rc == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["config"]["y_buffer"] is True and data["spice"]["y_buffer"] is True
+    decks = [p.read_text() for p in (tmp_path / "out" / "netlists").glob("*.cir")]
+    assert any("xyb0p yp0 ypb0 ypb0" in d for d in decks)  # the closed loop
+    assert any("xybp yp ypb ypb" in d for d in decks)  # the extraction
+    assert data["comparison"]["nrmse_overall"] <= 0.01
