@@ -98,14 +98,21 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def metric_units(run, metrics: Sequence[str] | None = None) -> dict[str, str]:
+    """Each metric's unit as the successful points reported it (``metrics``: only these)."""
+    units: dict[str, str] = {}
+    for r in run.records:
+        if r and r["status"] == "ok":
+            units.update(r.get("units", {}))
+    return units if metrics is None else {k: v for k, v in units.items() if k in metrics}
+
+
 def column_units(run, metrics: Sequence[str]) -> dict[str, str]:
     """The unit of every results.csv column that has one: swept parameters (the target's), metrics
     (as the points reported them), wall_s."""
     target = run.spec.target()
     units = {a.name: axis_unit(target, a.name) for a in run.spec.axes}
-    for r in run.records:
-        if r and r["status"] == "ok":
-            units.update({k: v for k, v in r.get("units", {}).items() if k in metrics})
+    units.update(metric_units(run, metrics))
     units["wall_s"] = "s"
     return {k: v for k, v in units.items() if v}
 
@@ -319,10 +326,7 @@ def _write_plots_of(run, metrics: Sequence[str], plot_dir: Path, all_views: bool
 
     files: list[Path] = []
     spec = run.spec
-    units = {}
-    for r in run.records:
-        if r and r["status"] == "ok":
-            units.update(r.get("units", {}))
+    units = metric_units(run)
     target = spec.target()
     punit = {a.name: axis_unit(target, a.name) for a in spec.axes}
     yields = {y.metric: y for y in spec.montecarlo.yields} if spec.montecarlo else {}
@@ -435,10 +439,7 @@ def _pareto_plots(run, metrics: Sequence[str], plot_dir: Path) -> list[Path]:
 
     if PARETO_ENERGY not in metrics:
         return []
-    units = {}
-    for r in run.records:
-        if r and r["status"] == "ok":
-            units.update(r.get("units", {}))
+    units = metric_units(run)
     files = []
     energy = np.array([_value(r, PARETO_ENERGY) for r in run.records])
     for m in [m for m in metrics if m.endswith("_nrmse")]:
@@ -473,10 +474,7 @@ def _finite_or_none(v):
 
 
 def results_document(run, metrics: Sequence[str]) -> dict:
-    units = {}
-    for r in run.records:
-        if r and r["status"] == "ok":
-            units.update({k: v for k, v in r.get("units", {}).items() if k in metrics})
+    units = metric_units(run, metrics)
     points = []
     for p, key, r in zip(run.points, run.keys, run.records):
         r = r or {"status": "not_run"}
