@@ -134,11 +134,6 @@ class VectorNotFound(KeyError):
         return str(self.args[0])
 
 
-def _is_internal(name: str) -> bool:
-    """Device and subcircuit internals (``v(m.xdut.m1#body)``, ``v(xdut.tail)``)."""
-    return "." in name or "#" in name or name.startswith("@")
-
-
 @dataclass
 class BlockRun:
     """One simulation of a registered block: its netlist, parameter values and named vectors."""
@@ -159,7 +154,9 @@ class BlockRun:
     @property
     def ports(self) -> list[str]:
         """The vectors of the block's ports and the testbench's named nodes (no device internals)."""
-        return sorted(n for n in self.vectors if not _is_internal(n))
+        from cosim.engines.result import is_device_internal
+
+        return sorted(n for n in self.vectors if not is_device_internal(n))
 
     @property
     def x(self) -> np.ndarray:

@@ -39,6 +39,12 @@ def normalise_name(raw: str) -> str:
     return f"v({name})"
 
 
+def is_device_internal(name: str) -> bool:
+    """A vector of a device's or subcircuit's insides (``v(m.xdut.m1#body)``, ``v(xdut.tail)``,
+    ``@m1[id]``), not a node or source of the top-level circuit."""
+    return "." in name or "#" in name or name.startswith("@")
+
+
 @dataclass
 class Plot:
     """One analysis' vectors (``kind``: op, dc, tran, ac)."""
@@ -87,7 +93,7 @@ class SimulationResult:
         axis = next((n for n in ("sweep", "time", "frequency") if n in vectors), None)
         if axis is None:
             raise ValueError("this analysis has no sweep axis to draw against (an operating point?)")
-        names = names or tuple(n for n in sorted(vectors) if n.startswith("v(") and "." not in n and "#" not in n)
+        names = names or tuple(n for n in sorted(vectors) if n.startswith("v(") and not is_device_internal(n))
         if ax is None:
             from cosim.output.plotting import new_figure
 
