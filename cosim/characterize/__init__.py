@@ -62,6 +62,14 @@ class Characterization:
                 "engine": self.engine, "ok": self.ok}
 
 
+def mark_calibrated(result: Characterization, calibrated: Mapping) -> Characterization:
+    """Record in ``result`` whether its trims were solved in this run (metric ``auto_calibrated``,
+    1 or 0): the blocks with an ``auto_cal`` parameter report it."""
+    result.metrics["auto_calibrated"] = float(bool(calibrated))
+    result.units["auto_calibrated"] = "1"
+    return result
+
+
 def characterizable() -> list[str]:
     return sorted(_modules())
 

@@ -26,7 +26,7 @@ import numpy as np
 from circuits.blocks.gain_chain import (a0_for_gain, a0_used, calibration_names, design, offset_factor,
                                         trim_voltage)
 from circuits.render import render
-from cosim.characterize import Characterization, Check
+from cosim.characterize import Characterization, Check, mark_calibrated
 from cosim.characterize.measures import settling_time
 from circuits.device import PAPER, PULSE_WIDTHS_S
 
@@ -68,10 +68,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
                 calibrated[a0_name] = m["a0_eff_solved"]
             calibrated[trim_name] = m["offset_trim_solved_V"]
             netlist = render("gain_chain", {**overrides, **calibrated}, kind="testbench")
-    result = _measure(engine, netlist)
-    result.metrics["auto_calibrated"] = float(bool(calibrated))
-    result.units["auto_calibrated"] = "1"
-    return result
+    return mark_calibrated(_measure(engine, netlist), calibrated)
 
 
 def _measure(engine, netlist) -> Characterization:

@@ -43,7 +43,7 @@ from circuits.device import BOLTZMANN_J_PER_K, PAPER, PULSE_WIDTHS_S, SIMULATION
 from circuits.hardware import HardwareModel
 from circuits.netlist import Op
 from circuits.render import render
-from cosim.characterize import Characterization, Check
+from cosim.characterize import Characterization, Check, mark_calibrated
 from cosim.characterize.fitting import fit_tan_sigmoid
 from cosim.characterize.measures import integrated_rms, settling_time
 from cosim.presets import PRESETS
@@ -84,10 +84,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     if values["auto_cal"] >= 0.5:
         solved = rf.solve_trims(lambda text, analyses: engine.run(text, analyses, timeout_s=60), overrides)
         calibrated = {k: solved[k] for k in rf.calibration_names(values)}
-    result = _measure(engine, {**overrides, **calibrated})
-    result.metrics["auto_calibrated"] = float(bool(calibrated))
-    result.units["auto_calibrated"] = "1"
-    return result
+    return mark_calibrated(_measure(engine, {**overrides, **calibrated}), calibrated)
 
 
 def _measure(engine, overrides: Mapping[str, object]) -> Characterization:

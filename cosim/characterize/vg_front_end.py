@@ -37,7 +37,7 @@ from circuits.device import BOLTZMANN_J_PER_K, PULSE_WIDTHS_S, SIMULATION_TEMPER
 from circuits.hardware import HardwareModel
 from circuits.netlist import Op
 from circuits.render import render
-from cosim.characterize import Characterization, Check
+from cosim.characterize import Characterization, Check, mark_calibrated
 from cosim.characterize.measures import bode_metrics, integrated_rms, settling_time
 
 BLOCK = "vg_front_end"
@@ -85,10 +85,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
             v_trim, i_out_trim = _solve_trims(v, op, fraction, nominal_transfer(v["mirror_ratio"], v["g_col"]) / fraction)
             calibrated = {v_name: v_trim, i_name: i_out_trim}
             netlist = render(BLOCK, {**overrides, **calibrated}, kind="testbench")
-    result = _measure(engine, netlist)
-    result.metrics["auto_calibrated"] = float(bool(calibrated))
-    result.units["auto_calibrated"] = "1"
-    return result
+    return mark_calibrated(_measure(engine, netlist), calibrated)
 
 
 def _measure(engine, netlist) -> Characterization:
