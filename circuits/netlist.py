@@ -126,6 +126,11 @@ def _print_cards(analyses: Sequence[Analysis]) -> list[str]:
 _NOT_A_LINE_BREAK_TO_NGSPICE = re.compile("[\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029\x00]")
 
 
+def circuit_title(circuit: str) -> str:
+    """The circuit's first line, its title, without a leading comment star (``* dwcosim ...``)."""
+    return circuit.split("\n", 1)[0].lstrip("* ").strip()
+
+
 def netlist_text(circuit: str) -> str:
     r"""``circuit`` with "\n" as its only line break ("\r\n" becomes "\n"), so that both
     engines see the same lines; other line-break characters and a blank title are refused."""

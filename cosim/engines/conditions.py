@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Sequence
 
 from circuits.conditions import NOMINAL, Conditions, apply_conditions, check_effective, has_mosfets
-from circuits.netlist import Analysis
+from circuits.netlist import Analysis, circuit_title
 from cosim.engines.wrapper import WrappedEngine
 
 
@@ -33,7 +33,7 @@ class AtConditions(WrappedEngine):
 
     def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0, **kwargs):
         if self.mosfet_free_as_is and not has_mosfets(circuit):
-            title = circuit.split("\n", 1)[0].lstrip("* ").strip()
+            title = circuit_title(circuit)
             if title not in self.ran_as_is:
                 self.ran_as_is.append(title)
             return self.inner.run(circuit, analyses, timeout_s=timeout_s, **kwargs)

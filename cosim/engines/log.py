@@ -75,10 +75,11 @@ def classify_failure(log: str, what: str = "simulation") -> SimulationError:
 
 def log_run(engine: str, circuit: str, analyses, elapsed_s: float) -> None:
     """One DEBUG line per finished simulation (``dwcosim --verbose``): engine, title, analyses, time."""
+    from circuits.netlist import circuit_title
     from cosim.output.messages import get_logger
 
     logger = get_logger("engines")
     if logger.isEnabledFor(10):  # logging.DEBUG; build the line only when it is shown
-        title = circuit.split("\n", 1)[0].lstrip("* ").strip()[:90]
+        title = circuit_title(circuit)[:90]
         kinds = ", ".join(type(a).__name__.lower() for a in analyses)
         logger.debug(f"ngspice ({engine}): {title} [{kinds}] {elapsed_s * 1e3:.1f} ms")

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Sequence
 
 from circuits.model_cards import model_card_path
-from circuits.netlist import Analysis, compose
+from circuits.netlist import Analysis, circuit_title, compose
 from circuits.params import spice_comment
 from circuits.render import DECK_MODEL_PATH, model_card_sha256
 from cosim.output.files import atomic_write_text, write_deck, write_json
@@ -34,7 +34,7 @@ _INCLUDE = re.compile(r"^(\.include\s+)(\S+)\s*$", re.IGNORECASE)
 
 
 def _slug(title: str) -> str:
-    words = re.sub(r"[^a-z0-9]+", "_", title.lstrip("* ").lower()).strip("_").split("_")
+    words = re.sub(r"[^a-z0-9]+", "_", title.lower()).strip("_").split("_")
     words = [w for w in words if w not in {"dwcosim"}]
     return "_".join(words[:6]) or "deck"
 
@@ -54,7 +54,7 @@ class DeckRecorder(WrappedEngine):
         self._card_copied = False
 
     def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0, **kwargs):
-        stem = f"{len(self.decks) + 1:03d}_{_slug(circuit.split(chr(10), 1)[0])}"
+        stem = f"{len(self.decks) + 1:03d}_{_slug(circuit_title(circuit))}"
         entry = self._write(stem, circuit, analyses)
         if self.keep_raw:
             raw = self.deck_dir / "raw" / f"{stem}.raw"
