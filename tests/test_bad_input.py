@@ -229,12 +229,12 @@ def test_bad_dask_addresses_are_refused_at_once(address, tmp_path, capsys):
 def test_an_unreachable_dask_scheduler_is_a_setup_error(tmp_path, capsys, monkeypatch):
     import socket
 
-    from cosim.sweep import dask_backend
+    from cosim.engines import remote
 
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    monkeypatch.setattr(dask_backend, "CONNECT_TIMEOUT_S", 2)
+    monkeypatch.setattr(remote, "CONNECT_TIMEOUT_S", 2)
     assert main(["sweep", "--block", "diffpair_neuron", "--vary", "w_in=60n", "--dask", f"tcp://127.0.0.1:{port}",
                  "--out", str(tmp_path / "o"), "--quiet"]) == 1
     err = capsys.readouterr().err

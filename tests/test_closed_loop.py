@@ -102,7 +102,7 @@ def test_netlist_structure():
     assert sum(1 for l in lines if l.startswith("xfb")) == 3 * 4  # ceil(16 / 4) per output
     assert info["feedback_instances_per_output"] == 4 and info["unused_write_stages_per_output"] == 0
     assert sum(1 for l in lines if l.startswith("s_w")) == 3 * 17  # one write switch per synapse
-    assert analyses[0].stop_s == pytest.approx(2 * 15e-9)
+    assert analyses[0].stop_s == pytest.approx(10e-9 + 2 * 15e-9)  # the power-up, then 2 samples
 
 
 # ---------------------------------------------------------------- SPICE closed loop

@@ -2,24 +2,47 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from circuits.params import parse_number
-from cosim.commands._common import (add_conditions_options, add_engine_option, add_keep_raw_option,
-                                   conditions_from_args)
+from cosim.commands._common import add_conditions_options, add_keep_raw_option, conditions_from_args
 from cosim.output.files import to_json
 from circuits.errors import InputError
-from circuits.validate import check_timeout
+from circuits.validate import check_int, check_timeout
+from cosim.engines.remote import check_dask_address
 
 
 def _seconds(text: str, name: str) -> float:
     return parse_number(text, name)
 
 
+def _spice_options(items: list[str]) -> tuple:
+    """``NAME=VALUE`` items of --spice-option: numbers parsed (SPICE suffixes), words kept."""
+    pairs = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise InputError(f"{item!r}: expected NAME=VALUE, e.g. reltol=1e-4", "spice_option")
+        name, value = name.strip().lower(), value.strip()
+        from cosim.cosimulation.closed_loop import SPICE_OPTIONS
+
+        allowed = SPICE_OPTIONS.get(name)
+        if allowed is not None and isinstance(allowed[0], int):
+            try:
+                pairs.append((name, int(value)))
+            except ValueError:
+                raise InputError(f"{item!r}: {name} must be an integer", "spice_option") from None
+        elif allowed is not None and not isinstance(allowed[0], str):
+            pairs.append((name, parse_number(value, "spice_option")))
+        else:
+            pairs.append((name, value))
+    return tuple(pairs)
+
+
 def _cmd_closed_loop(args) -> int:
     from cosim.cosimulation import closed_loop as cl
     from circuits.device import pulse_key
-    from cosim.engines import get_engine
     from cosim.engines.conditions import AtConditions
     from cosim.engines.recorder import DeckRecorder
     from cosim.cosimulation.harness import print_progress
@@ -32,15 +55,42 @@ def _cmd_closed_loop(args) -> int:
         t_read_s=_seconds(args.t_read, "--t-read"), t_edge_s=_seconds(args.t_edge, "--t-edge"),
         w_max=None if args.w_max is None else parse_number(args.w_max, "--w-max"),
         init_scale=args.init_scale, seed=args.seed, opamp_macro=args.opamp_macro, start=args.start,
-        synapse=args.synapse, y_buffer=args.y_buffer)
+        synapse=args.synapse, y_buffer=args.y_buffer, shard=args.shard, chunk_samples=args.chunk_samples,
+        spice_options=_spice_options(args.spice_option),
+        max_step_s=None if args.max_step is None else _seconds(args.max_step, "--max-step"),
+        power_up_s=_seconds(args.power_up, "--power-up"))
     check_timeout(args.timeout, "timeout")  # before the inputs are read and the behaviour extracted
     conditions = conditions_from_args(args)
+    shards = len(config.shard_outputs())
+    if args.workers is not None:
+        check_int("workers", args.workers, 1, 64)
+    if args.dask is not None:
+        if args.keep_raw:
+            raise InputError("raw files stay on the Dask workers: --keep-raw is not available with --dask",
+                             "keep_raw")
+        check_dask_address(args.dask)
     cl.load_inputs(config, args.mnist, args.builtin)  # refuse bad input before ngspice starts
     out = Path(args.out)
-    with get_engine(args.engine) as engine:
+    checkpoints = out / "checkpoints"
+    if args.fresh and checkpoints.is_dir():
+        for f in checkpoints.glob("*.npz"):
+            f.unlink()
+    if args.dask is not None:
+        from cosim.engines.remote import DaskEngine
+
+        engine_cm = DaskEngine(args.dask, engine=args.engine or "batch")
+        workers = args.workers or engine_cm.workers
+    else:
+        from cosim.engines.threads import ThreadLocalEngine
+
+        engine_cm = ThreadLocalEngine(args.engine or "shared")
+        workers = args.workers or min(os.cpu_count() or 1, shards)
+    with engine_cm as engine:
         recorder = DeckRecorder(engine, out / "netlists", args.command_line, args.keep_raw)
-        res = cl.run(config, AtConditions(recorder, conditions), mnist=args.mnist, builtin=args.builtin, progress=print_progress,
-                     timeout_s=args.timeout)
+        res = cl.run(config, AtConditions(recorder, conditions), mnist=args.mnist, builtin=args.builtin,
+                     progress=print_progress, timeout_s=args.timeout, workers=workers,
+                     checkpoint_dir=checkpoints, conditions=to_json(conditions.describe()))
+    res.spice.info["backend"] = f"dask {args.dask}" if args.dask else "local threads"
     paths = cl.write_outputs(res, out, decks=recorder.summary(), conditions=conditions.describe())
     data = {**cl.summary(res), "decks": recorder.summary(), "conditions": conditions.describe()}
     if args.json:
@@ -55,8 +105,13 @@ def _cmd_closed_loop(args) -> int:
               f"(w{c['nrmse_worst_weight']}), {c['weights_over_5pct']} weights over 5 %")
         print(f"  max |z_spice - z_python| {c['z_read_max_abs_diff']:.3g}, "
               f"max |y_spice - y_python| {c['y_read_max_abs_diff']:.3g}")
-        print(f"  wall {res.wall_s:.1f} s (ngspice {res.spice.ngspice_s:.1f} s, "
-              f"{res.spice.netlist_lines} netlist lines); wrote " + ", ".join(map(str, paths))
+        info = res.spice.info
+        resumed = sum(info["resumed_samples"].values())
+        print(f"  {info['shards']} netlist(s) ({config.shard} shards), {info['transients']} transients "
+              f"on {info['workers']} worker(s) ({info['backend']})"
+              + (f"; {resumed} shard-samples taken from {out / 'checkpoints'}" if resumed else ""))
+        print(f"  wall {res.wall_s:.1f} s (ngspice {res.spice.ngspice_s:.1f} s summed over the transients, "
+              f"largest netlist {res.spice.netlist_lines} lines); wrote " + ", ".join(map(str, paths))
               + f"; the {len(recorder.decks)} simulated decks in {out / 'netlists'}")
     return 0
 
@@ -109,11 +164,46 @@ def register(sub) -> None:
     p.add_argument("--builtin", action="store_true", help="use the built-in bar patterns even if MNIST is there")
     p.add_argument("--timeout", type=float, default=7200.0, metavar="SECONDS",
                    help="ngspice time limit in seconds (default 7200)")
-    add_engine_option(p)
+    p.add_argument("--shard", choices=("column", "none"), default="column",
+                   help="column (default): one netlist per output column (the columns do not interact: "
+                        "ideal input drivers, no line resistance), simulated --workers at a time; none: all "
+                        "outputs in one netlist")
+    p.add_argument("--chunk-samples", type=int, default=1, metavar="K",
+                   help="samples per ngspice transient (default 1); each transient starts from the last one's "
+                        "final synapse states, and each shard's finished samples are kept in DIR/checkpoints/, "
+                        "so a killed run started again with the same command simulates only what it had not "
+                        "finished; 0: all samples in one transient (no checkpoint until the end)")
+    p.add_argument("--fresh", action="store_true",
+                   help="discard DIR/checkpoints/ first and simulate every sample")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="shards simulated at once (default: cores, at most the number of shards; on Dask: "
+                        "the cluster's worker threads)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="simulate the shards on an existing Dask cluster, e.g. tcp://HOST:8786 (needs "
+                        "dwcosim[dask]; the workers' engine is batch unless --engine says otherwise)")
+    p.add_argument("--spice-option", action="append", default=[], metavar="NAME=VALUE",
+                   help="an ngspice .options entry for the closed-loop netlists (repeatable): reltol, abstol, "
+                        "vntol, chgtol, trtol, gmin, maxord, itl4, method=trap|gear; docs/closed_loop.md "
+                        "measures their effect")
+    p.add_argument("--max-step", default=None, metavar="SECONDS",
+                   help="transient step limit in seconds (default min(2 t_edge, T/40) = 0.2 ns at the "
+                        "default timing); larger is faster and less accurate")
+    p.add_argument("--power-up", default="10n", metavar="SECONDS",
+                   help="start each transient unpowered (no operating point: `uic`, the synapse states from "
+                        ".ic) and let the circuit settle this long at the inputs before its first sample "
+                        "(default 10n); 0: start from ngspice's operating point instead, which at 28 x 28 "
+                        "takes minutes per transient (docs/closed_loop.md)")
+    from cosim.engines import ENGINES
+
+    p.add_argument("--engine", default=None, choices=tuple(ENGINES),
+                   help="ngspice shared library in a worker process (default locally) or `ngspice -b` per run "
+                        "(default on Dask)")
     add_conditions_options(p)
     add_keep_raw_option(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--out", default="dwcosim-closed-loop", metavar="DIR",
                    help="output directory (default ./dwcosim-closed-loop); the decks simulated go to DIR/netlists/")
     p.set_defaults(func=_cmd_closed_loop,
-                   field_flags={"pulse": "--t-pulse", "t_read_s": "--t-read", "t_edge_s": "--t-edge"})
+                   field_flags={"pulse": "--t-pulse", "t_read_s": "--t-read", "t_edge_s": "--t-edge",
+                                "chunk_samples": "--chunk-samples", "spice_options": "--spice-option",
+                                "max_step_s": "--max-step", "workers": "--workers", "power_up_s": "--power-up"})

@@ -22,11 +22,16 @@ PWL_MAX_SAMPLES = 1000
 
 @dataclass(frozen=True)
 class HeldStream:
-    """Values held for ``t_sample_s`` each, with a linear edge of ``t_edge_s`` at each start."""
+    """Values held for ``t_sample_s`` each, with a linear edge of ``t_edge_s`` at each start;
+    ``initial``: the value before sample 0 (the stream starts there and has an edge into
+    sample 0 too), None: sample 0's value from t = 0. ``t_offset_s``: sample 0 starts
+    then, the value before it (``initial``, else sample 0's) held from t = 0."""
 
     values: np.ndarray
     t_sample_s: float
     t_edge_s: float
+    initial: float | None = None
+    t_offset_s: float = 0.0
 
     def __post_init__(self) -> None:
         values = np.asarray(self.values, dtype=float)
@@ -51,7 +56,10 @@ class HeldStream:
         times[1::2] = starts + T
         vals[0::2] = self.values
         vals[1::2] = self.values
-        return np.concatenate(([0.0], times)), np.concatenate(([self.values[0]], vals))
+        first = self.values[0] if self.initial is None else float(self.initial)
+        if self.t_offset_s > 0:
+            return np.concatenate(([0.0, self.t_offset_s], times + self.t_offset_s)), np.concatenate(([first, first], vals))
+        return np.concatenate(([0.0], times)), np.concatenate(([first], vals))
 
     def sample_times(self, fraction: float) -> np.ndarray:
         """Times at ``fraction`` (0..1] of each sample period (e.g. 0.9 = 90 % into it)."""

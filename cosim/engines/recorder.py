@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import threading
 from pathlib import Path
 from typing import Sequence
 
@@ -52,17 +53,19 @@ class DeckRecorder(WrappedEngine):
         self.keep_raw = keep_raw
         self.decks: list[dict] = []
         self._card_copied = False
+        self._lock = threading.Lock()  # threads that simulate at once (closed-loop shards) number decks in turn
 
     def run(self, circuit: str, analyses: Sequence[Analysis], timeout_s: float = 120.0, **kwargs):
-        stem = f"{len(self.decks) + 1:03d}_{_slug(circuit_title(circuit))}"
-        entry = self._write(stem, circuit, analyses)
-        if self.keep_raw:
-            raw = self.deck_dir / "raw" / f"{stem}.raw"
-            raw.parent.mkdir(parents=True, exist_ok=True)
-            kwargs["raw_path"] = raw
-            entry["raw"] = f"raw/{stem}.raw"
-        self.decks.append(entry)
-        write_json(self.deck_dir / "decks.json", {"command": self.command, "decks": self.decks})
+        with self._lock:
+            stem = f"{len(self.decks) + 1:03d}_{_slug(circuit_title(circuit))}"
+            entry = self._write(stem, circuit, analyses)
+            if self.keep_raw:
+                raw = self.deck_dir / "raw" / f"{stem}.raw"
+                raw.parent.mkdir(parents=True, exist_ok=True)
+                kwargs["raw_path"] = raw
+                entry["raw"] = f"raw/{stem}.raw"
+            self.decks.append(entry)
+            write_json(self.deck_dir / "decks.json", {"command": self.command, "decks": self.decks})
         return self.inner.run(circuit, analyses, timeout_s=timeout_s, **kwargs)
 
     def _write(self, stem: str, circuit: str, analyses: Sequence[Analysis]) -> dict:

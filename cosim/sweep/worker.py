@@ -8,9 +8,7 @@ always runs one thread (cosim.engines.spinit).
 
 from __future__ import annotations
 
-import atexit
 import math
-import multiprocessing as mp
 import os
 import signal
 import socket
@@ -20,36 +18,10 @@ import traceback
 
 from cosim.engines.errors import (ConvergenceError, EngineCrash, NetlistError, SimulationError,
                                   SimulationTimeout)
-
-_LOCAL = threading.local()
-_ALL_ENGINES: list = []
-_LOCK = threading.Lock()
-
-
-def _close_all() -> None:
-    for engine in _ALL_ENGINES:
-        try:
-            engine.close()
-        except Exception:
-            pass
-
-
-atexit.register(_close_all)
-
-
-def thread_engine(name: str):
-    engines = getattr(_LOCAL, "engines", None)
-    if engines is None:
-        engines = _LOCAL.engines = {}
-    if name not in engines:
-        if name == "shared" and mp.current_process().daemon:
-            raise EngineCrash("the shared-library engine needs to start a worker process, which this "
-                              "daemonic worker may not (Dask: set distributed.worker.daemon: false, "
-                              "or use the batch engine)")
-        from cosim.engines import get_engine
-
-        _adopt_engine(name, get_engine(name))
-    return engines[name]
+# this process's engines, one per worker thread (cosim.engines.threads: the closed loop's shards use them too)
+from cosim.engines.threads import adopt_engine as _adopt_engine
+from cosim.engines.threads import close_all as _close_all
+from cosim.engines.threads import forget_inherited, thread_engine
 
 
 class PointEngine:
@@ -196,8 +168,7 @@ def init_local_worker(parent: int, engine: str | None = None, target: tuple | No
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if forked:  # engines the client may have had are its own, not this process's
-        _LOCAL.engines = {}
-        _ALL_ENGINES.clear()
+        forget_inherited()
     _pin(cpus, slot_counter)
     try:
         if engine == "shared" and forked:
@@ -224,16 +195,6 @@ def init_local_worker(parent: int, engine: str | None = None, target: tuple | No
             thread_engine(engine).run("* dwcosim sweep worker warm-up\nr1 a 0 1k\nv1 a 0 dc 1", [Op()])
     except Exception:  # reported by the first point instead
         pass
-
-
-def _adopt_engine(name: str, engine) -> None:
-    """Make ``engine`` this thread's engine called ``name`` (see :func:`thread_engine`)."""
-    engines = getattr(_LOCAL, "engines", None)
-    if engines is None:
-        engines = _LOCAL.engines = {}
-    engines[name] = engine
-    with _LOCK:
-        _ALL_ENGINES.append(engine)
 
 
 def warm_up(hold_s: float = 0.0, target: tuple | None = None) -> int:

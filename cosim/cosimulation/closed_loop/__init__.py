@@ -21,17 +21,25 @@ Timing of sample k (period T = t_read + t_write, t_write = t_pulse):
                                  its synapse's heavy-metal R_write for t_pulse: the state
                                  moves by eq. 1 (dC = i / (di/dC)).
 
+Sharding (``ClosedLoopConfig.shard``): with ideal input drivers the output columns do not
+interact, so each column (its synapses, neuron and feedback copies) is its own netlist by
+default; ``chunk_samples`` samples per transient, each starting from the previous one's
+final states, with a checkpoint per shard after each (resumable runs).
+
 The Python model does the same sequence: read z from the device state, y and the write
 currents from the extracted DC behaviour at that z, one write pulse per synapse.
 """
 
+from cosim.cosimulation.closed_loop.checkpoints import Checkpoints, ShardCheckpoint
 from cosim.cosimulation.closed_loop.config import (FEEDBACK_STAGES, R_SWITCH_OFF_OHM, R_SWITCH_ON_OHM,
-                                                   R_TRACK_OHM, SIDES, SYNAPSES, TAU_TRACK_S, ClosedLoopConfig,
-                                                   Inputs, block_values, builtin_images, downsample,
+                                                   R_TRACK_OHM, SHARDS, SIDES, SPICE_OPTIONS, SYNAPSES,
+                                                   TAU_TRACK_S, ClosedLoopConfig, Inputs, block_values,
+                                                   builtin_images, check_spice_options, downsample,
                                                    extraction_spec, initial_weights, load_inputs)
 from cosim.cosimulation.closed_loop.run import ClosedLoopResult, run, summary, trajectories_csv, write_outputs
-from cosim.cosimulation.closed_loop.spice import (SpiceRun, SynapseCircuit, behavioural_synapse, build_circuit,
-                                                  dw_synapse_circuit, make_synapse, run_spice)
+from cosim.cosimulation.closed_loop.spice import (SpiceRun, SynapseCircuit, WindowRun, behavioural_synapse,
+                                                  build_circuit, dw_synapse_circuit, make_synapse, run_spice,
+                                                  simulate_window)
 from cosim.cosimulation.closed_loop.twin import AnalyticCircuits, PythonRun, compare_trajectories, run_python
 
 __all__ = ["FEEDBACK_STAGES", "R_SWITCH_OFF_OHM", "R_SWITCH_ON_OHM", "R_TRACK_OHM", "SIDES",
@@ -39,4 +47,5 @@ __all__ = ["FEEDBACK_STAGES", "R_SWITCH_OFF_OHM", "R_SWITCH_ON_OHM", "R_TRACK_OH
            "extraction_spec", "initial_weights", "load_inputs", "ClosedLoopResult", "run", "summary",
            "trajectories_csv", "write_outputs", "SYNAPSES", "SpiceRun", "SynapseCircuit",
            "behavioural_synapse", "build_circuit", "dw_synapse_circuit", "make_synapse", "run_spice",
-           "AnalyticCircuits", "PythonRun", "compare_trajectories", "run_python"]
+           "AnalyticCircuits", "PythonRun", "compare_trajectories", "run_python", "Checkpoints",
+           "ShardCheckpoint", "SHARDS", "SPICE_OPTIONS", "check_spice_options", "WindowRun", "simulate_window"]

@@ -26,6 +26,44 @@ TAU_TRACK_S = 20e-12
 #: Write switches (ngspice ``sw``): on/off resistance; the control clocks swing 0..1 V.
 R_SWITCH_ON_OHM = 1.0
 R_SWITCH_OFF_OHM = 1e12
+#: How the network is split into netlists: one per output column (the columns do not interact:
+#: ideal input drivers, no line resistance), or all outputs in one netlist.
+SHARDS = ("column", "none")
+#: ngspice ``.options`` the closed loop accepts (docs/closed_loop.md measures them at 7 x 7):
+#: name -> (low, high) for numbers, or the allowed words. KLU is not among them: Debian's
+#: ngspice 39 is built without it (the option would be accepted and ignored).
+SPICE_OPTIONS: dict[str, tuple] = {
+    "reltol": (1e-6, 0.1), "abstol": (1e-18, 1e-6), "vntol": (1e-9, 1e-3), "chgtol": (1e-20, 1e-10),
+    "trtol": (1.0, 20.0), "gmin": (1e-18, 1e-6), "maxord": (1, 6), "itl4": (10, 1000),
+    "method": ("trap", "gear"),
+}
+
+
+def check_spice_options(options) -> tuple[tuple[str, object], ...]:
+    """``(name, value)`` pairs (or a mapping) of :data:`SPICE_OPTIONS`, each checked; sorted."""
+    items = options.items() if isinstance(options, dict) else options
+    checked = {}
+    for item in items:
+        if not (isinstance(item, (tuple, list)) and len(item) == 2):
+            raise InputError(f"expected NAME=VALUE pairs, got {item!r}", "spice_options")
+        name, value = item
+        name = str(name).lower()
+        if name == "klu":
+            raise InputError("this ngspice (Debian's 39 build) has no KLU solver; its sparse 1.3 LU is the one used",
+                             "spice_options")
+        if name not in SPICE_OPTIONS:
+            raise InputError(f"{name!r}: allowed options are {', '.join(SPICE_OPTIONS)}", "spice_options")
+        allowed = SPICE_OPTIONS[name]
+        try:
+            if isinstance(allowed[0], str):
+                checked[name] = check_choice(name, value, allowed)
+            elif isinstance(allowed[0], int):
+                checked[name] = check_int(name, value, *allowed)
+            else:
+                checked[name] = check_real(name, value, *allowed)
+        except InputError as exc:  # shown under the options' own name (the CLI's --spice-option)
+            raise InputError(str(exc), "spice_options") from None
+    return tuple(sorted(checked.items()))
 
 
 @dataclass(frozen=True)
@@ -45,6 +83,11 @@ class ClosedLoopConfig:
     start: int = 0  # first sample of the selection
     synapse: str = "dw_synapse"  # dw_synapse (part A's block) or behavioural (cl_synapse, this module)
     y_buffer: bool = False  # a unity-gain follower per neuron output drives the feedback copies
+    shard: str = "column"  # SHARDS: one netlist per output column, or one for all outputs
+    chunk_samples: int = 1  # samples per ngspice transient (a checkpoint after each); 0: all in one
+    spice_options: tuple = ()  # (name, value) pairs of SPICE_OPTIONS for the .options card
+    max_step_s: float | None = None  # transient step limit; None: min(2 t_edge, T / 40)
+    power_up_s: float = 10e-9  # > 0: each transient starts unpowered (uic) and settles this long first; 0: from the OP
 
     def __post_init__(self) -> None:
         if self.inputs_side not in SIDES:
@@ -62,6 +105,13 @@ class ClosedLoopConfig:
         check_int("start", self.start, 0)
         if not isinstance(self.y_buffer, bool):
             raise InputError(f"must be True or False, got {self.y_buffer!r}", "y_buffer")
+        check_choice("shard", self.shard, SHARDS)
+        check_int("chunk_samples", self.chunk_samples, 0, 100000)
+        object.__setattr__(self, "spice_options", check_spice_options(self.spice_options))
+        if self.max_step_s is not None:
+            check_real("max_step_s", self.max_step_s, 1e-13, self.t_sample_s / 4, unit="s")
+        if self.power_up_s != 0.0:
+            check_real("power_up_s", self.power_up_s, 1e-9, 1e-6, unit="s")
 
     @property
     def n_inputs(self) -> int:
@@ -89,6 +139,24 @@ class ClosedLoopConfig:
     @property
     def n_synapses(self) -> int:
         return self.outputs * (self.n_inputs + 1)
+
+    @property
+    def max_step_value_s(self) -> float:
+        """The transient's step limit: ``max_step_s``, or min(2 t_edge, T / 40)."""
+        if self.max_step_s is not None:
+            return float(self.max_step_s)
+        return min(2 * self.t_edge_s, self.t_sample_s / 40)
+
+    def shard_outputs(self) -> list[tuple[int, ...]]:
+        """The outputs of each netlist: one column each, or all in one."""
+        if self.shard == "column":
+            return [(o,) for o in range(self.outputs)]
+        return [tuple(range(self.outputs))]
+
+    def windows(self, first: int = 0) -> list[tuple[int, int]]:
+        """The sample windows [a, b) of the transients from sample ``first`` on."""
+        step = self.chunk_samples or self.samples
+        return [(a, min(a + step, self.samples)) for a in range(first, self.samples, step)]
 
 
 # ------------------------------------------------------------------------------ inputs

@@ -35,8 +35,14 @@ class ClosedLoopResult:
 
 
 def run(config: ClosedLoopConfig, engine, mnist=None, builtin: bool = False, model=None, cache=None,
-        progress=None, timeout_s: float = 7200.0) -> ClosedLoopResult:
-    """Load inputs, extract (or load) the behavioural model, run SPICE and Python, compare."""
+        progress=None, timeout_s: float = 7200.0, workers: int = 1, checkpoint_dir: Path | None = None,
+        conditions: str = "") -> ClosedLoopResult:
+    """Load inputs, extract (or load) the behavioural model, run SPICE and Python, compare.
+
+    ``workers``: shards simulated at once (``engine`` must then serve several threads, see
+    :func:`cosim.cosimulation.closed_loop.spice.run_spice`); ``checkpoint_dir``: keep each
+    shard's finished samples there and resume from them (``conditions``: the temperature and
+    corner the engine applies, as text, part of the checkpoints' fingerprint)."""
     from cosim.cosimulation import behavioural
 
     start = time.perf_counter()
@@ -48,7 +54,13 @@ def run(config: ClosedLoopConfig, engine, mnist=None, builtin: bool = False, mod
         model, _ = behavioural.load_or_extract(extraction_spec(config), cache=cache, engine=engine,
                                                progress=progress)
     py = run_python(config, inputs, w0, model)
-    sp = run_spice(config, inputs, w0, engine, timeout_s=timeout_s, progress=progress)
+    checkpoints = None
+    if checkpoint_dir is not None:
+        from cosim.cosimulation.closed_loop.checkpoints import Checkpoints
+
+        checkpoints = Checkpoints(checkpoint_dir, config, inputs, w0, conditions=conditions, progress=progress)
+    sp = run_spice(config, inputs, w0, engine, timeout_s=timeout_s, progress=progress, workers=workers,
+                   checkpoints=checkpoints)
     cmp = compare_trajectories(sp.weights, py.weights)
     cmp["z_read_max_abs_diff"] = float(np.max(np.abs(sp.z_read - py.z_read)))
     cmp["y_read_max_abs_diff"] = float(np.max(np.abs(sp.y_read - py.y_read)))

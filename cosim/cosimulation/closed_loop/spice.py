@@ -4,9 +4,10 @@ switches) and its SPICE run.
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -119,26 +120,28 @@ def make_synapse(config: ClosedLoopConfig, w0: np.ndarray) -> SynapseCircuit:
 
 # ------------------------------------------------------------------------------ netlist
 
-def _pwl(name: str, p: str, n: str, values: np.ndarray, T: float, edge: float) -> str:
+def _const_or_pwl(name: str, p: str, n: str, values: np.ndarray, T: float, edge: float,
+                  initial: float | None = None, t0: float = 0.0) -> str:
+    """A DC source if the stream (with its value before sample 0, ``initial``) is constant,
+    else a held PWL source."""
+    from circuits.params import spice_number
     from cosim.cosimulation.stimulus import HeldStream, pwl_card
 
-    return pwl_card(name, p, n, HeldStream(np.asarray(values, float), T, edge), "v")
-
-
-def _const_or_pwl(name: str, p: str, n: str, values: np.ndarray, T: float, edge: float) -> str:
-    from circuits.params import spice_number
-
     values = np.asarray(values, float)
-    if np.all(values == values[0]):
+    if np.all(values == values[0]) and (initial is None or initial == values[0]):
         return f"{name} {p} {n} dc {spice_number(values[0])}"
-    return _pwl(name, p, n, values, T, edge)
+    return pwl_card(name, p, n, HeldStream(values, T, edge, initial, t0), "v")
 
 
 def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
-                  synapse: SynapseCircuit | None = None) -> tuple[str, list, dict]:
+                  synapse: SynapseCircuit | None = None, outputs: Sequence[int] | None = None,
+                  window: tuple[int, int] | None = None) -> tuple[str, list, dict]:
     """The closed-loop netlist (title first, no .end), its transient, and a map of names.
 
-    Returns (circuit, [Tran], info) with info["state_nodes"] (outputs, n_inputs + 1).
+    ``outputs``: the output columns in this netlist (default: all); ``window``: the samples
+    [a, b) it simulates (default: all), starting at t = 0 from the weights ``w0`` (outputs,
+    n_inputs + 1; the weights before sample a). Returns (circuit, [Tran], info) with
+    info["state_nodes"] {output: [state node of input 0 (bias), 1, ...]}.
     """
     from circuits.netlist import Tran
     from circuits.params import spice_number as sn
@@ -154,43 +157,68 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     feedback = get_block(FEEDBACK)
     nv, fv = block_values(config)
     K, N = config.n_inputs, config.outputs
+    outs = tuple(range(N)) if outputs is None else tuple(outputs)
+    a, b = (0, config.samples) if window is None else window
     T, edge, tr = config.t_sample_s, config.t_edge_s, config.t_read_s
-    xa = inputs.x_aug[: config.samples]
-    Y = inputs.targets(N)[: config.samples]
+    xa = inputs.x_aug[a:b]
+    Y = inputs.targets(N)[a:b]
     n = len(xa)
+    # a transient that starts at sample a > 0 starts where the previous sample left the circuit:
+    # its operating point at sample a - 1's inputs and targets, then the edge into sample a
+    x_before = inputs.x_aug[a - 1] if a > 0 else None
+    Y_before = inputs.targets(N)[a - 1] if a > 0 else None
+
+    def before(values, m):
+        return None if values is None else float(values[m])
     Vs = PAPER.V_source_V
-    lines = [f"* dwcosim closed loop: {K} inputs + bias x {N} outputs, {n} samples, "
+    part = "" if outs == tuple(range(N)) else f" (output{'s' if len(outs) > 1 else ''} {', '.join(map(str, outs))})"
+    part += "" if (a, b) == (0, config.samples) else f", samples {a}..{b - 1}"
+    lines = [f"* dwcosim closed loop: {K} inputs + bias x {N} outputs{part}, {n} samples, "
              f"t_read {sn(tr)}s + t_write {sn(config.t_write_s)}s",
              f".include {model_include()}",
              render_subckt(neuron, nv, "neuron"), render_subckt(feedback, fv, "feedback"), synapse.subckt,
              f".model cl_sw sw vt=0.5 vh=0.1 ron={sn(R_SWITCH_ON_OHM)} roff={sn(R_SWITCH_OFF_OHM)}"]
-    for block, values, tag in ((neuron, nv, "n"), (feedback, fv, "f")):
-        for port in block.port_list(values):
-            if port.kind == "supply":
-                lines.append(f"v{port.name}_{tag} {port.name}_{tag} 0 dc {sn(values[port.bias_param])}")
+
+    def supplies(block, values, tag: str) -> list[str]:
+        # every instance has its own ideal supply sources: the same circuit as one shared supply
+        # net, but without a matrix row that touches every transistor of the column (ngspice's
+        # sparse LU reorders such a matrix far more slowly: 4.1 s -> 0.33 s at 14 x 14, one column)
+        return [f"v{port.name}_{tag} {port.name}_{tag} 0 dc {sn(values[port.bias_param])}"
+                for port in block.port_list(values) if port.kind == "supply"]
     # clocks: clkr = 1 V during the read phase, clkw = 1 V during the write phase
     ce = edge / 2
-    lines.append(f"vclkr clkr 0 pulse(1 0 {sn(tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
-    lines.append(f"vclkw clkw 0 pulse(0 1 {sn(tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
+    t0 = config.power_up_s  # 0: the transient starts from the operating point
+    lines.append(f"vclkr clkr 0 pulse(1 0 {sn(t0 + tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
+    lines.append(f"vclkw clkw 0 pulse(0 1 {sn(t0 + tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
     # input lines: crossbar read (V_source x), parallel line (-V_source x), feedback copy (x_scale_v x)
     for m in range(K + 1):
-        lines.append(_const_or_pwl(f"vxp{m}", f"xp{m}", "0", Vs * xa[:, m], T, edge))
-        lines.append(_const_or_pwl(f"vxn{m}", f"xn{m}", "0", -Vs * xa[:, m], T, edge))
+        x0 = before(x_before, m)
+        lines.append(_const_or_pwl(f"vxp{m}", f"xp{m}", "0", Vs * xa[:, m], T, edge,
+                                   None if x0 is None else Vs * x0, t0))
+        lines.append(_const_or_pwl(f"vxn{m}", f"xn{m}", "0", -Vs * xa[:, m], T, edge,
+                                   None if x0 is None else -Vs * x0, t0))
         if m >= 1:
-            lines.append(_const_or_pwl(f"vxf{m}", f"xf{m}", "0", fv["x_scale_v"] * xa[:, m], T, edge))
-    state = np.empty((N, K + 1), dtype=object)
+            lines.append(_const_or_pwl(f"vxf{m}", f"xf{m}", "0", fv["x_scale_v"] * xa[:, m], T, edge,
+                                       None if x0 is None else fv["x_scale_v"] * x0, t0))
+    if config.spice_options:
+        lines.append(".options " + " ".join(f"{k}={v if isinstance(v, str) else sn(v)}"
+                                            for k, v in config.spice_options))
+    state: dict[int, list[str]] = {}
     ics, saves, dummies = [], [], []
     n_groups = config.feedback_copies
     if config.y_buffer:
         lines += y_buffer_header()
     g_track = 1e-12 / TAU_TRACK_S  # 1 pF hold capacitor
-    for o in range(N):
-        lines.append(_const_or_pwl(f"vyt{o}", f"ytgt{o}", "0", fv["ytgt_scale_v"] * Y[:, o], T, edge))
+    for o in outs:
+        state[o] = []
+        y0 = before(Y_before, o)
+        lines.append(_const_or_pwl(f"vyt{o}", f"ytgt{o}", "0", fv["ytgt_scale_v"] * Y[:, o], T, edge,
+                                   None if y0 is None else fv["ytgt_scale_v"] * y0, t0))
         # crossbar row at virtual ground; track-and-hold of its current; the neuron's input current
         lines.append(f"vrow{o} row{o} 0 dc 0")
         for m in range(K + 1):
             s = f"s{o}_{m}"
-            state[o, m] = s
+            state[o].append(s)
             lines.append(synapse.instance(f"syn{o}_{m}", f"xp{m}", f"xn{m}", f"row{o}", f"hm{o}_{m}", "0", s,
                                           w0[o, m]))
             # .ic on every state: the operating point must not move the states (dw_synapse's
@@ -202,7 +230,8 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
         lines.append(f"b_trk{o} 0 hld{o} i = {sn(g_track)}*v(clkr)*({sn(R_TRACK_OHM)}*i(vrow{o})-v(hld{o}))")
         lines.append(f"c_hld{o} hld{o} 0 1p")
         lines.append(f"b_inj{o} 0 inp{o} i = v(hld{o})/{sn(R_TRACK_OHM)}")
-        nets_n = port_nets(neuron, nv, "n", {"outp": f"yp{o}", "outn": f"yn{o}"})
+        lines += supplies(neuron, nv, f"n{o}")
+        nets_n = port_nets(neuron, nv, f"n{o}", {"outp": f"yp{o}", "outn": f"yn{o}"})
         nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = f"inp{o}"
         lines.append(instance_card(f"neu{o}", neuron, nv, "neuron", nets_n))
         y_nets = {"yp": f"yp{o}", "yn": f"yn{o}"}
@@ -223,7 +252,9 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
                 rename[f"w{k}"] = f"w{o}_{m}" if m <= K else f"wu{o}_{g}_{k}"
                 if m > K:
                     dummies.append(rename[f"w{k}"])
-            lines.append(instance_card(f"fb{o}_{g}", feedback, fv, "feedback", port_nets(feedback, fv, "f", rename)))
+            lines += supplies(feedback, fv, f"f{o}_{g}")
+            lines.append(instance_card(f"fb{o}_{g}", feedback, fv, "feedback",
+                                       port_nets(feedback, fv, f"f{o}_{g}", rename)))
         # write steering: read phase into a dummy R_write, write phase into the heavy metal
         for m in range(K + 1):
             w = f"w{o}_{m}"
@@ -233,15 +264,18 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
         saves += [f"v(yp{o})", f"v(yn{o})", f"v(hld{o})", f"v(dw{o}_0)"]
     for w in dummies:
         lines.append(f"r_{w} {w} 0 {sn(PAPER.R_write_ohm)}")
-    saves += [f"v({s})" for s in state.ravel()]
+    saves += [f"v({s})" for o in outs for s in state[o]]
     if ics:
         lines.append(".ic " + " ".join(ics))
     for k in range(0, len(saves), 40):
         lines.append(".save " + " ".join(saves[k:k + 40]))
-    tran = Tran(step_s=T / 100, stop_s=n * T, start_s=0.0, max_step_s=min(edge * 2, T / 40))
+    # power-up start (t0 > 0): no operating point (uic): every node but the states starts at 0 V and
+    # the circuit settles for t0 at the inputs before sample a, with the writes steered to the dummies
+    tran = Tran(step_s=T / 100, stop_s=t0 + n * T, start_s=0.0, max_step_s=config.max_step_value_s,
+                uic=t0 > 0)
     return "\n".join(lines) + "\n", [tran], {"state_nodes": state, "neuron_values": nv, "feedback_values": fv,
                                               "synapse": synapse.name, "feedback_instances_per_output": n_groups,
-                                              "y_buffer": config.y_buffer,
+                                              "y_buffer": config.y_buffer, "outputs": outs, "window": (a, b),
                                               "unused_write_stages_per_output": n_groups * FEEDBACK_STAGES - K}
 
 
@@ -254,40 +288,142 @@ class SpiceRun:
     z_read: np.ndarray  # (samples, outputs): held I_read / (V_source scale) at the end of each read
     y_read: np.ndarray  # (samples, outputs)
     wall_s: float
+    ngspice_s: float  # ngspice time of every transient, summed (the shards ran ``workers`` at a time)
+    netlist_lines: int  # of the largest netlist
+    info: dict
+
+
+@dataclass
+class WindowRun:
+    """One transient: the outputs ``outputs`` over the samples [a, b)."""
+
+    outputs: tuple[int, ...]
+    window: tuple[int, int]
+    weights: np.ndarray  # (b - a + 1, len(outputs), n_inputs + 1): at the start, after each sample
+    z_read: np.ndarray  # (b - a, len(outputs))
+    y_read: np.ndarray
     ngspice_s: float
     netlist_lines: int
     info: dict
 
 
-def run_spice(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray, engine, timeout_s: float = 7200.0,
-              synapse: SynapseCircuit | None = None, progress=None) -> SpiceRun:
+def simulate_window(config: ClosedLoopConfig, inputs: Inputs, w_start: np.ndarray, engine,
+                    outputs: Sequence[int], window: tuple[int, int], timeout_s: float = 7200.0) -> WindowRun:
+    """Build and simulate the netlist of ``outputs`` over the samples ``window`` from the
+    weights ``w_start`` (outputs x (n_inputs + 1), all outputs; only ``outputs`` are used)."""
     from cosim.cosimulation.waveform import sample
 
-    start = time.perf_counter()
-    synapse = synapse or make_synapse(config, w0)
-    circuit, analyses, info = build_circuit(config, inputs, w0, synapse)
-    if progress:
-        progress(f"ngspice: {config.n_synapses} synapses, {config.samples} samples, "
-                 f"{circuit.count(chr(10))} netlist lines")
+    outputs = tuple(outputs)
+    synapse = make_synapse(config, w_start)
+    circuit, analyses, info = build_circuit(config, inputs, w_start, synapse, outputs=outputs, window=window)
     result = engine.run(circuit, analyses, timeout_s=timeout_s)
     t = np.asarray(result["time"], float)
-    n, T = config.samples, config.t_sample_s
+    n, T = window[1] - window[0], config.t_sample_s
     # states at the end of every sample (and at t = 0); the read at 98 % of the read phase
-    t_end = np.concatenate([[0.0], (np.arange(1, n + 1)) * T])
+    t0 = config.power_up_s
+    t_end = t0 + np.arange(n + 1) * T
     t_end[-1] = min(t_end[-1], t[-1])
-    t_rd = np.arange(n) * T + 0.98 * config.t_read_s
-    N, M = w0.shape
-    W = np.empty((n + 1, N, M))
-    for o in range(N):
-        for m in range(M):
-            v = sample(t, np.asarray(result[f"v({info['state_nodes'][o, m]})"], float), t_end)
-            W[:, o, m] = synapse.state_to_weight(v, w0[o, m])
+    t_rd = t0 + np.arange(n) * T + 0.98 * config.t_read_s
+    W = np.empty((n + 1, len(outputs), config.n_inputs + 1))
+    for j, o in enumerate(outputs):
+        for m, node in enumerate(info["state_nodes"][o]):
+            v = sample(t, np.asarray(result[f"v({node})"], float), t_end)
+            W[:, j, m] = synapse.state_to_weight(v, w_start[o, m])
     scale = PAPER.conductance_scale_S(config.w_max_value)
     fv = info["feedback_values"]
     z = np.column_stack([sample(t, np.asarray(result[f"v(hld{o})"]), t_rd) / R_TRACK_OHM / (PAPER.V_source_V * scale)
-                         for o in range(N)])
+                         for o in outputs])
     y = np.column_stack([sample(t, np.asarray(result[f"v(yp{o})"]) - np.asarray(result[f"v(yn{o})"]), t_rd)
-                         / fv["y_scale_v"] for o in range(N)])
+                         / fv["y_scale_v"] for o in outputs])
+    return WindowRun(outputs=outputs, window=tuple(window), weights=W, z_read=z, y_read=y,
+                     ngspice_s=float(result.elapsed_s), netlist_lines=circuit.count("\n"),
+                     info={k: v for k, v in info.items() if k not in ("state_nodes", "outputs", "window")})
+
+
+def run_spice(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray, engine, timeout_s: float = 7200.0,
+              progress=None, workers: int = 1, checkpoints=None) -> SpiceRun:
+    """The whole SPICE run: every shard of ``config.shard_outputs()``, each as transients of
+    ``config.chunk_samples`` samples in turn (the next starts from the last one's final
+    weights), ``workers`` shards at a time (threads; ``engine`` must then run circuits from
+    several threads at once: :class:`cosim.engines.threads.ThreadLocalEngine`,
+    :class:`cosim.engines.remote.DaskEngine`). ``checkpoints``: a
+    :class:`cosim.cosimulation.closed_loop.checkpoints.Checkpoints`, which keeps each shard's
+    finished samples and gives them back on a rerun (only the rest is simulated)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    start = time.perf_counter()
+    shards = config.shard_outputs()
+    N, M = config.outputs, config.n_inputs + 1
+    n = config.samples
+    W = np.full((n + 1, N, M), np.nan)
+    W[0] = w0
+    z, y = np.full((n, N), np.nan), np.full((n, N), np.nan)
+    nv, fv = block_values(config)
+    totals = {"ngspice_s": 0.0, "lines": 0, "transients": 0, "resumed": {},
+              "info": {"neuron_values": nv, "feedback_values": fv, "synapse": config.synapse,
+                       "feedback_instances_per_output": config.feedback_copies, "y_buffer": config.y_buffer}}
+
+    lock = threading.Lock()  # the shards' threads add to the totals
+
+    def run_shard(outs: tuple[int, ...]) -> None:
+        cols = list(outs)
+        label = _shard_label(config, outs)
+        first, w = 0, np.array(w0, float)
+        spent = np.zeros(n)  # ngspice seconds of each sample of this shard
+        if checkpoints is not None:
+            done = checkpoints.load(outs)
+            if done is not None:
+                first = done.samples
+                W[: first + 1, cols], z[:first, cols], y[:first, cols] = done.weights, done.z_read, done.y_read
+                w[cols] = done.weights[-1]
+                totals["resumed"][label] = first
+                spent[:first] = done.ngspice_s
+                totals["ngspice_s"] += float(done.ngspice_s.sum())
+                if progress:
+                    progress(f"{label}: samples 0..{first - 1} from the checkpoint, not simulated again"
+                             if first else f"{label}: checkpoint empty")
+        for a, b in config.windows(first):
+            part = simulate_window(config, inputs, w, engine, outs, (a, b), timeout_s=timeout_s)
+            W[a + 1: b + 1, cols] = part.weights[1:]
+            z[a:b, cols], y[a:b, cols] = part.z_read, part.y_read
+            w[cols] = part.weights[-1]
+            with lock:
+                totals["ngspice_s"] += part.ngspice_s
+                totals["lines"] = max(totals["lines"], part.netlist_lines)
+                totals["info"].update(part.info)
+                totals["transients"] += 1
+            spent[a:b] = part.ngspice_s / (b - a)
+            if checkpoints is not None:
+                checkpoints.save(outs, W[: b + 1, cols], z[:b, cols], y[:b, cols], spent[:b])
+            if progress:
+                progress(f"{label}: sample{'s' if b - a > 1 else ''} {a}{f'..{b - 1}' if b - a > 1 else ''} "
+                         f"of {n} done (ngspice {part.ngspice_s:.1f} s, {part.netlist_lines} netlist lines)")
+
+    if progress:
+        per = "" if config.chunk_samples == 0 else f", {config.chunk_samples} sample(s) per transient"
+        progress(f"ngspice: {config.n_synapses} synapses, {n} samples, {len(shards)} netlist(s) "
+                 f"({config.shard} shards{per}), {min(workers, len(shards))} at a time")
+    if workers <= 1 or len(shards) == 1:
+        for outs in shards:
+            run_shard(outs)
+    else:
+        with ThreadPoolExecutor(max_workers=min(workers, len(shards)), thread_name_prefix="shard") as pool:
+            futures = [pool.submit(run_shard, outs) for outs in shards]
+            try:
+                for f in futures:
+                    f.result()  # the first failure is raised; the others stop after their transient
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    info = {**totals["info"], "shards": len(shards), "shard": config.shard, "chunk_samples": config.chunk_samples,
+            "transients": totals["transients"], "workers": min(workers, len(shards)),
+            "resumed_samples": totals["resumed"]}
     return SpiceRun(weights=W, z_read=z, y_read=y, wall_s=time.perf_counter() - start,
-                    ngspice_s=float(result.elapsed_s), netlist_lines=circuit.count("\n"),
-                    info={k: v for k, v in info.items() if k != "state_nodes"})
+                    ngspice_s=totals["ngspice_s"], netlist_lines=totals["lines"], info=info)
+
+
+def _shard_label(config: ClosedLoopConfig, outs: tuple[int, ...]) -> str:
+    if config.shard == "column":
+        return f"column {outs[0]}"
+    return "network"
