@@ -6,7 +6,7 @@ process: start-up, the behavioural extraction from a warm cache, decks, results,
 beside the inner loop (the SPICE part, ``spice.wall_s`` of closed_loop.json, and ngspice's
 own time summed over the transients).
 
-``python benchmarks/bench_closed_loop.py scaling [--sides 2 4 7 14 28] [--outputs 2] [--samples 2]``
+``python benchmarks/bench_closed_loop.py [scaling] [--sides 2 4 7 14 28] [--outputs 2] [--samples 2]``
     time per simulated column-sample against the synapses per column (SIDE^2 + 1), the
     fitted exponent, and the 2-worker speed-up of sharding (1 worker is the baseline, run
     beside it).
@@ -151,7 +151,7 @@ def solver(args) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="what", required=True)
+    sub = parser.add_subparsers(dest="what")  # none given (make benchmarks): scaling at its defaults
     s = sub.add_parser("scaling")
     s.add_argument("--sides", type=int, nargs="+", default=[2, 4, 7, 14, 28])
     s.add_argument("--outputs", type=int, default=2)
@@ -163,6 +163,8 @@ def main() -> None:
     v.add_argument("--samples", type=int, default=4)
     v.add_argument("--only", type=int, nargs="*", default=None, help="indices of the variants to run")
     args = parser.parse_args()
+    if args.what is None:
+        args = parser.parse_args(["scaling"])
     scaling(args) if args.what == "scaling" else solver(args)
 
 

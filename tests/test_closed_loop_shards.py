@@ -62,6 +62,8 @@ def test_a_column_netlist_has_only_its_column_and_starts_from_the_previous_sampl
     assert sum(1 for line in lines if line.startswith("xsyn1_")) == 17
     assert not any(line.startswith(("xsyn0_", "xsyn2_", "xneu0", "xfb2_")) for line in lines)
     assert list(info["state_nodes"]) == [1] and len(info["state_nodes"][1]) == 17
+    # only its own synapses' subcircuits (dw_synapse renders one per synapse)
+    assert text.count(".subckt dws1_") == 17 and ".subckt dws0_" not in text and ".subckt dws2_" not in text
     assert ".options method=gear reltol=100u" in lines
     assert analyses[0].max_step_s == pytest.approx(1e-10)
     # the inputs start at sample 1's values, held through the 10 ns power-up, then step into sample 2

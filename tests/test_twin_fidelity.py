@@ -104,3 +104,37 @@ def test_cli_y_buffer_changes_the_simulated_netlist(shared_engine, tmp_path, cap
     assert any("xyb0p yp0 ypb0 ypb0" in d for d in decks)  # the closed loop
     assert any("xybp yp ypb ypb" in d for d in decks)  # the extraction
     assert data["comparison"]["nrmse_overall"] <= 0.01
+
+
+# ---------------------------------------------------------------- the training loop with the buffer
+
+def test_train_y_buffer_needs_the_circuits(tmp_path, capsys):
+    from cosim.cli import main
+
+    assert main(["train", "--y-buffer", "--epochs", "1", "--out", str(tmp_path / "o")]) == 2
+    assert "--y-buffer: software training simulates no circuit" in capsys.readouterr().err
+    assert main(["train", "--hardware", "devices", "--no-table", "--y-buffer", "--out", str(tmp_path / "o")]) == 2
+    assert "--y-buffer: the y buffer is part of the circuits" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_train_with_the_y_buffer_uses_the_buffered_extraction(tmp_path, monkeypatch, ngspice_available):
+    """``train --hardware circuits --y-buffer`` trains with the model extracted behind the followers:
+    another cache key than the unbuffered one, recorded in train.json."""
+    import json
+
+    from cosim.cli import main
+    from tests._mnist import mnist_dir
+
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    keys = {}
+    for flag in ([], ["--y-buffer"]):
+        out = tmp_path / ("buffered" if flag else "plain")
+        assert main(["train", "--mnist", str(mnist_dir()), "--hardware", "circuits", "--epochs", "1",
+                     "--n-train", "100", "--n-test", "100", "--no-table", "--w-max", "21.54153507143805", *flag,
+                     "--quiet", "--out", str(out)]) == 0
+        hw = json.loads((out / "train.json").read_text())["hardware"]
+        assert hw["y_buffer"] is bool(flag)
+        keys[bool(flag)] = hw["circuit_model"]["key"]
+    assert keys[True] != keys[False]

@@ -309,14 +309,16 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                              table: bool = True, progress=None, log=None, device_seed: int = 0,
                              cache=None, conditions=None, chips: int | None = None,
                              mismatch_scale: float = 1.0,
-                             mismatch_parts: tuple = ("neuron", "feedback")) -> tuple[dict, list[str]]:
+                             mismatch_parts: tuple = ("neuron", "feedback"),
+                             y_buffer: bool = False) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
     (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
     ``chips``: also train that many simulated chips, each output node's circuits with their own
     Pelgrom draws (cosim.circuit_training.chips; seeded by ``config.seed``, sigmas times
     ``mismatch_scale``, drawn for the circuits in ``mismatch_parts``): chips.csv and train.json's
-    ``hardware.chips``."""
+    ``hardware.chips``. ``y_buffer``: the circuits are extracted with a unity-gain follower after
+    each neuron output (the buffer the full-size closed loop needs, docs/closed_loop.md)."""
     if chips is not None:
         from cosim.circuit_training.chips import check_chips, mismatch_coefficients
 
@@ -354,8 +356,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     model, cached = None, None
     if "circuits" in hardware or table:
         at = {} if conditions is None else conditions.as_dict()  # the extraction's temperature and corner
-        model, cached = load_or_extract(ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, **at), cache=cache,
-                                        progress=log)
+        model, cached = load_or_extract(ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, y_buffer=y_buffer,
+                                                       **at), cache=cache, progress=log)
         log(f"behavioural model ({'cached' if cached else 'extracted'}): extraction "
             f"{model.meta['extraction_wall_s']:.1f} s; quadratic-in-x fit residual "
             f"{model.meta['fit']['quadratic_fit_max_residual_pct_fs']:.3f} % FS")
@@ -376,7 +378,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
 
         from cosim.circuit_training.chips import chips_csv, train_chips
 
-        base = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, mismatch_parts=tuple(mismatch_parts), **at)
+        base = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, mismatch_parts=tuple(mismatch_parts),
+                              y_buffer=y_buffer, **at)
         chips_section = train_chips(
             chips, config.seed, base, lambda models: run(replace(main_spec, circuits=models)),
             float(ideal_summary["test_accuracy"][-1]), cache=cache, log=log, mismatch_scale=mismatch_scale)
@@ -387,6 +390,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     summary["hardware"]["energy_breakdown"] = {"lines": energy.breakdown_lines(breakdowns, skipped),
                                                "total_J": breakdowns[0]["total_J"] if breakdowns else None}
     summary["hardware"].update({"parts": list(hardware), "device_preset": preset.name, "neuron": neuron,
+                                "y_buffer": y_buffer,
                                 "circuit_model": None if "circuits" not in hardware else {
                                     "key": model.meta["key"], "fit": model.meta["fit"],
                                     "extraction_wall_s": model.meta["extraction_wall_s"], "cached": cached},

@@ -141,6 +141,9 @@ def _cmd_train(args) -> int:
     if args.temp_C is not None or args.corner is not None:
         raise InputError("software training simulates no circuit; --temp/--corner apply with --hardware (the "
                          "extracted circuit behaviour)", "temp_C" if args.temp_C is not None else "corner")
+    if args.y_buffer:
+        raise InputError("software training simulates no circuit; --y-buffer applies with --hardware circuits",
+                         "y_buffer")
     data = _dataset(args)
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
@@ -180,6 +183,9 @@ def _cmd_train_hardware(args, config, chips: dict) -> int:
         raise InputError("the circuits are simulated (extracted) only with --hardware circuits or the hardware "
                          "table; --temp/--corner would change nothing here", "temp_C" if conditions.temp_C != 27
                          else "corner")
+    if args.y_buffer and "circuits" not in hardware and args.no_table:
+        raise InputError("the y buffer is part of the circuits: give --hardware circuits or the hardware table",
+                         "y_buffer")
     data = _dataset(args)
     _log(args, f"train --hardware {','.join(hardware)}: {data.n_train} training / {data.n_test} test images "
                f"from {data.source}; {config.epochs} epochs; {args.pulse} pulses; device preset {preset}")
@@ -187,7 +193,7 @@ def _cmd_train_hardware(args, config, chips: dict) -> int:
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
-        **chips)
+        y_buffer=args.y_buffer, **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -296,6 +302,9 @@ def register(subparsers) -> None:
     h.add_argument("--mismatch-parts", default=None, metavar="PARTS",
                    help="with --chips: which circuits of each output node get their draw, 'neuron', 'feedback' "
                         "or 'neuron,feedback' (default); the others stay nominal")
+    h.add_argument("--y-buffer", action="store_true",
+                   help="extract the circuits with a unity-gain follower after each neuron output (the buffer "
+                        "a 784-input node needs to drive its 196 feedback copies; docs/closed_loop.md)")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
     r = p.add_argument_group("targets (each prints PASS or FAIL; a miss exits 1)")

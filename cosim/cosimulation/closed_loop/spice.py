@@ -85,18 +85,22 @@ def behavioural_synapse(config: ClosedLoopConfig, device=PAPER) -> SynapseCircui
                           description="eq. 1 state integrator with hard bounds, eq. 3-4 read conductances")
 
 
-def dw_synapse_circuit(config: ClosedLoopConfig, w0: np.ndarray, device=PAPER) -> SynapseCircuit:
+def dw_synapse_circuit(config: ClosedLoopConfig, w0: np.ndarray, device=PAPER,
+                       outputs: Sequence[int] | None = None) -> SynapseCircuit:
     """Part A's ``dw_synapse`` block (circuits/blocks/dw_synapse.py): state s in [0, 1] =
     wall position, C = C_min + s (C_max - C_min), so w = (s - 1/2) 2 w_max (eq. 3). One
     subcircuit per synapse (its s_init = the initial weight's wall position is a block
-    parameter); the parallel conductance of eq. 4 is added by the netlist."""
+    parameter); the parallel conductance of eq. 4 is added by the netlist. ``outputs``: the rows
+    of ``w0`` whose subcircuits are rendered (default: all)."""
     from circuits.registry import get_block
     from circuits.render import render_subckt
 
     block = get_block("dw_synapse")
     w_max = config.w_max_value
     texts, names = [], {}
-    for (o, m), w in np.ndenumerate(np.asarray(w0, float)):
+    rows = range(len(w0)) if outputs is None else outputs
+    for o, m in ((o, m) for o in rows for m in range(np.shape(w0)[1])):
+        w = float(w0[o][m])
         values = block.resolve({"t_pulse": config.t_write_s, "s_init": 0.5 + w / (2 * w_max),
                                 "c_max": device.C_max_S, "c_min": device.C_min_S, "r_write": device.R_write_ohm})
         names[f"syn{o}_{m}"] = f"dws{o}_{m}"
@@ -112,9 +116,10 @@ def dw_synapse_circuit(config: ClosedLoopConfig, w0: np.ndarray, device=PAPER) -
                           initial_state=lambda w: 0.5 + float(w) / (2 * w_max), parallel_outside=True)
 
 
-def make_synapse(config: ClosedLoopConfig, w0: np.ndarray) -> SynapseCircuit:
+def make_synapse(config: ClosedLoopConfig, w0: np.ndarray, outputs: Sequence[int] | None = None) -> SynapseCircuit:
+    """The synapse subcircuit(s) of ``config.synapse`` for the rows ``outputs`` of ``w0`` (default: all)."""
     if config.synapse == "dw_synapse":
-        return dw_synapse_circuit(config, w0)
+        return dw_synapse_circuit(config, w0, outputs=outputs)
     return behavioural_synapse(config)
 
 
@@ -152,7 +157,7 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     from cosim.cosimulation.harness import FEEDBACK
     from cosim.presets import NEURONS
 
-    synapse = synapse or make_synapse(config, w0)
+    synapse = synapse or make_synapse(config, w0, outputs)
     neuron = get_block(NEURONS[CLOSED_LOOP_NEURON])
     feedback = get_block(FEEDBACK)
     nv, fv = block_values(config)
@@ -164,12 +169,14 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     Y = inputs.targets(N)[a:b]
     n = len(xa)
     # a transient that starts at sample a > 0 starts where the previous sample left the circuit:
-    # its operating point at sample a - 1's inputs and targets, then the edge into sample a
+    # settled (power-up or operating point) at sample a - 1's inputs and targets, then the edge
+    # into sample a
     x_before = inputs.x_aug[a - 1] if a > 0 else None
     Y_before = inputs.targets(N)[a - 1] if a > 0 else None
 
     def before(values, m):
         return None if values is None else float(values[m])
+
     Vs = PAPER.V_source_V
     part = "" if outs == tuple(range(N)) else f" (output{'s' if len(outs) > 1 else ''} {', '.join(map(str, outs))})"
     part += "" if (a, b) == (0, config.samples) else f", samples {a}..{b - 1}"
@@ -185,6 +192,7 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
         # sparse LU reorders such a matrix far more slowly: 4.1 s -> 0.33 s at 14 x 14, one column)
         return [f"v{port.name}_{tag} {port.name}_{tag} 0 dc {sn(values[port.bias_param])}"
                 for port in block.port_list(values) if port.kind == "supply"]
+
     # clocks: clkr = 1 V during the read phase, clkw = 1 V during the write phase
     ce = edge / 2
     t0 = config.power_up_s  # 0: the transient starts from the operating point
@@ -314,7 +322,7 @@ def simulate_window(config: ClosedLoopConfig, inputs: Inputs, w_start: np.ndarra
     from cosim.cosimulation.waveform import sample
 
     outputs = tuple(outputs)
-    synapse = make_synapse(config, w_start)
+    synapse = make_synapse(config, w_start, outputs)
     circuit, analyses, info = build_circuit(config, inputs, w_start, synapse, outputs=outputs, window=window)
     result = engine.run(circuit, analyses, timeout_s=timeout_s)
     t = np.asarray(result["time"], float)
