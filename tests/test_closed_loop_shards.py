@@ -170,6 +170,42 @@ def test_a_run_resumes_from_its_checkpoints(shared_engine, cache_root, tmp_path)
 
 
 @slow
+def test_a_failing_shard_stops_the_others(shared_engine, cache_root, tmp_path):
+    """Two workers: column 0's second transient fails; column 1 stops after the transient it
+    is in instead of running all its samples, and keeps its checkpoint."""
+    import threading
+
+    from cosim.cosimulation import behavioural
+    from cosim.engines.threads import ThreadLocalEngine
+
+    cfg = cl.ClosedLoopConfig(samples=8)
+    behavioural.load_or_extract(cl.extraction_spec(cfg), cache=cache_root / "behavioural", engine=shared_engine)
+
+    class Flaky:
+        name = "shared"
+
+        def __init__(self, inner):
+            self.inner, self.runs, self.lock = inner, {0: 0, 1: 0}, threading.Lock()
+
+        def run(self, circuit, analyses, **kwargs):
+            column = 0 if "(output 0)" in circuit.split("\n", 1)[0] else 1
+            with self.lock:
+                self.runs[column] += 1
+            if column == 0 and "samples 1..1" in circuit.split("\n", 1)[0]:
+                raise RuntimeError("column 0 failed")
+            return self.inner.run(circuit, analyses, **kwargs)
+
+    with ThreadLocalEngine("shared") as threads:
+        flaky = Flaky(threads)
+        with pytest.raises(RuntimeError, match="column 0 failed"):
+            cl.run(cfg, flaky, builtin=True, cache=cache_root / "behavioural", workers=2,
+                   checkpoint_dir=tmp_path / "ck")
+    assert flaky.runs[0] == 2 and 1 <= flaky.runs[1] < 8, flaky.runs
+    done = json.loads(str(np.load(tmp_path / "ck" / "column_01.npz")["meta"]))["samples"]
+    assert done == flaky.runs[1]
+
+
+@slow
 def test_a_killed_command_restarts_where_each_shard_stopped(tmp_path, ngspice_available):
     """SIGKILL mid-run (the whole process group), then the same command: the finished samples
     of each column come from the checkpoints, the trajectories equal an unbroken run's."""

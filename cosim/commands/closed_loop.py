@@ -163,7 +163,7 @@ def register(sub) -> None:
                         "patterns are used and the output says so)")
     p.add_argument("--builtin", action="store_true", help="use the built-in bar patterns even if MNIST is there")
     p.add_argument("--timeout", type=float, default=7200.0, metavar="SECONDS",
-                   help="ngspice time limit in seconds (default 7200)")
+                   help="ngspice time limit of each transient in seconds (default 7200)")
     p.add_argument("--shard", choices=("column", "none"), default="column",
                    help="column (default): one netlist per output column (the columns do not interact: "
                         "ideal input drivers, no line resistance), simulated --workers at a time; none: all "

@@ -372,6 +372,7 @@ def run_spice(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray, engine, 
                        "feedback_instances_per_output": config.feedback_copies, "y_buffer": config.y_buffer}}
 
     lock = threading.Lock()  # the shards' threads add to the totals
+    stop = threading.Event()  # a shard failed (or Ctrl-C): the others stop after their transient
 
     def run_shard(outs: tuple[int, ...]) -> None:
         cols = list(outs)
@@ -391,6 +392,8 @@ def run_spice(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray, engine, 
                     progress(f"{label}: samples 0..{first - 1} from the checkpoint, not simulated again"
                              if first else f"{label}: checkpoint empty")
         for a, b in config.windows(first):
+            if stop.is_set():
+                return
             part = simulate_window(config, inputs, w, engine, outs, (a, b), timeout_s=timeout_s)
             W[a + 1: b + 1, cols] = part.weights[1:]
             z[a:b, cols], y[a:b, cols] = part.z_read, part.y_read
@@ -421,6 +424,7 @@ def run_spice(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray, engine, 
                 for f in futures:
                     f.result()  # the first failure is raised; the others stop after their transient
             except BaseException:
+                stop.set()
                 for f in futures:
                     f.cancel()
                 raise
