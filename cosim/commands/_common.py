@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 
-def add_engine_option(parser) -> None:
-    """``--engine shared|batch``, the same for every command that simulates."""
+def add_engine_option(parser, dask: bool = False) -> None:
+    """``--engine shared|batch``, the same for every command that simulates; ``dask``: the
+    command also runs on Dask (``--dask``), where the default is ``batch`` (the option's default
+    is then None: shared locally, batch on Dask)."""
     from cosim.engines import ENGINES
 
+    if dask:
+        parser.add_argument("--engine", default=None, choices=tuple(ENGINES),
+                            help="ngspice shared library in a worker process (default locally) or "
+                                 "`ngspice -b` per run (default on Dask)")
+        return
     parser.add_argument("--engine", default="shared", choices=tuple(ENGINES),
                         help="ngspice shared library in a worker process (default) or `ngspice -b` subprocess")
 

@@ -6,7 +6,8 @@ import os
 from pathlib import Path
 
 from circuits.params import parse_number
-from cosim.commands._common import add_conditions_options, add_keep_raw_option, conditions_from_args
+from cosim.commands._common import (add_conditions_options, add_engine_option, add_keep_raw_option,
+                                   conditions_from_args)
 from cosim.output.files import to_json
 from circuits.errors import InputError
 from circuits.validate import check_int, check_timeout
@@ -18,25 +19,14 @@ def _seconds(text: str, name: str) -> float:
 
 
 def _spice_options(items: list[str]) -> tuple:
-    """``NAME=VALUE`` items of --spice-option: numbers parsed (SPICE suffixes), words kept."""
+    """``NAME=VALUE`` items of --spice-option as (name, text) pairs; ClosedLoopConfig reads and
+    checks each value (cosim.cosimulation.closed_loop.check_spice_options)."""
     pairs = []
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name.strip() or not value.strip():
             raise InputError(f"{item!r}: expected NAME=VALUE, e.g. reltol=1e-4", "spice_option")
-        name, value = name.strip().lower(), value.strip()
-        from cosim.cosimulation.closed_loop import SPICE_OPTIONS
-
-        allowed = SPICE_OPTIONS.get(name)
-        if allowed is not None and isinstance(allowed[0], int):
-            try:
-                pairs.append((name, int(value)))
-            except ValueError:
-                raise InputError(f"{item!r}: {name} must be an integer", "spice_option") from None
-        elif allowed is not None and not isinstance(allowed[0], str):
-            pairs.append((name, parse_number(value, "spice_option")))
-        else:
-            pairs.append((name, value))
+        pairs.append((name.strip(), value.strip()))
     return tuple(pairs)
 
 
@@ -193,11 +183,7 @@ def register(sub) -> None:
                         ".ic) and let the circuit settle this long at the inputs before its first sample "
                         "(default 10n); 0: start from ngspice's operating point instead, which at 28 x 28 "
                         "takes minutes per transient (docs/closed_loop.md)")
-    from cosim.engines import ENGINES
-
-    p.add_argument("--engine", default=None, choices=tuple(ENGINES),
-                   help="ngspice shared library in a worker process (default locally) or `ngspice -b` per run "
-                        "(default on Dask)")
+    add_engine_option(p, dask=True)
     add_conditions_options(p)
     add_keep_raw_option(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")

@@ -12,7 +12,7 @@ from circuits.params import parse_assignments
 from cosim.output.files import to_json, write_json
 from cosim.output.messages import get_logger, progress_wanted
 from circuits.errors import InputError
-from cosim.commands._common import add_conditions_options, conditions_from_args
+from cosim.commands._common import add_conditions_options, add_engine_option, conditions_from_args
 from cosim.sweep.analysis import axis_text
 
 EXAMPLES = """\
@@ -234,8 +234,6 @@ def handler(args) -> int:
 
 
 def register(sub) -> None:
-    from cosim.engines import ENGINES
-
     p = sub.add_parser(
         "sweep", help="sweep block parameters (grid or Latin hypercube) and Monte-Carlo mismatch",
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXAMPLES,
@@ -281,9 +279,7 @@ def register(sub) -> None:
                         "pinned to one CPU ($DWCOSIM_PIN_WORKERS=0 not to)")
     p.add_argument("--dask", metavar="ADDRESS",
                    help="run on an existing Dask cluster, e.g. tcp://HOST:8786 (needs dwcosim[dask])")
-    p.add_argument("--engine", choices=tuple(ENGINES),
-                   help="ngspice shared library in a worker process (default locally) or "
-                        "`ngspice -b` per run (default on Dask)")
+    add_engine_option(p, dask=True)
     p.add_argument("--out", default="dwcosim-sweep", metavar="DIR",
                    help="output directory (default: ./dwcosim-sweep)")
     p.add_argument("--cache", metavar="DIR",

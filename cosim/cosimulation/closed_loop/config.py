@@ -10,6 +10,7 @@ import numpy as np
 
 from circuits.device import PULSE_WIDTHS_S, W_MAX_GOLDEN, pulse_key
 from circuits.errors import InputError
+from circuits.params import parse_number
 from circuits.validate import check_choice, check_int, check_real
 from cosim.presets import CLOSED_LOOP_NEURON
 
@@ -40,7 +41,9 @@ SPICE_OPTIONS: dict[str, tuple] = {
 
 
 def check_spice_options(options) -> tuple[tuple[str, object], ...]:
-    """``(name, value)`` pairs (or a mapping) of :data:`SPICE_OPTIONS`, each checked; sorted."""
+    """``(name, value)`` pairs (or a mapping) of :data:`SPICE_OPTIONS`, each checked; sorted.
+    A value given as text (the CLI's ``NAME=VALUE``) is read as the option's type: an integer,
+    a number with SPICE suffixes, or a word."""
     items = options.items() if isinstance(options, dict) else options
     checked = {}
     for item in items:
@@ -54,6 +57,8 @@ def check_spice_options(options) -> tuple[tuple[str, object], ...]:
         if name not in SPICE_OPTIONS:
             raise InputError(f"{name!r}: allowed options are {', '.join(SPICE_OPTIONS)}", "spice_options")
         allowed = SPICE_OPTIONS[name]
+        if isinstance(value, str) and not isinstance(allowed[0], str):
+            value = _option_number(name, value.strip(), integer=isinstance(allowed[0], int))
         try:
             if isinstance(allowed[0], str):
                 checked[name] = check_choice(name, value, allowed)
@@ -64,6 +69,18 @@ def check_spice_options(options) -> tuple[tuple[str, object], ...]:
         except InputError as exc:  # shown under the options' own name (the CLI's --spice-option)
             raise InputError(str(exc), "spice_options") from None
     return tuple(sorted(checked.items()))
+
+
+def _option_number(name: str, text: str, integer: bool):
+    if integer:
+        try:
+            return int(text)
+        except ValueError:
+            raise InputError(f"{name + '=' + text!r}: {name} must be an integer", "spice_options") from None
+    try:
+        return parse_number(text, name)
+    except InputError as exc:  # shown under the options' own name (the CLI's --spice-option)
+        raise InputError(exc.detail, "spice_options") from None
 
 
 @dataclass(frozen=True)

@@ -174,8 +174,8 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     x_before = inputs.x_aug[a - 1] if a > 0 else None
     Y_before = inputs.targets(N)[a - 1] if a > 0 else None
 
-    def before(values, m):
-        return None if values is None else float(values[m])
+    def before(values, m, scale):  # the scaled value before sample a, or None at a = 0
+        return None if values is None else scale * float(values[m])
 
     Vs = PAPER.V_source_V
     part = "" if outs == tuple(range(N)) else f" (output{'s' if len(outs) > 1 else ''} {', '.join(map(str, outs))})"
@@ -200,14 +200,11 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     lines.append(f"vclkw clkw 0 pulse(0 1 {sn(t0 + tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
     # input lines: crossbar read (V_source x), parallel line (-V_source x), feedback copy (x_scale_v x)
     for m in range(K + 1):
-        x0 = before(x_before, m)
-        lines.append(_const_or_pwl(f"vxp{m}", f"xp{m}", "0", Vs * xa[:, m], T, edge,
-                                   None if x0 is None else Vs * x0, t0))
-        lines.append(_const_or_pwl(f"vxn{m}", f"xn{m}", "0", -Vs * xa[:, m], T, edge,
-                                   None if x0 is None else -Vs * x0, t0))
+        lines.append(_const_or_pwl(f"vxp{m}", f"xp{m}", "0", Vs * xa[:, m], T, edge, before(x_before, m, Vs), t0))
+        lines.append(_const_or_pwl(f"vxn{m}", f"xn{m}", "0", -Vs * xa[:, m], T, edge, before(x_before, m, -Vs), t0))
         if m >= 1:
-            lines.append(_const_or_pwl(f"vxf{m}", f"xf{m}", "0", fv["x_scale_v"] * xa[:, m], T, edge,
-                                       None if x0 is None else fv["x_scale_v"] * x0, t0))
+            xs = fv["x_scale_v"]
+            lines.append(_const_or_pwl(f"vxf{m}", f"xf{m}", "0", xs * xa[:, m], T, edge, before(x_before, m, xs), t0))
     if config.spice_options:
         lines.append(".options " + " ".join(f"{k}={v if isinstance(v, str) else sn(v)}"
                                             for k, v in config.spice_options))
@@ -219,9 +216,8 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     g_track = 1e-12 / TAU_TRACK_S  # 1 pF hold capacitor
     for o in outs:
         state[o] = []
-        y0 = before(Y_before, o)
-        lines.append(_const_or_pwl(f"vyt{o}", f"ytgt{o}", "0", fv["ytgt_scale_v"] * Y[:, o], T, edge,
-                                   None if y0 is None else fv["ytgt_scale_v"] * y0, t0))
+        ys = fv["ytgt_scale_v"]
+        lines.append(_const_or_pwl(f"vyt{o}", f"ytgt{o}", "0", ys * Y[:, o], T, edge, before(Y_before, o, ys), t0))
         # crossbar row at virtual ground; track-and-hold of its current; the neuron's input current
         lines.append(f"vrow{o} row{o} 0 dc 0")
         for m in range(K + 1):
