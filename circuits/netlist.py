@@ -10,7 +10,7 @@ import re
 from dataclasses import dataclass
 from typing import Sequence
 
-from circuits.params import ParameterError, spice_identifier, spice_number
+from circuits.params import ParameterError, spice_identifier, spice_instance_path, spice_number
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,8 @@ class DC:
     def card(self) -> str:
         if self.step == 0 or (self.stop - self.start) / self.step < 0:
             raise ValueError(f"DC sweep of {self.source}: step {self.step} does not reach stop")
-        return (f".dc {spice_identifier(self.source, 'dc source')} {spice_number(self.start)} "
+        # a source inside a subcircuit instance is swept by its path (v.<instance>.<source>)
+        return (f".dc {spice_instance_path(self.source, 'dc source')} {spice_number(self.start)} "
                 f"{spice_number(self.stop)} {spice_number(self.step)}")
 
 

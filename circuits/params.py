@@ -113,6 +113,16 @@ def spice_identifier(text: str, name: str = "identifier") -> str:
     return text
 
 
+def spice_instance_path(text: str, name: str = "identifier") -> str:
+    """Return ``text`` if it is a safe hierarchical SPICE name (identifiers joined by '.', e.g.
+    ``v.xfb_0_0.v_trim_ys``: ngspice's name of a source inside a subcircuit instance), else refuse it."""
+    if not isinstance(text, str):
+        raise ParameterError(f"{name}: {text!r} is not an allowed name")
+    for part in text.split("."):
+        spice_identifier(part, name)
+    return text
+
+
 @dataclass(frozen=True)
 class Param:
     """One block parameter: a real number with a unit, a default and an allowed range."""

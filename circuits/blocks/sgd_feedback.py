@@ -55,18 +55,24 @@ V_TRIM_X_V = -1.9166e-3
 #: Default write-current scale: 0.5 ns pulses at the golden stream's w_max (eqs 13-14); `--pulse 5ns`
 #: on netlist/characterize sets the 5 ns one (circuits.hardware.block_write_scale_A).
 I_WRITE_PER_DW_0P5NS_A = block_write_scale_A("0.5ns")
+#: Input synapses one feedback instance can drive (ports x1..x4, w1..w4).
+MAX_INPUTS = 4
 #: Input synapses the testbench (and so the characterization) drives unless n_inputs is set.
 TB_INPUTS = 3
 
 PARAMS = (
     Param("vdd", "V", 0.6, 0.3, 1.2, "positive supply"),
     Param("vss", "V", -0.6, -1.2, 0.0, "negative supply (signals referenced to 0 V)"),
-    Param("v_trim_ys", "V", V_TRIM_YS_V, -0.02, 0.02,
+    Param("v_trim_ys", "V", V_TRIM_YS_V, -0.5, 0.5,
           "offset trim: output reference of s_y (cancels the ys offset; solved by the characterization)"),
-    Param("v_trim_dw", "V", V_TRIM_DW_V, -0.05, 0.05,
+    Param("v_trim_dw", "V", V_TRIM_DW_V, -0.4, 0.4,
           "offset trim: output reference of s_dw (cancels the dw offset; solved by the characterization)"),
-    Param("v_trim_x", "V", V_TRIM_X_V, -0.05, 0.05,
+    Param("v_trim_x", "V", V_TRIM_X_V, -0.5, 0.5,
           "offset trim: output reference of every s_x (zero write at x = 0; solved by the characterization)"),
+    *(Param(f"dv_trim_x{k}", "V", 0.0, -0.5, 0.5,
+            f"per-instance trim of input stage {k}: added to v_trim_x at s_x{k}'s output reference (a chip's "
+            "own calibration sets it, cosim.circuit_training.calibration; 0 = the shared trim only)")
+      for k in range(1, MAX_INPUTS + 1)),
     Param("auto_trim", "1", 0.0, 0.0, 1.0,
           "characterization: 1 = solve the offset trims by operating points first and use them"),
     Param("v_one", "V", 0.25, 0.1, 0.3, "reference supply vone: the \"1\" of 1 - y^2 (volts per unit of 1 - y^2)"),
@@ -77,7 +83,7 @@ PARAMS = (
     Param("x_scale_v", "V", 0.25, 0.05, MULT_RANGE_V, "V(x_k) per unit x (x in [0, 1])"),
     Param("dw_scale_v", "V", 4.0, 0.2, 4.2, "V(dw) per unit dw_n0 (|dw_n0| <= 0.0593 at eta lambda/2 = 0.05)"),
     Param("eta_lambda_half", "1", 0.05, 1e-3, 0.2, "eta lambda / 2 (paper: 0.1 x 1 / 2), folded into s_dw's gain"),
-    Param("n_inputs", "1", 0, 0, 4, "number of input synapses driven (ports x1..xK, w1..wK)"),
+    Param("n_inputs", "1", 0, 0, MAX_INPUTS, "number of input synapses driven (ports x1..xK, w1..wK)"),
     Param("i_write_per_dw_a", "A", I_WRITE_PER_DW_0P5NS_A, -1e-3, 1e-3,
           "write current per unit dw, signed (eqs 13-14: di/dC (C_max - C_min)/(2 w_max)); sets R_out"),
     Param("r_write", "ohm", 100.0, 0.0, 10e3, "the external R_write R_out is computed for (i = V/(R_out + r_write))"),

@@ -62,24 +62,44 @@ def check_chips(n) -> int:
     return int(n)
 
 
+def check_workers(n, n_chips: int = CHIPS_RANGE[1]) -> int:
+    """``--workers``: chips at a time, 1 .. 64 (capped at the number of chips)."""
+    if isinstance(n, bool) or int(n) != n or not 1 <= int(n) <= 64:
+        raise InputError(f"must be an integer in [1, 64], got {n!r}", "workers")
+    return min(int(n), int(n_chips))
+
+
 def node_seed(seed: int, chip: int, node: int) -> int:
     """The mismatch seed of chip ``chip``'s output node ``node`` (independent streams per node)."""
     state = np.random.SeedSequence([int(seed), int(chip), int(node)]).generate_state(2)
     return int((int(state[0]) << 31 | int(state[1])) & (2 ** 63 - 1))
 
 
-def chip_models(base, chip: int, seed: int, cache=None, engine=None) -> tuple[list, int, float]:
-    """The 10 per-node CircuitModels of chip ``chip`` (extracted or cached): (models, cache hits, wall s)."""
+def chip_models(base, chip: int, seed: int, cache=None, engine=None, trims: str = "nominal", design=None,
+                cal_conditions=None, recorder=None) -> tuple[list, int, float, list]:
+    """The 10 per-node CircuitModels of chip ``chip`` (extracted or cached): (models, cache hits, wall s,
+    calibration reports). ``trims`` (calibration.TRIM_MODES): nominal and none set fixed trims; ideal and
+    dac run the node's power-up calibration (calibration.calibrate_node, at ``cal_conditions``, default
+    the extraction's) before the node is extracted with the trims it found. ``recorder``: an engine
+    (DeckRecorder) that runs, and so saves, node 0's calibration sweeps."""
+    from cosim.circuit_training.calibration import CALIBRATED_MODES, calibrate_node, fixed_trims
     from cosim.cosimulation.behavioural import load_or_extract
 
     start = time.perf_counter()
-    models, hits = [], 0
+    models, hits, reports = [], 0, []
     for node in range(N_OUT):
-        model, cached = load_or_extract(replace(base, mismatch_seed=node_seed(seed, chip, node)), cache=cache,
-                                        engine=engine)
+        n_seed = node_seed(seed, chip, node)
+        spec = replace(base, mismatch_seed=n_seed)
+        if trims in CALIBRATED_MODES:
+            cal_engine = recorder if (recorder is not None and node == 0) else engine
+            spec, report = calibrate_node(spec, trims, cal_engine, design, cal_conditions, dac_seed=n_seed)
+            reports.append(report)
+        else:
+            spec = fixed_trims(spec, trims)
+        model, cached = load_or_extract(spec, cache=cache, engine=engine)
         models.append(model)
         hits += bool(cached)
-    return models, hits, time.perf_counter() - start
+    return models, hits, time.perf_counter() - start, reports
 
 
 def extraction_errors(models) -> dict:
@@ -117,42 +137,103 @@ def parse_mismatch_parts(text: str) -> tuple[str, ...]:
     return tuple(p for p in MISMATCH_PARTS if p in parts)
 
 
+def assumptions(trims: str, cal_conditions=None, base=None) -> list[str]:
+    """ASSUMPTIONS with the trims line of mode ``trims``."""
+    from cosim.circuit_training.calibration import IDEALISATIONS
+
+    lines = list(ASSUMPTIONS[:2])
+    if trims == "nominal":
+        lines.append(ASSUMPTIONS[2])
+    elif trims == "none":
+        lines.append("offset trims: none (the feedback's v_trim_ys, v_trim_dw, v_trim_x and the voltage neuron's "
+                     "chain trim at 0)")
+    else:
+        at = base.temp_C if cal_conditions is None else cal_conditions.temp_C
+        lines.append(f"offset trims: per instance ({trims}), found by each node's power-up calibration at {at:g} C "
+                     "(cosim/circuit_training/calibration.py)")
+        # the DAC and comparator idealisations apply to dac only; ideal trims are exact by definition
+        lines += list(IDEALISATIONS if trims == "dac" else IDEALISATIONS[2:])
+    return lines
+
+
 def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=None, log=None,
-                mismatch_scale: float | None = 1.0) -> dict:
+                mismatch_scale: float | None = 1.0, trims: str = "nominal", design=None,
+                cal_conditions=None, deck_dir=None, command: str = "", workers: int = 1) -> dict:
     """Train ``n_chips`` chips: ``run(models)`` trains with one CircuitModel per node and returns a
     HardwareResult. ``mismatch_scale``: the Pelgrom coefficients times this (None: ``base.mismatch`` as
-    given). Returns the chips section of train.json (rows, distribution, costs)."""
+    given). ``trims``, ``design``, ``cal_conditions``: the offset trims (chip_models); ``deck_dir``: where
+    chip 0's node 0 calibration sweeps are saved as ngspice decks (``command`` names the run in their
+    headers). ``workers``: chips simulated and trained at once (threads). Returns the chips section of
+    train.json (rows, distribution, costs)."""
+    from cosim.circuit_training.calibration import (CALIBRATED_MODES, NEURON_TRIM_INPUT_OHM,
+                                                    calibration_summary, check_trims, design_for)
     from cosim.engines import SharedEngine
+    from cosim.engines.threads import ThreadLocalEngine
 
     n_chips = check_chips(n_chips)
+    check_trims(trims)
+    if trims in CALIBRATED_MODES and design is None:
+        design = design_for(base.neuron)
     if mismatch_scale is not None:
         base = replace(base, mismatch=mismatch_coefficients(mismatch_scale))
     log = log or (lambda msg: None)
-    rows = []
-    engine = SharedEngine()
+    workers = check_workers(workers, n_chips)
+    # one engine per thread when chips run at once (each thread's own ngspice; numba's kernels release
+    # the GIL, so the chips' training runs in parallel too)
+    engine = SharedEngine() if workers == 1 else ThreadLocalEngine("shared")
+
+    def one_chip(chip: int) -> dict:
+        recorder = None
+        if deck_dir is not None and chip == 0 and trims in CALIBRATED_MODES:
+            from cosim.engines.recorder import DeckRecorder
+
+            recorder = DeckRecorder(engine, deck_dir, command)
+        models, hits, ext_s, reports = chip_models(base, chip, seed, cache, engine, trims, design,
+                                                   cal_conditions, recorder)
+        res = run(tuple(models))
+        errs = extraction_errors(models)
+        if reports:
+            errs.update(calibration_summary(reports))
+            errs["calibration"] = reports
+        row = {"chip": chip, "final_train_accuracy": float(res.train_accuracy[-1]),
+               "final_test_accuracy": float(res.test_accuracy[-1]),
+               "best_test_accuracy": float(np.nanmax(res.test_accuracy)),
+               "extraction_wall_s": ext_s, "extractions_cached": hits, "train_wall_s": res.wall_s,
+               "node_seeds": [node_seed(seed, chip, n) for n in range(N_OUT)], **errs}
+        log(f"chip {chip}: train {100 * row['final_train_accuracy']:.2f} %, test "
+            f"{100 * row['final_test_accuracy']:.2f} %; extraction {ext_s:.1f} s ({hits}/{N_OUT} cached; "
+            f"quadratic fit residual <= {errs['quadratic_fit_max_residual_pct_fs']:.3g} % FS, bias error vs "
+            f"analytic <= {errs['bias_max_error_pct_fs']:.3g} % FS), training {res.wall_s:.1f} s")
+        return row
+
+    start = time.perf_counter()
     try:
-        for chip in range(n_chips):
-            models, hits, ext_s = chip_models(base, chip, seed, cache, engine)
-            res = run(tuple(models))
-            errs = extraction_errors(models)
-            rows.append({"chip": chip, "final_train_accuracy": float(res.train_accuracy[-1]),
-                         "final_test_accuracy": float(res.test_accuracy[-1]),
-                         "best_test_accuracy": float(np.nanmax(res.test_accuracy)),
-                         "extraction_wall_s": ext_s, "extractions_cached": hits, "train_wall_s": res.wall_s,
-                         "node_seeds": [node_seed(seed, chip, n) for n in range(N_OUT)], **errs})
-            log(f"chip {chip}: train {100 * rows[-1]['final_train_accuracy']:.2f} %, test "
-                f"{100 * rows[-1]['final_test_accuracy']:.2f} %; extraction {ext_s:.1f} s ({hits}/{N_OUT} cached; "
-                f"quadratic fit residual <= {errs['quadratic_fit_max_residual_pct_fs']:.3g} % FS, bias error vs "
-                f"analytic <= {errs['bias_max_error_pct_fs']:.3g} % FS), training {res.wall_s:.1f} s")
+        if workers == 1:
+            rows = [one_chip(chip) for chip in range(n_chips)]
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="chip") as pool:
+                rows = list(pool.map(one_chip, range(n_chips)))
     finally:
         engine.close()
+    wall_s = time.perf_counter() - start
     dist = distribution([r["final_test_accuracy"] for r in rows], ideal_test)
     return {"seed": int(seed), "mismatch": dict(base.mismatch_model.as_dict()),
             "mismatch_scale": None if mismatch_scale is None else float(mismatch_scale),
-            "mismatch_parts": list(base.mismatch_parts), "assumptions": list(ASSUMPTIONS),
+            "mismatch_parts": list(base.mismatch_parts), "assumptions": assumptions(trims, cal_conditions, base),
+            "trims": trims, "temp_C": float(base.temp_C),
+            "cal_temp_C": None if trims not in CALIBRATED_MODES else float(
+                base.temp_C if cal_conditions is None else cal_conditions.temp_C),
+            "trim_design": None if design is None else {
+                "dacs": {k: {"bits": d.bits, "lo": d.lo, "hi": d.hi, "unit": d.unit, "lsb": d.lsb}
+                         for k, d in (("neuron", design.neuron), ("ys", design.ys), ("dw", design.dw),
+                                      ("x", design.x))},
+                "cost": design.cost(NEURON_TRIM_INPUT_OHM[base.neuron])},
             "distribution": dist, "rows": rows,
             "extraction_wall_s_total": float(sum(r["extraction_wall_s"] for r in rows)),
-            "train_wall_s_total": float(sum(r["train_wall_s"] for r in rows))}
+            "train_wall_s_total": float(sum(r["train_wall_s"] for r in rows)),
+            "workers": workers, "wall_s": wall_s}
 
 
 CSV_COLUMNS = ("chip", "final_train_accuracy", "final_test_accuracy", "best_test_accuracy",
@@ -160,10 +241,16 @@ CSV_COLUMNS = ("chip", "final_train_accuracy", "final_test_accuracy", "best_test
                "extraction_wall_s", "extractions_cached", "train_wall_s")
 
 
+#: Extra columns of a run whose nodes were calibrated (calibration.calibration_summary).
+CALIBRATION_COLUMNS = ("trims_out_of_range", "neuron_residual_y_max", "ys_residual_V_max", "dw_residual_V_max",
+                       "x_residual_V_max")
+
+
 def chips_csv(section: dict) -> str:
-    lines = [",".join(CSV_COLUMNS)]
+    cols = CSV_COLUMNS + (CALIBRATION_COLUMNS if section.get("cal_temp_C") is not None else ())
+    lines = [",".join(cols)]
     for r in section["rows"]:
-        lines.append(",".join(f"{r[c]:.6g}" if isinstance(r[c], float) else str(r[c]) for c in CSV_COLUMNS))
+        lines.append(",".join(f"{r[c]:.6g}" if isinstance(r[c], float) else str(r[c]) for c in cols))
     return "\n".join(lines) + "\n"
 
 
@@ -175,5 +262,8 @@ def distribution_lines(section: dict) -> list[str]:
             f"10th percentile {100 * d['p10_test_accuracy']:.2f} %, range {100 * d['min_test_accuracy']:.2f} .. "
             f"{100 * d['max_test_accuracy']:.2f} %; {d['n_within']}/{d['n_chips']} within {d['within_points']:g} "
             f"points of the ideal {100 * d['ideal_test_accuracy']:.2f} %",
+            f"  at {section.get('temp_C', 27.0):g} C; trims: {section.get('trims', 'nominal')}"
+            + ("" if section.get("cal_temp_C") is None else f", calibrated at {section['cal_temp_C']:g} C; "
+               f"{sum(r['trims_out_of_range'] for r in section['rows'])} trims out of their DAC's range"),
             f"  extraction {section['extraction_wall_s_total']:.1f} s, training {section['train_wall_s_total']:.1f} s "
             "in total"]

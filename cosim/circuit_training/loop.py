@@ -310,7 +310,9 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                              cache=None, conditions=None, chips: int | None = None,
                              mismatch_scale: float = 1.0,
                              mismatch_parts: tuple = ("neuron", "feedback"),
-                             y_buffer: bool = False) -> tuple[dict, list[str]]:
+                             y_buffer: bool = False, trims: str = "nominal", cal_temp_C: float | None = None,
+                             x_trim_bits: int | None = None, command: str = "",
+                             chip_workers: int = 1) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
     (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
@@ -318,7 +320,10 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     Pelgrom draws (cosim.circuit_training.chips; seeded by ``config.seed``, sigmas times
     ``mismatch_scale``, drawn for the circuits in ``mismatch_parts``): chips.csv and train.json's
     ``hardware.chips``. ``y_buffer``: the circuits are extracted with a unity-gain follower after
-    each neuron output (the buffer the full-size closed loop needs, docs/closed_loop.md)."""
+    each neuron output (the buffer the full-size closed loop needs, docs/closed_loop.md). ``trims``
+    (cosim.circuit_training.calibration.TRIM_MODES), ``cal_temp_C`` (ideal/dac: the calibration's
+    temperature; default the operating one) and ``x_trim_bits`` (dac: the input stages' DAC bits): the
+    chips' offset trims; ``chip_workers``: chips at a time (threads)."""
     if chips is not None:
         from cosim.circuit_training.chips import check_chips, mismatch_coefficients
 
@@ -378,11 +383,19 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
 
         from cosim.circuit_training.chips import chips_csv, train_chips
 
+        from circuits.conditions import Conditions
+        from cosim.circuit_training.calibration import CALIBRATED_MODES, CALIBRATION_DECKS, design_for
+
         base = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, mismatch_parts=tuple(mismatch_parts),
                               y_buffer=y_buffer, **at)
+        cal_conditions = None if cal_temp_C is None else Conditions(cal_temp_C, base.corner)
+        design = design_for(neuron, x_trim_bits) if trims in CALIBRATED_MODES else None
         chips_section = train_chips(
             chips, config.seed, base, lambda models: run(replace(main_spec, circuits=models)),
-            float(ideal_summary["test_accuracy"][-1]), cache=cache, log=log, mismatch_scale=mismatch_scale)
+            float(ideal_summary["test_accuracy"][-1]), cache=cache, log=log, mismatch_scale=mismatch_scale,
+            trims=trims, design=design, cal_conditions=cal_conditions,
+            deck_dir=out / CALIBRATION_DECKS if trims in CALIBRATED_MODES else None, command=command,
+            workers=chip_workers)
     from cosim.cosimulation import training_energy as energy
 
     breakdowns, skipped = energy.training_breakdowns(main, [(pulse, neuron)], w_max, progress=log)
@@ -445,4 +458,5 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
 
     names = energy.write_training_energy(out, breakdowns, skipped, summary["train_accuracy"], summary["test_accuracy"],
                                          PAPER_NUMBERS["energy_total_J"])
-    return summary, sorted(list(files) + names) + ["ideal/"]
+    decks = ["calibration_decks/"] if chips is not None and trims in ("ideal", "dac") else []
+    return summary, sorted(list(files) + names) + ["ideal/"] + decks

@@ -122,8 +122,37 @@ def _chips_options(args) -> dict:
             raise InputError("chooses which circuits of the chips get mismatch draws: give --chips N",
                              "mismatch_parts")
         parts = parse_mismatch_parts(args.mismatch_parts)
+    from circuits.validate import check_int, check_real
+    from cosim.circuit_training.calibration import CALIBRATED_MODES, MAX_BITS, check_trims
+
+    trims = "nominal" if args.trims is None else check_trims(args.trims)
+    if args.trims is not None and args.chips is None:
+        raise InputError("sets the simulated chips' offset trims: give --chips N", "trims")
+    if args.cal_temp is not None:
+        from circuits.conditions import TEMP_RANGE_C
+
+        if trims not in CALIBRATED_MODES:
+            raise InputError("is the temperature of the chips' power-up calibration: give --trims ideal or dac",
+                             "cal_temp")
+        check_real("cal_temp", args.cal_temp, *TEMP_RANGE_C, unit="C")
+    if args.x_trim_bits is not None:
+        if trims != "dac":
+            raise InputError("sets the input stages' trim DAC resolution: give --trims dac", "x_trim_bits")
+        check_int("x_trim_bits", args.x_trim_bits, 1, MAX_BITS)
+    workers = 1
+    if args.workers is not None:
+        from cosim.circuit_training.chips import check_workers
+
+        if args.chips is None:
+            raise InputError("sets how many simulated chips run at once: give --chips N", "workers")
+        workers = check_workers(args.workers, args.chips)
+    elif args.chips is not None:
+        import os
+
+        workers = min(os.cpu_count() or 1, args.chips)
     return {"chips": args.chips, "mismatch_scale": 1.0 if args.mismatch_scale is None else args.mismatch_scale,
-            "mismatch_parts": parts}
+            "mismatch_parts": parts, "trims": trims, "cal_temp_C": args.cal_temp, "x_trim_bits": args.x_trim_bits,
+            "chip_workers": workers}
 
 
 def _cmd_train(args) -> int:
@@ -193,7 +222,7 @@ def _cmd_train_hardware(args, config, chips: dict) -> int:
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
-        y_buffer=args.y_buffer, **chips)
+        y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -302,6 +331,19 @@ def register(subparsers) -> None:
     h.add_argument("--mismatch-parts", default=None, metavar="PARTS",
                    help="with --chips: which circuits of each output node get their draw, 'neuron', 'feedback' "
                         "or 'neuron,feedback' (default); the others stay nominal")
+    h.add_argument("--trims", default=None, metavar="MODE",
+                   help="with --chips: the offset trims, 'nominal' (default: the block defaults, solved once on the "
+                        "nominal circuit at 27 C), 'none', 'ideal' (per instance, solved exactly on each chip by its "
+                        "power-up calibration) or 'dac' (per-instance trim DACs set by a SAR routine simulated in "
+                        "ngspice; docs/hardware_loop.md)")
+    h.add_argument("--cal-temp", type=float, default=None, metavar="C",
+                   help="with --trims ideal|dac: the temperature the chips are calibrated at, -40 .. 125 C (default: "
+                        "the operating --temp)")
+    h.add_argument("--x-trim-bits", type=int, default=None, metavar="B",
+                   help="with --trims dac: bits of each input stage's trim DAC (default 12)")
+    h.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="with --chips: chips simulated and trained at once, 1 .. 64 (default: cores, at most the "
+                        "number of chips); the results do not depend on it")
     h.add_argument("--y-buffer", action="store_true",
                    help="extract the circuits with a unity-gain follower after each neuron output (the buffer "
                         "a 784-input node needs to drive its 196 feedback copies; docs/closed_loop.md)")

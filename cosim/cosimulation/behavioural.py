@@ -53,13 +53,14 @@ from pathlib import Path
 
 import numpy as np
 
+from circuits.blocks.sgd_feedback import MAX_INPUTS
 from circuits.device import pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
 
 #: x levels of the 12 input synapses in the extraction (3 feedback copies x 4 inputs per Y).
 X_LEVELS = tuple(float(v) for v in np.linspace(0.0, 1.0, 12))
-INPUTS_PER_COPY = 4  # sgd_feedback's n_inputs limit
+INPUTS_PER_COPY = MAX_INPUTS  # sgd_feedback's n_inputs limit
 CACHE_SUBDIR = "behavioural"
 #: The circuits of one output node a mismatched extraction can draw for.
 MISMATCH_PARTS = ("neuron", "feedback")
@@ -74,6 +75,8 @@ EXTRACTION_FANOUT = 2 * (len(X_LEVELS) // INPUTS_PER_COPY)
 Y_BUFFER_BLOCK = "opamp_macro"
 Y_BUFFER_OVERRIDES = (("v_head_hi", 0.0), ("v_head_lo", 0.0))
 Y_BUFFER_SUBCKT = "ybuf"
+#: Largest |ExtractionSpec.neuron_trim_A| (A): 50 mA (the voltage neuron reads I_read on 1 ohm: 1 mV of offset is 1 mA).
+NEURON_TRIM_MAX_A = 50e-3
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,9 @@ class ExtractionSpec:
     mismatch: tuple = ()  # ((coefficient, value), ...) overriding circuits.mismatch.MismatchModel's defaults
     mismatch_parts: tuple = MISMATCH_PARTS  # which circuits get the draw; the others stay nominal
     y_buffer: bool = False  # the feedback copies see y through the y buffer (Y_BUFFER_BLOCK)
+    # A trim current (A) into the neuron's input node beside I_read: the node's neuron offset trim set by a
+    # chip's calibration (cosim.circuit_training.calibration); 0 = none (no source rendered).
+    neuron_trim_A: float = 0.0
 
     @property
     def conditions(self):
@@ -122,6 +128,7 @@ class ExtractionSpec:
             raise InputError(f"name at least one of {', '.join(MISMATCH_PARTS)}", "mismatch_parts")
         if not isinstance(self.y_buffer, bool):
             raise InputError(f"must be True or False, got {self.y_buffer!r}", "y_buffer")
+        check_real("neuron_trim_A", self.neuron_trim_A, -NEURON_TRIM_MAX_A, NEURON_TRIM_MAX_A)
 
     @property
     def mismatch_model(self):
@@ -289,8 +296,19 @@ def y_buffer_cards(tag: str, yp: str, yn: str, ypb: str, ynb: str) -> list[str]:
 
 # -------------------------------------------------------------------- extraction
 
-def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
-    """(circuit text, [DC analysis], neuron values, feedback values, I_read per unit z)."""
+#: Calibration layout (build_netlist(calibration=True)): the names of the trim sources a chip's
+#: calibration sweeps and the nodes its comparator senses (cosim.circuit_training.calibration).
+CAL_NEURON_TRIM = "itrim"
+CAL_COPY = "xfb_0_0"
+
+
+def build_netlist(spec: ExtractionSpec, calibration: bool = False) -> tuple[str, list, dict, dict, float]:
+    """(circuit text, [DC analysis], neuron values, feedback values, I_read per unit z).
+
+    ``calibration``: the power-up calibration circuit of the same node instead (the same neuron and
+    feedback copy ``CAL_COPY``, so the same mismatch draws): I_read = 0 (the column disconnected), target
+    Y = 0, every input x = 0, the neuron trim source ``CAL_NEURON_TRIM`` always present; no analysis (the
+    calibration adds its sweeps)."""
     from circuits.netlist import DC
     from circuits.params import spice_number
     from circuits.registry import get_block
@@ -304,7 +322,8 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     neuron = get_block(cfg.neuron_block)
     feedback = get_block(FEEDBACK)
     i_per_z = float(HardwareModel(float(spec.w_max)).read_current_A(1.0))
-    lines = [f"* dwcosim behavioural extraction: {neuron.name} + {FEEDBACK} copies, DC sweep of I_read",
+    what = "power-up calibration circuit (I_read = 0, Y = 0, x = 0)" if calibration else "DC sweep of I_read"
+    lines = [f"* dwcosim behavioural extraction: {neuron.name} + {FEEDBACK} copies, {what}",
              f".include {model_include()}",
              render_subckt(neuron, nv, "neuron"),
              render_subckt(feedback, fv, "feedback")]
@@ -313,6 +332,9 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
             if port.kind == "supply":
                 lines.append(f"v{port.name}_{tag} {port.name}_{tag} 0 dc {spice_number(values[port.bias_param])}")
     lines.append("iread 0 iin dc 0")
+    if calibration or spec.neuron_trim_A:
+        lines.append("* the node's neuron offset trim: a current into the neuron input beside I_read")
+        lines.append(f"{CAL_NEURON_TRIM} 0 iin dc {spice_number(spec.neuron_trim_A)}")
     nets_n = port_nets(neuron, nv, "n", {"outp": "yp", "outn": "yn"})
     nets_n[next(p.name for p in neuron.port_list(nv) if p.kind == "input")] = "iin"
     lines.append(instance_card("neuron", neuron, nv, "neuron", nets_n))
@@ -320,13 +342,13 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     if spec.y_buffer:
         lines += y_buffer_header() + y_buffer_cards("", "yp", "yn", "ypb", "ynb")
         y_nets = {"yp": "ypb", "yn": "ynb"}
-    n_copies = len(X_LEVELS) // INPUTS_PER_COPY
+    n_copies = 1 if calibration else len(X_LEVELS) // INPUTS_PER_COPY
     for j in range(n_copies):
         for k in range(INPUTS_PER_COPY):
-            x = X_LEVELS[j * INPUTS_PER_COPY + k]
+            x = 0.0 if calibration else X_LEVELS[j * INPUTS_PER_COPY + k]
             lines.append(f"vx_{j}_{k + 1} x_{j}_{k + 1} 0 dc {spice_number(x * fv['x_scale_v'])}")
     loads = []
-    for t, Y in ((0, -1.0), (1, 1.0)):
+    for t, Y in ((0, 0.0),) if calibration else ((0, -1.0), (1, 1.0)):
         lines.append(f"vytgt_{t} ytgt_{t} 0 dc {spice_number(Y * fv['ytgt_scale_v'])}")
         for j in range(n_copies):
             rename = {**y_nets, "ytgt": f"ytgt_{t}", "dw": f"dw_{t}_{j}", "wbias": f"wb_{t}_{j}"}
@@ -339,17 +361,19 @@ def build_netlist(spec: ExtractionSpec) -> tuple[str, list, dict, dict, float]:
     for w in loads:
         lines.append(f"vm_{w} {w} {w}_hm 0")
         lines.append(f"rw_{w} {w}_hm 0 {spice_number(R_WRITE_OHM)}")
-    i_max = spec.z_max * i_per_z
-    step = 2 * i_max / (spec.n_z - 1)
-    dc = DC("iread", -i_max, i_max + 0.25 * step, step)
     text = "\n".join(lines) + "\n"
     if spec.mismatch_seed is not None:
         text = mismatch_one_node(text, spec.mismatch_model, spec.mismatch_seed, spec.mismatch_parts)
+    if calibration:
+        return text, [], nv, fv, i_per_z
+    i_max = spec.z_max * i_per_z
+    step = 2 * i_max / (spec.n_z - 1)
+    dc = DC("iread", -i_max, i_max + 0.25 * step, step)
     return text, [dc], nv, fv, i_per_z
 
 
 #: The feedback copy whose mismatched circuit every copy of a mismatched extraction uses.
-_DRAWN_COPY = "xfb_0_0"
+_DRAWN_COPY = CAL_COPY
 
 
 def mismatch_one_node(text: str, model, seed: int, parts: tuple = MISMATCH_PARTS) -> str:
@@ -382,6 +406,8 @@ def cache_key(spec: ExtractionSpec) -> str:
         fields.pop("temp_C"), fields.pop("corner")
     if spec.mismatch_seed is None:  # so do those of nominal extractions made before mismatch existed
         fields.pop("mismatch_seed"), fields.pop("mismatch"), fields.pop("mismatch_parts")
+    if not spec.neuron_trim_A:  # and those made before neuron trims existed
+        fields.pop("neuron_trim_A")
     if not spec.y_buffer:  # and those made before the y buffer existed
         fields.pop("y_buffer")
     else:

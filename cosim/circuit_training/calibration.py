@@ -1,0 +1,364 @@
+"""A chip's power-up offset calibration: one trim per instance that needs one, found in SPICE.
+
+Each output node of a simulated chip (cosim.circuit_training.chips) has four kinds of trim:
+
+- ``neuron``: a current into the neuron's input beside I_read (``ExtractionSpec.neuron_trim_A``), nulling
+  y at I_read = 0. The voltage neuron's gain chain turns its op-amps' offsets into many units of z
+  (docs/hardware_loop.md), so the neuron is the instance that needs a trim most;
+- ``ys``, ``dw``: the output references of the feedback's s_y and s_dw (``v_trim_ys``, ``v_trim_dw``);
+- ``x1`` .. ``x4``: each input stage's own reference (``dv_trim_x1..4``; the shared ``v_trim_x`` is 0).
+
+The routine runs on the node's own circuits (behavioural.build_netlist(calibration=True): the same
+neuron and feedback, so the same mismatch draws as the extraction) with the column disconnected
+(I_read = 0), the target Y = 0 and every x = 0, in the chain's order: neuron, then ys, then dw, then the
+four input stages together (they do not interact). For each stage ngspice sweeps the trim source over
+the DAC's range (one DC sweep; the sensed node against the trim value is then known at every code), and
+
+- ``ideal`` trims take the exact zero of the sensed node (linear interpolation of the sweep);
+- ``dac`` trims take the code a successive-approximation register finds with an ideal comparator on the
+  sensed node, one bit per comparison from the MSB, and the DAC's output at that code, with its bits'
+  own Pelgrom mismatch (:class:`TrimDAC`).
+
+The sensed nodes: y = (V(yp) - V(yn)) / y_scale_v; V(ys); V(dw); each s_x output V(wdrv_k), whose zero is
+a zero write at x = 0. Idealisations, named wherever the results are reported (``IDEALISATIONS``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from circuits.errors import InputError
+
+#: ``--trims``: nominal = the block defaults (solved once on the nominal circuit at 27 C); none = every
+#: offset trim at 0 (the feedback's and the voltage neuron's chain trim); ideal = per-instance trims
+#: solved exactly on the chip; dac = per-instance trim DACs set by the SAR routine.
+TRIM_MODES = ("nominal", "none", "ideal", "dac")
+#: Modes that run the calibration routine per node.
+CALIBRATED_MODES = ("ideal", "dac")
+#: Trim parameters of the blocks that ``none`` zeroes (those a block has).
+FEEDBACK_TRIMS = ("v_trim_ys", "v_trim_dw", "v_trim_x")
+NEURON_CHAIN_TRIMS = ("v_trim", "v_trim_macro")
+#: Folder (in a train run's output) of the saved calibration decks: chip 0's node 0, every sweep.
+CALIBRATION_DECKS = "calibration_decks"
+#: Points of each calibration sweep (refined around the zero crossing; linear interpolation between them).
+SWEEP_POINTS = 201
+#: Largest DAC resolution (bits) a design may state.
+MAX_BITS = 24
+#: Unit current cell of the DACs (for their Pelgrom mismatch): W x L in um^2 and gm/I_D in 1/V.
+UNIT_CELL_WL_UM2 = 1.0 * 1.0
+UNIT_CELL_GM_OVER_ID = 10.0
+#: Output resistance of a voltage trim DAC (ohm), for its static power only (see IDEALISATIONS).
+R_DAC_OHM = 1e3
+#: Supply span the DACs' currents flow across (V): the feedback's vdd - vss.
+DAC_SUPPLY_V = 1.2
+#: Transistors per trim DAC besides its unit cells: two switch transistors per bit.
+SWITCHES_PER_BIT = 2
+#: Per node, shared by its trims: one comparator and the SAR register (a D flip-flop per bit, ~24
+#: transistors each) plus a 2-transistor mux switch per sensed node.
+COMPARATOR_TRANSISTORS = 12
+FLIPFLOP_TRANSISTORS = 24
+IDEALISATIONS = (
+    "trim DAC output: an ideal source at the DAC's value (its output resistance, glitches and the reference's "
+    "temperature drift are not simulated); bit weights carry their unit cells' Pelgrom mismatch",
+    "comparator: ideal (no offset, no noise); the SAR logic is not simulated at transistor level",
+    "calibration with the column disconnected (I_read = 0), Y = 0 and x = 0; codes then held through training",
+    "one node's 784 input stages: the extraction's 4 trimmed stages stand for them (each trimmed on its own)",
+)
+
+
+@dataclass(frozen=True)
+class TrimDAC:
+    """A binary-weighted trim DAC: ``bits`` bits from ``lo`` (code 0) to ``hi`` (all ones) in ``unit``.
+
+    Bit k is 2^k unit cells; with unit-cell relative sigma s its weight is 2^k LSB (1 + e_k),
+    e_k ~ N(0, s / sqrt(2^k))."""
+
+    name: str
+    bits: int
+    lo: float
+    hi: float
+    unit: str
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.bits, int) and 1 <= self.bits <= MAX_BITS):
+            raise InputError(f"must be an integer in [1, {MAX_BITS}], got {self.bits!r}", f"{self.name}_bits")
+        if not self.hi > self.lo:
+            raise InputError(f"range [{self.lo}, {self.hi}] is empty", f"{self.name}_range")
+
+    @property
+    def lsb(self) -> float:
+        return (self.hi - self.lo) / (2 ** self.bits - 1)
+
+    def weights(self, unit_sigma: float, rng: np.random.Generator) -> np.ndarray:
+        """Bit weights (unit of the DAC), LSB first, with their mismatch drawn from ``rng``."""
+        k = np.arange(self.bits)
+        units = 2.0 ** k
+        return units * self.lsb * (1.0 + rng.standard_normal(self.bits) * unit_sigma / np.sqrt(units))
+
+    def value(self, code: int, weights: np.ndarray) -> float:
+        bits = (int(code) >> np.arange(self.bits)) & 1
+        return float(self.lo + np.dot(bits, weights))
+
+    @property
+    def transistors(self) -> int:
+        return (2 ** self.bits - 1) + SWITCHES_PER_BIT * self.bits
+
+
+@dataclass(frozen=True)
+class TrimDesign:
+    """The trim DACs of one output node. Ranges cover the offsets measured at 3 x Pelgrom
+    (docs/hardware_loop.md); the neuron's DAC is per neuron (:func:`design_for`)."""
+
+    neuron: TrimDAC = TrimDAC("neuron", 10, -4e-6, 4e-6, "A")
+    ys: TrimDAC = TrimDAC("ys", 8, -0.3, 0.3, "V")
+    dw: TrimDAC = TrimDAC("dw", 8, -0.3, 0.3, "V")
+    x: TrimDAC = TrimDAC("x", 12, -0.3, 0.3, "V")
+
+    def with_x_bits(self, bits: int) -> "TrimDesign":
+        """The input stages' DACs with ``bits`` bits (``--x-trim-bits``)."""
+        return replace(self, x=replace(self.x, bits=bits))
+
+    def cost(self, neuron_input_ohm: float | None = None, n_inputs: int = 784, n_nodes: int = 10) -> dict:
+        """Transistors and static power the calibration adds to a chip of ``n_nodes`` x ``n_inputs``."""
+        per_node_dacs = [self.neuron, self.ys, self.dw] + [self.x] * n_inputs
+        sar_bits = max(d.bits for d in per_node_dacs)
+        shared = COMPARATOR_TRANSISTORS + FLIPFLOP_TRANSISTORS * sar_bits + 2 * (3 + n_inputs)
+        per_node = sum(d.transistors for d in per_node_dacs) + shared
+        # a voltage DAC draws its full-scale current (hi - lo) / R_DAC through output or dump; the
+        # current DAC draws its range
+        span_n = self.neuron.hi - self.neuron.lo  # A; a voltage DAC of span * ohm when the input is a resistor
+        i_node = sum((d.hi - d.lo) / R_DAC_OHM for d in per_node_dacs if d.unit == "V") + (
+            span_n if neuron_input_ohm is None else span_n * neuron_input_ohm / R_DAC_OHM)
+        return {"transistors_per_node": int(per_node), "transistors_per_chip": int(per_node * n_nodes),
+                "static_power_per_node_W": float(i_node * DAC_SUPPLY_V),
+                "static_power_per_chip_W": float(i_node * DAC_SUPPLY_V * n_nodes),
+                "dacs_per_node": len(per_node_dacs),
+                "dac_bits": {"neuron": self.neuron.bits, "ys": self.ys.bits, "dw": self.dw.bits,
+                             "x": self.x.bits},
+                "assumptions": f"unit cell {UNIT_CELL_WL_UM2:g} um^2, R_dac {R_DAC_OHM:g} ohm, "
+                               f"{DAC_SUPPLY_V:g} V supply; SAR flip-flop {FLIPFLOP_TRANSISTORS} transistors"}
+
+
+#: The voltage neuron reads I_read on R_load = 1 ohm behind a gain chain: its offsets are mV at that
+#: node, i.e. mA of trim current, while one unit of z is 1.6 uA at w_max 1.08 (1.6 uV): its trim is a
+#: 20-bit DAC over +-20 mV (LSB 38 nV, 0.024 z there). The current neuron's pair offset is a few
+#: hundred nA at its r_in: 10 bits over +-4 uA.
+NEURON_DACS = {"voltage": TrimDAC("neuron", 20, -20e-3, 20e-3, "A"),
+               "current": TrimDAC("neuron", 10, -4e-6, 4e-6, "A")}
+#: Input resistance (ohm) the neuron's trim current flows into, for the DAC's static power: the voltage
+#: neuron's R_load; the current neuron's trim is a current DAC (None).
+NEURON_TRIM_INPUT_OHM = {"voltage": 1.0, "current": None}
+
+
+def design_for(neuron: str, x_bits: int | None = None) -> TrimDesign:
+    d = TrimDesign(neuron=NEURON_DACS[neuron])
+    return d if x_bits is None else d.with_x_bits(x_bits)
+
+
+def unit_sigma(mismatch_model) -> float:
+    """Relative current sigma of one DAC unit cell (NMOS, UNIT_CELL_WL_UM2) from the Pelgrom coefficients
+    (pair-difference convention, as circuits.mismatch: each device gets 1/sqrt(2))."""
+    root = math.sqrt(2.0 * UNIT_CELL_WL_UM2)
+    s_beta = mismatch_model.abeta_n / 100.0 / root
+    s_vt = mismatch_model.avt_n * 1e-3 / root
+    return math.hypot(s_beta, UNIT_CELL_GM_OVER_ID * s_vt)
+
+
+def check_trims(mode: str) -> str:
+    if mode not in TRIM_MODES:
+        raise InputError(f"must be one of {', '.join(TRIM_MODES)}, got {mode!r}", "trims")
+    return mode
+
+
+def fixed_trims(spec, mode: str):
+    """``spec`` with the trims of a mode that needs no calibration (nominal: as is; none: zeroed)."""
+    check_trims(mode)
+    if mode != "none":
+        return spec
+    from circuits.registry import get_block
+
+    neuron = get_block(spec.cosim_config().neuron_block)
+    chain = tuple((name, 0.0) for name in NEURON_CHAIN_TRIMS if name in neuron.schema)
+    return replace(spec, feedback_overrides=tuple(spec.feedback_overrides) + tuple((n, 0.0) for n in FEEDBACK_TRIMS),
+                   neuron_overrides=tuple(spec.neuron_overrides) + chain)
+
+
+# ------------------------------------------------------------------------ the routine
+
+def _root(v: np.ndarray, f: np.ndarray) -> tuple[float, bool]:
+    """The trim value where the sensed ``f`` crosses 0 (linear interpolation); (value, in range)."""
+    s = np.sign(f)
+    idx = np.nonzero(s[:-1] * s[1:] <= 0)[0]
+    if idx.size == 0:
+        return float(v[0] if abs(f[0]) < abs(f[-1]) else v[-1]), False
+    i = int(idx[np.argmin(np.abs(f[idx]))])
+    if f[i + 1] == f[i]:
+        return float(v[i]), True
+    return float(v[i] - f[i] * (v[i + 1] - v[i]) / (f[i + 1] - f[i])), True
+
+
+def sar(f_of, dac: TrimDAC, weights: np.ndarray, polarity: float) -> int:
+    """The code a SAR with an ideal comparator finds: keep bit k (MSB first) while the sensed value
+    times ``polarity`` (+1 when the sensed node rises with the trim) is still below 0."""
+    code = 0
+    for k in reversed(range(dac.bits)):
+        trial = code | (1 << k)
+        if polarity * f_of(dac.value(trial, weights)) < 0:
+            code = trial
+    return code
+
+
+@dataclass
+class StageResult:
+    name: str
+    value: float  # the trim applied (A or V)
+    code: int | None  # dac mode
+    residual: float  # sensed value at that trim (y units, or V)
+    in_range: bool
+
+
+def _dc_vectors(engine, text: str, source: str, lo: float, hi: float) -> tuple[np.ndarray, dict]:
+    """One DC sweep of ``source`` over [lo, hi] in SWEEP_POINTS points: (values, ngspice's vectors)."""
+    from circuits.netlist import DC
+
+    step = (hi - lo) / (SWEEP_POINTS - 1)
+    vec = engine.run(text, [DC(source, lo, hi + 0.25 * step, step)], timeout_s=600).plot("dc").vectors
+    return np.asarray(vec["sweep"], float), vec
+
+
+def _dc(engine, text: str, source: str, lo: float, hi: float, sense) -> tuple[np.ndarray, np.ndarray]:
+    v, vec = _dc_vectors(engine, text, source, lo, hi)
+    return v, np.asarray(sense(vec), float)[: v.size]
+
+
+#: A crossing is interpolated from the sweep as it is when the two steps around it differ by less
+#: than this fraction (a linear stage: the feedback's subtractors away from saturation).
+LINEAR_TOLERANCE = 1e-3
+
+
+def _linear_around(f: np.ndarray, k: int) -> bool:
+    """Whether the sensed curve is straight over the steps on both sides of interval k."""
+    lo, hi = max(k - 1, 0), min(k + 2, f.size - 1)
+    if hi - lo < 3:
+        return False
+    steps = np.diff(f[lo:hi + 1])
+    return bool(np.all(np.sign(steps) == np.sign(steps[0]))
+                and np.max(np.abs(steps - steps.mean())) <= LINEAR_TOLERANCE * abs(steps.mean()))
+
+
+def _refined(engine, text: str, source: str, dac: TrimDAC, sense, coarse=None) -> tuple[np.ndarray, np.ndarray]:
+    """The sensed node against the trim, sampled finely where it crosses 0: a sweep over the DAC's range,
+    then sweeps across the bracketing interval until the step is a tenth of an LSB (a saturating
+    stage, the voltage neuron, turns over within a few LSB of a 20-bit range). ``coarse``: a first
+    sweep already run (values, sensed)."""
+    margin = 2 * dac.lsb
+    v, f = coarse if coarse is not None else _dc(engine, text, source, dac.lo - margin, dac.hi + margin, sense)
+    while (v[-1] - v[0]) / (v.size - 1) > dac.lsb / 10:
+        s = np.sign(f)
+        idx = np.nonzero(s[:-1] * s[1:] <= 0)[0]
+        if idx.size == 0:
+            break  # out of range: the ends are what the DAC can do
+        k = int(idx[0])
+        if _linear_around(f, k):
+            break  # the sweep's own points already interpolate the crossing (a linear stage)
+        fv, ff = _dc(engine, text, source, float(v[k]), float(v[k + 1]), sense)
+        keep = (v < fv[0]) | (v > fv[-1])
+        v, f = np.concatenate([v[keep], fv]), np.concatenate([f[keep], ff])
+        order = np.argsort(v, kind="stable")
+        v, f = v[order], f[order]
+        if fv.size < 3:
+            break
+        # stop refining once this bracket's own step is fine enough
+        if (fv[-1] - fv[0]) / (fv.size - 1) <= dac.lsb / 10:
+            break
+    return v, f
+
+
+def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), cal_conditions=None,
+                   dac_seed: int = 0) -> tuple[object, dict]:
+    """Run node ``spec``'s calibration (mode ideal or dac) at ``cal_conditions`` (default: the spec's own).
+    Returns (spec with the trims set, report: per stage value, code, residual, in range)."""
+    from cosim.cosimulation.behavioural import CAL_COPY, CAL_NEURON_TRIM, build_netlist
+    from cosim.engines.conditions import AtConditions
+
+    if mode not in CALIBRATED_MODES:
+        raise InputError(f"calibrates only in modes {', '.join(CALIBRATED_MODES)}, got {mode!r}", "trims")
+    cal_spec = spec if cal_conditions is None else replace(spec, temp_C=cal_conditions.temp_C,
+                                                           corner=cal_conditions.corner)
+    run_engine = AtConditions(engine, cal_spec.conditions)
+    rng = np.random.default_rng(np.random.SeedSequence([int(dac_seed), 0xDAC]))
+    sigma = unit_sigma(spec.mismatch_model) if spec.mismatch_seed is not None else 0.0
+    from cosim.cosimulation.behavioural import INPUTS_PER_COPY
+
+    # every instance has its own DAC, so its own bit weights
+    dacs = {"neuron": design.neuron, "ys": design.ys, "dw": design.dw,
+            **{f"x{k}": design.x for k in range(1, INPUTS_PER_COPY + 1)}}
+    weights = {name: dac.weights(sigma, rng) for name, dac in dacs.items()}
+    stages: dict[str, StageResult] = {}
+    fb = dict(spec.feedback_overrides)
+    inst = CAL_COPY
+
+    def pick(name, dac, v, f):
+        root, ok = _root(v, f)
+        if mode == "ideal":
+            value, code = float(np.clip(root, dac.lo, dac.hi)), None
+        else:
+            polarity = 1.0 if f[-1] >= f[0] else -1.0
+            code = sar(lambda val: float(np.interp(val, v, f)), dac, weights[name], polarity)
+            value = dac.value(code, weights[name])
+        return StageResult(name, value, code, float(np.interp(value, v, f)), ok)
+
+    def circuit(neuron_trim: float, overrides: dict) -> tuple[str, dict]:
+        s = replace(cal_spec, neuron_trim_A=float(neuron_trim), feedback_overrides=tuple(overrides.items()))
+        text, _, _, fv, _ = build_netlist(s, calibration=True)
+        return text, fv
+
+    # 1: the neuron, feedback trims as given
+    text, fv = circuit(0.0, fb)
+    ys_v = fv["y_scale_v"]
+    v, f = _refined(run_engine, text, CAL_NEURON_TRIM, design.neuron,
+                    lambda d: (np.asarray(d["v(yp)"]) - np.asarray(d["v(yn)"])) / ys_v)
+    stages["neuron"] = pick("neuron", design.neuron, v, f)
+    i_trim = stages["neuron"].value
+    # 2-3: ys, then dw, each with the earlier trims held
+    for name, source, node in (("ys", "v_trim_ys", f"v({inst}.ys)"), ("dw", "v_trim_dw", "v(dw_0_0)")):
+        text, _ = circuit(i_trim, fb)
+        dac = getattr(design, name)
+        v, f = _refined(run_engine, text, f"v.{inst}.{source}", dac, lambda d, n=node: np.asarray(d[n]))
+        stages[name] = pick(name, dac, v, f)
+        fb[source] = stages[name].value
+    # 4: the input stages: one sweep of the shared reference (per-stage trims at 0) serves all four, then
+    # each is refined where its own s_x output crosses 0
+    fb.update({f"dv_trim_x{k}": 0.0 for k in range(1, INPUTS_PER_COPY + 1)})
+    text, _ = circuit(i_trim, fb)
+    source = f"v.{inst}.v_trim_x"
+    senses = {k: (lambda d, k=k: np.asarray(d[f"v({inst}.wdrv_{k})"])) for k in range(1, INPUTS_PER_COPY + 1)}
+    margin = 2 * design.x.lsb
+    v0, vec = _dc_vectors(run_engine, text, source, design.x.lo - margin, design.x.hi + margin)
+    for k, sense in senses.items():
+        v, f = _refined(run_engine, text, source, design.x, sense, coarse=(v0, sense(vec)[: v0.size]))
+        stages[f"x{k}"] = pick(f"x{k}", design.x, v, f)
+        fb[f"dv_trim_x{k}"] = stages[f"x{k}"].value
+    fb["v_trim_x"] = 0.0
+    out = replace(spec, neuron_trim_A=float(i_trim), feedback_overrides=tuple(sorted(fb.items())))
+    report = {"mode": mode, "cal_temp_C": cal_spec.temp_C, "cal_corner": cal_spec.corner,
+              "unit_sigma": sigma,
+              "stages": {s.name: {"value": s.value, "code": s.code, "residual": s.residual, "in_range": s.in_range}
+                         for s in stages.values()},
+              "out_of_range": [s.name for s in stages.values() if not s.in_range]}
+    return out, report
+
+
+def calibration_summary(reports: list[dict]) -> dict:
+    """Per chip: stages out of their DAC's range, and the largest residual of each kind of stage (the
+    sensed value left at the trim found: y units for the neuron, volts for ys, dw and the s_x outputs)."""
+    def worst(prefix):
+        vals = [abs(st["residual"]) for r in reports for name, st in r["stages"].items() if name.startswith(prefix)]
+        return float(max(vals)) if vals else None
+
+    return {"trims_out_of_range": int(sum(len(r["out_of_range"]) for r in reports)),
+            "neuron_residual_y_max": worst("neuron"), "ys_residual_V_max": worst("ys"),
+            "dw_residual_V_max": worst("dw"), "x_residual_V_max": worst("x")}

@@ -1,0 +1,219 @@
+"""A chip's per-instance power-up calibration (cosim/circuit_training/calibration.py, issue 17)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from circuits.errors import InputError
+from cosim.circuit_training.calibration import (TRIM_MODES, TrimDAC, TrimDesign, calibrate_node, design_for,
+                                                fixed_trims, sar, unit_sigma)
+from cosim.circuit_training.chips import mismatch_coefficients
+from cosim.cosimulation.behavioural import CAL_COPY, ExtractionSpec, build_netlist
+
+W_MAX = 1.08135
+SPEC = ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49)
+
+
+def test_dac_codes_span_its_range_and_mismatch_moves_the_bits():
+    dac = TrimDAC("x", 8, -0.3, 0.3, "V")
+    exact = dac.weights(0.0, np.random.default_rng(0))
+    assert dac.lsb == pytest.approx(0.6 / 255)
+    assert dac.value(0, exact) == -0.3 and dac.value(255, exact) == pytest.approx(0.3)
+    assert dac.value(128, exact) - dac.value(127, exact) == pytest.approx(dac.lsb)
+    drawn = dac.weights(0.05, np.random.default_rng(1))
+    rel = drawn / exact - 1
+    assert np.all(rel != 0) and abs(rel[0]) > abs(rel[-1]) * 0  # every bit has its own error
+    assert dac.transistors == 255 + 2 * 8
+
+
+@pytest.mark.parametrize("bits", [0, 25, 2.5])
+def test_dac_bits_refused(bits):
+    with pytest.raises(InputError, match="x_bits"):
+        TrimDAC("x", bits, -1.0, 1.0, "V")
+
+
+@pytest.mark.parametrize("polarity", [1.0, -1.0])
+def test_sar_finds_the_code_an_exhaustive_search_finds(polarity):
+    dac = TrimDAC("x", 10, -1.0, 1.0, "V")
+    w = dac.weights(0.0, np.random.default_rng(0))
+    for root in (-0.77, -0.1234, 0.0, 0.5, 0.999):
+        def f(v):
+            return polarity * (v - root)
+
+        code = sar(f, dac, w, polarity)
+        # with an ideal comparator and a monotonic DAC: the largest code still below the zero
+        below = [c for c in range(2 ** dac.bits) if polarity * f(dac.value(c, w)) < 0]
+        assert code == (max(below) if below else 0)
+        assert abs(dac.value(code, w) - root) <= dac.lsb + 1e-12
+
+
+def test_unit_sigma_follows_pelgrom():
+    from circuits.mismatch import MismatchModel
+
+    s1 = unit_sigma(MismatchModel())
+    assert s1 == pytest.approx(np.hypot(0.01, 10 * 3.5e-3) / np.sqrt(2))
+    assert unit_sigma(MismatchModel(avt_n=7.0, abeta_n=2.0)) == pytest.approx(2 * s1)
+
+
+def test_fixed_trims():
+    assert fixed_trims(SPEC, "nominal") is SPEC
+    none = fixed_trims(SPEC, "none")
+    fb, nv = dict(none.feedback_overrides), dict(none.neuron_overrides)
+    assert fb == {"v_trim_ys": 0.0, "v_trim_dw": 0.0, "v_trim_x": 0.0}
+    assert nv == {"v_trim": 0.0, "v_trim_macro": 0.0}  # the voltage neuron's chain trim
+    _, _, nv_r, fv_r, _ = build_netlist(none)
+    assert fv_r["v_trim_dw"] == 0.0 and nv_r["v_trim"] == 0.0
+    with pytest.raises(InputError, match="trims"):
+        fixed_trims(SPEC, "perfect")
+    assert TRIM_MODES == ("nominal", "none", "ideal", "dac")
+
+
+def test_calibration_circuit_has_the_extractions_draws():
+    spec = replace(SPEC, mismatch_seed=77)
+    ext, cal = build_netlist(spec)[0], build_netlist(spec, calibration=True)[0]
+
+    def subckt(text, name):
+        i = text.index(f".subckt {name} ")
+        return text[i:text.index(".ends", i)]
+
+    for name in (f"feedback__mc_{CAL_COPY}", "neuron__mc_xneuron"):
+        assert subckt(ext, name) == subckt(cal, name)
+    assert "itrim 0 iin dc 0" in cal and "itrim" not in ext  # no trim source unless set
+    assert "vytgt_0 ytgt_0 0 dc 0" in cal and cal.count(".subckt feedback__mc_") == 1
+
+
+def test_dc_sweeps_a_source_inside_an_instance_by_its_path():
+    from circuits.netlist import DC
+    from circuits.params import ParameterError
+
+    assert DC("v.xfb_0_0.v_trim_ys", 0.0, 1.0, 0.5).card() == ".dc v.xfb_0_0.v_trim_ys 0 1 500m"
+    with pytest.raises(ParameterError):
+        DC("v.xfb 0.v", 0.0, 1.0, 0.5).card()
+    with pytest.raises(ParameterError):
+        DC("v..x", 0.0, 1.0, 0.5).card()
+
+
+def _op(engine, spec):
+    from circuits.netlist import Op
+
+    return engine.run(build_netlist(spec, calibration=True)[0], [Op()])
+
+
+@pytest.mark.parametrize("mode", ["ideal", "dac"])
+def test_calibration_nulls_every_sensed_node(ngspice_available, mode):
+    """A 1 x Pelgrom node (neuron y(0) near saturation untrimmed): after calibration an independent
+    operating point of the node's circuit at I_read = 0, Y = 0, x = 0 finds y, ys, dw and every s_x output
+    at the residuals the routine reports, within the DAC's resolution."""
+    from cosim.engines import SharedEngine
+
+    spec = replace(SPEC, mismatch_seed=11, mismatch=mismatch_coefficients(1.0))
+    design = design_for("voltage")
+    engine = SharedEngine()
+    try:
+        before = _op(engine, spec)
+        trimmed, report = calibrate_node(spec, mode, engine, design)
+        after = _op(engine, trimmed)
+    finally:
+        engine.close()
+    y0 = (float(before["v(yp)"][0]) - float(before["v(yn)"][0])) / 0.25
+    assert abs(y0) > 0.3  # the untrimmed neuron is far off
+    st = report["stages"]
+    assert not report["out_of_range"]
+    sensed = {"neuron": (float(after["v(yp)"][0]) - float(after["v(yn)"][0])) / 0.25,
+              "ys": float(after[f"v({CAL_COPY}.ys)"][0]), "dw": float(after["v(dw_0_0)"][0]),
+              **{f"x{k}": float(after[f"v({CAL_COPY}.wdrv_{k})"][0]) for k in range(1, 5)}}
+    if mode == "ideal":
+        assert abs(sensed["neuron"]) < 1e-3
+        for name in ("ys", "dw", "x1", "x2", "x3", "x4"):
+            assert abs(sensed[name]) < 2e-5, name
+    else:
+        # a residual of at most one LSB times the stage's gain (the sweep's slope), read at the code's value
+        assert abs(sensed["neuron"]) < 0.05
+        assert abs(sensed["ys"]) < 4 * design.ys.lsb and abs(sensed["dw"]) < 20 * design.dw.lsb
+        for k in range(1, 5):
+            assert abs(sensed[f"x{k}"]) < 10 * design.x.lsb
+            assert st[f"x{k}"]["code"] is not None
+    # the trims found are what the extraction renders: neuron current and per-stage references
+    fb = dict(trimmed.feedback_overrides)
+    assert fb["v_trim_x"] == 0.0 and trimmed.neuron_trim_A == st["neuron"]["value"]
+    assert [fb[f"dv_trim_x{k}"] for k in range(1, 5)] == [st[f"x{k}"]["value"] for k in range(1, 5)]
+    assert len({round(fb[f"dv_trim_x{k}"], 9) for k in range(1, 5)}) == 4  # one trim per instance
+
+
+def test_per_stage_trim_moves_its_own_stage_only(ngspice_available):
+    from cosim.engines import SharedEngine
+
+    engine = SharedEngine()
+    try:
+        base = _op(engine, SPEC)
+        moved = _op(engine, replace(SPEC, feedback_overrides=(("dv_trim_x2", 0.01),)))
+    finally:
+        engine.close()
+    d = {k: float(moved[f"v({CAL_COPY}.wdrv_{k})"][0]) - float(base[f"v({CAL_COPY}.wdrv_{k})"][0])
+         for k in range(1, 5)}
+    assert abs(d[2]) > 5e-3 and max(abs(d[k]) for k in (1, 3, 4)) < 1e-6
+
+
+def test_design_cost_counts_every_dac():
+    d = TrimDesign()
+    cost = d.cost(None, n_inputs=784, n_nodes=10)
+    per_node = d.neuron.transistors + d.ys.transistors + d.dw.transistors + 784 * d.x.transistors
+    assert cost["dacs_per_node"] == 787 and cost["transistors_per_node"] > per_node
+    assert cost["transistors_per_chip"] == 10 * cost["transistors_per_node"]
+    assert cost["static_power_per_chip_W"] == pytest.approx(10 * cost["static_power_per_node_W"])
+    assert design_for("voltage").neuron.bits == 20 and design_for("current", 6).x.bits == 6
+
+
+@pytest.mark.parametrize("argv,flag", [
+    (["--hardware", "circuits", "--trims", "ideal"], "--trims"),
+    (["--hardware", "circuits", "--chips", "1", "--trims", "best"], "--trims"),
+    (["--hardware", "circuits", "--chips", "1", "--cal-temp", "85"], "--cal-temp"),
+    (["--hardware", "circuits", "--chips", "1", "--trims", "ideal", "--cal-temp", "200"], "--cal-temp"),
+    (["--hardware", "circuits", "--chips", "1", "--trims", "ideal", "--x-trim-bits", "6"], "--x-trim-bits"),
+    (["--hardware", "circuits", "--chips", "1", "--trims", "dac", "--x-trim-bits", "30"], "--x-trim-bits"),
+])
+def test_trim_flags_refused(argv, flag, capsys, tmp_path):
+    from cosim.cli import main
+
+    assert main(["train", *argv, "--epochs", "1", "--out", str(tmp_path / "o")]) == 2
+    assert flag in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngspice_available, tmp_path):
+    """Two 0.3 x Pelgrom chips with dac trims, trained one at a time and two at a time (threads, one
+    ngspice each): identical rows; chip 0's node 0 calibration sweeps saved as decks that name the
+    swept trim sources."""
+    import json
+
+    from cosim.circuit_training.chips import chips_csv, train_chips
+    from cosim.circuit_training.loop import HardwareSpec, train_hardware
+    from cosim.devices.synapse import get_preset
+    from cosim.training.reference import TrainConfig
+    from tests.test_hardware_loop import _data
+
+    x, y, xt, yt = _data(n_train=60, n_test=30)
+    cfg = TrainConfig(epochs=1)
+
+    def run(models):
+        return train_hardware(x, y, xt, yt, cfg, HardwareSpec("chip", models, get_preset("paper")), W_MAX)
+
+    out = {}
+    for workers in (1, 2):
+        out[workers] = train_chips(2, 4, SPEC, run, 0.5, cache=tmp_path / "cache", mismatch_scale=0.3, trims="dac",
+                                   deck_dir=tmp_path / f"decks{workers}", command="test", workers=workers)
+    drop = ("extraction_wall_s", "train_wall_s", "extractions_cached")
+    for a, b in zip(out[1]["rows"], out[2]["rows"]):
+        assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    assert out[2]["workers"] == 2 and out[1]["trims"] == "dac" and out[1]["cal_temp_C"] == 27.0
+    assert out[1]["trim_design"]["cost"]["dacs_per_node"] == 787
+    decks = json.loads((tmp_path / "decks1" / "decks.json").read_text())["decks"]
+    assert len(decks) >= 5  # neuron, ys, dw, the shared x sweep and the refinements
+    texts = [(tmp_path / "decks1" / d["deck"]).read_text() for d in decks]
+    for source in ("itrim", "v.xfb_0_0.v_trim_ys", "v.xfb_0_0.v_trim_dw", "v.xfb_0_0.v_trim_x"):
+        assert any(f".dc {source} " in t for t in texts), source
+    csv = chips_csv(out[1]).splitlines()
+    assert csv[0].endswith("x_residual_V_max") and len(csv) == 3
