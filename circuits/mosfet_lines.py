@@ -90,3 +90,39 @@ def shift_mosfet(line: str, delvto_V: float, mulu0: float, device: str) -> str:
     indent = line[: len(line) - len(line.lstrip())]
     return (f"{indent}{' '.join(kept)} delvto={spice_number(old_delvto + delvto_V, 'delvto')} "
             f"mulu0={spice_number(old_mulu0 * mulu0, 'mulu0')}")
+
+
+def count_mosfets(text: str) -> int:
+    """Transistors of the circuit ``text`` describes: its top-level MOSFETs and those of every subcircuit
+    instance, expanded through the hierarchy; a device with ``m=K`` counts K (K parallel devices)."""
+    own: dict[str, int] = {}
+    children: dict[str, list[str]] = {}
+    top_m, top_x = 0, []
+    current = None
+    for line in join_continuations(text):
+        s = line.strip()
+        low = s.lower()
+        if low.startswith(".subckt"):
+            current = low.split()[1]
+            own[current], children[current] = 0, []
+        elif low.startswith(".ends"):
+            current = None
+        elif is_element(s, "m") or is_element(s, "x"):
+            if is_element(s, "m"):
+                count = int(round(float(instance_values(s).get("m", "1"))))
+                if current is None:
+                    top_m += count
+                else:
+                    own[current] += count
+            else:
+                name = [t for t in s.split()[1:] if "=" not in t][-1].lower()
+                (top_x if current is None else children[current]).append(name)
+
+    memo: dict[str, int] = {}
+
+    def total(name: str) -> int:
+        if name not in memo:
+            memo[name] = own.get(name, 0) + sum(total(c) for c in children.get(name, []))
+        return memo[name]
+
+    return top_m + sum(total(name) for name in top_x)

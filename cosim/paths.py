@@ -26,6 +26,17 @@ def cache_dir() -> Path:
     return Path(base) / "dwcosim"
 
 
+#: The committed designer's table (``dwcosim chip-table``; docs/hardware_loop.md), under docs/ in a checkout.
+CHIP_TABLE = ("docs", "results", "chip_table", "designer_table.json")
+
+
+def chip_table_path() -> Path | None:
+    """The committed chip table in this checkout, or None (an installed wheel has none)."""
+    root = repo_root()
+    path = root.joinpath(*CHIP_TABLE) if root else None
+    return path if path is not None and path.is_file() else None
+
+
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).
 GOLDEN_NAME = "stream_node1_epoch1_0-50.json"
 

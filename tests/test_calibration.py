@@ -217,3 +217,87 @@ def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngs
         assert any(f".dc {source} " in t for t in texts), source
     csv = chips_csv(out[1]).splitlines()
     assert csv[0].endswith("x_residual_V_max") and len(csv) == 3
+
+
+def test_count_mosfets_expands_the_hierarchy_and_multipliers():
+    from circuits.mosfet_lines import count_mosfets
+
+    text = "\n".join([".subckt inv a b", "m1 b a 0 0 ptm65n w=1u l=60n", "m2 b a 1 1 ptm65p w=2u l=60n m=3",
+                      ".ends inv", ".subckt two a c", "x1 a b inv", "x2 b c inv", "m9 c c 0 0 ptm65n w=1u l=1u",
+                      ".ends two", "xa in out two", "xb in out2 inv", "m0 out 0 0 0 ptm65n w=1u l=1u"])
+    assert count_mosfets(text) == 1 + 2 * 4 + 1 + 4
+
+
+def test_designer_grid_and_node_transistors():
+    from cosim.circuit_training.designer import cells, node_transistors, parse_list
+
+    grid = cells((0.0, 1.0), (-40.0, 27.0, 85.0), ("nominal", "dac"), 0.1)
+    mism = [c for c in grid if c["sweep"] == "mismatch"]
+    temp = [c for c in grid if c["sweep"] == "temperature"]
+    assert len(mism) == 4 and {c["temp_C"] for c in mism} == {27.0}
+    # per temperature other than 27 C: nominal trims, dac calibrated at 27 C and at that temperature
+    assert len(temp) == 2 * 3 and {(c["trims"], c["cal_temp_C"]) for c in temp if c["temp_C"] == 85.0} == {
+        ("nominal", None), ("dac", 27.0), ("dac", 85.0)}
+    # the voltage neuron (28) and 196 four-input feedback copies (125 each: 61 + 4 x (Gilbert 8 + op-amp 8))
+    assert node_transistors(SPEC) == 28 + 196 * 125
+    assert parse_list("0, 0.5,3", "scales", 0, 3) == (0.0, 0.5, 3.0)
+    for bad in ("", "a,b", "4"):
+        with pytest.raises(InputError, match="scales"):
+            parse_list(bad, "scales", 0, 3)
+
+
+@pytest.mark.parametrize("argv,flag", [(["--scales", "0,5"], "--scales"), (["--temps", "27,200"], "--temps"),
+                                       (["--trims", "nominal,best"], "--trims"), (["--chips", "0"], "--chips"),
+                                       (["--temp-scale", "-1"], "--temp-scale"), (["--workers", "0"], "--workers")])
+def test_chip_table_refuses_bad_input(argv, flag, capsys, tmp_path):
+    from cosim.cli import main
+
+    assert main(["chip-table", *argv, "--out", str(tmp_path / "o")]) == 2
+    assert flag in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_chip_table_writes_the_designers_table(ngspice_available, tmp_path, monkeypatch, capsys):
+    import json
+
+    from cosim.cli import main
+    from tests._mnist import mnist_dir
+
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    assert main(["chip-table", "--mnist", str(mnist_dir()), "--n-train", "100", "--n-test", "100", "--epochs", "1",
+                 "--chips", "1", "--scales", "0", "--temps", "27", "--trims", "nominal", "--w-max", str(W_MAX),
+                 "--out", str(out)]) == 0
+    table = json.loads((out / "designer_table.json").read_text())
+    (row,) = table["rows"]
+    assert row["sweep"] == "mismatch" and row["trims"] == "nominal" and row["n_chips"] == 1
+    # no mismatch, nominal trims: within 3 points of the ideal as the nominal circuits are (docs/hardware_loop.md)
+    assert row["calibration_transistors_per_node"] == 0 and row["circuit_transistors_per_node"] == 28 + 196 * 125
+    assert table["meta"]["calibration_cost"]["dacs_per_node"] == 787
+    assert (out / "designer_table.csv").read_text().splitlines()[0].startswith("sweep,mismatch_scale,temp_C,trims")
+    md = (out / "designer_table.md").read_text()
+    assert "| mismatch | 0 | 27 | nominal |" in md and "Leaves out:" in md
+    assert "designer_table.md" in capsys.readouterr().out
+
+
+def test_report_section_from_a_table_and_without_one():
+    from cosim.circuit_training.designer import report_section, table_markdown
+
+    row = {"sweep": "temperature", "mismatch_scale": 0.1, "temp_C": 85.0, "trims": "dac", "cal_temp_C": 27.0,
+           "n_chips": 2, "median_test_accuracy": 0.066, "p10_test_accuracy": 0.06, "min_test_accuracy": 0.05,
+           "max_test_accuracy": 0.07, "n_within": 0, "ideal_test_accuracy": 0.798, "bias_max_error_pct_fs": 102.0,
+           "input_offset_x0_max_pct_fs": 2.39, "trims_out_of_range": 0}
+    design = TrimDesign()
+    meta = {"command": "dwcosim chip-table", "wall_s": 600.0, "n_chips_per_row": 2, "n_train": 500, "n_test": 500,
+            "epochs": 5, "pulse": "0.5ns", "neuron": "voltage", "ideal_test_accuracy": 0.798, "w_max": 1.08, "seed": 0,
+            "calibration_cost": design.cost(1.0), "circuit_transistors_per_node": 24528, "leaves_out": ["noise"],
+            "trim_design": {k: {"bits": getattr(design, k).bits, "lo": getattr(design, k).lo,
+                                "hi": getattr(design, k).hi, "unit": getattr(design, k).unit} for k in
+                            ("neuron", "ys", "dw", "x")}}
+    sec = report_section({"meta": meta, "rows": [row]})
+    (header, rows), = sec.tables
+    assert rows[0][:5] == ["temperature", "0.1", "85", "dac", "27"] and rows[0][5] == "6.60 %"
+    assert "Leaves out: noise." in sec.paragraphs and "24,528" in sec.paragraphs[1]
+    assert "| temperature | 0.1 | 85 | dac | 27 | 6.60 % |" in table_markdown({"meta": meta, "rows": [row]})
+    assert "dwcosim chip-table --mnist DIR" in report_section(None).paragraphs[0]

@@ -50,8 +50,9 @@ MAX_BITS = 24
 #: Unit current cell of the DACs (for their Pelgrom mismatch): W x L in um^2 and gm/I_D in 1/V.
 UNIT_CELL_WL_UM2 = 1.0 * 1.0
 UNIT_CELL_GM_OVER_ID = 10.0
-#: Output resistance of a voltage trim DAC (ohm), for its static power only (see IDEALISATIONS).
-R_DAC_OHM = 1e3
+#: Output resistance of a voltage trim DAC (ohm), for its static power only (see IDEALISATIONS): a
+#: fraction of the reference inputs it drives (the subtractors' r_in + r_fb, tens of kohm).
+R_DAC_OHM = 10e3
 #: Supply span the DACs' currents flow across (V): the feedback's vdd - vss.
 DAC_SUPPLY_V = 1.2
 #: Transistors per trim DAC besides its unit cells: two switch transistors per bit.

@@ -286,6 +286,17 @@ def conditions_sections(table: dict, block_sections: list[Section]) -> Section:
         tables=[summary_rows(table)])
 
 
+def _chips_section() -> Section:
+    """The committed designer's table (``dwcosim chip-table``), read, not rerun."""
+    import json
+
+    from cosim.circuit_training.designer import report_section
+    from cosim.paths import chip_table_path
+
+    path = chip_table_path()
+    return report_section(json.loads(path.read_text()) if path else None)
+
+
 def _cmd_demo(args) -> int:
     from cosim.engines import get_engine
 
@@ -369,7 +380,7 @@ def _cmd_demo(args) -> int:
         intro.paragraphs.append("Operating conditions: everything here is at 27 C, TT. `dwcosim demo --conditions` "
                                 "adds every block's checks at -40 / 27 / 125 C and the corner x temperature table "
                                 "(`dwcosim conditions`; docs/conditions.md).")
-    sections = ([intro, claims, metrics, limits, read_path] + cosim_sections + [reference]
+    sections = ([intro, claims, metrics, limits, read_path] + cosim_sections + [reference, _chips_section()]
                 + ([conditions] if conditions is not None else []) + block_sections)
     atomic_write_text(out / "index.html", render_html("dwcosim report", sections))
     write_json(out / "summary.json", {"cosim": rows, "read_path": read_rows, "blocks_ok": blocks_ok,

@@ -199,6 +199,40 @@ def _cmd_train(args) -> int:
     return _verdict(args, summary)
 
 
+def _cmd_chip_table(args) -> int:
+    import os
+
+    from circuits.validate import check_real
+    from cosim.circuit_training.calibration import check_trims
+    from cosim.circuit_training.chips import MISMATCH_SCALE_RANGE, check_chips, check_workers
+    from cosim.circuit_training.designer import parse_list
+    from circuits.conditions import TEMP_RANGE_C
+
+    config = _config(args)
+    check_chips(args.chips)
+    scales = parse_list(args.scales, "scales", *MISMATCH_SCALE_RANGE)
+    temps = parse_list(args.temps, "temps", *TEMP_RANGE_C)
+    temp_scale = check_real("temp_scale", args.temp_scale, *MISMATCH_SCALE_RANGE)
+    trims = tuple(check_trims(t.strip()) for t in args.trims.split(",") if t.strip())
+    if not trims:
+        raise InputError("needs at least one of nominal, none, ideal, dac", "trims")
+    if args.w_max is not None:
+        check_real("w_max", args.w_max, 0.0, lo_open=True)
+    workers = check_workers(args.workers if args.workers is not None else (os.cpu_count() or 1), args.chips)
+    data = _dataset(args)
+    _log(args, f"chip-table: {data.n_train} training / {data.n_test} test images from {data.source}; "
+               f"{config.epochs} epochs; {args.chips} chips per row")
+    from cosim.circuit_training.designer import designer_table
+
+    table = designer_table(data, config, Path(args.out), n_chips=args.chips, scales=scales, temps=temps,
+                           trims=trims, temp_scale=temp_scale, pulse=args.pulse, w_max=args.w_max,
+                           log=lambda m: _log(args, m), workers=workers, command=args.command_line)
+    print((Path(args.out) / "designer_table.md").read_text())
+    print(f"wrote designer_table.json, designer_table.csv, designer_table.md in {args.out} "
+          f"({table['meta']['wall_s']:.0f} s)")
+    return 0
+
+
 def _cmd_train_hardware(args, config, chips: dict) -> int:
     from cosim.circuit_training.loop import hardware_train_and_write, parse_hardware
     from cosim.training.reference import console_progress
@@ -359,6 +393,35 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true",
                    help="print train.json on stdout (progress stays on stderr)")
     p.set_defaults(func=_cmd_train)
+
+    p = subparsers.add_parser(
+        "chip-table", help="simulated chips' accuracy against mismatch, temperature and trims (the designer's table)",
+        description=(
+            "Trains the ideal reference, then --chips simulated chips (train --hardware circuits --chips) for "
+            "every Pelgrom scale in --scales x every trim mode in --trims at 27 C, and at --temp-scale for "
+            "every temperature in --temps with per-instance trims calibrated at 27 C and at the operating "
+            "temperature. Writes designer_table.json, .csv and .md (with the calibration's transistors and "
+            "static power) in --out. docs/hardware_loop.md."),
+    )
+    _add_training_options(p, epochs_default=5)
+    p.add_argument("--chips", type=int, default=2, metavar="N", help="chips per row, 1 .. 200 (default 2)")
+    p.add_argument("--scales", default=",".join(f"{v:g}" for v in (0.0, 0.1, 0.3, 1.0, 3.0)), metavar="K,K,...",
+                   help="Pelgrom scales of the mismatch sweep, each 0 .. 3 (default 0,0.1,0.3,1,3)")
+    p.add_argument("--temps", default="-40,27,85,125", metavar="C,C,...",
+                   help="temperatures of the temperature sweep, each -40 .. 125 C (default -40,27,85,125)")
+    p.add_argument("--temp-scale", type=float, default=0.1, metavar="K",
+                   help="Pelgrom scale of the temperature sweep, 0 .. 3 (default 0.1)")
+    p.add_argument("--trims", default="nominal,none,ideal,dac", metavar="MODES",
+                   help="trim modes, a comma-separated subset of nominal, none, ideal, dac (default all)")
+    p.add_argument("--pulse", choices=tuple(PULSE_WIDTHS_S), default="0.5ns",
+                   help="write pulse width (default 0.5ns; the neuron follows it: voltage at 0.5 ns, current at 5 ns)")
+    p.add_argument("--w-max", type=float, default=None, metavar="W",
+                   help="device scale (default: the ideal run's w_max)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="chips simulated and trained at once (default: cores, at most --chips)")
+    p.add_argument("--out", default="dwcosim-out/chip-table", metavar="DIR",
+                   help="output directory (default dwcosim-out/chip-table)")
+    p.set_defaults(func=_cmd_chip_table)
 
     p = subparsers.add_parser(
         "streams", help="analytic I_read, V_read, y, Y, dw and write currents of one node",
