@@ -136,6 +136,18 @@ def test_calibration_nulls_every_sensed_node(ngspice_available, mode):
         for k in range(1, 5):
             assert abs(sensed[f"x{k}"]) < 10 * design.x.lsb
             assert st[f"x{k}"]["code"] is not None
+    # the "1": with the neuron saturated, s_one's output (1 - y^2) is nulled by the vone reference
+    from circuits.hardware import HardwareModel
+    from cosim.circuit_training.calibration import SATURATE_Z
+
+    engine = SharedEngine()
+    try:
+        sat = _op(engine, replace(trimmed, neuron_trim_A=trimmed.neuron_trim_A
+                                  + SATURATE_Z * HardwareModel(W_MAX).read_current_A(1.0)))
+    finally:
+        engine.close()
+    assert abs(float(sat[f"v({CAL_COPY}.one)"][0])) < (1e-5 if mode == "ideal" else 4 * design.one.lsb)
+    assert trimmed.vone_V == st["one"]["value"] and trimmed.vone_V != 0.25
     # the trims found are what the extraction renders: neuron current and per-stage references
     fb = dict(trimmed.feedback_overrides)
     assert fb["v_trim_x"] == 0.0 and trimmed.neuron_trim_A == st["neuron"]["value"]
@@ -161,7 +173,7 @@ def test_design_cost_counts_every_dac():
     d = TrimDesign()
     cost = d.cost(None, n_inputs=784, n_nodes=10)
     per_node = d.neuron.transistors + d.ys.transistors + d.dw.transistors + 784 * d.x.transistors
-    assert cost["dacs_per_node"] == 787 and cost["transistors_per_node"] > per_node
+    assert cost["dacs_per_node"] == 788 and cost["transistors_per_node"] > per_node + d.one.transistors
     assert cost["transistors_per_chip"] == 10 * cost["transistors_per_node"]
     assert cost["static_power_per_chip_W"] == pytest.approx(10 * cost["static_power_per_node_W"])
     assert design_for("voltage").neuron.bits == 20 and design_for("current", 6).x.bits == 6
@@ -209,7 +221,7 @@ def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngs
     for a, b in zip(out[1]["rows"], out[2]["rows"]):
         assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
     assert out[2]["workers"] == 2 and out[1]["trims"] == "dac" and out[1]["cal_temp_C"] == 27.0
-    assert out[1]["trim_design"]["cost"]["dacs_per_node"] == 787
+    assert out[1]["trim_design"]["cost"]["dacs_per_node"] == 788
     decks = json.loads((tmp_path / "decks1" / "decks.json").read_text())["decks"]
     assert len(decks) >= 5  # neuron, ys, dw, the shared x sweep and the refinements
     texts = [(tmp_path / "decks1" / d["deck"]).read_text() for d in decks]
@@ -274,7 +286,7 @@ def test_chip_table_writes_the_designers_table(ngspice_available, tmp_path, monk
     assert row["sweep"] == "mismatch" and row["trims"] == "nominal" and row["n_chips"] == 1
     # no mismatch, nominal trims: within 3 points of the ideal as the nominal circuits are (docs/hardware_loop.md)
     assert row["calibration_transistors_per_node"] == 0 and row["circuit_transistors_per_node"] == 28 + 196 * 125
-    assert table["meta"]["calibration_cost"]["dacs_per_node"] == 787
+    assert table["meta"]["calibration_cost"]["dacs_per_node"] == 788
     assert (out / "designer_table.csv").read_text().splitlines()[0].startswith("sweep,mismatch_scale,temp_C,trims")
     md = (out / "designer_table.md").read_text()
     assert "| mismatch | 0 | 27 | nominal |" in md and "Leaves out:" in md

@@ -43,6 +43,8 @@ FEEDBACK_TRIMS = ("v_trim_ys", "v_trim_dw", "v_trim_x")
 NEURON_CHAIN_TRIMS = ("v_trim", "v_trim_macro")
 #: Folder (in a train run's output) of the saved calibration decks: chip 0's node 0, every sweep.
 CALIBRATION_DECKS = "calibration_decks"
+#: Units of z beyond the neuron's zero that drive it into saturation for the "1" calibration (|y| > 0.99).
+SATURATE_Z = 10.0
 #: Points of each calibration sweep (refined around the zero crossing; linear interpolation between them).
 SWEEP_POINTS = 201
 #: Largest DAC resolution (bits) a design may state.
@@ -115,6 +117,7 @@ class TrimDesign:
 
     neuron: TrimDAC = TrimDAC("neuron", 10, -4e-6, 4e-6, "A")
     ys: TrimDAC = TrimDAC("ys", 8, -0.3, 0.3, "V")
+    one: TrimDAC = TrimDAC("one", 10, 0.05, 0.6, "V")
     dw: TrimDAC = TrimDAC("dw", 8, -0.3, 0.3, "V")
     x: TrimDAC = TrimDAC("x", 12, -0.3, 0.3, "V")
 
@@ -124,7 +127,7 @@ class TrimDesign:
 
     def cost(self, neuron_input_ohm: float | None = None, n_inputs: int = 784, n_nodes: int = 10) -> dict:
         """Transistors and static power the calibration adds to a chip of ``n_nodes`` x ``n_inputs``."""
-        per_node_dacs = [self.neuron, self.ys, self.dw] + [self.x] * n_inputs
+        per_node_dacs = [self.neuron, self.ys, self.one, self.dw] + [self.x] * n_inputs
         sar_bits = max(d.bits for d in per_node_dacs)
         shared = COMPARATOR_TRANSISTORS + FLIPFLOP_TRANSISTORS * sar_bits + 2 * (3 + n_inputs)
         per_node = sum(d.transistors for d in per_node_dacs) + shared
@@ -137,8 +140,8 @@ class TrimDesign:
                 "static_power_per_node_W": float(i_node * DAC_SUPPLY_V),
                 "static_power_per_chip_W": float(i_node * DAC_SUPPLY_V * n_nodes),
                 "dacs_per_node": len(per_node_dacs),
-                "dac_bits": {"neuron": self.neuron.bits, "ys": self.ys.bits, "dw": self.dw.bits,
-                             "x": self.x.bits},
+                "dac_bits": {"neuron": self.neuron.bits, "ys": self.ys.bits, "one": self.one.bits,
+                             "dw": self.dw.bits, "x": self.x.bits},
                 "assumptions": f"unit cell {UNIT_CELL_WL_UM2:g} um^2, R_dac {R_DAC_OHM:g} ohm, "
                                f"{DAC_SUPPLY_V:g} V supply; SAR flip-flop {FLIPFLOP_TRANSISTORS} transistors"}
 
@@ -282,7 +285,7 @@ def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), c
                    dac_seed: int = 0) -> tuple[object, dict]:
     """Run node ``spec``'s calibration (mode ideal or dac) at ``cal_conditions`` (default: the spec's own).
     Returns (spec with the trims set, report: per stage value, code, residual, in range)."""
-    from cosim.cosimulation.behavioural import CAL_COPY, CAL_NEURON_TRIM, build_netlist
+    from cosim.cosimulation.behavioural import CAL_COPY, CAL_NEURON_TRIM, VONE_PORT, build_netlist
     from cosim.engines.conditions import AtConditions
 
     if mode not in CALIBRATED_MODES:
@@ -295,7 +298,7 @@ def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), c
     from cosim.cosimulation.behavioural import INPUTS_PER_COPY
 
     # every instance has its own DAC, so its own bit weights
-    dacs = {"neuron": design.neuron, "ys": design.ys, "dw": design.dw,
+    dacs = {"neuron": design.neuron, "ys": design.ys, "one": design.one, "dw": design.dw,
             **{f"x{k}": design.x for k in range(1, INPUTS_PER_COPY + 1)}}
     weights = {name: dac.weights(sigma, rng) for name, dac in dacs.items()}
     stages: dict[str, StageResult] = {}
@@ -312,29 +315,43 @@ def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), c
             value = dac.value(code, weights[name])
         return StageResult(name, value, code, float(np.interp(value, v, f)), ok)
 
-    def circuit(neuron_trim: float, overrides: dict) -> tuple[str, dict]:
-        s = replace(cal_spec, neuron_trim_A=float(neuron_trim), feedback_overrides=tuple(overrides.items()))
-        text, _, _, fv, _ = build_netlist(s, calibration=True)
-        return text, fv
+    vone = spec.vone_V
+
+    def circuit(neuron_trim: float, overrides: dict) -> tuple[str, dict, float]:
+        s = replace(cal_spec, neuron_trim_A=float(neuron_trim), feedback_overrides=tuple(overrides.items()),
+                    vone_V=vone)
+        text, _, _, fv, i_per_z = build_netlist(s, calibration=True)
+        return text, fv, i_per_z
 
     # 1: the neuron, feedback trims as given
-    text, fv = circuit(0.0, fb)
+    text, fv, i_per_z = circuit(0.0, fb)
     ys_v = fv["y_scale_v"]
     v, f = _refined(run_engine, text, CAL_NEURON_TRIM, design.neuron,
                     lambda d: (np.asarray(d["v(yp)"]) - np.asarray(d["v(yn)"])) / ys_v)
     stages["neuron"] = pick("neuron", design.neuron, v, f)
     i_trim = stages["neuron"].value
-    # 2-3: ys, then dw, each with the earlier trims held
-    for name, source, node in (("ys", "v_trim_ys", f"v({inst}.ys)"), ("dw", "v_trim_dw", "v(dw_0_0)")):
-        text, _ = circuit(i_trim, fb)
-        dac = getattr(design, name)
-        v, f = _refined(run_engine, text, f"v.{inst}.{source}", dac, lambda d, n=node: np.asarray(d[n]))
-        stages[name] = pick(name, dac, v, f)
-        fb[source] = stages[name].value
-    # 4: the input stages: one sweep of the shared reference (per-stage trims at 0) serves all four, then
+    # 2: ys
+    text, _, _ = circuit(i_trim, fb)
+    v, f = _refined(run_engine, text, f"v.{inst}.v_trim_ys", design.ys, lambda d: np.asarray(d[f"v({inst}.ys)"]))
+    stages["ys"] = pick("ys", design.ys, v, f)
+    fb["v_trim_ys"] = stages["ys"].value
+    # 3: the "1" of 1 - y^2: with the neuron driven into saturation (its trim DAC SATURATE_Z units of z
+    # beyond its zero), 1 - y^2 must vanish: the vone reference is set where s_one's output crosses 0.
+    # This is a gain calibration of the squaring path (the Gilbert constant drifts with temperature and
+    # mismatch); the "1" becomes the neuron's saturated y^2.
+    text, _, _ = circuit(i_trim + SATURATE_Z * i_per_z, fb)  # either sign saturates y^2 to about 1
+    v, f = _refined(run_engine, text, f"v{VONE_PORT}_f", design.one, lambda d: np.asarray(d[f"v({inst}.one)"]))
+    stages["one"] = pick("one", design.one, v, f)
+    vone = stages["one"].value
+    # 4: dw, with the earlier trims held (neuron back at its zero)
+    text, _, _ = circuit(i_trim, fb)
+    v, f = _refined(run_engine, text, f"v.{inst}.v_trim_dw", design.dw, lambda d: np.asarray(d["v(dw_0_0)"]))
+    stages["dw"] = pick("dw", design.dw, v, f)
+    fb["v_trim_dw"] = stages["dw"].value
+    # 5: the input stages: one sweep of the shared reference (per-stage trims at 0) serves all four, then
     # each is refined where its own s_x output crosses 0
     fb.update({f"dv_trim_x{k}": 0.0 for k in range(1, INPUTS_PER_COPY + 1)})
-    text, _ = circuit(i_trim, fb)
+    text, _, _ = circuit(i_trim, fb)
     source = f"v.{inst}.v_trim_x"
     senses = {k: (lambda d, k=k: np.asarray(d[f"v({inst}.wdrv_{k})"])) for k in range(1, INPUTS_PER_COPY + 1)}
     margin = 2 * design.x.lsb
@@ -344,7 +361,7 @@ def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), c
         stages[f"x{k}"] = pick(f"x{k}", design.x, v, f)
         fb[f"dv_trim_x{k}"] = stages[f"x{k}"].value
     fb["v_trim_x"] = 0.0
-    out = replace(spec, neuron_trim_A=float(i_trim), feedback_overrides=tuple(sorted(fb.items())))
+    out = replace(spec, neuron_trim_A=float(i_trim), feedback_overrides=tuple(sorted(fb.items())), vone_V=float(vone))
     report = {"mode": mode, "cal_temp_C": cal_spec.temp_C, "cal_corner": cal_spec.corner,
               "unit_sigma": sigma,
               "stages": {s.name: {"value": s.value, "code": s.code, "residual": s.residual, "in_range": s.in_range}
@@ -361,5 +378,5 @@ def calibration_summary(reports: list[dict]) -> dict:
         return float(max(vals)) if vals else None
 
     return {"trims_out_of_range": int(sum(len(r["out_of_range"]) for r in reports)),
-            "neuron_residual_y_max": worst("neuron"), "ys_residual_V_max": worst("ys"),
+            "neuron_residual_y_max": worst("neuron"), "ys_residual_V_max": worst("ys"), "one_residual_V_max": worst("one"),
             "dw_residual_V_max": worst("dw"), "x_residual_V_max": worst("x")}

@@ -77,6 +77,10 @@ Y_BUFFER_OVERRIDES = (("v_head_hi", 0.0), ("v_head_lo", 0.0))
 Y_BUFFER_SUBCKT = "ybuf"
 #: Largest |ExtractionSpec.neuron_trim_A| (A): 50 mA (the voltage neuron reads I_read on 1 ohm: 1 mV of offset is 1 mA).
 NEURON_TRIM_MAX_A = 50e-3
+#: Largest ExtractionSpec.vone_V (V): the feedback's vdd.
+VONE_MAX_V = 0.6
+#: The feedback's port of the "1" reference (its source is ``v<port>_f``) and the sense node of 1 - y^2.
+VONE_PORT = "vone"
 
 
 @dataclass(frozen=True)
@@ -102,6 +106,9 @@ class ExtractionSpec:
     # A trim current (A) into the neuron's input node beside I_read: the node's neuron offset trim set by a
     # chip's calibration (cosim.circuit_training.calibration); 0 = none (no source rendered).
     neuron_trim_A: float = 0.0
+    # The feedback's "1" reference (the vone supply, V) as a chip's calibration set it; None = the block's
+    # v_one. Only the source moves: the subtractors' resistors stay those sized for v_one.
+    vone_V: float | None = None
 
     @property
     def conditions(self):
@@ -129,6 +136,8 @@ class ExtractionSpec:
         if not isinstance(self.y_buffer, bool):
             raise InputError(f"must be True or False, got {self.y_buffer!r}", "y_buffer")
         check_real("neuron_trim_A", self.neuron_trim_A, -NEURON_TRIM_MAX_A, NEURON_TRIM_MAX_A)
+        if self.vone_V is not None:
+            check_real("vone_V", self.vone_V, 0.0, VONE_MAX_V)
 
     @property
     def mismatch_model(self):
@@ -330,7 +339,10 @@ def build_netlist(spec: ExtractionSpec, calibration: bool = False) -> tuple[str,
     for block, values, tag in ((neuron, nv, "n"), (feedback, fv, "f")):
         for port in block.port_list(values):
             if port.kind == "supply":
-                lines.append(f"v{port.name}_{tag} {port.name}_{tag} 0 dc {spice_number(values[port.bias_param])}")
+                value = values[port.bias_param]
+                if tag == "f" and port.name == VONE_PORT and spec.vone_V is not None:
+                    value = spec.vone_V  # the node's calibrated "1"
+                lines.append(f"v{port.name}_{tag} {port.name}_{tag} 0 dc {spice_number(value)}")
     lines.append("iread 0 iin dc 0")
     if calibration or spec.neuron_trim_A:
         lines.append("* the node's neuron offset trim: a current into the neuron input beside I_read")
@@ -408,6 +420,8 @@ def cache_key(spec: ExtractionSpec) -> str:
         fields.pop("mismatch_seed"), fields.pop("mismatch"), fields.pop("mismatch_parts")
     if not spec.neuron_trim_A:  # and those made before neuron trims existed
         fields.pop("neuron_trim_A")
+    if spec.vone_V is None:
+        fields.pop("vone_V")
     if not spec.y_buffer:  # and those made before the y buffer existed
         fields.pop("y_buffer")
     else:
