@@ -112,13 +112,16 @@ class TrimDAC:
 
 @dataclass(frozen=True)
 class TrimDesign:
-    """The trim DACs of one output node. Ranges cover the offsets measured at 3 x Pelgrom
-    (docs/hardware_loop.md); the neuron's DAC is per neuron (:func:`design_for`)."""
+    """The trim DACs of one output node. Ranges cover the offsets measured at 1-3 x Pelgrom (wider ones
+    are reported out of range); bits: an LSB small enough that a nominal chip learns as the ideal trims
+    let it (ys and dw at 8 bits, dw's LSB 2.4 mV = 1 % of the bias write's full scale: 69.6 % test at
+    0 x Pelgrom against 81.2 % with ideal trims; ys 10 and dw 12 bits: 79.8 %, docs/hardware_loop.md).
+    The neuron's DAC is per neuron (:func:`design_for`)."""
 
     neuron: TrimDAC = TrimDAC("neuron", 10, -4e-6, 4e-6, "A")
-    ys: TrimDAC = TrimDAC("ys", 8, -0.3, 0.3, "V")
+    ys: TrimDAC = TrimDAC("ys", 10, -0.3, 0.3, "V")
     one: TrimDAC = TrimDAC("one", 10, 0.05, 0.6, "V")
-    dw: TrimDAC = TrimDAC("dw", 8, -0.3, 0.3, "V")
+    dw: TrimDAC = TrimDAC("dw", 12, -0.3, 0.3, "V")
     x: TrimDAC = TrimDAC("x", 12, -0.3, 0.3, "V")
 
     def with_x_bits(self, bits: int) -> "TrimDesign":
