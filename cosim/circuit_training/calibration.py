@@ -120,7 +120,7 @@ class TrimDesign:
 
     neuron: TrimDAC = TrimDAC("neuron", 10, -4e-6, 4e-6, "A")
     ys: TrimDAC = TrimDAC("ys", 10, -0.3, 0.3, "V")
-    one: TrimDAC = TrimDAC("one", 10, 0.05, 0.6, "V")
+    one: TrimDAC = TrimDAC("one", 10, 0.05, 0.55, "V")  # below vdd (0.6 V) with its bits' mismatch
     dw: TrimDAC = TrimDAC("dw", 12, -0.3, 0.3, "V")
     x: TrimDAC = TrimDAC("x", 12, -0.3, 0.3, "V")
 
