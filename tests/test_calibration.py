@@ -306,7 +306,7 @@ def test_report_section_from_a_table_and_without_one():
             "calibration_cost": design.cost(1.0), "circuit_transistors_per_node": 24528, "leaves_out": ["noise"],
             "trim_design": {k: {"bits": getattr(design, k).bits, "lo": getattr(design, k).lo,
                                 "hi": getattr(design, k).hi, "unit": getattr(design, k).unit} for k in
-                            ("neuron", "ys", "dw", "x")}}
+                            ("neuron", "ys", "one", "dw", "x")}}
     sec = report_section({"meta": meta, "rows": [row]})
     (header, rows), = sec.tables
     assert rows[0][:5] == ["temperature", "0.1", "85", "dac", "27"] and rows[0][5] == "6.60 %"

@@ -124,6 +124,10 @@ class TrimDesign:
     dw: TrimDAC = TrimDAC("dw", 12, -0.3, 0.3, "V")
     x: TrimDAC = TrimDAC("x", 12, -0.3, 0.3, "V")
 
+    def stages(self) -> tuple[tuple[str, TrimDAC], ...]:
+        """(name, DAC) of each kind of trim, in the routine's order."""
+        return (("neuron", self.neuron), ("ys", self.ys), ("one", self.one), ("dw", self.dw), ("x", self.x))
+
     def with_x_bits(self, bits: int) -> "TrimDesign":
         """The input stages' DACs with ``bits`` bits (``--x-trim-bits``)."""
         return replace(self, x=replace(self.x, bits=bits))

@@ -33,8 +33,8 @@ WITHIN_POINTS = 3.0
 #: Percentile reported as the low tail of the distribution.
 LOW_PERCENTILE = 10.0
 ASSUMPTIONS = (
-    "one Pelgrom draw per output node's neuron and one per its feedback (bias and every input stage "
-    "share it: the feedback copies of the extraction are one mismatched circuit)",
+    "one Pelgrom draw per output node's neuron and one per its feedback; the extraction's feedback copies "
+    "are that one mismatched circuit, so its 4 input stages (each its own draw) stand for the node's 784",
     "synapse devices identical on every chip (the run's device preset and device seed)",
     "offset trims: the block defaults, solved once on the nominal mismatch-free circuit at 27 C",
 )
@@ -201,7 +201,8 @@ def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=Non
                "extraction_wall_s": ext_s, "extractions_cached": hits, "train_wall_s": res.wall_s,
                "node_seeds": [node_seed(seed, chip, n) for n in range(N_OUT)], **errs}
         log(f"chip {chip}: train {100 * row['final_train_accuracy']:.2f} %, test "
-            f"{100 * row['final_test_accuracy']:.2f} %; extraction {ext_s:.1f} s ({hits}/{N_OUT} cached; "
+            f"{100 * row['final_test_accuracy']:.2f} %; {'calibration and ' if reports else ''}extraction {ext_s:.1f} s "
+            f"({hits}/{N_OUT} extractions cached; "
             f"quadratic fit residual <= {errs['quadratic_fit_max_residual_pct_fs']:.3g} % FS, bias error vs "
             f"analytic <= {errs['bias_max_error_pct_fs']:.3g} % FS), training {res.wall_s:.1f} s")
         return row
@@ -227,8 +228,7 @@ def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=Non
                 base.temp_C if cal_conditions is None else cal_conditions.temp_C),
             "trim_design": None if design is None else {
                 "dacs": {k: {"bits": d.bits, "lo": d.lo, "hi": d.hi, "unit": d.unit, "lsb": d.lsb}
-                         for k, d in (("neuron", design.neuron), ("ys", design.ys), ("dw", design.dw),
-                                      ("x", design.x))},
+                         for k, d in design.stages()},
                 "cost": design.cost(NEURON_TRIM_INPUT_OHM[base.neuron])},
             "distribution": dist, "rows": rows,
             "extraction_wall_s_total": float(sum(r["extraction_wall_s"] for r in rows)),

@@ -159,8 +159,7 @@ def designer_table(data, config, out: Path, n_chips: int = 2, scales=SCALES, tem
                       "pulse": pulse, "neuron": neuron, "w_max": w_max, "n_chips_per_row": n_chips,
                       "ideal_test_accuracy": ideal_test, "trim_design": {
                           k: {"bits": dac.bits, "lo": dac.lo, "hi": dac.hi, "unit": dac.unit, "lsb": dac.lsb}
-                          for k, dac in (("neuron", design.neuron), ("ys", design.ys), ("dw", design.dw),
-                                         ("x", design.x))},
+                          for k, dac in design.stages()},
                       "calibration_cost": cost, "circuit_transistors_per_node": circuit_t,
                       "leaves_out": [
                           "the calibration's one-time energy at power-up (sweeps/SAR cycles) and its time",
@@ -192,7 +191,8 @@ def table_markdown(table: dict) -> str:
              "",
              f"{m['n_chips_per_row']} chips per row; {m['n_train']} training / {m['n_test']} test images, "
              f"{m['epochs']} epochs, {m['pulse']} pulses, {m['neuron']} neuron, w_max {m['w_max']:.6g}; ideal "
-             f"reference {100 * m['ideal_test_accuracy']:.2f} % test. Seed {m['seed']}.",
+             f"reference {100 * m['ideal_test_accuracy']:.2f} % test. Seed {m['seed']}."
+             + (f" Measured by `{m['command']}` in {m['wall_s'] / 60:.0f} min." if m.get("command") else ""),
              "",
              "| sweep | sigma x Pelgrom | T (C) | trims | calibrated at (C) | test median | 10th pct | range | "
              "within 3 pts | bias error (% FS, median) | write at x = 0 (% FS, median) | trims out of range |",
