@@ -313,3 +313,22 @@ def test_report_section_from_a_table_and_without_one():
     assert "Leaves out: noise." in sec.paragraphs and "24,528" in sec.paragraphs[1]
     assert "| temperature | 0.1 | 85 | dac | 27 | 6.60 % |" in table_markdown({"meta": meta, "rows": [row]})
     assert "dwcosim chip-table --mnist DIR" in report_section(None).paragraphs[0]
+
+
+def test_committed_chip_table_matches_the_current_design():
+    """docs/results/chip_table was measured with today's trim design: a change of a DAC (bits, range) or of
+    the cost model must come with a new `dwcosim chip-table` run (its command is in the table)."""
+    import json
+
+    from cosim.circuit_training.calibration import NEURON_TRIM_INPUT_OHM
+    from cosim.paths import chip_table_path
+
+    path = chip_table_path()
+    assert path is not None, "docs/results/chip_table/designer_table.json is missing"
+    table = json.loads(path.read_text())
+    meta = table["meta"]
+    design = design_for(meta["neuron"])
+    assert meta["trim_design"] == {k: {"bits": d.bits, "lo": d.lo, "hi": d.hi, "unit": d.unit, "lsb": d.lsb}
+                                   for k, d in design.stages()}
+    assert meta["calibration_cost"] == design.cost(NEURON_TRIM_INPUT_OHM[meta["neuron"]])
+    assert meta["command"].startswith("dwcosim chip-table ") and len(table["rows"]) == 35

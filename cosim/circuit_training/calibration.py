@@ -1,26 +1,29 @@
-"""A chip's power-up offset calibration: one trim per instance that needs one, found in SPICE.
+"""A chip's power-up calibration: one trim per instance that needs one, found in SPICE.
 
-Each output node of a simulated chip (cosim.circuit_training.chips) has four kinds of trim:
+Each output node of a simulated chip (cosim.circuit_training.chips) has five kinds of trim:
 
 - ``neuron``: a current into the neuron's input beside I_read (``ExtractionSpec.neuron_trim_A``), nulling
   y at I_read = 0. The voltage neuron's gain chain turns its op-amps' offsets into many units of z
   (docs/hardware_loop.md), so the neuron is the instance that needs a trim most;
 - ``ys``, ``dw``: the output references of the feedback's s_y and s_dw (``v_trim_ys``, ``v_trim_dw``);
+- ``one``: a gain stage, the vone reference of the "1" in 1 - y^2 (``ExtractionSpec.vone_V``), set where
+  s_one's output vanishes with the neuron in saturation;
 - ``x1`` .. ``x4``: each input stage's own reference (``dv_trim_x1..4``; the shared ``v_trim_x`` is 0).
 
 The routine runs on the node's own circuits (behavioural.build_netlist(calibration=True): the same
 neuron and feedback, so the same mismatch draws as the extraction) with the column disconnected
-(I_read = 0), the target Y = 0 and every x = 0, in the chain's order: neuron, then ys, then dw, then the
+(I_read = 0), the target Y = 0 and every x = 0, in the chain's order: neuron, ys, one, dw, then the
 four input stages together (they do not interact). For each stage ngspice sweeps the trim source over
-the DAC's range (one DC sweep; the sensed node against the trim value is then known at every code), and
+the DAC's range (DC sweeps, refined at the crossing; the sensed node against the trim value is then
+known at every code), and
 
 - ``ideal`` trims take the exact zero of the sensed node (linear interpolation of the sweep);
 - ``dac`` trims take the code a successive-approximation register finds with an ideal comparator on the
   sensed node, one bit per comparison from the MSB, and the DAC's output at that code, with its bits'
   own Pelgrom mismatch (:class:`TrimDAC`).
 
-The sensed nodes: y = (V(yp) - V(yn)) / y_scale_v; V(ys); V(dw); each s_x output V(wdrv_k), whose zero is
-a zero write at x = 0. Idealisations, named wherever the results are reported (``IDEALISATIONS``).
+The sensed nodes: y = (V(yp) - V(yn)) / y_scale_v; V(ys); V(one); V(dw); each s_x output V(wdrv_k), whose
+zero is a zero write at x = 0. Idealisations, named wherever the results are reported (``IDEALISATIONS``).
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ DAC_SUPPLY_V = 1.2
 #: Transistors per trim DAC besides its unit cells: two switch transistors per bit.
 SWITCHES_PER_BIT = 2
 #: Per node, shared by its trims: one comparator and the SAR register (a D flip-flop per bit, ~24
-#: transistors each) plus a 2-transistor mux switch per sensed node.
+#: transistors each) plus a 2-transistor mux switch per sensed node (one per DAC).
 COMPARATOR_TRANSISTORS = 12
 FLIPFLOP_TRANSISTORS = 24
 IDEALISATIONS = (
@@ -136,7 +139,7 @@ class TrimDesign:
         """Transistors and static power the calibration adds to a chip of ``n_nodes`` x ``n_inputs``."""
         per_node_dacs = [self.neuron, self.ys, self.one, self.dw] + [self.x] * n_inputs
         sar_bits = max(d.bits for d in per_node_dacs)
-        shared = COMPARATOR_TRANSISTORS + FLIPFLOP_TRANSISTORS * sar_bits + 2 * (3 + n_inputs)
+        shared = COMPARATOR_TRANSISTORS + FLIPFLOP_TRANSISTORS * sar_bits + 2 * (len(per_node_dacs))
         per_node = sum(d.transistors for d in per_node_dacs) + shared
         # a voltage DAC draws its full-scale current (hi - lo) / R_DAC through output or dump; the
         # current DAC draws its range
