@@ -260,7 +260,8 @@ def test_designer_grid_and_node_transistors():
 
 @pytest.mark.parametrize("argv,flag", [(["--scales", "0,5"], "--scales"), (["--temps", "27,200"], "--temps"),
                                        (["--trims", "nominal,best"], "--trims"), (["--chips", "0"], "--chips"),
-                                       (["--temp-scale", "-1"], "--temp-scale"), (["--workers", "0"], "--workers")])
+                                       (["--temp-scale", "-1"], "--temp-scale"), (["--workers", "0"], "--workers"),
+                                       (["--temps", "27", "--temp-scale", "0.3"], "--temp-scale")])
 def test_chip_table_refuses_bad_input(argv, flag, capsys, tmp_path):
     from cosim.cli import main
 

@@ -212,7 +212,11 @@ def _cmd_chip_table(args) -> int:
     check_chips(args.chips)
     scales = parse_list(args.scales, "scales", *MISMATCH_SCALE_RANGE)
     temps = parse_list(args.temps, "temps", *TEMP_RANGE_C)
-    temp_scale = check_real("temp_scale", args.temp_scale, *MISMATCH_SCALE_RANGE)
+    if args.temp_scale is not None and all(t == 27.0 for t in temps):
+        raise InputError("is the Pelgrom scale of the temperature sweep: give --temps with a temperature other "
+                         "than 27", "temp_scale")
+    temp_scale = check_real("temp_scale", 0.1 if args.temp_scale is None else args.temp_scale,
+                            *MISMATCH_SCALE_RANGE)
     trims = tuple(check_trims(t.strip()) for t in args.trims.split(",") if t.strip())
     if not trims:
         raise InputError("needs at least one of nominal, none, ideal, dac", "trims")
@@ -409,7 +413,7 @@ def register(subparsers) -> None:
                    help="Pelgrom scales of the mismatch sweep, each 0 .. 3 (default 0,0.1,0.3,1,3)")
     p.add_argument("--temps", default="-40,27,85,125", metavar="C,C,...",
                    help="temperatures of the temperature sweep, each -40 .. 125 C (default -40,27,85,125)")
-    p.add_argument("--temp-scale", type=float, default=0.1, metavar="K",
+    p.add_argument("--temp-scale", type=float, default=None, metavar="K",
                    help="Pelgrom scale of the temperature sweep, 0 .. 3 (default 0.1)")
     p.add_argument("--trims", default="nominal,none,ideal,dac", metavar="MODES",
                    help="trim modes, a comma-separated subset of nominal, none, ideal, dac (default all)")
