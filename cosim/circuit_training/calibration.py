@@ -131,6 +131,10 @@ class TrimDesign:
         """(name, DAC) of each kind of trim, in the routine's order."""
         return (("neuron", self.neuron), ("ys", self.ys), ("one", self.one), ("dw", self.dw), ("x", self.x))
 
+    def as_dict(self) -> dict:
+        """Each kind of trim's DAC as results files state it (bits, range, unit, LSB)."""
+        return {k: {"bits": d.bits, "lo": d.lo, "hi": d.hi, "unit": d.unit, "lsb": d.lsb} for k, d in self.stages()}
+
     def with_x_bits(self, bits: int) -> "TrimDesign":
         """The input stages' DACs with ``bits`` bits (``--x-trim-bits``)."""
         return replace(self, x=replace(self.x, bits=bits))
@@ -202,10 +206,15 @@ def fixed_trims(spec, mode: str):
 
 # ------------------------------------------------------------------------ the routine
 
+def _crossings(f: np.ndarray) -> np.ndarray:
+    """Indices k of the intervals [k, k + 1] over which the sampled ``f`` crosses (or touches) 0."""
+    s = np.sign(f)
+    return np.nonzero(s[:-1] * s[1:] <= 0)[0]
+
+
 def _root(v: np.ndarray, f: np.ndarray) -> tuple[float, bool]:
     """The trim value where the sensed ``f`` crosses 0 (linear interpolation); (value, in range)."""
-    s = np.sign(f)
-    idx = np.nonzero(s[:-1] * s[1:] <= 0)[0]
+    idx = _crossings(f)
     if idx.size == 0:
         return float(v[0] if abs(f[0]) < abs(f[-1]) else v[-1]), False
     i = int(idx[np.argmin(np.abs(f[idx]))])
@@ -263,16 +272,21 @@ def _linear_around(f: np.ndarray, k: int) -> bool:
                 and np.max(np.abs(steps - steps.mean())) <= LINEAR_TOLERANCE * abs(steps.mean()))
 
 
+def _sweep_range(dac: TrimDAC) -> tuple[float, float]:
+    """The first sweep of a stage: the DAC's range and two LSB beyond each end."""
+    margin = 2 * dac.lsb
+    return dac.lo - margin, dac.hi + margin
+
+
 def _refined(engine, text: str, source: str, dac: TrimDAC, sense, coarse=None) -> tuple[np.ndarray, np.ndarray]:
     """The sensed node against the trim, sampled finely where it crosses 0: a sweep over the DAC's range,
     then sweeps across the bracketing interval until the step is a tenth of an LSB (a saturating
     stage, the voltage neuron, turns over within a few LSB of a 20-bit range). ``coarse``: a first
     sweep already run (values, sensed)."""
-    margin = 2 * dac.lsb
-    v, f = coarse if coarse is not None else _dc(engine, text, source, dac.lo - margin, dac.hi + margin, sense)
-    while (v[-1] - v[0]) / (v.size - 1) > dac.lsb / 10:
-        s = np.sign(f)
-        idx = np.nonzero(s[:-1] * s[1:] <= 0)[0]
+    v, f = coarse if coarse is not None else _dc(engine, text, source, *_sweep_range(dac), sense)
+    step = (v[-1] - v[0]) / (v.size - 1)
+    while step > dac.lsb / 10:
+        idx = _crossings(f)
         if idx.size == 0:
             break  # out of range: the ends are what the DAC can do
         k = int(idx[0])
@@ -285,9 +299,7 @@ def _refined(engine, text: str, source: str, dac: TrimDAC, sense, coarse=None) -
         v, f = v[order], f[order]
         if fv.size < 3:
             break
-        # stop refining once this bracket's own step is fine enough
-        if (fv[-1] - fv[0]) / (fv.size - 1) <= dac.lsb / 10:
-            break
+        step = (fv[-1] - fv[0]) / (fv.size - 1)  # this bracket's own step
     return v, f
 
 
@@ -295,7 +307,7 @@ def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), c
                    dac_seed: int = 0) -> tuple[object, dict]:
     """Run node ``spec``'s calibration (mode ideal or dac) at ``cal_conditions`` (default: the spec's own).
     Returns (spec with the trims set, report: per stage value, code, residual, in range)."""
-    from cosim.cosimulation.behavioural import CAL_COPY, CAL_NEURON_TRIM, VONE_PORT, build_netlist
+    from cosim.cosimulation.behavioural import CAL_COPY, CAL_NEURON_TRIM, INPUTS_PER_COPY, VONE_PORT, build_netlist
     from cosim.engines.conditions import AtConditions
 
     if mode not in CALIBRATED_MODES:
@@ -305,8 +317,6 @@ def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), c
     run_engine = AtConditions(engine, cal_spec.conditions)
     rng = np.random.default_rng(np.random.SeedSequence([int(dac_seed), 0xDAC]))
     sigma = unit_sigma(spec.mismatch_model) if spec.mismatch_seed is not None else 0.0
-    from cosim.cosimulation.behavioural import INPUTS_PER_COPY
-
     # every instance has its own DAC, so its own bit weights
     dacs = {"neuron": design.neuron, "ys": design.ys, "one": design.one, "dw": design.dw,
             **{f"x{k}": design.x for k in range(1, INPUTS_PER_COPY + 1)}}
@@ -333,43 +343,39 @@ def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), c
         text, _, _, fv, i_per_z = build_netlist(s, calibration=True)
         return text, fv, i_per_z
 
+    def stage(name: str, dac: TrimDAC, text: str, source: str, sense, coarse=None) -> float:
+        """Sweep ``source`` in ``text``, pick this stage's trim (ideal or SAR code), record it."""
+        v, f = _refined(run_engine, text, source, dac, sense, coarse)
+        stages[name] = pick(name, dac, v, f)
+        return stages[name].value
+
+    def node(name: str):
+        return lambda d: np.asarray(d[name])
+
     # 1: the neuron, feedback trims as given
     text, fv, i_per_z = circuit(0.0, fb)
     ys_v = fv["y_scale_v"]
-    v, f = _refined(run_engine, text, CAL_NEURON_TRIM, design.neuron,
-                    lambda d: (np.asarray(d["v(yp)"]) - np.asarray(d["v(yn)"])) / ys_v)
-    stages["neuron"] = pick("neuron", design.neuron, v, f)
-    i_trim = stages["neuron"].value
+    i_trim = stage("neuron", design.neuron, text, CAL_NEURON_TRIM,
+                   lambda d: (np.asarray(d["v(yp)"]) - np.asarray(d["v(yn)"])) / ys_v)
     # 2: ys
-    text, _, _ = circuit(i_trim, fb)
-    v, f = _refined(run_engine, text, f"v.{inst}.v_trim_ys", design.ys, lambda d: np.asarray(d[f"v({inst}.ys)"]))
-    stages["ys"] = pick("ys", design.ys, v, f)
-    fb["v_trim_ys"] = stages["ys"].value
+    fb["v_trim_ys"] = stage("ys", design.ys, circuit(i_trim, fb)[0], f"v.{inst}.v_trim_ys", node(f"v({inst}.ys)"))
     # 3: the "1" of 1 - y^2: with the neuron driven into saturation (its trim DAC SATURATE_Z units of z
     # beyond its zero), 1 - y^2 must vanish: the vone reference is set where s_one's output crosses 0.
     # This is a gain calibration of the squaring path (the Gilbert constant drifts with temperature and
-    # mismatch); the "1" becomes the neuron's saturated y^2.
-    text, _, _ = circuit(i_trim + SATURATE_Z * i_per_z, fb)  # either sign saturates y^2 to about 1
-    v, f = _refined(run_engine, text, f"v{VONE_PORT}_f", design.one, lambda d: np.asarray(d[f"v({inst}.one)"]))
-    stages["one"] = pick("one", design.one, v, f)
-    vone = stages["one"].value
+    # mismatch); the "1" becomes the neuron's saturated y^2. Either sign saturates y^2 to about 1.
+    vone = stage("one", design.one, circuit(i_trim + SATURATE_Z * i_per_z, fb)[0], f"v{VONE_PORT}_f",
+                 node(f"v({inst}.one)"))
     # 4: dw, with the earlier trims held (neuron back at its zero)
-    text, _, _ = circuit(i_trim, fb)
-    v, f = _refined(run_engine, text, f"v.{inst}.v_trim_dw", design.dw, lambda d: np.asarray(d["v(dw_0_0)"]))
-    stages["dw"] = pick("dw", design.dw, v, f)
-    fb["v_trim_dw"] = stages["dw"].value
+    fb["v_trim_dw"] = stage("dw", design.dw, circuit(i_trim, fb)[0], f"v.{inst}.v_trim_dw", node("v(dw_0_0)"))
     # 5: the input stages: one sweep of the shared reference (per-stage trims at 0) serves all four, then
     # each is refined where its own s_x output crosses 0
     fb.update({f"dv_trim_x{k}": 0.0 for k in range(1, INPUTS_PER_COPY + 1)})
-    text, _, _ = circuit(i_trim, fb)
+    text = circuit(i_trim, fb)[0]
     source = f"v.{inst}.v_trim_x"
-    senses = {k: (lambda d, k=k: np.asarray(d[f"v({inst}.wdrv_{k})"])) for k in range(1, INPUTS_PER_COPY + 1)}
-    margin = 2 * design.x.lsb
-    v0, vec = _dc_vectors(run_engine, text, source, design.x.lo - margin, design.x.hi + margin)
-    for k, sense in senses.items():
-        v, f = _refined(run_engine, text, source, design.x, sense, coarse=(v0, sense(vec)[: v0.size]))
-        stages[f"x{k}"] = pick(f"x{k}", design.x, v, f)
-        fb[f"dv_trim_x{k}"] = stages[f"x{k}"].value
+    v0, vec = _dc_vectors(run_engine, text, source, *_sweep_range(design.x))
+    for k in range(1, INPUTS_PER_COPY + 1):
+        sense = node(f"v({inst}.wdrv_{k})")
+        fb[f"dv_trim_x{k}"] = stage(f"x{k}", design.x, text, source, sense, coarse=(v0, sense(vec)[: v0.size]))
     fb["v_trim_x"] = 0.0
     out = replace(spec, neuron_trim_A=float(i_trim), feedback_overrides=tuple(sorted(fb.items())), vone_V=float(vone))
     report = {"mode": mode, "cal_temp_C": cal_spec.temp_C, "cal_corner": cal_spec.corner,

@@ -63,7 +63,11 @@ def check_chips(n) -> int:
 
 
 def check_workers(n, n_chips: int = CHIPS_RANGE[1]) -> int:
-    """``--workers``: chips at a time, 1 .. 64 (capped at the number of chips)."""
+    """``--workers``: chips at a time, 1 .. 64 (None: the cores), capped at the number of chips."""
+    if n is None:
+        import os
+
+        n = os.cpu_count() or 1
     if isinstance(n, bool) or int(n) != n or not 1 <= int(n) <= 64:
         raise InputError(f"must be an integer in [1, 64], got {n!r}", "workers")
     return min(int(n), int(n_chips))
@@ -227,8 +231,7 @@ def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=Non
             "cal_temp_C": None if trims not in CALIBRATED_MODES else float(
                 base.temp_C if cal_conditions is None else cal_conditions.temp_C),
             "trim_design": None if design is None else {
-                "dacs": {k: {"bits": d.bits, "lo": d.lo, "hi": d.hi, "unit": d.unit, "lsb": d.lsb}
-                         for k, d in design.stages()},
+                "dacs": design.as_dict(),
                 "cost": design.cost(NEURON_TRIM_INPUT_OHM[base.neuron])},
             "distribution": dist, "rows": rows,
             "extraction_wall_s_total": float(sum(r["extraction_wall_s"] for r in rows)),

@@ -21,7 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from circuits.device import PULSE_WIDTHS_S
 from circuits.errors import InputError
+from cosim.circuit_training.calibration import CALIBRATED_MODES
 
 #: Defaults of the sweeps (the issue's: 0 .. 3 x Pelgrom, -40 .. 125 C).
 SCALES = (0.0, 0.1, 0.3, 1.0, 3.0)
@@ -75,7 +77,7 @@ def cells(scales, temps, trims, temp_scale) -> list[dict]:
         out.append({"sweep": "temperature", "mismatch_scale": temp_scale, "temp_C": temp, "trims": "nominal",
                     "cal_temp_C": None})
         for t in trims:
-            if t in ("ideal", "dac"):
+            if t in CALIBRATED_MODES:
                 for cal in (27.0, temp):
                     out.append({"sweep": "temperature", "mismatch_scale": temp_scale, "temp_C": temp, "trims": t,
                                 "cal_temp_C": cal})
@@ -88,8 +90,8 @@ def designer_table(data, config, out: Path, n_chips: int = 2, scales=SCALES, tem
                    log=None, workers: int = 1, command: str = "") -> dict:
     """Run the grid (see the module) and write designer_table.{json,csv,md} under ``out``."""
     from circuits.conditions import Conditions
-    from circuits.device import PULSE_WIDTHS_S, pulse_key
-    from cosim.circuit_training.calibration import CALIBRATED_MODES, NEURON_TRIM_INPUT_OHM, check_trims, design_for
+    from circuits.device import pulse_key
+    from cosim.circuit_training.calibration import NEURON_TRIM_INPUT_OHM, check_trims, design_for
     from cosim.circuit_training.chips import assumptions, check_chips, mismatch_coefficients, train_chips
     from cosim.circuit_training.loop import HardwareSpec, train_hardware
     from cosim.cosimulation.behavioural import ExtractionSpec
@@ -157,9 +159,7 @@ def designer_table(data, config, out: Path, n_chips: int = 2, scales=SCALES, tem
                                                                   if calibrated else ""))
     table = {"meta": {"n_train": data.n_train, "n_test": data.n_test, "epochs": config.epochs, "seed": config.seed,
                       "pulse": pulse, "neuron": neuron, "w_max": w_max, "n_chips_per_row": n_chips,
-                      "ideal_test_accuracy": ideal_test, "trim_design": {
-                          k: {"bits": dac.bits, "lo": dac.lo, "hi": dac.hi, "unit": dac.unit, "lsb": dac.lsb}
-                          for k, dac in design.stages()},
+                      "ideal_test_accuracy": ideal_test, "trim_design": design.as_dict(),
                       "calibration_cost": cost, "circuit_transistors_per_node": circuit_t,
                       "leaves_out": [
                           "the calibration's one-time energy at power-up (sweeps/SAR cycles) and its time",
@@ -212,18 +212,12 @@ def table_markdown(table: dict) -> str:
               + f"; {cost['dacs_per_node']} DACs, {cost['transistors_per_node']:,} transistors against the node's "
               f"own {m['circuit_transistors_per_node']:,} (neuron + 196 feedback copies); static power "
               f"{cost['static_power_per_node_W']:.4g} W per node ({cost['static_power_per_chip_W']:.4g} W per chip), "
-              f"{cost['static_power_per_node_W'] * 1e12 * _pulse_s(m['pulse']):.4g} pJ per node and sample at "
+              f"{cost['static_power_per_node_W'] * 1e12 * PULSE_WIDTHS_S[m['pulse']]:.4g} pJ per node and sample at "
               f"{m['pulse']}. Assumptions: {cost['assumptions']}.",
               "",
               "Leaves out: " + "; ".join(m["leaves_out"]) + ".",
               ""]
     return "\n".join(lines)
-
-
-def _pulse_s(pulse: str) -> float:
-    from circuits.device import PULSE_WIDTHS_S
-
-    return PULSE_WIDTHS_S[pulse]
 
 
 def report_section(table: dict | None):

@@ -458,5 +458,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
 
     names = energy.write_training_energy(out, breakdowns, skipped, summary["train_accuracy"], summary["test_accuracy"],
                                          PAPER_NUMBERS["energy_total_J"])
-    decks = ["calibration_decks/"] if chips is not None and trims in ("ideal", "dac") else []
+    from cosim.circuit_training.calibration import CALIBRATED_MODES, CALIBRATION_DECKS
+
+    decks = [f"{CALIBRATION_DECKS}/"] if chips is not None and trims in CALIBRATED_MODES else []
     return summary, sorted(list(files) + names) + ["ideal/"] + decks

@@ -140,16 +140,12 @@ def _chips_options(args) -> dict:
             raise InputError("sets the input stages' trim DAC resolution: give --trims dac", "x_trim_bits")
         check_int("x_trim_bits", args.x_trim_bits, 1, MAX_BITS)
     workers = 1
-    if args.workers is not None:
+    if args.workers is not None and args.chips is None:
+        raise InputError("sets how many simulated chips run at once: give --chips N", "workers")
+    if args.chips is not None:
         from cosim.circuit_training.chips import check_workers
 
-        if args.chips is None:
-            raise InputError("sets how many simulated chips run at once: give --chips N", "workers")
-        workers = check_workers(args.workers, args.chips)
-    elif args.chips is not None:
-        import os
-
-        workers = min(os.cpu_count() or 1, args.chips)
+        workers = check_workers(args.workers, args.chips)  # None: the cores
     return {"chips": args.chips, "mismatch_scale": 1.0 if args.mismatch_scale is None else args.mismatch_scale,
             "mismatch_parts": parts, "trims": trims, "cal_temp_C": args.cal_temp, "x_trim_bits": args.x_trim_bits,
             "chip_workers": workers}
@@ -200,8 +196,6 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_chip_table(args) -> int:
-    import os
-
     from circuits.validate import check_real
     from cosim.circuit_training.calibration import check_trims
     from cosim.circuit_training.chips import MISMATCH_SCALE_RANGE, check_chips, check_workers
@@ -222,7 +216,7 @@ def _cmd_chip_table(args) -> int:
         raise InputError("needs at least one of nominal, none, ideal, dac", "trims")
     if args.w_max is not None:
         check_real("w_max", args.w_max, 0.0, lo_open=True)
-    workers = check_workers(args.workers if args.workers is not None else (os.cpu_count() or 1), args.chips)
+    workers = check_workers(args.workers, args.chips)  # None: the cores
     data = _dataset(args)
     _log(args, f"chip-table: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs; {args.chips} chips per row")
