@@ -25,6 +25,7 @@ from cosim.cosimulation import harness
 from cosim.cosimulation.read_path import (C_CELL_F, N_ROWS, ReadPath, build_read_path, column_conductance_per_sample,
                                           noise_density_A2_per_Hz, noise_waveform)
 from cosim.cosimulation.waveform import compare, unsettled_samples
+from cosim.engines.errors import ConvergenceError
 from cosim.training.streams import load_golden, slice_stream
 
 
@@ -373,3 +374,34 @@ def test_leaves_out_names_what_the_noise_model_omits():
     high = ReadPath("norton", v_source_V=0.3, noise=True, front_end="virtual_ground").idealisations("current")
     shot = next(x for x in high if x.startswith("no tunnel shot noise"))
     assert "above 2kT/q = 51.7 mV" in shot and "optimistic" in shot
+
+
+class _FailsFirst:
+    """An engine whose first transient stops without converging; later runs go to ``inner``."""
+
+    def __init__(self, inner, failures: int = 1):
+        self.inner, self.failures, self.circuits = inner, failures, []
+
+    def run(self, circuit, analyses, timeout_s=120.0, **kwargs):
+        self.circuits.append(circuit)
+        if len(self.circuits) <= self.failures:
+            raise ConvergenceError("simulation did not converge (timestep too small): time = 4.992e-08")
+        return self.inner.run(circuit, analyses, timeout_s=timeout_s, **kwargs)
+
+
+def test_a_transient_that_does_not_converge_is_retried_with_gear_and_says_so(golden, shared_engine, tmp_path):
+    config = harness.CosimConfig(neuron="current", stop=4)
+    window = slice_stream(golden, 0, 4)
+    plain = harness.run(config, shared_engine, stream=window)
+    assert plain.solver == {"method": "trap", "retried": False}
+    engine = _FailsFirst(shared_engine)
+    res = harness.run(config, engine, stream=window)
+    assert len(engine.circuits) == 2 and ".options method=gear maxord=2" in engine.circuits[1]
+    assert ".options method" not in engine.circuits[0]
+    assert res.solver["retried"] and res.solver["method"] == "gear" and "4.992e-08" in res.solver["first_run"]
+    # Gear's result is a result of the same circuit: close to trapezoidal's, and not the same numbers
+    assert res.metrics["i_write"]["nrmse"] == pytest.approx(plain.metrics["i_write"]["nrmse"], abs=0.02)
+    paths = harness.write_outputs(res, tmp_path)
+    assert json.loads(paths[0].read_text())["solver"]["method"] == "gear"
+    with pytest.raises(ConvergenceError, match="and again with .options method=gear"):
+        harness.run(config, _FailsFirst(shared_engine, failures=2), stream=window)

@@ -78,3 +78,24 @@ def test_assert_waveform_close_passes_and_reports_worst_samples():
     assert "i_write" in text and "NRMSE" in text and "sample    17" in text
     with pytest.raises(ValueError):
         assert_waveform_close(a, a)
+
+
+def test_filesource_data_ends_beyond_the_last_corner_with_the_last_values(tmp_path):
+    """ngspice's filesource marks itself at the end once the transient reaches the file's last time
+    and then outputs the last value at any earlier time a rejected step goes back to: the file holds
+    one more line, at twice the last time, so that the runs (which stop at the last corner) never
+    reach its end."""
+    from cosim.cosimulation.stimulus import filesource_vector_card
+
+    stream = HeldStream(VALUES, T, 50e-12)
+    filesource_card("iin", "0", "a", stream, "i", tmp_path / "i.txt")
+    rows = np.loadtxt(tmp_path / "i.txt")
+    times, values = stream.corners()
+    np.testing.assert_allclose(rows[:-1, 0], times, rtol=1e-11)  # written with 12 digits
+    np.testing.assert_allclose(rows[:-1, 1], values, rtol=1e-11)
+    assert rows[-1, 0] == pytest.approx(2 * stream.duration_s) and rows[-1, 1] == values[-1]
+    other = HeldStream(-VALUES, T, 50e-12)
+    filesource_vector_card("vx", ["x1", "x2"], [stream, other], tmp_path / "x.txt")
+    rows = np.loadtxt(tmp_path / "x.txt")
+    assert rows.shape == (len(times) + 1, 3)
+    assert rows[-1].tolist() == pytest.approx([2 * stream.duration_s, VALUES[-1], -VALUES[-1]])

@@ -128,6 +128,8 @@ def _cmd_cosim(args) -> int:
             from cosim.cosimulation.energy import summary_line
 
             print(f"  {summary_line(data['energy'])}; leaves out: {'; '.join(data['energy']['leaves_out'])}")
+        if result.solver.get("retried"):
+            print(f"  solver: {result.solver['note']} ({result.solver.get('first_run', '')})")
         print(f"  wall {result.wall_s:.2f} s (ngspice {result.ngspice_s:.2f} s); wrote " + ", ".join(map(str, paths))
               + f"; the {len(engine.decks)} simulated decks in {out / 'netlists'} (ngspice -b -r NAME.raw NAME.cir)")
     return _require(args, nrmse, config)

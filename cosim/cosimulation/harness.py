@@ -403,6 +403,34 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
     return "\n".join(lines) + "\n", [tran], read.notes, _Built(sources, [f"vm_{w}" for w in writes], read_node)
 
 
+#: The transient's integration: ngspice's default (trapezoidal), and the retry after a run that
+#: stopped without converging (Gear's method of order 2 damps the numerical ringing trapezoidal
+#: integration can sustain at a sharp edge; the retry is recorded in results.json "solver").
+SOLVER_DEFAULT = {"method": "trap", "retried": False}
+SOLVER_RETRY_OPTIONS = {"method": "gear", "maxord": 2}
+
+
+def run_transient(engine, circuit: str, analyses: list, timeout_s: float, progress=None) -> tuple[dict, dict]:
+    """``engine.run`` of the co-simulation's transient; if it stops without converging, one retry
+    with :data:`SOLVER_RETRY_OPTIONS`. Returns the result and how it was integrated (the retry
+    names the first run's failure); a retry that fails too raises both failures."""
+    from cosim.engines.errors import ConvergenceError
+
+    try:
+        return engine.run(circuit, analyses, timeout_s=timeout_s), dict(SOLVER_DEFAULT)
+    except ConvergenceError as first:
+        options = " ".join(f"{k}={v}" for k, v in SOLVER_RETRY_OPTIONS.items())
+        if progress:
+            progress(f"the transient did not converge with trapezoidal integration; retrying with {options}")
+        try:
+            result = engine.run(circuit.rstrip("\n") + f"\n.options {options}\n", analyses, timeout_s=timeout_s)
+        except ConvergenceError as second:
+            raise ConvergenceError(f"{first}\n  and again with .options {options}:\n{second}") from second
+        return result, {**SOLVER_RETRY_OPTIONS, "retried": True,
+                        "first_run": str(first).splitlines()[0][:300],
+                        "note": "trapezoidal integration did not converge; these results are Gear's"}
+
+
 #: A sample counts as settled when its write current stayed within 1 % of full scale (the
 #: analytic range) of its end-of-sample value for at least this fraction of the sample period
 #: before it was read, and moved towards the sample's own analytic value (waveform.unsettled_samples).
@@ -441,6 +469,7 @@ class CosimResult:
     ngspice_s: float
     read_path: dict = field(default_factory=dict)  # what the read path was built with (G_col, noise, ...)
     energy: dict = field(default_factory=dict)  # energy.summary (per-sample terms are in samples)
+    solver: dict = field(default_factory=lambda: dict(SOLVER_DEFAULT))  # run_transient: how it integrated
 
     def to_dataframe(self):
         """samples.csv as a pandas DataFrame indexed by iteration (units: the column names' suffix,
@@ -473,7 +502,7 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
         if progress:
             progress(f"simulating {len(stream['I_read_A'])} samples of {config.pulse} ({source}; "
                      f"read path {config.read.label()})")
-        result = engine.run(circuit, analyses, timeout_s=timeout_s)
+        result, solver = run_transient(engine, circuit, analyses, timeout_s, progress)
     t = result["time"]
     T = config.t_sample_s
     held = HeldStream(np.asarray(stream["I_read_A"], float), T, config.edge_fraction * T)
@@ -513,7 +542,7 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
     return CosimResult(config=config, source=source, stream=stream, samples=samples, metrics=metrics,
                        waveforms=waveforms, neuron_values=nv, feedback_values=fv,
                        wall_s=time.perf_counter() - start, ngspice_s=result.elapsed_s, read_path=notes,
-                       energy=energy_data)
+                       energy=energy_data, solver=solver)
 
 
 def _energy_blocks(config: CosimConfig) -> dict:
@@ -551,6 +580,7 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     if chunk < 2:
         raise InputError(f"must be at least 2 samples, got {chunk}", "chunk")
     samples: list[dict] = []
+    retried: list[dict] = []  # windows whose transient needed the solver retry (run_transient)
     ngspice_s, t0 = 0.0, time.perf_counter()
     partial = csv_path.with_name(f".{csv_path.name}.partial")
     partial.parent.mkdir(parents=True, exist_ok=True)
@@ -563,6 +593,9 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
                                  "stop": int(window["iteration"][-1]) + 1})
             res = run(sub, engine, stream=window, data_dir=data_dir)
             ngspice_s += res.ngspice_s
+            if res.solver["retried"]:
+                retried.append({"window": [int(window["iteration"][0]), int(window["iteration"][-1]) + 1],
+                                "first_run": res.solver["first_run"]})
             fresh = res.samples[a - lo:]
             if writer is None:
                 writer = csv.DictWriter(fh, fieldnames=list(fresh[0]))
@@ -586,7 +619,11 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     return CosimResult(config=config, source="", stream=stream, samples=samples, metrics=metrics,
                        waveforms={"time_s": times, "y": y_c, "i_write_A": i_c},
                        neuron_values=nv, feedback_values=fv, wall_s=time.perf_counter() - t0,
-                       ngspice_s=ngspice_s, energy=energy)
+                       ngspice_s=ngspice_s, energy=energy,
+                       solver={**SOLVER_DEFAULT, "retried": bool(retried), "retried_windows": retried,
+                               **({"note": f"{len(retried)} windows were integrated with "
+                                           f"{SOLVER_RETRY_OPTIONS} after trapezoidal integration did not "
+                                           "converge"} if retried else {})})
 
 
 #: Noise seeds a noisy read path is run with by default: the NRMSE is reported as mean and spread.
@@ -716,6 +753,7 @@ def results_dict(res: CosimResult, over_seeds: dict | None = None) -> dict:
                       "noise": c.read.noise, **res.read_path, "leaves_out": c.read.idealisations(c.neuron)},
         "headline": headline(res, over_seeds),
         "metrics": res.metrics, "samples": res.samples, "wall_time_s": res.wall_s, "ngspice_time_s": res.ngspice_s,
+        "solver": res.solver,
     }
     if res.energy:
         data["energy"] = res.energy

@@ -84,6 +84,19 @@ def pwl_card(element: str, node_p: str, node_n: str, stream: HeldStream, kind: s
     return "\n".join(lines)
 
 
+def _write_filesource_data(data_file: Path, times: np.ndarray, channels: list[np.ndarray]) -> None:
+    """A filesource's data file: the corners, then one more line holding the last values at twice
+    the last time. Why: ngspice's filesource marks itself at the end when the transient first
+    reaches the file's last time, and keeps that mark when a rejected step takes the time back
+    and the file is rewound, so it then outputs the last value at earlier times (a jump that ended
+    a run with "timestep too small" near its end). The tail keeps the end of the file beyond any
+    time the transient reaches (the runs stop at the last corner); it changes no value before it."""
+    times = np.asarray(times, float)
+    t_tail = 2.0 * times[-1] if times[-1] > 0 else 1.0
+    rows = np.column_stack([times, *channels])
+    np.savetxt(data_file, np.vstack([rows, np.concatenate(([t_tail], rows[-1, 1:]))]), fmt="%.12e")
+
+
 def filesource_card(element: str, node_p: str, node_n: str, stream: HeldStream, kind: str,
                     data_file: Path) -> str:
     """An XSPICE filesource driving ``node_n`` from ``node_p`` (``kind`` 'v' or 'i');
@@ -95,7 +108,7 @@ def filesource_card(element: str, node_p: str, node_n: str, stream: HeldStream, 
     times, values = stream.corners()
     data_file = Path(data_file).resolve()
     path = spice_path(str(data_file), "filesource data file")
-    np.savetxt(data_file, np.column_stack([times, values]), fmt="%.12e")
+    _write_filesource_data(data_file, times, [values])
     port = "%vd" if kind == "v" else "%id"
     meter = ""
     if kind == "v" and name[0] == "v":
@@ -176,7 +189,7 @@ def filesource_vector_card(element: str, nodes: list[str], streams: list[HeldStr
     name = spice_identifier(element, "source name")
     data_file = Path(data_file).resolve()
     path = spice_path(str(data_file), "filesource data file")
-    np.savetxt(data_file, np.column_stack(columns), fmt="%.12e")
+    _write_filesource_data(data_file, columns[0], columns[1:])
     ports = " ".join(f"{spice_node(n)} 0" for n in nodes)
     zeros, ones = " ".join("0" for _ in nodes), " ".join("1" for _ in nodes)
     return "\n".join([f"a{name} %vd([{ports}]) {name}_src",
