@@ -5,8 +5,10 @@
 Target (issue 17): N = 20 chips within 10x one chip's time. Measured side by side in this run:
 
 1. inner loop: cosim.circuit_training.chips.train_chips for 1 chip (1 worker) and for N chips
-   (``--workers``, default the cores: each thread its own ngspice; numba's epoch kernels release the
-   GIL), every node's extracted model read from the cache (warmed first, untimed, and reported);
+   (``--workers``, default the cores: each thread its own ngspice, then a batch of chips trained side
+   by side in one kernel pass, loop.train_hardware_batch; numba's kernels release the GIL), every
+   node's extracted model read from the cache (warmed first, untimed, and reported); and, as the
+   baseline, the N chips trained one by one in the same threads (the previous way);
 2. the whole command as a user runs it: ``dwcosim train --hardware circuits --no-table --chips K``
    for K = 1 and K = N (ideal reference, the nominal circuits run, the chips, energy, files).
 
@@ -40,7 +42,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from cosim.circuit_training.chips import train_chips
-    from cosim.circuit_training.loop import HardwareSpec, train_hardware
+    from cosim.circuit_training.loop import HardwareSpec, train_hardware, train_hardware_batch
     from cosim.cosimulation.behavioural import ExtractionSpec
     from cosim.devices.synapse import get_preset
     from cosim.training.mnist import load_dataset
@@ -51,12 +53,16 @@ def main() -> None:
     paper = get_preset("paper")
     base = ExtractionSpec(w_max=W_MAX)
 
-    def runner(epochs):
+    def runner(epochs, batched=True):
         cfg = TrainConfig(epochs=epochs)
 
-        def run(models):
-            return train_hardware(data.x_train, data.y_train, data.x_test, data.y_test, cfg,
-                                  HardwareSpec("chip", models, paper), W_MAX, inputs=inputs)
+        def run(chips):
+            specs = [HardwareSpec("chip", models, paper) for models in chips]
+            if batched:
+                return train_hardware_batch(data.x_train, data.y_train, data.x_test, data.y_test, cfg, specs, W_MAX,
+                                            inputs=inputs)
+            return [train_hardware(data.x_train, data.y_train, data.x_test, data.y_test, cfg, s, W_MAX,
+                                   inputs=inputs) for s in specs]
         return run
 
     # warm the cache (extractions) and the numba kernels: one epoch per chip, untimed in the ratio
@@ -73,12 +79,22 @@ def main() -> None:
     t = time.perf_counter()
     many = train_chips(args.chips, 0, base, runner(args.epochs), 0.9, mismatch_scale=SCALE, workers=args.workers)
     t_many = time.perf_counter() - t
+    t = time.perf_counter()
+    apart = train_chips(args.chips, 0, base, runner(args.epochs, batched=False), 0.9, mismatch_scale=SCALE,
+                        workers=args.workers)
+    t_apart = time.perf_counter() - t
     same = one["rows"][0]["final_test_accuracy"] == many["rows"][0]["final_test_accuracy"]
+    same_all = [r["final_test_accuracy"] for r in many["rows"]] == [r["final_test_accuracy"] for r in apart["rows"]]
     out = {"chips": args.chips, "epochs": args.epochs, "workers": args.workers, "cores": os.cpu_count(),
            "inner_one_chip_s": t_one, "inner_n_chips_s": t_many, "inner_ratio": t_many / t_one,
-           "per_chip_train_s": one["rows"][0]["train_wall_s"], "chip0_identical": same}
-    print(f"inner: 1 chip {t_one:.1f} s, {args.chips} chips ({args.workers} workers) {t_many:.1f} s: "
-          f"ratio {t_many / t_one:.2f} (target <= 10); chip 0 identical in both: {same}", flush=True)
+           "inner_n_chips_one_by_one_s": t_apart, "batching_speedup": t_apart / t_many,
+           "train_batches": many["train_batches"], "per_chip_train_s": one["rows"][0]["train_wall_s"],
+           "chip0_identical": same, "batched_equals_one_by_one": same_all}
+    print(f"inner: 1 chip {t_one:.1f} s, {args.chips} chips ({args.workers} workers, batches "
+          f"{many['train_batches']}) {t_many:.1f} s: ratio {t_many / t_one:.2f} (target <= 10); chip 0 identical "
+          f"in both: {same}", flush=True)
+    print(f"baseline: {args.chips} chips one by one ({args.workers} workers) {t_apart:.1f} s: ratio "
+          f"{t_apart / t_one:.2f}; batching {t_apart / t_many:.2f}x faster; same accuracies: {same_all}", flush=True)
 
     if not args.no_whole:
         with tempfile.TemporaryDirectory() as tmp:

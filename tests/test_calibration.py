@@ -202,7 +202,7 @@ def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngs
     import json
 
     from cosim.circuit_training.chips import chips_csv, train_chips
-    from cosim.circuit_training.loop import HardwareSpec, train_hardware
+    from cosim.circuit_training.loop import HardwareSpec, train_hardware_batch
     from cosim.devices.synapse import get_preset
     from cosim.training.reference import TrainConfig
     from tests.test_hardware_loop import _data
@@ -210,8 +210,9 @@ def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngs
     x, y, xt, yt = _data(n_train=60, n_test=30)
     cfg = TrainConfig(epochs=1)
 
-    def run(models):
-        return train_hardware(x, y, xt, yt, cfg, HardwareSpec("chip", models, get_preset("paper")), W_MAX)
+    def run(chips):
+        return train_hardware_batch(x, y, xt, yt, cfg, [HardwareSpec("chip", m, get_preset("paper")) for m in chips],
+                                    W_MAX)
 
     out = {}
     for workers in (1, 2):

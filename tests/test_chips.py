@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from cosim.circuit_training.chips import check_chips, distribution, mismatch_coefficients, node_seed, train_chips
-from cosim.circuit_training.loop import HardwareSpec, node_tables, train_hardware
+from cosim.circuit_training.loop import HardwareSpec, batchable, node_tables, train_hardware, train_hardware_batch
 from cosim.cosimulation.behavioural import ExtractionSpec, cache_path, load_or_extract
 from cosim.devices.synapse import get_preset
 from cosim.training.reference import TrainConfig
@@ -36,6 +38,37 @@ def test_per_node_tables_reach_the_kernel():
     assert not np.array_equal(one.weights, other.weights)
     T = node_tables(nodes, "0.5ns")[2]
     assert T.shape == (10, toy.z.size, 2, 4) and not np.array_equal(T[0], T[1])
+
+
+def test_networks_trained_side_by_side_equal_their_lone_runs_bit_for_bit():
+    """train_hardware_batch stacks the chips' columns in one kernel pass: each chip's weights,
+    accuracies, dw^2 sums, clip counts and weight range are exactly its lone run's."""
+    x, y, xt, yt = _data()
+    cfg = TrainConfig(epochs=3)
+    paper = get_preset("paper")
+    chips = [tuple(_toy_circuits(offset=1e-3 * (c + 1) * (n % 3 - 1), gain_err=0.02 * c) for n in range(10))
+             for c in range(3)]
+    specs = [HardwareSpec(f"chip {c}", models, paper) for c, models in enumerate(chips)]
+    assert batchable(specs[0])
+    together = train_hardware_batch(x, y, xt, yt, cfg, specs, 1.0)
+    alone = [train_hardware(x, y, xt, yt, cfg, s, 1.0) for s in specs]
+    assert len({r.test_accuracy[-1] for r in alone}) > 1 or not np.array_equal(alone[0].weights, alone[1].weights)
+    for a, t in zip(alone, together):
+        assert np.array_equal(a.weights, t.weights)
+        assert a.train_accuracy == t.train_accuracy and a.test_accuracy == t.test_accuracy
+        assert np.array_equal(a.sumsq_dw_per_epoch, t.sumsq_dw_per_epoch)
+        assert np.array_equal(a.sumsq_dw_per_synapse, t.sumsq_dw_per_synapse)
+        assert np.array_equal(a.clipped_per_epoch, t.clipped_per_epoch)
+        assert a.w_range_run == t.w_range_run and a.label == t.label
+        np.testing.assert_allclose(a.read_sum_x2_w_per_epoch, t.read_sum_x2_w_per_epoch, rtol=1e-12)
+    assert sum(int(r.clipped_per_epoch.sum()) for r in alone) > 0  # the edges are exercised
+    # read noise would share one generator between the chips: those are trained one by one
+    noisy = dataclasses.replace(paper, read_noise_rel=0.01)
+    assert not batchable(HardwareSpec("n", chips[0], noisy))
+    one_by_one = train_hardware_batch(x, y, xt, yt, TrainConfig(epochs=1), [HardwareSpec("n", m, noisy) for m in chips[:2]],
+                                      1.0)
+    assert one_by_one[1].weights.tolist() == train_hardware(x, y, xt, yt, TrainConfig(epochs=1),
+                                                            HardwareSpec("n", chips[1], noisy), 1.0).weights.tolist()
 
 
 def test_distribution_counts():
@@ -81,7 +114,7 @@ def test_a_chip_without_mismatch_trains_as_the_nominal_run(ngspice_available, tm
         return train_hardware(x, y, xt, yt, cfg, HardwareSpec("chip", models, paper), W_MAX)
 
     ref = run(nominal)
-    zero = train_chips(1, 0, ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49), run,
+    zero = train_chips(1, 0, ExtractionSpec(w_max=W_MAX, z_max=12.0, n_z=49), lambda chips: [run(m) for m in chips],
                        ref.test_accuracy[-1], cache=tmp_path, mismatch_scale=0.0)
     row = zero["rows"][0]
     assert row["final_test_accuracy"] == ref.test_accuracy[-1]

@@ -160,15 +160,30 @@ def assumptions(trims: str, cal_conditions=None, base=None) -> list[str]:
     return lines
 
 
-def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=None, log=None,
+#: Most chips trained side by side in one kernel pass (memory: the lazy kernel's range tables are
+#: about 2 x 14 x (samples + 1) x 10 doubles per chip, 11 MB per chip at 5,000 samples).
+MAX_BATCH_CHIPS = 16
+
+
+def batches(n_chips: int, workers: int, max_batch: int = MAX_BATCH_CHIPS) -> list[list[int]]:
+    """The chips' indices in contiguous batches: at least one per worker, none above ``max_batch``,
+    sizes as equal as possible."""
+    count = max(min(workers, n_chips), -(-n_chips // max_batch))
+    edges = np.linspace(0, n_chips, count + 1).round().astype(int)
+    return [list(range(a, b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def train_chips(n_chips: int, seed: int, base, run_batch, ideal_test: float, cache=None, log=None,
                 mismatch_scale: float | None = 1.0, trims: str = "nominal", design=None,
                 cal_conditions=None, deck_dir=None, command: str = "", workers: int = 1) -> dict:
-    """Train ``n_chips`` chips: ``run(models)`` trains with one CircuitModel per node and returns a
-    HardwareResult. ``mismatch_scale``: the Pelgrom coefficients times this (None: ``base.mismatch`` as
-    given). ``trims``, ``design``, ``cal_conditions``: the offset trims (chip_models); ``deck_dir``: where
-    chip 0's node 0 calibration sweeps are saved as ngspice decks (``command`` names the run in their
-    headers). ``workers``: chips simulated and trained at once (threads). Returns the chips section of
-    train.json (rows, distribution, costs)."""
+    """Train ``n_chips`` chips: ``run_batch([models, ...])`` trains one network per chip (``models``:
+    one CircuitModel per node) and returns their HardwareResults (loop.train_hardware_batch trains
+    them side by side in one pass). ``mismatch_scale``: the Pelgrom coefficients times this (None:
+    ``base.mismatch`` as given). ``trims``, ``design``, ``cal_conditions``: the offset trims
+    (chip_models); ``deck_dir``: where chip 0's node 0 calibration sweeps are saved as ngspice decks
+    (``command`` names the run in their headers). ``workers``: threads; each simulates chips (its own
+    ngspice), then trains a batch of them (numba's kernels release the GIL). Returns the chips
+    section of train.json (rows, distribution, costs)."""
     from cosim.circuit_training.calibration import (CALIBRATED_MODES, NEURON_TRIM_INPUT_OHM,
                                                     calibration_summary, check_trims, design_for)
     from cosim.engines import SharedEngine
@@ -182,11 +197,9 @@ def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=Non
         base = replace(base, mismatch=mismatch_coefficients(mismatch_scale))
     log = log or (lambda msg: None)
     workers = check_workers(workers, n_chips)
-    # one engine per thread when chips run at once (each thread's own ngspice; numba's kernels release
-    # the GIL, so the chips' training runs in parallel too)
     engine = SharedEngine() if workers == 1 else ThreadLocalEngine("shared")
 
-    def one_chip(chip: int) -> dict:
+    def simulate(chip: int) -> tuple:
         recorder = None
         if deck_dir is not None and chip == 0 and trims in CALIBRATED_MODES:
             from cosim.engines.recorder import DeckRecorder
@@ -194,34 +207,43 @@ def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=Non
             recorder = DeckRecorder(engine, deck_dir, command)
         models, hits, ext_s, reports = chip_models(base, chip, seed, cache, engine, trims, design,
                                                    cal_conditions, recorder)
-        res = run(tuple(models))
+        log(f"chip {chip}: {'calibration and ' if reports else ''}extraction {ext_s:.1f} s "
+            f"({hits}/{N_OUT} extractions cached)")
+        return models, hits, ext_s, reports
+
+    def train(batch: list[int]) -> list:
+        return run_batch([tuple(simulated[c][0]) for c in batch])
+
+    def mapped(fn, items):
+        if workers == 1:
+            return [fn(item) for item in items]
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="chip") as pool:
+            return list(pool.map(fn, items))
+
+    start = time.perf_counter()
+    try:
+        simulated = mapped(simulate, range(n_chips))
+    finally:
+        engine.close()
+    groups = batches(n_chips, workers)
+    trained = [res for group in mapped(train, groups) for res in group]
+    rows = []
+    for chip, ((models, hits, ext_s, reports), res) in enumerate(zip(simulated, trained)):
         errs = extraction_errors(models)
         if reports:
             errs.update(calibration_summary(reports))
             errs["calibration"] = reports
-        row = {"chip": chip, "final_train_accuracy": float(res.train_accuracy[-1]),
-               "final_test_accuracy": float(res.test_accuracy[-1]),
-               "best_test_accuracy": float(np.nanmax(res.test_accuracy)),
-               "extraction_wall_s": ext_s, "extractions_cached": hits, "train_wall_s": res.wall_s,
-               "node_seeds": [node_seed(seed, chip, n) for n in range(N_OUT)], **errs}
-        log(f"chip {chip}: train {100 * row['final_train_accuracy']:.2f} %, test "
-            f"{100 * row['final_test_accuracy']:.2f} %; {'calibration and ' if reports else ''}extraction {ext_s:.1f} s "
-            f"({hits}/{N_OUT} extractions cached; "
-            f"quadratic fit residual <= {errs['quadratic_fit_max_residual_pct_fs']:.3g} % FS, bias error vs "
-            f"analytic <= {errs['bias_max_error_pct_fs']:.3g} % FS), training {res.wall_s:.1f} s")
-        return row
-
-    start = time.perf_counter()
-    try:
-        if workers == 1:
-            rows = [one_chip(chip) for chip in range(n_chips)]
-        else:
-            from concurrent.futures import ThreadPoolExecutor
-
-            with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="chip") as pool:
-                rows = list(pool.map(one_chip, range(n_chips)))
-    finally:
-        engine.close()
+        rows.append({"chip": chip, "final_train_accuracy": float(res.train_accuracy[-1]),
+                     "final_test_accuracy": float(res.test_accuracy[-1]),
+                     "best_test_accuracy": float(np.nanmax(res.test_accuracy)),
+                     "extraction_wall_s": ext_s, "extractions_cached": hits, "train_wall_s": res.wall_s,
+                     "node_seeds": [node_seed(seed, chip, n) for n in range(N_OUT)], **errs})
+        log(f"chip {chip}: train {100 * rows[-1]['final_train_accuracy']:.2f} %, test "
+            f"{100 * rows[-1]['final_test_accuracy']:.2f} %; quadratic fit residual <= "
+            f"{errs['quadratic_fit_max_residual_pct_fs']:.3g} % FS, bias error vs analytic <= "
+            f"{errs['bias_max_error_pct_fs']:.3g} % FS; training {res.wall_s:.1f} s (its share of its batch)")
     wall_s = time.perf_counter() - start
     dist = distribution([r["final_test_accuracy"] for r in rows], ideal_test)
     return {"seed": int(seed), "mismatch": dict(base.mismatch_model.as_dict()),
@@ -236,6 +258,7 @@ def train_chips(n_chips: int, seed: int, base, run, ideal_test: float, cache=Non
             "distribution": dist, "rows": rows,
             "extraction_wall_s_total": float(sum(r["extraction_wall_s"] for r in rows)),
             "train_wall_s_total": float(sum(r["train_wall_s"] for r in rows)),
+            "train_batches": [len(g) for g in groups],
             "workers": workers, "wall_s": wall_s}
 
 

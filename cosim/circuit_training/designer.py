@@ -93,7 +93,7 @@ def designer_table(data, config, out: Path, n_chips: int = 2, scales=SCALES, tem
     from circuits.device import pulse_key
     from cosim.circuit_training.calibration import NEURON_TRIM_INPUT_OHM, check_trims, design_for
     from cosim.circuit_training.chips import assumptions, check_chips, mismatch_coefficients, train_chips
-    from cosim.circuit_training.loop import HardwareSpec, train_hardware
+    from cosim.circuit_training.loop import HardwareSpec, train_hardware_batch
     from cosim.cosimulation.behavioural import ExtractionSpec
     from cosim.devices.synapse import get_preset
     from cosim.output.files import atomic_write_bytes, to_json
@@ -118,9 +118,10 @@ def designer_table(data, config, out: Path, n_chips: int = 2, scales=SCALES, tem
     inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
     paper = get_preset("paper")
 
-    def run(models):
-        return train_hardware(data.x_train, data.y_train, data.x_test, data.y_test, config,
-                              HardwareSpec("chip", models, paper, pulse), w_max, inputs=inputs)
+    def run(chips):
+        return train_hardware_batch(data.x_train, data.y_train, data.x_test, data.y_test, config,
+                                    [HardwareSpec("chip", models, paper, pulse) for models in chips], w_max,
+                                    inputs=inputs)
 
     base = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse)
     circuit_t = node_transistors(base)

@@ -177,17 +177,16 @@ def _range_min(MN, lg, L, R, n):
 
 
 @njit_cached(nogil=True, inline="always")
-def _catch_up(W, LO, HI, ESYN, m, a, b, C0, P, Q, MX, MN, lg, RMX, RMN):
+def _catch_up(W, LO, HI, ESYN, m, a, b, C0, P, Q, MX, MN, lg, RMX, RMN, CLIP):
     """Apply the zero-input offset writes of samples a..b-1 to synapses (m, all n).
 
     Each is w <- clip(w + c0_n(k), lo, hi). Their composition is the clamp-shift map
     w -> min(max(w + S, A), B), S = P[b] - P[a], A = P[b] + lo - min P[a+1..b],
     B = P[b] + hi - max P[a+1..b], valid while the partial sums' range is below hi - lo
     (then only one bound can act); otherwise the pulses are replayed one by one.
-    Returns the number of (synapse, interval) pairs where a bound acted."""
+    Adds to CLIP[n] the number of (synapse, interval) pairs where a bound acted."""
     if b <= a:
-        return 0
-    clipped = 0
+        return
     row = W[m]
     for n in range(W.shape[1]):
         lo = LO[m, n]
@@ -199,7 +198,7 @@ def _catch_up(W, LO, HI, ESYN, m, a, b, C0, P, Q, MX, MN, lg, RMX, RMN):
                 v = w + C0[k, n]
                 wc = min(max(v, lo), hi)
                 if wc != v:
-                    clipped += 1
+                    CLIP[n] += 1
                 w = wc
             row[n] = w
             continue
@@ -216,26 +215,32 @@ def _catch_up(W, LO, HI, ESYN, m, a, b, C0, P, Q, MX, MN, lg, RMX, RMN):
             B = P[b, n] + hi - pmax
             if v < A:
                 v = A
-                clipped += 1
+                CLIP[n] += 1
             elif v > B:
                 v = B
-                clipped += 1
+                CLIP[n] += 1
             row[n] = v
         else:
             for k in range(a, b):
                 w = min(max(w + C0[k, n], lo), hi)
             row[n] = w
-            clipped += 1
-    return clipped
+            CLIP[n] += 1
 
 
 @njit_cached(nogil=True)
 def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz, T, s_r, cpw,
-                   ESYN, C0, P, Q, MX, MN, lg, last):
+                   ESYN, C0, P, Q, MX, MN, lg, last, n_cls, sums, clips):
     """Circuits with hard-bound devices: as :func:`hw_epoch` (circ, dev_ideal) but the
     offset writes on zero inputs (the same c0_n(k) on every such synapse of output n) are
     applied lazily, when the synapse is next read or at the end of the epoch. Same result
-    up to rounding (the offset sum is added at once); tests check against the dense kernel."""
+    up to rounding (the offset sum is added at once); tests check against the dense kernel.
+
+    Several networks at once: the columns are groups of ``n_cls`` output nodes (one network,
+    e.g. one chip, each; column n is class n % n_cls of group n // n_cls), trained on the same
+    samples in the same order. Nothing in a column's arithmetic depends on another column, so
+    each group's weights are bit for bit those of training it alone (without read noise: with
+    s_r > 0 the groups would share one generator's draws). Fills sums[g], the sum of dw^2
+    written this epoch (from ESYN's growth), and clips[g], the pulses that hit an edge."""
     n_in = W.shape[0]
     n_out = W.shape[1]
     nz = T.shape[1]
@@ -251,28 +256,30 @@ def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz,
         last[m] = 0
     RMX = np.zeros(n_out)  # running max / min of P[0..k] (P[0] = 0)
     RMN = np.zeros(n_out)
-    sumsq_epoch = 0.0
-    clipped = 0
+    CLIP = np.zeros(n_out, dtype=np.int64)  # pulses clipped, per column (a branch-free count: vectorises)
+    ESYN0 = ESYN.copy()
+    cls = np.arange(n_out) % n_cls
+    n_groups = n_out // n_cls
+    for g in range(n_groups):
+        clips[g] = 0
     for k in range(N):
         i = order[k]
         a = indptr[i]
         b = indptr[i + 1]
         for p in range(a, b):
             m = indices[p]
-            clipped += _catch_up(W, LO, HI, ESYN, m, last[m], k, C0, P, Q, MX, MN, lg, RMX, RMN)
+            _catch_up(W, LO, HI, ESYN, m, last[m], k, C0, P, Q, MX, MN, lg, RMX, RMN, CLIP)
             last[m] = k
         _read_z(W, indices, values, a, b, z, s_r, cpw)
         lab = labels[i]
-        s0 = 0.0
         for n in range(n_out):
-            yt = 1 if n == lab else 0
+            yt = 1 if cls[n] == lab else 0
             j, f = _grid_index(z[n], z0, inv_dz, nz)
             dwb[n] = _lerp(T, n, j, f, yt, 0)
             c = _lerp(T, n, j, f, yt, 1)
             c1[n] = _lerp(T, n, j, f, yt, 2)
             c2[n] = _lerp(T, n, j, f, yt, 3)
             C0[k, n] = c
-            s0 += c * c
         # synapses written explicitly at sample k (the non-zero inputs and the bias)
         for p in range(a, b):
             m = indices[p]
@@ -283,17 +290,14 @@ def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz,
                     dw = dwb[n]
                 else:
                     dw = C0[k, n] + (c1[n] + c2[n] * x) * x
-                sumsq_epoch += dw * dw
                 ESYN[m, n] += dw * dw
                 w = row[n] + dw
                 wc = min(max(w, LO[m, n]), HI[m, n])
-                if wc != w:
-                    clipped += 1
+                CLIP[n] += wc != w
                 row[n] = wc
             last[m] = k + 1
         # every other synapse gets c0_n(k): recorded in the prefix sums and range tables;
         # the explicitly written ones skip sample k because last[m] = k + 1.
-        sumsq_epoch += (n_in - (b - a)) * s0
         j1 = k + 1
         for n in range(n_out):
             P[j1, n] = P[k, n] + C0[k, n]
@@ -310,8 +314,42 @@ def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz,
                 MN[l, j1, n] = min(MN[l - 1, j1, n], MN[l - 1, j1 - h, n])
             l += 1
     for m in range(n_in):
-        clipped += _catch_up(W, LO, HI, ESYN, m, last[m], N, C0, P, Q, MX, MN, lg, RMX, RMN)
-    return sumsq_epoch, clipped
+        _catch_up(W, LO, HI, ESYN, m, last[m], N, C0, P, Q, MX, MN, lg, RMX, RMN, CLIP)
+    for g in range(n_groups):
+        sums[g] = 0.0
+    for m in range(n_in):  # every synapse is caught up: ESYN's growth is this epoch's dw^2
+        for n in range(n_out):
+            sums[n // n_cls] += ESYN[m, n] - ESYN0[m, n]
+    for n in range(n_out):
+        clips[n // n_cls] += CLIP[n]
+
+
+@njit_cached(nogil=True)
+def predict_groups(W, indptr, indices, values, n_cls):
+    """argmax over each group of ``n_cls`` columns of z = W^T x, for every sample: (samples, groups).
+    Per column the sum runs in input order, and ties go to the first column, as
+    cosim.training.reference's prediction of one network does."""
+    n_samples = indptr.shape[0] - 1
+    n_out = W.shape[1]
+    n_groups = n_out // n_cls
+    out = np.empty((n_samples, n_groups), dtype=np.int64)
+    z = np.empty(n_out)
+    for i in range(n_samples):
+        for n in range(n_out):
+            z[n] = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            m = indices[p]
+            v = values[p]
+            for n in range(n_out):
+                z[n] += W[m, n] * v
+        for g in range(n_groups):
+            base = g * n_cls
+            best = 0
+            for c in range(1, n_cls):
+                if z[base + c] > z[base + best]:
+                    best = c
+            out[i, g] = best
+    return out
 
 
 @njit_cached(nogil=True)

@@ -42,7 +42,8 @@ import numpy as np
 from circuits.conditions import NOMINAL
 from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants, pulse_key
 from circuits.errors import InputError
-from cosim.circuit_training.kernels import device_write_many, hw_epoch, hw_epoch_lazy, seed_kernel_rng
+from cosim.circuit_training.kernels import (device_write_many, hw_epoch, hw_epoch_lazy, predict_groups,
+                                           seed_kernel_rng)
 from cosim.circuit_training.tables import accuracy_png, table_markdown, table_png, table_row
 from cosim.presets import NEURON_FOR_PULSE
 from cosim.training.reference import N_OUT, SparseInputs, TrainConfig, accuracy, read_x2_per_input
@@ -53,6 +54,12 @@ NONIDEALITIES = ("n_states", "edge_nonlinearity", "asymmetry", "cycle_noise_rel"
 
 
 # ------------------------------------------------------------------------------ devices
+
+def devices_ideal(config) -> bool:
+    """Whether a SynapseDeviceConfig's devices are ideal but for their hard bounds."""
+    return bool((config.n_states or 0) == 0 and config.asymmetry == 0 and config.edge_nonlinearity == 0
+                and config.cycle_noise_rel == 0 and config.d2d_didc_rel == 0)
+
 
 @dataclass(frozen=True)
 class DeviceArrays:
@@ -90,11 +97,9 @@ class DeviceArrays:
         gain = full(didc * (1.0 / np.asarray(arr.di_dC_A_per_S)))
         n = config.n_states or 0
         level = (hi - lo) / (n - 1) if n else np.ones_like(lo)
-        ideal = (n == 0 and config.asymmetry == 0 and config.edge_nonlinearity == 0
-                 and config.cycle_noise_rel == 0 and config.d2d_didc_rel == 0)
         return cls(lo, hi, np.ascontiguousarray(level), gain, int(n), float(config.asymmetry),
                    float(config.edge_nonlinearity), float(config.cycle_noise_rel),
-                   float(config.read_noise_rel), Cp / scale, bool(ideal))
+                   float(config.read_noise_rel), Cp / scale, devices_ideal(config))
 
     def initial(self, W0: np.ndarray) -> np.ndarray:
         """Kernel-layout state for initial weights W0 (10, 785): clipped and snapped as the device does."""
@@ -162,6 +167,23 @@ class HardwareResult:
         return k * k * device.R_write_ohm * device.t_pulse_s(p) * self.sumsq_dw_per_epoch
 
 
+def _inputs(x_train, y_train, x_test, y_test, inputs):
+    y_train = np.asarray(y_train, dtype=np.int64)
+    if inputs is None:
+        tr = SparseInputs.from_dense(x_train)
+        te = SparseInputs.from_dense(x_test) if x_test is not None else None
+    else:
+        tr, te = inputs
+    if tr.n_samples != y_train.shape[0] or tr.n_samples == 0:
+        raise InputError(f"{tr.n_samples} training samples but {y_train.shape[0]} labels")
+    y_test = None if te is None else np.asarray(y_test, dtype=np.int64)
+    return tr, te, y_train, y_test
+
+
+def _seed_rng(config: TrainConfig, device_seed: int) -> None:
+    seed_kernel_rng(np.uint32(np.random.SeedSequence([config.seed, device_seed, 7]).generate_state(1)[0]))
+
+
 def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: HardwareSpec,
                    w_max: float, *, device: DeviceConstants = PAPER, device_seed: int = 0,
                    progress: Callable[[int, int, float, float], None] | None = None,
@@ -172,16 +194,11 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
     circuits and hard-bound devices, apply the zero-input offset writes lazily
     (:func:`hw_epoch_lazy`, same result up to rounding); False forces the dense kernel."""
     pulse = pulse_key(spec.pulse)
+    if lazy and spec.circuits is not None and devices_ideal(spec.device_config):
+        return _train_lazy(x_train, y_train, x_test, y_test, config, [spec], w_max, device=device,
+                           device_seed=device_seed, progress=progress, evaluate=evaluate, inputs=inputs)[0]
     start = time.perf_counter()
-    y_train = np.asarray(y_train, dtype=np.int64)
-    if inputs is None:
-        tr = SparseInputs.from_dense(x_train)
-        te = SparseInputs.from_dense(x_test) if x_test is not None else None
-    else:
-        tr, te = inputs
-    if tr.n_samples != y_train.shape[0] or tr.n_samples == 0:
-        raise InputError(f"{tr.n_samples} training samples but {y_train.shape[0]} labels")
-    y_test = None if te is None else np.asarray(y_test, dtype=np.int64)
+    tr, te, y_train, y_test = _inputs(x_train, y_train, x_test, y_test, inputs)
     dev = DeviceArrays.build(spec.device_config, w_max, pulse, (N_OUT, tr.n_inputs), device, device_seed)
     W = dev.initial(config.initial_weights(tr.n_inputs))
     circ = spec.circuits is not None
@@ -189,7 +206,7 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
         z0, inv_dz, T = node_tables(spec.circuits, pulse)
     else:
         z0, inv_dz, T = 0.0, 1.0, np.zeros((N_OUT, 2, 2, 4))
-    seed_kernel_rng(np.uint32(np.random.SeedSequence([config.seed, device_seed, 7]).generate_state(1)[0]))
+    _seed_rng(config, device_seed)
     xbuf = np.zeros(tr.n_inputs)
     esyn = np.zeros((tr.n_inputs, N_OUT))
     sumsq = np.zeros(config.epochs)
@@ -197,33 +214,15 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
     train_acc: list[float] = []
     test_acc: list[float] = []
     lo_w, hi_w = float(W.min()), float(W.max())
-    use_lazy = lazy and circ and dev.ideal
-    if use_lazy:
-        N = tr.n_samples
-        levels = max(1, int(np.ceil(np.log2(N + 1))) + 1)
-        C0 = np.zeros((N, N_OUT))
-        P = np.zeros((N + 1, N_OUT))
-        Q = np.zeros((N + 1, N_OUT))
-        MX = np.zeros((levels, N + 1, N_OUT))
-        MN = np.zeros((levels, N + 1, N_OUT))
-        lg = np.zeros(N + 2, dtype=np.int64)
-        for j in range(2, N + 2):
-            lg[j] = lg[j // 2] + 1
-        last = np.zeros(tr.n_inputs, dtype=np.int64)
     x2 = read_x2_per_input(tr)
     x2w = np.zeros(config.epochs)
     for epoch in range(1, config.epochs + 1):
         order = config.epoch_order(epoch, tr.n_samples)
         x2w_start = float(np.sum(W.T @ x2))
-        if use_lazy:
-            s, c = hw_epoch_lazy(W, dev.lo, dev.hi, tr.indptr, tr.indices, tr.values, y_train, order, z0,
-                                  inv_dz, T, dev.read_noise_rel, dev.c_parallel_w, esyn, C0, P, Q, MX, MN,
-                                  lg, last)
-        else:
-            s, c = hw_epoch(W, dev.lo, dev.hi, dev.level, dev.gain, tr.indptr, tr.indices, tr.values,
-                             tr.sumsq, y_train, order, float(config.lam), float(config.eta), circ, z0, inv_dz,
-                             T, dev.ideal, dev.n_states, dev.asymmetry, dev.edge_nonlinearity,
-                             dev.cycle_noise_rel, dev.read_noise_rel, dev.c_parallel_w, xbuf, esyn)
+        s, c = hw_epoch(W, dev.lo, dev.hi, dev.level, dev.gain, tr.indptr, tr.indices, tr.values,
+                         tr.sumsq, y_train, order, float(config.lam), float(config.eta), circ, z0, inv_dz,
+                         T, dev.ideal, dev.n_states, dev.asymmetry, dev.edge_nonlinearity,
+                         dev.cycle_noise_rel, dev.read_noise_rel, dev.c_parallel_w, xbuf, esyn)
         sumsq[epoch - 1] = s
         x2w[epoch - 1] = 0.5 * (x2w_start + float(np.sum(W.T @ x2)))
         clipped[epoch - 1] = c if dev.ideal else -1
@@ -236,9 +235,116 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
                      test_acc[-1] if evaluate else float("nan"))
     return HardwareResult(label=spec.label, config=config, weights=np.ascontiguousarray(W.T), w_max=float(w_max),
                           train_accuracy=train_acc, test_accuracy=test_acc, sumsq_dw_per_epoch=sumsq,
-                          sumsq_dw_per_synapse=np.ascontiguousarray(esyn.T), clipped_per_epoch=clipped, pulse=pulse, wall_s=time.perf_counter() - start,
+                          sumsq_dw_per_synapse=np.ascontiguousarray(esyn.T), clipped_per_epoch=clipped, pulse=pulse,
+                          wall_s=time.perf_counter() - start,
                           n_train=tr.n_samples, n_test=0 if te is None else te.n_samples,
                           w_range_run=(lo_w, hi_w), read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w)
+
+
+def batchable(spec: HardwareSpec) -> bool:
+    """Whether networks of this kind train together in one pass over the samples
+    (:func:`train_hardware_batch`): circuits, hard-bound devices, no read noise."""
+    return (spec.circuits is not None and devices_ideal(spec.device_config)
+            and float(spec.device_config.read_noise_rel) == 0.0)
+
+
+def train_hardware_batch(x_train, y_train, x_test, y_test, config: TrainConfig, specs: list[HardwareSpec],
+                         w_max: float, *, device: DeviceConstants = PAPER, device_seed: int = 0,
+                         evaluate: bool = True, inputs=None) -> list[HardwareResult]:
+    """:func:`train_hardware` of each spec, the networks trained side by side in one pass over each
+    sample (:func:`hw_epoch_lazy` over groups of columns) when they can be (:func:`batchable`, the same
+    devices and pulse): each result equals its lone run's exactly, and ``wall_s`` is the batch's wall
+    time shared equally. Otherwise one after the other."""
+    specs = list(specs)
+    same = all((s.device_config, s.pulse) == (specs[0].device_config, specs[0].pulse) for s in specs)
+    if len(specs) > 1 and same and batchable(specs[0]):
+        return _train_lazy(x_train, y_train, x_test, y_test, config, specs, w_max, device=device,
+                           device_seed=device_seed, evaluate=evaluate, inputs=inputs)
+    return [train_hardware(x_train, y_train, x_test, y_test, config, s, w_max, device=device,
+                           device_seed=device_seed, evaluate=evaluate, inputs=inputs) for s in specs]
+
+
+def _train_lazy(x_train, y_train, x_test, y_test, config: TrainConfig, specs: list[HardwareSpec], w_max: float,
+                *, device: DeviceConstants, device_seed: int, progress=None, evaluate: bool = True,
+                inputs=None) -> list[HardwareResult]:
+    """The lazy kernel on the networks of ``specs`` side by side: network g is columns
+    g*10 .. g*10+9 of one weight array (the same devices for each: the device draws are one
+    seed's, as each lone run's)."""
+    K = len(specs)
+    pulse = pulse_key(specs[0].pulse)
+    start = time.perf_counter()
+    tr, te, y_train, y_test = _inputs(x_train, y_train, x_test, y_test, inputs)
+    dev = DeviceArrays.build(specs[0].device_config, w_max, pulse, (N_OUT, tr.n_inputs), device, device_seed)
+    W1 = dev.initial(config.initial_weights(tr.n_inputs))
+    W = np.ascontiguousarray(np.tile(W1, (1, K)))
+    lo, hi = (np.ascontiguousarray(np.tile(a, (1, K))) for a in (dev.lo, dev.hi))
+    grids = [node_tables(s.circuits, pulse) for s in specs]
+    z0, inv_dz = grids[0][0], grids[0][1]
+    if any((g[0], g[1], g[2].shape) != (z0, inv_dz, grids[0][2].shape) for g in grids):
+        raise InputError("the networks' circuit models were extracted on different z grids")
+    T = np.ascontiguousarray(np.concatenate([g[2] for g in grids]))
+    _seed_rng(config, device_seed)
+    cols = K * N_OUT
+    esyn = np.zeros((tr.n_inputs, cols))
+    sumsq = np.zeros((config.epochs, K))
+    clipped = np.zeros((config.epochs, K), dtype=np.int64)
+    sums, clips = np.zeros(K), np.zeros(K, dtype=np.int64)
+    train_acc = np.full((config.epochs, K), np.nan)
+    test_acc = np.full((config.epochs, K), np.nan)
+    lo_w = np.full(K, float(W1.min()))
+    hi_w = np.full(K, float(W1.max()))
+    N = tr.n_samples
+    levels = max(1, int(np.ceil(np.log2(N + 1))) + 1)
+    C0 = np.zeros((N, cols))
+    P = np.zeros((N + 1, cols))
+    Q = np.zeros((N + 1, cols))
+    MX = np.zeros((levels, N + 1, cols))
+    MN = np.zeros((levels, N + 1, cols))
+    lg = np.zeros(N + 2, dtype=np.int64)
+    for j in range(2, N + 2):
+        lg[j] = lg[j // 2] + 1
+    last = np.zeros(tr.n_inputs, dtype=np.int64)
+    x2 = read_x2_per_input(tr)
+    x2w = np.zeros((config.epochs, K))
+
+    def per_network_x2w():  # sum over each network's columns of W^T x2, summed in the lone run's order
+        return np.array([float(np.sum(np.ascontiguousarray(W[:, g * N_OUT:(g + 1) * N_OUT]).T @ x2))
+                         for g in range(K)])
+
+    def accuracies(inp, labels):
+        pred = predict_groups(W, inp.indptr, inp.indices, inp.values, N_OUT)
+        return np.mean(pred == labels[:, None], axis=0)
+
+    for epoch in range(1, config.epochs + 1):
+        order = config.epoch_order(epoch, tr.n_samples)
+        x2w_start = per_network_x2w()
+        hw_epoch_lazy(W, lo, hi, tr.indptr, tr.indices, tr.values, y_train, order, z0, inv_dz, T,
+                      dev.read_noise_rel, dev.c_parallel_w, esyn, C0, P, Q, MX, MN, lg, last, N_OUT, sums, clips)
+        sumsq[epoch - 1] = sums
+        clipped[epoch - 1] = clips
+        x2w[epoch - 1] = 0.5 * (x2w_start + per_network_x2w())
+        blocks = W.reshape(tr.n_inputs, K, N_OUT)
+        lo_w = np.minimum(lo_w, blocks.min(axis=(0, 2)))
+        hi_w = np.maximum(hi_w, blocks.max(axis=(0, 2)))
+        if evaluate:
+            train_acc[epoch - 1] = accuracies(tr, y_train)
+            if te is not None:
+                test_acc[epoch - 1] = accuracies(te, y_test)
+        if progress is not None:
+            progress(epoch, config.epochs, float(train_acc[epoch - 1, 0]), float(test_acc[epoch - 1, 0]))
+    wall = (time.perf_counter() - start) / K
+    results = []
+    for g, spec in enumerate(specs):
+        block = slice(g * N_OUT, (g + 1) * N_OUT)
+        results.append(HardwareResult(
+            label=spec.label, config=config, weights=np.ascontiguousarray(W[:, block].T), w_max=float(w_max),
+            train_accuracy=[float(a) for a in train_acc[:, g]] if evaluate else [],
+            test_accuracy=[float(a) for a in test_acc[:, g]] if evaluate else [],
+            sumsq_dw_per_epoch=sumsq[:, g].copy(), sumsq_dw_per_synapse=np.ascontiguousarray(esyn[:, block].T),
+            clipped_per_epoch=clipped[:, g].copy(), pulse=pulse, wall_s=wall, n_train=tr.n_samples,
+            n_test=0 if te is None else te.n_samples, w_range_run=(float(lo_w[g]), float(hi_w[g])),
+            read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w[:, g].copy()))
+    return results
 
 
 # ------------------------------------------------------------------------------ the table
@@ -391,7 +497,10 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
         cal_conditions = None if cal_temp_C is None else Conditions(cal_temp_C, base.corner)
         design = design_for(neuron, x_trim_bits) if trims in CALIBRATED_MODES else None
         chips_section = train_chips(
-            chips, config.seed, base, lambda models: run(replace(main_spec, circuits=models)),
+            chips, config.seed, base,
+            lambda batch: train_hardware_batch(data.x_train, data.y_train, data.x_test, data.y_test, config,
+                                               [replace(main_spec, circuits=models) for models in batch], w_max,
+                                               device_seed=device_seed, inputs=inputs),
             float(ideal_summary["test_accuracy"][-1]), cache=cache, log=log, mismatch_scale=mismatch_scale,
             trims=trims, design=design, cal_conditions=cal_conditions,
             deck_dir=out / CALIBRATION_DECKS if trims in CALIBRATED_MODES else None, command=command,

@@ -374,8 +374,9 @@ def register(subparsers) -> None:
     h.add_argument("--x-trim-bits", type=int, default=None, metavar="B",
                    help="with --trims dac: bits of each input stage's trim DAC (default 12)")
     h.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="with --chips: chips simulated and trained at once, 1 .. 64 (default: cores, at most the "
-                        "number of chips); the results do not depend on it")
+                   help="with --chips: threads, 1 .. 64 (default: cores, at most the number of chips): each "
+                        "simulates chips with its own ngspice, then trains a batch of them side by side in one pass "
+                        "over the samples; the results do not depend on it")
     h.add_argument("--y-buffer", action="store_true",
                    help="extract the circuits with a unity-gain follower after each neuron output (the buffer "
                         "a 784-input node needs to drive its 196 feedback copies; docs/closed_loop.md)")
@@ -416,7 +417,8 @@ def register(subparsers) -> None:
     p.add_argument("--w-max", type=float, default=None, metavar="W",
                    help="device scale (default: the ideal run's w_max)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="chips simulated and trained at once (default: cores, at most --chips)")
+                   help="threads (default: cores, at most --chips): each simulates chips with its own ngspice, "
+                        "then trains a batch of them side by side")
     p.add_argument("--out", default="dwcosim-out/chip-table", metavar="DIR",
                    help="output directory (default dwcosim-out/chip-table)")
     p.set_defaults(func=_cmd_chip_table)
