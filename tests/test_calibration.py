@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from circuits.errors import InputError
-from cosim.circuit_training.calibration import (TRIM_MODES, TrimDAC, TrimDesign, calibrate_node, design_for,
-                                                fixed_trims, sar, unit_sigma)
+from cosim.circuit_training.calibration import (SAR_STEP_S, TRIM_MODES, TrimDAC, TrimDesign, calibrate_node,
+                                                design_for, fixed_trims, sar, unit_sigma)
 from cosim.circuit_training.chips import mismatch_coefficients
 from cosim.cosimulation.behavioural import CAL_COPY, ExtractionSpec, build_netlist
 
@@ -177,6 +177,15 @@ def test_design_cost_counts_every_dac():
     assert cost["transistors_per_chip"] == 10 * cost["transistors_per_node"]
     assert cost["static_power_per_chip_W"] == pytest.approx(10 * cost["static_power_per_node_W"])
     assert design_for("voltage").neuron.bits == 20 and design_for("current", 6).x.bits == 6
+    # power-up: every DAC's bits, one SAR step each, one DAC after the other
+    steps = d.neuron.bits + d.ys.bits + d.one.bits + d.dw.bits + 784 * d.x.bits
+    assert cost["sar_steps_per_node"] == steps and cost["power_up_time_s"] == pytest.approx(steps * SAR_STEP_S)
+    assert cost["power_up_dac_energy_per_node_J"] == pytest.approx(cost["static_power_per_node_W"] * steps * SAR_STEP_S)
+    assert "power_up_energy_per_node_J" not in cost
+    with_node = d.cost(None, node_power_W=1.0)
+    assert with_node["power_up_energy_per_node_J"] == pytest.approx(
+        (1.0 + cost["static_power_per_node_W"]) * steps * SAR_STEP_S)
+    assert with_node["power_up_energy_per_chip_J"] == pytest.approx(10 * with_node["power_up_energy_per_node_J"])
 
 
 @pytest.mark.parametrize("argv,flag", [
@@ -317,12 +326,13 @@ def test_report_section_from_a_table_and_without_one():
     assert "dwcosim chip-table --mnist DIR" in report_section(None).paragraphs[0]
 
 
-def test_committed_chip_table_matches_the_current_design():
+def test_committed_chip_table_matches_the_current_design(ngspice_available):
     """docs/results/chip_table was measured with today's trim design: a change of a DAC (bits, range) or of
     the cost model must come with a new `dwcosim chip-table` run (its command is in the table)."""
     import json
 
     from cosim.circuit_training.calibration import NEURON_TRIM_INPUT_OHM
+    from cosim.circuit_training.designer import node_power_W
     from cosim.paths import chip_table_path
 
     path = chip_table_path()
@@ -332,5 +342,7 @@ def test_committed_chip_table_matches_the_current_design():
     design = design_for(meta["neuron"])
     assert meta["trim_design"] == {k: {"bits": d.bits, "lo": d.lo, "hi": d.hi, "unit": d.unit, "lsb": d.lsb}
                                    for k, d in design.stages()}
-    assert meta["calibration_cost"] == design.cost(NEURON_TRIM_INPUT_OHM[meta["neuron"]])
+    node_power = meta["calibration_cost"]["node_power_W"]  # measured: the rows' circuits, neuron + 196 copies
+    assert meta["calibration_cost"] == design.cost(NEURON_TRIM_INPUT_OHM[meta["neuron"]], node_power_W=node_power)
+    assert node_power == pytest.approx(node_power_W(meta["neuron"], meta["pulse"], meta["w_max"]), rel=1e-9)
     assert meta["command"].startswith("dwcosim chip-table ") and len(table["rows"]) == 35

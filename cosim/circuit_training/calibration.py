@@ -66,6 +66,9 @@ SWITCHES_PER_BIT = 2
 #: transistors each) plus a 2-transistor mux switch per sensed node (one per DAC).
 COMPARATOR_TRANSISTORS = 12
 FLIPFLOP_TRANSISTORS = 24
+#: One SAR step at power-up (s): the DAC takes its next code, the node's circuits settle (sgd_feedback
+#: settles in 3.5-4.9 ns, the issue-17 check), the comparator decides. An assumption, not simulated.
+SAR_STEP_S = 5e-9
 IDEALISATIONS = (
     "trim DAC output: an ideal source at the DAC's value (its output resistance, glitches and the reference's "
     "temperature drift are not simulated); bit weights carry their unit cells' Pelgrom mismatch",
@@ -139,8 +142,13 @@ class TrimDesign:
         """The input stages' DACs with ``bits`` bits (``--x-trim-bits``)."""
         return replace(self, x=replace(self.x, bits=bits))
 
-    def cost(self, neuron_input_ohm: float | None = None, n_inputs: int = 784, n_nodes: int = 10) -> dict:
-        """Transistors and static power the calibration adds to a chip of ``n_nodes`` x ``n_inputs``."""
+    def cost(self, neuron_input_ohm: float | None = None, n_inputs: int = 784, n_nodes: int = 10,
+             node_power_W: float | None = None) -> dict:
+        """Transistors and static power the calibration adds to a chip of ``n_nodes`` x ``n_inputs``, and
+        its one-time power-up: each node's SAR sets its DACs one bit per :data:`SAR_STEP_S`, one DAC after
+        the other (one comparator per node), the nodes at once. ``node_power_W``: the node's own circuits'
+        power while they calibrate (neuron and feedback copies), for the power-up energy; None: the
+        DACs' share only."""
         per_node_dacs = [self.neuron, self.ys, self.one, self.dw] + [self.x] * n_inputs
         sar_bits = max(d.bits for d in per_node_dacs)
         shared = COMPARATOR_TRANSISTORS + FLIPFLOP_TRANSISTORS * sar_bits + 2 * (len(per_node_dacs))
@@ -150,14 +158,25 @@ class TrimDesign:
         span_n = self.neuron.hi - self.neuron.lo  # A; a voltage DAC of span * ohm when the input is a resistor
         i_node = sum((d.hi - d.lo) / R_DAC_OHM for d in per_node_dacs if d.unit == "V") + (
             span_n if neuron_input_ohm is None else span_n * neuron_input_ohm / R_DAC_OHM)
+        steps = sum(d.bits for d in per_node_dacs)
+        t_up = steps * SAR_STEP_S
+        p_dac = i_node * DAC_SUPPLY_V
+        up = {} if node_power_W is None else {
+            "node_power_W": float(node_power_W),
+            "power_up_energy_per_node_J": float((node_power_W + p_dac) * t_up),
+            "power_up_energy_per_chip_J": float((node_power_W + p_dac) * t_up * n_nodes)}
         return {"transistors_per_node": int(per_node), "transistors_per_chip": int(per_node * n_nodes),
-                "static_power_per_node_W": float(i_node * DAC_SUPPLY_V),
-                "static_power_per_chip_W": float(i_node * DAC_SUPPLY_V * n_nodes),
+                "static_power_per_node_W": float(p_dac),
+                "static_power_per_chip_W": float(p_dac * n_nodes),
+                "sar_steps_per_node": int(steps), "power_up_time_s": float(t_up),
+                "power_up_dac_energy_per_node_J": float(p_dac * t_up), **up,
                 "dacs_per_node": len(per_node_dacs),
                 "dac_bits": {"neuron": self.neuron.bits, "ys": self.ys.bits, "one": self.one.bits,
                              "dw": self.dw.bits, "x": self.x.bits},
                 "assumptions": f"unit cell {UNIT_CELL_WL_UM2:g} um^2, R_dac {R_DAC_OHM:g} ohm, "
-                               f"{DAC_SUPPLY_V:g} V supply; SAR flip-flop {FLIPFLOP_TRANSISTORS} transistors"}
+                               f"{DAC_SUPPLY_V:g} V supply; SAR flip-flop {FLIPFLOP_TRANSISTORS} transistors; "
+                               f"power-up: {SAR_STEP_S * 1e9:g} ns per SAR step (assumed), one DAC after the other "
+                               "per node, the nodes at once; the SAR logic's own energy not counted"}
 
 
 #: The voltage neuron reads I_read on R_load = 1 ohm behind a gain chain: its offsets are mV at that

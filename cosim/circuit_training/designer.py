@@ -67,6 +67,39 @@ def node_transistors(spec) -> int:
     return count_mosfets(neuron + "\nx1 neuron\n") + copies * count_mosfets(feedback + "\nx1 feedback\n")
 
 
+def node_power_W(neuron: str, pulse: str, w_max: float, log=None) -> float | None:
+    """DC power of one output node's own circuits (W): its neuron and ceil(784 / 4) feedback copies,
+    measured by ngspice (training_energy.block_power_W, cached as train's energy breakdown is); None
+    where the blocks cannot be built for this w_max or ngspice cannot measure them (the power-up
+    energy then counts the DACs' share only, and says so)."""
+    import math
+
+    from circuits.errors import InputError, SimulationError
+    from cosim.cosimulation.behavioural import INPUTS_PER_COPY
+    from cosim.cosimulation.training_energy import block_power_W
+
+    try:
+        power = block_power_W(neuron, pulse, w_max, progress=log)
+    except (InputError, SimulationError) as exc:
+        if log:
+            log(f"the node's power could not be measured ({exc}); the power-up energy counts the DACs only")
+        return None
+    return float(power["neuron_W"] + math.ceil(784 / INPUTS_PER_COPY) * power["feedback_copy_W"])
+
+
+def power_up_text(cost: dict) -> str:
+    """The power-up line of a calibration cost (TrimDesign.cost)."""
+    text = (f"Power-up calibration: {cost['sar_steps_per_node']:,} SAR steps per node, "
+            f"{cost['power_up_time_s'] * 1e6:.3g} us")
+    if "power_up_energy_per_node_J" in cost:
+        text += (f", {cost['power_up_energy_per_node_J'] * 1e6:.3g} uJ per node ({cost['node_power_W']:.3g} W of the "
+                 f"node's circuits and the DACs' {cost['static_power_per_node_W']:.3g} W), "
+                 f"{cost['power_up_energy_per_chip_J'] * 1e6:.3g} uJ per chip, once per power-up.")
+    else:
+        text += f"; the DACs' share {cost['power_up_dac_energy_per_node_J'] * 1e6:.3g} uJ per node."
+    return text
+
+
 def cells(scales, temps, trims, temp_scale) -> list[dict]:
     """The grid: one dict per chips group (sweep, scale, temp, trims, cal temp)."""
     out = [{"sweep": "mismatch", "mismatch_scale": s, "temp_C": 27.0, "trims": t, "cal_temp_C": None}
@@ -126,7 +159,7 @@ def designer_table(data, config, out: Path, n_chips: int = 2, scales=SCALES, tem
     base = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse)
     circuit_t = node_transistors(base)
     design = design_for(neuron)
-    cost = design.cost(NEURON_TRIM_INPUT_OHM[neuron])
+    cost = design.cost(NEURON_TRIM_INPUT_OHM[neuron], node_power_W=node_power_W(neuron, pulse, w_max, log))
     rows, grid = [], cells(tuple(scales), tuple(temps), tuple(trims), temp_scale)
     for i, cell in enumerate(grid, 1):
         t0 = time.perf_counter()
@@ -163,7 +196,8 @@ def designer_table(data, config, out: Path, n_chips: int = 2, scales=SCALES, tem
                       "ideal_test_accuracy": ideal_test, "trim_design": design.as_dict(),
                       "calibration_cost": cost, "circuit_transistors_per_node": circuit_t,
                       "leaves_out": [
-                          "the calibration's one-time energy at power-up (sweeps/SAR cycles) and its time",
+                          "the SAR logic's and comparator's own energy at power-up (the power-up energy is the node's "
+                          "circuits and DACs over the SAR steps, each step an assumed time)",
                           "the DACs' output resistance and the reference's temperature drift (the codes' values "
                           "are held exactly from calibration to operation)",
                           "read noise, line parasitics and device non-idealities (devices: the paper's preset)",
@@ -214,7 +248,7 @@ def table_markdown(table: dict) -> str:
               f"own {m['circuit_transistors_per_node']:,} (neuron + 196 feedback copies); static power "
               f"{cost['static_power_per_node_W']:.4g} W per node ({cost['static_power_per_chip_W']:.4g} W per chip), "
               f"{cost['static_power_per_node_W'] * 1e12 * PULSE_WIDTHS_S[m['pulse']]:.4g} pJ per node and sample at "
-              f"{m['pulse']}. Assumptions: {cost['assumptions']}.",
+              f"{m['pulse']}. {power_up_text(cost)} Assumptions: {cost['assumptions']}.",
               "",
               "Leaves out: " + "; ".join(m["leaves_out"]) + ".",
               ""]
@@ -249,6 +283,6 @@ def report_section(table: dict | None):
         f"The dac calibration adds {cost['transistors_per_node']:,} transistors per output node "
         f"({cost['dacs_per_node']} DACs: " + ", ".join(f"{k} {v['bits']} bits" for k, v in m["trim_design"].items())
         + f") to the node's own {m['circuit_transistors_per_node']:,}, and {cost['static_power_per_node_W']:.3g} W "
-        f"of static power per node ({cost['assumptions']}).")
+        f"of static power per node. {power_up_text(cost)} ({cost['assumptions']}).")
     section.paragraphs.append("Leaves out: " + "; ".join(m["leaves_out"]) + ".")
     return section
