@@ -21,3 +21,12 @@ def characterize_cli(capsys, out_dir: Path, block: str, *options: str, keys: tup
         assert key in data, f"{key!r} missing from the characterization JSON"
     assert (Path(out_dir) / f"{block}_transfer.png").read_bytes()[:8] == PNG_MAGIC
     return data
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for a child the test interrupts with SIGINT: restore the default action. A
+    shell that starts pytest in the background (``cmd &`` without job control) leaves SIGINT
+    ignored, the child inherits that, and Python then installs no KeyboardInterrupt handler."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -12,6 +12,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.sweep import runner
+from tests._cli import default_sigint
 
 REPO = Path(__file__).resolve().parents[1]
 ARGS = ["sweep", "--block", "diffpair_neuron", "--set", "v_step=20m", "--vary", "w_in=60n,120n",
@@ -107,7 +108,7 @@ def test_ctrl_c_midway_prints_no_worker_traceback(tmp_path, ngspice_available):
                              "--vary", "r_load=lin:40k:60k:12", "--set", "v_step=0.2m",
                              "--workers", "2", "--quiet", "--no-plots", "--out", str(out)],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=default_sigint)
     try:
         deadline = time.monotonic() + 90
         while len(list((out / "cache" / "objects").glob("*/*.json"))) < 2:

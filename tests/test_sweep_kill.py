@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from tests._cli import default_sigint
+
 pytestmark = pytest.mark.slow  # long SPICE or subprocess runs (CI runs them: `make test`)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -26,7 +28,8 @@ def _entries(cache: Path) -> dict[Path, int]:
 
 def _start(out: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "cosim.cli", *ARGS, "--out", str(out)], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=default_sigint)
 
 
 def _wait_for_entries(proc, cache: Path, at_least: int, timeout_s: float = 90.0) -> None:
