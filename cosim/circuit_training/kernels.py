@@ -325,34 +325,6 @@ def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz,
 
 
 @njit_cached(nogil=True)
-def predict_groups(W, indptr, indices, values, n_cls):
-    """argmax over each group of ``n_cls`` columns of z = W^T x, for every sample: (samples, groups).
-    Per column the sum runs in input order, and ties go to the first column, as
-    cosim.training.reference's prediction of one network does."""
-    n_samples = indptr.shape[0] - 1
-    n_out = W.shape[1]
-    n_groups = n_out // n_cls
-    out = np.empty((n_samples, n_groups), dtype=np.int64)
-    z = np.empty(n_out)
-    for i in range(n_samples):
-        for n in range(n_out):
-            z[n] = 0.0
-        for p in range(indptr[i], indptr[i + 1]):
-            m = indices[p]
-            v = values[p]
-            for n in range(n_out):
-                z[n] += W[m, n] * v
-        for g in range(n_groups):
-            base = g * n_cls
-            best = 0
-            for c in range(1, n_cls):
-                if z[base + c] > z[base + best]:
-                    best = c
-            out[i, g] = best
-    return out
-
-
-@njit_cached(nogil=True)
 def device_write_many(W, D, LO, HI, LVL, GAIN, n_states, asym, nu, s_c):
     """Apply one pulse of weight change D to every device (tests: against cosim.devices.synapse)."""
     for m in range(W.shape[0]):

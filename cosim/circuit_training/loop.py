@@ -42,11 +42,10 @@ import numpy as np
 from circuits.conditions import NOMINAL
 from circuits.device import PAPER, PULSE_WIDTHS_S, DeviceConstants, pulse_key
 from circuits.errors import InputError
-from cosim.circuit_training.kernels import (device_write_many, hw_epoch, hw_epoch_lazy, predict_groups,
-                                           seed_kernel_rng)
+from cosim.circuit_training.kernels import device_write_many, hw_epoch, hw_epoch_lazy, seed_kernel_rng
 from cosim.circuit_training.tables import accuracy_png, table_markdown, table_png, table_row
 from cosim.presets import NEURON_FOR_PULSE
-from cosim.training.reference import N_OUT, SparseInputs, TrainConfig, accuracy, read_x2_per_input
+from cosim.training.reference import N_OUT, SparseInputs, TrainConfig, accuracy, predict_groups, read_x2_per_input
 
 #: The device non-idealities that can be switched on one at a time (fields of SynapseDeviceConfig).
 NONIDEALITIES = ("n_states", "edge_nonlinearity", "asymmetry", "cycle_noise_rel", "d2d_didc_rel",

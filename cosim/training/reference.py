@@ -104,11 +104,14 @@ def _sgd_epoch(W, indptr, indices, values, sumsq_x, labels, order, lam, eta, w_m
 
 
 @njit_cached(nogil=True)
-def _predict(W, indptr, indices, values):
-    """argmax_n z_n for every sample (W stored as W[m, n])."""
+def predict_groups(W, indptr, indices, values, n_cls):
+    """argmax over each group of ``n_cls`` columns of z = W^T x, for every sample: (samples, groups).
+    Per column the sum runs in input order; ties go to the first column. W is stored as W[m, n];
+    one network is one group (n_cls = its outputs), several side by side are groups of columns."""
     n_samples = indptr.shape[0] - 1
     n_out = W.shape[1]
-    out = np.empty(n_samples, dtype=np.int64)
+    n_groups = n_out // n_cls
+    out = np.empty((n_samples, n_groups), dtype=np.int64)
     z = np.empty(n_out)
     for i in range(n_samples):
         for n in range(n_out):
@@ -118,11 +121,13 @@ def _predict(W, indptr, indices, values):
             v = values[p]
             for n in range(n_out):
                 z[n] += W[m, n] * v
-        best = 0
-        for n in range(1, n_out):
-            if z[n] > z[best]:
-                best = n
-        out[i] = best
+        for g in range(n_groups):
+            base = g * n_cls
+            best = 0
+            for c in range(1, n_cls):
+                if z[base + c] > z[base + best]:
+                    best = c
+            out[i, g] = best
     return out
 
 
@@ -230,7 +235,8 @@ def accuracy(weights: np.ndarray, inputs: SparseInputs, labels: np.ndarray) -> f
     """Fraction of samples whose largest output is their digit."""
     if inputs.n_samples == 0:
         return float("nan")
-    pred = _predict(np.ascontiguousarray(weights.T), inputs.indptr, inputs.indices, inputs.values)
+    W = np.ascontiguousarray(weights.T)
+    pred = predict_groups(W, inputs.indptr, inputs.indices, inputs.values, W.shape[1])[:, 0]
     return float(np.mean(pred == labels))
 
 
