@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from cosim.circuit_training.chips import check_chips, distribution, mismatch_coefficients, node_seed, train_chips
+from cosim.circuit_training.chips import (MAX_BATCH_CHIPS, batches, check_chips, distribution, mismatch_coefficients,
+                                          node_seed, train_chips)
 from cosim.circuit_training.loop import HardwareSpec, batchable, node_tables, train_hardware, train_hardware_batch
 from cosim.cosimulation.behavioural import ExtractionSpec, cache_path, load_or_extract
 from cosim.devices.synapse import get_preset
@@ -69,6 +70,16 @@ def test_networks_trained_side_by_side_equal_their_lone_runs_bit_for_bit():
                                       1.0)
     assert one_by_one[1].weights.tolist() == train_hardware(x, y, xt, yt, TrainConfig(epochs=1),
                                                             HardwareSpec("n", chips[1], noisy), 1.0).weights.tolist()
+
+
+def test_batches_cover_every_chip_once_one_per_worker_at_most_the_cap():
+    assert batches(20, 2) == [list(range(10)), list(range(10, 20))]
+    assert batches(1, 2) == [[0]] and batches(3, 1) == [[0, 1, 2]]
+    for n, w in ((40, 2), (200, 2), (7, 3), (17, 1)):
+        groups = batches(n, w)
+        assert [c for g in groups for c in g] == list(range(n))
+        assert len(groups) >= min(w, n) and max(map(len, groups)) <= MAX_BATCH_CHIPS
+        assert max(map(len, groups)) - min(map(len, groups)) <= 1
 
 
 def test_distribution_counts():
