@@ -30,7 +30,7 @@ RTOL = 1e-3
 #: Absolute floor of the tolerance by unit: far below any meaningful value of that unit here.
 ATOL_BY_UNIT = {"V": 1e-9, "A": 1e-15, "s": 1e-15, "%": 1e-6, "Hz": 1e-3, "1": 1e-9, "dB": 1e-6, "deg": 1e-6,
                 "W": 1e-15, "V/V": 1e-9, "1/V": 1e-9, "1/A": 1e-3, "V/A": 1e-6, "ohm": 1e-6, "V/s": 1e-3,
-                "S": 1e-9, "A/A": 1e-12, "A/rtHz": 1e-18, "V/rtHz": 1e-15}
+                "S": 1e-9, "A/A": 1e-12, "A/rtHz": 1e-18, "V/rtHz": 1e-15, "J": 1e-24}
 COMMAND = "make references  (python -m cosim.characterize.regression)"
 
 

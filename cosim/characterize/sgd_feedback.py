@@ -22,7 +22,7 @@ import numpy as np
 from circuits.blocks.sgd_feedback import PEAK_PRODUCT, T_STEP_S, TB_X
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.characterize.measures import settling_time
+from cosim.characterize.feedback_writes import analytic_dw, curve_errors, offset_trimmed_errors, write_curves, write_settling
 
 MAX_ERROR_PCT_FS = 5.0  # issue 4: i_write within 5 % of full scale at DC over the (y, Y, x) grid
 MAX_SETTLING_S = 5e-9   # the paper's 5 ns sample (Fig. 7(c)); the 0.5 ns budget is reported, not met
@@ -31,7 +31,7 @@ SETTLE_BAND = 0.01      # settling band: 1 % of full scale (the harness's settli
 
 def analytic(v: Mapping[str, float], y: np.ndarray, Y: float) -> np.ndarray:
     """dw_n0 = (eta lambda/2)(Y - y)(1 - y^2)."""
-    return v["eta_lambda_half"] * (Y - y) * (1 - y ** 2)
+    return analytic_dw(v["eta_lambda_half"], y, Y)
 
 
 def _offset_circuit(v: Mapping[str, float]) -> str:
@@ -82,19 +82,12 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
 
     dc = result.plot("dc").vectors
     y = np.asarray(dc["sweep"]) / v["y_scale_v"]
-    curves = {}  # name -> (analytic i, circuit i)
+    curves = write_curves(v, dc, y, n, TB_X)  # name -> (analytic i, circuit i)
     dw_err = 0.0
     for tag, Y in (("0", -1.0), ("1", 1.0)):
-        dwa = analytic(v, y, Y)
         dw_c = np.asarray(dc[f"v(dw_{tag})"]) / v["dw_scale_v"]
-        dw_err = max(dw_err, float(np.max(np.abs(dw_c - dwa))))
-        curves[f"bias Y={Y:+g}"] = (k_i * dwa, np.asarray(dc[f"i(vm_b_{tag})"]))
-        for k in range(1, n + 1):
-            x = TB_X[(k - 1) % len(TB_X)]
-            curves[f"w{k} x={x:g} Y={Y:+g}"] = (k_i * dwa * x, np.asarray(dc[f"i(vm_w{k}_{tag})"]))
-    err = {name: float(np.max(np.abs(c - a))) / fs * 100 for name, (a, c) in curves.items()}
-    bias_err = max(e for name, e in err.items() if name.startswith("bias"))
-    input_err = max((e for name, e in err.items() if name.startswith("w")), default=0.0)
+        dw_err = max(dw_err, float(np.max(np.abs(dw_c - analytic(v, y, Y)))))
+    err, bias_err, input_err = curve_errors(curves, fs)
     i0 = int(np.argmin(np.abs(y)))
     i_vdd = float(-dc["i(vvdd1)"][i0])
     i_vss = float(dc["i(vvss1)"][i0])
@@ -102,16 +95,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     tr = result.plot("tran").vectors
     t = np.asarray(tr["time"])
     t_rise, t_fall = T_STEP_S, T_STEP_S + 10e-12 + v["tb_t_hold"]
-    settle = {}
-    for label, tag in (("y_step", "ty"), ("Y_step", "tt")):
-        waves = {"bias": np.asarray(tr[f"i(vm_b_{tag})"])}
-        if n:
-            waves[f"w{n}"] = np.asarray(tr[f"i(vm_w{n}_{tag})"])
-        for wname, w in waves.items():
-            s_r = settling_time(t, w, t_rise, t_fall, 0.0, fs, SETTLE_BAND)
-            s_f = settling_time(t, w, t_fall, t[-1], 0.0, fs, SETTLE_BAND)
-            settle[f"settling_{label}_{wname}_rise_s"] = s_r
-            settle[f"settling_{label}_{wname}_fall_s"] = s_f
+    settle = write_settling(tr, n, t_rise, t_fall, fs, SETTLE_BAND)
     worst_settle = max(settle.values())
 
     metrics = {
@@ -120,6 +104,8 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         "bias_max_error_pct_fs": bias_err,
         "inputs_max_error_pct_fs": input_err,
         "max_error_pct_fs": max(bias_err, input_err),
+        **dict(zip(("bias_error_offset_trimmed_pct_fs", "inputs_error_offset_trimmed_pct_fs"),
+                   offset_trimmed_errors(curves, fs))),
         "dw_max_error_pct_fs": dw_err / dw_fs * 100,
         "dw_offset_at_y_minus1_Y_minus1": float(dc["v(dw_0)"][0] / v["dw_scale_v"]),
         "offset_trim_ys_solved_V": solved_ys,
