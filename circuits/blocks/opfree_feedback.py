@@ -1,0 +1,250 @@
+"""``opfree_feedback``: an SGD feedback without op-amps, for nanosecond samples (issue 19).
+
+Same contract as ``sgd_feedback`` (ports yp/yn, ytgt, x1..xK in; wbias, w1..wK write currents
+into the external R_write), so the co-simulation can put it behind the current neuron, but
+no op-amp anywhere: the paper's feedback settles in 3.5-4.9 ns because of its op-amps, while
+a pair, followers and Gilbert cells settle in about 1 ns (../shared/notes/physics-limits.md).
+
+    dw_n0 = (eta lambda / 2) (Y - y)(1 - y^2),   dw_nm = dw_n0 x_m        (eqs 11-12)
+
+Topology (numbers in docs/blocks/opfree_feedback.md):
+
+- ``yp``/``yn`` -> NMOS source followers (bulk on source) -> ``sfp``/``sfn``: y, differential.
+- Gilbert ``sq`` (both ports y): V(sqp) - V(sqn) = K_sq y^2.
+- (Y - y) is a passive weighted sum at the ``mult`` cell's x pins: ep <- ytgt and sfn, en <- 0 and
+  sfp (resistors r_sum/w_y_tgt, r_sum/(1 - w_y_tgt)); the "1 - y^2" likewise at its y pins:
+  op <- vone and sqn, on <- 0 and sqp (r_sum/a_one, r_sum/(1 - a_one)). The cell's output
+  ``dw`` - ``dwn`` is then proportional to (Y - y)(1 - y^2).
+- bias write: a transconductor (NMOS pair, PMOS push mirror, PMOS-NMOS pull mirror) turns
+  dw - dwn into a current at node ob; a divider r_sh (to ground) / r_ser (to ``wbias``) sets the
+  write scale i_write_per_dw_a from the measured stage gain k_write_bias (A of transconductor
+  current per unit (Y - y)(1 - y^2)); the sign is the pair's orientation. i_trim_bias at ob
+  cancels the mirrors' systematic offset (their drains sit at different voltages).
+- input k: Gilbert ``mult_x`` (dw x_k), a transconductor, i_trim_x + di_trim_x{k}, divider into ``w{k}``.
+
+The passive sums and the "1" are tuned for y_scale_v = ytgt_scale_v = x_scale_v = 0.25 V (the
+current neuron at its defaults); other scales are refused rather than run with an untuned sum.
+"""
+
+from __future__ import annotations
+
+from circuits.hardware import block_write_scale_A
+from circuits.netlist import DC, Tran
+from circuits.params import Param
+from circuits.registry import Block, Port, register, supply_span_constraint
+
+NM, UM, K_OHM = 1e-9, 1e-6, 1e3
+
+#: (1 - y)(1 - y^2) peaks at y = -1/3: 32/27, the largest |(Y - y)(1 - y^2)| for Y = +-1.
+PEAK_PRODUCT = 32.0 / 27.0
+#: The signal scale (V per unit of y, Y and x) the passive sums and v_one are tuned for.
+TUNED_SCALE_V = 0.25
+MAX_INPUTS = 4
+TB_INPUTS = 3
+TB_X = (0.0, 0.5, 1.0, 0.25)
+DC_STEPS = 40
+T_STEP_S = 0.2e-9
+
+#: Transconductor short-circuit current per unit (Y - y)(1 - y^2) at the defaults (x = 1 for an input stage), A:
+#: measured by ``cosim.characterize.opfree_feedback.measure_stage_gains`` (the divider's r_ser
+#: follows from it and i_write_per_dw_a). Re-measure after changing any size.
+K_WRITE_BIAS_A = 1.3106e-6
+K_WRITE_X_A = 2.4178e-6
+#: The transconductors' output resistance (ohm), from the write gain measured at the 0.5 ns and 5 ns
+#: scales (the divider's r_ser is 5 kOhm and 0.5 MOhm there): part of the divider.
+R_GM_OUT_OHM = 125e3
+#: Offset trims at the defaults (A into the transconductor's output node), solved by
+#: ``solve_offset_trims`` at y = 0, Y = 0, x = 0 (operating points, nominal circuit, 27 C).
+I_TRIM_BIAS_A = 7.9223e-7
+I_TRIM_X_A = 7.9252e-7
+
+I_WRITE_PER_DW_0P5NS_A = block_write_scale_A("0.5ns")
+#: Series arm of the dw cell's input networks (ohm): gilbert_multiplier's smallest; with r_sum = 49 kOhm
+#: the sums reach its gates through the 50 kOhm its networks are designed for.
+SUM_CELL_R_IN_OHM = 1e3
+#: gilbert_multiplier's input networks at its defaults (ohm): the series arm and the arms to the supplies.
+GILBERT_R_IN_OHM = 50e3
+GILBERT_ARMS_OHM = {"r_x_up": 33.1e3, "r_x_dn": 816e3, "r_y_up": 19.8e3, "r_y_dn": 22.5e3}
+#: An input-network arm left open (gilbert_multiplier's largest value, ohm).
+OPEN_ARM_OHM = 100e6
+
+PARAMS = (
+    Param("vdd", "V", 0.6, 0.3, 1.2, "positive supply"),
+    Param("vss", "V", -0.6, -1.2, 0.0, "negative supply (signals referenced to 0 V)"),
+    Param("v_one", "V", 0.235, 0.01, 0.5, "reference supply vone: the \"1\" of 1 - y^2 at the mult cell's y pins"),
+    Param("a_one", "1", 0.2, 0.05, 0.95, "weight of vone in the \"1 - y^2\" sum (the squarer's is 1 - a_one)"),
+    Param("w_y_tgt", "1", 0.465, 0.05, 0.95, "weight of ytgt in the (Y - y) sum (the follower's y is 1 - w_y_tgt)"),
+    Param("r_sum", "ohm", 49 * K_OHM, 1 * K_OHM, 1e6, "resistance scale of the passive sums (r_sum / weight)"),
+    # signal scales (set by the harness / stated by this design)
+    Param("y_scale_v", "V", 0.25, 0.05, 0.5, "V(yp) - V(yn) per unit y (the neuron's y_V); tuned for 0.25"),
+    Param("ytgt_scale_v", "V", 0.25, 0.05, 0.5, "V(ytgt) per unit Y; tuned for 0.25"),
+    Param("x_scale_v", "V", 0.25, 0.05, 0.5, "V(x_k) per unit x (x in [0, 1]); tuned for 0.25"),
+    Param("eta_lambda_half", "1", 0.05, 1e-3, 0.2, "eta lambda / 2 (paper: 0.1 x 1 / 2), folded into the write scale"),
+    Param("n_inputs", "1", 0, 0, MAX_INPUTS, "number of input synapses driven (ports x1..xK, w1..wK)"),
+    Param("i_write_per_dw_a", "A", I_WRITE_PER_DW_0P5NS_A, -1e-3, 1e-3,
+          "write current per unit dw, signed (eqs 13-14); sets the dividers and the pairs' orientation"),
+    Param("r_write", "ohm", 100.0, 0.0, 10e3, "the external R_write the dividers are computed for"),
+    Param("k_write_bias", "A", K_WRITE_BIAS_A, 1e-8, 1e-4,
+          "bias transconductor current per unit (Y - y)(1 - y^2) (measured at the defaults)"),
+    Param("k_write_x", "A", K_WRITE_X_A, 1e-8, 1e-4,
+          "input transconductor current per unit (Y - y)(1 - y^2) x (measured at the defaults)"),
+    Param("r_sh", "ohm", 10 * K_OHM, 10.0, 100 * K_OHM, "divider shunt from each transconductor output to ground"),
+    Param("r_gm_out", "ohm", R_GM_OUT_OHM, 1 * K_OHM, 100e6,
+          "output resistance of each transconductor (push and pull mirrors in parallel; measured at the defaults)"),
+    Param("i_trim_bias", "A", I_TRIM_BIAS_A, -5e-6, 5e-6, "offset trim: current into the bias transconductor's output"),
+    Param("i_trim_x", "A", I_TRIM_X_A, -5e-6, 5e-6, "offset trim: current into every input transconductor's output"),
+    *(Param(f"di_trim_x{k}", "A", 0.0, -5e-6, 5e-6,
+            f"per-instance trim of input stage {k}, added to i_trim_x (a chip's own calibration sets it)")
+      for k in range(1, MAX_INPUTS + 1)),
+    # followers
+    Param("w_sf", "m", 1 * UM, 120 * NM, 20 * UM, "source follower width"),
+    Param("l_sf", "m", 100 * NM, 60 * NM, 2 * UM, "source follower length"),
+    Param("w_sf_sink", "m", 4 * UM, 120 * NM, 50 * UM, "follower sinks and bias diode width (1:1 mirror)"),
+    Param("l_sf_sink", "m", 400 * NM, 60 * NM, 5 * UM, "follower sinks and bias diode length"),
+    Param("i_sf", "A", 20 * UM, 2 * UM, 300 * UM, "follower bias reference current"),
+    # the Gilbert cells (the squarer is gilbert_multiplier at its defaults)
+    Param("r_load_dw", "ohm", 8 * K_OHM, 1 * K_OHM, 100 * K_OHM,
+          "load resistors of the dw cell: its output common mode (vdd - r_load_dw 34 uA) is the input cells' gate level"),
+    Param("r_load_x", "ohm", 26.6 * K_OHM, 1 * K_OHM, 200 * K_OHM, "load resistors of the dw x_k Gilbert cells"),
+    Param("i_bias_x", "A", 34 * UM, 2 * UM, 300 * UM, "tail current of the dw x_k Gilbert cells"),
+    # transconductors
+    Param("w_gm", "m", 2 * UM, 120 * NM, 20 * UM, "transconductor input pair width"),
+    Param("l_gm", "m", 60 * NM, 60 * NM, 2 * UM, "transconductor input pair length"),
+    Param("w_gm_p", "m", 1 * UM, 120 * NM, 20 * UM, "transconductor PMOS mirrors' width"),
+    Param("l_gm_p", "m", 120 * NM, 60 * NM, 2 * UM, "transconductor PMOS mirrors' length"),
+    Param("w_gm_n", "m", 0.5 * UM, 120 * NM, 20 * UM, "transconductor NMOS pull mirror's width"),
+    Param("l_gm_n", "m", 120 * NM, 60 * NM, 2 * UM, "transconductor NMOS pull mirror's length"),
+    Param("w_gm_tail", "m", 2 * UM, 120 * NM, 50 * UM, "transconductor tail and bias diode width"),
+    Param("l_gm_tail", "m", 400 * NM, 60 * NM, 5 * UM, "transconductor tail and bias diode length"),
+    Param("i_gm_bias", "A", 40 * UM, 1 * UM, 300 * UM, "bias transconductor tail current"),
+    Param("i_gm_x", "A", 40 * UM, 1 * UM, 300 * UM, "input transconductors' tail current"),
+    # testbench only
+    Param("tb_y_cm", "V", 0.475, 0.0, 0.6, "testbench: common mode of yp/yn (current_neuron 0.475 V)"),
+    Param("tb_r_y_src", "ohm", 50e3, 1.0, 1e6, "testbench: source resistance of yp/yn (the neuron's r_load)"),
+    Param("tb_c_load", "F", 20e-15, 0.0, 2e-12, "testbench: capacitance on each write pin"),
+    Param("tb_t_hold", "s", 3e-9, 0.5e-9, 100e-9, "testbench: time each step level is held"),
+)
+
+
+def divider(v, k_stage: float) -> dict:
+    """Fraction of the transconductor's short-circuit current that must reach R_write, and the r_ser
+    that gives it: the current divides between the transconductor's own output resistance r_gm_out,
+    r_sh, and r_ser + r_write."""
+    target = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"]
+    fraction = target / k_stage
+    g_rest = 1 / v["r_gm_out"] + 1 / v["r_sh"]
+    if fraction >= 1:
+        return {"fraction": fraction, "r_ser": -1.0, "max_fraction": 1 / (1 + g_rest * v["r_write"])}
+    g_write = fraction * g_rest / (1 - fraction)
+    return {"fraction": fraction, "r_ser": 1 / g_write - v["r_write"], "max_fraction": 1 / (1 + g_rest * v["r_write"])}
+
+
+def derived(v) -> dict:
+    """Template values: the passive sums' resistors, the dividers, the pairs' orientation."""
+    neg = v["i_write_per_dw_a"] < 0
+    # the pair's orientation gives the sign: i_write flows out of the push mirror when in_p > in_n
+    stages = [{"tag": "b", "in_p": "dwn" if neg else "dw", "in_n": "dw" if neg else "dwn", "i_tail": v["i_gm_bias"],
+               "i_trim": v["i_trim_bias"], "r_ser": divider(v, v["k_write_bias"])["r_ser"], "pin": "wbias"}]
+    for k in range(1, int(v["n_inputs"]) + 1):
+        p, n = f"gxp{k}", f"gxn{k}"
+        stages.append({"tag": f"x{k}", "in_p": n if neg else p, "in_n": p if neg else n, "i_tail": v["i_gm_x"],
+                       "i_trim": v["i_trim_x"] + v[f"di_trim_x{k}"], "r_ser": divider(v, v["k_write_x"])["r_ser"],
+                       "pin": f"w{k}"})
+    return {"negative": neg, "stages": stages,
+            "r_e_tgt": v["r_sum"] / v["w_y_tgt"], "r_e_y": v["r_sum"] / (1 - v["w_y_tgt"]),
+            "r_one_ref": v["r_sum"] / v["a_one"], "r_one_sq": v["r_sum"] / (1 - v["a_one"])}
+
+
+def scales(v) -> dict[str, float]:
+    return {"y_V": v["y_scale_v"], "Y_V": v["ytgt_scale_v"], "x_V": v["x_scale_v"],
+            "i_write_per_dw_a": v["i_write_per_dw_a"]}
+
+
+def _checks(v):
+    if v["n_inputs"] != int(v["n_inputs"]):
+        return f"n_inputs must be an integer, not {v['n_inputs']:g}"
+    for name in ("y_scale_v", "ytgt_scale_v", "x_scale_v"):
+        if abs(v[name] / TUNED_SCALE_V - 1) > 0.01:
+            return (f"{name} = {v[name]:g} V: opfree_feedback's passive sums and v_one are tuned for "
+                    f"{TUNED_SCALE_V:g} V per unit (the current neuron at its defaults); other scales are refused")
+    if abs(v["i_write_per_dw_a"]) < 1e-10:
+        return "|i_write_per_dw_a| must be at least 1e-10 A"
+    for stage, k in (("bias", v["k_write_bias"]), ("x", v["k_write_x"])):
+        d = divider(v, k)
+        if d["r_ser"] < 0:
+            return (f"|i_write_per_dw_a| eta_lambda_half = {abs(v['i_write_per_dw_a']) * v['eta_lambda_half']:.4g} A "
+                    f"per unit needs {d['fraction']:.3g} of the {stage} transconductor's {k:.4g} A, more than the "
+                    f"divider passes ({d['max_fraction']:.3g} with r_ser = 0); "
+                    f"lower |i_write_per_dw_a| or raise r_sh")
+    return None
+
+
+def children(v):
+    supplies = {"vdd": v["vdd"], "vss": v["vss"]}
+    # the dw cell's pins are the passive sums' outputs: its own series arms at their minimum, so that
+    # r_sum (the sums' Thevenin resistance) takes their place in its input networks
+    # r_sum sets the speed of the sums: the cell's networks are scaled with it (same ratios, same gate levels)
+    scale = (v["r_sum"] + SUM_CELL_R_IN_OHM) / GILBERT_R_IN_OHM
+    arms = {name: GILBERT_ARMS_OHM[name] * scale for name in GILBERT_ARMS_OHM}
+    kids = {"sq": ("gilbert_multiplier", supplies),
+            "mult": ("gilbert_multiplier", {**supplies, **arms, "r_x_in": SUM_CELL_R_IN_OHM,
+                                            "r_y_in": SUM_CELL_R_IN_OHM, "r_load": v["r_load_dw"]})}
+    if v["n_inputs"] >= 1:
+        # dw reaches the input cells' upper quads directly (its common mode is their gate level): no
+        # resistor network loads dw, so the bias write does not depend on how many inputs there are
+        kids["mult_x"] = ("gilbert_multiplier", {**supplies, "r_load": v["r_load_x"], "i_bias": v["i_bias_x"],
+                                                 "r_x_in": SUM_CELL_R_IN_OHM, "r_x_up": OPEN_ARM_OHM,
+                                                 "r_x_dn": OPEN_ARM_OHM})
+    return kids
+
+
+def extra_ports(v):
+    k = int(v["n_inputs"])
+    return (tuple(Port(f"x{i}", "input", f"input x_{i} (x_scale_v per unit, 0 V reference)") for i in range(1, k + 1))
+            + tuple(Port(f"w{i}", "output", f"write current of input synapse {i} into an external R_write to ground")
+                    for i in range(1, k + 1)))
+
+
+def testbench_analyses(v):
+    """DC sweep of y (copies 0: Y = -1, 1: Y = +1) and the y / Y step transient."""
+    y_fs = v["y_scale_v"]
+    n = int(v["n_inputs"])
+    dc_print = ("v(dw_0,dwn_0)", "v(dw_1,dwn_1)", "i(vm_b_0)", "i(vm_b_1)") + tuple(
+        f"i(vm_w{k}_{j})" for j in ("0", "1") for k in range(1, n + 1)) + ("i(vvdd1)", "i(vvss1)")
+    tr_print = ("i(vm_b_ty)", "i(vm_b_tt)") + tuple(f"i(vm_w{n}_{j})" for j in ("ty", "tt") if n)
+    return (
+        DC("vyd", -y_fs, y_fs, 2 * y_fs / DC_STEPS, printable=dc_print),
+        Tran(2e-12, T_STEP_S + 2 * v["tb_t_hold"], 0.0, 5e-12, printable=tr_print),
+    )
+
+
+BLOCK = register(Block(
+    name="opfree_feedback",
+    characterizer="cosim.characterize.opfree_feedback",
+    title="SGD feedback without op-amps: followers, Gilbert cells, passive sums, transconductor writes (issue 19)",
+    summary="followers and two Gilbert cells compute (Y - y)(1 - y^2) with passive weighted sums at their pins; "
+            "per input a Gilbert cell dw x_k; transconductors and resistor dividers drive the write currents",
+    ports=(
+        Port("yp", "input", "y, positive (V(yp) - V(yn) = y_scale_v y; common mode about 0.475 V)"),
+        Port("yn", "input", "y, negative"),
+        Port("ytgt", "input", "target Y, ytgt_scale_v per unit, 0 V reference"),
+        Port("dw", "output", "dw, positive side: V(dw) - V(dwn) is proportional to (Y - y)(1 - y^2)"),
+        Port("dwn", "output", "dw, negative side"),
+        Port("wbias", "output", "bias synapse write current into an external R_write (100 Ohm) to ground"),
+        Port("vdd", "supply", "positive supply", "vdd"),
+        Port("vss", "supply", "negative supply", "vss"),
+        Port("vone", "supply", "reference voltage for the \"1\" of 1 - y^2 (v_one)", "v_one"),
+    ),
+    params=PARAMS,
+    template="opfree_feedback.cir.j2",
+    testbench="opfree_feedback_tb.cir.j2",
+    testbench_analyses=testbench_analyses,
+    constraints=(supply_span_constraint("vdd", "vss"), _checks),
+    signal_scaling=("y: V(yp)-V(yn) = 0.25 V/unit; Y: V(ytgt) = 0.25 V/unit; x: V(x_k) = 0.25 V/unit; "
+                    "write currents i = i_write_per_dw_a dw into 100 Ohm; vdd +0.6 V, vss -0.6 V, vone +0.235 V"),
+    children=children,
+    extra_ports=extra_ports,
+    scales=scales,
+    derived=derived,
+    testbench_overrides={"n_inputs": TB_INPUTS},
+))

@@ -1,0 +1,127 @@
+"""``opfree_feedback`` (issue 19): the SGD feedback without op-amps, and the co-simulation's
+``current_opfree`` neuron kind that puts it behind the current neuron.
+
+Tolerance: as sgd_feedback's, write currents within 5 % of full scale at DC over the (y, Y, x)
+grid (measured 3.2 % at both write scales, nominal, 27 C, trims at their defaults); a zero input
+writes nothing once trimmed (measured 0.0001 % FS; 28 % untrimmed); 1 % settling within 2.5 ns
+(measured 1.69 ns: the 1 ns target of issue 19 is not met at 1 %, 1.14 ns at 10 %).
+"""
+
+import json
+
+import pytest
+
+from circuits.blocks.opfree_feedback import I_TRIM_BIAS_A, I_TRIM_X_A, K_WRITE_BIAS_A, K_WRITE_X_A
+from circuits.errors import ParameterError
+from circuits.mosfet_lines import count_mosfets
+from circuits.registry import get_block
+from circuits.render import render_subckt
+from cosim.characterize import characterize
+
+
+def test_default_writes_within_five_percent_of_full_scale(default_characterization):
+    result = default_characterization("opfree_feedback")
+    m = result.metrics
+    assert m["bias_max_error_pct_fs"] <= 5.0
+    assert m["inputs_max_error_pct_fs"] <= 5.0
+    assert m["write_at_x0_pct_fs"] <= 0.05
+    assert m["settling_1pct_fs_s"] <= 2.5e-9
+    assert result.ok
+
+
+def test_block_constants_are_what_the_characterization_measures(default_characterization):
+    """The write gains and offset trims written in the block are the ones its characterization finds
+    at the defaults (to 0.5 % and 1 nA): re-measure them after changing a size."""
+    m = default_characterization("opfree_feedback").metrics
+    assert m["k_write_bias_measured_A"] == pytest.approx(K_WRITE_BIAS_A, rel=5e-3)
+    assert m["k_write_x_measured_A"] == pytest.approx(K_WRITE_X_A, rel=5e-3)
+    assert m["offset_trim_bias_solved_A"] == pytest.approx(I_TRIM_BIAS_A, abs=1e-9)
+    assert m["offset_trim_x_solved_A"] == pytest.approx(I_TRIM_X_A, abs=1e-9)
+
+
+@pytest.mark.slow
+def test_five_ns_scale_and_the_trims_matter(shared_engine):
+    """The 5 ns write scale (+0.47 uA per unit dw: the pairs turn round, the dividers pass 2 %) is as
+    accurate; without the offset trims a zero input writes a quarter of full scale."""
+    five = characterize("opfree_feedback", shared_engine, {"i_write_per_dw_a": 4.70e-7}).metrics
+    assert five["full_scale_A"] == pytest.approx(4.70e-7 * 0.05 * 32 / 27)
+    assert five["bias_max_error_pct_fs"] <= 5.0 and five["inputs_max_error_pct_fs"] <= 5.0
+    untrimmed = characterize("opfree_feedback", shared_engine, {"i_trim_bias": 0.0, "i_trim_x": 0.0}).metrics
+    assert untrimmed["write_at_x0_pct_fs"] > 10.0
+
+
+@pytest.mark.slow
+def test_bias_write_does_not_depend_on_the_number_of_inputs(shared_engine):
+    """dw drives the input cells' gates directly (no resistor network), so one input or four load it alike."""
+    one = characterize("opfree_feedback", shared_engine, {"n_inputs": 1}).metrics
+    four = characterize("opfree_feedback", shared_engine, {"n_inputs": 4}).metrics
+    assert one["k_write_bias_measured_A"] == pytest.approx(four["k_write_bias_measured_A"], rel=2e-3)
+
+
+def test_no_op_amps_and_fewer_transistors_than_the_papers():
+    ours, papers = get_block("opfree_feedback"), get_block("sgd_feedback")
+    for n in (0, 1, 4):
+        text = render_subckt(ours, ours.resolve({"n_inputs": n}), "fb")
+        assert "opamp" not in text.lower() and "subtractor" not in text.lower()
+        paper_text = render_subckt(papers, papers.resolve({"n_inputs": n}), "fb")
+        assert count_mosfets(text + "\nx1 fb\n") < count_mosfets(paper_text + "\nx1 fb\n")
+
+
+@pytest.mark.parametrize("override, name", [({"y_scale_v": 0.3}, "y_scale_v"), ({"x_scale_v": 0.2}, "x_scale_v")])
+def test_untuned_signal_scales_are_refused(override, name):
+    with pytest.raises(ParameterError, match=name):
+        get_block("opfree_feedback").resolve(override)
+
+
+def test_a_write_scale_beyond_the_transconductor_is_refused():
+    with pytest.raises(ParameterError, match="i_write_per_dw_a"):
+        get_block("opfree_feedback").resolve({"i_write_per_dw_a": -1e-4})
+
+
+def test_pairs_turn_round_with_the_sign_of_the_write_scale():
+    block = get_block("opfree_feedback")
+    neg = render_subckt(block, block.resolve({"n_inputs": 1}), "fb")
+    pos = render_subckt(block, block.resolve({"n_inputs": 1, "i_write_per_dw_a": 4.7e-7}), "fb")
+    assert "m_gm1_b d1_b dwn s_b" in neg and "m_gm1_b d1_b dw s_b" in pos
+    assert "m_gm1_x1 d1_x1 gxn1 s_x1" in neg and "m_gm1_x1 d1_x1 gxp1 s_x1" in pos
+
+
+def test_current_opfree_puts_the_block_behind_the_current_neuron():
+    from cosim.cosimulation.harness import CosimConfig, build_circuit
+    from cosim.training.streams import golden_stream_for
+
+    config = CosimConfig(neuron="current_opfree", stop=5)
+    assert (config.neuron_block, config.feedback_block, config.pulse) == ("current_neuron", "opfree_feedback", "0.5ns")
+    stream, _ = golden_stream_for(config.node, config.epoch, config.start, config.stop, config.inputs)
+    circuit, _ = build_circuit(config, stream)
+    assert ".subckt feedback yp yn ytgt dw dwn wbias" in circuit and "sgd_feedback" not in circuit
+    assert CosimConfig(neuron="current").feedback_block == "sgd_feedback"
+
+
+def test_the_extraction_simulates_the_fast_path_and_calibrated_trims_are_refused(capsys):
+    """train --hardware extracts current_opfree's own circuits; the calibrated and zeroed trims are
+    sgd_feedback's, so they are refused for it (exit 2, naming --trims)."""
+    from cosim.cli import main
+    from cosim.cosimulation.behavioural import ExtractionSpec, build_netlist
+
+    text = build_netlist(ExtractionSpec(neuron="current_opfree", pulse="0.5ns", w_max=21.5))[0]
+    assert ".subckt feedback yp yn ytgt dw dwn wbias" in text and "sgd_feedback" not in text
+    assert "dwn_1_2" in text  # every copy has its own dw pair
+    for mode in ("none", "ideal", "dac"):
+        assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", "--chips", "2",
+                     "--trims", mode]) == 2
+        assert "trims" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_cosim_of_the_fast_path_at_one_ns_per_sample(tmp_path, ngspice_available):
+    """On the golden stream, ideal read path, 1 ns per sample: i_write NRMSE 0.081 measured (the
+    paper's current neuron and feedback: 0.204); issue 19's target is 0.10."""
+    from cosim.cli import main
+
+    assert main(["cosim", "--neuron", "current_opfree", "--t-sample", "1n", "--iterations", "0:50",
+                 "--out", str(tmp_path)]) == 0
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["feedback_block"] == "opfree_feedback"
+    assert results["metrics"]["i_write"]["nrmse"] <= 0.10
+    assert (tmp_path / "fig7c_iwrite.png").exists()
