@@ -16,7 +16,15 @@ from types import MappingProxyType
 from circuits.device import PULSE_WIDTHS_S
 
 #: Neuron kinds of the co-simulation -> their registered blocks.
-NEURONS = MappingProxyType({"voltage": "voltage_neuron", "current": "current_neuron"})
+NEURONS = MappingProxyType({"voltage": "voltage_neuron", "current": "current_neuron",
+                            "current_opfree": "current_neuron"})
+#: The feedback block behind each neuron kind: the paper's op-amp circuit, or (``current_opfree``, issue 19)
+#: the op-amp-free one behind the same current neuron.
+FEEDBACKS = MappingProxyType({"voltage": "sgd_feedback", "current": "sgd_feedback",
+                              "current_opfree": "opfree_feedback"})
+#: The kinds built on the paper's feedback: what the circuit-in-the-loop extraction, the closed loop and
+#: the sweeps can run (their trims and calibration are sgd_feedback's).
+PAPER_NEURONS = ("voltage", "current")
 
 
 @dataclass(frozen=True)
@@ -63,6 +71,8 @@ def preset_for(neuron: str, pulse: str, t_sample_s: float) -> RunPreset | None:
 PAPER_PULSE = MappingProxyType({PRESETS["fig7b"].neuron: PRESETS["fig7b"].pulse,
                                 PRESETS["fig7c"].neuron: PRESETS["fig7c"].pulse})
 NEURON_FOR_PULSE = MappingProxyType({pulse: neuron for neuron, pulse in PAPER_PULSE.items()})
+#: The pulse a co-simulation uses when none is given: the paper's pairing, and 0.5 ns for the fast path.
+DEFAULT_PULSE = MappingProxyType({**PAPER_PULSE, "current_opfree": "0.5ns"})
 
 #: The closed loop runs the current neuron: it settles in ~5 ns (the voltage neuron needs 120 ns).
 CLOSED_LOOP_NEURON = PRESETS["fig7c"].neuron

@@ -51,6 +51,11 @@ def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_avai
     fig7b_noise = next(r for r in summary["read_path"] if r["configuration"] == "Fig. 7(b): voltage_neuron, 0.5ns"
                        and r["read path"].endswith("noise"))
     assert fig7b_noise["i_write NRMSE over RMS"] == pytest.approx(1.05, rel=0.1)  # the no-write floor
+    # issue 19: the op-amp-free feedback beside the paper's at 1 ns per sample (ideal read path)
+    assert "Two learning paths at nanosecond samples" in html
+    fast = {r["feedback_block"]: r for r in summary["fast_path"]}
+    assert fast["opfree_feedback"]["i_write NRMSE"] <= 0.10 < fast["sgd_feedback"]["i_write NRMSE"]
+    assert fast["opfree_feedback"]["E/sample feedback (J)"] < fast["sgd_feedback"]["E/sample feedback (J)"]
 
 
 def test_demo_at_another_temperature(tmp_path, monkeypatch, ngspice_available, capsys):

@@ -114,7 +114,7 @@ def _cmd_cosim(args) -> int:
     if args.json:
         print(to_json(data))
     else:
-        print(f"{config.neuron_block} + sgd_feedback, {config.pulse} pulses, {config.t_sample_s * 1e9:g} ns per sample, "
+        print(f"{config.neuron_block} + {config.feedback_block}, {config.pulse} pulses, {config.t_sample_s * 1e9:g} ns per sample, "
               f"node {config.node}, iterations {start}:{stop} ({source})")
         rp = data["read_path"]
         print(f"  read path: {rp['label']}" + (f", front end {rp['front_end']}" if rp.get("front_end") else "")
@@ -201,11 +201,12 @@ def register(sub) -> None:
                     "output node (held for one t_pulse per sample) and the target Y; compare the circuit's "
                     "y and write currents with the SGD reference. Writes results.json, samples.csv and "
                     "the Fig. 7 PNGs under --out.")
-    p.add_argument("--neuron", choices=("voltage", "current"), default="voltage",
+    p.add_argument("--neuron", choices=("voltage", "current", "current_opfree"), default="voltage",
                    help="voltage: gain chain + differential pair (Fig. 3(a)); current: current-input neuron "
-                        "(Fig. 4(a)). Default: voltage")
+                        "(Fig. 4(a)); current_opfree: the current neuron with the op-amp-free feedback "
+                        "(opfree_feedback, issue 19; 0.5ns pulses by default). Default: voltage")
     p.add_argument("--t-pulse", default=None, metavar="WIDTH",
-                   help="time per sample = write pulse width, 0.5ns or 5ns (default: 0.5ns for the voltage "
+                   help="time per sample = write pulse width, 0.5ns or 5ns (default: 0.5ns for the voltage and current_opfree "
                         "neuron, 5ns for the current neuron, as in the paper)")
     p.add_argument("--t-sample", default=None, metavar="SECONDS",
                    help="time each sample is held, e.g. 200n for 200 ns (default: the pulse width); the "
@@ -221,7 +222,8 @@ def register(sub) -> None:
     p.add_argument("--set-neuron", action="append", default=[], metavar="NAME=VALUE",
                    help="override a neuron block parameter (see `dwcosim params voltage_neuron`)")
     p.add_argument("--set-feedback", action="append", default=[], metavar="NAME=VALUE",
-                   help="override an sgd_feedback parameter (see `dwcosim params sgd_feedback`)")
+                   help="override a feedback parameter: sgd_feedback's, or opfree_feedback's with --neuron current_opfree "
+                        "(see `dwcosim params sgd_feedback`)")
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, metavar="N",
                    help=f"simulate streams longer than N samples in windows of N (bounded memory; default {DEFAULT_CHUNK})")
     add_engine_option(p)

@@ -286,6 +286,53 @@ def conditions_sections(table: dict, block_sections: list[Section]) -> Section:
         tables=[summary_rows(table)])
 
 
+#: The two learning paths the report sets side by side (issue 19): the paper's current neuron and feedback,
+#: and the current neuron with the op-amp-free feedback, at 0.5 ns pulses and 1 ns per sample.
+FAST_PATH_KINDS = ("current", "current_opfree")
+FAST_PATH_T_SAMPLE_S = 1e-9
+
+
+def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
+    """The paper's path and the op-amp-free one, side by side at nanosecond samples, simulated here."""
+    from circuits.mosfet_lines import count_mosfets
+    from circuits.registry import get_block
+    from circuits.render import render_subckt
+    from cosim.cosimulation import harness
+
+    rows, measured = [], []
+    for kind in FAST_PATH_KINDS:
+        config = harness.CosimConfig(neuron=kind, pulse="0.5ns", t_sample=FAST_PATH_T_SAMPLE_S)
+        _log(f"co-simulating {config.neuron_block} + {config.feedback_block} at 1 ns per sample ...")
+        result = harness.run(config, engine, mnist=mnist, progress=_log)
+        harness.write_outputs(result, out / "fast_path" / harness.output_tag(config))
+        feedback = get_block(config.feedback_block)
+
+        def transistors(n_inputs: int) -> int:
+            return count_mosfets(render_subckt(feedback, feedback.resolve({"n_inputs": n_inputs}), "fb") + "\nx1 fb\n")
+
+        e = result.energy["per_sample_mean_J"]
+        measured.append({"neuron": kind, "feedback_block": config.feedback_block, "t_sample_s": config.t_sample_s,
+                         "i_write NRMSE": result.metrics["i_write"]["nrmse"], "y NRMSE": result.metrics["y"]["nrmse"],
+                         "E/sample total (J)": e["total"], "E/sample feedback (J)": e["feedback"]})
+        rows.append([f"{config.neuron_block} + {config.feedback_block}", "0.5 ns pulse, 1 ns per sample",
+                     f"{result.metrics['i_write']['nrmse']:.3f}", f"{result.metrics['y']['nrmse']:.3f}",
+                     f"{e['total']:.3g} J (feedback {e['feedback']:.3g} J)",
+                     f"{transistors(0)} + {transistors(1) - transistors(0)} per input",
+                     "not simulated: train --hardware trains on static (DC) behaviour"
+                     + ("" if config.feedback_block == harness.FEEDBACK else ", of the paper's feedback only"),
+                     "docs/blocks/opfree_feedback.md: 100-sample Monte-Carlo of both feedbacks"])
+    header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
+              "feedback transistors", "200-epoch accuracy", "yield"]
+    return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[
+        "The paper's current neuron and SGD feedback (op-amp subtractors) beside the same neuron with opfree_feedback "
+        "(followers, Gilbert cells, passive sums, transconductor writes; no op-amps), both at 0.5 ns write pulses and "
+        f"1 ns per sample on {result.source}. Leaves out: the read path (ideal current source: no column, "
+        "parasitics or noise; with them neither path reaches NRMSE 0.10, the read noise dominates), mismatch and "
+        "temperature (the op-amp-free chain does not survive 1 x Pelgrom mismatch: its design note), the node's other "
+        "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback)."],
+        tables=[(header, rows)]), measured
+
+
 def _chips_section() -> Section:
     """The committed designer's table (``dwcosim chip-table``), read, not rerun."""
     import json
@@ -335,6 +382,7 @@ def _cmd_demo(args) -> int:
         cosim_sections, rows, w_max = _cosim_sections(out, engine, args.mnist)
         limits = _limits_section(block_metrics, rows, engine, w_max)
         read_path, read_rows = _read_path_section(out, engine, args.mnist)
+        fast_path, fast_rows = _fast_path_section(out, engine, args.mnist)
     claims = Section("The paper's claims beside ours")
     ours = {
         "train accuracy after 200 epochs": f"{100 * summary['train_accuracy'][-1]:.2f} %" if summary else "needs MNIST",
@@ -380,10 +428,10 @@ def _cmd_demo(args) -> int:
         intro.paragraphs.append("Operating conditions: everything here is at 27 C, TT. `dwcosim demo --conditions` "
                                 "adds every block's checks at -40 / 27 / 125 C and the corner x temperature table "
                                 "(`dwcosim conditions`; docs/conditions.md).")
-    sections = ([intro, claims, metrics, limits, read_path] + cosim_sections + [reference, _chips_section()]
+    sections = ([intro, claims, metrics, limits, read_path] + cosim_sections + [fast_path, reference, _chips_section()]
                 + ([conditions] if conditions is not None else []) + block_sections)
     atomic_write_text(out / "index.html", render_html("dwcosim report", sections))
-    write_json(out / "summary.json", {"cosim": rows, "read_path": read_rows, "blocks_ok": blocks_ok,
+    write_json(out / "summary.json", {"cosim": rows, "read_path": read_rows, "fast_path": fast_rows, "blocks_ok": blocks_ok,
                                        "reference": summary if summary else None})
     print(f"wrote {out / 'index.html'}")
     return 0

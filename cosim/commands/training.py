@@ -124,8 +124,12 @@ def _chips_options(args) -> dict:
         parts = parse_mismatch_parts(args.mismatch_parts)
     from circuits.validate import check_int, check_real
     from cosim.circuit_training.calibration import CALIBRATED_MODES, MAX_BITS, check_trims
+    from cosim.presets import PAPER_NEURONS
 
     trims = "nominal" if args.trims is None else check_trims(args.trims)
+    if trims != "nominal" and args.neuron is not None and args.neuron not in PAPER_NEURONS:
+        raise InputError(f"{trims}: the trims other than nominal are the paper feedback's (sgd_feedback); the "
+                         f"{args.neuron} path has its block's nominal trims only", "trims")
     if args.trims is not None and args.chips is None:
         raise InputError("sets the simulated chips' offset trims: give --chips N", "trims")
     if args.cal_temp is not None:
@@ -349,8 +353,10 @@ def register(subparsers) -> None:
     h.add_argument("--pulse", choices=tuple(PULSE_WIDTHS_S), default="0.5ns",
                    help="write pulse width: sets di/dC and the feedback's write-current scale (default 0.5ns)")
     add_conditions_options(h)
-    h.add_argument("--neuron", choices=("voltage", "current"), default=None,
-                   help="neuron circuit (default: the paper's pairing, voltage for 0.5ns, current for 5ns)")
+    h.add_argument("--neuron", choices=("voltage", "current", "current_opfree"), default=None,
+                   help="neuron circuit (default: the paper's pairing, voltage for 0.5ns, current for 5ns); "
+                        "current_opfree: the current neuron with the op-amp-free feedback (issue 19; its chips "
+                        "have nominal trims only)")
     h.add_argument("--w-max", type=float, default=None, metavar="W",
                    help="w_max of the eq. 3 device scale (default: the ideal run's largest |w|)")
     h.add_argument("--chips", type=int, default=None, metavar="N",

@@ -323,16 +323,16 @@ def build_netlist(spec: ExtractionSpec, calibration: bool = False) -> tuple[str,
     from circuits.registry import get_block
     from circuits.render import instance_card, model_include, render_subckt
     from circuits.render import port_nets
-    from cosim.cosimulation.harness import FEEDBACK, R_WRITE_OHM
+    from cosim.cosimulation.harness import R_WRITE_OHM
     from circuits.hardware import HardwareModel
 
     cfg = spec.cosim_config()
     nv, fv = spec.block_values()
     neuron = get_block(cfg.neuron_block)
-    feedback = get_block(FEEDBACK)
+    feedback = get_block(cfg.feedback_block)
     i_per_z = float(HardwareModel(float(spec.w_max)).read_current_A(1.0))
     what = "power-up calibration circuit (I_read = 0, Y = 0, x = 0)" if calibration else "DC sweep of I_read"
-    lines = [f"* dwcosim behavioural extraction: {neuron.name} + {FEEDBACK} copies, {what}",
+    lines = [f"* dwcosim behavioural extraction: {neuron.name} + {feedback.name} copies, {what}",
              f".include {model_include()}",
              render_subckt(neuron, nv, "neuron"),
              render_subckt(feedback, fv, "feedback")]
@@ -363,7 +363,8 @@ def build_netlist(spec: ExtractionSpec, calibration: bool = False) -> tuple[str,
     for t, Y in ((0, 0.0),) if calibration else ((0, -1.0), (1, 1.0)):
         lines.append(f"vytgt_{t} ytgt_{t} 0 dc {spice_number(Y * fv['ytgt_scale_v'])}")
         for j in range(n_copies):
-            rename = {**y_nets, "ytgt": f"ytgt_{t}", "dw": f"dw_{t}_{j}", "wbias": f"wb_{t}_{j}"}
+            rename = {**y_nets, "ytgt": f"ytgt_{t}", "dw": f"dw_{t}_{j}", "dwn": f"dwn_{t}_{j}",
+                      "wbias": f"wb_{t}_{j}"}
             for k in range(1, INPUTS_PER_COPY + 1):
                 rename[f"x{k}"] = f"x_{j}_{k}"
                 rename[f"w{k}"] = f"w_{t}_{j}_{k}"

@@ -42,7 +42,8 @@ TERMS = ("neuron", "front_end", "feedback", "write", "read", "stimulus")
 TERM_DESCRIPTIONS = {
     "neuron": "supplies of the neuron block (integral of v*i per sample)",
     "front_end": "supplies of the front end between the column and the neuron (vg_front_end); 0 without one",
-    "feedback": "supplies of the sgd_feedback block, less the write energy it delivers into R_write",
+    "feedback": "supplies of the feedback block (sgd_feedback, or opfree_feedback for current_opfree), less the "
+                "write energy it delivers into R_write",
     "write": "i_write^2 R_write of every simulated synapse, integrated over the whole sample (the circuit "
              "drives its write current continuously; no pulse switch)",
     "read": "row drivers into the column: V_source^2 sum_m x_m^2 (C_nm + C_parallel) - V_col I_read, with the "
@@ -118,8 +119,9 @@ def leaves_out(config, stream_has_inputs: bool = True) -> list[str]:
     left = ["clocking, control and sequencing logic",
             "wires: row and column line resistance and capacitance (C V^2 per sample), and the row drivers' "
             "own losses (the read term is what the cells take)",
-            f"the node's other {CROSSBAR_ROWS - 1 - k} input stages of the feedback (an sgd_feedback instance drives "
-            "at most 4) and the other nodes: per node and per chip, `dwcosim train` adds them up",
+            f"the node's other {CROSSBAR_ROWS - 1 - k} input stages of the feedback (a feedback instance drives "
+            f"at most 4) and the other nodes: per node and per chip, `dwcosim train` adds them up"
+            f"{'' if config.feedback_block == 'sgd_feedback' else ' (for the paper feedback only)'}",
             "power gating: every circuit is on for the whole sample (write currents flow for the whole sample, "
             "not only for t_pulse)",
             "ideal bias and trim sources inside the blocks (the op-amps' bias references, the chain's and the "

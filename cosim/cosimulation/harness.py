@@ -40,7 +40,7 @@ from circuits.render import instance_card, model_include, port_nets, render_subc
 from circuits.device import PAPER, PULSE_WIDTHS_S, pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
-from cosim.presets import NEURONS, PAPER_PULSE, preset_for
+from cosim.presets import DEFAULT_PULSE, FEEDBACKS, NEURONS, preset_for
 from circuits.hardware import HardwareModel
 from cosim.cosimulation.read_path import (READ_PATH_SET, V_SOURCE_RANGE_V, ReadPath, build_read_path,
                                            calibrate_rload_front_end, virtual_ground_values,
@@ -52,7 +52,7 @@ from cosim.output.messages import get_logger
 
 _LOG = get_logger("cosim")
 
-FEEDBACK = "sgd_feedback"
+FEEDBACK = "sgd_feedback"  # the paper's; a config's own is CosimConfig.feedback_block
 R_WRITE_OHM = PAPER.R_write_ohm
 
 
@@ -79,7 +79,7 @@ class CosimConfig:
         if not isinstance(self.read, ReadPath):
             raise InputError(f"must be a ReadPath, got {type(self.read).__name__}", "read")
         self.read.front_end_for(self.neuron)  # a front end of another neuron is refused here
-        object.__setattr__(self, "pulse", pulse_key(self.pulse or PAPER_PULSE[self.neuron]))
+        object.__setattr__(self, "pulse", pulse_key(self.pulse or DEFAULT_PULSE[self.neuron]))
         check_int("node", self.node, 1, 10)
         check_int("epoch", self.epoch, 1)
         check_int("start", self.start, 0)
@@ -109,6 +109,11 @@ class CosimConfig:
         """The block in the neuron's place: the neuron's own, or the front end block that contains it
         (the recalibrated R_load path: rload_front_end, the voltage neuron set for the column)."""
         return neuron_block_for(self.read, self.neuron) or NEURONS[self.neuron]
+
+    @property
+    def feedback_block(self) -> str:
+        """The feedback block behind the neuron: sgd_feedback (the paper's), or opfree_feedback."""
+        return FEEDBACKS[self.neuron]
 
 
 def load_stream(config: CosimConfig, mnist=None) -> tuple[dict, str]:
@@ -258,7 +263,7 @@ def refuse_ineffective_overrides(config: CosimConfig, stream: Mapping) -> None:
     from circuits.errors import ParameterError
     from circuits.params import parse_number
 
-    blocks = {"neuron_overrides": get_block(config.neuron_block), "feedback_overrides": get_block(FEEDBACK)}
+    blocks = {"neuron_overrides": get_block(config.neuron_block), "feedback_overrides": get_block(config.feedback_block)}
     check_v_source(config, stream)
     with tempfile.TemporaryDirectory(prefix="dwcosim-check-") as tmp:
         full = _build(config, stream, Path(tmp), None)[0]  # also validates every value given
@@ -291,7 +296,7 @@ def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
     trims)."""
     hw = HardwareModel(float(stream["w_max"]))
     neuron = get_block(config.neuron_block)
-    feedback = get_block(FEEDBACK)
+    feedback = get_block(config.feedback_block)
     recalibrated = config.read.front_end_for(config.neuron) == "recalibrated"
     if recalibrated:  # rload_front_end: eq. 8's gain set for the window's G_col and V_source
         inputs = recalibrated_overrides(config.read, stream)
@@ -342,7 +347,7 @@ class _Built:
 def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
            energy: bool = True) -> tuple[str, list, dict, _Built]:
     neuron = get_block(config.neuron_block)
-    feedback = get_block(FEEDBACK)
+    feedback = get_block(config.feedback_block)
     nv, fv = values if values is not None else block_values(config, stream)
     T = config.t_sample_s
     edge = config.edge_fraction * T
@@ -350,7 +355,7 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
     def held(values) -> HeldStream:
         return HeldStream(np.asarray(values, dtype=float), T, edge)
 
-    lines = [f"* dwcosim co-simulation: {neuron.name} + {FEEDBACK}, node {config.node}, epoch {config.epoch}, "
+    lines = [f"* dwcosim co-simulation: {neuron.name} + {feedback.name}, node {config.node}, epoch {config.epoch}, "
              f"iterations {config.start}:{config.stop}, t_pulse {config.pulse}",
              f".include {model_include()}",
              render_subckt(neuron, nv, "neuron"),
@@ -549,7 +554,7 @@ def _energy_blocks(config: CosimConfig) -> dict:
     """The block each energy term's supplies belong to (None: no block)."""
     fe = config.read.front_end_for(config.neuron)
     return {"neuron": config.neuron_block, "front_end": "vg_front_end" if fe == "virtual_ground" else None,
-            "feedback": FEEDBACK, "write": "dw_synapse R_write (heavy-metal layer)",
+            "feedback": config.feedback_block, "write": "dw_synapse R_write (heavy-metal layer)",
             "read": "crossbar (read-path model)", "stimulus": None}
 
 
@@ -744,7 +749,7 @@ def results_dict(res: CosimResult, over_seeds: dict | None = None) -> dict:
     its seed's); ``headline`` is what to quote (the mean over seeds when several ran)."""
     c = res.config
     data = {
-        "neuron": c.neuron, "neuron_block": c.neuron_block, "feedback_block": FEEDBACK,
+        "neuron": c.neuron, "neuron_block": c.neuron_block, "feedback_block": c.feedback_block,
         "t_pulse": c.pulse, "t_pulse_s": c.t_pulse_s, "t_sample_s": c.t_sample_s, "node": c.node, "epoch": c.epoch,
         "iterations": [c.start, c.stop], "inputs": list(c.inputs), "stream_source": res.source,
         "w_max": float(res.stream["w_max"]), "sample_fraction": c.sample_fraction,

@@ -58,6 +58,7 @@ from cosim.cosimulation.stimulus import HeldStream, SampledWaveform, filesource_
 READ_MODELS = ("ideal", "norton", "column")
 #: Front ends per neuron kind; the first is the default for a loaded column.
 FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct", "virtual_ground", "ideal_virtual_ground")}
+FRONT_ENDS["current_opfree"] = FRONT_ENDS["current"]  # the same current neuron, another feedback
 #: The read voltage above which a biased tunnel junction's shot noise 2qGV exceeds its thermal
 #: noise 4kTG (V): 2kT/q, 51.7 mV at 27 C. The co-simulation's noise is the thermal part only.
 SHOT_NOISE_CROSSOVER_V = 2 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K / ELEMENTARY_CHARGE_C
@@ -161,7 +162,7 @@ class ReadPath:
         if not self.noise:
             left.append("no noise")
         else:
-            if front_end in ("direct", "ideal_virtual_ground") and neuron == "current":
+            if front_end in ("direct", "ideal_virtual_ground") and neuron != "voltage":
                 left.append("the neuron pair's own device noise is not modelled")
             if front_end in ("recalibrated", "virtual_ground"):
                 left.append("the front end's 1/f noise (below about 1 MHz) is not in the transient: optimistic")

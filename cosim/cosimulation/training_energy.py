@@ -79,7 +79,7 @@ def block_power_W(neuron: str, pulse: str, w_max: float, engine=None, cache=None
         except ValueError:  # a corrupt entry: measure again
             pass
     if progress:
-        progress(f"measuring the blocks' supply power ({config.neuron_block}, sgd_feedback x 4 inputs) with ngspice; "
+        progress(f"measuring the blocks' supply power ({config.neuron_block}, {config.feedback_block} x 4 inputs) with ngspice; "
                  "cached for later runs")
     own = engine is None
     if own:
@@ -101,7 +101,7 @@ def block_power_W(neuron: str, pulse: str, w_max: float, engine=None, cache=None
     finally:
         if own:
             engine.close()
-    data = {"neuron_block": config.neuron_block, "neuron_W": float(np.mean([p["neuron"] for p in per_y])),
+    data = {"neuron_block": config.neuron_block, "feedback_block": config.feedback_block, "neuron_W": float(np.mean([p["neuron"] for p in per_y])),
             "feedback_copy_W": float(np.mean([p["feedback"] for p in per_y])),
             "per_Y": {f"{Y:+g}": p for (Y, _, _), p in zip(circuits_, per_y)},
             "point": f"DC operating point of the co-simulation circuit (ideal read path) at I_read = 0 (z = 0), "
@@ -148,7 +148,7 @@ def training_energy(result, power: Mapping, pulse: str, w_max: float | None = No
                 "the mean of its first and last (trapezoid); lines, drivers' own losses and a front end not counted",
         "neurons": f"{n_nodes} x {power['neuron_block']} at {power['neuron_W']:.4g} W (measured: {power['point']}) "
                    f"x {n} samples x {T:g} s",
-        "feedback": f"{n_nodes} nodes x {copies} sgd_feedback copies (ceil({n_in}/"
+        "feedback": f"{n_nodes} nodes x {copies} {power.get('feedback_block', 'sgd_feedback')} copies (ceil({n_in}/"
                     f"{FEEDBACK_INPUTS_PER_COPY}); each serves {FEEDBACK_INPUTS_PER_COPY} inputs and a bias output, {copies - 1} bias outputs "
                     f"per node unused) at {power['feedback_copy_W']:.4g} W (measured: the same point, write into "
                     f"R_write excluded) x {n} samples x {T:g} s",

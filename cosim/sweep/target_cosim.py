@@ -3,7 +3,7 @@
 Spec::
 
     target = "cosim"
-    name = "current"                 # the neuron: "voltage" or "current"
+    name = "current"                 # the neuron: "voltage", "current" or "current_opfree"
     metrics = ["i_write_nrmse", "y_nrmse", "energy_per_sample_J"]   # energy: also a Pareto plot
     [target_options]
     pulse = "5ns"                    # default: the paper's pairing for the neuron
@@ -134,7 +134,7 @@ class CosimTarget:
         self.stream, self.source = _stream(self.config, mnist)
         from circuits.registry import get_block
 
-        self.blocks = {"neuron": get_block(self.config.neuron_block), "feedback": get_block(harness.FEEDBACK)}
+        self.blocks = {"neuron": get_block(self.config.neuron_block), "feedback": get_block(self.config.feedback_block)}
 
     def _split(self, values: Mapping[str, object]) -> dict[str, dict]:
         parts = {"neuron": {}, "feedback": {}, "read": {}, "run": {}}
