@@ -318,8 +318,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      f"{result.metrics['i_write']['nrmse']:.3f}", f"{result.metrics['y']['nrmse']:.3f}",
                      f"{e['total']:.3g} J (feedback {e['feedback']:.3g} J)",
                      f"{transistors(0)} + {transistors(1) - transistors(0)} per input",
-                     "not simulated: train --hardware trains on static (DC) behaviour"
-                     + ("" if config.feedback_block == harness.FEEDBACK else ", of the paper's feedback only"),
+                     f"not simulated here: dwcosim train --hardware circuits --neuron {kind} (static DC behaviour; "
+                     "200 epochs in docs/blocks/opfree_feedback.md)",
                      "docs/blocks/opfree_feedback.md: 100-sample Monte-Carlo of both feedbacks"])
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
