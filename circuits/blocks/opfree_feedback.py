@@ -28,6 +28,7 @@ current neuron at its defaults); other scales are refused rather than run with a
 
 from __future__ import annotations
 
+from circuits.feedback_contract import MAX_INPUTS, TB_INPUTS, dc_printables, feedback_ports, input_ports
 from circuits.hardware import block_write_scale_A
 from circuits.netlist import DC, Tran
 from circuits.params import Param
@@ -35,13 +36,8 @@ from circuits.registry import Block, Port, register, supply_span_constraint
 
 NM, UM, K_OHM = 1e-9, 1e-6, 1e3
 
-#: (1 - y)(1 - y^2) peaks at y = -1/3: 32/27, the largest |(Y - y)(1 - y^2)| for Y = +-1.
-PEAK_PRODUCT = 32.0 / 27.0
 #: The signal scale (V per unit of y, Y and x) the passive sums and v_one are tuned for.
 TUNED_SCALE_V = 0.25
-MAX_INPUTS = 4
-TB_INPUTS = 3
-TB_X = (0.0, 0.5, 1.0, 0.25)
 DC_STEPS = 40
 T_STEP_S = 0.2e-9
 
@@ -62,9 +58,8 @@ I_WRITE_PER_DW_0P5NS_A = block_write_scale_A("0.5ns")
 #: Series arm of the dw cell's input networks (ohm): gilbert_multiplier's smallest; with r_sum = 49 kOhm
 #: the sums reach its gates through the 50 kOhm its networks are designed for.
 SUM_CELL_R_IN_OHM = 1e3
-#: gilbert_multiplier's input networks at its defaults (ohm): the series arm and the arms to the supplies.
-GILBERT_R_IN_OHM = 50e3
-GILBERT_ARMS_OHM = {"r_x_up": 33.1e3, "r_x_dn": 816e3, "r_y_up": 19.8e3, "r_y_dn": 22.5e3}
+#: gilbert_multiplier's input-network arms to the supplies, scaled with r_sum (their defaults are the cell's).
+GILBERT_ARMS = ("r_x_up", "r_x_dn", "r_y_up", "r_y_dn")
 #: An input-network arm left open (gilbert_multiplier's largest value, ohm).
 OPEN_ARM_OHM = 100e6
 
@@ -184,8 +179,11 @@ def children(v):
     # the dw cell's pins are the passive sums' outputs: its own series arms at their minimum, so that
     # r_sum (the sums' Thevenin resistance) takes their place in its input networks
     # r_sum sets the speed of the sums: the cell's networks are scaled with it (same ratios, same gate levels)
-    scale = (v["r_sum"] + SUM_CELL_R_IN_OHM) / GILBERT_R_IN_OHM
-    arms = {name: GILBERT_ARMS_OHM[name] * scale for name in GILBERT_ARMS_OHM}
+    from circuits.registry import get_block
+
+    cell = get_block("gilbert_multiplier").schema
+    scale = (v["r_sum"] + SUM_CELL_R_IN_OHM) / cell["r_x_in"].default
+    arms = {name: cell[name].default * scale for name in GILBERT_ARMS}
     kids = {"sq": ("gilbert_multiplier", supplies),
             "mult": ("gilbert_multiplier", {**supplies, **arms, "r_x_in": SUM_CELL_R_IN_OHM,
                                             "r_y_in": SUM_CELL_R_IN_OHM, "r_load": v["r_load_dw"]})}
@@ -198,19 +196,11 @@ def children(v):
     return kids
 
 
-def extra_ports(v):
-    k = int(v["n_inputs"])
-    return (tuple(Port(f"x{i}", "input", f"input x_{i} (x_scale_v per unit, 0 V reference)") for i in range(1, k + 1))
-            + tuple(Port(f"w{i}", "output", f"write current of input synapse {i} into an external R_write to ground")
-                    for i in range(1, k + 1)))
-
-
 def testbench_analyses(v):
     """DC sweep of y (copies 0: Y = -1, 1: Y = +1) and the y / Y step transient."""
     y_fs = v["y_scale_v"]
     n = int(v["n_inputs"])
-    dc_print = ("v(dw_0,dwn_0)", "v(dw_1,dwn_1)", "i(vm_b_0)", "i(vm_b_1)") + tuple(
-        f"i(vm_w{k}_{j})" for j in ("0", "1") for k in range(1, n + 1)) + ("i(vvdd1)", "i(vvss1)")
+    dc_print = dc_printables(("v(dw_0,dwn_0)", "v(dw_1,dwn_1)"), n)
     tr_print = ("i(vm_b_ty)", "i(vm_b_tt)") + tuple(f"i(vm_w{n}_{j})" for j in ("ty", "tt") if n)
     return (
         DC("vyd", -y_fs, y_fs, 2 * y_fs / DC_STEPS, printable=dc_print),
@@ -224,17 +214,8 @@ BLOCK = register(Block(
     title="SGD feedback without op-amps: followers, Gilbert cells, passive sums, transconductor writes (issue 19)",
     summary="followers and two Gilbert cells compute (Y - y)(1 - y^2) with passive weighted sums at their pins; "
             "per input a Gilbert cell dw x_k; transconductors and resistor dividers drive the write currents",
-    ports=(
-        Port("yp", "input", "y, positive (V(yp) - V(yn) = y_scale_v y; common mode about 0.475 V)"),
-        Port("yn", "input", "y, negative"),
-        Port("ytgt", "input", "target Y, ytgt_scale_v per unit, 0 V reference"),
-        Port("dw", "output", "dw, positive side: V(dw) - V(dwn) is proportional to (Y - y)(1 - y^2)"),
-        Port("dwn", "output", "dw, negative side"),
-        Port("wbias", "output", "bias synapse write current into an external R_write (100 Ohm) to ground"),
-        Port("vdd", "supply", "positive supply", "vdd"),
-        Port("vss", "supply", "negative supply", "vss"),
-        Port("vone", "supply", "reference voltage for the \"1\" of 1 - y^2 (v_one)", "v_one"),
-    ),
+    ports=feedback_ports((Port("dw", "output", "dw, positive side: V(dw) - V(dwn) is proportional to (Y - y)(1 - y^2)"),
+                          Port("dwn", "output", "dw, negative side")), "about 0.475 V"),
     params=PARAMS,
     template="opfree_feedback.cir.j2",
     testbench="opfree_feedback_tb.cir.j2",
@@ -243,7 +224,7 @@ BLOCK = register(Block(
     signal_scaling=("y: V(yp)-V(yn) = 0.25 V/unit; Y: V(ytgt) = 0.25 V/unit; x: V(x_k) = 0.25 V/unit; "
                     "write currents i = i_write_per_dw_a dw into 100 Ohm; vdd +0.6 V, vss -0.6 V, vone +0.235 V"),
     children=children,
-    extra_ports=extra_ports,
+    extra_ports=input_ports,
     scales=scales,
     derived=derived,
     testbench_overrides={"n_inputs": TB_INPUTS},

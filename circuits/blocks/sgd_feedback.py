@@ -31,15 +31,12 @@ from circuits.netlist import DC, Tran
 from circuits.params import Param
 from circuits.registry import Block, Port, register, supply_span_constraint
 from circuits.hardware import block_write_scale_A
+from circuits.feedback_contract import MAX_INPUTS, PEAK_PRODUCT, TB_INPUTS, dc_printables, feedback_ports, input_ports
 
 NM, UM, K_OHM = 1e-9, 1e-6, 1e3
 
-#: (1 - y)(1 - y^2) peaks at y = -1/3: 32/27; the largest |(Y - y)(1 - y^2)| for Y = +-1.
-PEAK_PRODUCT = 32.0 / 27.0
 #: Largest input of a Gilbert cell port (its stated range, docs/blocks/gilbert_multiplier.md).
 MULT_RANGE_V = 0.25
-#: x levels of the testbench's input synapses (x1, x2, x3) and the two targets.
-TB_X = (0.0, 0.5, 1.0, 0.25)  # x_k of input k in the testbench (template xlev)
 DC_STEPS = 40
 T_STEP_S = 0.2e-9  # testbench: step edges at 0.2 ns, 10 ps rise
 
@@ -55,10 +52,6 @@ V_TRIM_X_V = -1.9166e-3
 #: Default write-current scale: 0.5 ns pulses at the golden stream's w_max (eqs 13-14); `--pulse 5ns`
 #: on netlist/characterize sets the 5 ns one (circuits.hardware.block_write_scale_A).
 I_WRITE_PER_DW_0P5NS_A = block_write_scale_A("0.5ns")
-#: Input synapses one feedback instance can drive (ports x1..x4, w1..w4).
-MAX_INPUTS = 4
-#: Input synapses the testbench (and so the characterization) drives unless n_inputs is set.
-TB_INPUTS = 3
 
 PARAMS = (
     Param("vdd", "V", 0.6, 0.3, 1.2, "positive supply"),
@@ -181,19 +174,11 @@ def children(v):
     return kids
 
 
-def extra_ports(v):
-    k = int(v["n_inputs"])
-    return (tuple(Port(f"x{i}", "input", f"input x_{i} (x_scale_v per unit, 0 V reference)") for i in range(1, k + 1))
-            + tuple(Port(f"w{i}", "output", f"write current of input synapse {i} into an external R_write to ground")
-                    for i in range(1, k + 1)))
-
-
 def testbench_analyses(v):
     """DC sweep of y (copies 0: Y = -1, 1: Y = +1) and the y / Y step transient."""
     y_fs = v["y_scale_v"]
     n = int(v["n_inputs"])
-    dc_print = ("v(dw_0)", "v(dw_1)", "i(vm_b_0)", "i(vm_b_1)") + tuple(
-        f"i(vm_w{k}_{j})" for j in ("0", "1") for k in range(1, n + 1)) + ("i(vvdd1)", "i(vvss1)")
+    dc_print = dc_printables(("v(dw_0)", "v(dw_1)"), n)
     tr_print = ("v(dw_ty)", "i(vm_b_ty)", "v(dw_tt)", "i(vm_b_tt)") + tuple(
         f"i(vm_w{n}_{j})" for j in ("ty", "tt") if n)
     t_hold = v["tb_t_hold"]
@@ -209,16 +194,7 @@ BLOCK = register(Block(
     title="SGD feedback circuit: dw = (eta lambda/2)(Y - y)(1 - y^2), write currents (paper Fig. 5(a))",
     summary="source followers, op-amp subtractors and Gilbert multipliers compute dw_n0 and dw_n0 x_k; "
             "resistor V-to-I stages drive i_write = i_write_per_dw_a dw into the external R_write",
-    ports=(
-        Port("yp", "input", "y, positive (V(yp) - V(yn) = y_scale_v y; common mode 0.2-0.6 V)"),
-        Port("yn", "input", "y, negative"),
-        Port("ytgt", "input", "target Y, ytgt_scale_v per unit, 0 V reference"),
-        Port("dw", "output", "dw_n0 as a voltage, dw_scale_v per unit"),
-        Port("wbias", "output", "bias synapse write current into an external R_write (100 Ohm) to ground"),
-        Port("vdd", "supply", "positive supply", "vdd"),
-        Port("vss", "supply", "negative supply", "vss"),
-        Port("vone", "supply", "reference voltage for the \"1\" of 1 - y^2 (v_one)", "v_one"),
-    ),
+    ports=feedback_ports((Port("dw", "output", "dw_n0 as a voltage, dw_scale_v per unit"),), "0.2-0.6 V"),
     params=PARAMS,
     template="sgd_feedback.cir.j2",
     testbench="sgd_feedback_tb.cir.j2",
@@ -229,7 +205,7 @@ BLOCK = register(Block(
                     "internal: ys 0.25 V/unit y, e 0.125 V/unit (Y - y), 1 - y^2 at v_one = 0.25 V/unit; "
                     "write currents i = i_write_per_dw_a dw into 100 Ohm; vdd +0.6 V, vss -0.6 V, vone +0.25 V"),
     children=children,
-    extra_ports=extra_ports,
+    extra_ports=input_ports,
     scales=scales,
     derived=derived,
     testbench_overrides={"n_inputs": TB_INPUTS},

@@ -63,3 +63,67 @@ def offset_trimmed_errors(curves: Mapping, fs: float) -> tuple[float, float]:
     bias = max(e for name, e in left.items() if name.startswith("bias"))
     inputs = max((e for name, e in left.items() if name.startswith("w")), default=0.0)
     return bias, inputs
+
+
+def plot_transfer(ax, ax_e, curves: Mapping, y: np.ndarray, fs: float, limit_pct: float) -> None:
+    """Circuit against analytic i_write (uA) on ``ax``, the error in % of FS against y on ``ax_e``."""
+    for name, (a, c) in curves.items():
+        line, = ax.plot(a * 1e6, c * 1e6, ".", ms=4, label=name)
+        ax_e.plot(y, (c - a) / fs * 100, color=line.get_color(), lw=1, label=name)
+    lim = fs * 1.1e6
+    ax.plot([-lim, lim], [-lim, lim], "k:", lw=0.8)
+    ax.set_xlabel("analytic i_write (uA)")
+    ax.set_ylabel("circuit i_write (uA)")
+    ax.legend(fontsize=6)
+    for lvl in (limit_pct, -limit_pct):
+        ax_e.axhline(lvl, color="r", lw=0.8)
+    ax_e.set_xlabel("y")
+    ax_e.set_ylabel("error (% of FS)")
+
+
+def offset_circuit(block_name: str, v: Mapping[str, float]) -> str:
+    """The feedback alone (instance ``xfb``) at y = 0 (yp = yn at the testbench's common mode), Y = 0 and
+    x1 = 0, for operating points: the bias write metered by ``vmb``, input 1's by ``vm1``."""
+    from circuits.params import spice_number as sn
+    from circuits.registry import get_block
+    from circuits.render import instance_card, model_include, render_subckt
+
+    block = get_block(block_name)
+    lines = [f"* {block_name} offset solve: y = 0, Y = 0, x1 = 0", f".include {model_include()}",
+             render_subckt(block, v, "fb")]
+    lines += [f"v{p.name} {p.name} 0 dc {sn(v[p.bias_param])}" for p in block.port_list(v) if p.kind == "supply"]
+    lines += [f"vyp yp 0 dc {sn(v['tb_y_cm'])}", f"vyn yn 0 dc {sn(v['tb_y_cm'])}", "vytgt ytgt 0 dc 0",
+              "vx1 x1 0 dc 0", "vmb wbias wbh 0", "rwb wbh 0 100", "vm1 w1 w1h 0", "rw1 w1h 0 100",
+              instance_card("fb", block, v, "fb", {})]
+    return "\n".join(lines) + "\n"
+
+
+def write_metrics(v: Mapping[str, float], curves: Mapping, fs: float, settle: Mapping[str, float],
+                  dc: Mapping, y: np.ndarray, n: int) -> dict:
+    """The metrics both feedbacks report alike: full scale, the write errors (worst, per curve, with the
+    offsets trimmed), settling, and copy 1's supply currents and power at y = 0."""
+    err, bias_err, input_err = curve_errors(curves, fs)
+    i0 = int(np.argmin(np.abs(y)))
+    i_vdd, i_vss = float(-dc["i(vvdd1)"][i0]), float(dc["i(vvss1)"][i0])
+    return {
+        "full_scale_A": fs,
+        "i_write_per_dw_A": v["i_write_per_dw_a"],
+        "bias_max_error_pct_fs": bias_err,
+        "inputs_max_error_pct_fs": input_err,
+        "max_error_pct_fs": max(bias_err, input_err),
+        **dict(zip(("bias_error_offset_trimmed_pct_fs", "inputs_error_offset_trimmed_pct_fs"),
+                   offset_trimmed_errors(curves, fs))),
+        **{f"error_pct_fs[{name}]": e for name, e in err.items()},
+        **settle,
+        "settling_1pct_fs_s": max(settle.values()),
+        "supply_current_vdd_A": i_vdd,
+        "supply_current_vss_A": i_vss,
+        "power_W": i_vdd * v["vdd"] - i_vss * v["vss"],
+        "n_inputs": n,
+    }
+
+
+def metric_units(metrics: Mapping) -> dict[str, str]:
+    """Each metric's unit, from its name (``pct`` %, suffixes _s, _A, _W, _V, _J; else 1)."""
+    suffix = {"_s": "s", "_A": "A", "_W": "W", "_V": "V", "_J": "J"}
+    return {key: "%" if "pct" in key else suffix.get(key[key.rfind("_"):], "1") for key in metrics}

@@ -19,32 +19,18 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.blocks.opfree_feedback import PEAK_PRODUCT, T_STEP_S, TB_X
+from circuits.blocks.opfree_feedback import T_STEP_S
+from circuits.feedback_contract import PEAK_PRODUCT, TB_X
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.characterize.feedback_writes import curve_errors, offset_trimmed_errors, write_curves, write_settling
+from cosim.characterize.feedback_writes import (curve_errors, metric_units, offset_circuit, plot_transfer, write_metrics,
+                                              write_curves, write_settling)
 
 MAX_ERROR_PCT_FS = 5.0   # the same DC limit as sgd_feedback (issue 4)
 MAX_SETTLING_S = 2.5e-9  # 1 % of FS within 2.5 ns (measured 2.03 ns); the 1 ns target of issue 19 is not met: reported
 TARGET_SAMPLE_S = 1e-9   # issue 19: nanosecond samples
 SETTLE_BAND = 0.01
 TRIM_PROBE_A = 1e-6      # the trim current of the second operating point of solve_offset_trims
-
-
-def _offset_circuit(v: Mapping[str, float]) -> str:
-    """The feedback alone at y = 0 (yp = yn at the test common mode), Y = 0 and x1 = 0, for .op."""
-    from circuits.params import spice_number as sn
-    from circuits.registry import get_block
-    from circuits.render import instance_card, model_include, render_subckt
-
-    block = get_block("opfree_feedback")
-    lines = ["* opfree_feedback offset solve: y = 0, Y = 0, x1 = 0", f".include {model_include()}",
-             render_subckt(block, v, "fb")]
-    lines += [f"v{p.name} {p.name} 0 dc {sn(v[p.bias_param])}" for p in block.port_list(v) if p.kind == "supply"]
-    lines += [f"vyp yp 0 dc {sn(v['tb_y_cm'])}", f"vyn yn 0 dc {sn(v['tb_y_cm'])}", "vytgt ytgt 0 dc 0",
-              "vx1 x1 0 dc 0", "vmb wbias wbh 0", "rwb wbh 0 100", "vm1 w1 w1h 0", "rw1 w1h 0 100",
-              instance_card("fb", block, v, "fb", {})]
-    return "\n".join(lines) + "\n"
 
 
 def solve_offset_trims(engine, overrides: Mapping[str, object] | None = None) -> tuple[float, float]:
@@ -60,7 +46,7 @@ def solve_offset_trims(engine, overrides: Mapping[str, object] | None = None) ->
 
     def writes(trim: float) -> np.ndarray:
         v = block.resolve({**base, "i_trim_bias": trim, "i_trim_x": trim})
-        op = engine.run(_offset_circuit(v), [Op()])
+        op = engine.run(offset_circuit("opfree_feedback", v), [Op()])
         return np.array([float(op["i(vmb)"][0]), float(op["i(vm1)"][0])])
 
     at_zero = writes(0.0)
@@ -100,46 +86,27 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     dc = result.plot("dc").vectors
     y = np.asarray(dc["sweep"]) / v["y_scale_v"]
     curves = write_curves(v, dc, y, n, TB_X)
-    err, bias_err, input_err = curve_errors(curves, fs)
+    _, bias_err, input_err = curve_errors(curves, fs)
     zero_x = [c for name, (a, c) in curves.items() if " x=0 " in name]
     write_x0 = max((float(np.max(np.abs(c))) for c in zero_x), default=0.0) / fs * 100
-    i0 = int(np.argmin(np.abs(y)))
-    i_vdd = float(-dc["i(vvdd1)"][i0])
-    i_vss = float(dc["i(vvss1)"][i0])
-
     tr = result.plot("tran").vectors
     t = np.asarray(tr["time"])
     t_rise, t_fall = T_STEP_S, T_STEP_S + 10e-12 + v["tb_t_hold"]
     settle = write_settling(tr, n, t_rise, t_fall, fs, SETTLE_BAND)
     settle10 = write_settling(tr, n, t_rise, t_fall, fs, 0.1)
-    worst_settle = max(settle.values())
-
     metrics = {
-        "full_scale_A": fs,
-        "i_write_per_dw_A": k_i,
-        "bias_max_error_pct_fs": bias_err,
-        "inputs_max_error_pct_fs": input_err,
-        "max_error_pct_fs": max(bias_err, input_err),
-        **dict(zip(("bias_error_offset_trimmed_pct_fs", "inputs_error_offset_trimmed_pct_fs"),
-                   offset_trimmed_errors(curves, fs))),
+        **write_metrics(v, curves, fs, settle, dc, y, n),
         "write_at_x0_pct_fs": write_x0,
         **stage_gains(v, curves),
         "offset_trim_bias_solved_A": solved_bias,
         "offset_trim_x_solved_A": solved_x,
         "offset_trim_bias_used_A": v["i_trim_bias"],
         "offset_trim_x_used_A": v["i_trim_x"],
-        **{f"error_pct_fs[{name}]": e for name, e in err.items()},
-        **settle,
-        "settling_1pct_fs_s": worst_settle,
         "settling_10pct_fs_s": max(settle10.values()),
-        "supply_current_vdd_A": i_vdd,
-        "supply_current_vss_A": i_vss,
-        "power_W": i_vdd * v["vdd"] - i_vss * v["vss"],
-        "energy_per_1ns_sample_J": (i_vdd * v["vdd"] - i_vss * v["vss"]) * TARGET_SAMPLE_S,
-        "n_inputs": n,
     }
-    units = {key: ("%" if "pct" in key else "s" if key.endswith("_s") else "A" if key.endswith("_A")
-                   else "W" if key.endswith("_W") else "J" if key.endswith("_J") else "1") for key in metrics}
+    metrics["energy_per_1ns_sample_J"] = metrics["power_W"] * TARGET_SAMPLE_S
+    worst_settle = metrics["settling_1pct_fs_s"]
+    units = metric_units(metrics)
     checks = [
         Check("bias_max_error_pct_fs", bias_err, MAX_ERROR_PCT_FS, "%"),
         Check("inputs_max_error_pct_fs", input_err, MAX_ERROR_PCT_FS, "%"),
@@ -151,20 +118,9 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
 
         fig, axes = new_figure(1, 3, size=(15.0, 4.5))
         ax, ax_e, ax_t = axes
-        for name, (a, c) in curves.items():
-            line, = ax.plot(a * 1e6, c * 1e6, ".", ms=4, label=name)
-            ax_e.plot(y, (c - a) / fs * 100, color=line.get_color(), lw=1, label=name)
-        lim = fs * 1.1e6
-        ax.plot([-lim, lim], [-lim, lim], "k:", lw=0.8)
-        ax.set_xlabel("analytic i_write (uA)")
-        ax.set_ylabel("circuit i_write (uA)")
+        plot_transfer(ax, ax_e, curves, y, fs, MAX_ERROR_PCT_FS)
         ax.set_title(f"opfree_feedback, i_write_per_dw = {k_i:.4g} A: max error "
                      f"{max(bias_err, input_err):.2f} % FS (nominal, 27 C, offset trims at their defaults)", fontsize=8)
-        ax.legend(fontsize=6)
-        for lvl in (MAX_ERROR_PCT_FS, -MAX_ERROR_PCT_FS):
-            ax_e.axhline(lvl, color="r", lw=0.8)
-        ax_e.set_xlabel("y")
-        ax_e.set_ylabel("error (% of FS)")
         for tag, label in (("ty", "y step (Y = +1)"), ("tt", "Y step (y = 0)")):
             ax_t.plot(t * 1e9, np.asarray(tr[f"i(vm_b_{tag})"]) * 1e6, label=f"bias, {label}")
         ax_t.axvline((T_STEP_S + TARGET_SAMPLE_S) * 1e9, color="r", lw=0.8, ls=":")

@@ -19,10 +19,12 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.blocks.sgd_feedback import PEAK_PRODUCT, T_STEP_S, TB_X
+from circuits.blocks.sgd_feedback import T_STEP_S
+from circuits.feedback_contract import PEAK_PRODUCT, TB_X
 from circuits.render import render
 from cosim.characterize import Characterization, Check
-from cosim.characterize.feedback_writes import analytic_dw, curve_errors, offset_trimmed_errors, write_curves, write_settling
+from cosim.characterize.feedback_writes import (analytic_dw, curve_errors, metric_units, offset_circuit, write_metrics,
+                                              plot_transfer, write_curves, write_settling)
 
 MAX_ERROR_PCT_FS = 5.0  # issue 4: i_write within 5 % of full scale at DC over the (y, Y, x) grid
 MAX_SETTLING_S = 5e-9   # the paper's 5 ns sample (Fig. 7(c)); the 0.5 ns budget is reported, not met
@@ -32,21 +34,6 @@ SETTLE_BAND = 0.01      # settling band: 1 % of full scale (the harness's settli
 def analytic(v: Mapping[str, float], y: np.ndarray, Y: float) -> np.ndarray:
     """dw_n0 = (eta lambda/2)(Y - y)(1 - y^2)."""
     return analytic_dw(v["eta_lambda_half"], y, Y)
-
-
-def _offset_circuit(v: Mapping[str, float]) -> str:
-    """The feedback alone at y = 0 (yp = yn at the test common mode), Y = 0 and x1 = 0, for .op."""
-    from circuits.params import spice_number as sn
-    from circuits.registry import get_block
-    from circuits.render import instance_card, model_include, render_subckt
-
-    block = get_block("sgd_feedback")
-    lines = ["* sgd_feedback offset solve: y = 0, Y = 0, x1 = 0", f".include {model_include()}",
-             render_subckt(block, v, "fb")]
-    lines += [f"v{p.name} {p.name} 0 dc {sn(v[p.bias_param])}" for p in block.port_list(v) if p.kind == "supply"]
-    lines += [f"vyp yp 0 dc {sn(v['tb_y_cm'])}", f"vyn yn 0 dc {sn(v['tb_y_cm'])}", "vytgt ytgt 0 dc 0",
-              "vx1 x1 0 dc 0", "rwb wbias 0 100", "rw1 w1 0 100", instance_card("fb", block, v, "fb", {})]
-    return "\n".join(lines) + "\n"
 
 
 def solve_offset_trims(engine, overrides: Mapping[str, object] | None = None) -> tuple[float, float, float]:
@@ -59,7 +46,7 @@ def solve_offset_trims(engine, overrides: Mapping[str, object] | None = None) ->
     base = {**(overrides or {}), "n_inputs": 1, "v_trim_ys": 0.0, "v_trim_dw": 0.0, "v_trim_x": 0.0}
 
     def op(**trims):
-        return engine.run(_offset_circuit(block.resolve({**base, **trims})), [Op()])
+        return engine.run(offset_circuit("sgd_feedback", block.resolve({**base, **trims})), [Op()])
 
     trim_ys = -float(op()["v(xfb.ys)"][0])
     trim_dw = -float(op(v_trim_ys=trim_ys)["v(dw)"][0])
@@ -87,25 +74,15 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     for tag, Y in (("0", -1.0), ("1", 1.0)):
         dw_c = np.asarray(dc[f"v(dw_{tag})"]) / v["dw_scale_v"]
         dw_err = max(dw_err, float(np.max(np.abs(dw_c - analytic(v, y, Y)))))
-    err, bias_err, input_err = curve_errors(curves, fs)
-    i0 = int(np.argmin(np.abs(y)))
-    i_vdd = float(-dc["i(vvdd1)"][i0])
-    i_vss = float(dc["i(vvss1)"][i0])
+    _, bias_err, input_err = curve_errors(curves, fs)
 
     tr = result.plot("tran").vectors
     t = np.asarray(tr["time"])
     t_rise, t_fall = T_STEP_S, T_STEP_S + 10e-12 + v["tb_t_hold"]
     settle = write_settling(tr, n, t_rise, t_fall, fs, SETTLE_BAND)
-    worst_settle = max(settle.values())
 
     metrics = {
-        "full_scale_A": fs,
-        "i_write_per_dw_A": k_i,
-        "bias_max_error_pct_fs": bias_err,
-        "inputs_max_error_pct_fs": input_err,
-        "max_error_pct_fs": max(bias_err, input_err),
-        **dict(zip(("bias_error_offset_trimmed_pct_fs", "inputs_error_offset_trimmed_pct_fs"),
-                   offset_trimmed_errors(curves, fs))),
+        **write_metrics(v, curves, fs, settle, dc, y, n),
         "dw_max_error_pct_fs": dw_err / dw_fs * 100,
         "dw_offset_at_y_minus1_Y_minus1": float(dc["v(dw_0)"][0] / v["dw_scale_v"]),
         "offset_trim_ys_solved_V": solved_ys,
@@ -114,16 +91,9 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         "offset_trim_ys_used_V": v["v_trim_ys"],
         "offset_trim_dw_used_V": v["v_trim_dw"],
         "offset_trim_x_used_V": v["v_trim_x"],
-        **{f"error_pct_fs[{name}]": e for name, e in err.items()},
-        **settle,
-        "settling_1pct_fs_s": worst_settle,
-        "supply_current_vdd_A": i_vdd,
-        "supply_current_vss_A": i_vss,
-        "power_W": i_vdd * v["vdd"] - i_vss * v["vss"],
-        "n_inputs": n,
     }
-    units = {key: ("%" if "pct" in key else "s" if key.endswith("_s") else "A" if key.endswith("_A")
-                   else "W" if key.endswith("_W") else "V" if key.endswith("_V") else "1") for key in metrics}
+    worst_settle = metrics["settling_1pct_fs_s"]
+    units = metric_units(metrics)
     checks = [
         Check("bias_max_error_pct_fs", bias_err, MAX_ERROR_PCT_FS, "%"),
         Check("inputs_max_error_pct_fs", input_err, MAX_ERROR_PCT_FS, "%"),
@@ -136,20 +106,9 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
 
         fig, axes = new_figure(2, 2, size=(11.0, 7.5))
         (ax, ax_e), (ax_t, ax_t2) = axes
-        for name, (a, c) in curves.items():
-            line, = ax.plot(a * 1e6, c * 1e6, ".", ms=4, label=name)
-            ax_e.plot(y, (c - a) / fs * 100, color=line.get_color(), lw=1, label=name)
-        lim = fs * 1.1e6
-        ax.plot([-lim, lim], [-lim, lim], "k:", lw=0.8)
-        ax.set_xlabel("analytic i_write (uA)")
-        ax.set_ylabel("circuit i_write (uA)")
+        plot_transfer(ax, ax_e, curves, y, fs, MAX_ERROR_PCT_FS)
         ax.set_title(f"sgd_feedback ({model}), i_write_per_dw = {k_i:.4g} A: "
                      f"max error {max(bias_err, input_err):.2f} % FS", fontsize=9)
-        ax.legend(fontsize=6)
-        for lvl in (MAX_ERROR_PCT_FS, -MAX_ERROR_PCT_FS):
-            ax_e.axhline(lvl, color="r", lw=0.8)
-        ax_e.set_xlabel("y")
-        ax_e.set_ylabel("error (% of FS)")
         for tag, axis, title in (("ty", ax_t, "y step -0.5 -> +0.5 -> -0.5 (Y = +1)"),
                                  ("tt", ax_t2, "Y step -1 -> +1 -> -1 (y = 0)")):
             axis.plot(t * 1e9, np.asarray(tr[f"i(vm_b_{tag})"]) * 1e6, label="bias i_write")

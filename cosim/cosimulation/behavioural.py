@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from circuits.blocks.sgd_feedback import MAX_INPUTS
+from circuits.feedback_contract import MAX_INPUTS
 from circuits.device import pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real

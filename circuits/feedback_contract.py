@@ -1,0 +1,43 @@
+"""The contract every SGD feedback block keeps (sgd_feedback, opfree_feedback), so the co-simulation can
+put either behind a neuron: its ports, its extra input ports and what its testbench measures alike."""
+
+from __future__ import annotations
+
+from circuits.registry import Port
+
+#: (1 - y)(1 - y^2) peaks at y = -1/3: 32/27, the largest |(Y - y)(1 - y^2)| for Y = +-1.
+PEAK_PRODUCT = 32.0 / 27.0
+#: x levels of the testbenches' input synapses (x1, x2, x3, x4).
+TB_X = (0.0, 0.5, 1.0, 0.25)
+#: Input synapses one feedback instance can drive (ports x1..x4, w1..w4).
+MAX_INPUTS = 4
+#: Input synapses the testbenches (and so the characterizations) drive unless n_inputs is set.
+TB_INPUTS = 3
+
+
+def feedback_ports(dw_ports: tuple[Port, ...], y_common_mode: str) -> tuple[Port, ...]:
+    """yp, yn, ytgt, then the block's own dw output(s), then wbias and the supplies vdd, vss, vone."""
+    return (
+        Port("yp", "input", f"y, positive (V(yp) - V(yn) = y_scale_v y; common mode {y_common_mode})"),
+        Port("yn", "input", "y, negative"),
+        Port("ytgt", "input", "target Y, ytgt_scale_v per unit, 0 V reference"),
+        *dw_ports,
+        Port("wbias", "output", "bias synapse write current into an external R_write (100 Ohm) to ground"),
+        Port("vdd", "supply", "positive supply", "vdd"),
+        Port("vss", "supply", "negative supply", "vss"),
+        Port("vone", "supply", "reference voltage for the \"1\" of 1 - y^2 (v_one)", "v_one"),
+    )
+
+
+def input_ports(v) -> tuple[Port, ...]:
+    """x1..xK in, w1..wK out (K = n_inputs)."""
+    k = int(v["n_inputs"])
+    return (tuple(Port(f"x{i}", "input", f"input x_{i} (x_scale_v per unit, 0 V reference)") for i in range(1, k + 1))
+            + tuple(Port(f"w{i}", "output", f"write current of input synapse {i} into an external R_write to ground")
+                    for i in range(1, k + 1)))
+
+
+def dc_printables(dw_vectors: tuple[str, str], n: int) -> tuple[str, ...]:
+    """What the testbenches' DC sweep prints: dw of both copies, every write current, copy 1's supplies."""
+    return dw_vectors + ("i(vm_b_0)", "i(vm_b_1)") + tuple(
+        f"i(vm_w{k}_{j})" for j in ("0", "1") for k in range(1, n + 1)) + ("i(vvdd1)", "i(vvss1)")
