@@ -22,6 +22,9 @@ NEURONS = MappingProxyType({"voltage": "voltage_neuron", "current": "current_neu
 #: the op-amp-free one behind the same current neuron.
 FEEDBACKS = MappingProxyType({"voltage": "sgd_feedback", "current": "sgd_feedback",
                               "current_opfree": "opfree_feedback"})
+#: Neuron parameters a kind sets on its block (before the user's --set-neuron): the fast path's current
+#: neuron has its input clamp, so that y stays monotonic where the input node leaves the pair's range.
+NEURON_DEFAULTS = MappingProxyType({"current_opfree": MappingProxyType({"clamp": 1.0})})
 #: The kinds built on the paper's feedback: what the circuit-in-the-loop extraction, the closed loop and
 #: the sweeps can run (their trims and calibration are sgd_feedback's).
 PAPER_NEURONS = ("voltage", "current")

@@ -115,7 +115,7 @@ def test_the_extraction_simulates_the_fast_path_and_calibrated_trims_are_refused
 
 @pytest.mark.slow
 def test_cosim_of_the_fast_path_at_one_ns_per_sample(tmp_path, ngspice_available):
-    """On the golden stream, ideal read path, 1 ns per sample: i_write NRMSE 0.081 measured (the
+    """On the golden stream, ideal read path, 1 ns per sample: i_write NRMSE 0.091 measured (the
     paper's current neuron and feedback: 0.204); issue 19's target is 0.10."""
     from cosim.cli import main
 
@@ -125,3 +125,38 @@ def test_cosim_of_the_fast_path_at_one_ns_per_sample(tmp_path, ngspice_available
     assert results["feedback_block"] == "opfree_feedback"
     assert results["metrics"]["i_write"]["nrmse"] <= 0.10
     assert (tmp_path / "fig7c_iwrite.png").exists()
+
+
+def test_the_fast_path_clamps_its_neuron_input_and_the_papers_does_not():
+    from cosim.cosimulation.harness import CosimConfig, block_values
+    from cosim.training.streams import golden_stream_for
+
+    stream, _ = golden_stream_for(1, 1, 0, 5, ())
+    fast, _ = block_values(CosimConfig(neuron="current_opfree", stop=5), stream)
+    paper, _ = block_values(CosimConfig(neuron="current", stop=5), stream)
+    assert fast["clamp"] == 1.0 and paper["clamp"] == 0.0
+    block = get_block("current_neuron")
+    assert "m_clp inp inp ref" in render_subckt(block, fast, "n")
+    assert "m_clp" not in render_subckt(block, paper, "n")
+    # the user's --set-neuron still wins over the kind's default
+    off, _ = block_values(CosimConfig(neuron="current_opfree", stop=5, neuron_overrides={"clamp": 0}), stream)
+    assert off["clamp"] == 0.0
+
+
+@pytest.mark.slow
+def test_the_clamp_keeps_y_monotonic_beyond_the_pairs_input_range(shared_engine):
+    """At w_max 21.54 the current neuron's input node leaves its range at |z| = 10.8. Unclamped, y then turns
+    back on the negative side (-0.986 at z = -10, -0.975 at -20: measured), which costs 26 points of
+    accuracy in 200 epochs (61.6 % against 84.8 % clamped, docs/blocks/opfree_feedback.md)."""
+    import numpy as np
+
+    from cosim.cosimulation.behavioural import ExtractionSpec, extract
+
+    def y_of_z(overrides):
+        m = extract(ExtractionSpec(neuron="current_opfree", pulse="0.5ns", w_max=21.5415,
+                                   neuron_overrides=tuple(overrides.items())), shared_engine)
+        return m.y
+
+    clamped, unclamped = y_of_z({}), y_of_z({"clamp": 0.0})
+    assert np.all(np.diff(clamped) > 0)
+    assert np.any(np.diff(unclamped) < 0)

@@ -38,6 +38,11 @@ PARAMS = (
     Param("r_load", "ohm", 50e3, 100.0, 10e6, "load resistor of each branch"),
     Param("r_in", "ohm", R_IN_PER_W_MAX_OHM * 4.0, 1e3, 10e6,
           "input transresistance to ref; sets lambda_I = r_in gm/I_D (120k: w_max = 4)"),
+    Param("clamp", "1", 0.0, 0.0, 1.0,
+          "input clamp: 1 = a diode-connected NMOS each way between inp and ref, so that beyond the pair's "
+          "tanh range the input node stops rising (0 = none, the paper's circuit)"),
+    Param("w_clamp", "m", 0.3 * UM, 120 * NM, 20 * UM, "input clamp devices' width"),
+    Param("l_clamp", "m", 60 * NM, 60 * NM, 2 * UM, "input clamp devices' length"),
     Param("w_max", "1", 4.0, 0.5, 100.0,
           "characterization: w_max r_in is sized for (lambda_I checked against eq. 7 at it)"),
     Param("i_sweep", "A", 4.5 * UM, 0.1 * UM, 100 * UM, "testbench: I_read swept over +-i_sweep"),
@@ -109,6 +114,7 @@ BLOCK = register(Block(
     testbench="current_neuron_tb.cir.j2",
     testbench_analyses=testbench_analyses,
     scales=lambda v: {"y_V": v["i_bias"] * v["r_load"]},  # A = I_tail R_load (1:1 mirror)
+    derived=lambda v: {"clamp": v["clamp"] >= 0.5},
     constraints=(supply_span_constraint("vdd", "vss"), input_range_constraint),
     signal_scaling=("I_in = I_read in amps (z = I_read / i_per_z, i_per_z = 1/lambda_I = 0.42 uA per unit z "
                     "at defaults, w_max = 4); V_out = V(outp)-V(outn) = A * y, A = I_tail R_load "

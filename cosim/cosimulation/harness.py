@@ -40,7 +40,7 @@ from circuits.render import instance_card, model_include, port_nets, render_subc
 from circuits.device import PAPER, PULSE_WIDTHS_S, pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
-from cosim.presets import DEFAULT_PULSE, FEEDBACKS, NEURONS, preset_for
+from cosim.presets import DEFAULT_PULSE, FEEDBACKS, NEURON_DEFAULTS, NEURONS, preset_for
 from circuits.hardware import HardwareModel
 from cosim.cosimulation.read_path import (READ_PATH_SET, V_SOURCE_RANGE_V, ReadPath, build_read_path,
                                            calibrate_rload_front_end, virtual_ground_values,
@@ -309,7 +309,8 @@ def block_values(config: CosimConfig, stream: Mapping) -> tuple[dict, dict]:
     origin = {**{name: "eq. 7's input scale for the stream's w_max and the read path" for name in inputs}, **origin}
     _refuse_unused(neuron, config.neuron_overrides, "neuron_overrides", config.read.parasitics, origin)
     _refuse_unused(feedback, config.feedback_overrides, "feedback_overrides", False, FEEDBACK_SET_BY_COSIM)
-    neuron_values = neuron.resolve({**inputs, **config.neuron_overrides})
+    kind_defaults = {k: v for k, v in NEURON_DEFAULTS.get(config.neuron, {}).items() if k in neuron.schema}
+    neuron_values = neuron.resolve({**inputs, **kind_defaults, **config.neuron_overrides})
     y_scale = neuron.scales(neuron_values)["y_V"]
     feedback_values = feedback.resolve({
         "y_scale_v": y_scale,
