@@ -2,7 +2,7 @@
 ``current_opfree`` neuron kind that puts it behind the current neuron.
 
 Tolerance: as sgd_feedback's, write currents within 5 % of full scale at DC over the (y, Y, x)
-grid (measured 3.2 % at both write scales, nominal, 27 C, trims at their defaults); a zero input
+grid (measured 1.46 % at both write scales, nominal, 27 C, trims at their defaults); a zero input
 writes nothing once trimmed (measured 0.0001 % FS; 28 % untrimmed); 1 % settling within 2.5 ns
 (measured 1.69 ns: the 1 ns target of issue 19 is not met at 1 %, 1.14 ns at 10 %).
 """
@@ -115,7 +115,7 @@ def test_the_extraction_simulates_the_fast_path_and_calibrated_trims_are_refused
 
 @pytest.mark.slow
 def test_cosim_of_the_fast_path_at_one_ns_per_sample(tmp_path, ngspice_available):
-    """On the golden stream, ideal read path, 1 ns per sample: i_write NRMSE 0.091 measured (the
+    """On the golden stream, ideal read path, 1 ns per sample: i_write NRMSE 0.092 measured (the
     paper's current neuron and feedback: 0.204); issue 19's target is 0.10."""
     from cosim.cli import main
 

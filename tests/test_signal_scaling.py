@@ -28,6 +28,9 @@ CLAIMS = {
     "gilbert_multiplier": [("0.25 V per unit by default", "input_full_scale_V", 1),
                            ("K about 1.60 /V", "K_per_V", 1),
                            ("0.100 V per unit x times unit y", "full_scale_output_V", 1)],
+    "opfree_feedback": [("y: V(yp)-V(yn) = 0.25 V/unit", "param:y_scale_v", 1),
+                        ("Y: V(ytgt) = 0.25 V/unit", "param:ytgt_scale_v", 1),
+                        ("x: V(x_k) = 0.25 V/unit", "param:x_scale_v", 1), ("vone +0.232 V", "param:v_one", 1)],
     "opamp": [],  # supplies are the harness's, checked by the opamp tests
     "opamp_macro": [],
     "rload_front_end": [("78.3 nA per unit z", "current_per_z_A", 1e-9), ("v_source 1 mV", "v_source_V", 1e-3),

@@ -44,8 +44,8 @@ T_STEP_S = 0.2e-9
 #: Transconductor short-circuit current per unit (Y - y)(1 - y^2) at the defaults (x = 1 for an input stage), A:
 #: measured by ``cosim.characterize.opfree_feedback.measure_stage_gains`` (the divider's r_ser
 #: follows from it and i_write_per_dw_a). Re-measure after changing any size.
-K_WRITE_BIAS_A = 1.3106e-6
-K_WRITE_X_A = 2.4178e-6
+K_WRITE_BIAS_A = 1.2681e-6
+K_WRITE_X_A = 2.3394e-6
 #: The transconductors' output resistance (ohm), from the write gain measured at the 0.5 ns and 5 ns
 #: scales (the divider's r_ser is 5 kOhm and 0.5 MOhm there): part of the divider.
 R_GM_OUT_OHM = 125e3
@@ -66,9 +66,9 @@ OPEN_ARM_OHM = 100e6
 PARAMS = (
     Param("vdd", "V", 0.6, 0.3, 1.2, "positive supply"),
     Param("vss", "V", -0.6, -1.2, 0.0, "negative supply (signals referenced to 0 V)"),
-    Param("v_one", "V", 0.235, 0.01, 0.5, "reference supply vone: the \"1\" of 1 - y^2 at the mult cell's y pins"),
+    Param("v_one", "V", 0.232, 0.01, 0.5, "reference supply vone: the \"1\" of 1 - y^2 at the mult cell's y pins"),
     Param("a_one", "1", 0.2, 0.05, 0.95, "weight of vone in the \"1 - y^2\" sum (the squarer's is 1 - a_one)"),
-    Param("w_y_tgt", "1", 0.465, 0.05, 0.95, "weight of ytgt in the (Y - y) sum (the follower's y is 1 - w_y_tgt)"),
+    Param("w_y_tgt", "1", 0.455, 0.05, 0.95, "weight of ytgt in the (Y - y) sum (the follower's y is 1 - w_y_tgt)"),
     Param("r_sum", "ohm", 49 * K_OHM, 1 * K_OHM, 1e6, "resistance scale of the passive sums (r_sum / weight)"),
     # signal scales (set by the harness / stated by this design)
     Param("y_scale_v", "V", 0.25, 0.05, 0.5, "V(yp) - V(yn) per unit y (the neuron's y_V); tuned for 0.25"),
@@ -222,7 +222,7 @@ BLOCK = register(Block(
     testbench_analyses=testbench_analyses,
     constraints=(supply_span_constraint("vdd", "vss"), _checks),
     signal_scaling=("y: V(yp)-V(yn) = 0.25 V/unit; Y: V(ytgt) = 0.25 V/unit; x: V(x_k) = 0.25 V/unit; "
-                    "write currents i = i_write_per_dw_a dw into 100 Ohm; vdd +0.6 V, vss -0.6 V, vone +0.235 V"),
+                    "write currents i = i_write_per_dw_a dw into 100 Ohm; vdd +0.6 V, vss -0.6 V, vone +0.232 V"),
     children=children,
     extra_ports=input_ports,
     scales=scales,

@@ -120,8 +120,7 @@ def leaves_out(config, stream_has_inputs: bool = True) -> list[str]:
             "wires: row and column line resistance and capacitance (C V^2 per sample), and the row drivers' "
             "own losses (the read term is what the cells take)",
             f"the node's other {CROSSBAR_ROWS - 1 - k} input stages of the feedback (a feedback instance drives "
-            f"at most 4) and the other nodes: per node and per chip, `dwcosim train` adds them up"
-            f"{'' if config.feedback_block == 'sgd_feedback' else ' (for the paper feedback only)'}",
+            "at most 4) and the other nodes: per node and per chip, `dwcosim train` adds them up",
             "power gating: every circuit is on for the whole sample (write currents flow for the whole sample, "
             "not only for t_pulse)",
             "ideal bias and trim sources inside the blocks (the op-amps' bias references, the chain's and the "
