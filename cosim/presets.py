@@ -25,8 +25,8 @@ FEEDBACKS = MappingProxyType({"voltage": "sgd_feedback", "current": "sgd_feedbac
 #: Neuron parameters a kind sets on its block (before the user's --set-neuron): the fast path's current
 #: neuron has its input clamp, so that y stays monotonic where the input node leaves the pair's range.
 NEURON_DEFAULTS = MappingProxyType({"current_opfree": MappingProxyType({"clamp": 1.0})})
-#: The kinds built on the paper's feedback: what the circuit-in-the-loop extraction, the closed loop and
-#: the sweeps can run (their trims and calibration are sgd_feedback's).
+#: The kinds built on the paper's feedback: the chips' zeroed and calibrated trims (train --trims none|ideal|dac)
+#: are sgd_feedback's, so only these kinds have them.
 PAPER_NEURONS = ("voltage", "current")
 
 

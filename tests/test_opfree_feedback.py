@@ -39,23 +39,39 @@ def test_block_constants_are_what_the_characterization_measures(default_characte
     assert m["offset_trim_x_solved_A"] == pytest.approx(I_TRIM_X_A, abs=1e-9)
 
 
+def _writes_at_rest(engine, overrides, extra_inputs=0, ytgt_V=0.0):
+    """Bias and input-1 write currents (A) of the feedback alone at y = 0, x = 0, V(ytgt) = ``ytgt_V``:
+    one operating point of the characterization's offset circuit."""
+    from circuits.netlist import Op
+    from cosim.characterize.feedback_writes import offset_circuit
+
+    v = get_block("opfree_feedback").resolve({"n_inputs": 1 + extra_inputs, **overrides})
+    text = offset_circuit("opfree_feedback", v).replace("vytgt ytgt 0 dc 0", f"vytgt ytgt 0 dc {ytgt_V}")
+    text += "".join(f"vx{k} x{k} 0 dc 0\nrw{k} w{k} 0 100\n" for k in range(2, 2 + extra_inputs))
+    op = engine.run(text, [Op()])
+    return float(op["i(vmb)"][0]), float(op["i(vm1)"][0])
+
+
 @pytest.mark.slow
 def test_five_ns_scale_and_the_trims_matter(shared_engine):
     """The 5 ns write scale (+0.47 uA per unit dw: the pairs turn round, the dividers pass 2 %) is as
-    accurate; without the offset trims a zero input writes a quarter of full scale."""
+    accurate; without the offset trims a zero input writes a quarter of full scale (27.7 % measured)."""
     five = characterize("opfree_feedback", shared_engine, {"i_write_per_dw_a": 4.70e-7}).metrics
     assert five["full_scale_A"] == pytest.approx(4.70e-7 * 0.05 * 32 / 27)
     assert five["bias_max_error_pct_fs"] <= 5.0 and five["inputs_max_error_pct_fs"] <= 5.0
-    untrimmed = characterize("opfree_feedback", shared_engine, {"i_trim_bias": 0.0, "i_trim_x": 0.0}).metrics
-    assert untrimmed["write_at_x0_pct_fs"] > 10.0
+    fs = abs(get_block("opfree_feedback").resolve({})["i_write_per_dw_a"]) * 0.05 * 32 / 27
+    untrimmed = _writes_at_rest(shared_engine, {"i_trim_bias": 0.0, "i_trim_x": 0.0})
+    trimmed = _writes_at_rest(shared_engine, {})
+    assert abs(untrimmed[1]) > 0.1 * fs and abs(trimmed[1]) < 1e-4 * fs
 
 
-@pytest.mark.slow
 def test_bias_write_does_not_depend_on_the_number_of_inputs(shared_engine):
-    """dw drives the input cells' gates directly (no resistor network), so one input or four load it alike."""
-    one = characterize("opfree_feedback", shared_engine, {"n_inputs": 1}).metrics
-    four = characterize("opfree_feedback", shared_engine, {"n_inputs": 4}).metrics
-    assert one["k_write_bias_measured_A"] == pytest.approx(four["k_write_bias_measured_A"], rel=2e-3)
+    """dw drives the input cells' gates directly (no resistor network), so one input or four load it
+    alike (a first version, through the cells' 82 kOhm networks, wrote 1,082 nA with one and 839 nA with
+    three)."""
+    one = _writes_at_rest(shared_engine, {}, 0, ytgt_V=0.25)[0]
+    four = _writes_at_rest(shared_engine, {}, 3, ytgt_V=0.25)[0]
+    assert one == pytest.approx(four, rel=2e-3)
 
 
 def test_no_op_amps_and_fewer_transistors_than_the_papers():
