@@ -13,6 +13,9 @@ TB_X = (0.0, 0.5, 1.0, 0.25)
 MAX_INPUTS = 4
 #: Input synapses the testbenches (and so the characterizations) drive unless n_inputs is set.
 TB_INPUTS = 3
+#: The testbenches' transient steps start at 0.2 ns, with 10 ps edges (their templates: pulse ... 200p 10p).
+T_STEP_S = 0.2e-9
+T_EDGE_S = 10e-12
 
 
 def feedback_ports(dw_ports: tuple[Port, ...], y_common_mode: str) -> tuple[Port, ...]:
@@ -35,6 +38,13 @@ def input_ports(v) -> tuple[Port, ...]:
     return (tuple(Port(f"x{i}", "input", f"input x_{i} (x_scale_v per unit, 0 V reference)") for i in range(1, k + 1))
             + tuple(Port(f"w{i}", "output", f"write current of input synapse {i} into an external R_write to ground")
                     for i in range(1, k + 1)))
+
+
+def check_n_inputs(v) -> str | None:
+    """n_inputs must be a whole number (a constraint of every feedback block)."""
+    if v["n_inputs"] != int(v["n_inputs"]):
+        return f"n_inputs must be an integer, not {v['n_inputs']:g}"
+    return None
 
 
 def dc_printables(dw_vectors: tuple[str, str], n: int) -> tuple[str, ...]:

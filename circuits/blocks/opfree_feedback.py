@@ -28,7 +28,8 @@ current neuron at its defaults); other scales are refused rather than run with a
 
 from __future__ import annotations
 
-from circuits.feedback_contract import MAX_INPUTS, TB_INPUTS, dc_printables, feedback_ports, input_ports
+from circuits.feedback_contract import (MAX_INPUTS, T_STEP_S, TB_INPUTS, check_n_inputs, dc_printables, feedback_ports,
+                                        input_ports)
 from circuits.hardware import block_write_scale_A
 from circuits.netlist import DC, Tran
 from circuits.params import Param
@@ -39,7 +40,6 @@ NM, UM, K_OHM = 1e-9, 1e-6, 1e3
 #: The signal scale (V per unit of y, Y and x) the passive sums and v_one are tuned for.
 TUNED_SCALE_V = 0.25
 DC_STEPS = 40
-T_STEP_S = 0.2e-9
 
 #: Transconductor short-circuit current per unit (Y - y)(1 - y^2) at the defaults (x = 1 for an input stage), A:
 #: measured by ``cosim.characterize.opfree_feedback.measure_stage_gains`` (the divider's r_ser
@@ -128,14 +128,13 @@ def divider(v, k_stage: float) -> dict:
     target = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"]
     fraction = target / k_stage
     g_rest = 1 / v["r_gm_out"] + 1 / v["r_sh"]
-    if fraction >= 1:
-        return {"fraction": fraction, "r_ser": -1.0, "max_fraction": 1 / (1 + g_rest * v["r_write"])}
-    g_write = fraction * g_rest / (1 - fraction)
-    return {"fraction": fraction, "r_ser": 1 / g_write - v["r_write"], "max_fraction": 1 / (1 + g_rest * v["r_write"])}
+    # r_ser = 1/g_write - r_write with g_write = fraction g_rest / (1 - fraction); < 0: out of reach
+    r_ser = (1 - fraction) / (fraction * g_rest) - v["r_write"] if fraction < 1 else -1.0
+    return {"fraction": fraction, "r_ser": r_ser, "max_fraction": 1 / (1 + g_rest * v["r_write"])}
 
 
 def derived(v) -> dict:
-    """Template values: the passive sums' resistors, the dividers, the pairs' orientation."""
+    """Template values: the passive sums' resistors and the write stages (orientation, trim, divider)."""
     neg = v["i_write_per_dw_a"] < 0
     # the pair's orientation gives the sign: i_write flows out of the push mirror when in_p > in_n
     stages = [{"tag": "b", "in_p": "dwn" if neg else "dw", "in_n": "dw" if neg else "dwn", "i_tail": v["i_gm_bias"],
@@ -145,7 +144,7 @@ def derived(v) -> dict:
         stages.append({"tag": f"x{k}", "in_p": n if neg else p, "in_n": p if neg else n, "i_tail": v["i_gm_x"],
                        "i_trim": v["i_trim_x"] + v[f"di_trim_x{k}"], "r_ser": divider(v, v["k_write_x"])["r_ser"],
                        "pin": f"w{k}"})
-    return {"negative": neg, "stages": stages,
+    return {"stages": stages,
             "r_e_tgt": v["r_sum"] / v["w_y_tgt"], "r_e_y": v["r_sum"] / (1 - v["w_y_tgt"]),
             "r_one_ref": v["r_sum"] / v["a_one"], "r_one_sq": v["r_sum"] / (1 - v["a_one"])}
 
@@ -156,8 +155,8 @@ def scales(v) -> dict[str, float]:
 
 
 def _checks(v):
-    if v["n_inputs"] != int(v["n_inputs"]):
-        return f"n_inputs must be an integer, not {v['n_inputs']:g}"
+    if problem := check_n_inputs(v):
+        return problem
     for name in ("y_scale_v", "ytgt_scale_v", "x_scale_v"):
         if abs(v[name] / TUNED_SCALE_V - 1) > 0.01:
             return (f"{name} = {v[name]:g} V: opfree_feedback's passive sums and v_one are tuned for "

@@ -31,14 +31,14 @@ from circuits.netlist import DC, Tran
 from circuits.params import Param
 from circuits.registry import Block, Port, register, supply_span_constraint
 from circuits.hardware import block_write_scale_A
-from circuits.feedback_contract import MAX_INPUTS, PEAK_PRODUCT, TB_INPUTS, dc_printables, feedback_ports, input_ports
+from circuits.feedback_contract import (MAX_INPUTS, PEAK_PRODUCT, T_STEP_S, TB_INPUTS, check_n_inputs, dc_printables,
+                                        feedback_ports, input_ports)
 
 NM, UM, K_OHM = 1e-9, 1e-6, 1e3
 
 #: Largest input of a Gilbert cell port (its stated range, docs/blocks/gilbert_multiplier.md).
 MULT_RANGE_V = 0.25
 DC_STEPS = 40
-T_STEP_S = 0.2e-9  # testbench: step edges at 0.2 ns, 10 ps rise
 
 #: Offset trims at the defaults, found by the operating-point solve of
 #: cosim.characterize.sgd_feedback.solve_offset_trims (y = 0, Y = 0, x = 0: ys, dw and the
@@ -134,8 +134,8 @@ def scales(v) -> dict[str, float]:
 
 
 def _checks(v):
-    if v["n_inputs"] != int(v["n_inputs"]):
-        return f"n_inputs must be an integer, not {v['n_inputs']:g}"
+    if problem := check_n_inputs(v):
+        return problem
     if v["opamp_macro"] not in (0.0, 1.0):
         return f"opamp_macro must be 0 (transistor-level opamp) or 1 (opamp_macro), not {v['opamp_macro']:g}"
     if abs(v["i_write_per_dw_a"]) < 1e-10:

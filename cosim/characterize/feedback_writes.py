@@ -8,10 +8,12 @@ and ``tt`` (Y step).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
 
+from circuits.feedback_contract import PEAK_PRODUCT, T_EDGE_S, T_STEP_S, TB_X
 from cosim.characterize.measures import settling_time
 
 
@@ -127,3 +129,45 @@ def metric_units(metrics: Mapping) -> dict[str, str]:
     """Each metric's unit, from its name (``pct`` %, suffixes _s, _A, _W, _V, _J; else 1)."""
     suffix = {"_s": "s", "_A": "A", "_W": "W", "_V": "V", "_J": "J"}
     return {key: "%" if "pct" in key else suffix.get(key[key.rfind("_"):], "1") for key in metrics}
+
+
+@dataclass(frozen=True)
+class WriteBench:
+    """One run of a feedback block's characterization testbench, and what both characterizers read from it."""
+
+    values: dict
+    n: int  # input synapses driven
+    fs: float  # full scale: |i_write_per_dw_a| eta_lambda_half 32/27 (A)
+    y: np.ndarray  # the DC sweep in units of y
+    dc: Mapping
+    tr: Mapping
+    curves: dict  # name -> (analytic i_write, circuit i_write), write_curves
+    engine: str
+
+    def settling(self, band: float) -> dict:
+        """write_settling after both edges of the testbench's steps, to ``band`` of full scale."""
+        t_fall = T_STEP_S + T_EDGE_S + self.values["tb_t_hold"]
+        return write_settling(self.tr, self.n, T_STEP_S, t_fall, self.fs, band)
+
+
+def run_write_testbench(block_name: str, overrides: Mapping, engine) -> WriteBench:
+    from circuits.render import render
+
+    netlist = render(block_name, overrides, kind="testbench")
+    v = netlist.values
+    n = int(v["n_inputs"])
+    result = engine.run(netlist.circuit, netlist.analyses, timeout_s=300)
+    dc = result.plot("dc").vectors
+    y = np.asarray(dc["sweep"]) / v["y_scale_v"]
+    return WriteBench(values=v, n=n, fs=abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * PEAK_PRODUCT, y=y,
+                      dc=dc, tr=result.plot("tran").vectors, curves=write_curves(v, dc, y, n, TB_X),
+                      engine=result.engine)
+
+
+def write_checks(metrics: Mapping[str, float], max_error_pct_fs: float, max_settling_s: float) -> list:
+    """The checks of every feedback: the bias and input write errors and the 1 % settling, each its limit."""
+    from cosim.characterize import Check
+
+    return [Check("bias_max_error_pct_fs", metrics["bias_max_error_pct_fs"], max_error_pct_fs, "%"),
+            Check("inputs_max_error_pct_fs", metrics["inputs_max_error_pct_fs"], max_error_pct_fs, "%"),
+            Check("settling_1pct_fs_s", metrics["settling_1pct_fs_s"], max_settling_s, "s")]

@@ -19,15 +19,13 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.blocks.opfree_feedback import T_STEP_S
-from circuits.feedback_contract import PEAK_PRODUCT, TB_X
-from circuits.render import render
-from cosim.characterize import Characterization, Check
-from cosim.characterize.feedback_writes import (curve_errors, metric_units, offset_circuit, plot_transfer, write_metrics,
-                                              write_curves, write_settling)
+from circuits.feedback_contract import T_STEP_S
+from cosim.characterize import Characterization
+from cosim.characterize.feedback_writes import (metric_units, offset_circuit, plot_transfer,
+                                              run_write_testbench, write_checks, write_metrics)
 
 MAX_ERROR_PCT_FS = 5.0   # the same DC limit as sgd_feedback (issue 4)
-MAX_SETTLING_S = 2.5e-9  # 1 % of FS within 2.5 ns (measured 2.03 ns); the 1 ns target of issue 19 is not met: reported
+MAX_SETTLING_S = 2.5e-9  # 1 % of FS within 2.5 ns (measured 1.69 ns); the 1 ns target of issue 19 is not met: reported
 TARGET_SAMPLE_S = 1e-9   # issue 19: nanosecond samples
 SETTLE_BAND = 0.01
 TRIM_PROBE_A = 1e-6      # the trim current of the second operating point of solve_offset_trims
@@ -76,24 +74,14 @@ def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
 def characterize(engine, overrides: Mapping[str, object] | None = None) -> Characterization:
     overrides = dict(overrides or {})
     solved_bias, solved_x = solve_offset_trims(engine, overrides)
-    netlist = render("opfree_feedback", overrides, kind="testbench")
-    v = netlist.values
-    n = int(v["n_inputs"])
-    result = engine.run(netlist.circuit, netlist.analyses, timeout_s=300)
+    bench = run_write_testbench("opfree_feedback", overrides, engine)
+    v, n, fs, y, dc, tr, curves = bench.values, bench.n, bench.fs, bench.y, bench.dc, bench.tr, bench.curves
     k_i = v["i_write_per_dw_a"]
-    fs = abs(k_i) * v["eta_lambda_half"] * PEAK_PRODUCT
-
-    dc = result.plot("dc").vectors
-    y = np.asarray(dc["sweep"]) / v["y_scale_v"]
-    curves = write_curves(v, dc, y, n, TB_X)
-    _, bias_err, input_err = curve_errors(curves, fs)
     zero_x = [c for name, (a, c) in curves.items() if " x=0 " in name]
     write_x0 = max((float(np.max(np.abs(c))) for c in zero_x), default=0.0) / fs * 100
-    tr = result.plot("tran").vectors
     t = np.asarray(tr["time"])
-    t_rise, t_fall = T_STEP_S, T_STEP_S + 10e-12 + v["tb_t_hold"]
-    settle = write_settling(tr, n, t_rise, t_fall, fs, SETTLE_BAND)
-    settle10 = write_settling(tr, n, t_rise, t_fall, fs, 0.1)
+    settle = bench.settling(SETTLE_BAND)
+    settle10 = bench.settling(0.1)
     metrics = {
         **write_metrics(v, curves, fs, settle, dc, y, n),
         "write_at_x0_pct_fs": write_x0,
@@ -107,11 +95,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     metrics["energy_per_1ns_sample_J"] = metrics["power_W"] * TARGET_SAMPLE_S
     worst_settle = metrics["settling_1pct_fs_s"]
     units = metric_units(metrics)
-    checks = [
-        Check("bias_max_error_pct_fs", bias_err, MAX_ERROR_PCT_FS, "%"),
-        Check("inputs_max_error_pct_fs", input_err, MAX_ERROR_PCT_FS, "%"),
-        Check("settling_1pct_fs_s", worst_settle, MAX_SETTLING_S, "s"),
-    ]
+    checks = write_checks(metrics, MAX_ERROR_PCT_FS, MAX_SETTLING_S)
 
     def plot(out_dir: Path) -> Path:
         from cosim.output.plotting import new_figure, save_figure
@@ -120,7 +104,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         ax, ax_e, ax_t = axes
         plot_transfer(ax, ax_e, curves, y, fs, MAX_ERROR_PCT_FS)
         ax.set_title(f"opfree_feedback, i_write_per_dw = {k_i:.4g} A: max error "
-                     f"{max(bias_err, input_err):.2f} % FS (nominal, 27 C, offset trims at their defaults)", fontsize=8)
+                     f"{metrics['max_error_pct_fs']:.2f} % FS (nominal, 27 C, offset trims at their defaults)", fontsize=8)
         for tag, label in (("ty", "y step (Y = +1)"), ("tt", "Y step (y = 0)")):
             ax_t.plot(t * 1e9, np.asarray(tr[f"i(vm_b_{tag})"]) * 1e6, label=f"bias, {label}")
         ax_t.axvline((T_STEP_S + TARGET_SAMPLE_S) * 1e9, color="r", lw=0.8, ls=":")
@@ -132,4 +116,4 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         return save_figure(fig, out_dir / "opfree_feedback_transfer.png", curves_csv=True)
 
     return Characterization(block="opfree_feedback", parameters=dict(v), metrics=metrics, units=units,
-                            checks=checks, engine=result.engine, plot=plot)
+                            checks=checks, engine=bench.engine, plot=plot)

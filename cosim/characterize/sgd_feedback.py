@@ -19,12 +19,10 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.blocks.sgd_feedback import T_STEP_S
-from circuits.feedback_contract import PEAK_PRODUCT, TB_X
-from circuits.render import render
-from cosim.characterize import Characterization, Check
-from cosim.characterize.feedback_writes import (analytic_dw, curve_errors, metric_units, offset_circuit, write_metrics,
-                                              plot_transfer, write_curves, write_settling)
+from circuits.feedback_contract import PEAK_PRODUCT
+from cosim.characterize import Characterization
+from cosim.characterize.feedback_writes import (analytic_dw, metric_units, offset_circuit, plot_transfer,
+                                              run_write_testbench, write_checks, write_metrics)
 
 MAX_ERROR_PCT_FS = 5.0  # issue 4: i_write within 5 % of full scale at DC over the (y, Y, x) grid
 MAX_SETTLING_S = 5e-9   # the paper's 5 ns sample (Fig. 7(c)); the 0.5 ns budget is reported, not met
@@ -59,27 +57,18 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     solved_ys, solved_dw, solved_x = solve_offset_trims(engine, overrides)
     if float(overrides.get("auto_trim", 0)) >= 0.5:
         overrides = {**overrides, "v_trim_ys": solved_ys, "v_trim_dw": solved_dw, "v_trim_x": solved_x}
-    netlist = render("sgd_feedback", overrides, kind="testbench")
-    v = netlist.values
-    n = int(v["n_inputs"])
-    result = engine.run(netlist.circuit, netlist.analyses, timeout_s=300)
+    bench = run_write_testbench("sgd_feedback", overrides, engine)
+    v, n, fs, y, dc, tr, curves = bench.values, bench.n, bench.fs, bench.y, bench.dc, bench.tr, bench.curves
     k_i = v["i_write_per_dw_a"]
-    fs = abs(k_i) * v["eta_lambda_half"] * PEAK_PRODUCT
     dw_fs = v["eta_lambda_half"] * PEAK_PRODUCT
 
-    dc = result.plot("dc").vectors
-    y = np.asarray(dc["sweep"]) / v["y_scale_v"]
-    curves = write_curves(v, dc, y, n, TB_X)  # name -> (analytic i, circuit i)
     dw_err = 0.0
     for tag, Y in (("0", -1.0), ("1", 1.0)):
         dw_c = np.asarray(dc[f"v(dw_{tag})"]) / v["dw_scale_v"]
         dw_err = max(dw_err, float(np.max(np.abs(dw_c - analytic(v, y, Y)))))
-    _, bias_err, input_err = curve_errors(curves, fs)
 
-    tr = result.plot("tran").vectors
     t = np.asarray(tr["time"])
-    t_rise, t_fall = T_STEP_S, T_STEP_S + 10e-12 + v["tb_t_hold"]
-    settle = write_settling(tr, n, t_rise, t_fall, fs, SETTLE_BAND)
+    settle = bench.settling(SETTLE_BAND)
 
     metrics = {
         **write_metrics(v, curves, fs, settle, dc, y, n),
@@ -92,13 +81,8 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         "offset_trim_dw_used_V": v["v_trim_dw"],
         "offset_trim_x_used_V": v["v_trim_x"],
     }
-    worst_settle = metrics["settling_1pct_fs_s"]
     units = metric_units(metrics)
-    checks = [
-        Check("bias_max_error_pct_fs", bias_err, MAX_ERROR_PCT_FS, "%"),
-        Check("inputs_max_error_pct_fs", input_err, MAX_ERROR_PCT_FS, "%"),
-        Check("settling_1pct_fs_s", worst_settle, MAX_SETTLING_S, "s"),
-    ]
+    checks = write_checks(metrics, MAX_ERROR_PCT_FS, MAX_SETTLING_S)
     model = "opamp_macro" if v["opamp_macro"] >= 0.5 else "opamp"
 
     def plot(out_dir: Path) -> Path:
@@ -108,7 +92,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         (ax, ax_e), (ax_t, ax_t2) = axes
         plot_transfer(ax, ax_e, curves, y, fs, MAX_ERROR_PCT_FS)
         ax.set_title(f"sgd_feedback ({model}), i_write_per_dw = {k_i:.4g} A: "
-                     f"max error {max(bias_err, input_err):.2f} % FS", fontsize=9)
+                     f"max error {metrics['max_error_pct_fs']:.2f} % FS", fontsize=9)
         for tag, axis, title in (("ty", ax_t, "y step -0.5 -> +0.5 -> -0.5 (Y = +1)"),
                                  ("tt", ax_t2, "Y step -1 -> +1 -> -1 (y = 0)")):
             axis.plot(t * 1e9, np.asarray(tr[f"i(vm_b_{tag})"]) * 1e6, label="bias i_write")
@@ -121,4 +105,4 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         return save_figure(fig, out_dir / "sgd_feedback_transfer.png", curves_csv=True)
 
     return Characterization(block="sgd_feedback", parameters=dict(v), metrics=metrics, units=units,
-                            checks=checks, engine=result.engine, plot=plot)
+                            checks=checks, engine=bench.engine, plot=plot)

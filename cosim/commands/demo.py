@@ -310,6 +310,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         def transistors(n_inputs: int) -> int:
             return count_mosfets(render_subckt(feedback, feedback.resolve({"n_inputs": n_inputs}), "fb") + "\nx1 fb\n")
 
+        bare = transistors(0)
         e = result.energy["per_sample_mean_J"]
         measured.append({"neuron": kind, "feedback_block": config.feedback_block, "t_sample_s": config.t_sample_s,
                          "i_write NRMSE": result.metrics["i_write"]["nrmse"], "y NRMSE": result.metrics["y"]["nrmse"],
@@ -317,7 +318,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         rows.append([f"{config.neuron_block} + {config.feedback_block}", "0.5 ns pulse, 1 ns per sample",
                      f"{result.metrics['i_write']['nrmse']:.3f}", f"{result.metrics['y']['nrmse']:.3f}",
                      f"{e['total']:.3g} J (feedback {e['feedback']:.3g} J)",
-                     f"{transistors(0)} + {transistors(1) - transistors(0)} per input",
+                     f"{bare} + {transistors(1) - bare} per input",
                      f"not simulated here: dwcosim train --hardware circuits --neuron {kind} (static DC behaviour; "
                      "200 epochs in docs/blocks/opfree_feedback.md)",
                      "docs/blocks/opfree_feedback.md: 100-sample Monte-Carlo of both feedbacks"])
