@@ -37,6 +37,18 @@ def chip_table_path() -> Path | None:
     return path if path is not None and path.is_file() else None
 
 
+#: The committed read-noise tables (``dwcosim read-noise-table --neuron KIND``; docs/hardware_loop.md), one
+#: directory per neuron kind under this, in a checkout.
+READ_NOISE_TABLES = ("docs", "results", "read_noise_table")
+
+
+def read_noise_table_path(neuron: str) -> Path | None:
+    """The committed read-noise table of a neuron kind in this checkout, or None."""
+    root = repo_root()
+    path = root.joinpath(*READ_NOISE_TABLES, neuron, "read_noise_table.json") if root else None
+    return path if path is not None and path.is_file() else None
+
+
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).
 GOLDEN_NAME = "stream_node1_epoch1_0-50.json"
 

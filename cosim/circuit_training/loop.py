@@ -139,6 +139,8 @@ class HardwareSpec:
     circuits: object | None  # a cosim.cosimulation.behavioural.CircuitModel, or a tuple of one per output node
     device_config: object  # cosim.devices.synapse.SynapseDeviceConfig
     pulse: str = "0.5ns"
+    #: the column's read noise on every z (cosim.circuit_training.read_noise.TrainingReadNoise), or None
+    read_noise: object | None = None
 
 
 @dataclass
@@ -159,6 +161,10 @@ class HardwareResult:
     w_range_run: tuple[float, float] = (0.0, 0.0)  # min, max weight over the epochs' ends
     read_sum_x2: float = 0.0  # as cosim.training.reference.TrainResult's
     read_sum_x2_w_per_epoch: np.ndarray | None = None
+    #: with read noise: the mean sigma_z over the nodes in each epoch, and the final weights' test accuracy
+    #: when every test image is read once through the same noise (the stored weights' is test_accuracy)
+    sigma_z_per_epoch: np.ndarray | None = None
+    test_accuracy_noisy_read: float | None = None
 
     def energy_per_epoch_J(self, pulse: str | None = None, device: DeviceConstants = PAPER) -> np.ndarray:
         p = pulse or self.pulse
@@ -215,13 +221,16 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
     lo_w, hi_w = float(W.min()), float(W.max())
     x2 = read_x2_per_input(tr)
     x2w = np.zeros(config.epochs)
+    sigmas = np.zeros(config.epochs)
     for epoch in range(1, config.epochs + 1):
         order = config.epoch_order(epoch, tr.n_samples)
         x2w_start = float(np.sum(W.T @ x2))
+        s_z = _column_noise(spec.read_noise, W, w_max)
+        sigmas[epoch - 1] = float(s_z.mean())
         s, c = hw_epoch(W, dev.lo, dev.hi, dev.level, dev.gain, tr.indptr, tr.indices, tr.values,
                          tr.sumsq, y_train, order, float(config.lam), float(config.eta), circ, z0, inv_dz,
                          T, dev.ideal, dev.n_states, dev.asymmetry, dev.edge_nonlinearity,
-                         dev.cycle_noise_rel, dev.read_noise_rel, dev.c_parallel_w, xbuf, esyn)
+                         dev.cycle_noise_rel, dev.read_noise_rel, dev.c_parallel_w, s_z, xbuf, esyn)
         sumsq[epoch - 1] = s
         x2w[epoch - 1] = 0.5 * (x2w_start + float(np.sum(W.T @ x2)))
         clipped[epoch - 1] = c if dev.ideal else -1
@@ -237,22 +246,42 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
                           sumsq_dw_per_synapse=np.ascontiguousarray(esyn.T), clipped_per_epoch=clipped, pulse=pulse,
                           wall_s=time.perf_counter() - start,
                           n_train=tr.n_samples, n_test=0 if te is None else te.n_samples,
-                          w_range_run=(lo_w, hi_w), read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w)
+                          w_range_run=(lo_w, hi_w), read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w,
+                          **_noisy_read(spec.read_noise, W, w_max, te, y_test, config, sigmas, evaluate))
+
+
+def _column_noise(read_noise, W: np.ndarray, w_max: float) -> np.ndarray:
+    """sigma_z per column of W (kernel layout (785, columns)) for this epoch's weights; zeros without noise."""
+    if read_noise is None:
+        return np.zeros(W.shape[1])
+    return np.ascontiguousarray(read_noise.sigma_z(W.sum(axis=0), w_max))
+
+
+def _noisy_read(read_noise, W: np.ndarray, w_max: float, te, y_test, config: TrainConfig, sigmas, evaluate: bool) -> dict:
+    """HardwareResult's read-noise fields for one network's final weights W (kernel layout (785, 10))."""
+    if read_noise is None:
+        return {}
+    from cosim.circuit_training.read_noise import noisy_read_accuracy
+
+    acc = None
+    if evaluate and te is not None:
+        acc = noisy_read_accuracy(W.T, te, y_test, _column_noise(read_noise, W, w_max), config.seed)
+    return {"sigma_z_per_epoch": np.asarray(sigmas, float).copy(), "test_accuracy_noisy_read": acc}
 
 
 def batchable(spec: HardwareSpec) -> bool:
     """Whether networks of this kind train together in one pass over the samples
     (:func:`train_hardware_batch`): circuits, hard-bound devices, no read noise."""
     return (spec.circuits is not None and devices_ideal(spec.device_config)
-            and float(spec.device_config.read_noise_rel) == 0.0)
+            and float(spec.device_config.read_noise_rel) == 0.0 and spec.read_noise is None)
 
 
 def train_hardware_batch(x_train, y_train, x_test, y_test, config: TrainConfig, specs: list[HardwareSpec],
                          w_max: float, *, device: DeviceConstants = PAPER, device_seed: int = 0,
                          evaluate: bool = True, inputs=None) -> list[HardwareResult]:
     """:func:`train_hardware` of each spec, the networks trained side by side in one pass over each
-    sample (:func:`hw_epoch_lazy` over groups of columns) when they can be (:func:`batchable`, the same
-    devices and pulse): each result equals its lone run's exactly, and ``wall_s`` is the batch's wall
+    sample (:func:`hw_epoch_lazy` over groups of columns) when they can be (:func:`batchable`: no read
+    noise, which would share one generator's draws; the same devices and pulse): each result equals its lone run's exactly, and ``wall_s`` is the batch's wall
     time shared equally. Otherwise one after the other."""
     specs = list(specs)
     same = all((s.device_config, s.pulse) == (specs[0].device_config, specs[0].pulse) for s in specs)
@@ -314,11 +343,18 @@ def _train_lazy(x_train, y_train, x_test, y_test, config: TrainConfig, specs: li
         pred = predict_groups(W, inp.indptr, inp.indices, inp.values, N_OUT)
         return np.mean(pred == labels[:, None], axis=0)
 
+    read_noise = specs[0].read_noise
+    if K > 1 and read_noise is not None:
+        raise InputError("networks with read noise train one at a time (they would share one generator's draws)",
+                         "read_noise")
+    sigmas = np.zeros(config.epochs)
     for epoch in range(1, config.epochs + 1):
         order = config.epoch_order(epoch, tr.n_samples)
         x2w_start = per_network_x2w()
+        s_z = _column_noise(read_noise, W, w_max)
+        sigmas[epoch - 1] = float(s_z.mean())
         hw_epoch_lazy(W, lo, hi, tr.indptr, tr.indices, tr.values, y_train, order, z0, inv_dz, T,
-                      dev.read_noise_rel, dev.c_parallel_w, esyn, C0, P, Q, MX, MN, lg, last, N_OUT, sums, clips)
+                      dev.read_noise_rel, dev.c_parallel_w, s_z, esyn, C0, P, Q, MX, MN, lg, last, N_OUT, sums, clips)
         sumsq[epoch - 1] = sums
         clipped[epoch - 1] = clips
         x2w[epoch - 1] = 0.5 * (x2w_start + per_network_x2w())
@@ -342,7 +378,9 @@ def _train_lazy(x_train, y_train, x_test, y_test, config: TrainConfig, specs: li
             sumsq_dw_per_epoch=sumsq[:, g].copy(), sumsq_dw_per_synapse=np.ascontiguousarray(esyn[:, block].T),
             clipped_per_epoch=clipped[:, g].copy(), pulse=pulse, wall_s=wall, n_train=tr.n_samples,
             n_test=0 if te is None else te.n_samples, w_range_run=(float(lo_w[g]), float(hi_w[g])),
-            read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w[:, g].copy()))
+            read_sum_x2=N_OUT * float(x2.sum()), read_sum_x2_w_per_epoch=x2w[:, g].copy(),
+            **_noisy_read(spec.read_noise, np.ascontiguousarray(W[:, block]), w_max, te, y_test, config, sigmas,
+                          evaluate)))
     return results
 
 
@@ -417,7 +455,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                              mismatch_parts: tuple = ("neuron", "feedback"),
                              y_buffer: bool = False, trims: str = "nominal", cal_temp_C: float | None = None,
                              x_trim_bits: int | None = None, command: str = "",
-                             chip_workers: int = 1) -> tuple[dict, list[str]]:
+                             chip_workers: int = 1, read_noise=None) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
     (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
@@ -428,7 +466,10 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     each neuron output (the buffer the full-size closed loop needs, docs/closed_loop.md). ``trims``
     (cosim.circuit_training.calibration.TRIM_MODES), ``cal_temp_C`` (ideal/dac: the calibration's
     temperature; default the operating one) and ``x_trim_bits`` (dac: the input stages' DAC bits): the
-    chips' offset trims; ``chip_workers``: chips at a time (threads)."""
+    chips' offset trims; ``chip_workers``: chips at a time (threads). ``read_noise``
+    (cosim.circuit_training.read_noise.TrainingReadNoise, for this neuron kind): the requested run (and
+    the chips) read every z through the column's noise; the table's other rows stay noiseless and the
+    run is added to it as its own row."""
     if chips is not None:
         from cosim.circuit_training.chips import check_chips, mismatch_coefficients
 
@@ -451,6 +492,9 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     log = log or (lambda msg: None)
     pulse = pulse_key(pulse)
     neuron = neuron or NEURON_FOR_PULSE[pulse]
+    if read_noise is not None and read_noise.neuron != neuron:
+        raise InputError(f"the read noise was set up for the {read_noise.neuron} neuron, the run has {neuron}",
+                         "read_noise")
     preset = get_preset(preset_name)
     paper = get_preset("paper")
     out = Path(out)
@@ -472,10 +516,13 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
             f"{model.meta['extraction_wall_s']:.1f} s; quadratic-in-x fit residual "
             f"{model.meta['fit']['quadratic_fit_max_residual_pct_fs']:.3f} % FS")
     inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
-    main_spec = HardwareSpec(
-        {("circuits",): "circuits only", ("devices",): f"devices only: all ({preset.name})",
-         ("circuits", "devices"): f"circuits and devices ({preset.name})"}[hardware],
-        model if "circuits" in hardware else None, preset if "devices" in hardware else paper, pulse)
+    label = {("circuits",): "circuits only", ("devices",): f"devices only: all ({preset.name})",
+             ("circuits", "devices"): f"circuits and devices ({preset.name})"}[hardware]
+    if read_noise is not None:
+        label += (f" + read noise ({read_noise.v_source_V:g} V, {read_noise.t_sample_s * 1e9:g} ns, "
+                  f"{read_noise.front_end})")
+    main_spec = HardwareSpec(label, model if "circuits" in hardware else None, preset if "devices" in hardware else paper,
+                             pulse, read_noise)
 
     def run(spec, prog=None):
         return train_hardware(data.x_train, data.y_train, data.x_test, data.y_test, config, spec, w_max,
@@ -506,7 +553,10 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
             workers=chip_workers)
     from cosim.cosimulation import training_energy as energy
 
-    breakdowns, skipped = energy.training_breakdowns(main, [(pulse, neuron)], w_max, progress=log)
+    # with read noise the run reads at its V_source for its time per sample: the energy counts the same
+    breakdowns, skipped = energy.training_breakdowns(
+        main, [(pulse, neuron)], w_max, progress=log,
+        **({} if read_noise is None else {"v_source_V": read_noise.v_source_V, "t_sample_s": read_noise.t_sample_s}))
     summary = hardware_summary(main, ideal_summary)
     summary["hardware"]["energy_breakdown"] = {"lines": energy.breakdown_lines(breakdowns, skipped),
                                                "total_J": breakdowns[0]["total_J"] if breakdowns else None}
@@ -518,6 +568,10 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                                 "conditions": None if model is None else (conditions or NOMINAL).describe()})
     if chips_section is not None:
         summary["hardware"]["chips"] = chips_section
+    if read_noise is not None:
+        summary["hardware"]["read_noise"] = {
+            **read_noise.describe(w_max), "sigma_z_per_epoch": main.sigma_z_per_epoch.tolist(),
+            "test_accuracy_noisy_read": main.test_accuracy_noisy_read}
     files = {"train.json": (to_json(summary) + "\n").encode(), "epochs.csv": epochs_csv(summary).encode()}
     if chips_section is not None:
         files["chips.csv"] = chips_csv(chips_section).encode()
@@ -544,7 +598,10 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                           "energy_per_epoch_J": HardwareModel(w_max, PAPER, config.lam).energy_from_sumsq_dw_J(
                               ideal.sumsq_dw_per_epoch, pulse).tolist()})
         rows.append(ideal_row)
-        for spec in table_specs(model, preset, pulse):
+        specs = table_specs(model, preset, pulse)
+        if main_spec.label not in [sp.label for sp in specs]:
+            specs.append(main_spec)  # a run with read noise: its own row after the noiseless ones
+        for spec in specs:
             res = main if spec.label == main_spec.label else run(spec)
             log(f"row {spec.label}: train {100 * res.train_accuracy[-1]:.2f} %, test "
                 f"{100 * res.test_accuracy[-1]:.2f} % ({res.wall_s:.1f} s)")

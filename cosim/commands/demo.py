@@ -292,6 +292,22 @@ FAST_PATH_KINDS = ("current", "current_opfree")
 FAST_PATH_T_SAMPLE_S = 1e-9
 
 
+#: The read voltage the report reads the committed read-noise tables at (V): the virtual-ground design point.
+FAST_PATH_V_SOURCE_V = 0.3
+
+
+def _committed_accuracy(kind: str) -> str:
+    """The kind's committed read-noise table at 0.3 V and 1 ns per sample (read, not rerun)."""
+    import json
+
+    from cosim.circuit_training.noise_table import accuracy_summary
+    from cosim.paths import read_noise_table_path
+
+    path = read_noise_table_path(kind)
+    return ("committed, not rerun: " if path else "") + accuracy_summary(
+        json.loads(path.read_text()) if path else None, FAST_PATH_V_SOURCE_V, FAST_PATH_T_SAMPLE_S)
+
+
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     """The paper's path and the op-amp-free one, side by side at nanosecond samples, simulated here."""
     from circuits.mosfet_lines import count_mosfets
@@ -319,8 +335,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      f"{result.metrics['i_write']['nrmse']:.3f}", f"{result.metrics['y']['nrmse']:.3f}",
                      f"{e['total']:.3g} J (feedback {e['feedback']:.3g} J)",
                      f"{bare} + {transistors(1) - bare} per input",
-                     f"not simulated here: dwcosim train --hardware circuits --neuron {kind} (static DC behaviour; "
-                     "200 epochs in docs/blocks/opfree_feedback.md)",
+                     _committed_accuracy(kind),
                      "docs/blocks/opfree_feedback.md: 100-sample Monte-Carlo of both feedbacks"])
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]

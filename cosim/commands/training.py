@@ -155,6 +155,27 @@ def _chips_options(args) -> dict:
             "chip_workers": workers}
 
 
+def _read_noise_option(args, pulse: str):
+    """``--read-noise`` with ``--v-source``, ``--t-sample``, ``--front-end``, checked before any work
+    (each of the three refused without it), as a TrainingReadNoise for the run's neuron, or None."""
+    given = [name for name in ("v_source", "t_sample", "front_end") if getattr(args, name, None) is not None]
+    if not getattr(args, "read_noise", False):
+        if given:
+            raise InputError("sets the column's read noise in training: give --read-noise", given[0])
+        return None
+    if not args.hardware:
+        raise InputError("the software reference reads ideal weights; the column's read noise applies with "
+                         "--hardware (circuits and/or devices)", "read_noise")
+    from circuits.params import parse_number
+    from cosim.circuit_training.read_noise import TrainingReadNoise
+    from cosim.presets import NEURON_FOR_PULSE
+
+    return TrainingReadNoise(
+        v_source_V=0.3 if args.v_source is None else parse_number(args.v_source, "--v-source"),
+        t_sample_s=1e-9 if args.t_sample is None else parse_number(args.t_sample, "--t-sample"),
+        neuron=args.neuron or NEURON_FOR_PULSE[args.pulse], front_end=args.front_end)
+
+
 def _cmd_train(args) -> int:
     from cosim.cosimulation import training_energy as energy
     from cosim.presets import NEURON_FOR_PULSE
@@ -165,8 +186,9 @@ def _cmd_train(args) -> int:
     _check_requirements(args)
     config = _config(args)
     chips = _chips_options(args)
+    read_noise = _read_noise_option(args, args.pulse)
     if getattr(args, "hardware", None):
-        return _cmd_train_hardware(args, config, chips)
+        return _cmd_train_hardware(args, config, chips, read_noise)
     if args.temp_C is not None or args.corner is not None:
         raise InputError("software training simulates no circuit; --temp/--corner apply with --hardware (the "
                          "extracted circuit behaviour)", "temp_C" if args.temp_C is not None else "corner")
@@ -235,7 +257,35 @@ def _cmd_chip_table(args) -> int:
     return 0
 
 
-def _cmd_train_hardware(args, config, chips: dict) -> int:
+def _cmd_read_noise_table(args) -> int:
+    from cosim.circuit_training.chips import check_workers
+    from cosim.circuit_training.noise_table import grid, parse_values, read_noise_table
+    from cosim.circuit_training.read_noise import TRAINING_FRONT_ENDS
+    from circuits.validate import check_real
+
+    config = _config(args)
+    v_sources = parse_values(args.v_sources, "v_sources")
+    t_samples = parse_values(args.t_samples, "t_samples")
+    front_ends = tuple(f.strip() for f in (args.front_ends or ",".join(TRAINING_FRONT_ENDS[args.neuron])).split(",")
+                       if f.strip())
+    grid(args.neuron, v_sources, t_samples, front_ends)  # every cell checked before any work
+    if args.w_max is not None:
+        check_real("w_max", args.w_max, 0.0, lo_open=True)
+    n_cells = len(v_sources) * len(t_samples) * len(front_ends) + 1
+    workers = check_workers(args.workers, n_cells)
+    data = _dataset(args)
+    _log(args, f"read-noise-table: {data.n_train} training / {data.n_test} test images from {data.source}; "
+               f"{config.epochs} epochs; {n_cells} runs on {workers} threads")
+    table = read_noise_table(data, config, Path(args.out), neuron=args.neuron, pulse=args.pulse, v_sources=v_sources,
+                             t_samples=t_samples, front_ends=front_ends, w_max=args.w_max, workers=workers,
+                             log=lambda m: _log(args, m), command=getattr(args, "command_line", ""))
+    print((Path(args.out) / "read_noise_table.md").read_text())
+    print(f"wrote read_noise_table.json, read_noise_table.csv, read_noise_table.md, read_noise_table.png in "
+          f"{args.out} ({table['meta']['wall_s']:.0f} s)")
+    return 0
+
+
+def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
     from cosim.circuit_training.loop import hardware_train_and_write, parse_hardware
     from cosim.training.reference import console_progress
     from cosim.devices.synapse import get_preset
@@ -258,11 +308,15 @@ def _cmd_train_hardware(args, config, chips: dict) -> int:
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
-        y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), **chips)
+        y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), read_noise=read_noise, **chips)
     if args.json:
         print(to_json(summary))
     else:
         hw = summary["hardware"]
+        if "read_noise" in hw:
+            from cosim.circuit_training.read_noise import read_noise_lines
+
+            print("\n".join(read_noise_lines(hw["read_noise"])))
         print(f"{hw['row']}: train accuracy {100 * summary['train_accuracy'][-1]:.2f} %, test accuracy "
               f"{100 * summary['test_accuracy'][-1]:.2f} % after {config.epochs} epochs (ideal "
               f"{100 * hw['ideal_train_accuracy'][-1]:.2f} / {100 * hw['ideal_test_accuracy'][-1]:.2f} %)")
@@ -388,6 +442,20 @@ def register(subparsers) -> None:
                         "a 784-input node needs to drive its 196 feedback copies; docs/closed_loop.md)")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
+    n = p.add_argument_group("read noise in training (issue 19; docs/hardware_loop.md)")
+    n.add_argument("--read-noise", action="store_true",
+                   help="with --hardware: every z the circuits see carries the column's read noise, its rms per "
+                        "sample sqrt(S/(2T)) over the read current per unit z, S the co-simulation's noise density "
+                        "(4kT G_col and the front end's input noise across G_col); also reports the test accuracy "
+                        "when each test image is read once through that noise")
+    n.add_argument("--v-source", default=None, metavar="VOLTS",
+                   help="with --read-noise: read voltage per unit x, 0.0001 .. 0.5 V (default 0.3)")
+    n.add_argument("--t-sample", default=None, metavar="SECONDS",
+                   help="with --read-noise: time per sample, 0.1 ns .. 1 us (default 1n)")
+    n.add_argument("--front-end", default=None, metavar="NAME",
+                   help="with --read-noise: virtual_ground (default; the vg_front_end block's measured input noise) "
+                        "or ideal_virtual_ground (the column's thermal noise only: a bound) for the current "
+                        "neurons; recalibrated for the voltage neuron")
     r = p.add_argument_group("targets (each prints PASS or FAIL; a miss exits 1)")
     r.add_argument("--require-train-accuracy", type=float, default=None, metavar="PCT",
                    help="the final train accuracy must reach PCT %% (0 < PCT <= 100)")
@@ -428,6 +496,38 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="dwcosim-out/chip-table", metavar="DIR",
                    help="output directory (default dwcosim-out/chip-table)")
     p.set_defaults(func=_cmd_chip_table)
+
+    p = subparsers.add_parser(
+        "read-noise-table", help="accuracy against read voltage x time per sample, with the read noise they imply",
+        description=(
+            "Trains the ideal reference, then train --hardware circuits --read-noise for every front end in "
+            "--front-ends x time per sample in --t-samples x read voltage in --v-sources (and once without "
+            "noise), on the same extracted circuits. Each cell: the test accuracy when every test image is read "
+            "once through the noise, and the stored weights' (read noiselessly). Writes read_noise_table.json, "
+            ".csv, .md and .png in --out. docs/hardware_loop.md."),
+    )
+    _add_training_options(p)
+    p.add_argument("--neuron", choices=("voltage", "current", "current_opfree"), default="current_opfree",
+                   help="the learning path's neuron (default current_opfree: the current neuron and the op-amp-free "
+                        "feedback)")
+    p.add_argument("--pulse", choices=tuple(PULSE_WIDTHS_S), default="0.5ns",
+                   help="write pulse width (default 0.5ns)")
+    p.add_argument("--v-sources", default="0.1,0.3,0.5", metavar="V,V,...",
+                   help="read voltages per unit x, each 0.0001 .. 0.5 V and within the front end's range "
+                        "(default 0.1,0.3,0.5)")
+    p.add_argument("--t-samples", default="0.5n,1n,5n,25n,200n", metavar="T,T,...",
+                   help="times per sample, each 0.1 ns .. 1 us (default 0.5n,1n,5n,25n,200n)")
+    p.add_argument("--front-ends", default=None, metavar="NAMES",
+                   help="front ends (default: every one modelled for the neuron: virtual_ground,ideal_virtual_ground "
+                        "for the current neurons, recalibrated for the voltage neuron)")
+    p.add_argument("--w-max", type=float, default=None, metavar="W",
+                   help="device scale (default: the ideal run's w_max)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="threads, 1 .. 64 (default: cores); the results do not depend on it")
+    p.add_argument("--out", default="dwcosim-out/read-noise-table", metavar="DIR",
+                   help="output directory (default dwcosim-out/read-noise-table)")
+    p.set_defaults(func=_cmd_read_noise_table, field_flags={"v_source": "--v-sources", "t_sample": "--t-samples",
+                                                            "front_end": "--front-ends"})
 
     p = subparsers.add_parser(
         "streams", help="analytic I_read, V_read, y, Y, dw and write currents of one node",

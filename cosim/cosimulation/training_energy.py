@@ -225,8 +225,10 @@ def fig8_breakdown_png(breakdowns, path, paper_write_J: Mapping[str, float]):
 
 
 def training_breakdowns(result, configs, w_max: float | None = None, engine=None, progress=None,
-                        cache=None) -> tuple[list[dict], dict]:
-    """The breakdown of a training run for each (pulse, neuron) of ``configs``, and {pulse: why not}
+                        cache=None, v_source_V: float | None = None,
+                        t_sample_s: float | None = None) -> tuple[list[dict], dict]:
+    """The breakdown of a training run for each (pulse, neuron) of ``configs`` (``v_source_V``,
+    ``t_sample_s``: :func:`training_energy`'s, the run's read voltage and time per sample), and {pulse: why not}
     for a configuration whose blocks cannot be sized for this run's w_max (a short run's small w_max)
     or whose power ngspice could not measure (the training's own results stand without it)."""
     from circuits.errors import InputError, SetupError, SimulationError
@@ -242,7 +244,7 @@ def training_breakdowns(result, configs, w_max: float | None = None, engine=None
         except (SetupError, SimulationError) as exc:  # no ngspice here, or it failed: the training stands
             skipped[pulse] = f"not computed: the blocks' power could not be measured with ngspice ({exc})"
             continue
-        done.append(training_energy(result, power, pulse, w))
+        done.append(training_energy(result, power, pulse, w, v_source_V, t_sample_s))
     return done, skipped
 
 

@@ -1,0 +1,152 @@
+"""The read noise a V_source, a time per sample and a front end imply, in units of z, for training.
+
+The co-simulation's noise model (:mod:`cosim.cosimulation.read_path`, ``--noise``) puts one current
+source of one-sided density S on the column node: the column's thermal noise 4kT G_col, the R_load
+path's 4kT/R_load, and the front end's input voltage noise e_n times the conductance it sees
+(:func:`~cosim.cosimulation.read_path.noise_density_A2_per_Hz`: one formula, used by both). Its rms
+over one sample of T seconds is sqrt(S / (2 T)) (``rms_per_sample_A`` in the co-simulation's notes).
+The signal is the column's short-circuit current V_source scale z (eq. 7), and the noise current
+divides between the column and the front end exactly as the signal does, so the noise referred to z
+is
+
+    sigma_z = sqrt(S(G_col) / (2 T)) / (V_source scale(w_max))
+
+per output node and sample, independent of the front end's current gain. Training adds
+sigma_z xi (one standard normal per node and sample) to each z the circuits see
+(:func:`cosim.circuit_training.kernels.hw_epoch_lazy`), with G_col = 2 N C_parallel + scale sum_m w_m
+of that node's column at the start of each epoch.
+
+What this leaves out (:meth:`TrainingReadNoise.idealisations`, printed with every result): a read
+averaged over the whole sample (a neuron wider than 1/(2T) sees more noise: this is the least a
+sample of T can have); the circuits' dynamics (the extracted behaviour is static, so a short sample's
+settling error is not in it); shot noise above 2kT/q; the front end's 1/f noise, offset and gain
+error; the neuron pair's own noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from circuits.errors import InputError
+from circuits.hardware import CROSSBAR_ROWS, HardwareModel
+from circuits.validate import check_choice, check_real
+from cosim.cosimulation.read_path import (FRONT_END_NOISE_V_PER_RTHZ, FRONT_ENDS, SHOT_NOISE_CROSSOVER_V,
+                                          V_SOURCE_RANGE_V, noise_density_A2_per_Hz)
+
+#: Times per sample training accepts (s): the co-simulation's range.
+T_SAMPLE_RANGE_S = (0.1e-9, 1e-6)
+#: Front ends whose read noise training can model, per neuron kind: those that deliver the column's
+#: signal to the neuron (the current neuron's ``direct`` input receives 2.2e-7 of I_sc: docs/read_path.md).
+TRAINING_FRONT_ENDS = {"voltage": ("recalibrated",), "current": ("virtual_ground", "ideal_virtual_ground"),
+                       "current_opfree": ("virtual_ground", "ideal_virtual_ground")}
+
+
+@dataclass(frozen=True)
+class TrainingReadNoise:
+    """Column read noise during training of a ``neuron`` kind's circuits: read voltage per unit x (V),
+    time per sample (s), front end (None: the neuron's first modelled one, :data:`TRAINING_FRONT_ENDS`;
+    resolved and checked on construction)."""
+
+    v_source_V: float
+    t_sample_s: float
+    neuron: str
+    front_end: str | None = None
+
+    def __post_init__(self) -> None:
+        check_real("v_source", self.v_source_V, *V_SOURCE_RANGE_V, unit="V")
+        check_real("t_sample", self.t_sample_s, *T_SAMPLE_RANGE_S, unit="s")
+        check_choice("neuron", self.neuron, tuple(TRAINING_FRONT_ENDS))
+        allowed = TRAINING_FRONT_ENDS[self.neuron]
+        front_end = self.front_end or allowed[0]
+        if front_end not in allowed:
+            known = ", ".join(FRONT_ENDS[self.neuron])
+            raise InputError(f"{front_end!r}: training models the read noise of {', '.join(allowed)} for the "
+                             f"{self.neuron} neuron (its front ends: {known}; the current neuron's direct input "
+                             f"receives 2.2e-7 of the column's current: no signal to train on)", "front_end")
+        if front_end == "virtual_ground":
+            from circuits.blocks.vg_front_end import cosim_overrides
+
+            try:
+                cosim_overrides(self.v_source_V)
+            except InputError as exc:
+                raise InputError(f"the virtual-ground front end cannot serve it: {exc.detail}", "v_source") from None
+        object.__setattr__(self, "front_end", front_end)
+
+    @property
+    def r_load_ohm(self) -> float | None:
+        if self.front_end != "recalibrated":
+            return None
+        from circuits.blocks.rload_front_end import R_LOAD_OHM
+
+        return float(R_LOAD_OHM)
+
+    def density_A2_per_Hz(self, g_col_S: float) -> float:
+        return noise_density_A2_per_Hz(float(g_col_S), self.front_end, self.r_load_ohm)
+
+    def sigma_z(self, sum_w, w_max: float) -> np.ndarray:
+        """Noise rms per sample in units of z for columns whose weights sum to ``sum_w`` (one per node)."""
+        hw = HardwareModel(float(w_max))
+        g_col = np.ravel(hw.column_conductance_S(np.asarray(sum_w, float)))
+        dens = np.array([self.density_A2_per_Hz(float(g)) for g in g_col])
+        return np.sqrt(dens / (2 * self.t_sample_s)) / (self.v_source_V * hw.scale_S)
+
+    def describe(self, w_max: float) -> dict:
+        """The numbers of this noise model at zero weights (train.json's ``read_noise``)."""
+        hw = HardwareModel(float(w_max))
+        g0 = float(hw.column_conductance_S(0.0))
+        dens = self.density_A2_per_Hz(g0)
+        thermal = noise_density_A2_per_Hz(g0, "ideal_virtual_ground", None)
+        return {"v_source_V": self.v_source_V, "t_sample_s": self.t_sample_s, "front_end": self.front_end,
+                "front_end_e_n_V_per_rtHz": FRONT_END_NOISE_V_PER_RTHZ[self.front_end],
+                "rows": CROSSBAR_ROWS, "g_col_at_zero_weights_S": g0,
+                "density_A2_per_Hz": dens, "column_thermal_share": thermal / dens,
+                "rms_per_sample_A": math.sqrt(dens / (2 * self.t_sample_s)),
+                "signal_per_unit_z_A": self.v_source_V * hw.scale_S,
+                "sigma_z_at_zero_weights": float(self.sigma_z(0.0, w_max)[0]),
+                "leaves_out": self.idealisations()}
+
+    def idealisations(self) -> list[str]:
+        """What the training's read noise leaves out, in words (printed beside the accuracies)."""
+        left = ["the noise averaged over the whole sample, sqrt(S/(2T)) (a neuron wider than 1/(2T) sees more)",
+                "static circuit behaviour (no settling error at short samples)"]
+        if self.v_source_V > SHOT_NOISE_CROSSOVER_V:
+            left.append(f"no tunnel shot noise (above 2kT/q = {SHOT_NOISE_CROSSOVER_V * 1e3:.3g} mV it exceeds the "
+                        "cells' thermal noise: optimistic)")
+        else:
+            left.append("no tunnel shot noise")
+        if self.front_end == "ideal_virtual_ground":
+            left.append("an ideal virtual-ground front end (no noise, offset or gain error: a bound)")
+        else:
+            left.append("the front end's white input noise only (no 1/f noise, offset or gain error)")
+        if self.neuron != "voltage":
+            left.append("the neuron pair's own noise is not modelled")
+        return left
+
+
+def noisy_read_accuracy(weights: np.ndarray, inputs, labels: np.ndarray, sigma_z: np.ndarray, seed: int) -> float:
+    """Fraction of samples classified right when each is read once through the noisy column: argmax of
+    z + sigma_z xi (``weights`` (10, 785), ``inputs`` a SparseInputs, one draw per node and sample from
+    ``seed``). The stored weights' noiseless accuracy is the usual one; this is what the chip reads."""
+    from scipy.sparse import csr_matrix
+
+    if inputs.n_samples == 0:
+        return float("nan")
+    x = csr_matrix((inputs.values, inputs.indices, inputs.indptr), shape=(inputs.n_samples, inputs.n_inputs))
+    z = np.asarray(x @ np.asarray(weights, float).T)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A6E]))
+    z = z + rng.standard_normal(z.shape) * np.asarray(sigma_z, float)[None, :]
+    return float(np.mean(np.argmax(z, axis=1) == np.asarray(labels)))
+
+
+def read_noise_lines(section: dict) -> list[str]:
+    """Console lines of train.json's ``hardware.read_noise`` section."""
+    acc = section.get("test_accuracy_noisy_read")
+    return [f"read noise: V_source {section['v_source_V']:g} V, {section['t_sample_s'] * 1e9:g} ns per sample, front "
+            f"end {section['front_end']}: {section['rms_per_sample_A'] * 1e6:.4g} uA rms per sample against "
+            f"{section['signal_per_unit_z_A'] * 1e6:.4g} uA per unit z, sigma_z {section['sigma_z_at_zero_weights']:.4g} "
+            f"(column thermal noise {100 * section['column_thermal_share']:.3g} % of the power)",
+            "test accuracy read once through the noise: " + ("not evaluated" if acc is None else f"{100 * acc:.2f} %"),
+            "leaves out: " + "; ".join(section["leaves_out"])]
