@@ -79,3 +79,6 @@ DEFAULT_PULSE = MappingProxyType({**PAPER_PULSE, "current_opfree": "0.5ns"})
 
 #: The closed loop runs the current neuron: it settles in ~5 ns (the voltage neuron needs 120 ns).
 CLOSED_LOOP_NEURON = PRESETS["fig7c"].neuron
+#: The neuron kinds the closed loop can run: the paper's current neuron with sgd_feedback, and the same
+#: neuron with the op-amp-free feedback (issue 19).
+CLOSED_LOOP_NEURONS = (CLOSED_LOOP_NEURON, "current_opfree")

@@ -197,3 +197,34 @@ def test_closed_loop_on_mnist(shared_engine, cache_root, small_run):
     assert set(res.inputs.labels[:20]) <= {0, 1}
     assert res.comparison["nrmse_overall"] <= 0.005, res.comparison
     assert res.comparison["nrmse_worst"] <= 0.05, res.comparison
+
+
+# ---------------------------------------------------------------- issue 19: the op-amp-free path in the loop
+
+def test_the_fast_path_kind_selects_its_feedback_and_refuses_op_amp_macros():
+    cfg = cl.ClosedLoopConfig(**SMALL, neuron="current_opfree", pulse="0.5ns")
+    assert cfg.feedback_block == "opfree_feedback" and cl.ClosedLoopConfig().feedback_block == "sgd_feedback"
+    assert cl.extraction_spec(cfg).neuron == "current_opfree"
+    nv, fv = cl.block_values(cfg)
+    assert nv["clamp"] == 1.0 and "v_one" in fv  # the kind's clamped neuron and its feedback's values
+    with pytest.raises(InputError, match="opamp_macro"):
+        cl.ClosedLoopConfig(neuron="current_opfree", opamp_macro=True)
+    with pytest.raises(InputError, match="neuron"):
+        cl.ClosedLoopConfig(neuron="voltage")
+
+
+@slow
+def test_the_fast_path_follows_its_twin_at_nanosecond_samples(shared_engine, cache_root):
+    """1 ns read + 0.5 ns write per sample, 20 samples, 2 x 2 inputs, 2 outputs: the op-amp-free path's
+    SPICE trajectories follow its DC twin (measured 1.32 % overall, 3.7 % worst weight); the paper's
+    feedback at the same timing does not settle (measured 17.7 % overall)."""
+    fast = cl.run(cl.ClosedLoopConfig(**SMALL, neuron="current_opfree", pulse="0.5ns", t_read_s=1e-9),
+                  shared_engine, builtin=True, cache=cache_root / "behavioural")
+    paper = cl.run(cl.ClosedLoopConfig(**SMALL, pulse="0.5ns", t_read_s=1e-9),
+                   shared_engine, builtin=True, cache=cache_root / "behavioural")
+    assert fast.comparison["mean_abs_change"] > 0.02
+    assert fast.comparison["nrmse_overall"] <= 0.03, fast.comparison
+    assert fast.comparison["nrmse_worst"] <= 0.06, fast.comparison
+    assert paper.comparison["nrmse_overall"] > 0.10, paper.comparison
+    assert fast.comparison["nrmse_overall_vs_analytic"] > fast.comparison["nrmse_overall"]
+    assert cl.summary(fast)["network"]["feedback_block"] == "opfree_feedback"

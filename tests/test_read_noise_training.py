@@ -181,13 +181,17 @@ def test_the_committed_tables_are_consistent_and_the_report_reads_them():
     from cosim.circuit_training.noise_table import accuracy_summary, table_markdown
     from cosim.paths import read_noise_table_path
 
-    path = read_noise_table_path("current_opfree")
-    assert path is not None
-    table = json.loads(path.read_text())
-    m = table["meta"]
-    assert len(table["cells"]) == len(m["front_ends"]) * len(m["v_sources_V"]) * len(m["t_samples_s"])
-    assert (path.parent / "read_noise_table.md").read_text() == table_markdown(table)
-    assert m["epochs"] == 200 and m["ideal_test_accuracy"] == pytest.approx(0.8889)
+    tables = {}
+    for kind in ("current_opfree", "current"):
+        path = read_noise_table_path(kind)
+        assert path is not None, kind
+        table = tables[kind] = json.loads(path.read_text())
+        m = table["meta"]
+        assert m["neuron"] == kind
+        assert len(table["cells"]) == len(m["front_ends"]) * len(m["v_sources_V"]) * len(m["t_samples_s"])
+        assert (path.parent / "read_noise_table.md").read_text() == table_markdown(table)
+        assert m["epochs"] == 200 and m["ideal_test_accuracy"] == pytest.approx(0.8889)
+    table = tables["current_opfree"]
     line = accuracy_summary(table, 0.3, 1e-9)
     assert "virtual_ground at 0.3 V, 1 ns (sigma_z 22.3): 86.93 %" in line
     assert "not in the table" in accuracy_summary(table, 0.2, 1e-9)

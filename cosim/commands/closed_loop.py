@@ -10,6 +10,7 @@ from cosim.commands._common import (add_conditions_options, add_engine_option, a
                                    conditions_from_args)
 from cosim.output.files import to_json
 from circuits.errors import InputError
+from cosim.presets import CLOSED_LOOP_NEURONS
 from circuits.validate import check_int, check_timeout
 from cosim.engines.remote import check_dask_address
 
@@ -36,12 +37,13 @@ def _cmd_closed_loop(args) -> int:
     from cosim.engines.conditions import AtConditions
     from cosim.engines.recorder import DeckRecorder
     from cosim.cosimulation.harness import print_progress
+    from cosim.presets import DEFAULT_PULSE
 
     if args.mnist is not None and args.builtin:
         raise InputError("give either --mnist DIR or --builtin, not both")
     config = cl.ClosedLoopConfig(
         inputs_side=args.inputs_side, outputs=args.outputs, samples=args.samples,
-        pulse=pulse_key(args.t_pulse.strip().replace(" ", "")),
+        pulse=pulse_key((args.t_pulse or DEFAULT_PULSE[args.neuron]).strip().replace(" ", "")), neuron=args.neuron,
         t_read_s=_seconds(args.t_read, "--t-read"), t_edge_s=_seconds(args.t_edge, "--t-edge"),
         w_max=None if args.w_max is None else parse_number(args.w_max, "--w-max"),
         init_scale=args.init_scale, seed=args.seed, opamp_macro=args.opamp_macro, start=args.start,
@@ -128,8 +130,12 @@ def register(sub) -> None:
     p.add_argument("--start", type=int, default=0, metavar="K", help="skip the first K selected samples (default 0)")
     p.add_argument("--t-read", default="10n", metavar="SECONDS",
                    help="read/settle phase per sample in seconds, SPICE suffixes allowed (default 10n = 10 ns)")
-    p.add_argument("--t-pulse", default="5ns", metavar="WIDTH",
-                   help="write phase = write pulse width, 5ns or 0.5ns (sets di/dC; default 5ns)")
+    p.add_argument("--t-pulse", default=None, metavar="WIDTH",
+                   help="write phase = write pulse width, 5ns or 0.5ns (sets di/dC; default 5ns, 0.5ns for "
+                        "current_opfree)")
+    p.add_argument("--neuron", choices=CLOSED_LOOP_NEURONS, default=CLOSED_LOOP_NEURONS[0],
+                   help="current (default: the paper's current neuron and sgd_feedback) or current_opfree (the same "
+                        "neuron, clamped, with the op-amp-free opfree_feedback; issue 19)")
     p.add_argument("--t-edge", default="100p", metavar="SECONDS",
                    help="edge time of the input, target and clock steps in seconds (default 100p = 0.1 ns)")
     p.add_argument("--w-max", default=None, metavar="W",

@@ -12,7 +12,7 @@ from circuits.device import PULSE_WIDTHS_S, W_MAX_GOLDEN, pulse_key
 from circuits.errors import InputError
 from circuits.params import parse_number
 from circuits.validate import check_choice, check_int, check_real
-from cosim.presets import CLOSED_LOOP_NEURON
+from cosim.presets import CLOSED_LOOP_NEURON, CLOSED_LOOP_NEURONS, FEEDBACKS
 
 #: Allowed sides of the downsampled image (must divide 28).
 SIDES = (1, 2, 4, 7, 14, 28)
@@ -105,6 +105,7 @@ class ClosedLoopConfig:
     spice_options: tuple = ()  # (name, value) pairs of SPICE_OPTIONS for the .options card
     max_step_s: float | None = None  # transient step limit; None: min(2 t_edge, T / 40)
     power_up_s: float = 10e-9  # > 0: each transient starts unpowered (uic) and settles this long first; 0: from the OP
+    neuron: str = CLOSED_LOOP_NEURON  # CLOSED_LOOP_NEURONS: the neuron kind, and with it the feedback block
 
     def __post_init__(self) -> None:
         if self.inputs_side not in SIDES:
@@ -129,6 +130,15 @@ class ClosedLoopConfig:
             check_real("max_step_s", self.max_step_s, 1e-13, self.t_sample_s / 4, unit="s")
         if self.power_up_s != 0.0:
             check_real("power_up_s", self.power_up_s, 1e-9, 1e-6, unit="s")
+        check_choice("neuron", self.neuron, CLOSED_LOOP_NEURONS)
+        if self.opamp_macro and FEEDBACKS[self.neuron] != "sgd_feedback":
+            raise InputError(f"replaces sgd_feedback's op-amps; the {self.neuron} kind's {FEEDBACKS[self.neuron]} "
+                             "has none", "opamp_macro")
+
+    @property
+    def feedback_block(self) -> str:
+        """The feedback block of every output node: the neuron kind's (cosim.presets.FEEDBACKS)."""
+        return FEEDBACKS[self.neuron]
 
     @property
     def n_inputs(self) -> int:
@@ -150,7 +160,7 @@ class ClosedLoopConfig:
 
     @property
     def feedback_copies(self) -> int:
-        """sgd_feedback instances per output: ceil(K / FEEDBACK_STAGES), all driven by its neuron's y."""
+        """Feedback instances per output: ceil(K / FEEDBACK_STAGES), all driven by its neuron's y."""
         return -(-self.n_inputs // FEEDBACK_STAGES)
 
     @property
@@ -263,7 +273,7 @@ def extraction_spec(config: ClosedLoopConfig):
     from cosim.cosimulation.behavioural import ExtractionSpec
 
     fo = (("opamp_macro", 1.0),) if config.opamp_macro else ()
-    return ExtractionSpec(w_max=config.w_max_value, neuron=CLOSED_LOOP_NEURON, pulse=config.pulse, feedback_overrides=fo,
+    return ExtractionSpec(w_max=config.w_max_value, neuron=config.neuron, pulse=config.pulse, feedback_overrides=fo,
                           y_buffer=config.y_buffer)
 
 

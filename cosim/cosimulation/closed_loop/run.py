@@ -80,7 +80,8 @@ def summary(res: ClosedLoopResult) -> dict:
     cmp = {k: v for k, v in res.comparison.items() if k != "nrmse_per_weight"}
     return {
         "network": {"inputs_side": c.inputs_side, "inputs": c.n_inputs, "outputs": c.outputs,
-                    "synapses": c.n_synapses, "samples": c.samples},
+                    "synapses": c.n_synapses, "samples": c.samples, "neuron": c.neuron,
+                    "feedback_block": c.feedback_block},
         "config": {**asdict(c), "w_max_used": c.w_max_value, "t_write_s": c.t_write_s,
                    "t_sample_s": c.t_sample_s},
         "inputs_source": res.inputs.source,

@@ -1,5 +1,5 @@
-"""The closed-loop netlist (synapse crossbar, current neurons, sgd_feedback circuits, write
-switches) and its SPICE run.
+"""The closed-loop netlist (synapse crossbar, current neurons, the neuron kind's feedback circuits:
+sgd_feedback or opfree_feedback, write switches) and its SPICE run.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from typing import Callable, Sequence
 import numpy as np
 
 from circuits.device import PAPER
-from cosim.presets import CLOSED_LOOP_NEURON
 from cosim.cosimulation.closed_loop.config import (
     FEEDBACK_STAGES,
     R_SWITCH_OFF_OHM,
@@ -154,12 +153,11 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     from circuits.render import instance_card, model_include, render_subckt
     from circuits.render import port_nets
     from cosim.cosimulation.behavioural import y_buffer_cards, y_buffer_header
-    from cosim.cosimulation.harness import FEEDBACK
     from cosim.presets import NEURONS
 
     synapse = synapse or make_synapse(config, w0, outputs)
-    neuron = get_block(NEURONS[CLOSED_LOOP_NEURON])
-    feedback = get_block(FEEDBACK)
+    neuron = get_block(NEURONS[config.neuron])
+    feedback = get_block(config.feedback_block)
     nv, fv = block_values(config)
     K, N = config.n_inputs, config.outputs
     outs = tuple(range(N)) if outputs is None else tuple(outputs)
