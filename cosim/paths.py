@@ -49,6 +49,19 @@ def read_noise_table_path(neuron: str) -> Path | None:
     return path if path is not None and path.is_file() else None
 
 
+#: The committed 100-sample Monte-Carlo sweeps of the two feedbacks (``dwcosim sweep --block B --mc 100``;
+#: docs/blocks/opfree_feedback.md), one directory per block under this, in a checkout.
+FEEDBACK_MC = ("docs", "results", "feedback_mc")
+
+
+def feedback_mc_path(block: str) -> Path | None:
+    """The committed Monte-Carlo summary of a feedback block in this checkout (mc_summary.json: the sweep's
+    results.json without its points, beside its results.csv), or None."""
+    root = repo_root()
+    path = root.joinpath(*FEEDBACK_MC, block, "mc_summary.json") if root else None
+    return path if path is not None and path.is_file() else None
+
+
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).
 GOLDEN_NAME = "stream_node1_epoch1_0-50.json"
 

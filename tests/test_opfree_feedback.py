@@ -176,3 +176,24 @@ def test_the_clamp_keeps_y_monotonic_beyond_the_pairs_input_range(shared_engine)
     clamped, unclamped = y_of_z({}), y_of_z({"clamp": 0.0})
     assert np.all(np.diff(clamped) > 0)
     assert np.any(np.diff(unclamped) < 0)
+
+
+def test_the_committed_monte_carlo_summaries_and_the_reports_yield_line():
+    """docs/results/feedback_mc/BLOCK/: both feedbacks' 100-sample Monte-Carlo at 1 x Pelgrom, summarised as the
+    sweep wrote them; the report quotes their yield (0 % for both: docs/blocks/opfree_feedback.md)."""
+    from cosim.commands.demo import _committed_yield
+    from cosim.paths import feedback_mc_path
+    from cosim.sweep.analysis import mc_yield_line
+
+    for block, median_bias in (("opfree_feedback", 609.0), ("sgd_feedback", 111.0)):
+        path = feedback_mc_path(block)
+        assert path is not None, block
+        doc = json.loads(path.read_text())
+        assert doc["spec"]["name"] == block and doc["spec"]["montecarlo"]["samples"] == 100
+        entry = doc["montecarlo"][0]
+        assert entry["metrics"]["bias_max_error_pct_fs"]["p50"] == pytest.approx(median_bias, rel=0.01)
+        assert doc["units"]["settling_1pct_fs_s"] == "s"
+        line = mc_yield_line(doc)
+        assert line.startswith("yield 0 % of 100 samples") and "settling_1pct_fs_s" in line
+        assert _committed_yield(block) == "committed, not rerun: " + line
+        assert (path.parent / "results.csv").is_file()

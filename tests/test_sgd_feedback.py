@@ -96,6 +96,7 @@ def test_characterize_cli_json_and_png(tmp_path, capsys):
     data = characterize_cli(capsys, tmp_path, "sgd_feedback", "--set", "n_inputs=1", keys=(
         "bias_max_error_pct_fs", "settling_1pct_fs_s", "full_scale_A", "units", "checks"))
     assert data["units"]["bias_max_error_pct_fs"] == "%"
+    assert data["units"]["settling_1pct_fs_s"] == "s"  # the suffix wins over the "pct" in its name
 
 
 class _CapturingEngine:

@@ -126,9 +126,10 @@ def write_metrics(v: Mapping[str, float], curves: Mapping, fs: float, settle: Ma
 
 
 def metric_units(metrics: Mapping) -> dict[str, str]:
-    """Each metric's unit, from its name (``pct`` %, suffixes _s, _A, _W, _V, _J; else 1)."""
+    """Each metric's unit, from its name: the suffixes _s, _A, _W, _V, _J first (``settling_1pct_fs_s`` is in
+    seconds), else % where it says ``pct``, else 1."""
     suffix = {"_s": "s", "_A": "A", "_W": "W", "_V": "V", "_J": "J"}
-    return {key: "%" if "pct" in key else suffix.get(key[key.rfind("_"):], "1") for key in metrics}
+    return {key: suffix.get(key[key.rfind("_"):], "%" if "pct" in key else "1") for key in metrics}
 
 
 @dataclass(frozen=True)

@@ -308,6 +308,19 @@ def _committed_accuracy(kind: str) -> str:
         json.loads(path.read_text()) if path else None, FAST_PATH_V_SOURCE_V, FAST_PATH_T_SAMPLE_S)
 
 
+def _committed_yield(block: str) -> str:
+    """The block's committed 100-sample Monte-Carlo sweep: its yield and median errors (read, not rerun)."""
+    import json
+
+    from cosim.paths import feedback_mc_path
+    from cosim.sweep.analysis import mc_yield_line
+
+    path = feedback_mc_path(block)
+    if path is None:
+        return f"no committed Monte-Carlo (dwcosim sweep --block {block} --mc 100)"
+    return "committed, not rerun: " + mc_yield_line(json.loads(path.read_text()))
+
+
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     """The paper's path and the op-amp-free one, side by side at nanosecond samples, simulated here."""
     from circuits.mosfet_lines import count_mosfets
@@ -336,7 +349,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      f"{e['total']:.3g} J (feedback {e['feedback']:.3g} J)",
                      f"{bare} + {transistors(1) - bare} per input",
                      _committed_accuracy(kind),
-                     "docs/blocks/opfree_feedback.md: 100-sample Monte-Carlo of both feedbacks"])
+                     _committed_yield(config.feedback_block)])
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
     return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[

@@ -175,6 +175,21 @@ def montecarlo_stats(run, metrics: Sequence[str]) -> list[dict]:
     return out
 
 
+def mc_yield_line(document: dict) -> str:
+    """One line of a Monte-Carlo sweep's results.json (:func:`results_document`): its yield and the median
+    of every yield metric, for the first swept point, with the mismatch it was run at."""
+    spec = document["spec"]["montecarlo"]
+    entry = document["montecarlo"][0]
+    units = document.get("units", {})
+    y = entry.get("yield")
+    if y is None:
+        return f"{entry['samples']} Monte-Carlo samples, no yield spec"
+    parts = [f"{100 * v['yield']:.0f} % {v['spec']} (median {entry['metrics'][m]['p50']:.3g} {units.get(m, '')})"
+             .replace(" 1)", ")") for m, v in y["per_metric"].items()]
+    return (f"yield {100 * y['overall']:.0f} % of {entry['samples']} samples ({entry['failed']} failed), Pelgrom A_VT "
+            f"{spec['avt_n']:g} mV um, A_beta {spec['abeta_n']:g} % um, nominal trims: " + "; ".join(parts))
+
+
 def _one_sided_passes(y, values: np.ndarray) -> str:
     """A one-sided spec on a metric that takes both signs (an offset) passes samples far out on the
     unbounded side: say how many passed beyond the mirrored bound, and the two-sided form."""
