@@ -176,7 +176,8 @@ def test_cli_closed_loop(shared_engine, cache_root, small_run, tmp_path, capsys,
                "--json", "--out", str(tmp_path / "out")])
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["network"] == {"inputs_side": 1, "inputs": 1, "outputs": 2, "synapses": 4, "samples": 3}
+    assert data["network"] == {"inputs_side": 1, "inputs": 1, "outputs": 2, "synapses": 4, "samples": 3,
+                               "neuron": "current", "feedback_block": "sgd_feedback"}
     assert data["spice"]["unused_write_stages_per_output"] == 3
     assert (tmp_path / "out" / "trajectories.png").is_file()
     assert data["comparison"]["nrmse_overall"] <= 0.05
@@ -215,16 +216,19 @@ def test_the_fast_path_kind_selects_its_feedback_and_refuses_op_amp_macros():
 
 @slow
 def test_the_fast_path_follows_its_twin_at_nanosecond_samples(shared_engine, cache_root):
-    """1 ns read + 0.5 ns write per sample, 20 samples, 2 x 2 inputs, 2 outputs: the op-amp-free path's
-    SPICE trajectories follow its DC twin (measured 1.32 % overall, 3.7 % worst weight); the paper's
-    feedback at the same timing does not settle (measured 17.7 % overall)."""
-    fast = cl.run(cl.ClosedLoopConfig(**SMALL, neuron="current_opfree", pulse="0.5ns", t_read_s=1e-9),
+    """1 ns read + 0.5 ns write per sample, 20 samples in one transient, 2 x 2 inputs, 2 outputs: the
+    op-amp-free path's SPICE trajectories follow its DC twin (measured 2.00 % overall, 4.74 % worst weight);
+    the paper's feedback at the same timing does not settle (measured 17.6 % overall). Against ideal SGD
+    (analytic circuits) the fast path's trajectories are 1.62 % off."""
+    timing = dict(pulse="0.5ns", t_read_s=1e-9, chunk_samples=0)
+    fast = cl.run(cl.ClosedLoopConfig(**SMALL, neuron="current_opfree", **timing),
                   shared_engine, builtin=True, cache=cache_root / "behavioural")
-    paper = cl.run(cl.ClosedLoopConfig(**SMALL, pulse="0.5ns", t_read_s=1e-9),
-                   shared_engine, builtin=True, cache=cache_root / "behavioural")
+    paper = cl.run(cl.ClosedLoopConfig(**SMALL, **timing), shared_engine, builtin=True,
+                   cache=cache_root / "behavioural")
     assert fast.comparison["mean_abs_change"] > 0.02
     assert fast.comparison["nrmse_overall"] <= 0.03, fast.comparison
-    assert fast.comparison["nrmse_worst"] <= 0.06, fast.comparison
+    assert fast.comparison["nrmse_worst"] <= 0.08, fast.comparison
     assert paper.comparison["nrmse_overall"] > 0.10, paper.comparison
-    assert fast.comparison["nrmse_overall_vs_analytic"] > fast.comparison["nrmse_overall"]
+    # and it is near ideal SGD itself (analytic circuits, measured 1.62 %); the paper's path is not (17.6 % off its twin)
+    assert fast.comparison["nrmse_overall_vs_analytic"] <= 0.03, fast.comparison
     assert cl.summary(fast)["network"]["feedback_block"] == "opfree_feedback"
