@@ -139,6 +139,8 @@ def test_read_noise_table_refuses_a_cell_before_any_work(tmp_path, capsys):
     assert "--v-sources" in capsys.readouterr().err and not out.exists()
     assert main(["read-noise-table", "--t-samples", "1n,x", "--out", str(out)]) == 2
     assert "--t-samples" in capsys.readouterr().err and not out.exists()
+    assert main(["read-noise-table", "--front-ends", "virtual_ground,virtual_ground", "--out", str(out)]) == 2
+    assert "--front-ends" in capsys.readouterr().err and not out.exists()
 
 
 @pytest.mark.slow

@@ -281,8 +281,9 @@ def train_hardware_batch(x_train, y_train, x_test, y_test, config: TrainConfig, 
                          evaluate: bool = True, inputs=None) -> list[HardwareResult]:
     """:func:`train_hardware` of each spec, the networks trained side by side in one pass over each
     sample (:func:`hw_epoch_lazy` over groups of columns) when they can be (:func:`batchable`: no read
-    noise, which would share one generator's draws; the same devices and pulse): each result equals its lone run's exactly, and ``wall_s`` is the batch's wall
-    time shared equally. Otherwise one after the other."""
+    noise, which would share one generator's draws; the same devices and pulse): each result equals its
+    lone run's exactly, and ``wall_s`` is the batch's wall time shared equally. Otherwise one after the
+    other."""
     specs = list(specs)
     same = all((s.device_config, s.pulse) == (specs[0].device_config, specs[0].pulse) for s in specs)
     if len(specs) > 1 and same and batchable(specs[0]):

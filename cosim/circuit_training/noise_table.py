@@ -44,6 +44,9 @@ def grid(neuron: str, v_sources, t_samples, front_ends) -> list:
 
     if not front_ends:
         raise InputError("needs at least one front end", "front_ends")
+    for name, values in (("v_sources", v_sources), ("t_samples", t_samples), ("front_ends", front_ends)):
+        if len(set(values)) != len(values):
+            raise InputError(f"lists a value twice: {', '.join(map(str, values))}", name)
     return [TrainingReadNoise(float(v), float(t), neuron, fe) for fe in front_ends for t in t_samples for v in v_sources]
 
 

@@ -155,7 +155,7 @@ def _chips_options(args) -> dict:
             "chip_workers": workers}
 
 
-def _read_noise_option(args, pulse: str):
+def _read_noise_option(args):
     """``--read-noise`` with ``--v-source``, ``--t-sample``, ``--front-end``, checked before any work
     (each of the three refused without it), as a TrainingReadNoise for the run's neuron, or None."""
     given = [name for name in ("v_source", "t_sample", "front_end") if getattr(args, name, None) is not None]
@@ -186,7 +186,7 @@ def _cmd_train(args) -> int:
     _check_requirements(args)
     config = _config(args)
     chips = _chips_options(args)
-    read_noise = _read_noise_option(args, args.pulse)
+    read_noise = _read_noise_option(args)
     if getattr(args, "hardware", None):
         return _cmd_train_hardware(args, config, chips, read_noise)
     if args.temp_C is not None or args.corner is not None:
