@@ -30,11 +30,17 @@ def cache_dir() -> Path:
 CHIP_TABLE = ("docs", "results", "chip_table", "designer_table.json")
 
 
+def committed_path(*parts: str) -> Path | None:
+    """A committed result file under the checkout (``parts`` from its top), or None: not committed, or an
+    installed wheel, which has none."""
+    root = repo_root()
+    path = root.joinpath(*parts) if root else None
+    return path if path is not None and path.is_file() else None
+
+
 def chip_table_path() -> Path | None:
     """The committed chip table in this checkout, or None (an installed wheel has none)."""
-    root = repo_root()
-    path = root.joinpath(*CHIP_TABLE) if root else None
-    return path if path is not None and path.is_file() else None
+    return committed_path(*CHIP_TABLE)
 
 
 #: The committed read-noise tables (``dwcosim read-noise-table --neuron KIND``; docs/hardware_loop.md), one
@@ -44,9 +50,7 @@ READ_NOISE_TABLES = ("docs", "results", "read_noise_table")
 
 def read_noise_table_path(neuron: str) -> Path | None:
     """The committed read-noise table of a neuron kind in this checkout, or None."""
-    root = repo_root()
-    path = root.joinpath(*READ_NOISE_TABLES, neuron, "read_noise_table.json") if root else None
-    return path if path is not None and path.is_file() else None
+    return committed_path(*READ_NOISE_TABLES, neuron, "read_noise_table.json")
 
 
 #: The committed 100-sample Monte-Carlo sweeps of the two feedbacks (``dwcosim sweep --block B --mc 100``;
@@ -57,9 +61,7 @@ FEEDBACK_MC = ("docs", "results", "feedback_mc")
 def feedback_mc_path(block: str) -> Path | None:
     """The committed Monte-Carlo summary of a feedback block in this checkout (mc_summary.json: the sweep's
     results.json without its points, beside its results.csv), or None."""
-    root = repo_root()
-    path = root.joinpath(*FEEDBACK_MC, block, "mc_summary.json") if root else None
-    return path if path is not None and path.is_file() else None
+    return committed_path(*FEEDBACK_MC, block, "mc_summary.json")
 
 
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).
