@@ -83,7 +83,7 @@ def read_noise_table(data, config, out, *, neuron: str, pulse: str, v_sources, t
             row = {"front_end": None if noise is None else noise.front_end,
                    "v_source_V": None if noise is None else noise.v_source_V,
                    "t_sample_s": None if noise is None else noise.t_sample_s,
-                   "sigma_z_at_zero_weights": 0.0 if noise is None else noise.describe(w_max)["sigma_z_at_zero_weights"],
+                   "sigma_z_at_zero_weights": 0.0 if noise is None else float(noise.sigma_z(0.0, w_max)[0]),
                    "sigma_z_last_epoch": 0.0 if res.sigma_z_per_epoch is None else float(res.sigma_z_per_epoch[-1]),
                    "train_accuracy": float(res.train_accuracy[-1]), "test_accuracy": float(res.test_accuracy[-1]),
                    "test_accuracy_noisy_read": (float(res.test_accuracy[-1]) if noise is None

@@ -83,14 +83,14 @@ class TrainingReadNoise:
 
         return float(R_LOAD_OHM)
 
-    def density_A2_per_Hz(self, g_col_S: float) -> float:
-        return noise_density_A2_per_Hz(float(g_col_S), self.front_end, self.r_load_ohm)
+    def density_A2_per_Hz(self, g_col_S):
+        """The co-simulation's noise density (A^2/Hz) for a column conductance, or an array of them."""
+        return noise_density_A2_per_Hz(g_col_S, self.front_end, self.r_load_ohm)
 
     def sigma_z(self, sum_w, w_max: float) -> np.ndarray:
         """Noise rms per sample in units of z for columns whose weights sum to ``sum_w`` (one per node)."""
         hw = HardwareModel(float(w_max))
-        g_col = np.ravel(hw.column_conductance_S(np.asarray(sum_w, float)))
-        dens = np.array([self.density_A2_per_Hz(float(g)) for g in g_col])
+        dens = self.density_A2_per_Hz(np.ravel(hw.column_conductance_S(np.asarray(sum_w, float))))
         return np.sqrt(dens / (2 * self.t_sample_s)) / (self.v_source_V * hw.scale_S)
 
     def describe(self, w_max: float) -> dict:

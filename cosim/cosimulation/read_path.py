@@ -200,10 +200,10 @@ def column_conductance_per_sample(stream: Mapping) -> np.ndarray:
     return HardwareModel(float(stream["w_max"])).column_conductance_S(np.asarray(stream["sum_w"], float))
 
 
-def noise_density_A2_per_Hz(g_col_S: float, front_end: str, r_load_ohm: float | None) -> float:
+def noise_density_A2_per_Hz(g_col_S, front_end: str, r_load_ohm: float | None):
     """One-sided current noise density on the column node (A^2/Hz): the column's 4kT G_col, the
     front end's 4kT/R_load (R_load path), and its input voltage noise e_n times the conductance it
-    sees (G_col, plus 1/R_load on the R_load path)."""
+    sees (G_col, plus 1/R_load on the R_load path). ``g_col_S``: a conductance (S) or an array of them."""
     kt4 = 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
     g_load = 1.0 / r_load_ohm if r_load_ohm else 0.0
     e_n = FRONT_END_NOISE_V_PER_RTHZ[front_end]
