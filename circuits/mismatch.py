@@ -145,15 +145,41 @@ def _sanitize(path: str) -> str:
     return re.sub(r"[^a-z0-9_]", "_", path.lower())
 
 
+#: A testbench comment naming top-level instances that stand for one physical instance measured in several
+#: conditions (``* dwcosim mismatch: one instance xd0 xd1 ...``): all of them get the first one's draws.
+ONE_INSTANCE_DIRECTIVE = "* dwcosim mismatch: one instance"
+
+
+def one_instance_directive(instances) -> str:
+    """The comment line that makes ``instances`` (top-level X names) share the first one's draws."""
+    names = [str(n).lower() for n in instances]
+    if not names or any(not re.fullmatch(r"x[a-z0-9_]*", n) for n in names):
+        raise ParameterError(f"mismatch: one-instance names must be X instance names, got {names!r}")
+    return f"{ONE_INSTANCE_DIRECTIVE} {' '.join(names)}"
+
+
+def _instance_aliases(lines: list[str]) -> dict[str, str]:
+    aliases: dict[str, str] = {}
+    for line in lines:
+        if line.strip().lower().startswith(ONE_INSTANCE_DIRECTIVE):
+            names = line.strip().lower()[len(ONE_INSTANCE_DIRECTIVE):].split()
+            aliases.update({n: names[0] for n in names[1:]})
+    return aliases
+
+
 def apply_mismatch(circuit: str, model: MismatchModel, seed: int,
                    base_dir: Path | None = None) -> MismatchedCircuit:
     """``circuit`` with per-device ``delvto``/``mulu0`` appended to every MOSFET line.
+
+    Instances named in a :data:`ONE_INSTANCE_DIRECTIVE` line share the first one's draws (each keeps its
+    own subcircuit copy); the draws are listed once.
 
     Refuses (ParameterError) MOSFETs whose W/L are not plain numbers, unknown
     model types, lines that already set ``delvto``/``mulu0`` and nested
     ``.subckt`` definitions.
     """
     lines = _join_continuations(circuit)
+    aliases = _instance_aliases(lines)
     kinds = _model_kinds(circuit, base_dir)
     # Split into top-level lines and subcircuit definitions.
     top: list[tuple[str, object]] = []  # ("line", text) | ("subckt", name)
@@ -196,6 +222,7 @@ def apply_mismatch(circuit: str, model: MismatchModel, seed: int,
         return found
 
     draws: list[DeviceDraw] = []
+    drawn: set[str] = set()
     copies: dict[str, list[str]] = {name: [] for name in subckts}
 
     def mos_line(line: str, device: str) -> str:
@@ -219,34 +246,38 @@ def apply_mismatch(circuit: str, model: MismatchModel, seed: int,
             raise ParameterError(f"mismatch: device {device}: W, L and m must be plain numbers "
                                  f"({exc})") from None
         d = draw_device(model, seed, device, kind, w, l, mult)
-        draws.append(d)
+        if device not in drawn:
+            drawn.add(device)
+            draws.append(d)
         return (f"{line.rstrip()} delvto={spice_number(d.delvto, 'delvto')} "
                 f"mulu0={spice_number(d.mulu0, 'mulu0')}")
 
-    def rewrite(line: str, prefix: str) -> str:
+    def rewrite(line: str, prefix: str, key: str) -> str:
+        """``prefix``: the hierarchical path (names the copies); ``key``: the path the draws depend on."""
         if _is_element(line, "m"):
-            return mos_line(line, prefix + line.split()[0].lower())
+            return mos_line(line, key + line.split()[0].lower())
         if _is_element(line, "x"):
             toks = line.split()
             i = _subckt_ref(toks)
             ref = toks[i].lower()
             if ref in subckts and contains_mos(ref):
-                toks[i] = instantiate(ref, prefix + toks[0].lower())
+                inst = toks[0].lower()
+                toks[i] = instantiate(ref, prefix + inst, key + (aliases.get(inst, inst) if not key else inst))
                 return " ".join(toks)
         return line
 
-    def instantiate(name: str, path: str) -> str:
+    def instantiate(name: str, path: str, key: str) -> str:
         new_name = f"{name}__mc_{_sanitize(path)}"
         header, body, ends = subckts[name]
         htoks = header.split()
         htoks[1] = new_name
-        out = [" ".join(htoks)] + [rewrite(line, path + ".") for line in body] + [f".ends {new_name}"]
+        out = [" ".join(htoks)] + [rewrite(line, path + ".", key + ".") for line in body] + [f".ends {new_name}"]
         copies[name].extend(out)
         return new_name
 
     out: list[str] = []
     pending_top = [(k, v) for k, v in top]
-    rewritten_top = [(k, rewrite(v, "") if k == "line" else v) for k, v in pending_top]
+    rewritten_top = [(k, rewrite(v, "", "") if k == "line" else v) for k, v in pending_top]
     for kind, value in rewritten_top:
         if kind == "line":
             out.append(value)

@@ -8,7 +8,7 @@ import pytest
 from circuits.netlist import Op
 from circuits.errors import ParameterError
 from circuits.render import model_include, render
-from circuits.mismatch import MismatchModel, apply_mismatch, draw_device
+from circuits.mismatch import MismatchModel, apply_mismatch, draw_device, one_instance_directive
 
 TWO_INSTANCES = """* two instances of one subcircuit
 .include {models}
@@ -48,6 +48,36 @@ def test_each_subcircuit_instance_mismatches_independently():
     assert devices["m9"].l == pytest.approx(200e-9)  # continuation line joined
     assert ".subckt pair__mc_x1 a b s" in out.text and ".subckt pair__mc_x2_x1 a b s" in out.text
     assert "x1 a b s pair__mc_x2_x1" in out.text
+
+
+def test_copies_named_one_instance_share_the_first_ones_draws():
+    """A testbench whose copies stand for one instance (the calibrated opfree_feedback's) gives them the first
+    copy's draws, each in its own subcircuit copy; instances not named keep their own; draws listed once."""
+    text = TWO_INSTANCES.format(models=model_include()).replace("x2 n3 n4 0 outer", "x2 n3 n4 0 outer\nx3 n6 n7 0 pair")
+    shared = apply_mismatch(one_instance_directive(["x1", "x3"]) + "\n" + text, MismatchModel(), seed=1)
+    alone = apply_mismatch(text, MismatchModel(), seed=1)
+    delvto = {line.split()[0] + "@" + name: line.split("delvto=")[1].split()[0]
+              for name, body in _subckt_bodies(shared.text).items() for line in body if "delvto=" in line}
+    assert delvto["m1@pair__mc_x1"] == delvto["m1@pair__mc_x3"] and delvto["m2@pair__mc_x1"] == delvto["m2@pair__mc_x3"]
+    assert delvto["m1@pair__mc_x1"] != delvto["m1@pair__mc_x2_x1"]
+    assert [d.device for d in shared.draws] == ["x1.m1", "x1.m2", "x2.x1.m1", "x2.x1.m2", "m9"]
+    assert {d.device: d for d in alone.draws}["x1.m1"] == {d.device: d for d in shared.draws}["x1.m1"]
+    assert "x3.m1" in {d.device for d in apply_mismatch(text, MismatchModel(), seed=1).draws}
+    with pytest.raises(ParameterError, match="X instance names"):
+        one_instance_directive(["m1"])
+
+
+def _subckt_bodies(text: str) -> dict[str, list[str]]:
+    bodies, name = {}, None
+    for line in text.splitlines():
+        if line.lower().startswith(".subckt"):
+            name = line.split()[1]
+            bodies[name] = []
+        elif line.lower().startswith(".ends"):
+            name = None
+        elif name:
+            bodies[name].append(line)
+    return bodies
 
 
 def test_draw_depends_only_on_seed_and_device_name():
