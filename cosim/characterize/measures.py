@@ -99,3 +99,21 @@ def integrated_rms(freq: np.ndarray, density: np.ndarray, f_lo: float, f_hi: flo
     f = np.concatenate([[f_lo], freq[inside], [f_hi]])
     p = np.exp(np.interp(np.log(f), lg, lp))
     return float(np.sqrt(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(f))))
+
+
+def zero_crossings(f: np.ndarray) -> np.ndarray:
+    """Indices k of the intervals [k, k + 1] over which the sampled ``f`` crosses (or touches) 0."""
+    s = np.sign(f)
+    return np.nonzero(s[:-1] * s[1:] <= 0)[0]
+
+
+def sampled_root(v: np.ndarray, f: np.ndarray) -> tuple[float, bool]:
+    """Where the sampled ``f(v)`` crosses 0 (linear interpolation; of several crossings the one where |f| is
+    smallest); (value, found). Without a crossing: the end of ``v`` where |f| is smaller, and False."""
+    idx = zero_crossings(f)
+    if idx.size == 0:
+        return float(v[0] if abs(f[0]) < abs(f[-1]) else v[-1]), False
+    i = int(idx[np.argmin(np.abs(f[idx]))])
+    if f[i + 1] == f[i]:
+        return float(v[i]), True
+    return float(v[i] - f[i] * (v[i + 1] - v[i]) / (f[i + 1] - f[i])), True

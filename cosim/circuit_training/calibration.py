@@ -34,6 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from circuits.errors import InputError
+from cosim.characterize.measures import sampled_root, zero_crossings
 
 #: ``--trims``: nominal = the block defaults (solved once on the nominal circuit at 27 C); none = every
 #: offset trim at 0 (the feedback's and the voltage neuron's chain trim); ideal = per-instance trims
@@ -225,23 +226,6 @@ def fixed_trims(spec, mode: str):
 
 # ------------------------------------------------------------------------ the routine
 
-def _crossings(f: np.ndarray) -> np.ndarray:
-    """Indices k of the intervals [k, k + 1] over which the sampled ``f`` crosses (or touches) 0."""
-    s = np.sign(f)
-    return np.nonzero(s[:-1] * s[1:] <= 0)[0]
-
-
-def _root(v: np.ndarray, f: np.ndarray) -> tuple[float, bool]:
-    """The trim value where the sensed ``f`` crosses 0 (linear interpolation); (value, in range)."""
-    idx = _crossings(f)
-    if idx.size == 0:
-        return float(v[0] if abs(f[0]) < abs(f[-1]) else v[-1]), False
-    i = int(idx[np.argmin(np.abs(f[idx]))])
-    if f[i + 1] == f[i]:
-        return float(v[i]), True
-    return float(v[i] - f[i] * (v[i + 1] - v[i]) / (f[i + 1] - f[i])), True
-
-
 def sar(f_of, dac: TrimDAC, weights: np.ndarray, polarity: float) -> int:
     """The code a SAR with an ideal comparator finds: keep bit k (MSB first) while the sensed value
     times ``polarity`` (+1 when the sensed node rises with the trim) is still below 0."""
@@ -305,7 +289,7 @@ def _refined(engine, text: str, source: str, dac: TrimDAC, sense, coarse=None) -
     v, f = coarse if coarse is not None else _dc(engine, text, source, *_sweep_range(dac), sense)
     step = (v[-1] - v[0]) / (v.size - 1)
     while step > dac.lsb / 10:
-        idx = _crossings(f)
+        idx = zero_crossings(f)
         if idx.size == 0:
             break  # out of range: the ends are what the DAC can do
         k = int(idx[0])
@@ -345,7 +329,7 @@ def calibrate_node(spec, mode: str, engine, design: TrimDesign = TrimDesign(), c
     inst = CAL_COPY
 
     def pick(name, dac, v, f):
-        root, ok = _root(v, f)
+        root, ok = sampled_root(v, f)
         if mode == "ideal":
             value, code = float(np.clip(root, dac.lo, dac.hi)), None
         else:
