@@ -58,10 +58,15 @@ def read_noise_table_path(neuron: str) -> Path | None:
 FEEDBACK_MC = ("docs", "results", "feedback_mc")
 
 
-def feedback_mc_path(block: str) -> Path | None:
+#: The committed Monte-Carlo variants of a feedback, each in ``<block>`` + suffix: nominal trims; each instance
+#: calibrated first (``--set tb_calibrate=1``) with ideal trims; the same with 12-bit trim DACs.
+FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_12bit": "_calibrated_12bit"}
+
+
+def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
     """The committed Monte-Carlo summary of a feedback block in this checkout (mc_summary.json: the sweep's
-    results.json without its points, beside its results.csv), or None."""
-    return committed_path(*FEEDBACK_MC, block, "mc_summary.json")
+    results.json without its points, beside its results.csv), or None; ``variant``: a FEEDBACK_MC_VARIANTS key."""
+    return committed_path(*FEEDBACK_MC, block + FEEDBACK_MC_VARIANTS[variant], "mc_summary.json")
 
 
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).

@@ -98,8 +98,11 @@ def test_pairs_turn_round_with_the_sign_of_the_write_scale():
     block = get_block("opfree_feedback")
     neg = render_subckt(block, block.resolve({"n_inputs": 1}), "fb")
     pos = render_subckt(block, block.resolve({"n_inputs": 1, "i_write_per_dw_a": 4.7e-7}), "fb")
-    assert "m_gm1_b d1_b dwn s_b" in neg and "m_gm1_b d1_b dw s_b" in pos
-    assert "m_gm1_x1 d1_x1 gxn1 s_x1" in neg and "m_gm1_x1 d1_x1 gxp1 s_x1" in pos
+    # the pair's first gate is its input, through the stage's offset trim (v_tw_*, 0 V by default)
+    assert "m_gm1_b d1_b gw_b s_b" in neg and "m_gm1_b d1_b gw_b s_b" in pos
+    assert "v_tw_b dwn gw_b dc 0" in neg and "v_tw_b dw gw_b dc 0" in pos
+    assert "v_tw_x1 gxn1 gw_x1 dc 0" in neg and "v_tw_x1 gxp1 gw_x1 dc 0" in pos
+    assert "m_gm2_x1 d2_x1 gxp1 s_x1" in neg and "m_gm2_x1 d2_x1 gxn1 s_x1" in pos
 
 
 def test_current_opfree_puts_the_block_behind_the_current_neuron():
@@ -194,6 +197,31 @@ def test_the_committed_monte_carlo_summaries_and_the_reports_yield_line():
         assert entry["metrics"]["bias_max_error_pct_fs"]["p50"] == pytest.approx(median_bias, rel=0.01)
         assert doc["units"]["settling_1pct_fs_s"] == "s"
         line = mc_yield_line(doc)
-        assert line.startswith("yield 0 % of 100 samples") and "settling_1pct_fs_s" in line
-        assert _committed_yield(block) == "committed, not rerun: " + line
+        assert line.startswith("yield 0 % of 100 samples") and "settling_1pct_fs_s" in line and "nominal trims" in line
+        calibrated = [feedback_mc_path(block, variant) for variant in ("calibrated", "calibrated_12bit")]
+        assert all((p is not None) == (block == "opfree_feedback") for p in calibrated)
+        expected = " | ".join([line] + [mc_yield_line(json.loads(p.read_text())) for p in calibrated if p])
+        assert _committed_yield(block) == "committed, not rerun: " + expected
         assert (path.parent / "results.csv").is_file()
+
+
+@pytest.mark.parametrize("variant, fixed, median_bias_pct, trims", [
+    ("calibrated", {"tb_calibrate": 1.0}, 1.294, "each instance calibrated (ideal trims)"),
+    ("calibrated_12bit", {"tb_calibrate": 1.0, "tb_trim_bits": 12.0}, 1.726,
+     "each instance calibrated (12-bit trim DACs)"),
+])
+def test_the_committed_calibrated_monte_carlo(variant, fixed, median_bias_pct, trims):
+    """docs/results/feedback_mc/opfree_feedback_<variant>/: the same 100 draws with every instance calibrated
+    first; each sample is one instance (the testbench's copies share its draws). Yield 100 % (issue 19: >= 90)."""
+    from cosim.paths import feedback_mc_path
+    from cosim.sweep.analysis import mc_yield_line
+
+    path = feedback_mc_path("opfree_feedback", variant)
+    doc = json.loads(path.read_text())
+    assert doc["spec"]["fixed"] == {"n_inputs": 3.0, **fixed}
+    assert doc["spec"]["montecarlo"]["samples"] == 100 and doc["spec"]["montecarlo"]["seed"] == 1
+    entry = doc["montecarlo"][0]
+    assert entry["failed"] == 0 and entry["yield"]["overall"] >= 0.9
+    assert entry["metrics"]["bias_max_error_pct_fs"]["p50"] == pytest.approx(median_bias_pct, rel=0.01)
+    assert trims in mc_yield_line(doc)
+    assert len((path.parent / "results.csv").read_text().splitlines()) == 101

@@ -40,6 +40,9 @@ PARAMS = (
     Param("r_y_in", "ohm", 50 * K_OHM, 1 * K_OHM, 10e6, "y input network: series arm from the pin"),
     Param("r_y_up", "ohm", 19.8 * K_OHM, 1 * K_OHM, 100e6, "y input network: arm to vdd"),
     Param("r_y_dn", "ohm", 22.5 * K_OHM, 1 * K_OHM, 100e6, "y input network: arm to vss"),
+    Param("v_trim_quad", "V", 0.0, -0.1, 0.1,
+          "offset trim between the upper quad's two pairs (m3's gate against m1's): centres them against each "
+          "other under mismatch (a calibration sets it; 0 in the paper's design)"),
     Param("tb_v_fs", "V", 0.25, 0.02, 0.5,
           "testbench: input full scale (V per unit); both inputs swept/stepped over +-tb_v_fs"),
     Param("tb_c_load", "F", 10e-15, 0.0, 10e-12, "testbench: capacitance from each output to ground"),

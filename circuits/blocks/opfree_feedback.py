@@ -22,6 +22,12 @@ Topology (numbers in docs/blocks/opfree_feedback.md):
   cancels the mirrors' systematic offset (their drains sit at different voltages).
 - input k: Gilbert ``mult_x`` (dw x_k), a transconductor, i_trim_x + di_trim_x{k}, divider into ``w{k}``.
 
+Per-instance trims (0 at the defaults; ideal sources): series offsets at the dw cell's ports (v_trim_e,
+v_trim_o), between its upper pairs (v_trim_quad_dw), at the squarer's x port (v_trim_sq), at each
+transconductor's input (v_trim_wb, v_trim_w{k}), at each input cell's dw and x ports (v_trim_p{k},
+v_trim_q{k}), and each write's gain (g_trim_bias, g_trim_x{k}: the divider's r_ser). A chip's calibration
+sets them: cosim.characterize.opfree_calibration, run by the testbench with tb_calibrate = 1.
+
 The passive sums and the "1" are tuned for y_scale_v = ytgt_scale_v = x_scale_v = 0.25 V (the
 current neuron at its defaults); other scales are refused rather than run with an untuned sum.
 """
@@ -53,6 +59,11 @@ R_GM_OUT_OHM = 125e3
 #: ``solve_offset_trims`` at y = 0, Y = 0, x = 0 (operating points, nominal circuit, 27 C).
 I_TRIM_BIAS_A = 7.9223e-7
 I_TRIM_X_A = 7.9252e-7
+#: Ranges of the trims (their DACs' spans): output offsets reach 14 uA at the transconductor's output under
+#: 1 x Pelgrom (docs/blocks/opfree_feedback.md), port offsets tens of mV, gains tens of %.
+I_TRIM_RANGE_A = 50e-6
+V_TRIM_RANGE_V = 0.3
+G_TRIM_RANGE = 0.5
 
 I_WRITE_PER_DW_0P5NS_A = block_write_scale_A("0.5ns")
 #: Series arm of the dw cell's input networks (ohm): gilbert_multiplier's smallest; with r_sum = 49 kOhm
@@ -86,10 +97,36 @@ PARAMS = (
     Param("r_sh", "ohm", 10 * K_OHM, 10.0, 100 * K_OHM, "divider shunt from each transconductor output to ground"),
     Param("r_gm_out", "ohm", R_GM_OUT_OHM, 1 * K_OHM, 100e6,
           "output resistance of each transconductor (push and pull mirrors in parallel; measured at the defaults)"),
-    Param("i_trim_bias", "A", I_TRIM_BIAS_A, -5e-6, 5e-6, "offset trim: current into the bias transconductor's output"),
-    Param("i_trim_x", "A", I_TRIM_X_A, -5e-6, 5e-6, "offset trim: current into every input transconductor's output"),
-    *(Param(f"di_trim_x{k}", "A", 0.0, -5e-6, 5e-6,
+    Param("i_trim_bias", "A", I_TRIM_BIAS_A, -I_TRIM_RANGE_A, I_TRIM_RANGE_A,
+          "offset trim: current into the bias transconductor's output"),
+    Param("i_trim_x", "A", I_TRIM_X_A, -I_TRIM_RANGE_A, I_TRIM_RANGE_A,
+          "offset trim: current into every input transconductor's output"),
+    *(Param(f"di_trim_x{k}", "A", 0.0, -I_TRIM_RANGE_A, I_TRIM_RANGE_A,
             f"per-instance trim of input stage {k}, added to i_trim_x (a chip's own calibration sets it)")
+      for k in range(1, MAX_INPUTS + 1)),
+    # per-instance trims a chip's calibration sets (0 on the nominal circuit; cosim.characterize.opfree_calibration)
+    Param("v_trim_e", "V", 0.0, -V_TRIM_RANGE_V, V_TRIM_RANGE_V, "offset trim at the dw cell's (Y - y) port"),
+    Param("v_trim_o", "V", 0.0, -V_TRIM_RANGE_V, V_TRIM_RANGE_V, "offset trim at the dw cell's (1 - y^2) port"),
+    Param("v_trim_quad_dw", "V", 0.0, -0.1, 0.1,
+          "offset trim between the dw cell's two upper pairs (gilbert_multiplier v_trim_quad): their mismatch "
+          "makes the write lopsided in (Y - y)"),
+    Param("v_trim_sq", "V", 0.0, -V_TRIM_RANGE_V, V_TRIM_RANGE_V,
+          "offset trim at the squarer's x port: the linear term of its y^2"),
+    Param("v_trim_wb", "V", 0.0, -V_TRIM_RANGE_V, V_TRIM_RANGE_V,
+          "offset trim at the bias transconductor's input (its pair's offset and the dw cell's output offset)"),
+    *(Param(f"v_trim_w{k}", "V", 0.0, -V_TRIM_RANGE_V, V_TRIM_RANGE_V,
+            f"offset trim at input stage {k}'s transconductor input")
+      for k in range(1, MAX_INPUTS + 1)),
+    Param("g_trim_bias", "1", 0.0, -G_TRIM_RANGE, G_TRIM_RANGE,
+          "gain trim of the bias write: its divider passes (1 + g) times the nominal fraction (r_ser)"),
+    *(Param(f"v_trim_p{k}", "V", 0.0, -V_TRIM_RANGE_V, V_TRIM_RANGE_V,
+            f"offset trim at input cell {k}'s dw port (an offset there multiplies x_{k})")
+      for k in range(1, MAX_INPUTS + 1)),
+    *(Param(f"v_trim_q{k}", "V", 0.0, -V_TRIM_RANGE_V, V_TRIM_RANGE_V,
+            f"offset trim at input cell {k}'s x port (an offset there multiplies dw)")
+      for k in range(1, MAX_INPUTS + 1)),
+    *(Param(f"g_trim_x{k}", "1", 0.0, -G_TRIM_RANGE, G_TRIM_RANGE,
+            f"gain trim of input stage {k}: its divider passes (1 + g) times the nominal fraction (r_ser)")
       for k in range(1, MAX_INPUTS + 1)),
     # followers
     Param("w_sf", "m", 1 * UM, 120 * NM, 20 * UM, "source follower width"),
@@ -118,14 +155,29 @@ PARAMS = (
     Param("tb_r_y_src", "ohm", 50e3, 1.0, 1e6, "testbench: source resistance of yp/yn (the neuron's r_load)"),
     Param("tb_c_load", "F", 20e-15, 0.0, 2e-12, "testbench: capacitance on each write pin"),
     Param("tb_t_hold", "s", 3e-9, 0.5e-9, 100e-9, "testbench: time each step level is held"),
+    Param("tb_calibrate", "1", 0, 0, 1,
+          "testbench: 1 = calibrate the instance's trims first (as a chip at power-up; "
+          "cosim.characterize.opfree_calibration), and let the testbench's copies stand for that one instance "
+          "(the same mismatch draws); 0 = the trims as given"),
+    Param("tb_trim_bits", "1", 0, 0, 16,
+          "testbench: with tb_calibrate, round each solved trim to a DAC of this many bits over its range "
+          "(0 = ideal, continuous trims)"),
 )
 
 
-def divider(v, k_stage: float) -> dict:
+def stage_gain(v, stage) -> tuple[float, float]:
+    """(k_write, gain trim) of write stage ``stage``: "bias" or an input's number."""
+    if stage == "bias":
+        return v["k_write_bias"], v["g_trim_bias"]
+    return v["k_write_x"], v[f"g_trim_x{stage}"]
+
+
+def divider(v, k_stage: float, gain_trim: float = 0.0) -> dict:
     """Fraction of the transconductor's short-circuit current that must reach R_write, and the r_ser
     that gives it: the current divides between the transconductor's own output resistance r_gm_out,
-    r_sh, and r_ser + r_write."""
-    target = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"]
+    r_sh, and r_ser + r_write. ``gain_trim`` g asks for (1 + g) times the nominal fraction (the stage's
+    gain trim is its r_ser: a switched resistor bank)."""
+    target = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * (1 + gain_trim)
     fraction = target / k_stage
     g_rest = 1 / v["r_gm_out"] + 1 / v["r_sh"]
     # r_ser = 1/g_write - r_write with g_write = fraction g_rest / (1 - fraction); < 0: out of reach
@@ -137,12 +189,14 @@ def derived(v) -> dict:
     """Template values: the passive sums' resistors and the write stages (orientation, trim, divider)."""
     neg = v["i_write_per_dw_a"] < 0
     # the pair's orientation gives the sign: i_write flows out of the push mirror when in_p > in_n
-    stages = [{"tag": "b", "in_p": "dwn" if neg else "dw", "in_n": "dw" if neg else "dwn", "i_tail": v["i_gm_bias"],
-               "i_trim": v["i_trim_bias"], "r_ser": divider(v, v["k_write_bias"])["r_ser"], "pin": "wbias"}]
+    stages = [{"tag": "b", "in_p": "dwn" if neg else "dw", "in_n": "dw" if neg else "dwn",
+               "i_tail": v["i_gm_bias"], "v_trim": v["v_trim_wb"],
+               "i_trim": v["i_trim_bias"], "r_ser": divider(v, *stage_gain(v, "bias"))["r_ser"], "pin": "wbias"}]
     for k in range(1, int(v["n_inputs"]) + 1):
         p, n = f"gxp{k}", f"gxn{k}"
-        stages.append({"tag": f"x{k}", "in_p": n if neg else p, "in_n": p if neg else n, "i_tail": v["i_gm_x"],
-                       "i_trim": v["i_trim_x"] + v[f"di_trim_x{k}"], "r_ser": divider(v, v["k_write_x"])["r_ser"],
+        stages.append({"tag": f"x{k}", "in_p": n if neg else p, "in_n": p if neg else n,
+                       "i_tail": v["i_gm_x"], "v_trim": v[f"v_trim_w{k}"],
+                       "i_trim": v["i_trim_x"] + v[f"di_trim_x{k}"], "r_ser": divider(v, *stage_gain(v, k))["r_ser"],
                        "pin": f"w{k}"})
     return {"stages": stages,
             "r_e_tgt": v["r_sum"] / v["w_y_tgt"], "r_e_y": v["r_sum"] / (1 - v["w_y_tgt"]),
@@ -157,19 +211,28 @@ def scales(v) -> dict[str, float]:
 def _checks(v):
     if problem := check_n_inputs(v):
         return problem
+    for name in ("tb_calibrate", "tb_trim_bits"):
+        if v[name] != int(v[name]):
+            return f"{name} must be an integer, got {v[name]:g}"
+    if v["tb_calibrate"] and v["n_inputs"] < 1:
+        return "tb_calibrate = 1 needs n_inputs >= 1: the calibration solves the input stages' trims too"
+    if v["tb_trim_bits"] and not v["tb_calibrate"]:
+        return "tb_trim_bits rounds the calibration's trims: it needs tb_calibrate = 1"
     for name in ("y_scale_v", "ytgt_scale_v", "x_scale_v"):
         if abs(v[name] / TUNED_SCALE_V - 1) > 0.01:
             return (f"{name} = {v[name]:g} V: opfree_feedback's passive sums and v_one are tuned for "
                     f"{TUNED_SCALE_V:g} V per unit (the current neuron at its defaults); other scales are refused")
     if abs(v["i_write_per_dw_a"]) < 1e-10:
         return "|i_write_per_dw_a| must be at least 1e-10 A"
-    for stage, k in (("bias", v["k_write_bias"]), ("x", v["k_write_x"])):
-        d = divider(v, k)
+    for stage in ("bias", *range(1, int(v["n_inputs"]) + 1)):
+        k, g = stage_gain(v, stage)
+        d = divider(v, k, g)
         if d["r_ser"] < 0:
-            return (f"|i_write_per_dw_a| eta_lambda_half = {abs(v['i_write_per_dw_a']) * v['eta_lambda_half']:.4g} A "
-                    f"per unit needs {d['fraction']:.3g} of the {stage} transconductor's {k:.4g} A, more than the "
-                    f"divider passes ({d['max_fraction']:.3g} with r_ser = 0); "
-                    f"lower |i_write_per_dw_a| or raise r_sh")
+            trim = "g_trim_bias" if stage == "bias" else f"g_trim_x{stage}"
+            return (f"|i_write_per_dw_a| eta_lambda_half (1 + {trim}) = "
+                    f"{abs(v['i_write_per_dw_a']) * v['eta_lambda_half'] * (1 + g):.4g} A per unit needs "
+                    f"{d['fraction']:.3g} of write stage {stage}'s {k:.4g} A, more than the divider passes "
+                    f"({d['max_fraction']:.3g} with r_ser = 0); lower |i_write_per_dw_a| or {trim}, or raise r_sh")
     return None
 
 
@@ -185,7 +248,8 @@ def children(v):
     arms = {name: cell[name].default * scale for name in GILBERT_ARMS}
     kids = {"sq": ("gilbert_multiplier", supplies),
             "mult": ("gilbert_multiplier", {**supplies, **arms, "r_x_in": SUM_CELL_R_IN_OHM,
-                                            "r_y_in": SUM_CELL_R_IN_OHM, "r_load": v["r_load_dw"]})}
+                                            "r_y_in": SUM_CELL_R_IN_OHM, "r_load": v["r_load_dw"],
+                                            "v_trim_quad": v["v_trim_quad_dw"]})}
     if v["n_inputs"] >= 1:
         # dw reaches the input cells' upper quads directly (its common mode is their gate level): no
         # resistor network loads dw, so the bias write does not depend on how many inputs there are

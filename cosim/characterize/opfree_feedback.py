@@ -72,8 +72,25 @@ def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
 
 
 def characterize(engine, overrides: Mapping[str, object] | None = None) -> Characterization:
+    from circuits.registry import get_block
+    from cosim.characterize.opfree_calibration import calibrate
+
     overrides = dict(overrides or {})
-    solved_bias, solved_x = solve_offset_trims(engine, overrides)
+    block = get_block("opfree_feedback")
+    v0 = block.resolve({**block.testbench_overrides, **overrides})
+    calibration: dict = {}
+    if v0["tb_calibrate"]:
+        # the chip's power-up calibration on this very instance (under a sweep's mismatch, the same draws)
+        trims, report = calibrate(engine, v0, bits=int(v0["tb_trim_bits"]))
+        overrides.update(trims)
+        calibration = {"calibration_residual_max_pct_fs": report["residual_max_pct_fs"],
+                       "calibration_decks": float(report["decks_run"]),
+                       "calibration_trims_at_limit": float(len(report["at_range_limit"])),
+                       **{f"trim_{name}" + ("" if block.schema[name].unit == "1" else f"_{block.schema[name].unit}"): value
+                          for name, value in trims.items()}}
+        solved_bias, solved_x = v0["i_trim_bias"], v0["i_trim_x"]  # the output trims stay nominal
+    else:
+        solved_bias, solved_x = solve_offset_trims(engine, overrides)
     bench = run_write_testbench("opfree_feedback", overrides, engine)
     v, n, fs, y, dc, tr, curves = bench.values, bench.n, bench.fs, bench.y, bench.dc, bench.tr, bench.curves
     k_i = v["i_write_per_dw_a"]
@@ -91,6 +108,7 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         "offset_trim_bias_used_A": v["i_trim_bias"],
         "offset_trim_x_used_A": v["i_trim_x"],
         "settling_10pct_fs_s": max(settle10.values()),
+        **calibration,
     }
     metrics["energy_per_1ns_sample_J"] = metrics["power_W"] * TARGET_SAMPLE_S
     worst_settle = metrics["settling_1pct_fs_s"]

@@ -312,13 +312,13 @@ def _committed_yield(block: str) -> str:
     """The block's committed 100-sample Monte-Carlo sweep: its yield and median errors (read, not rerun)."""
     import json
 
-    from cosim.paths import feedback_mc_path
+    from cosim.paths import FEEDBACK_MC_VARIANTS, feedback_mc_path
     from cosim.sweep.analysis import mc_yield_line
 
-    path = feedback_mc_path(block)
-    if path is None:
+    paths = [p for p in (feedback_mc_path(block, variant) for variant in FEEDBACK_MC_VARIANTS) if p is not None]
+    if not paths:
         return f"no committed Monte-Carlo (dwcosim sweep --block {block} --mc 100)"
-    return "committed, not rerun: " + mc_yield_line(json.loads(path.read_text()))
+    return "committed, not rerun: " + " | ".join(mc_yield_line(json.loads(p.read_text())) for p in paths)
 
 
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
@@ -357,7 +357,9 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "(followers, Gilbert cells, passive sums, transconductor writes; no op-amps), both at 0.5 ns write pulses and "
         f"1 ns per sample on {result.source}. Leaves out: the read path (ideal current source: no column, "
         "parasitics or noise; with them neither path reaches NRMSE 0.10, the read noise dominates), mismatch and "
-        "temperature (the op-amp-free chain does not survive 1 x Pelgrom mismatch: its design note), the node's other "
+        "temperature (under 1 x Pelgrom neither feedback meets its checks with nominal trims; opfree_feedback does "
+        "once each instance is calibrated: the yield column, whose calibration has ideal sensing, ideal or "
+        "12-bit trim sources and no drift after it), the node's other "
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback)."],
         tables=[(header, rows)]), measured
 

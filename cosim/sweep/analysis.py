@@ -186,8 +186,12 @@ def mc_yield_line(document: dict) -> str:
         return f"{entry['samples']} Monte-Carlo samples, no yield spec"
     parts = [f"{100 * v['yield']:.0f} % {v['spec']} (median {entry['metrics'][m]['p50']:.3g} {units.get(m, '')})"
              .replace(" 1)", ")") for m, v in y["per_metric"].items()]
+    fixed = document["spec"].get("fixed", {})
+    bits = int(fixed.get("tb_trim_bits", 0))
+    trims = ("nominal trims" if not fixed.get("tb_calibrate") else
+             f"each instance calibrated ({f'{bits}-bit trim DACs' if bits else 'ideal trims'})")
     return (f"yield {100 * y['overall']:.0f} % of {entry['samples']} samples ({entry['failed']} failed), Pelgrom A_VT "
-            f"{spec['avt_n']:g} mV um, A_beta {spec['abeta_n']:g} % um, nominal trims: " + "; ".join(parts))
+            f"{spec['avt_n']:g} mV um, A_beta {spec['abeta_n']:g} % um, {trims}: " + "; ".join(parts))
 
 
 def _one_sided_passes(y, values: np.ndarray) -> str:
