@@ -14,7 +14,7 @@ from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K, W_MAX_G
 from circuits.errors import InputError
 from circuits.hardware import HardwareModel
 from cosim.circuit_training.loop import HardwareSpec, batchable, train_hardware
-from cosim.circuit_training.read_noise import TrainingReadNoise, noisy_read_accuracy
+from cosim.circuit_training.read_noise import TrainingReadNoise, noise_only_write_nrmse, noisy_read_accuracy
 from cosim.cosimulation.read_path import FRONT_END_NOISE_V_PER_RTHZ, noise_waveform
 from cosim.devices.synapse import get_preset
 from cosim.training.reference import SparseInputs, TrainConfig
@@ -198,3 +198,28 @@ def test_the_committed_tables_are_consistent_and_the_report_reads_them():
     assert "virtual_ground at 0.3 V, 1 ns (sigma_z 22.3): 86.93 %" in line
     assert "not in the table" in accuracy_summary(table, 0.2, 1e-9)
     assert "no committed" in accuracy_summary(None, 0.3, 1e-9)
+
+
+def test_noise_only_write_nrmse_on_the_golden_stream():
+    """The read noise's own share of the co-simulation's i_write NRMSE, circuits ideal: 0 without noise, 0.10 at
+    sigma_z 0.74 (docs/blocks/opfree_feedback.md quotes it: the realistic-read target needs sigma_z < 1, against
+    22.3 at 0.3 V and 1 ns); small-sigma slope from the write's derivative."""
+    from cosim.cosimulation.waveform import compare
+    from cosim.paths import golden_path
+
+    stream = json.loads(golden_path().read_text())
+    z, Y = np.asarray(stream["z"]), np.asarray(stream["Y"])
+    assert noise_only_write_nrmse(0.0, z, Y) == 0.0
+    assert noise_only_write_nrmse(0.74, z, Y) == pytest.approx(0.0976, rel=0.03)
+    values = [noise_only_write_nrmse(s, z, Y, draws=100) for s in (0.1, 0.3, 0.5, 1.0)]
+    assert values == sorted(values)
+    # first order: the error is the write's slope dw/dz times the noise
+    y = np.tanh(z / 2)
+    slope = (-(1 - y ** 2) / 2) * (1 - y ** 2) + (Y - y) * (-2 * y) * (1 - y ** 2) / 2
+    exact = (Y - y) * (1 - y ** 2)
+    first_order = 0.01 * np.sqrt(np.mean(slope ** 2)) / np.ptp(exact)
+    assert noise_only_write_nrmse(0.01, z, Y) == pytest.approx(first_order, rel=0.05)
+    assert compare(exact, exact).nrmse == 0.0
+    with pytest.raises(InputError, match="sigma_z"):
+        noise_only_write_nrmse(-1.0, z, Y)
+

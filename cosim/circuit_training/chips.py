@@ -91,9 +91,11 @@ def chip_models(base, chip: int, seed: int, cache=None, engine=None, trims: str 
 
     start = time.perf_counter()
     models, hits, reports = [], 0, []
+    # zero coefficients draw zero shifts: every node is then the nominal circuit and shares its extraction
+    drawn = any(base.mismatch_model.as_dict().values())
     for node in range(N_OUT):
         n_seed = node_seed(seed, chip, node)
-        spec = replace(base, mismatch_seed=n_seed)
+        spec = replace(base, mismatch_seed=n_seed if drawn else None)
         if trims in CALIBRATED_MODES:
             cal_engine = recorder if (recorder is not None and node == 0) else engine
             spec, report = calibrate_node(spec, trims, cal_engine, design, cal_conditions, dac_seed=n_seed)

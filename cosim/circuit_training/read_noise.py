@@ -141,6 +141,26 @@ def noisy_read_accuracy(weights: np.ndarray, inputs, labels: np.ndarray, sigma_z
     return float(np.mean(np.argmax(z, axis=1) == np.asarray(labels)))
 
 
+def noise_only_write_nrmse(sigma_z: float, z, Y, lam: float = 1.0, draws: int = 400, seed: int = 0) -> float:
+    """The co-simulation's i_write NRMSE (``waveform.compare``: rms error over the analytic span) that the read
+    noise alone gives on a stream: the bias write (Y - y)(1 - y^2), y = tanh(lam z / 2) (the reference's
+    sigmoid), with every z read through N(0, sigma_z^2) and the circuits ideal; the mean of ``draws`` seeded
+    draws. It says how small sigma_z must be for a write-fidelity target (docs/blocks/opfree_feedback.md)."""
+    from cosim.cosimulation.waveform import compare
+
+    check_real("sigma_z", sigma_z, 0.0, 1e6)
+    z, Y = np.asarray(z, float), np.asarray(Y, float)
+
+    def write(zz):
+        y = np.tanh(lam * zz / 2)
+        return (Y - y) * (1 - y ** 2)
+
+    exact = write(z)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
+    return float(np.mean([compare(write(z + sigma_z * rng.standard_normal(z.size)), exact).nrmse
+                          for _ in range(draws)]))
+
+
 def read_noise_lines(section: dict) -> list[str]:
     """Console lines of train.json's ``hardware.read_noise`` section."""
     acc = section.get("test_accuracy_noisy_read")
