@@ -224,7 +224,7 @@ def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngs
                                     W_MAX)
 
     out = {}
-    for workers in (1, 2):
+    for workers in (2, 1):  # the parallel run first: it pays for the extractions (cached for the other) two at a time
         out[workers] = train_chips(2, 4, SPEC, run, 0.5, cache=tmp_path / "cache", mismatch_scale=0.3, trims="dac",
                                    deck_dir=tmp_path / f"decks{workers}", command="test", workers=workers)
     drop = ("extraction_wall_s", "train_wall_s", "extractions_cached")
