@@ -15,7 +15,7 @@ from circuits.feedback_contract import PEAK_PRODUCT
 from circuits.registry import get_block
 from cosim.characterize import characterize
 from cosim.characterize.opfree_calibration import (STATES, calibration_circuit, measure_writes, quantize,
-                                                   sensed_mask, targets, trim_names)
+                                                   sensed_mask, targets, trim_metric, trim_names)
 
 PELGROM = {"avt_n": 3.5, "avt_p": 3.5, "abeta_n": 1.0, "abeta_p": 1.0}
 
@@ -67,7 +67,7 @@ def test_nominal_instance_calibrates_within_the_blocks_checks(shared_engine):
     assert m["calibration_residual_max_pct_fs"] <= 2.5  # measured 1.74: a least-squares fit over 14 states
     assert m["calibration_trims_at_limit"] == 0
     # the nominal circuit needs small trims only (its own tuning is near the calibration's fit)
-    assert all(abs(m[f"trim_{name}_V"]) < 5e-3 for name in trim_names(3) if name.startswith("v_trim"))
+    assert all(abs(m[trim_metric(name)]) < 5e-3 for name in trim_names(3) if name.startswith("v_trim"))
 
 
 def test_a_mismatched_instance_is_calibrated_back_within_five_percent(shared_engine):
@@ -86,5 +86,6 @@ def test_a_mismatched_instance_is_calibrated_back_within_five_percent(shared_eng
     assert m["bias_max_error_pct_fs"] <= 5.0 and m["inputs_max_error_pct_fs"] <= 5.0, m
     for name in trim_names(3):
         p = block.schema[name]
-        value = m[f"trim_{name}" + ("" if p.unit == "1" else f"_{p.unit}")]
+        value = m[trim_metric(name)]
         assert value == pytest.approx(quantize(value, p.min, p.max, 14), abs=1e-15)
+    assert "offset_trim_bias_solved_A" not in m  # the nominal output-trim solve is not reported: not run

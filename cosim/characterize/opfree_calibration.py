@@ -95,6 +95,14 @@ def trim_names(n_inputs: int) -> tuple[str, ...]:
     return ("v_trim_e", "v_trim_o", "v_trim_quad_dw", "v_trim_sq", "v_trim_wb", "g_trim_bias") + per_input
 
 
+def trim_metric(name: str) -> str:
+    """The characterization's metric for trim ``name``: ``trim_<name>`` with its unit as the suffix (V, A)."""
+    from circuits.registry import get_block
+
+    unit = get_block("opfree_feedback").schema[name].unit
+    return f"trim_{name}" + ("" if unit == "1" else f"_{unit}")
+
+
 def calibration_circuit(v: Mapping[str, float], state: int = 0) -> str:
     """The feedback alone (instance ``xd0``), its sources stepping through :data:`STATES` as the DC sweep of
     ``vst`` goes 0, 1, ... (or held at ``state`` while another source is swept): the bias write metered by

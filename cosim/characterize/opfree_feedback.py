@@ -73,24 +73,23 @@ def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
 
 def characterize(engine, overrides: Mapping[str, object] | None = None) -> Characterization:
     from circuits.registry import get_block
-    from cosim.characterize.opfree_calibration import calibrate
+    from cosim.characterize.opfree_calibration import calibrate, trim_metric
 
     overrides = dict(overrides or {})
     block = get_block("opfree_feedback")
     v0 = block.resolve({**block.testbench_overrides, **overrides})
-    calibration: dict = {}
     if v0["tb_calibrate"]:
-        # the chip's power-up calibration on this very instance (under a sweep's mismatch, the same draws)
+        # the chip's calibration on this very instance (under a sweep's mismatch, the same draws); the output
+        # trims i_trim_* stay at their defaults, so no nominal solve is reported
         trims, report = calibrate(engine, v0, bits=int(v0["tb_trim_bits"]))
         overrides.update(trims)
-        calibration = {"calibration_residual_max_pct_fs": report["residual_max_pct_fs"],
-                       "calibration_decks": float(report["decks_run"]),
-                       "calibration_trims_at_limit": float(len(report["at_range_limit"])),
-                       **{f"trim_{name}" + ("" if block.schema[name].unit == "1" else f"_{block.schema[name].unit}"): value
-                          for name, value in trims.items()}}
-        solved_bias, solved_x = v0["i_trim_bias"], v0["i_trim_x"]  # the output trims stay nominal
+        solved = {"calibration_residual_max_pct_fs": report["residual_max_pct_fs"],
+                  "calibration_decks": float(report["decks_run"]),
+                  "calibration_trims_at_limit": float(len(report["at_range_limit"])),
+                  **{trim_metric(name): value for name, value in trims.items()}}
     else:
-        solved_bias, solved_x = solve_offset_trims(engine, overrides)
+        solved = dict(zip(("offset_trim_bias_solved_A", "offset_trim_x_solved_A"),
+                          solve_offset_trims(engine, overrides)))
     bench = run_write_testbench("opfree_feedback", overrides, engine)
     v, n, fs, y, dc, tr, curves = bench.values, bench.n, bench.fs, bench.y, bench.dc, bench.tr, bench.curves
     k_i = v["i_write_per_dw_a"]
@@ -103,12 +102,11 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         **write_metrics(v, curves, fs, settle, dc, y, n),
         "write_at_x0_pct_fs": write_x0,
         **stage_gains(v, curves),
-        "offset_trim_bias_solved_A": solved_bias,
-        "offset_trim_x_solved_A": solved_x,
+        **{k: val for k, val in solved.items() if k.startswith("offset_trim")},
         "offset_trim_bias_used_A": v["i_trim_bias"],
         "offset_trim_x_used_A": v["i_trim_x"],
         "settling_10pct_fs_s": max(settle10.values()),
-        **calibration,
+        **{k: val for k, val in solved.items() if not k.startswith("offset_trim")},
     }
     metrics["energy_per_1ns_sample_J"] = metrics["power_W"] * TARGET_SAMPLE_S
     worst_settle = metrics["settling_1pct_fs_s"]
