@@ -89,7 +89,7 @@ STATES = (
 
 
 def trim_names(n_inputs: int) -> tuple[str, ...]:
-    """The trims solved for an instance with ``n_inputs`` input stages (5 + 4 n_inputs)."""
+    """The trims solved for an instance with ``n_inputs`` input stages (6 + 4 n_inputs)."""
     per_input = tuple(f"{t}{k}" for k in range(1, n_inputs + 1)
                       for t in ("v_trim_w", "v_trim_p", "v_trim_q", "g_trim_x"))
     return ("v_trim_e", "v_trim_o", "v_trim_quad_dw", "v_trim_sq", "v_trim_wb", "g_trim_bias") + per_input
@@ -142,7 +142,8 @@ def targets(v: Mapping[str, float]) -> np.ndarray:
 
 
 def sensed_mask(n_inputs: int) -> np.ndarray:
-    """Which (state, write) entries the calibration senses: 5 bias, 4 per input, as many as trims."""
+    """Which (state, write) entries the calibration senses: the bias write at 4 zero-write states and each input
+    at 3, and every write at the 8 reference states; more entries than trims (a least-squares fit)."""
     mask = np.zeros((len(STATES), n_inputs + 1), dtype=bool)
     for i, s in enumerate(STATES):
         mask[i, 0] = "bias" in s.sensed
