@@ -18,6 +18,12 @@ T_STEP_S = 0.2e-9
 T_EDGE_S = 10e-12
 
 
+def write_full_scale_A(v) -> float:
+    """The largest |i_write| of the bias write (A): |i_write_per_dw_a| eta_lambda_half PEAK_PRODUCT; the feedbacks'
+    errors are in % of it."""
+    return abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * PEAK_PRODUCT
+
+
 def feedback_ports(dw_ports: tuple[Port, ...], y_common_mode: str) -> tuple[Port, ...]:
     """yp, yn, ytgt, then the block's own dw output(s), then wbias and the supplies vdd, vss, vone."""
     return (

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from circuits.errors import ParameterError
-from circuits.feedback_contract import PEAK_PRODUCT
+from circuits.feedback_contract import write_full_scale_A
 from circuits.registry import get_block
 from cosim.characterize import characterize
 from cosim.characterize.opfree_calibration import (STATES, calibration_circuit, measure_writes, quantize,
@@ -40,6 +40,18 @@ def test_quantize_rounds_to_the_dacs_codes_and_clips():
     assert quantize(0.0123, -0.3, 0.3, 14) == pytest.approx(-0.3 + round(0.3123 / (0.6 / 16383)) * 0.6 / 16383)
     assert quantize(5.0, -0.3, 0.3, 4) == 0.3 and quantize(-5.0, -0.3, 0.3, 4) == -0.3
     assert abs(quantize(0.01, -0.3, 0.3, 14) - 0.01) <= 0.6 / 16383 / 2
+
+
+def test_sampled_root_near_picks_the_crossing_nearest_the_present_value():
+    """The second start's nulls take the crossing nearest the trim's value, not the one where |f| is smallest
+    (a pair saturating far out can touch 0 again)."""
+    from cosim.characterize.measures import sampled_root
+
+    v = np.linspace(-0.3, 0.3, 7)  # crossings between -0.2 and -0.1 (f = 0 at -0.15) and at 0.3 (f touches 0)
+    f = np.array([1.0, 0.5, -0.5, -1.0, -0.9, -0.1, 0.0])
+    assert sampled_root(v, f) == (pytest.approx(0.3), True)  # the exact zero at the end has the smallest |f|
+    assert sampled_root(v, f, near=-0.1) == (pytest.approx(-0.15), True)
+    assert sampled_root(v, np.ones(7), near=0.0) == (pytest.approx(0.3), False)  # no crossing: an end
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4])
@@ -78,7 +90,7 @@ def test_a_mismatched_instance_is_calibrated_back_within_five_percent(shared_eng
     engine = PointEngine(shared_engine, {"model": PELGROM, "seed": 1}, 120.0)
     block = get_block("opfree_feedback")
     v = block.resolve({"n_inputs": 3})
-    fs = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * PEAK_PRODUCT
+    fs = write_full_scale_A(v)
     before = np.max(np.abs(measure_writes(engine, v) - targets(v))) / fs
     assert before > 3.0
     result = characterize("opfree_feedback", engine, {"tb_calibrate": 1, "tb_trim_bits": 14})

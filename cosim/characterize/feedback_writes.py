@@ -13,7 +13,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from circuits.feedback_contract import PEAK_PRODUCT, T_EDGE_S, T_STEP_S, TB_X
+from circuits.feedback_contract import T_EDGE_S, T_STEP_S, TB_X, write_full_scale_A
 from cosim.characterize.measures import settling_time
 
 
@@ -160,7 +160,7 @@ def run_write_testbench(block_name: str, overrides: Mapping, engine) -> WriteBen
     result = engine.run(netlist.circuit, netlist.analyses, timeout_s=300)
     dc = result.plot("dc").vectors
     y = np.asarray(dc["sweep"]) / v["y_scale_v"]
-    return WriteBench(values=v, n=n, fs=abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * PEAK_PRODUCT, y=y,
+    return WriteBench(values=v, n=n, fs=write_full_scale_A(v), y=y,
                       dc=dc, tr=result.plot("tran").vectors, curves=write_curves(v, dc, y, n, TB_X),
                       engine=result.engine)
 

@@ -107,13 +107,14 @@ def zero_crossings(f: np.ndarray) -> np.ndarray:
     return np.nonzero(s[:-1] * s[1:] <= 0)[0]
 
 
-def sampled_root(v: np.ndarray, f: np.ndarray) -> tuple[float, bool]:
+def sampled_root(v: np.ndarray, f: np.ndarray, near: float | None = None) -> tuple[float, bool]:
     """Where the sampled ``f(v)`` crosses 0 (linear interpolation; of several crossings the one where |f| is
-    smallest); (value, found). Without a crossing: the end of ``v`` where |f| is smaller, and False."""
+    smallest, or with ``near`` the one whose v is nearest it); (value, found). Without a crossing: the end of
+    ``v`` where |f| is smaller, and False."""
     idx = zero_crossings(f)
     if idx.size == 0:
         return float(v[0] if abs(f[0]) < abs(f[-1]) else v[-1]), False
-    i = int(idx[np.argmin(np.abs(f[idx]))])
+    i = int(idx[np.argmin(np.abs(f[idx]) if near is None else np.abs(np.asarray(v)[idx] - near))])
     if f[i + 1] == f[i]:
         return float(v[i]), True
     return float(v[i] - f[i] * (v[i + 1] - v[i]) / (f[i + 1] - f[i])), True

@@ -36,8 +36,8 @@ from typing import Mapping
 import numpy as np
 
 from circuits.errors import InputError
-from circuits.feedback_contract import PEAK_PRODUCT
-from cosim.characterize.measures import sampled_root, zero_crossings
+from circuits.feedback_contract import write_full_scale_A
+from cosim.characterize.measures import sampled_root
 
 #: The instance under calibration: the testbench's copy ``xd0`` (same mismatch draws).
 CAL_INSTANCE = "d0"
@@ -196,13 +196,8 @@ def null_offsets(engine, v: dict, schema) -> tuple[dict, int]:
                             [DC(f"v.x{CAL_INSTANCE}.{NULL_SOURCES[trim]}", p.min, p.max, step, printable=(meter,))])
         dc = result.plot("dc").vectors
         f = np.asarray(dc[meter], dtype=float)
-        x = np.asarray(dc["sweep"], dtype=float)[: f.size]
-        idx = zero_crossings(f)
-        if idx.size:  # of several crossings (a pair saturating far out), the one nearest the trim's value
-            i = int(idx[np.argmin(np.abs(x[idx] - v[trim]))])
-            root = sampled_root(x[i:i + 2], f[i:i + 2])[0]
-        else:
-            root = sampled_root(x, f)[0]
+        # of several crossings (a pair saturating far out), the one nearest the trim's present value
+        root = sampled_root(np.asarray(dc["sweep"], dtype=float)[: f.size], f, near=v[trim])[0]
         v[trim] = float(np.clip(root, p.min, p.max))
     return v, len(null_sequence(int(v["n_inputs"])))
 
@@ -213,52 +208,41 @@ def quantize(value: float, lo: float, hi: float, bits: int) -> float:
     return float(lo + np.round((np.clip(value, lo, hi) - lo) / lsb) * lsb)
 
 
-class _GaussNewton:
-    """Damped Gauss-Newton with a finite-difference Jacobian and chord steps."""
-
-    def __init__(self, residual, lo, hi, probes, fs):
-        self.residual, self.lo, self.hi, self.probes, self.fs = residual, lo, hi, probes, fs
-        self.history: list[float] = []
-        self.runs, self.jacobians, self.stop = 0, 0, "iterations"
-
-    def solve(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        r = self.residual(t)
-        self.runs += 1
-        self.history.append(float(np.max(np.abs(r)) / self.fs))
-        for _ in range(MAX_JACOBIANS):
-            if self.history[-1] <= TOLERANCE_FS:
-                self.stop = "tolerance"
-                break
-            jac = np.empty((r.size, t.size))
-            for j in range(t.size):
-                tp = t.copy()
-                tp[j] += self.probes[j] if tp[j] + self.probes[j] <= self.hi[j] else -self.probes[j]
-                jac[:, j] = (self.residual(tp) - r) / (tp[j] - t[j])
-            self.runs += t.size
-            self.jacobians += 1
-            norm_at_jacobian = np.linalg.norm(r)
-            for _ in range(MAX_CHORD_STEPS):
-                step = np.linalg.lstsq(jac, -r, rcond=None)[0]
-                # damped: halve the step until the residual's norm falls (far from the solution the writes are
-                # not linear in the trims: a pair leaves its linear range)
-                norm, accepted = np.linalg.norm(r), False
-                for alpha in DAMPING:
-                    t_new = np.clip(t + alpha * step, self.lo, self.hi)
-                    r_new = self.residual(t_new)
-                    self.runs += 1
-                    if np.linalg.norm(r_new) < norm:
-                        accepted = True
-                        break
-                if not accepted:
+def _gauss_newton(residual, t: np.ndarray, lo, hi, probes, tolerance: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Damped Gauss-Newton with a finite-difference Jacobian and chord steps, from ``t`` within [lo, hi], until
+    every residual is within ``tolerance``, the residual stalls, or MAX_JACOBIANS. Returns (t, residual, decks)."""
+    r = residual(t)
+    runs = 1
+    for _ in range(MAX_JACOBIANS):
+        if np.max(np.abs(r)) <= tolerance:
+            break
+        jac = np.empty((r.size, t.size))
+        for j in range(t.size):
+            tp = t.copy()
+            tp[j] += probes[j] if tp[j] + probes[j] <= hi[j] else -probes[j]
+            jac[:, j] = (residual(tp) - r) / (tp[j] - t[j])
+        runs += t.size
+        norm_at_jacobian = np.linalg.norm(r)
+        for _ in range(MAX_CHORD_STEPS):
+            step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+            # damped: halve the step until the residual's norm falls (far from the solution the writes are
+            # not linear in the trims: a pair leaves its linear range)
+            norm, accepted = np.linalg.norm(r), False
+            for alpha in DAMPING:
+                t_new = np.clip(t + alpha * step, lo, hi)
+                r_new = residual(t_new)
+                runs += 1
+                if np.linalg.norm(r_new) < norm:
+                    accepted = True
                     break
-                t, r = t_new, r_new
-                self.history.append(float(np.max(np.abs(r)) / self.fs))
-                if self.history[-1] <= TOLERANCE_FS or np.linalg.norm(r) > CHORD_RATE * norm:
-                    break  # converged, or the chord converges too slowly: a fresh Jacobian
-            if np.linalg.norm(r) > (1 - STALL) * norm_at_jacobian:
-                self.stop = "stationary"  # a least-squares minimum (more writes than trims), or stuck
+            if not accepted:
                 break
-        return t, r
+            t, r = t_new, r_new
+            if np.max(np.abs(r)) <= tolerance or np.linalg.norm(r) > CHORD_RATE * norm:
+                break  # converged, or the chord converges too slowly: a fresh Jacobian
+        if np.linalg.norm(r) > (1 - STALL) * norm_at_jacobian:
+            break  # a least-squares minimum (more writes than trims), or stuck
+    return t, r, runs
 
 
 def calibrate(engine, values: Mapping[str, float], bits: int = 0) -> tuple[dict[str, float], dict]:
@@ -280,34 +264,29 @@ def calibrate(engine, values: Mapping[str, float], bits: int = 0) -> tuple[dict[
     probes = np.array([PROBES[schema[t].unit] for t in names])
     mask = sensed_mask(n)
     target = targets(v)[mask]
-    fs = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * PEAK_PRODUCT
+    fs = write_full_scale_A(v)
 
     def residual(t: np.ndarray) -> np.ndarray:
         return measure_writes(engine, {**v, **dict(zip(names, t.tolist()))})[mask] - target
 
     def solve(start: Mapping[str, float]):
-        solver = _GaussNewton(residual, lo, hi, probes, fs)
-        t, r = solver.solve(np.array([start[name] for name in names], dtype=float))
-        return t, r, solver
+        return _gauss_newton(residual, np.array([start[name] for name in names], dtype=float), lo, hi, probes,
+                             TOLERANCE_FS * fs)
 
-    t, r, solver = solve(v)
-    runs, starts = solver.runs, ["given trims"]
-    if solver.history[-1] * 100 > RESTART_PCT_FS:
+    t, r, runs = solve(v)
+    if np.max(np.abs(r)) / fs * 100 > RESTART_PCT_FS:
         # a second start, where the output-side offsets are nulled one by one first (each pair back in its
         # range): keep whichever ends with the smaller residual
         nulled, nulls = null_offsets(engine, v, schema)
-        t2, r2, solver2 = solve(nulled)
-        runs += nulls + solver2.runs
-        starts.append("offsets nulled")
+        t2, r2, runs2 = solve(nulled)
+        runs += nulls + runs2
         if np.linalg.norm(r2) < np.linalg.norm(r):
-            t, r, solver = t2, r2, solver2
-    history, jacobians, stop = solver.history, solver.jacobians, solver.stop
+            t, r = t2, r2
     solved = dict(zip(names, t.tolist()))
     trims = ({name: quantize(val, schema[name].min, schema[name].max, bits) for name, val in solved.items()}
              if bits else solved)
     at_limit = [name for name, val in solved.items()
                 if np.isclose(val, schema[name].min) or np.isclose(val, schema[name].max)]
-    report = {"trims": trims, "residual_max_pct_fs": history[-1] * 100,
-              "residual_history_pct_fs": [h * 100 for h in history], "decks_run": runs, "starts": starts,
-              "jacobians": jacobians, "stop": stop, "at_range_limit": at_limit, "bits": bits}
+    report = {"residual_max_pct_fs": float(np.max(np.abs(r)) / fs * 100), "decks_run": runs,
+              "at_range_limit": at_limit}
     return trims, report

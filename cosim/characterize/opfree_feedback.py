@@ -78,18 +78,19 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     overrides = dict(overrides or {})
     block = get_block("opfree_feedback")
     v0 = block.resolve({**block.testbench_overrides, **overrides})
+    nominal_solve, calibration = {}, {}
     if v0["tb_calibrate"]:
         # the chip's calibration on this very instance (under a sweep's mismatch, the same draws); the output
         # trims i_trim_* stay at their defaults, so no nominal solve is reported
         trims, report = calibrate(engine, v0, bits=int(v0["tb_trim_bits"]))
         overrides.update(trims)
-        solved = {"calibration_residual_max_pct_fs": report["residual_max_pct_fs"],
-                  "calibration_decks": float(report["decks_run"]),
-                  "calibration_trims_at_limit": float(len(report["at_range_limit"])),
-                  **{trim_metric(name): value for name, value in trims.items()}}
+        calibration = {"calibration_residual_max_pct_fs": report["residual_max_pct_fs"],
+                       "calibration_decks": float(report["decks_run"]),
+                       "calibration_trims_at_limit": float(len(report["at_range_limit"])),
+                       **{trim_metric(name): value for name, value in trims.items()}}
     else:
-        solved = dict(zip(("offset_trim_bias_solved_A", "offset_trim_x_solved_A"),
-                          solve_offset_trims(engine, overrides)))
+        nominal_solve = dict(zip(("offset_trim_bias_solved_A", "offset_trim_x_solved_A"),
+                                 solve_offset_trims(engine, overrides)))
     bench = run_write_testbench("opfree_feedback", overrides, engine)
     v, n, fs, y, dc, tr, curves = bench.values, bench.n, bench.fs, bench.y, bench.dc, bench.tr, bench.curves
     k_i = v["i_write_per_dw_a"]
@@ -102,11 +103,11 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         **write_metrics(v, curves, fs, settle, dc, y, n),
         "write_at_x0_pct_fs": write_x0,
         **stage_gains(v, curves),
-        **{k: val for k, val in solved.items() if k.startswith("offset_trim")},
+        **nominal_solve,
         "offset_trim_bias_used_A": v["i_trim_bias"],
         "offset_trim_x_used_A": v["i_trim_x"],
         "settling_10pct_fs_s": max(settle10.values()),
-        **{k: val for k, val in solved.items() if not k.startswith("offset_trim")},
+        **calibration,
     }
     metrics["energy_per_1ns_sample_J"] = metrics["power_W"] * TARGET_SAMPLE_S
     worst_settle = metrics["settling_1pct_fs_s"]
