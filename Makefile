@@ -37,12 +37,16 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(BIN)/dwcosim demo --out $(OUT)
 
+# The suite runs on TEST_WORKERS processes (pytest-xdist; each test still simulates with one-thread ngspice):
+# 2 = the two cores CI has. TEST_WORKERS=0 runs it in one process.
+TEST_WORKERS ?= 2
+
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist worksteal)
 
 # The suite without the tests marked slow (long SPICE and subprocess runs); CI runs `make test`.
 test-fast: setup
-	$(BIN)/python -m pytest -m "not slow"
+	$(BIN)/python -m pytest -m "not slow" $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist worksteal)
 
 # Regenerate the committed netlists (tests fail when they are stale).
 netlists: setup

@@ -57,3 +57,11 @@ def dc_printables(dw_vectors: tuple[str, str], n: int) -> tuple[str, ...]:
     """What the testbenches' DC sweep prints: dw of both copies, every write current, copy 1's supplies."""
     return dw_vectors + ("i(vm_b_0)", "i(vm_b_1)") + tuple(
         f"i(vm_w{k}_{j})" for j in ("0", "1") for k in range(1, n + 1)) + ("i(vvdd1)", "i(vvss1)")
+
+
+def trims_as_given(fixed, block_params) -> str:
+    """The words for trims left as a run's fixed values set them: "nominal trims", or which were set. ``block_params``:
+    the block's Params; its trims are those named ``*trim*``."""
+    given = [f"{p.name} = {fixed[p.name]:g}" + ("" if p.unit == "1" else f" {p.unit}") for p in block_params
+             if "trim" in p.name and not p.name.startswith("tb_") and p.name in fixed]
+    return "nominal trims" if not given else "trims as set: " + ", ".join(given)

@@ -77,6 +77,10 @@ class Block:
     # characterization simulates, e.g. sgd_feedback's three input synapses); the block harness
     # renders the parameter defaults.
     testbench_overrides: Mapping[str, object] | None = None
+    # How a run's fixed parameter values (those it was given, the rest at their defaults) set the block's
+    # trims, in words for result lines (e.g. "each instance calibrated (12-bit trim DACs)"). None: its
+    # trims, if any, are the parameter values as given.
+    trim_wording: Callable[[Mapping[str, float]], str] | None = None
     schema: ParamSchema = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -205,6 +205,27 @@ def test_the_committed_monte_carlo_summaries_and_the_reports_yield_line():
         assert (path.parent / "results.csv").is_file()
 
 
+def test_the_yield_line_words_the_trims_as_the_block_says():
+    """mc_yield_line asks the block (Block.trim_wording) how the run's fixed values set its trims: trims set by
+    hand are named, not called nominal; a block without trims gets no trims phrase."""
+    import copy
+
+    from cosim.paths import feedback_mc_path
+    from cosim.sweep.analysis import mc_yield_line
+
+    doc = json.loads(feedback_mc_path("sgd_feedback").read_text())
+    by_hand = copy.deepcopy(doc)
+    by_hand["spec"]["fixed"]["v_trim_dw"] = 0.012
+    assert "um, trims as set: v_trim_dw = 0.012 V: " in mc_yield_line(by_hand)
+    opfree = copy.deepcopy(doc)
+    opfree["spec"]["name"] = "opfree_feedback"
+    opfree["spec"]["fixed"].update(g_trim_bias=0.1, tb_calibrate=0.0)
+    assert "trims as set: g_trim_bias = 0.1: " in mc_yield_line(opfree)
+    other = copy.deepcopy(doc)
+    other["spec"]["name"] = "gilbert_multiplier"
+    assert "trims" not in mc_yield_line(other) and "% um: " in mc_yield_line(other)
+
+
 @pytest.mark.parametrize("variant, fixed, median_bias_pct, trims", [
     ("calibrated", {"tb_calibrate": 1.0}, 1.294, "each instance calibrated (ideal trims)"),
     ("calibrated_12bit", {"tb_calibrate": 1.0, "tb_trim_bits": 12.0}, 1.726,

@@ -50,6 +50,31 @@ def test_stream_values_follow_the_equations(synth):
                                atol=1e-15)
 
 
+def test_the_training_run_is_memoised_per_data_and_config(synth, monkeypatch):
+    """compute() trains once per (data, config, epoch) in a process; what it returns is the caller's to
+    change, and other data or another config train again."""
+    data = load_dataset(synth, per_digit=5)
+    calls = []
+    real_train = streams.train
+    monkeypatch.setattr(streams, "train", lambda *a, **k: calls.append(k["config"]) or real_train(*a, **k))
+    monkeypatch.setattr(streams, "_TRAINED", {})
+    config = TrainConfig(epochs=3)
+    first = streams.compute(data, config, node=3, epoch=2, start=4, stop=20, inputs=(100,))
+    first["y"][:] = 99.0  # the caller's copy
+    first["i_write_bias_A"]["5ns"][:] = 0.0
+    again = streams.compute(data, config, node=3, epoch=2, start=4, stop=20, inputs=(100,))
+    assert len(calls) == 1
+    assert not np.any(again["y"] == 99.0) and np.any(again["i_write_bias_A"]["5ns"] != 0.0)
+    fresh = streams.extract(real_train(data.x_train, data.y_train, config=config, record_epochs=(2,),
+                                       evaluate=False), data.x_train, node=3, epoch=2, start=4, stop=20, inputs=(100,))
+    np.testing.assert_array_equal(again["y"], fresh["y"])
+    np.testing.assert_array_equal(again["i_write_bias_A"]["5ns"], fresh["i_write_bias_A"]["5ns"])
+    streams.compute(data, TrainConfig(epochs=3, eta=0.05), node=3, epoch=2, start=4, stop=20)
+    other = load_dataset(synth, per_digit=4)
+    streams.compute(other, config, node=3, epoch=2, start=4, stop=20)
+    assert calls == [config, TrainConfig(epochs=3, eta=0.05), config] and len(streams._TRAINED) == 2
+
+
 def test_stream_argument_errors(synth):
     data = load_dataset(synth, per_digit=5)
     config = TrainConfig(epochs=2)

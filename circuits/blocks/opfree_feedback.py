@@ -35,7 +35,7 @@ current neuron at its defaults); other scales are refused rather than run with a
 from __future__ import annotations
 
 from circuits.feedback_contract import (MAX_INPUTS, T_STEP_S, TB_INPUTS, check_n_inputs, dc_printables, feedback_ports,
-                                        input_ports)
+                                        input_ports, trims_as_given)
 from circuits.hardware import block_write_scale_A
 from circuits.netlist import DC, Tran
 from circuits.params import Param
@@ -259,6 +259,14 @@ def children(v):
     return kids
 
 
+def trim_wording(fixed) -> str:
+    """The trims a run with these fixed values has, in words: nominal, or each instance calibrated first."""
+    if not fixed.get("tb_calibrate"):
+        return trims_as_given(fixed, PARAMS)
+    bits = int(fixed.get("tb_trim_bits", 0))
+    return f"each instance calibrated ({f'{bits}-bit trim DACs' if bits else 'ideal trims'})"
+
+
 def testbench_analyses(v):
     """DC sweep of y (copies 0: Y = -1, 1: Y = +1) and the y / Y step transient."""
     y_fs = v["y_scale_v"]
@@ -291,4 +299,5 @@ BLOCK = register(Block(
     scales=scales,
     derived=derived,
     testbench_overrides={"n_inputs": TB_INPUTS},
+    trim_wording=trim_wording,
 ))

@@ -32,7 +32,7 @@ from circuits.params import Param
 from circuits.registry import Block, Port, register, supply_span_constraint
 from circuits.hardware import block_write_scale_A
 from circuits.feedback_contract import (MAX_INPUTS, PEAK_PRODUCT, T_STEP_S, TB_INPUTS, check_n_inputs, dc_printables,
-                                        feedback_ports, input_ports)
+                                        feedback_ports, input_ports, trims_as_given)
 
 NM, UM, K_OHM = 1e-9, 1e-6, 1e3
 
@@ -209,4 +209,5 @@ BLOCK = register(Block(
     scales=scales,
     derived=derived,
     testbench_overrides={"n_inputs": TB_INPUTS},
+    trim_wording=lambda fixed: trims_as_given(fixed, PARAMS),
 ))

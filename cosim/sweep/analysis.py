@@ -186,12 +186,20 @@ def mc_yield_line(document: dict) -> str:
         return f"{entry['samples']} Monte-Carlo samples, no yield spec"
     parts = [f"{100 * v['yield']:.0f} % {v['spec']} (median {entry['metrics'][m]['p50']:.3g} {units.get(m, '')})"
              .replace(" 1)", ")") for m, v in y["per_metric"].items()]
-    fixed = document["spec"].get("fixed", {})
-    bits = int(fixed.get("tb_trim_bits", 0))
-    trims = ("nominal trims" if not fixed.get("tb_calibrate") else
-             f"each instance calibrated ({f'{bits}-bit trim DACs' if bits else 'ideal trims'})")
+    trims = _trim_wording(document["spec"])
     return (f"yield {100 * y['overall']:.0f} % of {entry['samples']} samples ({entry['failed']} failed), Pelgrom A_VT "
-            f"{spec['avt_n']:g} mV um, A_beta {spec['abeta_n']:g} % um, {trims}: " + "; ".join(parts))
+            f"{spec['avt_n']:g} mV um, A_beta {spec['abeta_n']:g} % um{trims}: " + "; ".join(parts))
+
+
+def _trim_wording(spec: dict) -> str:
+    """", TRIMS" for a sweep of a block that words its trims (Block.trim_wording), else "": the block says how
+    its fixed values set them."""
+    if spec.get("target", "block") != "block":
+        return ""
+    from circuits.registry import get_block
+
+    block = get_block(spec["name"])
+    return f", {block.trim_wording(spec.get('fixed', {}))}" if block.trim_wording else ""
 
 
 def _one_sided_passes(y, values: np.ndarray) -> str:

@@ -20,6 +20,7 @@ The co-simulation uses it (:func:`load_golden`) when no MNIST is available.
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import sys
 from pathlib import Path
@@ -167,10 +168,38 @@ def compute(dataset, config: TrainConfig, *, node: int, epoch: int, start: int, 
     if stop > dataset.n_train:
         raise InputError(f"must lie within 0:{dataset.n_train} (samples per epoch), got {start}:{stop}",
                          "iterations")
+    result = _trained(dataset, config, epoch, progress)
+    # a copy: the caller owns its arrays, the memoised run stays as trained
+    return copy.deepcopy(extract(result, dataset.x_train, node=node, epoch=epoch, start=start, stop=stop,
+                                 inputs=inputs))
+
+
+#: Training runs kept in this process (:func:`_trained`): key -> TrainResult, newest last.
+_TRAINED: dict[tuple, TrainResult] = {}
+_TRAINED_MAX = 2
+
+
+def _trained(dataset, config: TrainConfig, epoch: int, progress=None) -> TrainResult:
+    """The training run ``compute`` extracts from, memoised in this process: the run is deterministic in
+    (data, config, recorded epoch), and every co-simulation on MNIST needs the same 200-epoch run (about 3 s)
+    for w_max. The key hashes the data themselves, so other data never meet a stale run."""
+    import hashlib
+
+    digest = hashlib.blake2b(digest_size=16)
+    for array in (dataset.x_train, dataset.y_train):
+        a = np.ascontiguousarray(array)
+        digest.update(f"{a.dtype}{a.shape}".encode())
+        digest.update(a.tobytes())
+    key = (digest.hexdigest(), config, epoch)
+    if key in _TRAINED:
+        _TRAINED[key] = _TRAINED.pop(key)  # newest last
+        return _TRAINED[key]
     result = train(dataset.x_train, dataset.y_train, config=config, record_epochs=(epoch,),
                    evaluate=False, progress=progress)
-    return extract(result, dataset.x_train, node=node, epoch=epoch, start=start, stop=stop,
-                   inputs=inputs)
+    _TRAINED[key] = result
+    while len(_TRAINED) > _TRAINED_MAX:
+        del _TRAINED[next(iter(_TRAINED))]
+    return result
 
 
 # ------------------------------------------------------------------ golden stream
