@@ -71,6 +71,8 @@ I_WRITE_PER_DW_0P5NS_A = block_write_scale_A("0.5ns")
 SUM_CELL_R_IN_OHM = 1e3
 #: gilbert_multiplier's input-network arms to the supplies, scaled with r_sum (their defaults are the cell's).
 GILBERT_ARMS = ("r_x_up", "r_x_dn", "r_y_up", "r_y_dn")
+#: The dw x_k cells' network at their x_k pins (gilbert_multiplier's y input), scaled by x_pin_net_scale.
+X_PIN_NET = ("r_y_in", "r_y_up", "r_y_dn")
 #: An input-network arm left open (gilbert_multiplier's largest value, ohm).
 OPEN_ARM_OHM = 100e6
 
@@ -139,6 +141,10 @@ PARAMS = (
           "load resistors of the dw cell: its output common mode (vdd - r_load_dw 34 uA) is the input cells' gate level"),
     Param("r_load_x", "ohm", 26.6 * K_OHM, 1 * K_OHM, 200 * K_OHM, "load resistors of the dw x_k Gilbert cells"),
     Param("i_bias_x", "A", 34 * UM, 2 * UM, 300 * UM, "tail current of the dw x_k Gilbert cells"),
+    Param("x_pin_net_scale", "1", 1.0, 0.25, 16.0,
+          "resistance scale of each dw x_k cell's x_k pin network (its gilbert_multiplier r_y_in, r_y_up, r_y_dn): "
+          "k times the resistance draws 1/k of the network's 57 uA from the supplies at the same gate levels, "
+          "and slows the pin"),
     # transconductors
     Param("w_gm", "m", 2 * UM, 120 * NM, 20 * UM, "transconductor input pair width"),
     Param("l_gm", "m", 60 * NM, 60 * NM, 2 * UM, "transconductor input pair length"),
@@ -228,11 +234,12 @@ def _checks(v):
         k, g = stage_gain(v, stage)
         d = divider(v, k, g)
         if d["r_ser"] < 0:
-            trim = "g_trim_bias" if stage == "bias" else f"g_trim_x{stage}"
+            trim, gain = ("g_trim_bias", "k_write_bias") if stage == "bias" else (f"g_trim_x{stage}", "k_write_x")
             return (f"|i_write_per_dw_a| eta_lambda_half (1 + {trim}) = "
                     f"{abs(v['i_write_per_dw_a']) * v['eta_lambda_half'] * (1 + g):.4g} A per unit needs "
-                    f"{d['fraction']:.3g} of write stage {stage}'s {k:.4g} A, more than the divider passes "
-                    f"({d['max_fraction']:.3g} with r_ser = 0); lower |i_write_per_dw_a| or {trim}, or raise r_sh")
+                    f"{d['fraction']:.3g} of write stage {stage}'s {gain} = {k:.4g} A, more than the divider passes "
+                    f"({d['max_fraction']:.3g} with r_ser = 0); lower |i_write_per_dw_a| or {trim}, or raise r_sh "
+                    f"or {gain} (its transconductor's tail current sets it)")
     return None
 
 
@@ -255,7 +262,9 @@ def children(v):
         # resistor network loads dw, so the bias write does not depend on how many inputs there are
         kids["mult_x"] = ("gilbert_multiplier", {**supplies, "r_load": v["r_load_x"], "i_bias": v["i_bias_x"],
                                                  "r_x_in": SUM_CELL_R_IN_OHM, "r_x_up": OPEN_ARM_OHM,
-                                                 "r_x_dn": OPEN_ARM_OHM})
+                                                 "r_x_dn": OPEN_ARM_OHM,
+                                                 **{arm: cell[arm].default * v["x_pin_net_scale"]
+                                                    for arm in X_PIN_NET}})
     return kids
 
 
