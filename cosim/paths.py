@@ -69,6 +69,16 @@ def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
     return committed_path(*FEEDBACK_MC, block + FEEDBACK_MC_VARIANTS[variant], "mc_summary.json")
 
 
+#: The committed energy-levers study of opfree_feedback (``python -m cosim.circuit_training.energy_levers``;
+#: docs/blocks/opfree_feedback.md), under this in a checkout.
+ENERGY_LEVERS = ("docs", "results", "energy_levers", "energy_levers.json")
+
+
+def energy_levers_path() -> Path | None:
+    """The committed energy-levers table in this checkout, or None."""
+    return committed_path(*ENERGY_LEVERS)
+
+
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).
 GOLDEN_NAME = "stream_node1_epoch1_0-50.json"
 

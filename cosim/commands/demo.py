@@ -321,6 +321,17 @@ def _committed_yield(block: str) -> str:
     return "committed, not rerun: " + " | ".join(mc_yield_line(json.loads(p.read_text())) for p in paths)
 
 
+def _committed_energy_levers() -> str:
+    """The committed energy-levers study of opfree_feedback, in one sentence (read, not rerun)."""
+    import json
+
+    from cosim.circuit_training.energy_levers import summary_line
+    from cosim.paths import energy_levers_path
+
+    path = energy_levers_path()
+    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+
+
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     """The paper's path and the op-amp-free one, side by side at nanosecond samples, simulated here."""
     from circuits.mosfet_lines import count_mosfets
@@ -360,7 +371,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "temperature (under 1 x Pelgrom neither feedback meets its checks with nominal trims; opfree_feedback does "
         "once each instance is calibrated: the yield column, whose calibration has ideal sensing, ideal or "
         "12-bit trim sources and no drift after it), the node's other "
-        "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback)."],
+        "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers()],
         tables=[(header, rows)]), measured
 
 

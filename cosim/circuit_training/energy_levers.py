@@ -1,0 +1,230 @@
+"""opfree_feedback's energy levers, measured (issue 19; docs/blocks/opfree_feedback.md).
+
+Issue 19 asks for 5 pJ per output node and sample; the op-amp-free feedback takes 363 pJ (196 copies of
+4 inputs each, 1.85 mW a copy, 1 ns). This study lowers its currents step by step, each step on top of the
+last, and measures what each step costs: the block's checks (DC error, 1 % settling) and the co-simulated
+write NRMSE at 1 ns per sample. Every design point is re-tuned as a designer would before it is measured:
+its stage gains (k_write_bias, k_write_x) are re-measured and its output trims (i_trim_bias, i_trim_x)
+re-solved, on the nominal circuit at 27 C (no mismatch: the points' yield is not measured).
+
+One more step is measured as the limit: the bias write's transconductor cannot be halved, because its
+short-circuit current per unit (Y - y)(1 - y^2) would fall below the write current the divider must pass
+(the block refuses it, and the study records the refusal).
+
+Per copy, P(1 input) and P(3 inputs) from the characterization give the shared part P0 and the per-input
+part; a node is ``feedback_copies_per_node()`` copies of P0 + 4 inputs, for 1 ns.
+
+    python -m cosim.circuit_training.energy_levers --out docs/results/energy_levers [--mnist DIR]
+
+writes energy_levers.json, .csv and .md. Without MNIST the co-simulation runs on the golden stream (bias
+synapse only: no input NRMSE).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import sys
+from pathlib import Path
+
+#: Cumulative design points: (name, the overrides on opfree_feedback's defaults).
+LEVERS = (
+    ("as designed", {}),
+    ("x_k pin networks x4 (57 -> 14 uA)", {"x_pin_net_scale": 4.0}),
+    ("+ input transconductor tails 40 -> 20 uA", {"x_pin_net_scale": 4.0, "i_gm_x": 20e-6}),
+    ("+ input Gilbert cells 34 -> 17 uA (load x2)",
+     {"x_pin_net_scale": 4.0, "i_gm_x": 20e-6, "i_bias_x": 17e-6, "r_load_x": 53.2e3}),
+    # the doubled Gilbert load doubles the input stage's gain, which lets its tail be halved again
+    ("+ input transconductor tails 20 -> 10 uA",
+     {"x_pin_net_scale": 4.0, "i_gm_x": 10e-6, "i_bias_x": 17e-6, "r_load_x": 53.2e3}),
+)
+#: The step that cannot be taken: the bias transconductor's tail halved (the block refuses it).
+LIMIT = ("bias transconductor tail 40 -> 20 uA", {"i_gm_bias": 20e-6})
+#: The co-simulation each point runs: the fast path at 0.5 ns pulses and 1 ns per sample, two inputs.
+COSIM_T_SAMPLE_S = 1e-9
+COSIM_INPUTS = (300, 400)
+COSIM_ITERATIONS = (0, 50)
+#: Gain re-measurements per point: k_write follows the slope of circuit against analytic, so two passes agree
+#: to well under 0.1 % (measured: the second pass moves k by < 0.05 %).
+GAIN_PASSES = 2
+LEAVES_OUT = ("mismatch (nominal devices; the points' yield is not measured)",
+              "the testbench steps y and Y, not x: the x_k pins' settling is seen only in the co-simulation",
+              "the read path (ideal current source), clocking, bias generation, trim DACs")
+
+
+def tuned(engine, overrides: dict) -> dict:
+    """``overrides`` with the stage gains re-measured and the output trims re-solved for them (nominal, 27 C)."""
+    from cosim.characterize import characterize
+    from cosim.characterize.opfree_feedback import solve_offset_trims
+
+    values = dict(overrides)
+    for _ in range(GAIN_PASSES):
+        m = characterize("opfree_feedback", engine, values).metrics
+        values.update(k_write_bias=m["k_write_bias_measured_A"], k_write_x=m["k_write_x_measured_A"])
+        values.update(zip(("i_trim_bias", "i_trim_x"), solve_offset_trims(engine, values)))
+    return values
+
+
+def measure(engine, name: str, overrides: dict, stream: dict) -> dict:
+    """One design point: the block's checks at 3 inputs, its power at 1 and 3 inputs, the node's energy, and the
+    co-simulated NRMSE at 1 ns per sample."""
+    from cosim.characterize import characterize
+    from cosim.cosimulation import harness
+    from cosim.cosimulation.training_energy import FEEDBACK_INPUTS_PER_COPY, feedback_copies_per_node
+
+    values = tuned(engine, overrides)
+    three = characterize("opfree_feedback", engine, values)
+    one = characterize("opfree_feedback", engine, {**values, "n_inputs": 1})
+    per_input = (three.metrics["power_W"] - one.metrics["power_W"]) / (three.metrics["n_inputs"] - 1)
+    shared = one.metrics["power_W"] - per_input
+    copy_W = shared + FEEDBACK_INPUTS_PER_COPY * per_input
+    inputs = tuple(stream.get("inputs", ()))
+    config = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=COSIM_T_SAMPLE_S, inputs=inputs,
+                                 start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1],
+                                 feedback_overrides={k: v for k, v in values.items() if k != "n_inputs"})
+    result = harness.run(config, engine, stream=stream)
+    m = result.metrics
+    return {
+        "design": name, "overrides": overrides, "tuned": {k: values[k] for k in
+                                                          ("k_write_bias", "k_write_x", "i_trim_bias", "i_trim_x")},
+        "bias_max_error_pct_fs": three.metrics["bias_max_error_pct_fs"],
+        "inputs_max_error_pct_fs": three.metrics["inputs_max_error_pct_fs"],
+        "settling_1pct_fs_s": three.metrics["settling_1pct_fs_s"], "checks_pass": three.ok,
+        "power_shared_W": shared, "power_per_input_W": per_input, "power_copy_4_inputs_W": copy_W,
+        "energy_per_node_sample_J": feedback_copies_per_node() * copy_W * COSIM_T_SAMPLE_S,
+        "cosim_i_write_nrmse_bias": m["i_write"]["nrmse"],
+        **{f"cosim_i_write_nrmse_input_{k}": m[f"i_write_input_{k}"]["nrmse"] for k in inputs},
+        "cosim_feedback_energy_per_sample_J": result.energy["per_sample_mean_J"]["feedback"],
+        "cosim_samples_unsettled": m["settling_margin_s"]["samples_unsettled"],
+    }
+
+
+def limit(engine, name: str, overrides: dict) -> dict:
+    """The step the block refuses: its stage gain measured there (with the default divider), then the block asked
+    for that gain, and its words."""
+    from circuits.errors import ParameterError
+    from circuits.registry import get_block
+    from cosim.characterize import characterize
+
+    k_bias = characterize("opfree_feedback", engine, overrides).metrics["k_write_bias_measured_A"]
+    block = get_block("opfree_feedback")
+    try:
+        block.resolve({**block.testbench_overrides, **overrides, "k_write_bias": k_bias})
+    except ParameterError as exc:
+        return {"design": name, "overrides": overrides, "k_write_bias_measured_A": k_bias, "refused": str(exc)}
+    raise AssertionError(f"{name}: the block accepts k_write_bias {k_bias:.4g} A; LIMIT is no longer a limit")
+
+
+def energy_levers(engine, mnist=None, log=None) -> dict:
+    """Every design point of LEVERS, then LIMIT; a dict for energy_levers.json."""
+    from cosim.cosimulation import harness
+    from cosim.training.mnist import locate_if_any
+
+    log = log or (lambda msg: None)
+    # without MNIST (none given, none found) the golden stream, which has the bias synapse only
+    inputs = COSIM_INPUTS if locate_if_any(mnist) is not None else ()
+    stream, source = harness.load_stream(harness.CosimConfig(
+        neuron="current_opfree", pulse="0.5ns", t_sample=COSIM_T_SAMPLE_S, inputs=inputs,
+        start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1]), mnist)
+    if inputs:  # the words without this machine's MNIST directory: the table is committed
+        source = "reference training on MNIST (paper setup, 200 epochs for w_max)"
+    rows = []
+    for i, (name, overrides) in enumerate(LEVERS, 1):
+        log(f"[{i}/{len(LEVERS)}] {name}: tuning, characterizing, co-simulating ...")
+        rows.append(measure(engine, name, overrides, stream))
+        log(f"  {rows[-1]['energy_per_node_sample_J'] * 1e12:.0f} pJ per node and sample, "
+            f"bias NRMSE {rows[-1]['cosim_i_write_nrmse_bias']:.4f}")
+    return {"stream_source": source, "t_sample_s": COSIM_T_SAMPLE_S, "iterations": list(COSIM_ITERATIONS),
+            "target_J": 5e-12, "rows": rows, "limit": limit(engine, *LIMIT), "leaves_out": list(LEAVES_OUT),
+            "regenerate": "python -m cosim.circuit_training.energy_levers --out docs/results/energy_levers "
+                          "--mnist ../shared/data/mnist"}
+
+
+def summary_line(table: dict | None) -> str:
+    """One sentence for the report: the node's feedback energy as designed and after the levers, against the
+    target, with what the table leaves out."""
+    if table is None:
+        return "no committed energy-levers table (python -m cosim.circuit_training.energy_levers)"
+    first, last = table["rows"][0], table["rows"][-1]
+
+    def inputs_nrmse(row):
+        keys = [f"cosim_i_write_nrmse_input_{k}" for k in COSIM_INPUTS if f"cosim_i_write_nrmse_input_{k}" in row]
+        return " / ".join(f"{row[k]:.3f}" for k in keys) or "not co-simulated (golden stream)"
+
+    pj = 1e12
+    return (f"Per output node and {table['t_sample_s'] * 1e9:g} ns sample, the op-amp-free feedback costs "
+            f"{first['energy_per_node_sample_J'] * pj:.0f} pJ as designed and {last['energy_per_node_sample_J'] * pj:.0f}"
+            f" pJ after its measured energy levers ({len(table['rows']) - 1} cumulative steps; input-write NRMSE "
+            f"{inputs_nrmse(first)} as designed, {inputs_nrmse(last)} after), "
+            f"{last['energy_per_node_sample_J'] / table['target_J']:.0f}x issue 19's {table['target_J'] * pj:g} pJ. "
+            f"A further step, {table['limit']['design']}, is refused by the block: the write current sets a minimum "
+            "tail current. Leaves out: " + "; ".join(table["leaves_out"]) + ".")
+
+
+CSV_FIELDS = ("design", "energy_per_node_sample_J", "power_copy_4_inputs_W", "power_shared_W", "power_per_input_W",
+              "bias_max_error_pct_fs", "inputs_max_error_pct_fs", "settling_1pct_fs_s", "checks_pass",
+              "cosim_i_write_nrmse_bias", "cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400",
+              "cosim_feedback_energy_per_sample_J", "cosim_samples_unsettled")
+
+
+def table_markdown(table: dict) -> str:
+    """The table as the docs quote it, with what it leaves out beside it."""
+    lines = ["| design (cumulative) | pJ per node and sample | per input (uW) | DC error bias / inputs (% FS) | "
+             "1 % settling (ns) | cosim NRMSE bias / in 300 / in 400 |", "|---|---|---|---|---|---|"]
+    for r in table["rows"]:
+        ins = " / ".join(f"{r[k]:.3f}" for k in ("cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400")
+                         if k in r) or "(golden stream: bias only)"
+        lines.append(f"| {r['design']} | {r['energy_per_node_sample_J'] * 1e12:.0f} | {r['power_per_input_W'] * 1e6:.0f} | "
+                     f"{r['bias_max_error_pct_fs']:.2f} / {r['inputs_max_error_pct_fs']:.2f} | "
+                     f"{r['settling_1pct_fs_s'] * 1e9:.2f}{'' if r['checks_pass'] else ' (fails its check)'} | "
+                     f"{r['cosim_i_write_nrmse_bias']:.3f} / {ins} |")
+    lim = table["limit"]
+    lines += ["", f"Not possible: {lim['design']}: its transconductor gives {lim['k_write_bias_measured_A'] * 1e6:.3f} uA "
+              f"per unit there, and the block refuses it: {lim['refused']}", "",
+              f"Target {table['target_J'] * 1e12:g} pJ. Stream: {table['stream_source']}, iterations "
+              f"{table['iterations'][0]}:{table['iterations'][1]}, {table['t_sample_s'] * 1e9:g} ns per sample. "
+              "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`"]
+    return "\n".join(lines) + "\n"
+
+
+def write(table: dict, out: Path) -> list[Path]:
+    import csv
+
+    from cosim.output.files import atomic_write_text, write_json
+
+    out = Path(out)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(table["rows"])
+    paths = [out / "energy_levers.json", out / "energy_levers.csv", out / "energy_levers.md"]
+    write_json(paths[0], table)
+    atomic_write_text(paths[1], buf.getvalue())
+    atomic_write_text(paths[2], table_markdown(table))
+    return paths
+
+
+def main(argv=None) -> int:
+    from circuits.errors import InputError
+    from cosim.engines import SharedEngine
+    from cosim.output.files import check_output_dir
+
+    parser = argparse.ArgumentParser(prog="python -m cosim.circuit_training.energy_levers",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", required=True, help="directory for energy_levers.json, .csv, .md")
+    parser.add_argument("--mnist", help="MNIST directory (default $MNIST_DIR or the cache; else the golden stream)")
+    args = parser.parse_args(argv)
+    try:
+        out = check_output_dir(args.out, "out")
+        with SharedEngine() as engine:
+            table = energy_levers(engine, args.mnist, log=lambda m: print(m, file=sys.stderr, flush=True))
+    except InputError as exc:
+        print(f"energy_levers: error: {exc}", file=sys.stderr)
+        return 2
+    for path in write(table, out):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
