@@ -83,6 +83,23 @@ def test_no_op_amps_and_fewer_transistors_than_the_papers():
         assert count_mosfets(text + "\nx1 fb\n") < count_mosfets(paper_text + "\nx1 fb\n")
 
 
+def test_n_dw_loads_hangs_input_cells_without_write_stages_on_dw():
+    block = get_block("opfree_feedback")
+    base = render_subckt(block, block.resolve({"n_inputs": 1}), "fb")
+    loaded = render_subckt(block, block.resolve({"n_inputs": 1, "n_dw_loads": 5}), "fb")
+    cells = [line for line in loaded.splitlines() if line.startswith("x_m_ld")]
+    assert len(cells) == 5 and all(line.split()[1:5] == ["dw", "dwn", "0", "0"] for line in cells)
+    # each is one more input cell (its Gilbert cell's transistors), and no write stage comes with it
+    per_cell = count_mosfets(render_subckt(get_block("gilbert_multiplier"), get_block("gilbert_multiplier").resolve(),
+                                           "g") + "\nx1 g\n")
+    assert count_mosfets(loaded + "\nx1 fb\n") - count_mosfets(base + "\nx1 fb\n") == 5 * per_cell
+    assert loaded.count("m_gm1_") == base.count("m_gm1_")
+    with pytest.raises(ParameterError, match="n_dw_loads must be an integer"):
+        block.resolve({"n_dw_loads": 1.5})
+    with pytest.raises(ParameterError, match="n_dw_loads"):
+        block.resolve({"n_dw_loads": 253})
+
+
 @pytest.mark.parametrize("override, name", [({"y_scale_v": 0.3}, "y_scale_v"), ({"x_scale_v": 0.2}, "x_scale_v")])
 def test_untuned_signal_scales_are_refused(override, name):
     with pytest.raises(ParameterError, match=name):

@@ -73,6 +73,8 @@ SUM_CELL_R_IN_OHM = 1e3
 GILBERT_ARMS = ("r_x_up", "r_x_dn", "r_y_up", "r_y_dn")
 #: The dw x_k cells' network at their x_k pins (gilbert_multiplier's y input), scaled by x_pin_net_scale.
 X_PIN_NET = ("r_y_in", "r_y_up", "r_y_dn")
+#: Most extra input cells the dw node may drive (n_dw_loads): a fan-out of 256 with n_inputs 4.
+MAX_DW_LOADS = 252
 #: An input-network arm left open (gilbert_multiplier's largest value, ohm).
 OPEN_ARM_OHM = 100e6
 
@@ -89,6 +91,9 @@ PARAMS = (
     Param("x_scale_v", "V", 0.25, 0.05, 0.5, "V(x_k) per unit x (x in [0, 1]); tuned for 0.25"),
     Param("eta_lambda_half", "1", 0.05, 1e-3, 0.2, "eta lambda / 2 (paper: 0.1 x 1 / 2), folded into the write scale"),
     Param("n_inputs", "1", 0, 0, MAX_INPUTS, "number of input synapses driven (ports x1..xK, w1..wK)"),
+    Param("n_dw_loads", "1", 0, 0, MAX_DW_LOADS,
+          "extra input cells on the dw node, without write stages: the load of the other inputs one dw cell would "
+          "drive if it served more than n_inputs (a fan-out study; each draws its Gilbert cell's current)"),
     Param("i_write_per_dw_a", "A", I_WRITE_PER_DW_0P5NS_A, -1e-3, 1e-3,
           "write current per unit dw, signed (eqs 13-14); sets the dividers and the pairs' orientation"),
     Param("r_write", "ohm", 100.0, 0.0, 10e3, "the external R_write the dividers are computed for"),
@@ -217,7 +222,7 @@ def scales(v) -> dict[str, float]:
 def _checks(v):
     if problem := check_n_inputs(v):
         return problem
-    for name in ("tb_calibrate", "tb_trim_bits"):
+    for name in ("tb_calibrate", "tb_trim_bits", "n_dw_loads"):
         if v[name] != int(v[name]):
             return f"{name} must be an integer, got {v[name]:g}"
     if v["tb_calibrate"] and v["n_inputs"] < 1:
@@ -257,7 +262,7 @@ def children(v):
             "mult": ("gilbert_multiplier", {**supplies, **arms, "r_x_in": SUM_CELL_R_IN_OHM,
                                             "r_y_in": SUM_CELL_R_IN_OHM, "r_load": v["r_load_dw"],
                                             "v_trim_quad": v["v_trim_quad_dw"]})}
-    if v["n_inputs"] >= 1:
+    if v["n_inputs"] >= 1 or v["n_dw_loads"] >= 1:
         # dw reaches the input cells' upper quads directly (its common mode is their gate level): no
         # resistor network loads dw, so the bias write does not depend on how many inputs there are
         kids["mult_x"] = ("gilbert_multiplier", {**supplies, "r_load": v["r_load_x"], "i_bias": v["i_bias_x"],
