@@ -1,9 +1,9 @@
 """opfree_feedback's energy levers (cosim.circuit_training.energy_levers; docs/blocks/opfree_feedback.md).
 
 The committed table is checked against itself (its energies recomputed from its powers and the node's copy
-count, its Markdown regenerated from its JSON) and against the circuit: one design point's power is measured
-again and must agree to 0.01 % (ngspice is deterministic here: the same deck gives the same operating point),
-and the refused step is refused again, at the same measured gain.
+count, its Markdown regenerated from its JSON) and against the circuit: one design point's power and one fan-out
+point's settling are measured again and must agree to 0.01 % (ngspice is deterministic here: the same deck
+gives the same result), and the refused step is refused again, at the same measured gain.
 """
 
 import json
@@ -14,7 +14,7 @@ from circuits.blocks.opfree_feedback import X_PIN_NET
 from circuits.registry import get_block
 from cosim.characterize import characterize
 from cosim.circuit_training import energy_levers as levers
-from cosim.cosimulation.training_energy import FEEDBACK_INPUTS_PER_COPY, feedback_copies_per_node
+from cosim.cosimulation.training_energy import FEEDBACK_INPUTS_PER_COPY, NODE_INPUTS, feedback_copies_per_node
 from cosim.paths import energy_levers_path
 
 #: Relative agreement of a re-measured power or gain with the committed one.
@@ -32,6 +32,8 @@ def test_the_committed_table_is_the_studys_design_points(table):
     assert [r["design"] for r in table["rows"]] == [name for name, _ in levers.LEVERS]
     assert [r["overrides"] for r in table["rows"]] == [overrides for _, overrides in levers.LEVERS]
     assert table["limit"]["overrides"] == levers.LIMIT[1]
+    assert [r["cells_per_dw"] for r in table["fanout"]["rows"]] == list(levers.FANOUTS)
+    assert table["fanout"]["design"] == table["rows"][-1]["design"]
     assert table["t_sample_s"] == levers.COSIM_T_SAMPLE_S
     # the MNIST stream, so the input writes are co-simulated too
     assert all(f"cosim_i_write_nrmse_input_{k}" in r for r in table["rows"] for k in levers.COSIM_INPUTS)
@@ -45,6 +47,17 @@ def test_the_committed_energies_follow_from_their_powers(table):
         assert r["energy_per_node_sample_J"] == pytest.approx(copies * copy_W * table["t_sample_s"], rel=1e-12)
     energies = [r["energy_per_node_sample_J"] for r in table["rows"]]
     assert energies == sorted(energies, reverse=True), "each cumulative lever must lower the node's energy"
+    last = table["rows"][-1]
+    for r in table["fanout"]["rows"]:
+        parts = -(-NODE_INPUTS // r["cells_per_dw"])
+        assert r["shared_parts_per_node"] == parts
+        assert r["energy_per_node_sample_J"] == pytest.approx(
+            (parts * last["power_shared_W"] + NODE_INPUTS * last["power_per_input_W"]) * table["t_sample_s"], rel=1e-12)
+    # four cells per dw cell is the copy the node's count already assumes
+    assert table["fanout"]["rows"][0]["cells_per_dw"] == FEEDBACK_INPUTS_PER_COPY
+    assert table["fanout"]["rows"][0]["energy_per_node_sample_J"] == pytest.approx(last["energy_per_node_sample_J"])
+    settling = [r["settling_1pct_fs_s"] for r in table["fanout"]["rows"]]
+    assert settling == sorted(settling), "more cells on the dw node must settle more slowly"
 
 
 def test_the_as_designed_point_keeps_the_blocks_stated_gains(table):
@@ -73,6 +86,19 @@ def test_one_design_point_is_measured_again(shared_engine, table):
     assert three["bias_max_error_pct_fs"] == pytest.approx(row["bias_max_error_pct_fs"], rel=REMEASURE_RTOL)
     # the lever itself: the x_k pin networks at 4 x the resistance draw less per input than the defaults
     assert per_input < table["rows"][0]["power_per_input_W"] - 40e-6
+
+
+def test_one_fanout_point_is_measured_again(shared_engine, table):
+    """Four cells on the dw node (the testbench's 3 and one extra): slower than the 3 alone, as committed."""
+    from circuits.feedback_contract import TB_INPUTS
+
+    row, last = table["fanout"]["rows"][0], table["rows"][-1]
+    values = {**last["overrides"], **last["tuned"], "tb_t_hold": table["fanout"]["tb_t_hold_s"],
+              "n_dw_loads": row["cells_per_dw"] - TB_INPUTS}
+    bench = characterize("opfree_feedback", shared_engine, values)
+    assert bench.metrics["settling_1pct_fs_s"] == pytest.approx(row["settling_1pct_fs_s"], rel=REMEASURE_RTOL)
+    assert bench.ok == row["checks_pass"]
+    assert row["settling_1pct_fs_s"] > last["settling_1pct_fs_s"] + 0.05e-9
 
 
 def test_the_limit_is_still_refused(shared_engine, table):
@@ -107,4 +133,6 @@ def test_the_reports_sentence_quotes_the_committed_table(table):
     assert line.startswith("Committed, not rerun: ")
     assert "363 pJ as designed and 207 pJ after its measured energy levers (4 cumulative steps" in line
     assert "41x issue 19's 5 pJ" in line and "Leaves out: mismatch" in line
+    assert "One dw cell serves at most 6 input cells within the block's settling check" in line
+    assert levers.max_cells_within_check(table) == 6
     assert levers.summary_line(None).startswith("no committed energy-levers table")

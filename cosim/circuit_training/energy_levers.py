@@ -14,9 +14,14 @@ short-circuit current per unit (Y - y)(1 - y^2) would fall below the write curre
 Per copy, P(1 input) and P(3 inputs) from the characterization give the shared part P0 and the per-input
 part; a node is ``feedback_copies_per_node()`` copies of P0 + 4 inputs, for 1 ns.
 
+Then the fan-out, at the last design point: one dw cell (the shared part) driving F input cells instead of 4,
+the extra cells real input cells on its dw node (``n_dw_loads``), measured in the testbench and co-simulated;
+a node is then ceil(784 / F) shared parts and 784 input stages.
+
     python -m cosim.circuit_training.energy_levers --out docs/results/energy_levers [--mnist DIR]
 
-writes energy_levers.json, .csv and .md. Without MNIST the co-simulation runs on the golden stream (bias
+writes energy_levers.json, energy_levers.csv (the design points), energy_levers_fanout.csv (the fan-out)
+and energy_levers.md. Without MNIST the co-simulation runs on the golden stream (bias
 synapse only: no input NRMSE).
 """
 
@@ -40,6 +45,12 @@ LEVERS = (
 )
 #: The step that cannot be taken: the bias transconductor's tail halved (the block refuses it).
 LIMIT = ("bias transconductor tail 40 -> 20 uA", {"i_gm_bias": 20e-6})
+#: The fan-out study, at the last design point: how many input cells one dw cell drives (today 4 per copy). Each
+#: extra cell is a real input cell on the dw node without a write stage (opfree_feedback's n_dw_loads).
+FANOUTS = (4, 6, 8, 16)
+#: The testbench's hold per step level in the fan-out study (s): long enough that 1 % settling is measured, not
+#: clipped (16 cells settle in about 4.3 ns; the block's default hold is 3 ns).
+FANOUT_HOLD_S = 10e-9
 #: The co-simulation each point runs: the fast path at 0.5 ns pulses and 1 ns per sample, two inputs.
 COSIM_T_SAMPLE_S = 1e-9
 COSIM_INPUTS = (300, 400)
@@ -69,7 +80,6 @@ def measure(engine, name: str, overrides: dict, stream: dict) -> dict:
     """One design point: the block's checks at 3 inputs, its power at 1 and 3 inputs, the node's energy, and the
     co-simulated NRMSE at 1 ns per sample."""
     from cosim.characterize import characterize
-    from cosim.cosimulation import harness
     from cosim.cosimulation.training_energy import FEEDBACK_INPUTS_PER_COPY, feedback_copies_per_node
 
     values = tuned(engine, overrides)
@@ -78,12 +88,6 @@ def measure(engine, name: str, overrides: dict, stream: dict) -> dict:
     per_input = (three.metrics["power_W"] - one.metrics["power_W"]) / (three.metrics["n_inputs"] - 1)
     shared = one.metrics["power_W"] - per_input
     copy_W = shared + FEEDBACK_INPUTS_PER_COPY * per_input
-    inputs = tuple(stream.get("inputs", ()))
-    config = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=COSIM_T_SAMPLE_S, inputs=inputs,
-                                 start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1],
-                                 feedback_overrides={k: v for k, v in values.items() if k != "n_inputs"})
-    result = harness.run(config, engine, stream=stream)
-    m = result.metrics
     return {
         "design": name, "overrides": overrides, "tuned": {k: values[k] for k in
                                                           ("k_write_bias", "k_write_x", "i_trim_bias", "i_trim_x")},
@@ -92,11 +96,55 @@ def measure(engine, name: str, overrides: dict, stream: dict) -> dict:
         "settling_1pct_fs_s": three.metrics["settling_1pct_fs_s"], "checks_pass": three.ok,
         "power_shared_W": shared, "power_per_input_W": per_input, "power_copy_4_inputs_W": copy_W,
         "energy_per_node_sample_J": feedback_copies_per_node() * copy_W * COSIM_T_SAMPLE_S,
-        "cosim_i_write_nrmse_bias": m["i_write"]["nrmse"],
-        **{f"cosim_i_write_nrmse_input_{k}": m[f"i_write_input_{k}"]["nrmse"] for k in inputs},
-        "cosim_feedback_energy_per_sample_J": result.energy["per_sample_mean_J"]["feedback"],
-        "cosim_samples_unsettled": m["settling_margin_s"]["samples_unsettled"],
+        **cosimulated(engine, values, stream),
     }
+
+
+def cosimulated(engine, values: dict, stream: dict) -> dict:
+    """The co-simulation's write NRMSE (bias and each input), feedback energy and unsettled samples with these
+    feedback values, at 0.5 ns pulses and 1 ns per sample."""
+    from cosim.cosimulation import harness
+
+    inputs = tuple(stream.get("inputs", ()))
+    config = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=COSIM_T_SAMPLE_S, inputs=inputs,
+                                 start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1],
+                                 feedback_overrides={k: v for k, v in values.items() if k != "n_inputs"})
+    result = harness.run(config, engine, stream=stream)
+    m = result.metrics
+    return {"cosim_i_write_nrmse_bias": m["i_write"]["nrmse"],
+            **{f"cosim_i_write_nrmse_input_{k}": m[f"i_write_input_{k}"]["nrmse"] for k in inputs},
+            "cosim_feedback_energy_per_sample_J": result.energy["per_sample_mean_J"]["feedback"],
+            "cosim_samples_unsettled": m["settling_margin_s"]["samples_unsettled"]}
+
+
+def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:
+    """One dw cell driving F input cells, for F in FANOUTS, at design point ``row`` (its tuned values, not
+    re-tuned: the gains move by < 0.2 % up to 8 cells): the testbench's settling with F - 3 extra cells, the
+    co-simulation with F - (its inputs) extra cells, and the node's energy with one shared part per F inputs
+    (``row``'s shared and per-input power)."""
+    from circuits.feedback_contract import TB_INPUTS
+    from cosim.characterize import characterize
+    from cosim.cosimulation.training_energy import NODE_INPUTS
+
+    log = log or (lambda msg: None)
+    values = {**row["overrides"], **row["tuned"]}
+    n_cosim = len(stream.get("inputs", ()))
+    out = []
+    for cells in FANOUTS:
+        log(f"  fan-out {cells}: characterizing, co-simulating ...")
+        bench = characterize("opfree_feedback", engine, {**values, "tb_t_hold": FANOUT_HOLD_S,
+                                                          "n_dw_loads": cells - TB_INPUTS})
+        shared_parts = -(-NODE_INPUTS // cells)
+        out.append({
+            "cells_per_dw": cells, "shared_parts_per_node": shared_parts,
+            "settling_1pct_fs_s": bench.metrics["settling_1pct_fs_s"], "checks_pass": bench.ok,
+            "bias_max_error_pct_fs": bench.metrics["bias_max_error_pct_fs"],
+            "inputs_max_error_pct_fs": bench.metrics["inputs_max_error_pct_fs"],
+            "energy_per_node_sample_J": (shared_parts * row["power_shared_W"]
+                                         + NODE_INPUTS * row["power_per_input_W"]) * COSIM_T_SAMPLE_S,
+            **cosimulated(engine, {**values, "n_dw_loads": cells - n_cosim}, stream),
+        })
+    return out
 
 
 def limit(engine, name: str, overrides: dict) -> dict:
@@ -134,10 +182,19 @@ def energy_levers(engine, mnist=None, log=None) -> dict:
         rows.append(measure(engine, name, overrides, stream))
         log(f"  {rows[-1]['energy_per_node_sample_J'] * 1e12:.0f} pJ per node and sample, "
             f"bias NRMSE {rows[-1]['cosim_i_write_nrmse_bias']:.4f}")
+    log(f"fan-out of one dw cell at '{rows[-1]['design']}' ...")
     return {"stream_source": source, "t_sample_s": COSIM_T_SAMPLE_S, "iterations": list(COSIM_ITERATIONS),
-            "target_J": 5e-12, "rows": rows, "limit": limit(engine, *LIMIT), "leaves_out": list(LEAVES_OUT),
+            "target_J": 5e-12, "rows": rows, "limit": limit(engine, *LIMIT),
+            "fanout": {"design": rows[-1]["design"], "tb_t_hold_s": FANOUT_HOLD_S,
+                       "rows": fanout(engine, rows[-1], stream, log)},
+            "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.energy_levers --out docs/results/energy_levers "
                           "--mnist ../shared/data/mnist"}
+
+
+def _inputs_nrmse(row: dict) -> str:
+    keys = [f"cosim_i_write_nrmse_input_{k}" for k in COSIM_INPUTS if f"cosim_i_write_nrmse_input_{k}" in row]
+    return " / ".join(f"{row[k]:.3f}" for k in keys) or "(golden stream: bias only)"
 
 
 def summary_line(table: dict | None) -> str:
@@ -146,19 +203,20 @@ def summary_line(table: dict | None) -> str:
     if table is None:
         return "no committed energy-levers table (python -m cosim.circuit_training.energy_levers)"
     first, last = table["rows"][0], table["rows"][-1]
-
-    def inputs_nrmse(row):
-        keys = [f"cosim_i_write_nrmse_input_{k}" for k in COSIM_INPUTS if f"cosim_i_write_nrmse_input_{k}" in row]
-        return " / ".join(f"{row[k]:.3f}" for k in keys) or "not co-simulated (golden stream)"
-
     pj = 1e12
     return (f"Per output node and {table['t_sample_s'] * 1e9:g} ns sample, the op-amp-free feedback costs "
             f"{first['energy_per_node_sample_J'] * pj:.0f} pJ as designed and {last['energy_per_node_sample_J'] * pj:.0f}"
             f" pJ after its measured energy levers ({len(table['rows']) - 1} cumulative steps; input-write NRMSE "
-            f"{inputs_nrmse(first)} as designed, {inputs_nrmse(last)} after), "
+            f"{_inputs_nrmse(first)} as designed, {_inputs_nrmse(last)} after), "
             f"{last['energy_per_node_sample_J'] / table['target_J']:.0f}x issue 19's {table['target_J'] * pj:g} pJ. "
             f"A further step, {table['limit']['design']}, is refused by the block: the write current sets a minimum "
-            "tail current. Leaves out: " + "; ".join(table["leaves_out"]) + ".")
+            f"tail current. One dw cell serves at most {max_cells_within_check(table)} input cells within the block's "
+            "settling check (fan-out measured). Leaves out: " + "; ".join(table["leaves_out"]) + ".")
+
+
+def max_cells_within_check(table: dict) -> int:
+    """The largest fan-out of the study whose testbench still meets the block's checks (0: none)."""
+    return max((r["cells_per_dw"] for r in table["fanout"]["rows"] if r["checks_pass"]), default=0)
 
 
 CSV_FIELDS = ("design", "energy_per_node_sample_J", "power_copy_4_inputs_W", "power_shared_W", "power_per_input_W",
@@ -167,17 +225,33 @@ CSV_FIELDS = ("design", "energy_per_node_sample_J", "power_copy_4_inputs_W", "po
               "cosim_feedback_energy_per_sample_J", "cosim_samples_unsettled")
 
 
+FANOUT_CSV_FIELDS = ("cells_per_dw", "shared_parts_per_node", "energy_per_node_sample_J", "settling_1pct_fs_s",
+                     "checks_pass", "bias_max_error_pct_fs", "inputs_max_error_pct_fs", "cosim_i_write_nrmse_bias",
+                     "cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400",
+                     "cosim_feedback_energy_per_sample_J", "cosim_samples_unsettled")
+
+
 def table_markdown(table: dict) -> str:
     """The table as the docs quote it, with what it leaves out beside it."""
     lines = ["| design (cumulative) | pJ per node and sample | per input (uW) | DC error bias / inputs (% FS) | "
              "1 % settling (ns) | cosim NRMSE bias / in 300 / in 400 |", "|---|---|---|---|---|---|"]
     for r in table["rows"]:
-        ins = " / ".join(f"{r[k]:.3f}" for k in ("cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400")
-                         if k in r) or "(golden stream: bias only)"
+        ins = _inputs_nrmse(r)
         lines.append(f"| {r['design']} | {r['energy_per_node_sample_J'] * 1e12:.0f} | {r['power_per_input_W'] * 1e6:.0f} | "
                      f"{r['bias_max_error_pct_fs']:.2f} / {r['inputs_max_error_pct_fs']:.2f} | "
                      f"{r['settling_1pct_fs_s'] * 1e9:.2f}{'' if r['checks_pass'] else ' (fails its check)'} | "
                      f"{r['cosim_i_write_nrmse_bias']:.3f} / {ins} |")
+    fan = table["fanout"]
+    lines += ["", f"Fan-out of one dw cell, at '{fan['design']}' (testbench hold {fan['tb_t_hold_s'] * 1e9:g} ns per "
+              "step level):", "",
+              "| input cells per dw cell | shared parts per node | pJ per node and sample | 1 % settling (ns) | "
+              "DC error bias / inputs (% FS) | cosim NRMSE bias / in 300 / in 400 | cosim samples unsettled |",
+              "|---|---|---|---|---|---|---|"]
+    for r in fan["rows"]:
+        lines.append(f"| {r['cells_per_dw']} | {r['shared_parts_per_node']} | {r['energy_per_node_sample_J'] * 1e12:.0f} | "
+                     f"{r['settling_1pct_fs_s'] * 1e9:.2f}{'' if r['checks_pass'] else ' (fails its check)'} | "
+                     f"{r['bias_max_error_pct_fs']:.2f} / {r['inputs_max_error_pct_fs']:.2f} | "
+                     f"{r['cosim_i_write_nrmse_bias']:.3f} / {_inputs_nrmse(r)} | {r['cosim_samples_unsettled']} |")
     lim = table["limit"]
     lines += ["", f"Not possible: {lim['design']}: its transconductor gives {lim['k_write_bias_measured_A'] * 1e6:.3f} uA "
               f"per unit there, and the block refuses it: {lim['refused']}", "",
@@ -197,10 +271,16 @@ def write(table: dict, out: Path) -> list[Path]:
     writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
     writer.writerows(table["rows"])
-    paths = [out / "energy_levers.json", out / "energy_levers.csv", out / "energy_levers.md"]
+    fan = io.StringIO()
+    writer = csv.DictWriter(fan, fieldnames=FANOUT_CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(table["fanout"]["rows"])
+    paths = [out / "energy_levers.json", out / "energy_levers.csv", out / "energy_levers_fanout.csv",
+             out / "energy_levers.md"]
     write_json(paths[0], table)
     atomic_write_text(paths[1], buf.getvalue())
-    atomic_write_text(paths[2], table_markdown(table))
+    atomic_write_text(paths[2], fan.getvalue())
+    atomic_write_text(paths[3], table_markdown(table))
     return paths
 
 
@@ -211,7 +291,7 @@ def main(argv=None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m cosim.circuit_training.energy_levers",
                                      description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", required=True, help="directory for energy_levers.json, .csv, .md")
+    parser.add_argument("--out", required=True, help="directory for energy_levers.json, the two .csv files and .md")
     parser.add_argument("--mnist", help="MNIST directory (default $MNIST_DIR or the cache; else the golden stream)")
     args = parser.parse_args(argv)
     try:
