@@ -7,6 +7,7 @@ gives the same result), and the refused step is refused again, at the same measu
 """
 
 import json
+import math
 
 import pytest
 
@@ -49,7 +50,7 @@ def test_the_committed_energies_follow_from_their_powers(table):
     assert energies == sorted(energies, reverse=True), "each cumulative lever must lower the node's energy"
     last = table["rows"][-1]
     for r in table["fanout"]["rows"]:
-        parts = -(-NODE_INPUTS // r["cells_per_dw"])
+        parts = math.ceil(NODE_INPUTS / r["cells_per_dw"])
         assert r["shared_parts_per_node"] == parts
         assert r["energy_per_node_sample_J"] == pytest.approx(
             (parts * last["power_shared_W"] + NODE_INPUTS * last["power_per_input_W"]) * table["t_sample_s"], rel=1e-12)

@@ -39,7 +39,7 @@ LEVERS = (
     ("+ input transconductor tails 40 -> 20 uA", {"x_pin_net_scale": 4.0, "i_gm_x": 20e-6}),
     ("+ input Gilbert cells 34 -> 17 uA (load x2)",
      {"x_pin_net_scale": 4.0, "i_gm_x": 20e-6, "i_bias_x": 17e-6, "r_load_x": 53.2e3}),
-    # the doubled Gilbert load doubles the input stage's gain, which lets its tail be halved again
+    # the doubled Gilbert load raises the input stage's gain 1.4x, which lets its tail be halved again
     ("+ input transconductor tails 20 -> 10 uA",
      {"x_pin_net_scale": 4.0, "i_gm_x": 10e-6, "i_bias_x": 17e-6, "r_load_x": 53.2e3}),
 )
@@ -124,7 +124,7 @@ def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:
     (``row``'s shared and per-input power)."""
     from circuits.feedback_contract import TB_INPUTS
     from cosim.characterize import characterize
-    from cosim.cosimulation.training_energy import NODE_INPUTS
+    from cosim.cosimulation.training_energy import NODE_INPUTS, feedback_copies_per_node
 
     log = log or (lambda msg: None)
     values = {**row["overrides"], **row["tuned"]}
@@ -134,7 +134,7 @@ def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:
         log(f"  fan-out {cells}: characterizing, co-simulating ...")
         bench = characterize("opfree_feedback", engine, {**values, "tb_t_hold": FANOUT_HOLD_S,
                                                           "n_dw_loads": cells - TB_INPUTS})
-        shared_parts = -(-NODE_INPUTS // cells)
+        shared_parts = feedback_copies_per_node(NODE_INPUTS, cells)
         out.append({
             "cells_per_dw": cells, "shared_parts_per_node": shared_parts,
             "settling_1pct_fs_s": bench.metrics["settling_1pct_fs_s"], "checks_pass": bench.ok,

@@ -29,9 +29,10 @@ POWER_POINT = {"z": 0.0, "x": 0.5, "Y": (-1.0, 1.0)}
 POWER_CACHE_SUBDIR = "energy"
 
 
-def feedback_copies_per_node(n_inputs: int = NODE_INPUTS) -> int:
-    """sgd_feedback instances a node needs: each drives the bias and up to 4 input synapses."""
-    return -(-int(n_inputs) // FEEDBACK_INPUTS_PER_COPY)
+def feedback_copies_per_node(n_inputs: int = NODE_INPUTS, inputs_per_copy: int = FEEDBACK_INPUTS_PER_COPY) -> int:
+    """sgd_feedback instances a node needs: each drives the bias and up to 4 input synapses (``inputs_per_copy``:
+    a design whose shared part serves more)."""
+    return -(-int(n_inputs) // int(inputs_per_copy))
 
 
 def _power_circuits(neuron: str, pulse: str, w_max: float):
