@@ -231,27 +231,31 @@ FANOUT_CSV_FIELDS = ("cells_per_dw", "shared_parts_per_node", "energy_per_node_s
                      "cosim_feedback_energy_per_sample_J", "cosim_samples_unsettled")
 
 
+def _measured_cells(r: dict) -> str:
+    """A row's checks and co-simulation, as the tables' last columns: DC error | 1 % settling | cosim NRMSE."""
+    return (f"{r['bias_max_error_pct_fs']:.2f} / {r['inputs_max_error_pct_fs']:.2f} | "
+            f"{r['settling_1pct_fs_s'] * 1e9:.2f}{'' if r['checks_pass'] else ' (fails its check)'} | "
+            f"{r['cosim_i_write_nrmse_bias']:.3f} / {_inputs_nrmse(r)}")
+
+
+MEASURED_HEADER = "DC error bias / inputs (% FS) | 1 % settling (ns) | cosim NRMSE bias / in 300 / in 400"
+
+
 def table_markdown(table: dict) -> str:
     """The table as the docs quote it, with what it leaves out beside it."""
-    lines = ["| design (cumulative) | pJ per node and sample | per input (uW) | DC error bias / inputs (% FS) | "
-             "1 % settling (ns) | cosim NRMSE bias / in 300 / in 400 |", "|---|---|---|---|---|---|"]
+    lines = [f"| design (cumulative) | pJ per node and sample | per input (uW) | {MEASURED_HEADER} |",
+             "|---|---|---|---|---|---|"]
     for r in table["rows"]:
-        ins = _inputs_nrmse(r)
         lines.append(f"| {r['design']} | {r['energy_per_node_sample_J'] * 1e12:.0f} | {r['power_per_input_W'] * 1e6:.0f} | "
-                     f"{r['bias_max_error_pct_fs']:.2f} / {r['inputs_max_error_pct_fs']:.2f} | "
-                     f"{r['settling_1pct_fs_s'] * 1e9:.2f}{'' if r['checks_pass'] else ' (fails its check)'} | "
-                     f"{r['cosim_i_write_nrmse_bias']:.3f} / {ins} |")
+                     f"{_measured_cells(r)} |")
     fan = table["fanout"]
     lines += ["", f"Fan-out of one dw cell, at '{fan['design']}' (testbench hold {fan['tb_t_hold_s'] * 1e9:g} ns per "
               "step level):", "",
-              "| input cells per dw cell | shared parts per node | pJ per node and sample | 1 % settling (ns) | "
-              "DC error bias / inputs (% FS) | cosim NRMSE bias / in 300 / in 400 | cosim samples unsettled |",
-              "|---|---|---|---|---|---|---|"]
+              f"| input cells per dw cell | shared parts per node | pJ per node and sample | {MEASURED_HEADER} | "
+              "cosim samples unsettled |", "|---|---|---|---|---|---|---|"]
     for r in fan["rows"]:
         lines.append(f"| {r['cells_per_dw']} | {r['shared_parts_per_node']} | {r['energy_per_node_sample_J'] * 1e12:.0f} | "
-                     f"{r['settling_1pct_fs_s'] * 1e9:.2f}{'' if r['checks_pass'] else ' (fails its check)'} | "
-                     f"{r['bias_max_error_pct_fs']:.2f} / {r['inputs_max_error_pct_fs']:.2f} | "
-                     f"{r['cosim_i_write_nrmse_bias']:.3f} / {_inputs_nrmse(r)} | {r['cosim_samples_unsettled']} |")
+                     f"{_measured_cells(r)} | {r['cosim_samples_unsettled']} |")
     lim = table["limit"]
     lines += ["", f"Not possible: {lim['design']}: its transconductor gives {lim['k_write_bias_measured_A'] * 1e6:.3f} uA "
               f"per unit there, and the block refuses it: {lim['refused']}", "",
@@ -261,25 +265,25 @@ def table_markdown(table: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write(table: dict, out: Path) -> list[Path]:
+def _csv_text(rows: list[dict], fields: tuple[str, ...]) -> str:
     import csv
 
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def write(table: dict, out: Path) -> list[Path]:
     from cosim.output.files import atomic_write_text, write_json
 
     out = Path(out)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(table["rows"])
-    fan = io.StringIO()
-    writer = csv.DictWriter(fan, fieldnames=FANOUT_CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(table["fanout"]["rows"])
     paths = [out / "energy_levers.json", out / "energy_levers.csv", out / "energy_levers_fanout.csv",
              out / "energy_levers.md"]
     write_json(paths[0], table)
-    atomic_write_text(paths[1], buf.getvalue())
-    atomic_write_text(paths[2], fan.getvalue())
+    atomic_write_text(paths[1], _csv_text(table["rows"], CSV_FIELDS))
+    atomic_write_text(paths[2], _csv_text(table["fanout"]["rows"], FANOUT_CSV_FIELDS))
     atomic_write_text(paths[3], table_markdown(table))
     return paths
 
