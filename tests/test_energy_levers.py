@@ -134,6 +134,7 @@ def test_the_reports_sentence_quotes_the_committed_table(table):
     assert line.startswith("Committed, not rerun: ")
     assert "363 pJ as designed and 207 pJ after its measured energy levers (4 cumulative steps" in line
     assert "41x issue 19's 5 pJ" in line and "Leaves out: mismatch" in line
-    assert "One dw cell serves at most 6 input cells within the block's settling check" in line
+    assert ("One dw cell serves at most 6 input cells within the block's settling check (fan-out measured): "
+            "163 pJ, 33x the target.") in line
     assert levers.max_cells_within_check(table) == 6
     assert levers.summary_line(None).startswith("no committed energy-levers table")

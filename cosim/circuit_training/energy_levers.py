@@ -210,8 +210,17 @@ def summary_line(table: dict | None) -> str:
             f"{_inputs_nrmse(first)} as designed, {_inputs_nrmse(last)} after), "
             f"{last['energy_per_node_sample_J'] / table['target_J']:.0f}x issue 19's {table['target_J'] * pj:g} pJ. "
             f"A further step, {table['limit']['design']}, is refused by the block: the write current sets a minimum "
-            f"tail current. One dw cell serves at most {max_cells_within_check(table)} input cells within the block's "
-            "settling check (fan-out measured). Leaves out: " + "; ".join(table["leaves_out"]) + ".")
+            f"tail current. {_fanout_words(table)} Leaves out: " + "; ".join(table["leaves_out"]) + ".")
+
+
+def _fanout_words(table: dict) -> str:
+    cells = max_cells_within_check(table)
+    if not cells:
+        return "No fan-out of the study meets the block's checks."
+    best = next(r for r in table["fanout"]["rows"] if r["cells_per_dw"] == cells)
+    return (f"One dw cell serves at most {cells} input cells within the block's settling check (fan-out measured): "
+            f"{best['energy_per_node_sample_J'] * 1e12:.0f} pJ, "
+            f"{best['energy_per_node_sample_J'] / table['target_J']:.0f}x the target.")
 
 
 def max_cells_within_check(table: dict) -> int:
