@@ -387,6 +387,14 @@ def _chips_section() -> Section:
 
 
 def _cmd_demo(args) -> int:
+    from cosim.output.plotting import figure_workers, figures_in_background
+
+    # the figures are drawn in another process while the simulations run (the engine uses one core)
+    with figures_in_background(figure_workers()):
+        return _demo(args)
+
+
+def _demo(args) -> int:
     from cosim.engines import get_engine
 
     from circuits.conditions import has_mosfets

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import io
+import os
+from contextlib import contextmanager
 from pathlib import Path
 
 import matplotlib
@@ -71,7 +73,14 @@ def figure_curves(fig) -> list[dict]:
 
 def save_figure(fig, path: Path, dpi: int = 120, curves_csv: bool = False) -> Path:
     """Write ``fig`` as PNG to ``path`` atomically and close it; with ``curves_csv`` also the data of
-    every curve in it, beside it (same name, ``.csv``: :func:`figure_curves`)."""
+    every curve in it, beside it (same name, ``.csv``: :func:`figure_curves`). Inside
+    :func:`figures_in_background` the drawing runs in a worker process and the files exist when it ends."""
+    if _background is not None and _background.pid == os.getpid():  # not in a process forked from its owner
+        return _background.submit(fig, Path(path), dpi, curves_csv)
+    return _draw(fig, Path(path), dpi, curves_csv)
+
+
+def _draw(fig, path: Path, dpi: int, curves_csv: bool) -> Path:
     fig.tight_layout()
     if curves_csv:
         import csv
@@ -84,8 +93,99 @@ def save_figure(fig, path: Path, dpi: int = 120, curves_csv: bool = False) -> Pa
                                 lineterminator="\n")
         writer.writeheader()
         writer.writerows(rows)
-        atomic_write_text(Path(path).with_suffix(".csv"), buf.getvalue())
+        atomic_write_text(path.with_suffix(".csv"), buf.getvalue())
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    atomic_write_bytes(Path(path), buf.getvalue())
-    return Path(path)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def _draw_pickled(payload: bytes, path: str, dpi: int, curves_csv: bool) -> str:
+    import pickle
+
+    return str(_draw(pickle.loads(payload), Path(path), dpi, curves_csv))
+
+
+#: Environment variable: worker processes that draw the figures inside figures_in_background (0: draw them where
+#: they are made, as outside it).
+FIGURE_WORKERS_ENV = "DWCOSIM_FIGURE_WORKERS"
+
+
+def figure_workers() -> int:
+    """``$DWCOSIM_FIGURE_WORKERS`` (a whole number from 0 to 8), else 1 on a machine with two or more cores, else 0;
+    InputError naming the variable for any other value."""
+    from circuits.errors import InputError
+
+    env = os.environ.get(FIGURE_WORKERS_ENV, "").strip()
+    if not env:
+        return 1 if (os.cpu_count() or 1) >= 2 else 0
+    if not env.isdigit() or int(env) > 8:
+        raise InputError(f"must be a whole number from 0 to 8 (0: draw figures in place), got {env!r}",
+                         FIGURE_WORKERS_ENV)
+    return int(env)
+
+
+class _BackgroundFigures:
+    """A process pool that draws pickled figures; a figure that does not pickle is drawn here instead."""
+
+    def __init__(self, workers: int):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: the caller may hold engine worker processes and their pipes
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        self.futures = []
+        self.pid = os.getpid()
+
+    def submit(self, fig, path: Path, dpi: int, curves_csv: bool) -> Path:
+        import pickle
+
+        try:
+            payload = pickle.dumps(fig)
+        except (pickle.PicklingError, TypeError, AttributeError):
+            return _draw(fig, path, dpi, curves_csv)
+        self.futures.append(self.pool.submit(_draw_pickled, payload, str(path), dpi, curves_csv))
+        return path
+
+    def wait(self) -> None:
+        """Every figure submitted so far is written (its error, if any, raised)."""
+        for future in self.futures:
+            future.result()
+
+    def finish(self, cancel: bool) -> None:
+        """Wait for every figure (or, with ``cancel``, for those already drawing), then raise the first error."""
+        self.pool.shutdown(wait=True, cancel_futures=cancel)
+        if not cancel:
+            self.wait()
+
+
+_background: _BackgroundFigures | None = None
+
+
+def figures_written() -> None:
+    """Return once every figure given to :func:`save_figure` so far is on disk (at once outside
+    :func:`figures_in_background`); what reads the PNGs back (the HTML report) calls it first."""
+    if _background is not None and _background.pid == os.getpid():
+        _background.wait()
+
+
+@contextmanager
+def figures_in_background(workers: int | None = None):
+    """Draw the figures :func:`save_figure` is given here in ``workers`` other processes (default
+    ``$DWCOSIM_FIGURE_WORKERS``, else 1 on a machine with two or more cores, else 0: drawn in place), so that
+    drawing overlaps the simulations a command waits for; every file is written when the block ends, and a
+    figure that failed raises its error there."""
+    global _background
+    if workers is None:
+        workers = figure_workers()
+    if workers <= 0 or _background is not None:  # nested: the outer block draws them
+        yield
+        return
+    _background = _BackgroundFigures(workers)
+    ok = False
+    try:
+        yield
+        ok = True
+    finally:
+        writer, _background = _background, None
+        writer.finish(cancel=not ok)

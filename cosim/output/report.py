@@ -29,6 +29,9 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 
 def render_html(title: str, sections: list[Section]) -> str:
+    from cosim.output.plotting import figures_written
+
+    figures_written()  # figures drawn in the background (plotting.figures_in_background) are read back here
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
              "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}"
              "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;padding:.2em .6em}"
