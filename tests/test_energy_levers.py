@@ -57,6 +57,13 @@ def test_the_committed_energies_follow_from_their_powers(table):
     # four cells per dw cell is the copy the node's count already assumes
     assert table["fanout"]["rows"][0]["cells_per_dw"] == FEEDBACK_INPUTS_PER_COPY
     assert table["fanout"]["rows"][0]["energy_per_node_sample_J"] == pytest.approx(last["energy_per_node_sample_J"])
+    # the study's one formula gives both tables' energies
+    for r in table["rows"]:
+        assert levers.node_energy_J(r["power_shared_W"], r["power_per_input_W"], FEEDBACK_INPUTS_PER_COPY) == \
+            pytest.approx(r["energy_per_node_sample_J"], rel=1e-12)
+    for r in table["fanout"]["rows"]:
+        assert levers.node_energy_J(last["power_shared_W"], last["power_per_input_W"], r["cells_per_dw"]) == \
+            pytest.approx(r["energy_per_node_sample_J"], rel=1e-12)
     settling = [r["settling_1pct_fs_s"] for r in table["fanout"]["rows"]]
     assert settling == sorted(settling), "more cells on the dw node must settle more slowly"
 

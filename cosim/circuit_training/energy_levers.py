@@ -80,7 +80,7 @@ def measure(engine, name: str, overrides: dict, stream: dict) -> dict:
     """One design point: the block's checks at 3 inputs, its power at 1 and 3 inputs, the node's energy, and the
     co-simulated NRMSE at 1 ns per sample."""
     from cosim.characterize import characterize
-    from cosim.cosimulation.training_energy import FEEDBACK_INPUTS_PER_COPY, feedback_copies_per_node
+    from cosim.cosimulation.training_energy import FEEDBACK_INPUTS_PER_COPY
 
     values = tuned(engine, overrides)
     three = characterize("opfree_feedback", engine, values)
@@ -95,9 +95,18 @@ def measure(engine, name: str, overrides: dict, stream: dict) -> dict:
         "inputs_max_error_pct_fs": three.metrics["inputs_max_error_pct_fs"],
         "settling_1pct_fs_s": three.metrics["settling_1pct_fs_s"], "checks_pass": three.ok,
         "power_shared_W": shared, "power_per_input_W": per_input, "power_copy_4_inputs_W": copy_W,
-        "energy_per_node_sample_J": feedback_copies_per_node() * copy_W * COSIM_T_SAMPLE_S,
+        "energy_per_node_sample_J": node_energy_J(shared, per_input, FEEDBACK_INPUTS_PER_COPY),
         **cosimulated(engine, values, stream),
     }
+
+
+def node_energy_J(shared_W: float, per_input_W: float, inputs_per_shared_part: int) -> float:
+    """A node's feedback energy per sample (J): one shared part per ``inputs_per_shared_part`` of its inputs, an
+    input stage per input, for COSIM_T_SAMPLE_S."""
+    from cosim.cosimulation.training_energy import NODE_INPUTS, feedback_copies_per_node
+
+    return (feedback_copies_per_node(NODE_INPUTS, inputs_per_shared_part) * shared_W
+            + NODE_INPUTS * per_input_W) * COSIM_T_SAMPLE_S
 
 
 def cosimulated(engine, values: dict, stream: dict) -> dict:
@@ -140,8 +149,7 @@ def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:
             "settling_1pct_fs_s": bench.metrics["settling_1pct_fs_s"], "checks_pass": bench.ok,
             "bias_max_error_pct_fs": bench.metrics["bias_max_error_pct_fs"],
             "inputs_max_error_pct_fs": bench.metrics["inputs_max_error_pct_fs"],
-            "energy_per_node_sample_J": (shared_parts * row["power_shared_W"]
-                                         + NODE_INPUTS * row["power_per_input_W"]) * COSIM_T_SAMPLE_S,
+            "energy_per_node_sample_J": node_energy_J(row["power_shared_W"], row["power_per_input_W"], cells),
             **cosimulated(engine, {**values, "n_dw_loads": cells - n_cosim}, stream),
         })
     return out
