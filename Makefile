@@ -40,13 +40,14 @@ demo: setup
 # The suite runs on TEST_WORKERS processes (pytest-xdist; each test still simulates with one-thread ngspice):
 # 2 = the two cores CI has. TEST_WORKERS=0 runs it in one process.
 TEST_WORKERS ?= 2
+XDIST = $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist worksteal)
 
 test: setup
-	$(BIN)/python -m pytest $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist worksteal)
+	$(BIN)/python -m pytest $(XDIST)
 
 # The suite without the tests marked slow (long SPICE and subprocess runs); CI runs `make test`.
 test-fast: setup
-	$(BIN)/python -m pytest -m "not slow" $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist worksteal)
+	$(BIN)/python -m pytest -m "not slow" $(XDIST)
 
 # Regenerate the committed netlists (tests fail when they are stale).
 netlists: setup

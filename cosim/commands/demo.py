@@ -387,10 +387,10 @@ def _chips_section() -> Section:
 
 
 def _cmd_demo(args) -> int:
-    from cosim.output.plotting import figure_workers, figures_in_background
+    from cosim.output.plotting import figures_in_background
 
     # the figures are drawn in another process while the simulations run (the engine uses one core)
-    with figures_in_background(figure_workers()):
+    with figures_in_background():
         return _demo(args)
 
 

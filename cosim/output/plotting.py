@@ -75,7 +75,7 @@ def save_figure(fig, path: Path, dpi: int = 120, curves_csv: bool = False) -> Pa
     """Write ``fig`` as PNG to ``path`` atomically and close it; with ``curves_csv`` also the data of
     every curve in it, beside it (same name, ``.csv``: :func:`figure_curves`). Inside
     :func:`figures_in_background` the drawing runs in a worker process and the files exist when it ends."""
-    if _background is not None and _background.pid == os.getpid():  # not in a process forked from its owner
+    if _owned_background() is not None:
         return _background.submit(fig, Path(path), dpi, curves_csv)
     return _draw(fig, Path(path), dpi, curves_csv)
 
@@ -162,10 +162,15 @@ class _BackgroundFigures:
 _background: _BackgroundFigures | None = None
 
 
+def _owned_background() -> _BackgroundFigures | None:
+    """The pool figures go to, if this process owns one (a process forked from its owner draws in place)."""
+    return _background if _background is not None and _background.pid == os.getpid() else None
+
+
 def figures_written() -> None:
     """Return once every figure given to :func:`save_figure` so far is on disk (at once outside
     :func:`figures_in_background`); what reads the PNGs back (the HTML report) calls it first."""
-    if _background is not None and _background.pid == os.getpid():
+    if _owned_background() is not None:
         _background.wait()
 
 
