@@ -76,6 +76,16 @@ class HardwareModel:
         """
         return 2 * n_rows * self.device.C_parallel_S + self.scale_S * np.asarray(sum_w, dtype=float)
 
+    def gated_column_conductance_S(self, w, x):
+        """Norton conductance of one output's column when only the driven rows are connected (row
+        gating: a row whose input is 0 has both its cells switched off the column): ``w`` (..., 785)
+        the weights (column 0 the bias, whose row is always driven), ``x`` (..., 784) the inputs.
+        The same sum as :meth:`column_conductance_S`, over the rows with x_m != 0 (S)."""
+        w = np.asarray(w, float)
+        x = np.asarray(x, float)
+        driven = np.concatenate([np.ones(x.shape[:-1] + (1,), bool), x != 0.0], axis=-1)
+        return self.column_conductance_S((w * driven).sum(axis=-1), driven.sum(axis=-1))
+
     def read_power_from_sums_W(self, sum_x2, sum_x2_w, v_source_V: float | None = None):
         """Power the row drivers deliver into one column held at 0 V (W), from the sums over its rows
         (bias row x_0 = 1 included) of x_m^2 and of x_m^2 w_m: every row m at V_m = V_source x_m feeds

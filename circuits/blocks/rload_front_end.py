@@ -301,13 +301,14 @@ def scales(values: Mapping[str, float]) -> dict:
             "v_read_V_per_A": transimpedance_V_per_A(values)}
 
 
-def cosim_overrides(v_source: float, w_max: float = W_MAX_GOLDEN, sum_w: float = 0.0) -> dict:
+def cosim_overrides(v_source: float, w_max: float = W_MAX_GOLDEN, sum_w: float = 0.0,
+                    g_col_S: float | None = None) -> dict:
     """Parameters for a window whose column is read at ``v_source`` (V per unit x) with weights summing
-    to ``sum_w`` (G_col from :meth:`HardwareModel.column_conductance_S`) and the eq. 3 scale of
-    ``w_max``: eq. 8's gain set for that G_col and V_source. The trims stay the calibrated defaults
-    (solved at G_col 7.0657 S, 1 mV); at another G_col or V_source they must be solved again (the
-    co-simulation does, per window: :func:`solve_trims`)."""
-    g_col = float(HardwareModel(w_max).column_conductance_S(sum_w))
+    to ``sum_w`` (G_col from :meth:`HardwareModel.column_conductance_S`, or ``g_col_S`` where it is not that
+    of all rows: row gating) and the eq. 3 scale of ``w_max``: eq. 8's gain set for that G_col and V_source.
+    The trims stay the calibrated defaults (solved at G_col 7.0657 S, 1 mV); at another G_col or V_source
+    they must be solved again (the co-simulation does, per window: :func:`solve_trims`)."""
+    g_col = float(HardwareModel(w_max).column_conductance_S(sum_w)) if g_col_S is None else float(g_col_S)
     return {"v_source": v_source, "w_max": w_max, "g_col": g_col}
 
 

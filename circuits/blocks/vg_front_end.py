@@ -120,10 +120,12 @@ V_SOURCE_MAX_V = 0.6
 LOAD_FRACTION_MIN = 0.75
 
 
-def cosim_overrides(v_source: float, w_max: float = W_MAX_GOLDEN, sum_w: float = 0.0) -> dict:
+def cosim_overrides(v_source: float, w_max: float = W_MAX_GOLDEN, sum_w: float = 0.0,
+                    g_col_S: float | None = None) -> dict:
     """Parameters for a column read at ``v_source`` (V per unit x) whose weights sum to ``sum_w``,
     driving current_neuron sized for ``w_max`` (r_in = 30 kohm w_max): the neuron receives
-    PAPER.V_source scale z, the current per unit z of eq. 7 at the paper's 1 mV.
+    PAPER.V_source scale z, the current per unit z of eq. 7 at the paper's 1 mV. ``g_col_S``: the
+    column's conductance when it is not that of all rows (row gating: the driven rows'; S).
 
     The column side (bias, common gate, booster, shunt, mirror diode) stays at the defaults, so
     G_in, v_trim and the node voltages are those the defaults were solved for; mirror_ratio follows
@@ -135,7 +137,8 @@ def cosim_overrides(v_source: float, w_max: float = W_MAX_GOLDEN, sum_w: float =
     """
     check_real("v_source", v_source, 0.0, V_SOURCE_MAX_V, lo_open=True, unit="V")
     hw = HardwareModel(w_max)
-    g_col = float(hw.column_conductance_S(sum_w))
+    g_col = float(hw.column_conductance_S(sum_w)) if g_col_S is None else check_real("g_col_S", g_col_S, 0.0,
+                                                                                       lo_open=True, unit="S")
     r_load = R_IN_PER_W_MAX_OHM * w_max
     ratio_0v = mirror_ratio_for(v_source, g_col)  # into a 0 V load
     # into r_load: R_out = R_OUT_OHM RATIO_DEFAULT / ratio; the share r_load receives is 1 - x

@@ -44,7 +44,7 @@ def _read_path(args):
                     front_end=args.front_end,
                     c_cell_F=None if args.c_cell is None else parse_number(args.c_cell, "--c-cell"),
                     parasitics=args.parasitics, noise=args.noise,
-                    noise_seed=0 if args.noise_seed is None else args.noise_seed)
+                    noise_seed=0 if args.noise_seed is None else args.noise_seed, row_gating=args.row_gating)
 
 
 def _metric_line(name: str, m: dict, spread: dict | None, unit: str = "") -> str:
@@ -246,6 +246,10 @@ def register(sub) -> None:
                         "'virtual_ground' (the vg_front_end block, V_source 0.082..0.6 V) or 'ideal_virtual_ground' (a bound)")
     r.add_argument("--c-cell", default=None, metavar="FARADS",
                    help="capacitance per cell on the column line, 0 .. 20f (default 1.25f, an assumption)")
+    r.add_argument("--row-gating", action="store_true",
+                   help="switch each sample's undriven rows (x = 0) off the column (ideal switches): G_col, its noise "
+                        "and the front end's e_n G_col fall with the share of rows driven (needs --read norton or "
+                        "column, or --read-ladder; streams with inputs)")
     r.add_argument("--parasitics", action="store_true",
                    help="put the neuron's c_in and c_load (--set-neuron) in the circuit")
     r.add_argument("--noise", action="store_true",
@@ -267,5 +271,6 @@ def register(sub) -> None:
                    help="output directory (default ./dwcosim-out); the decks simulated go to DIR/netlists/")
     p.set_defaults(func=_cmd_cosim, field_flags={"pulse": "--t-pulse", "inputs": "--input", "v_source_V": "--v-source",
                                                  "v_source": "--v-source",
-                                                 "c_cell_F": "--c-cell", "neuron_overrides": "--set-neuron",
+                                                 "c_cell_F": "--c-cell", "row_gating": "--row-gating",
+                                                 "neuron_overrides": "--set-neuron",
                                                  "feedback_overrides": "--set-feedback"})

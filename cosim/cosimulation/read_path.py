@@ -31,6 +31,13 @@ Front ends between the column node and the neuron (:data:`FRONT_ENDS`):
   exactly 0 V and its whole current, scaled by 1 mV / V_source, delivered to the neuron by a
   noiseless, offset-free, infinitely fast current mirror (only the column's own noise remains).
 
+Row gating (``row_gating``): a row whose input is 0 in a sample has both its cells switched off the
+column (ideal row switches), so G_col(k) is that of the driven rows and the bias row alone
+(:meth:`circuits.hardware.HardwareModel.gated_column_conductance_S`): the read energy is the same (an
+undriven row takes none), the column's thermal noise and the front end's e_n G_col fall with the share
+of rows driven (docs/results/read_floor/), and G_col now changes from sample to sample, so the noise
+density follows each sample's G_col and the front ends are set for the window's mean.
+
 Parasitics (``parasitics``): the neuron's input capacitance ``c_in`` (current neuron) and output
 loads ``c_load`` (both neurons) in the circuit. Noise (``noise``): the column's thermal noise
 4kT G_col, R_load's 4kT/R_load, and the front end's input voltage noise e_n times the conductance
@@ -100,6 +107,7 @@ class ReadPath:
     parasitics: bool = False
     noise: bool = False
     noise_seed: int = 0
+    row_gating: bool = False  # undriven rows (x_m = 0) switched off the column, per sample
 
     def __post_init__(self) -> None:
         check_choice("read", self.model, READ_MODELS)
@@ -113,6 +121,9 @@ class ReadPath:
             if self.noise:
                 raise InputError("needs a column: give read = norton or column (an ideal current source "
                                  "has no thermal noise to model)", "noise")
+            if self.row_gating:
+                raise InputError("needs a column: give read = norton or column (an ideal current source has "
+                                 "no rows to switch off)", "row_gating")
         if self.c_cell_F is not None:
             check_real("c_cell_F", self.c_cell_F, *C_CELL_RANGE_F, unit="F")
 
@@ -148,7 +159,8 @@ class ReadPath:
 
     def label(self) -> str:
         """Short name of the variant, e.g. ``norton + parasitics + noise``."""
-        parts = [self.model] + (["parasitics"] if self.parasitics else []) + (["noise"] if self.noise else [])
+        parts = ([self.model] + (["row gating"] if self.row_gating else []) + (["parasitics"] if self.parasitics else [])
+                 + (["noise"] if self.noise else []))
         return " + ".join(parts)
 
     def idealisations(self, neuron: str) -> list[str]:
@@ -173,6 +185,9 @@ class ReadPath:
             left.append(shot)
         if front_end == "ideal_virtual_ground" and self.loaded:
             left.append("an ideal virtual-ground front end (no offset, no noise, no delay: a bound)")
+        if self.row_gating:
+            left.append("row gating with ideal switches (no on-resistance, charge injection or leakage; their "
+                        "gate energy and the row drivers are not counted)")
         left.append("no read disturb of the domain walls by the read current")
         left.append("no mismatch, nominal temperature 27 C, no wire resistance")
         return left
@@ -192,12 +207,28 @@ class ReadPathCircuit:
     column_node: str | None = None
 
 
-def column_conductance_per_sample(stream: Mapping) -> np.ndarray:
-    """G_col (S) of every sample, from the weight sum the stream carries."""
+def column_conductance_per_sample(stream: Mapping, row_gating: bool = False) -> np.ndarray:
+    """G_col (S) of every sample, from the weight sum the stream carries; with ``row_gating``, of the rows
+    each sample drives (from the stream's inputs and its weights at each read)."""
     if "sum_w" not in stream:
         raise InputError("this stream has no weights (sum_w): the column models need streams computed by "
                          "this version (regenerate them, or use read = ideal)", "read")
-    return HardwareModel(float(stream["w_max"])).column_conductance_S(np.asarray(stream["sum_w"], float))
+    hw = HardwareModel(float(stream["w_max"]))
+    if not row_gating:
+        return hw.column_conductance_S(np.asarray(stream["sum_w"], float))
+    from cosim.training.streams import weights_per_sample
+
+    if "x_pixels" not in stream or "w_start" not in stream:
+        raise InputError("this stream has no inputs (x_pixels, w_start): row gating needs streams computed by "
+                         "this version", "row_gating")
+    x = np.asarray(stream["x_pixels"], float) / float(stream["pixel_scale"])
+    return hw.gated_column_conductance_S(weights_per_sample(stream), x)
+
+
+def front_end_g_col_S(read: ReadPath, stream: Mapping) -> float | None:
+    """The G_col a front end is set for on this window: None, the mean weight sum's (the front ends take the
+    weight sum; G_col is linear in it), or with row gating the mean over the samples of the driven rows'."""
+    return float(np.mean(column_conductance_per_sample(stream, True))) if read.row_gating else None
 
 
 def noise_density_A2_per_Hz(g_col_S, front_end: str, r_load_ohm: float | None):
@@ -210,12 +241,19 @@ def noise_density_A2_per_Hz(g_col_S, front_end: str, r_load_ohm: float | None):
     return kt4 * (g_col_S + g_load) + (e_n * (g_col_S + g_load)) ** 2
 
 
-def noise_waveform(n_samples: int, t_sample_s: float, density_A2_per_Hz: float, seed: int) -> SampledWaveform:
+def noise_waveform(n_samples: int, t_sample_s: float, density_A2_per_Hz, seed: int) -> SampledWaveform:
     """Gaussian current samples every T/25 with variance S/(2 dt) (linear interpolation between
-    them, as trnoise does): white noise of one-sided density S up to about 1/(3 dt)."""
+    them, as trnoise does): white noise of one-sided density S up to about 1/(3 dt). ``density_A2_per_Hz``:
+    one S, or one per sample (each sample's points take its own; the last point the last sample's)."""
     dt = t_sample_s / NOISE_POINTS_PER_SAMPLE
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x6E6F6973]))
-    values = rng.standard_normal(n_samples * NOISE_POINTS_PER_SAMPLE + 1) * math.sqrt(density_A2_per_Hz / (2 * dt))
+    density = np.asarray(density_A2_per_Hz, float)
+    if density.ndim:
+        if density.shape != (n_samples,):
+            raise ValueError(f"one density per sample: {n_samples} expected, got {density.shape}")
+        density = np.append(np.repeat(density, NOISE_POINTS_PER_SAMPLE), density[-1])
+        return SampledWaveform(rng.standard_normal(density.size) * np.sqrt(density / (2 * dt)), dt)
+    values = rng.standard_normal(n_samples * NOISE_POINTS_PER_SAMPLE + 1) * math.sqrt(float(density) / (2 * dt))
     return SampledWaveform(values, dt)
 
 
@@ -232,7 +270,7 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
         return ReadPathCircuit([source_card("iread", "0", "iin", held(i_read), "i", data_dir)], "iin",
                                notes={"read": "ideal", "v_source_V": read.v_source_V})
     front_end = read.front_end_for(neuron)
-    g_col = column_conductance_per_sample(stream)
+    g_col = column_conductance_per_sample(stream, read.row_gating)
     lines = [f"* read path: {read.model} column of {N_ROWS} rows x 2 cells, V_source {spice_number(read.v_source_V)} V, "
              f"front end {front_end}"]
     if read.model == "norton":
@@ -251,17 +289,22 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
                   "vvg col 0 dc 0", f"fvg 0 fe_out vvg {spice_number(read.front_end_current_gain(neuron))}"]
     elif front_end == "virtual_ground":
         input_node = "fe_out"
-        fe_lines, fe_values, supplies = virtual_ground_cards(read, stream, float(np.mean(g_col)))
+        fe_lines, fe_values, supplies = virtual_ground_cards(read, stream)
         lines += fe_lines
     saves = ["v(col)"]
     notes = {"read": read.model, "front_end": front_end, "v_source_V": read.v_source_V,
              **({"front_end_mirror_ratio": fe_values["mirror_ratio"]} if front_end == "virtual_ground" else {}),
              "g_col_S": {"min": float(g_col.min()), "max": float(g_col.max()), "mean": float(g_col.mean())},
+             "row_gating": read.row_gating,
              "c_col_F": read.c_col_F, "c_cell_F": read.c_col_F / (2 * N_ROWS), "c_cell_assumed": True}
     if read.noise:
-        density = noise_density_A2_per_Hz(float(g_col.mean()), front_end, r_load_ohm if front_end == "recalibrated"
-                                          else None)
-        wave = noise_waveform(len(i_read), t_sample_s, density, read.noise_seed)
+        # without gating G_col moves by < 0.1 % over a window: its mean stands for all samples; with gating it
+        # moves up to several times, and each sample's noise takes its own
+        r_load = r_load_ohm if front_end == "recalibrated" else None
+        densities = noise_density_A2_per_Hz(g_col, front_end, r_load)
+        density = float(np.mean(densities)) if read.row_gating else noise_density_A2_per_Hz(float(g_col.mean()),
+                                                                                              front_end, r_load)
+        wave = noise_waveform(len(i_read), t_sample_s, densities if read.row_gating else density, read.noise_seed)
         if data_dir is None:
             raise ValueError("noise needs a data_dir for its filesource")
         lines.append(wave.filesource_card("inoise", "0", "col", "i", Path(data_dir) / "inoise.txt"))
@@ -279,10 +322,11 @@ def virtual_ground_values(read: ReadPath, stream: Mapping) -> dict:
     from circuits.registry import get_block
 
     return get_block("vg_front_end").resolve(cosim_overrides(read.v_source_V, float(stream["w_max"]),
-                                                             float(np.mean(np.asarray(stream["sum_w"], float)))))
+                                                             float(np.mean(np.asarray(stream["sum_w"], float))),
+                                                             front_end_g_col_S(read, stream)))
 
 
-def virtual_ground_cards(read: ReadPath, stream: Mapping, g_col_S: float) -> tuple[list[str], dict, list]:
+def virtual_ground_cards(read: ReadPath, stream: Mapping) -> tuple[list[str], dict, list]:
     """The vg_front_end block between ``col`` and ``fe_out``, with its supplies; its mirror set for
     this V_source and this window's mean weight sum (the block refuses V_source it cannot serve).
     Returns the cards, the block's values and its supply sources (element, node, volts)."""
@@ -314,15 +358,23 @@ def column_cards(read: ReadPath, stream: Mapping, held, data_dir: Path | None) -
     cells = hw.conductance_S(weights_per_sample(stream))  # (n, 785), eq. 3
     rows = [f"row{m}" for m in range(1, N_ROWS)]
     gates = [f"g{m}" for m in range(N_ROWS)]
+    if read.row_gating:  # an undriven row's two cells off the column: conductance 0 in that sample
+        driven = np.concatenate([np.ones((x.shape[0], 1), bool), x != 0.0], axis=1)
+        cells = cells * driven
     lines = [f"vrow0 row0 0 dc {spice_number(read.v_source_V)}",
              filesource_vector_card("arows", rows, [held(read.v_source_V * x[:, m]) for m in range(N_ROWS - 1)],
                                     Path(data_dir) / "rows.txt"),
              filesource_vector_card("acells", gates, [held(cells[:, m]) for m in range(N_ROWS)],
                                     Path(data_dir) / "cells.txt")]
+    if read.row_gating:
+        pars = [f"p{m}" for m in range(N_ROWS)]
+        lines.append(filesource_vector_card("apars", pars, [held(PAPER.C_parallel_S * driven[:, m])
+                                                            for m in range(N_ROWS)], Path(data_dir) / "pars.txt"))
     r_par = spice_number(1.0 / PAPER.C_parallel_S)
     for m in range(N_ROWS):
         lines += [f"erowneg{m} rowneg{m} 0 row{m} 0 -1",
-                  f"rpar{m} rowneg{m} col {r_par}",
+                  f"bpar{m} rowneg{m} col i=(v(rowneg{m})-v(col))*v(p{m})" if read.row_gating
+                  else f"rpar{m} rowneg{m} col {r_par}",
                   f"bcell{m} row{m} col i=(v(row{m})-v(col))*v(g{m})"]
     return lines
 
@@ -347,7 +399,8 @@ def recalibrated_overrides(read: ReadPath, stream: Mapping) -> dict:
     G_col (its mean weight sum; G_col is linear in it), the block's calibrated trims as the start."""
     from circuits.blocks.rload_front_end import cosim_overrides
 
-    return cosim_overrides(read.v_source_V, float(stream["w_max"]), float(np.mean(np.asarray(stream["sum_w"], float))))
+    return cosim_overrides(read.v_source_V, float(stream["w_max"]), float(np.mean(np.asarray(stream["sum_w"], float))),
+                           front_end_g_col_S(read, stream))
 
 
 _CALIBRATIONS: dict = {}

@@ -12,6 +12,7 @@ Spec::
     read = "norton"                  # read-path model (docs/read_path.md); default "ideal"
     front_end = "recalibrated"       # default: the neuron's default for a loaded column
     parasitics = true                # the neuron's c_in / c_load in the circuit
+    row_gating = true                # undriven rows switched off the column (needs a loaded read)
     noise = true                     # seeded noise; metrics are means over noise_seeds (default 5)
     [params]
     neuron__w_in = ["1u", "2u"]      # neuron block parameters: "neuron__" + name
@@ -46,7 +47,7 @@ from cosim.cosimulation.read_path import C_CELL_F, C_CELL_RANGE_F, V_SOURCE_RANG
 
 PREFIXES = {"neuron": "neuron__", "feedback": "feedback__", "read": "read__", "run": "run__"}
 _OPTIONS = {"pulse", "iterations", "t_sample", "sample_fraction", "mnist", "read", "front_end", "parasitics",
-            "noise", "noise_seed", "noise_seeds"}
+            "noise", "noise_seed", "noise_seeds", "row_gating"}
 #: Library field names as the spec's parameters (for error messages).
 _SPEC_NAMES = {"v_source_V": "read__v_source", "c_cell_F": "read__c_cell", "t_sample": "run__t_sample"}
 #: Sweepable read-path quantities (ReadPath fields) and run quantities (CosimConfig fields).
@@ -113,7 +114,7 @@ class CosimTarget:
         for key in ("read", "front_end"):
             if options.get(key) is not None and not isinstance(options[key], str):
                 raise InputError(f"target_options.{key}: expected a name, got {options[key]!r}")
-        for key in ("parasitics", "noise"):
+        for key in ("parasitics", "noise", "row_gating"):
             if not isinstance(options.get(key, False), bool):
                 raise InputError(f"target_options.{key}: expected true or false, got {options[key]!r}")
         from cosim.cosimulation.read_path import ReadPath
@@ -125,6 +126,7 @@ class CosimTarget:
                                     1, 1000)
         read = ReadPath(model=options.get("read", "ideal"), front_end=options.get("front_end"),
                         parasitics=options.get("parasitics", False), noise=options.get("noise", False),
+                        row_gating=options.get("row_gating", False),
                         noise_seed=_integer(options.get("noise_seed", 0), "target_options.noise_seed", 0, 2 ** 32 - 1))
         self.config = harness.CosimConfig(
             neuron=self.name, pulse=options.get("pulse"), start=start, stop=stop,
@@ -276,6 +278,7 @@ class CosimTarget:
             args.append(f"--front-end {read.front_end}")
         if read.c_cell_F is not None:
             args.append(f"--c-cell {spice_number(read.c_cell_F)}")
+        args += ["--row-gating"] if read.row_gating else []
         args += (["--parasitics"] if read.parasitics else []) + (["--noise", f"--noise-seed {read.noise_seed}",
                                                                    f"--noise-seeds {self.noise_seeds}"]
                                                                   if read.noise else [])
