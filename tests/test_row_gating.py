@@ -131,3 +131,126 @@ def test_the_sweep_target_takes_row_gating(tmp_path):
     with pytest.raises(InputError) as err:
         CosimTarget("current", {"row_gating": True})
     assert err.value.field == "row_gating"
+
+
+# ------------------------------------------------------------------ training with row gating
+
+def test_training_sigma_per_sample_is_the_cosims_gated_conductance():
+    """train --read-noise --row-gating: sigma_z per sample and node from the same G_col the co-simulation
+    uses (HardwareModel.gated_column_conductance_S); without gating every sample has its column's sigma."""
+    from cosim.circuit_training.read_noise import TrainingReadNoise
+    from cosim.training.reference import SparseInputs
+    from tests.test_hardware_loop import _data
+
+    x, *_ = _data(n_train=30, n_test=5)
+    inputs = SparseInputs.from_dense(x)
+    rng = np.random.default_rng(5)
+    W = rng.normal(0, 2, (785, 10))
+    hw = HardwareModel(21.5)
+    for fe in ("ideal_virtual_ground", "virtual_ground"):
+        gated = TrainingReadNoise(0.3, 1e-9, "current_opfree", fe, row_gating=True)
+        sigma, mean = gated.sigma_z_per_sample(W, inputs, 21.5)
+        g = hw.gated_column_conductance_S(W.T[None, :, :], x[:, None, :])  # (n, 10)
+        expected = np.sqrt(noise_density_A2_per_Hz(g, fe, None) / 2e-9) / (0.3 * hw.scale_S)
+        np.testing.assert_allclose(sigma, expected, rtol=1e-12)
+        assert mean == pytest.approx(float(expected.mean()), rel=1e-12)
+        plain = TrainingReadNoise(0.3, 1e-9, "current_opfree", fe)
+        s_all, m_all = plain.sigma_z_per_sample(W, inputs, 21.5)
+        np.testing.assert_array_equal(s_all, np.tile(plain.sigma_z(W.sum(axis=0), 21.5), (30, 1)))
+        assert m_all == float(plain.sigma_z(W.sum(axis=0), 21.5).mean())
+        assert np.all(sigma < s_all)
+    share = float(np.mean(np.diff(inputs.indptr))) / 785
+    bound = TrainingReadNoise(0.3, 1e-9, "current_opfree", "ideal_virtual_ground", row_gating=True)
+    described = bound.describe(21.5, inputs)
+    assert described["row_gating"] is True and described["driven_row_share"] == pytest.approx(share, rel=1e-12)
+    # the column's own noise goes as sqrt(G_col): sigma^2 falls by the share of rows driven
+    ratio = described["sigma_z_at_zero_weights"] ** 2 / TrainingReadNoise(
+        0.3, 1e-9, "current_opfree", "ideal_virtual_ground").sigma_z_at_zero_weights(21.5) ** 2
+    assert ratio == pytest.approx(share, rel=1e-9)
+    with pytest.raises(ValueError, match="give them"):
+        bound.sigma_z_at_zero_weights(21.5)
+
+
+def test_the_kernel_adds_each_samples_gated_noise():
+    """W = 0 and a vanishing learning rate: z is the noise alone. The written dw^2 is the sum over samples of
+    (eta lambda / 2)^2 sum_m x_m^2 E[(1 - y)^2 (1 - y^2)^2] at that sample's own sigma (10 nodes; quadrature,
+    within 8 % over 6,000 draws); the ungated run writes what the whole column's sigma gives."""
+    from cosim.circuit_training.loop import HardwareSpec, train_hardware
+    from cosim.circuit_training.read_noise import TrainingReadNoise
+    from cosim.devices.synapse import get_preset
+    from cosim.training.reference import SparseInputs, TrainConfig
+    from tests.test_hardware_loop import _data
+
+    x, y, xt, yt = _data(n_train=600, n_test=20)
+    cfg = TrainConfig(epochs=1, eta=1e-9)
+    paper = get_preset("paper")
+    w_max = 21.5415
+    runs = {}
+    for gating in (False, True):
+        noise = TrainingReadNoise(0.1, 0.5e-9, "current", "ideal_virtual_ground", row_gating=gating)
+        runs[gating] = train_hardware(x, y, xt, yt, cfg, HardwareSpec("n", None, paper, "0.5ns", noise), w_max)
+    inputs = SparseInputs.from_dense(x)
+    noise = TrainingReadNoise(0.1, 0.5e-9, "current", "ideal_virtual_ground", row_gating=True)
+    sigma, mean = noise.sigma_z_per_sample(np.zeros((785, 1)), inputs, w_max)
+    half = 0.5 * cfg.eta * cfg.lam
+
+    def g(s):
+        zq = np.linspace(-10 * s, 10 * s, 4001)
+        yq = np.tanh(zq / 2)
+        pdf = np.exp(-0.5 * (zq / s) ** 2) / (s * np.sqrt(2 * np.pi))
+        return np.trapezoid(((1 - yq) ** 2) * (1 - yq ** 2) ** 2 * pdf, zq)
+
+    expected = 10 * half ** 2 * float(np.sum(inputs.sumsq * np.array([g(s) for s in sigma[:, 0]])))
+    assert runs[True].sumsq_dw_per_epoch[0] == pytest.approx(expected, rel=0.08)
+    assert runs[True].sigma_z_per_epoch[0] == pytest.approx(mean, rel=1e-9)
+    # the ungated column's larger sigma (1.38 against about 0.6) drives y into saturation, where (1 - y^2) and
+    # with it the write vanish: it writes less, and its own sigma's quadrature says so
+    assert runs[False].sumsq_dw_per_epoch[0] < 0.8 * runs[True].sumsq_dw_per_epoch[0]
+    s_all = float(TrainingReadNoise(0.1, 0.5e-9, "current", "ideal_virtual_ground").sigma_z_at_zero_weights(w_max))
+    assert runs[False].sumsq_dw_per_epoch[0] == pytest.approx(10 * half ** 2 * float(inputs.sumsq.sum()) * g(s_all),
+                                                              rel=0.08)
+
+
+def test_train_and_the_noise_table_take_row_gating(tmp_path, capsys):
+    """--row-gating without --read-noise is refused by name; the table's cells train with it (tiny setup)."""
+    from cosim.circuit_training.noise_table import grid
+
+    assert main(["train", "--hardware", "circuits", "--row-gating", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "--row-gating" in err and "give --read-noise" in err and not (tmp_path / "o").exists()
+    cells = grid("current_opfree", (0.1, 0.3), (1e-9,), ("virtual_ground",), row_gating=True)
+    assert all(c.row_gating for c in cells)
+    assert not any(c.row_gating for c in grid("current_opfree", (0.3,), (1e-9,), ("virtual_ground",)))
+
+
+def test_the_committed_gated_table_learns_in_every_cell_at_the_gated_sigma():
+    """docs/results/read_noise_table/current_opfree_row_gating/: the same grid as the ungated table, trained with
+    row gating. Every cell's sigma_z is the gated one recomputed from the training set; every cell is within 3
+    points of the ideal, including 0.1 V at 0.5-1 ns, where the ungated table collapses to about 10 %."""
+    from cosim.circuit_training.noise_table import table_markdown
+    from cosim.circuit_training.read_noise import TrainingReadNoise
+    from cosim.paths import READ_NOISE_TABLES, committed_path, read_noise_table_path
+    from cosim.training.mnist import load_dataset
+    from cosim.training.reference import SparseInputs
+    from tests._mnist import mnist_dir
+
+    path = committed_path(*READ_NOISE_TABLES, "current_opfree_row_gating", "read_noise_table.json")
+    table = json.loads(path.read_text())
+    plain = json.loads(read_noise_table_path("current_opfree").read_text())
+    m = table["meta"]
+    assert m["row_gating"] is True and "--row-gating" in m["command"] and m["epochs"] == 200
+    assert (path.parent / "read_noise_table.md").read_text() == table_markdown(table)
+    assert len(table["cells"]) == len(plain["cells"]) == 30
+    assert all(c["points_below_ideal_noisy_read"] <= m["target_points"] for c in table["cells"])
+    inputs = SparseInputs.from_dense(load_dataset(mnist_dir()).x_train)
+    before = {(c["front_end"], c["v_source_V"], c["t_sample_s"]): c for c in plain["cells"]}
+    for c in table["cells"]:
+        noise = TrainingReadNoise(c["v_source_V"], c["t_sample_s"], "current_opfree", c["front_end"], row_gating=True)
+        assert c["sigma_z_at_zero_weights"] == pytest.approx(noise.sigma_z_at_zero_weights(m["w_max"], inputs),
+                                                             rel=1e-9)
+        assert c["sigma_z_at_zero_weights"] < 0.5 * before[(c["front_end"], c["v_source_V"], c["t_sample_s"])][
+            "sigma_z_at_zero_weights"]
+    for t in (0.5e-9, 1e-9):
+        assert before[("virtual_ground", 0.1, t)]["test_accuracy_noisy_read"] < 0.2
+        assert next(c for c in table["cells"] if (c["front_end"], c["v_source_V"], c["t_sample_s"]) ==
+                    ("virtual_ground", 0.1, t))["test_accuracy_noisy_read"] > 0.87

@@ -108,7 +108,8 @@ def seed_kernel_rng(seed):
 def hw_epoch(W, LO, HI, LVL, GAIN, indptr, indices, values, sumsq_x, labels, order, lam, eta,
               circ, z0, inv_dz, T, dev_ideal, n_states, asym, nu, s_c, s_r, cpw, s_z, xbuf, ESYN):
     """One epoch (arrays updated in place). W, LO, HI, LVL, GAIN are (785, 10), W[m, n].
-    s_z (10,): the column read noise per node in units of z (:func:`_add_z_noise`; zeros: none).
+    s_z (n_samples, 10): the column read noise per sample and node in units of z (:func:`_add_z_noise`,
+    row i for sample i; zeros: none).
 
     ESYN (785, 10) accumulates dw^2 per synapse. Returns (sum of dw^2 written this epoch,
     number of pulses clipped at an edge)."""
@@ -128,7 +129,7 @@ def hw_epoch(W, LO, HI, LVL, GAIN, indptr, indices, values, sumsq_x, labels, ord
         a = indptr[i]
         b = indptr[i + 1]
         _read_z(W, indices, values, a, b, z, s_r, cpw)
-        _add_z_noise(z, s_z)
+        _add_z_noise(z, s_z[i])
         lab = labels[i]
         s = 0.0
         for n in range(n_out):
@@ -250,8 +251,8 @@ def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz,
     e.g. one chip, each; column n is class n % n_cls of group n // n_cls), trained on the same
     samples in the same order. Nothing in a column's arithmetic depends on another column, so
     each group's weights are bit for bit those of training it alone (without read noise: with
-    s_r > 0 or s_z non-zero the groups would share one generator's draws). s_z (n_out,): the column
-    read noise per column in units of z, as :func:`hw_epoch`'s. Fills sums[g], the sum of dw^2
+    s_r > 0 or s_z non-zero the groups would share one generator's draws). s_z (n_samples, n_out): the
+    column read noise per sample and column in units of z, as :func:`hw_epoch`'s. Fills sums[g], the sum of dw^2
     written this epoch (from ESYN's growth), and clips[g], the pulses that hit an edge."""
     n_in = W.shape[0]
     n_out = W.shape[1]
@@ -283,7 +284,7 @@ def hw_epoch_lazy(W, LO, HI, indptr, indices, values, labels, order, z0, inv_dz,
             _catch_up(W, LO, HI, ESYN, m, last[m], k, C0, P, Q, MX, MN, lg, RMX, RMN, CLIP)
             last[m] = k
         _read_z(W, indices, values, a, b, z, s_r, cpw)
-        _add_z_noise(z, s_z)
+        _add_z_noise(z, s_z[i])
         lab = labels[i]
         for n in range(n_out):
             yt = 1 if cls[n] == lab else 0

@@ -222,11 +222,11 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
     x2 = read_x2_per_input(tr)
     x2w = np.zeros(config.epochs)
     sigmas = np.zeros(config.epochs)
+    quiet = np.zeros((tr.n_samples, N_OUT))
     for epoch in range(1, config.epochs + 1):
         order = config.epoch_order(epoch, tr.n_samples)
         x2w_start = float(np.sum(W.T @ x2))
-        s_z = _column_noise(spec.read_noise, W, w_max)
-        sigmas[epoch - 1] = float(s_z.mean())
+        s_z, sigmas[epoch - 1] = _column_noise(spec.read_noise, W, w_max, tr, quiet)
         s, c = hw_epoch(W, dev.lo, dev.hi, dev.level, dev.gain, tr.indptr, tr.indices, tr.values,
                          tr.sumsq, y_train, order, float(config.lam), float(config.eta), circ, z0, inv_dz,
                          T, dev.ideal, dev.n_states, dev.asymmetry, dev.edge_nonlinearity,
@@ -250,11 +250,12 @@ def train_hardware(x_train, y_train, x_test, y_test, config: TrainConfig, spec: 
                           **_noisy_read(spec.read_noise, W, w_max, te, y_test, config, sigmas, evaluate))
 
 
-def _column_noise(read_noise, W: np.ndarray, w_max: float) -> np.ndarray:
-    """sigma_z per column of W (kernel layout (785, columns)) for this epoch's weights; zeros without noise."""
+def _column_noise(read_noise, W: np.ndarray, w_max: float, inputs, quiet: np.ndarray) -> tuple[np.ndarray, float]:
+    """sigma_z per sample of ``inputs`` and column of W (kernel layout (785, columns)) for this epoch's weights,
+    (n_samples, columns), and its mean; ``quiet`` (zeros of that shape) without noise."""
     if read_noise is None:
-        return np.zeros(W.shape[1])
-    return np.ascontiguousarray(read_noise.sigma_z(W.sum(axis=0), w_max))
+        return quiet, 0.0
+    return read_noise.sigma_z_per_sample(W, inputs, w_max)
 
 
 def _noisy_read(read_noise, W: np.ndarray, w_max: float, te, y_test, config: TrainConfig, sigmas, evaluate: bool) -> dict:
@@ -265,7 +266,7 @@ def _noisy_read(read_noise, W: np.ndarray, w_max: float, te, y_test, config: Tra
 
     acc = None
     if evaluate and te is not None:
-        acc = noisy_read_accuracy(W.T, te, y_test, _column_noise(read_noise, W, w_max), config.seed)
+        acc = noisy_read_accuracy(W.T, te, y_test, read_noise.sigma_z_per_sample(W, te, w_max)[0], config.seed)
     return {"sigma_z_per_epoch": np.asarray(sigmas, float).copy(), "test_accuracy_noisy_read": acc}
 
 
@@ -349,11 +350,11 @@ def _train_lazy(x_train, y_train, x_test, y_test, config: TrainConfig, specs: li
         raise InputError("networks with read noise train one at a time (they would share one generator's draws)",
                          "read_noise")
     sigmas = np.zeros(config.epochs)
+    quiet = np.zeros((tr.n_samples, cols))
     for epoch in range(1, config.epochs + 1):
         order = config.epoch_order(epoch, tr.n_samples)
         x2w_start = per_network_x2w()
-        s_z = _column_noise(read_noise, W, w_max)
-        sigmas[epoch - 1] = float(s_z.mean())
+        s_z, sigmas[epoch - 1] = _column_noise(read_noise, W, w_max, tr, quiet)
         hw_epoch_lazy(W, lo, hi, tr.indptr, tr.indices, tr.values, y_train, order, z0, inv_dz, T,
                       dev.read_noise_rel, dev.c_parallel_w, s_z, esyn, C0, P, Q, MX, MN, lg, last, N_OUT, sums, clips)
         sumsq[epoch - 1] = sums
@@ -571,7 +572,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
         summary["hardware"]["chips"] = chips_section
     if read_noise is not None:
         summary["hardware"]["read_noise"] = {
-            **read_noise.describe(w_max), "sigma_z_per_epoch": main.sigma_z_per_epoch.tolist(),
+            **read_noise.describe(w_max, inputs[0]), "sigma_z_per_epoch": main.sigma_z_per_epoch.tolist(),
             "test_accuracy_noisy_read": main.test_accuracy_noisy_read}
     files = {"train.json": (to_json(summary) + "\n").encode(), "epochs.csv": epochs_csv(summary).encode()}
     if chips_section is not None:

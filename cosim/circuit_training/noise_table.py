@@ -38,8 +38,9 @@ def parse_values(text: str, name: str) -> tuple[float, ...]:
     return values
 
 
-def grid(neuron: str, v_sources, t_samples, front_ends) -> list:
-    """Every cell's TrainingReadNoise, built (and so checked) before any work."""
+def grid(neuron: str, v_sources, t_samples, front_ends, row_gating: bool = False) -> list:
+    """Every cell's TrainingReadNoise, built (and so checked) before any work; ``row_gating``: each sample's
+    undriven rows off the column in every cell."""
     from cosim.circuit_training.read_noise import TrainingReadNoise
 
     if not front_ends:
@@ -47,11 +48,13 @@ def grid(neuron: str, v_sources, t_samples, front_ends) -> list:
     for name, values in (("v_sources", v_sources), ("t_samples", t_samples), ("front_ends", front_ends)):
         if len(set(values)) != len(values):
             raise InputError(f"lists a value twice: {', '.join(map(str, values))}", name)
-    return [TrainingReadNoise(float(v), float(t), neuron, fe) for fe in front_ends for t in t_samples for v in v_sources]
+    return [TrainingReadNoise(float(v), float(t), neuron, fe, row_gating) for fe in front_ends for t in t_samples
+            for v in v_sources]
 
 
 def read_noise_table(data, config, out, *, neuron: str, pulse: str, v_sources, t_samples, front_ends,
-                     w_max: float | None = None, workers: int = 1, cache=None, log=None, command: str = "") -> dict:
+                     w_max: float | None = None, workers: int = 1, cache=None, log=None, command: str = "",
+                     row_gating: bool = False) -> dict:
     """Train every cell (``workers`` threads: the kernels release the GIL) and write read_noise_table.json,
     .csv, .md and .png under ``out``. Returns the table."""
     from cosim.circuit_training.loop import HardwareSpec, train_hardware
@@ -61,7 +64,7 @@ def read_noise_table(data, config, out, *, neuron: str, pulse: str, v_sources, t
     from cosim.training.reference import SparseInputs, train
 
     log = log or (lambda msg: None)
-    cells = grid(neuron, v_sources, t_samples, front_ends)
+    cells = grid(neuron, v_sources, t_samples, front_ends, row_gating)
     start = time.perf_counter()
     ideal = train(data.x_train, data.y_train, data.x_test, data.y_test, config)
     w_max = float(ideal.w_max if w_max is None else w_max)
@@ -83,7 +86,7 @@ def read_noise_table(data, config, out, *, neuron: str, pulse: str, v_sources, t
             row = {"front_end": None if noise is None else noise.front_end,
                    "v_source_V": None if noise is None else noise.v_source_V,
                    "t_sample_s": None if noise is None else noise.t_sample_s,
-                   "sigma_z_at_zero_weights": 0.0 if noise is None else float(noise.sigma_z(0.0, w_max)[0]),
+                   "sigma_z_at_zero_weights": 0.0 if noise is None else noise.sigma_z_at_zero_weights(w_max, inputs[0]),
                    "sigma_z_last_epoch": 0.0 if res.sigma_z_per_epoch is None else float(res.sigma_z_per_epoch[-1]),
                    "train_accuracy": float(res.train_accuracy[-1]), "test_accuracy": float(res.test_accuracy[-1]),
                    "test_accuracy_noisy_read": (float(res.test_accuracy[-1]) if noise is None
@@ -101,6 +104,7 @@ def read_noise_table(data, config, out, *, neuron: str, pulse: str, v_sources, t
                       "ideal_test_accuracy": ideal_test, "ideal_train_accuracy": float(ideal.train_accuracy[-1]),
                       "target_points": TARGET_POINTS, "v_sources_V": list(map(float, v_sources)),
                       "t_samples_s": list(map(float, t_samples)), "front_ends": list(front_ends),
+                      "row_gating": bool(row_gating),
                       "circuit_model": {"key": model.meta["key"], "cached": cached},
                       "leaves_out": {fe: sorted({s for c in cells if c.front_end == fe for s in c.idealisations()})
                                      for fe in front_ends},
@@ -139,7 +143,10 @@ def table_markdown(table: dict) -> str:
            f"Ideal reference: {ideal:.2f} % test. The same circuits with a noiseless read: "
            f"{100 * base['test_accuracy']:.2f} %. Each cell: test accuracy when every test image is read once through "
            f"the noise / of the stored weights read noiselessly, % (sigma_z, the noise in units of z). "
-           f"**Bold**: the read-through accuracy within {m['target_points']:g} points of the ideal.", ""]
+           f"**Bold**: the read-through accuracy within {m['target_points']:g} points of the ideal."
+           + (" Row gating: each sample's undriven rows are off the column, so its noise is that of the rows it "
+              "drives (sigma_z: the rms over the training samples at zero weights)." if m.get("row_gating") else ""),
+           ""]
     for fe in m["front_ends"]:
         out += [f"## Front end `{fe}`", "", "| T per sample | " + " | ".join(f"{v:g} V" for v in m["v_sources_V"]) + " |",
                 "|---|" + "---|" * len(m["v_sources_V"])]

@@ -14,7 +14,9 @@ is
 per output node and sample, independent of the front end's current gain. Training adds
 sigma_z xi (one standard normal per node and sample) to each z the circuits see
 (:func:`cosim.circuit_training.kernels.hw_epoch_lazy`), with G_col = 2 N C_parallel + scale sum_m w_m
-of that node's column at the start of each epoch.
+of that node's column at the start of each epoch. With ``row_gating`` (the co-simulation's
+``--row-gating``) only the rows a sample drives are on the column, so G_col is theirs: the sum runs over
+the sample's non-zero inputs and the bias row, and sigma_z is per node and sample.
 
 What this leaves out (:meth:`TrainingReadNoise.idealisations`, printed with every result): a read
 averaged over the whole sample (a neuron wider than 1/(2T) sees more noise: this is the least a
@@ -54,6 +56,7 @@ class TrainingReadNoise:
     t_sample_s: float
     neuron: str
     front_end: str | None = None
+    row_gating: bool = False  # undriven rows off the column: G_col of each sample's driven rows
 
     def __post_init__(self) -> None:
         check_real("v_source", self.v_source_V, *V_SOURCE_RANGE_V, unit="V")
@@ -93,19 +96,52 @@ class TrainingReadNoise:
         dens = self.density_A2_per_Hz(np.ravel(hw.column_conductance_S(np.asarray(sum_w, float))))
         return np.sqrt(dens / (2 * self.t_sample_s)) / (self.v_source_V * hw.scale_S)
 
-    def describe(self, w_max: float) -> dict:
-        """The numbers of this noise model at zero weights (train.json's ``read_noise``)."""
+    def sigma_z_per_sample(self, W, inputs, w_max: float) -> tuple[np.ndarray, float]:
+        """Noise rms in units of z per sample and column, (n_samples, columns), for columns of weights ``W``
+        (785, columns) read with ``inputs`` (a SparseInputs: each sample's non-zero inputs and the bias), and
+        its mean. Without row gating every sample of a column has the same (its whole column's); the mean is
+        then over the columns, as training has always reported it."""
+        W = np.asarray(W, float)
+        if not self.row_gating:
+            per_column = self.sigma_z(W.sum(axis=0), w_max)
+            return np.ascontiguousarray(np.broadcast_to(per_column, (inputs.n_samples, W.shape[1]))), \
+                float(per_column.mean())
+        hw = HardwareModel(float(w_max))
+        g_col = hw.column_conductance_S(_driven_rows(inputs) @ W, np.diff(inputs.indptr)[:, None])
+        sigma = np.sqrt(self.density_A2_per_Hz(g_col) / (2 * self.t_sample_s)) / (self.v_source_V * hw.scale_S)
+        return np.ascontiguousarray(sigma), float(sigma.mean())
+
+    def sigma_z_at_zero_weights(self, w_max: float, inputs=None) -> float:
+        """sigma_z of a column at zero weights; with row gating its rms over the samples of ``inputs``."""
+        if not self.row_gating:
+            return float(self.sigma_z(0.0, w_max)[0])
+        if inputs is None:
+            raise ValueError("row gating: sigma_z depends on each sample's inputs; give them")
+        sigma, _ = self.sigma_z_per_sample(np.zeros((inputs.n_inputs, 1)), inputs, w_max)
+        return float(np.sqrt(np.mean(sigma ** 2)))
+
+    def describe(self, w_max: float, inputs=None) -> dict:
+        """The numbers of this noise model at zero weights (train.json's ``read_noise``); with row gating,
+        rms over the samples of ``inputs`` (the training set)."""
         hw = HardwareModel(float(w_max))
         g0 = float(hw.column_conductance_S(0.0))
-        dens = self.density_A2_per_Hz(g0)
+        sigma0 = self.sigma_z_at_zero_weights(w_max, inputs)
+        if self.row_gating:  # the density whose rms per sample gives that sigma_z
+            dens = (sigma0 * self.v_source_V * hw.scale_S) ** 2 * 2 * self.t_sample_s
+            g0 = float(np.mean(hw.column_conductance_S(0.0, np.diff(inputs.indptr))))
+        else:
+            dens = self.density_A2_per_Hz(g0)
         thermal = noise_density_A2_per_Hz(g0, "ideal_virtual_ground", None)
         return {"v_source_V": self.v_source_V, "t_sample_s": self.t_sample_s, "front_end": self.front_end,
                 "front_end_e_n_V_per_rtHz": FRONT_END_NOISE_V_PER_RTHZ[self.front_end],
-                "rows": CROSSBAR_ROWS, "g_col_at_zero_weights_S": g0,
+                "rows": CROSSBAR_ROWS, "row_gating": self.row_gating,
+                **({"driven_row_share": float(np.mean(np.diff(inputs.indptr))) / CROSSBAR_ROWS}
+                   if self.row_gating else {}),
+                "g_col_at_zero_weights_S": g0,
                 "density_A2_per_Hz": dens, "column_thermal_share": thermal / dens,
                 "rms_per_sample_A": math.sqrt(dens / (2 * self.t_sample_s)),
                 "signal_per_unit_z_A": self.v_source_V * hw.scale_S,
-                "sigma_z_at_zero_weights": float(self.sigma_z(0.0, w_max)[0]),
+                "sigma_z_at_zero_weights": sigma0,
                 "leaves_out": self.idealisations()}
 
     def idealisations(self) -> list[str]:
@@ -123,13 +159,25 @@ class TrainingReadNoise:
             left.append("the front end's white input noise only (no 1/f noise, offset or gain error)")
         if self.neuron != "voltage":
             left.append("the neuron pair's own noise is not modelled")
+        if self.row_gating:
+            left.append("row gating with ideal row switches (no on-resistance, charge injection or leakage; their "
+                        "energy not counted)")
         return left
+
+
+def _driven_rows(inputs):
+    """(n_samples, 785) sparse 0/1 matrix of the rows each sample drives (its non-zero inputs and the bias)."""
+    from scipy.sparse import csr_matrix
+
+    return csr_matrix((np.ones(inputs.values.shape), inputs.indices, inputs.indptr),
+                      shape=(inputs.n_samples, inputs.n_inputs))
 
 
 def noisy_read_accuracy(weights: np.ndarray, inputs, labels: np.ndarray, sigma_z: np.ndarray, seed: int) -> float:
     """Fraction of samples classified right when each is read once through the noisy column: argmax of
-    z + sigma_z xi (``weights`` (10, 785), ``inputs`` a SparseInputs, one draw per node and sample from
-    ``seed``). The stored weights' noiseless accuracy is the usual one; this is what the chip reads."""
+    z + sigma_z xi (``weights`` (10, 785), ``inputs`` a SparseInputs, ``sigma_z`` per node (10,) or per sample
+    and node (n, 10), one draw per node and sample from ``seed``). The stored weights' noiseless accuracy is
+    the usual one; this is what the chip reads."""
     from scipy.sparse import csr_matrix
 
     if inputs.n_samples == 0:
@@ -137,7 +185,8 @@ def noisy_read_accuracy(weights: np.ndarray, inputs, labels: np.ndarray, sigma_z
     x = csr_matrix((inputs.values, inputs.indices, inputs.indptr), shape=(inputs.n_samples, inputs.n_inputs))
     z = np.asarray(x @ np.asarray(weights, float).T)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A6E]))
-    z = z + rng.standard_normal(z.shape) * np.asarray(sigma_z, float)[None, :]
+    sigma = np.asarray(sigma_z, float)
+    z = z + rng.standard_normal(z.shape) * (sigma[None, :] if sigma.ndim == 1 else sigma)
     return float(np.mean(np.argmax(z, axis=1) == np.asarray(labels)))
 
 
@@ -167,6 +216,8 @@ def read_noise_lines(section: dict) -> list[str]:
     return [f"read noise: V_source {section['v_source_V']:g} V, {section['t_sample_s'] * 1e9:g} ns per sample, front "
             f"end {section['front_end']}: {section['rms_per_sample_A'] * 1e6:.4g} uA rms per sample against "
             f"{section['signal_per_unit_z_A'] * 1e6:.4g} uA per unit z, sigma_z {section['sigma_z_at_zero_weights']:.4g} "
-            f"(column thermal noise {100 * section['column_thermal_share']:.3g} % of the power)",
+            f"(column thermal noise {100 * section['column_thermal_share']:.3g} % of the power)"
+            + (f"; row gating: {100 * section['driven_row_share']:.3g} % of rows driven on average (rms over the "
+               "training samples)" if section.get("row_gating") else ""),
             "test accuracy read once through the noise: " + ("not evaluated" if acc is None else f"{100 * acc:.2f} %"),
             "leaves out: " + "; ".join(section["leaves_out"])]

@@ -159,6 +159,7 @@ def _read_noise_option(args):
     """``--read-noise`` with ``--v-source``, ``--t-sample``, ``--front-end``, checked before any work
     (each of the three refused without it), as a TrainingReadNoise for the run's neuron, or None."""
     given = [name for name in ("v_source", "t_sample", "front_end") if getattr(args, name, None) is not None]
+    given += ["row_gating"] if getattr(args, "row_gating", False) else []
     if not getattr(args, "read_noise", False):
         if given:
             raise InputError("sets the column's read noise in training: give --read-noise", given[0])
@@ -173,7 +174,8 @@ def _read_noise_option(args):
     return TrainingReadNoise(
         v_source_V=0.3 if args.v_source is None else parse_number(args.v_source, "--v-source"),
         t_sample_s=1e-9 if args.t_sample is None else parse_number(args.t_sample, "--t-sample"),
-        neuron=args.neuron or NEURON_FOR_PULSE[args.pulse], front_end=args.front_end)
+        neuron=args.neuron or NEURON_FOR_PULSE[args.pulse], front_end=args.front_end,
+        row_gating=getattr(args, "row_gating", False))
 
 
 def _cmd_train(args) -> int:
@@ -268,7 +270,7 @@ def _cmd_read_noise_table(args) -> int:
     t_samples = parse_values(args.t_samples, "t_samples")
     front_ends = tuple(f.strip() for f in (args.front_ends or ",".join(TRAINING_FRONT_ENDS[args.neuron])).split(",")
                        if f.strip())
-    grid(args.neuron, v_sources, t_samples, front_ends)  # every cell checked before any work
+    grid(args.neuron, v_sources, t_samples, front_ends, args.row_gating)  # every cell checked before any work
     if args.w_max is not None:
         check_real("w_max", args.w_max, 0.0, lo_open=True)
     n_cells = len(v_sources) * len(t_samples) * len(front_ends) + 1
@@ -278,7 +280,7 @@ def _cmd_read_noise_table(args) -> int:
                f"{config.epochs} epochs; {n_cells} runs on {workers} threads")
     table = read_noise_table(data, config, Path(args.out), neuron=args.neuron, pulse=args.pulse, v_sources=v_sources,
                              t_samples=t_samples, front_ends=front_ends, w_max=args.w_max, workers=workers,
-                             log=lambda m: _log(args, m), command=getattr(args, "command_line", ""))
+                             row_gating=args.row_gating, log=lambda m: _log(args, m), command=getattr(args, "command_line", ""))
     print((Path(args.out) / "read_noise_table.md").read_text())
     print(f"wrote read_noise_table.json, read_noise_table.csv, read_noise_table.md, read_noise_table.png in "
           f"{args.out} ({table['meta']['wall_s']:.0f} s)")
@@ -456,6 +458,9 @@ def register(subparsers) -> None:
                    help="with --read-noise: virtual_ground (default; the vg_front_end block's measured input noise) "
                         "or ideal_virtual_ground (the column's thermal noise only: a bound) for the current "
                         "neurons; recalibrated for the voltage neuron")
+    n.add_argument("--row-gating", action="store_true",
+                   help="with --read-noise: each sample's undriven rows (x = 0) are off the column, so G_col, and "
+                        "the noise, are those of the rows it drives (cosim --row-gating; docs/results/read_floor)")
     r = p.add_argument_group("targets (each prints PASS or FAIL; a miss exits 1)")
     r.add_argument("--require-train-accuracy", type=float, default=None, metavar="PCT",
                    help="the final train accuracy must reach PCT %% (0 < PCT <= 100)")
@@ -522,6 +527,8 @@ def register(subparsers) -> None:
                         "for the current neurons, recalibrated for the voltage neuron)")
     p.add_argument("--w-max", type=float, default=None, metavar="W",
                    help="device scale (default: the ideal run's w_max)")
+    p.add_argument("--row-gating", action="store_true",
+                   help="every cell with each sample's undriven rows off the column (train --row-gating)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="threads, 1 .. 64 (default: cores); the results do not depend on it")
     p.add_argument("--out", default="dwcosim-out/read-noise-table", metavar="DIR",
