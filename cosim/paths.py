@@ -74,6 +74,16 @@ def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
 ENERGY_LEVERS = ("docs", "results", "energy_levers", "energy_levers.json")
 
 
+def read_floor_path() -> Path | None:
+    """The committed read-floor table (cosim.circuit_training.read_floor) in this checkout, or None."""
+    return committed_path("docs", "results", "read_floor", "read_floor.json")
+
+
+def gated_read_noise_table_path(neuron: str) -> Path | None:
+    """The committed row-gated read-noise table of a neuron kind in this checkout, or None."""
+    return committed_path(*READ_NOISE_TABLES, f"{neuron}_row_gating", "read_noise_table.json")
+
+
 def energy_levers_path() -> Path | None:
     """The committed energy-levers table in this checkout, or None."""
     return committed_path(*ENERGY_LEVERS)

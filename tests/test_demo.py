@@ -53,6 +53,7 @@ def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_avai
     assert fig7b_noise["i_write NRMSE over RMS"] == pytest.approx(1.05, rel=0.1)  # the no-write floor
     # issue 19: the op-amp-free feedback beside the paper's at 1 ns per sample (ideal read path)
     assert "Two learning paths at nanosecond samples" in html
+    assert "67.4 pJ for resistance summation" in html and "With row gating, 30 of 30 cells" in html  # committed
     fast = {r["feedback_block"]: r for r in summary["fast_path"]}
     assert fast["opfree_feedback"]["i_write NRMSE"] <= 0.10 < fast["sgd_feedback"]["i_write NRMSE"]
     assert fast["opfree_feedback"]["E/sample feedback (J)"] < fast["sgd_feedback"]["E/sample feedback (J)"]

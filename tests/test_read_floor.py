@@ -15,7 +15,7 @@ from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from cosim.circuit_training import read_floor as rf
 from cosim.circuit_training.read_noise import TrainingReadNoise
-from cosim.paths import committed_path, golden_path
+from cosim.paths import committed_path, gated_read_noise_table_path, golden_path, read_floor_path
 from tests._mnist import mnist_dir
 
 KT2 = 2 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
@@ -103,7 +103,7 @@ def test_bad_arguments_are_refused_by_name():
 
 
 def _committed():
-    return json.loads(committed_path("docs", "results", "read_floor", "read_floor.json").read_text())
+    return json.loads(read_floor_path().read_text())
 
 
 def test_committed_golden_rows_are_what_the_module_computes():
@@ -150,3 +150,24 @@ def test_the_markdown_names_what_the_table_leaves_out():
     text = committed_path("docs", "results", "read_floor", "read_floor.md").read_text()
     assert text == rf.table_markdown(_committed())
     assert "Leaves out:" in text and "row switches" in text and "binary read cycle" in text
+
+
+def test_the_report_quotes_the_floor_and_the_gated_tables_cheapest_learning_read():
+    """The report's fast-path section reads the committed floor and the row-gated accuracy table: the products,
+    the cells that learn, and the cheapest read among them (E = V^2 T x the training set's sum x^2 G)."""
+    from cosim.commands.demo import _committed_read_floor
+
+    line = _committed_read_floor()
+    assert line.startswith("Committed, not rerun: Read energy x sigma_z^2")
+    assert "7.07 pJ for current summation" in line and "1.29 pJ with row gating" in line
+    assert "67.4 pJ for resistance summation" in line and "33,003" in line
+    assert "30 of 30 cells" in line and "virtual_ground at 0.1 V and 0.5 ns, costs 4 pJ" in line
+    assert "Leaves out:" in line and "row switches" in line
+    table = _committed()
+    gated = json.loads(gated_read_noise_table_path("current_opfree").read_text())
+    assert table["data"]["train_trained"]["read_conductance_S"] * 0.1 ** 2 * 0.5e-9 == pytest.approx(4.0e-12, rel=0.01)
+    assert rf.summary_line(None, gated).startswith("no committed read-floor table")
+    assert rf.summary_line(table, None).endswith("No committed row-gated read-noise table.")
+    x = np.asarray([[0.5] * 784])
+    assert rf.read_conductance_S(np.zeros(CROSSBAR_ROWS), x, W_MAX_GOLDEN) == pytest.approx(
+        2 * HW.device.C_parallel_S * (1 + 784 * 0.25), rel=1e-12)

@@ -229,12 +229,12 @@ def test_the_committed_gated_table_learns_in_every_cell_at_the_gated_sigma():
     points of the ideal, including 0.1 V at 0.5-1 ns, where the ungated table collapses to about 10 %."""
     from cosim.circuit_training.noise_table import table_markdown
     from cosim.circuit_training.read_noise import TrainingReadNoise
-    from cosim.paths import READ_NOISE_TABLES, committed_path, read_noise_table_path
+    from cosim.paths import gated_read_noise_table_path, read_noise_table_path
     from cosim.training.mnist import load_dataset
     from cosim.training.reference import SparseInputs
     from tests._mnist import mnist_dir
 
-    path = committed_path(*READ_NOISE_TABLES, "current_opfree_row_gating", "read_noise_table.json")
+    path = gated_read_noise_table_path("current_opfree")
     table = json.loads(path.read_text())
     plain = json.loads(read_noise_table_path("current_opfree").read_text())
     m = table["meta"]

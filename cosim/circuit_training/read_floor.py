@@ -121,6 +121,16 @@ def energy_noise_product_J(architecture: str, w, x, w_max: float, front_end: str
     return float(np.mean(p_per_v2) * np.mean(noise_density_A2_per_Hz(g_col, front_end, None)) / (2 * scale ** 2))
 
 
+def read_conductance_S(w, x, w_max: float) -> float:
+    """Mean over the samples of sum_m x_m^2 G_m (S), the read power per V_source^2 of current summation
+    (:meth:`~circuits.hardware.HardwareModel.read_power_from_sums_W`): E_read = V_source^2 T times it."""
+    hw = HardwareModel(float(w_max))
+    x = np.asarray(x, float)
+    w = np.broadcast_to(np.asarray(w, float), x.shape[:-1] + (x.shape[-1] + 1,))
+    xa2 = np.concatenate([np.ones(x.shape[:-1] + (1,)), x], axis=-1) ** 2
+    return float(np.mean(hw.read_power_from_sums_W(xa2.sum(axis=-1), (xa2 * w).sum(axis=-1), 1.0)))
+
+
 def allowed_sigma_z(z, Y, circuit_nrmse: float, target: float = NRMSE_TARGET) -> float:
     """The largest read noise sigma_z for which the write NRMSE on a stream (z, Y), with the circuits' own
     ``circuit_nrmse`` added in quadrature, stays within ``target``: the root of
@@ -165,9 +175,11 @@ def read_floor(mnist=None, log=None) -> dict:
     log("allowed sigma_z for i_write NRMSE <= 0.10: " + ", ".join(f"circuits {c:g}: {s:.4g}" for c, s in sigmas.items()))
     w_max = float(stream["w_max"])
     x = np.asarray(stream["x_pixels"], float) / float(stream["pixel_scale"])
+    w_golden = weights_per_sample(stream)
     data = {"golden": {"what": "golden stream: node 1, iterations 0-50 of epoch 1, its weights at each read",
-                       "samples": int(x.shape[0]), "driven_row_share": _driven_share(x), "w_max": w_max}}
-    rows = floor_rows("golden", weights_per_sample(stream), x, w_max, sigmas)
+                       "samples": int(x.shape[0]), "driven_row_share": _driven_share(x), "w_max": w_max,
+                       "read_conductance_S": read_conductance_S(w_golden, x, w_max)}}
+    rows = floor_rows("golden", w_golden, x, w_max, sigmas)
     if locate_if_any(mnist) is not None:
         from cosim.training.mnist import load_dataset
         from cosim.training.reference import TrainConfig, train
@@ -181,7 +193,10 @@ def read_floor(mnist=None, log=None) -> dict:
                                      "weights after 200 epochs"),
                                     ("train_zero", np.zeros_like(w_ideal), "training subset, zero weights")):
             data[name] = {"what": what, "samples": int(ds.x_train.shape[0]), "nodes": int(weights.shape[0]),
-                          "driven_row_share": share, "w_max": float(ideal.w_max)}
+                          "driven_row_share": share, "w_max": float(ideal.w_max),
+                          "read_conductance_S": float(np.mean([read_conductance_S(weights[n], ds.x_train,
+                                                                                  float(ideal.w_max))
+                                                               for n in range(weights.shape[0])]))}
             per_node = [floor_rows(name, weights[n], ds.x_train, float(ideal.w_max), sigmas)
                         for n in range(weights.shape[0])]
             for i, row in enumerate(per_node[0]):  # mean over the nodes, row by row
@@ -194,6 +209,39 @@ def read_floor(mnist=None, log=None) -> dict:
                      "front_end_e_n_V_per_rtHz": {fe: FRONT_END_NOISE_V_PER_RTHZ[fe] for fe in FRONT_ENDS},
                      "leaves_out": list(LEAVES_OUT)},
             "data": data, "rows": rows}
+
+
+def summary_line(floor: dict | None, gated_table: dict | None) -> str:
+    """One sentence for the report: the read architectures' energy-noise products (golden stream), and what row
+    gating does to learning (the committed gated read-noise table: its cheapest read within the target)."""
+    if floor is None:
+        return "no committed read-floor table (python -m cosim.circuit_training.read_floor)"
+    by = {(r["architecture"], r["front_end"]): r["e_sigma2_pJ"] for r in floor["rows"]
+          if r["data"] == "golden" and r["resistance_factor"] == 1.0}
+    def pj(arch, fe):
+        value = by[(arch, fe)]
+        return f"{value:,.0f}" if value >= 100 else f"{value:.3g}"
+
+    words = ("Read energy x sigma_z^2 per node and sample (golden stream; independent of V_source and the sample "
+             f"time): {pj('current_sum', 'ideal_virtual_ground')} pJ for current summation with the column's own "
+             f"noise alone, {pj('current_sum_gated', 'ideal_virtual_ground')} pJ with row gating, "
+             f"{pj('resistance_sum', 'ideal_virtual_ground')} pJ for resistance summation; with vg_front_end's noise "
+             f"{pj('current_sum', 'virtual_ground')}, {pj('current_sum_gated', 'virtual_ground')} and "
+             f"{pj('resistance_sum', 'virtual_ground')} pJ.")
+    if gated_table is None:
+        return words + " No committed row-gated read-noise table."
+    m = gated_table["meta"]
+    learned = [c for c in gated_table["cells"] if c["points_below_ideal_noisy_read"] <= m["target_points"]]
+    g_read = floor["data"].get("train_trained", floor["data"]["golden"])["read_conductance_S"]
+    words += (f" With row gating, {len(learned)} of {len(gated_table['cells'])} cells of the accuracy table learn "
+              f"within {m['target_points']:g} points of the ideal")
+    if learned:
+        # the cheapest read; of two at one cost, the realisable front end
+        cheap = min(learned, key=lambda c: (c["v_source_V"] ** 2 * c["t_sample_s"], c["front_end"] != "virtual_ground"))
+        words += (f"; the cheapest read among them, {cheap['front_end']} at {cheap['v_source_V']:g} V and "
+                  f"{cheap['t_sample_s'] * 1e9:g} ns, costs {g_read * cheap['v_source_V'] ** 2 * cheap['t_sample_s'] * 1e12:.3g}"
+                  f" pJ per node and sample ({100 * cheap['test_accuracy_noisy_read']:.2f} % test)")
+    return words + ". Leaves out: " + "; ".join(floor["meta"]["leaves_out"]) + "."
 
 
 def _driven_share(x) -> float:

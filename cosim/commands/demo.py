@@ -332,6 +332,18 @@ def _committed_energy_levers() -> str:
     return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
 
 
+def _committed_read_floor() -> str:
+    """The committed read-architecture study and the row-gated accuracy table, in one sentence (read, not rerun)."""
+    import json
+
+    from cosim.circuit_training.read_floor import summary_line
+    from cosim.paths import gated_read_noise_table_path, read_floor_path
+
+    floor, gated = read_floor_path(), gated_read_noise_table_path("current_opfree")
+    return ("Committed, not rerun: " if floor else "") + summary_line(
+        json.loads(floor.read_text()) if floor else None, json.loads(gated.read_text()) if gated else None)
+
+
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     """The paper's path and the op-amp-free one, side by side at nanosecond samples, simulated here."""
     from circuits.mosfet_lines import count_mosfets
@@ -371,7 +383,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "temperature (under 1 x Pelgrom neither feedback meets its checks with nominal trims; opfree_feedback does "
         "once each instance is calibrated: the yield column, whose calibration has ideal sensing, ideal or "
         "12-bit trim sources and no drift after it), the node's other "
-        "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers()],
+        "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
+        _committed_read_floor()],
         tables=[(header, rows)]), measured
 
 

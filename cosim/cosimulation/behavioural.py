@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from circuits.feedback_contract import MAX_INPUTS
+from circuits.feedback_contract import MAX_INPUTS, write_full_scale_A
 from circuits.device import pulse_key
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
@@ -176,8 +176,8 @@ class CircuitModel:
     # ---------------------------------------------------------------- analytic
     @property
     def full_scale_A(self) -> float:
-        """Largest |analytic bias i_write| (the feedback characterization's FS)."""
-        return abs(self.i_write_per_dw_A) * self.eta_lambda_half * 32.0 / 27.0
+        """Largest |analytic bias i_write| (the feedback characterization's FS: one formula for both)."""
+        return write_full_scale_A({"i_write_per_dw_a": self.i_write_per_dw_A, "eta_lambda_half": self.eta_lambda_half})
 
     def analytic_dw(self, z, Y):
         y = np.tanh(np.asarray(z, float) / 2.0)

@@ -328,7 +328,8 @@ def virtual_ground_values(read: ReadPath, stream: Mapping) -> dict:
 
 def virtual_ground_cards(read: ReadPath, stream: Mapping) -> tuple[list[str], dict, list]:
     """The vg_front_end block between ``col`` and ``fe_out``, with its supplies; its mirror set for
-    this V_source and this window's mean weight sum (the block refuses V_source it cannot serve).
+    this V_source and this window's mean G_col (:func:`virtual_ground_values`; the block refuses V_source
+    it cannot serve).
     Returns the cards, the block's values and its supply sources (element, node, volts)."""
     from circuits.registry import get_block
     from circuits.render import instance_card, port_nets, render_subckt
