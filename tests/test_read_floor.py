@@ -171,3 +171,19 @@ def test_the_report_quotes_the_floor_and_the_gated_tables_cheapest_learning_read
     x = np.asarray([[0.5] * 784])
     assert rf.read_conductance_S(np.zeros(CROSSBAR_ROWS), x, W_MAX_GOLDEN) == pytest.approx(
         2 * HW.device.C_parallel_S * (1 + 784 * 0.25), rel=1e-12)
+
+
+def test_the_committed_files_are_the_tables_files_and_a_bad_out_is_refused(tmp_path, capsys):
+    """The committed json, csv and md are what files() writes for the committed table (so regenerating changes
+    them only where a number moves); study_main refuses an --out it cannot write in, exit 2, nothing written."""
+    from cosim.circuit_training import energy_levers
+
+    for module, name in ((rf, "read_floor"), (energy_levers, "energy_levers")):
+        where = committed_path("docs", "results", name, f"{name}.json").parent
+        for file, text in module.files(json.loads((where / f"{name}.json").read_text())).items():
+            assert (where / file).read_text() == text, file
+    not_a_dir = tmp_path / "file"
+    not_a_dir.write_text("x")
+    assert rf.main(["--out", str(not_a_dir / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("read_floor: error: out:") and not_a_dir.read_text() == "x"

@@ -27,10 +27,8 @@ synapse only: no input NRMSE).
 
 from __future__ import annotations
 
-import argparse
 import io
 import sys
-from pathlib import Path
 
 #: Cumulative design points: (name, the overrides on opfree_feedback's defaults).
 LEVERS = (
@@ -292,39 +290,26 @@ def _csv_text(rows: list[dict], fields: tuple[str, ...]) -> str:
     return buf.getvalue()
 
 
-def write(table: dict, out: Path) -> list[Path]:
-    from cosim.output.files import atomic_write_text, write_json
+def files(table: dict) -> dict:
+    """The result files of a table: ``{name: text}``."""
+    from cosim.output.files import to_json
 
-    out = Path(out)
-    paths = [out / "energy_levers.json", out / "energy_levers.csv", out / "energy_levers_fanout.csv",
-             out / "energy_levers.md"]
-    write_json(paths[0], table)
-    atomic_write_text(paths[1], _csv_text(table["rows"], CSV_FIELDS))
-    atomic_write_text(paths[2], _csv_text(table["fanout"]["rows"], FANOUT_CSV_FIELDS))
-    atomic_write_text(paths[3], table_markdown(table))
-    return paths
+    return {"energy_levers.json": to_json(table) + "\n", "energy_levers.csv": _csv_text(table["rows"], CSV_FIELDS),
+            "energy_levers_fanout.csv": _csv_text(table["fanout"]["rows"], FANOUT_CSV_FIELDS),
+            "energy_levers.md": table_markdown(table)}
 
 
 def main(argv=None) -> int:
-    from circuits.errors import InputError
     from cosim.engines import SharedEngine
-    from cosim.output.files import check_output_dir
+    from cosim.output.files import study_main
 
-    parser = argparse.ArgumentParser(prog="python -m cosim.circuit_training.energy_levers",
-                                     description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", required=True, help="directory for energy_levers.json, the two .csv files and .md")
-    parser.add_argument("--mnist", help="MNIST directory (default $MNIST_DIR or the cache; else the golden stream)")
-    args = parser.parse_args(argv)
-    try:
-        out = check_output_dir(args.out, "out")
+    def compute(mnist, log):
         with SharedEngine() as engine:
-            table = energy_levers(engine, args.mnist, log=lambda m: print(m, file=sys.stderr, flush=True))
-    except InputError as exc:
-        print(f"energy_levers: error: {exc}", file=sys.stderr)
-        return 2
-    for path in write(table, out):
-        print(path)
-    return 0
+            return energy_levers(engine, mnist, log=log)
+
+    return study_main(argv, "python -m cosim.circuit_training.energy_levers", __doc__.split("\n\n")[0],
+                      "energy_levers.json, the two .csv files and .md",
+                      "MNIST directory (default $MNIST_DIR or the cache; else the golden stream)", compute, files)
 
 
 if __name__ == "__main__":

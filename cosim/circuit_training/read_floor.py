@@ -48,10 +48,8 @@ weights after 200 epochs, and at zero weights.
 
 from __future__ import annotations
 
-import argparse
 import io
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -287,35 +285,20 @@ def table_markdown(table: dict) -> str:
     return "\n".join(lines)
 
 
-def write(table: dict, out: Path) -> list[Path]:
-    from cosim.output.files import atomic_write_text, write_json
+def files(table: dict) -> dict:
+    """The result files of a table: ``{name: text}``."""
+    from cosim.output.files import to_json
 
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "read_floor.json", out / "read_floor.csv", out / "read_floor.md"]
-    write_json(paths[0], table)
-    atomic_write_text(paths[1], table_csv(table))
-    atomic_write_text(paths[2], table_markdown(table))
-    return paths
+    return {"read_floor.json": to_json(table) + "\n", "read_floor.csv": table_csv(table),
+            "read_floor.md": table_markdown(table)}
 
 
 def main(argv=None) -> int:
-    from circuits.errors import InputError
-    from cosim.output.files import check_output_dir
+    from cosim.output.files import study_main
 
-    parser = argparse.ArgumentParser(prog="python -m cosim.circuit_training.read_floor",
-                                     description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", required=True, help="directory for read_floor.json, .csv and .md")
-    parser.add_argument("--mnist", help="MNIST directory (default $MNIST_DIR or the cache; else the golden stream only)")
-    args = parser.parse_args(argv)
-    try:
-        out = check_output_dir(args.out, "out")
-        table = read_floor(args.mnist, log=lambda m: print(m, file=sys.stderr, flush=True))
-    except InputError as exc:
-        print(f"read_floor: error: {exc}", file=sys.stderr)
-        return 2
-    for path in write(table, out):
-        print(path)
-    return 0
+    return study_main(argv, "python -m cosim.circuit_training.read_floor", __doc__.split("\n\n")[0],
+                      "read_floor.json, .csv and .md",
+                      "MNIST directory (default $MNIST_DIR or the cache; else the golden stream only)", read_floor, files)
 
 
 if __name__ == "__main__":

@@ -116,3 +116,34 @@ def write_deck(out_dir: Path, files: dict[str, str], inline_models: bool = False
         atomic_write_text(out_dir / name, text)
         written.append(out_dir / name)
     return written
+
+
+def write_result_files(out, files: dict) -> list[Path]:
+    """A study's result files: ``{name: text}`` under ``out``, each written atomically; their paths in order."""
+    paths = []
+    for name, text in files.items():
+        paths.append(Path(out) / name)
+        atomic_write_text(paths[-1], text)
+    return paths
+
+
+def study_main(argv, prog: str, description: str, outputs: str, mnist_help: str, compute, files) -> int:
+    """The command line of a ``python -m`` study that writes committed results: ``--out`` (checked before any
+    work) and ``--mnist``; ``compute(mnist, log)`` makes the table, ``files(table)`` its ``{name: text}``.
+    Bad input: the error on stderr and exit 2, nothing written. Prints the paths written."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument("--out", required=True, help=f"directory for {outputs}")
+    parser.add_argument("--mnist", help=mnist_help)
+    args = parser.parse_args(argv)
+    try:
+        out = check_output_dir(args.out, "out")
+        table = compute(args.mnist, lambda m: print(m, file=sys.stderr, flush=True))
+    except InputError as exc:
+        print(f"{prog.rsplit('.', 1)[-1]}: error: {exc}", file=sys.stderr)
+        return 2
+    for path in write_result_files(out, files(table)):
+        print(path)
+    return 0
