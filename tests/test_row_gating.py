@@ -254,3 +254,24 @@ def test_the_committed_gated_table_learns_in_every_cell_at_the_gated_sigma():
         assert before[("virtual_ground", 0.1, t)]["test_accuracy_noisy_read"] < 0.2
         assert next(c for c in table["cells"] if (c["front_end"], c["v_source_V"], c["t_sample_s"]) ==
                     ("virtual_ground", 0.1, t))["test_accuracy_noisy_read"] > 0.87
+
+
+@pytest.mark.slow
+def test_the_gated_column_equals_the_gated_norton_source_in_the_cosimulation(golden, shared_engine):
+    """Voltage neuron on the recalibrated R_load path (its 1 ohm shares I_sc with G_col, so the gated G_col
+    of each sample decides what it gets), 200 ns per sample, 6 samples: the 785-row column with its undriven
+    rows switched off gives the gated Norton source's y and write (1 % of their span); a column that kept its
+    undriven rows would load the 1 ohm with 7.07 S where the gain was set for the driven rows' 1.3 S."""
+    window = slice_stream(golden, 0, 6)
+    runs = {}
+    for model, gating in (("norton", True), ("column", True), ("column", False)):
+        read = ReadPath(model, row_gating=gating)
+        runs[model, gating] = harness.run(harness.CosimConfig(neuron="voltage", t_sample=200e-9, stop=6, read=read),
+                                          shared_engine, stream=window)
+    fs = float(np.ptp([s["i_write_analytic_A"] for s in runs["norton", True].samples]))
+    for key, scale in (("i_write_circuit_A", fs), ("y_circuit", 1.0)):
+        a, b, c = (np.array([s[key] for s in runs[k].samples]) for k in (("norton", True), ("column", True),
+                                                                          ("column", False)))
+        assert np.max(np.abs(a - b)) <= 0.01 * scale, key
+    y = [np.array([s["y_circuit"] for s in runs[k].samples]) for k in (("column", True), ("column", False))]
+    assert np.max(np.abs(y[0] - y[1])) > 0.05  # gating changes what is simulated (each sample's own G_col)
