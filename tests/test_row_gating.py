@@ -275,3 +275,17 @@ def test_the_gated_column_equals_the_gated_norton_source_in_the_cosimulation(gol
         assert np.max(np.abs(a - b)) <= 0.01 * scale, key
     y = [np.array([s["y_circuit"] for s in runs[k].samples]) for k in (("column", True), ("column", False))]
     assert np.max(np.abs(y[0] - y[1])) > 0.05  # gating changes what is simulated (each sample's own G_col)
+
+
+def test_the_read_ladder_gates_its_loaded_steps_and_says_so(tmp_path, capsys):
+    out = tmp_path / "ladder"
+    assert main(["cosim", "--neuron", "current", "--iterations", "0:4", "--read-ladder", "--row-gating",
+                 "--front-end", "ideal_virtual_ground", "--v-source", "0.1", "--noise-seeds", "1",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "  norton + row gating + parasitics + noise " in text
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [
+        "ideal", "norton_row_gating", "norton_row_gating_parasitics", "norton_row_gating_parasitics_noise"]
+    steps = json.loads((out / "norton_row_gating" / "results.json").read_text())["read_path"]
+    assert steps["row_gating"] is True and json.loads((out / "ideal" / "results.json").read_text())[
+        "read_path"]["model"] == "ideal"

@@ -184,10 +184,11 @@ def _ladder(args, config, engine, stream, source, out: Path, conditions) -> int:
     else:
         print(f"{config.neuron_block}, {config.pulse} pulses, {config.t_sample_s * 1e9:g} ns per sample ({source}): "
               "what the ideal read path hides")
+        width = max(30, *(len(row["label"]) for row in rows))
         for row in rows:
             s = row["over_seeds"]["i_write.nrmse"]
             spread = f" +- {s['std']:.4f} over {s['n']} seeds" if s["n"] > 1 else ""
-            print(f"  {row['label']:<30} i_write NRMSE {s['mean']:.4f}{spread} (over RMS "
+            print(f"  {row['label']:<{width}} i_write NRMSE {s['mean']:.4f}{spread} (over RMS "
                   f"{row['over_seeds']['i_write.nrmse_rms']['mean']:.3f}), y NRMSE "
                   f"{row['over_seeds']['y.nrmse']['mean']:.4f}; leaves out: {'; '.join(row['read_path']['leaves_out'])}")
         print("  wrote " + ", ".join(map(str, paths)))

@@ -685,6 +685,7 @@ def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SE
                             noise_seed=base.noise_seed, row_gating=base.row_gating, **changes)
         else:  # the paper's assumption itself: the ideal source at its 1 mV
             read = ReadPath()
+        label = read.label() if read.row_gating else label  # the step says that its rows are gated
         if progress:
             progress(f"read path: {label}")
         step_engine = engine_for(label) if engine_for else engine
@@ -786,8 +787,8 @@ def output_tag(config: CosimConfig) -> str:
 
 
 def ladder_slug(label: str) -> str:
-    """The folder of a read-ladder step: "norton + parasitics" -> "norton_parasitics"."""
-    return label.replace(" + ", "_")
+    """The folder of a read-ladder step: "norton + parasitics" -> "norton_parasitics" ("row gating": "row_gating")."""
+    return label.replace(" + ", "_").replace(" ", "_")
 
 
 def write_outputs(res: CosimResult, out: Path, over_seeds: dict | None = None,
