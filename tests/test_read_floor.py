@@ -15,7 +15,8 @@ from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from cosim.circuit_training import read_floor as rf
 from cosim.circuit_training.read_noise import TrainingReadNoise
-from cosim.paths import committed_path, gated_read_noise_table_path, golden_path, read_floor_path
+from cosim.paths import (committed_path, gated_read_noise_table_path, golden_path, read_floor_path,
+                         read_noise_table_path)
 from tests._mnist import mnist_dir
 
 KT2 = 2 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
@@ -116,7 +117,11 @@ def test_committed_golden_rows_are_what_the_module_computes():
     assert [sigmas[c] for c in rf.CIRCUIT_NRMSES] == pytest.approx(
         [table["meta"]["allowed_sigma_z"][f"{c:g}"] for c in rf.CIRCUIT_NRMSES], rel=1e-9)
     x = np.asarray(stream["x_pixels"], float) / float(stream["pixel_scale"])
-    fresh = rf.floor_rows("golden", weights_per_sample(stream), x, float(stream["w_max"]), sigmas)
+    learn = table["meta"]["learning_sigma_z"]
+    plain = json.loads(read_noise_table_path("current_opfree").read_text())
+    assert rf.learning_sigma_z(plain)[0] == learn["value"] == pytest.approx(31.47, abs=0.01)
+    assert "virtual_ground, 0.3 V, 0.5 ns" in learn["from"]
+    fresh = rf.floor_rows("golden", weights_per_sample(stream), x, float(stream["w_max"]), sigmas, learn["value"])
     stored = [r for r in table["rows"] if r["data"] == "golden"]
     assert len(stored) == len(fresh) == len(rf.ARCHITECTURES) * len(rf.FRONT_ENDS) * len(rf.RESISTANCE_FACTORS)
     for a, b in zip(fresh, stored):
@@ -130,6 +135,12 @@ def test_committed_golden_rows_are_what_the_module_computes():
     assert by[("current_sum", "ideal_virtual_ground", 1.0)]["e_sigma2_pJ"] == pytest.approx(7.07, abs=0.01)
     assert by[("resistance_sum", "ideal_virtual_ground", 1.0)]["e_sigma2_pJ"] == pytest.approx(67.4, abs=0.1)
     assert by[("current_sum_gated", "ideal_virtual_ground", 1.0)]["e_sigma2_pJ"] == pytest.approx(1.29, abs=0.01)
+    # the least read the loop learns through, with vg_front_end: 33 pJ on all rows, 1.2 pJ gated
+    assert by[("current_sum", "virtual_ground", 1.0)]["e_min_pJ_learning"] == pytest.approx(33.3, abs=0.1)
+    assert by[("current_sum_gated", "virtual_ground", 1.0)]["e_min_pJ_learning"] == pytest.approx(1.21, abs=0.01)
+    with pytest.raises(InputError, match="no cell"):
+        rf.learning_sigma_z({"meta": {"target_points": 3.0}, "cells": [{"points_below_ideal_noisy_read": 80.0,
+                                                                        "sigma_z_at_zero_weights": 94.0}]})
 
 
 def test_committed_training_subset_rows_at_zero_weights_are_what_the_module_computes():
@@ -138,9 +149,11 @@ def test_committed_training_subset_rows_at_zero_weights_are_what_the_module_comp
     table = _committed()
     ds = load_dataset(mnist_dir())
     sigmas = {c: table["meta"]["allowed_sigma_z"][f"{c:g}"] for c in rf.CIRCUIT_NRMSES}
-    fresh = rf.floor_rows("train_zero", np.zeros(CROSSBAR_ROWS), ds.x_train, table["data"]["train_zero"]["w_max"], sigmas)
+    fresh = rf.floor_rows("train_zero", np.zeros(CROSSBAR_ROWS), ds.x_train, table["data"]["train_zero"]["w_max"], sigmas,
+                          table["meta"]["learning_sigma_z"]["value"])
     stored = [r for r in table["rows"] if r["data"] == "train_zero"]
-    assert [r["e_sigma2_pJ"] for r in fresh] == pytest.approx([r["e_sigma2_pJ"] for r in stored], rel=1e-9)
+    for key in ("e_sigma2_pJ", "e_min_pJ_learning"):
+        assert [r[key] for r in fresh] == pytest.approx([r[key] for r in stored], rel=1e-9)
     assert table["data"]["train_zero"]["driven_row_share"] == pytest.approx(
         float(np.mean((np.count_nonzero(ds.x_train, axis=1) + 1) / CROSSBAR_ROWS)), rel=1e-12)
     assert math.isclose(table["data"]["train_trained"]["samples"], 5000)

@@ -54,6 +54,7 @@ import sys
 import numpy as np
 
 from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
+from circuits.errors import InputError
 from circuits.hardware import HardwareModel
 from circuits.validate import check_choice, check_real
 from cosim.cosimulation.read_path import FRONT_END_NOISE_V_PER_RTHZ, noise_density_A2_per_Hz
@@ -142,9 +143,21 @@ def allowed_sigma_z(z, Y, circuit_nrmse: float, target: float = NRMSE_TARGET) ->
     return float(brentq(lambda s: noise_only_write_nrmse(s, z, Y, draws=200) - budget, 1e-4, 50.0, xtol=1e-5))
 
 
-def floor_rows(name: str, w, x, w_max: float, sigmas: dict) -> list[dict]:
+def learning_sigma_z(table: dict) -> tuple[float, dict]:
+    """The largest read noise the loop learned through: of a read-noise table's cells within its target points
+    of the ideal, the one with the largest sigma_z (at zero weights); that sigma_z and the cell."""
+    target = table["meta"]["target_points"]
+    learned = [c for c in table["cells"] if c["points_below_ideal_noisy_read"] <= target]
+    if not learned:
+        raise InputError("no cell of the read-noise table learned within its target", "read_noise_table")
+    cell = max(learned, key=lambda c: c["sigma_z_at_zero_weights"])
+    return float(cell["sigma_z_at_zero_weights"]), cell
+
+
+def floor_rows(name: str, w, x, w_max: float, sigmas: dict, learning_sigma: float | None = None) -> list[dict]:
     """The table rows of one data set: every architecture x front end x resistance factor, with the least
-    read energy for each allowed sigma_z (``sigmas``: {circuit NRMSE: sigma_z})."""
+    read energy for each allowed sigma_z (``sigmas``: {circuit NRMSE: sigma_z}) and, given the largest sigma_z
+    the loop learned through (``learning_sigma``), the least read energy to learn."""
     rows = []
     for arch in ARCHITECTURES:
         for fe in FRONT_ENDS:
@@ -154,6 +167,8 @@ def floor_rows(name: str, w, x, w_max: float, sigmas: dict) -> list[dict]:
                        "e_sigma2_pJ": product * 1e12}
                 for c, s in sigmas.items():
                     row[f"e_min_pJ_circuit_{c:g}"] = product / s ** 2 * 1e12
+                if learning_sigma is not None:
+                    row["e_min_pJ_learning"] = product / learning_sigma ** 2 * 1e12
                 rows.append(row)
     return rows
 
@@ -162,7 +177,7 @@ def read_floor(mnist=None, log=None) -> dict:
     """The table (golden stream; with MNIST also the training subset), as a dict for JSON."""
     import json
 
-    from cosim.paths import golden_path
+    from cosim.paths import golden_path, read_noise_table_path
     from cosim.training.mnist import locate_if_any
     from cosim.training.streams import weights_per_sample
 
@@ -170,6 +185,10 @@ def read_floor(mnist=None, log=None) -> dict:
     stream = json.loads(golden_path().read_text())
     z, Y = np.asarray(stream["z"], float), np.asarray(stream["Y"], float)
     sigmas = {c: allowed_sigma_z(z, Y, c) for c in CIRCUIT_NRMSES}
+    path = read_noise_table_path("current_opfree")
+    plain = json.loads(path.read_text()) if path else None
+    learning = learning_sigma_z(plain) if plain else None
+    learning_sigma = learning[0] if learning else None
     log("allowed sigma_z for i_write NRMSE <= 0.10: " + ", ".join(f"circuits {c:g}: {s:.4g}" for c, s in sigmas.items()))
     w_max = float(stream["w_max"])
     x = np.asarray(stream["x_pixels"], float) / float(stream["pixel_scale"])
@@ -177,7 +196,7 @@ def read_floor(mnist=None, log=None) -> dict:
     data = {"golden": {"what": "golden stream: node 1, iterations 0-50 of epoch 1, its weights at each read",
                        "samples": int(x.shape[0]), "driven_row_share": _driven_share(x), "w_max": w_max,
                        "read_conductance_S": read_conductance_S(w_golden, x, w_max)}}
-    rows = floor_rows("golden", w_golden, x, w_max, sigmas)
+    rows = floor_rows("golden", w_golden, x, w_max, sigmas, learning_sigma)
     if locate_if_any(mnist) is not None:
         from cosim.training.mnist import load_dataset
         from cosim.training.reference import TrainConfig, train
@@ -195,7 +214,7 @@ def read_floor(mnist=None, log=None) -> dict:
                           "read_conductance_S": float(np.mean([read_conductance_S(weights[n], ds.x_train,
                                                                                   float(ideal.w_max))
                                                                for n in range(weights.shape[0])]))}
-            per_node = [floor_rows(name, weights[n], ds.x_train, float(ideal.w_max), sigmas)
+            per_node = [floor_rows(name, weights[n], ds.x_train, float(ideal.w_max), sigmas, learning_sigma)
                         for n in range(weights.shape[0])]
             for i, row in enumerate(per_node[0]):  # mean over the nodes, row by row
                 rows.append({**row, **{key: float(np.mean([p[i][key] for p in per_node]))
@@ -204,6 +223,10 @@ def read_floor(mnist=None, log=None) -> dict:
                                 "--mnist ../shared/data/mnist",
                      "energy_target_pJ": ENERGY_TARGET_J * 1e12, "nrmse_target": NRMSE_TARGET,
                      "allowed_sigma_z": {f"{c:g}": s for c, s in sigmas.items()},
+                     "learning_sigma_z": None if learning is None else {
+                         "value": learning_sigma, "from": "docs/results/read_noise_table/current_opfree: the noisiest "
+                         f"cell within {plain['meta']['target_points']:g} points of the ideal ({learning[1]['front_end']}, "
+                         f"{learning[1]['v_source_V']:g} V, {learning[1]['t_sample_s'] * 1e9:g} ns)"},
                      "front_end_e_n_V_per_rtHz": {fe: FRONT_END_NOISE_V_PER_RTHZ[fe] for fe in FRONT_ENDS},
                      "leaves_out": list(LEAVES_OUT)},
             "data": data, "rows": rows}
@@ -249,7 +272,7 @@ def _driven_share(x) -> float:
 
 
 CSV_FIELDS = ("data", "architecture", "front_end", "resistance_factor", "e_sigma2_pJ",
-              *(f"e_min_pJ_circuit_{c:g}" for c in CIRCUIT_NRMSES))
+              *(f"e_min_pJ_circuit_{c:g}" for c in CIRCUIT_NRMSES), "e_min_pJ_learning")
 
 
 def table_csv(table: dict) -> str:
@@ -270,16 +293,21 @@ def table_markdown(table: dict) -> str:
              f"E_read x sigma_z^2 per output node and sample (pJ; independent of V_source and the time per sample), "
              f"and the least read energy for i_write NRMSE <= {meta['nrmse_target']:g} on the golden stream: "
              f"sigma_z <= {s['0']:.3g} with ideal circuits, <= {s['0.093']:.3g} with the bias write's own 0.093 "
-             f"added in quadrature. Target: {meta['energy_target_pJ']:g} pJ per node and sample.", "",
+             f"added in quadrature. Target: {meta['energy_target_pJ']:g} pJ per node and sample."
+             + (f" To learn: the largest sigma_z the loop learned through, {meta['learning_sigma_z']['value']:.3g} "
+                f"({meta['learning_sigma_z']['from']})." if meta.get("learning_sigma_z") else ""), "",
              f"Regenerate: `{meta['command']}`", ""]
     for name, d in table["data"].items():
+        learn = meta.get("learning_sigma_z")
         lines += [f"## {d['what']} ({d['samples']} samples; {100 * d['driven_row_share']:.1f} % of rows driven)", "",
                   "| architecture | front end | cell R x | E sigma_z^2 pJ | E min pJ, ideal circuits | "
-                  "E min pJ, circuits 0.093 |", "|---|---|---|---|---|---|"]
+                  "E min pJ, circuits 0.093 |" + (f" E min pJ, to learn (sigma_z <= {learn['value']:.3g}) |" if learn
+                                                   else ""), "|---|---|---|---|---|---|" + ("---|" if learn else "")]
         for r in (r for r in table["rows"] if r["data"] == name):
             lines.append(f"| {r['architecture']} | {FRONT_END_WORDS[r['front_end']]} | {r['resistance_factor']:g} | "
                          f"{r['e_sigma2_pJ']:.4g} | "
-                         f"{r['e_min_pJ_circuit_0']:.4g} | {r['e_min_pJ_circuit_0.093']:.4g} |")
+                         f"{r['e_min_pJ_circuit_0']:.4g} | {r['e_min_pJ_circuit_0.093']:.4g} |"
+                         + (f" {r['e_min_pJ_learning']:.4g} |" if learn else ""))
         lines.append("")
     lines += ["Leaves out: " + "; ".join(meta["leaves_out"]) + ".", ""]
     return "\n".join(lines)
