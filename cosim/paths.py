@@ -79,6 +79,11 @@ def read_floor_path() -> Path | None:
     return committed_path("docs", "results", "read_floor", "read_floor.json")
 
 
+def row_switches_path() -> Path | None:
+    """The committed row-switch study (cosim.circuit_training.row_switches) in this checkout, or None."""
+    return committed_path("docs", "results", "row_switches", "row_switches.json")
+
+
 def gated_read_noise_table_path(neuron: str) -> Path | None:
     """The committed row-gated read-noise table of a neuron kind in this checkout, or None."""
     return committed_path(*READ_NOISE_TABLES, f"{neuron}_row_gating", "read_noise_table.json")

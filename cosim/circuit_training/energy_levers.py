@@ -300,16 +300,10 @@ def files(table: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    from cosim.engines import SharedEngine
-    from cosim.output.files import study_main
+    from cosim.circuit_training.studies import engine_study_main
 
-    def compute(mnist, log):
-        with SharedEngine() as engine:
-            return energy_levers(engine, mnist, log=log)
-
-    return study_main(argv, "python -m cosim.circuit_training.energy_levers", __doc__.split("\n\n")[0],
-                      "energy_levers.json, the two .csv files and .md",
-                      "MNIST directory (default $MNIST_DIR or the cache; else the golden stream)", compute, files)
+    return engine_study_main(argv, "cosim.circuit_training.energy_levers", __doc__,
+                             "energy_levers.json, the two .csv files and .md", energy_levers, files)
 
 
 if __name__ == "__main__":

@@ -232,9 +232,10 @@ def read_floor(mnist=None, log=None) -> dict:
             "data": data, "rows": rows}
 
 
-def summary_line(floor: dict | None, gated_table: dict | None) -> str:
-    """One sentence for the report: the read architectures' energy-noise products (golden stream), and what row
-    gating does to learning (the committed gated read-noise table: its cheapest read within the target)."""
+def summary_line(floor: dict | None, gated_table: dict | None, switches: dict | None = None) -> str:
+    """One sentence for the report: the read architectures' energy-noise products (golden stream), what row
+    gating does to learning (the committed gated read-noise table: its cheapest read within the target), and,
+    given the committed row-switch study, what its switches add."""
     if floor is None:
         return "no committed read-floor table (python -m cosim.circuit_training.read_floor)"
     by = {(r["architecture"], r["front_end"]): r["e_sigma2_pJ"] for r in floor["rows"]
@@ -259,9 +260,17 @@ def summary_line(floor: dict | None, gated_table: dict | None) -> str:
     if learned:
         # the cheapest read; of two at one cost, the realisable front end
         cheap = min(learned, key=lambda c: (c["v_source_V"] ** 2 * c["t_sample_s"], c["front_end"] != "virtual_ground"))
+        read_pj = g_read * cheap["v_source_V"] ** 2 * cheap["t_sample_s"] * 1e12
         words += (f"; the cheapest read among them, {cheap['front_end']} at {cheap['v_source_V']:g} V and "
-                  f"{cheap['t_sample_s'] * 1e9:g} ns, costs {g_read * cheap['v_source_V'] ** 2 * cheap['t_sample_s'] * 1e12:.3g}"
-                  f" pJ per node and sample ({100 * cheap['test_accuracy_noisy_read']:.2f} % test)")
+                  f"{cheap['t_sample_s'] * 1e9:g} ns, costs {read_pj:.3g} pJ per node and sample "
+                  f"({100 * cheap['test_accuracy_noisy_read']:.2f} % test)")
+        if switches is not None:
+            rows = switches["data"].get("train", switches["data"]["golden"])["rows"]
+            best = min(rows, key=lambda r: r["energy_per_node_sample_J"])
+            words += (f", and the switches gating needs (one per cell, measured on PTM 65 nm) add at least "
+                      f"{best['energy_per_node_sample_J'] * 1e12:.3g} pJ (R_on {100 * best['r_on_fraction']:g} % of the "
+                      f"largest cell's resistance): at least {read_pj + best['energy_per_node_sample_J'] * 1e12:.3g} "
+                      "pJ on the read side")
     return words + ". Leaves out: " + "; ".join(floor["meta"]["leaves_out"]) + "."
 
 

@@ -161,7 +161,7 @@ class TrainingReadNoise:
             left.append("the neuron pair's own noise is not modelled")
         if self.row_gating:
             left.append("row gating with ideal row switches (no on-resistance, charge injection or leakage; their "
-                        "energy not counted)")
+                        "energy, measured in docs/results/row_switches as more than the read they gate, not counted)")
         return left
 
 

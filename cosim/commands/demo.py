@@ -337,11 +337,11 @@ def _committed_read_floor() -> str:
     import json
 
     from cosim.circuit_training.read_floor import summary_line
-    from cosim.paths import gated_read_noise_table_path, read_floor_path
+    from cosim.paths import gated_read_noise_table_path, read_floor_path, row_switches_path
 
-    floor, gated = read_floor_path(), gated_read_noise_table_path("current_opfree")
-    return ("Committed, not rerun: " if floor else "") + summary_line(
-        json.loads(floor.read_text()) if floor else None, json.loads(gated.read_text()) if gated else None)
+    paths = (read_floor_path(), gated_read_noise_table_path("current_opfree"), row_switches_path())
+    floor, gated, switches = (json.loads(p.read_text()) if p else None for p in paths)
+    return ("Committed, not rerun: " if floor else "") + summary_line(floor, gated, switches)
 
 
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:

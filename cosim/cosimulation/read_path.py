@@ -187,7 +187,8 @@ class ReadPath:
             left.append("an ideal virtual-ground front end (no offset, no noise, no delay: a bound)")
         if self.row_gating:
             left.append("row gating with ideal switches (no on-resistance, charge injection or leakage; their "
-                        "gate energy and the row drivers are not counted)")
+                        "gate energy, measured in docs/results/row_switches as more than the read they gate, and the "
+                        "row drivers are not counted)")
         left.append("no read disturb of the domain walls by the read current")
         left.append("no mismatch, nominal temperature 27 C, no wire resistance")
         return left
