@@ -27,6 +27,8 @@ def test_the_measured_switch_is_what_ngspice_gives_now(shared_engine):
     assert fresh["r_on_w_row_side_ohm_um"] > 50 * fresh["r_on_w_column_side_ohm_um"]
     assert 0.5e-15 < fresh["gate_charge_C_per_um"] < 3e-15  # about 1 fF per um over the 1.2 V swing
     assert fresh["energy_per_cycle_J_per_um"] == pytest.approx(fresh["gate_charge_C_per_um"] * 1.2, rel=1e-12)
+    # a floating row: each of its 10 columns still sees (K - 1)/K of its cell through the others' virtual grounds
+    assert fresh["floating_row_share_seen"] == pytest.approx(0.9, rel=1e-6)
 
 
 def test_toggles_and_the_switch_energy_formula():

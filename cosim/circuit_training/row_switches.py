@@ -2,8 +2,9 @@
 
 Row gating takes an undriven row's cells off the column. A row line cannot be simply left floating: its cells
 would still join the column, through the other columns' virtual grounds. With K cells on the line, column n
-still sees (K - 1)/K of its cell (0.9 of it for the 10 output nodes: derived, not simulated). So each cell
-needs its own switch. The study puts it on the column side, an NMOS whose source sits at the virtual ground
+still sees (K - 1)/K of its cell: 0.9 of it for the 10 output nodes (measured below, as the conductance a
+column sees into a floating row; by Nyquist its thermal noise follows that conductance). So each cell needs
+its own switch. The study puts it on the column side, an NMOS whose source sits at the virtual ground
 (0 V). On the row side it would have to pass V_source x, and a 0.6 V gate cuts it off there (measured below).
 Its gate swings between the blocks' supplies (vss -0.6 V, vdd +0.6 V).
 
@@ -35,6 +36,7 @@ import numpy as np
 
 from circuits.device import PAPER
 from circuits.hardware import CROSSBAR_ROWS
+from cosim.training.reference import N_OUT
 
 #: Channel length of the switch (m): the card's shortest.
 SWITCH_L_M = 60e-9
@@ -87,6 +89,14 @@ def measure(engine) -> dict:
         current = -float(np.ravel(engine.run(text, [Op()])["i(vd)"])[0])
         return V_DS_ON_V / current  # ohm at W = 1 um: ohm um
 
+    # a floating row line with one cell to each output node's column, the columns at their virtual grounds
+    cells = N_OUT
+    r_cell = spice_number(1.0 / PAPER.C_parallel_S)
+    probe_V = 1e-3
+    floating = [f"vcol0 col0 0 dc {spice_number(probe_V)}"] + [f"vcol{n} col{n} 0 dc 0" for n in range(1, cells)]
+    floating += [f"rcell{n} row col{n} {r_cell}" for n in range(cells)]
+    seen = -float(np.ravel(engine.run(_deck(floating), [Op()])["i(vcol0)"])[0]) / (probe_V * PAPER.C_parallel_S)
+
     width_um = 10.0
     text = _deck([f"vg g 0 pulse({spice_number(vss)} {spice_number(vdd)} 100p 20p 20p 2n 5n)",
                   "vd d 0 dc 0", f"m1 d g 0 0 ptm65n w={width_um:g}u l={length}"])
@@ -96,6 +106,7 @@ def measure(engine) -> dict:
     return {"vss_V": vss, "vdd_V": vdd, "l_m": SWITCH_L_M, "v_ds_V": V_DS_ON_V,
             "r_on_w_column_side_ohm_um": r_on_w(0.0), "r_on_w_row_side_ohm_um": r_on_w(ROW_SIDE_PROBE_V),
             "row_side_probe_V": ROW_SIDE_PROBE_V, "gate_charge_C_per_um": charge / width_um,
+            "floating_row_cells": cells, "floating_row_share_seen": seen,
             "energy_per_cycle_J_per_um": charge / width_um * (vdd - vss)}
 
 
@@ -167,7 +178,9 @@ def table_markdown(table: dict) -> str:
              f"row side at {meas['row_side_probe_V']:g} V: cut off there); gate charge "
              f"{meas['gate_charge_C_per_um'] * 1e15:.4g} fC per um from vss {meas['vss_V']:g} V to vdd, so "
              f"{meas['energy_per_cycle_J_per_um'] * 1e15:.4g} fJ per um and on-off cycle. Per node and sample: the rows "
-             "that change state between samples x 2 switches x half a cycle.", "",
+             "that change state between samples x 2 switches x half a cycle. A floating row instead of switches: each "
+             f"column still sees {meas['floating_row_share_seen']:.3g} of its cell through the other "
+             f"{meas['floating_row_cells'] - 1} columns' virtual grounds.", "",
              f"Regenerate: `{m['command']}`", ""]
     if read["read_energy_J"] is not None:
         lines += [f"Against: the cheapest gated read that learned, {read['v_source_V']:g} V and "
