@@ -40,6 +40,20 @@ def test_the_committed_table_is_the_studys_design_points(table):
     assert all(f"cosim_i_write_nrmse_input_{k}" in r for r in table["rows"] for k in levers.COSIM_INPUTS)
 
 
+def test_the_stretch_fanout_takes_half_the_energy_and_is_co_simulated_at_half_the_sample(table):
+    """The fan-out at 0.5 ns per sample: the static power's energy halves exactly; the co-simulation there is its
+    own run (other NRMSE than at 1 ns), and the report's sentence quotes the best fan-out's."""
+    from cosim.commands.demo import _committed_energy_levers
+
+    assert levers.STRETCH_T_SAMPLE_S == 0.5 * levers.COSIM_T_SAMPLE_S
+    for r in table["fanout"]["rows"]:
+        assert r["stretch_energy_per_node_sample_J"] == pytest.approx(0.5 * r["energy_per_node_sample_J"], rel=1e-12)
+        assert r["stretch_cosim_i_write_nrmse_bias"] != r["cosim_i_write_nrmse_bias"]
+        assert r["stretch_cosim_i_write_nrmse_bias"] > 0.10  # the stretch misses the target on every fan-out
+    assert "At 0.5 ns per sample the same point takes 82 pJ, but its bias write's NRMSE is 0.110." in \
+        _committed_energy_levers()
+
+
 def test_the_committed_energies_follow_from_their_powers(table):
     copies = feedback_copies_per_node()
     for r in table["rows"]:

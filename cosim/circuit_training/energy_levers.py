@@ -51,6 +51,8 @@ FANOUTS = (4, 6, 8, 16)
 FANOUT_HOLD_S = 10e-9
 #: The co-simulation each point runs: the fast path at 0.5 ns pulses and 1 ns per sample, two inputs.
 COSIM_T_SAMPLE_S = 1e-9
+#: Issue 19's stretch: 0.5 ns per sample; the fan-out is co-simulated there too.
+STRETCH_T_SAMPLE_S = 0.5e-9
 COSIM_INPUTS = (300, 400)
 COSIM_ITERATIONS = (0, 50)
 #: Gain re-measurements per point: k_write follows the slope of circuit against analytic, so two passes agree
@@ -98,22 +100,23 @@ def measure(engine, name: str, overrides: dict, stream: dict) -> dict:
     }
 
 
-def node_energy_J(shared_W: float, per_input_W: float, inputs_per_shared_part: int) -> float:
+def node_energy_J(shared_W: float, per_input_W: float, inputs_per_shared_part: int,
+                  t_sample_s: float = COSIM_T_SAMPLE_S) -> float:
     """A node's feedback energy per sample (J): one shared part per ``inputs_per_shared_part`` of its inputs, an
-    input stage per input, for COSIM_T_SAMPLE_S."""
+    input stage per input, for ``t_sample_s`` (static power: the energy goes as the sample time)."""
     from cosim.cosimulation.training_energy import NODE_INPUTS, feedback_copies_per_node
 
     return (feedback_copies_per_node(NODE_INPUTS, inputs_per_shared_part) * shared_W
-            + NODE_INPUTS * per_input_W) * COSIM_T_SAMPLE_S
+            + NODE_INPUTS * per_input_W) * t_sample_s
 
 
-def cosimulated(engine, values: dict, stream: dict) -> dict:
+def cosimulated(engine, values: dict, stream: dict, t_sample_s: float = COSIM_T_SAMPLE_S) -> dict:
     """The co-simulation's write NRMSE (bias and each input), feedback energy and unsettled samples with these
-    feedback values, at 0.5 ns pulses and 1 ns per sample."""
+    feedback values, at 0.5 ns pulses and ``t_sample_s`` per sample (default 1 ns)."""
     from cosim.cosimulation import harness
 
     inputs = tuple(stream.get("inputs", ()))
-    config = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=COSIM_T_SAMPLE_S, inputs=inputs,
+    config = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=t_sample_s, inputs=inputs,
                                  start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1],
                                  feedback_overrides={k: v for k, v in values.items() if k != "n_inputs"})
     result = harness.run(config, engine, stream=stream)
@@ -128,7 +131,8 @@ def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:
     """One dw cell driving F input cells, for F in FANOUTS, at design point ``row`` (its tuned values, not
     re-tuned: the gains move by < 0.2 % up to 8 cells): the testbench's settling with F - 3 extra cells, the
     co-simulation with F - (its inputs) extra cells, and the node's energy with one shared part per F inputs
-    (``row``'s shared and per-input power)."""
+    (``row``'s shared and per-input power); then the same at the stretch, STRETCH_T_SAMPLE_S per sample
+    (``stretch_`` keys)."""
     from circuits.feedback_contract import TB_INPUTS
     from cosim.characterize import characterize
     from cosim.cosimulation.training_energy import NODE_INPUTS, feedback_copies_per_node
@@ -149,6 +153,10 @@ def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:
             "inputs_max_error_pct_fs": bench.metrics["inputs_max_error_pct_fs"],
             "energy_per_node_sample_J": node_energy_J(row["power_shared_W"], row["power_per_input_W"], cells),
             **cosimulated(engine, {**values, "n_dw_loads": cells - n_cosim}, stream),
+            "stretch_energy_per_node_sample_J": node_energy_J(row["power_shared_W"], row["power_per_input_W"], cells,
+                                                              STRETCH_T_SAMPLE_S),
+            **{f"stretch_{k}": v for k, v in cosimulated(engine, {**values, "n_dw_loads": cells - n_cosim}, stream,
+                                                        STRETCH_T_SAMPLE_S).items()},
         })
     return out
 
@@ -224,9 +232,14 @@ def _fanout_words(table: dict) -> str:
     if not cells:
         return "No fan-out of the study meets the block's checks."
     best = next(r for r in table["fanout"]["rows"] if r["cells_per_dw"] == cells)
-    return (f"One dw cell serves at most {cells} input cells within the block's settling check (fan-out measured): "
-            f"{best['energy_per_node_sample_J'] * 1e12:.0f} pJ, "
-            f"{best['energy_per_node_sample_J'] / table['target_J']:.0f}x the target.")
+    words = (f"One dw cell serves at most {cells} input cells within the block's settling check (fan-out measured): "
+             f"{best['energy_per_node_sample_J'] * 1e12:.0f} pJ, "
+             f"{best['energy_per_node_sample_J'] / table['target_J']:.0f}x the target.")
+    if "stretch_energy_per_node_sample_J" in best:
+        words += (f" At {STRETCH_T_SAMPLE_S * 1e9:g} ns per sample the same point takes "
+                  f"{best['stretch_energy_per_node_sample_J'] * 1e12:.0f} pJ, but its bias write's NRMSE is "
+                  f"{best['stretch_cosim_i_write_nrmse_bias']:.3f}.")
+    return words
 
 
 def max_cells_within_check(table: dict) -> int:
@@ -243,7 +256,10 @@ CSV_FIELDS = ("design", "energy_per_node_sample_J", "power_copy_4_inputs_W", "po
 FANOUT_CSV_FIELDS = ("cells_per_dw", "shared_parts_per_node", "energy_per_node_sample_J", "settling_1pct_fs_s",
                      "checks_pass", "bias_max_error_pct_fs", "inputs_max_error_pct_fs", "cosim_i_write_nrmse_bias",
                      "cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400",
-                     "cosim_feedback_energy_per_sample_J", "cosim_samples_unsettled")
+                     "cosim_feedback_energy_per_sample_J", "cosim_samples_unsettled",
+                     "stretch_energy_per_node_sample_J", "stretch_cosim_i_write_nrmse_bias",
+                     "stretch_cosim_i_write_nrmse_input_300", "stretch_cosim_i_write_nrmse_input_400",
+                     "stretch_cosim_samples_unsettled")
 
 
 def _measured_cells(r: dict) -> str:
@@ -271,6 +287,16 @@ def table_markdown(table: dict) -> str:
     for r in fan["rows"]:
         lines.append(f"| {r['cells_per_dw']} | {r['shared_parts_per_node']} | {r['energy_per_node_sample_J'] * 1e12:.0f} | "
                      f"{_measured_cells(r)} | {r['cosim_samples_unsettled']} |")
+    if "stretch_energy_per_node_sample_J" in fan["rows"][0]:
+        lines += ["", f"The same fan-out at the stretch, {STRETCH_T_SAMPLE_S * 1e9:g} ns per sample (the energy halves: "
+                  "the power is static):", "",
+                  "| input cells per dw cell | pJ per node and sample | cosim NRMSE bias / in 300 / in 400 | "
+                  "cosim samples unsettled |", "|---|---|---|---|"]
+        for r in fan["rows"]:
+            stretch = {k.removeprefix("stretch_"): v for k, v in r.items() if k.startswith("stretch_")}
+            lines.append(f"| {r['cells_per_dw']} | {stretch['energy_per_node_sample_J'] * 1e12:.0f} | "
+                         f"{stretch['cosim_i_write_nrmse_bias']:.3f} / {_inputs_nrmse(stretch)} | "
+                         f"{stretch['cosim_samples_unsettled']} |")
     lim = table["limit"]
     lines += ["", f"Not possible: {lim['design']}: its transconductor gives {lim['k_write_bias_measured_A'] * 1e6:.3f} uA "
               f"per unit there, and the block refuses it: {lim['refused']}", "",
