@@ -160,7 +160,7 @@ def test_committed_training_subset_rows_at_zero_weights_are_what_the_module_comp
 
 
 def test_the_markdown_names_what_the_table_leaves_out():
-    text = committed_path("docs", "results", "read_floor", "read_floor.md").read_text()
+    text = read_floor_path().with_suffix(".md").read_text()
     assert text == rf.table_markdown(_committed())
     assert "Leaves out:" in text and "row switches" in text and "binary read cycle" in text
 

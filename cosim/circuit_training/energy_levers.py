@@ -146,17 +146,17 @@ def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:
         bench = characterize("opfree_feedback", engine, {**values, "tb_t_hold": FANOUT_HOLD_S,
                                                           "n_dw_loads": cells - TB_INPUTS})
         shared_parts = feedback_copies_per_node(NODE_INPUTS, cells)
+        loaded = {**values, "n_dw_loads": cells - n_cosim}  # the co-simulation's 2 inputs plus the extra cells
         out.append({
             "cells_per_dw": cells, "shared_parts_per_node": shared_parts,
             "settling_1pct_fs_s": bench.metrics["settling_1pct_fs_s"], "checks_pass": bench.ok,
             "bias_max_error_pct_fs": bench.metrics["bias_max_error_pct_fs"],
             "inputs_max_error_pct_fs": bench.metrics["inputs_max_error_pct_fs"],
             "energy_per_node_sample_J": node_energy_J(row["power_shared_W"], row["power_per_input_W"], cells),
-            **cosimulated(engine, {**values, "n_dw_loads": cells - n_cosim}, stream),
+            **cosimulated(engine, loaded, stream),
             "stretch_energy_per_node_sample_J": node_energy_J(row["power_shared_W"], row["power_per_input_W"], cells,
                                                               STRETCH_T_SAMPLE_S),
-            **{f"stretch_{k}": v for k, v in cosimulated(engine, {**values, "n_dw_loads": cells - n_cosim}, stream,
-                                                        STRETCH_T_SAMPLE_S).items()},
+            **{f"stretch_{k}": v for k, v in cosimulated(engine, loaded, stream, STRETCH_T_SAMPLE_S).items()},
         })
     return out
 

@@ -112,22 +112,16 @@ def energy_noise_product_J(architecture: str, w, x, w_max: float, front_end: str
         e_n = FRONT_END_NOISE_V_PER_RTHZ[front_end]
         # per sample at the same read current I: E = I^2 R T, sigma^2 = v_n^2 / (2 T I^2 dR^2)
         return float(np.mean(r_tot) * np.mean((_kt4() * r_tot + e_n ** 2) / d_r ** 2) / 2)
-    xa = np.concatenate([np.ones(x.shape[:-1] + (1,)), x], axis=-1)
-    xa2 = xa * xa
-    p_per_v2 = hw.read_power_from_sums_W(xa2.sum(axis=-1), (xa2 * w).sum(axis=-1), 1.0) / k
+    p_per_v2 = hw.column_read_power_W(w, x, 1.0) / k  # the column at 0 V
     g_col = (hw.gated_column_conductance_S(w, x) if architecture == "current_sum_gated"
              else hw.column_conductance_S(w.sum(axis=-1))) / k
     return float(np.mean(p_per_v2) * np.mean(noise_density_A2_per_Hz(g_col, front_end, None)) / (2 * scale ** 2))
 
 
 def read_conductance_S(w, x, w_max: float) -> float:
-    """Mean over the samples of sum_m x_m^2 G_m (S), the read power per V_source^2 of current summation
-    (:meth:`~circuits.hardware.HardwareModel.read_power_from_sums_W`): E_read = V_source^2 T times it."""
-    hw = HardwareModel(float(w_max))
-    x = np.asarray(x, float)
-    w = np.broadcast_to(np.asarray(w, float), x.shape[:-1] + (x.shape[-1] + 1,))
-    xa2 = np.concatenate([np.ones(x.shape[:-1] + (1,)), x], axis=-1) ** 2
-    return float(np.mean(hw.read_power_from_sums_W(xa2.sum(axis=-1), (xa2 * w).sum(axis=-1), 1.0)))
+    """Mean over the samples of sum_m x_m^2 G_m (S), the read power per V_source^2 of current summation with the
+    column at 0 V (:meth:`~circuits.hardware.HardwareModel.column_read_power_W`): E_read = V_source^2 T times it."""
+    return float(np.mean(HardwareModel(float(w_max)).column_read_power_W(w, x, 1.0)))
 
 
 def allowed_sigma_z(z, Y, circuit_nrmse: float, target: float = NRMSE_TARGET) -> float:
@@ -146,8 +140,7 @@ def allowed_sigma_z(z, Y, circuit_nrmse: float, target: float = NRMSE_TARGET) ->
 def learning_sigma_z(table: dict) -> tuple[float, dict]:
     """The largest read noise the loop learned through: of a read-noise table's cells within its target points
     of the ideal, the one with the largest sigma_z (at zero weights); that sigma_z and the cell."""
-    target = table["meta"]["target_points"]
-    learned = [c for c in table["cells"] if c["points_below_ideal_noisy_read"] <= target]
+    learned = learned_cells(table)
     if not learned:
         raise InputError("no cell of the read-noise table learned within its target", "read_noise_table")
     cell = max(learned, key=lambda c: c["sigma_z_at_zero_weights"])
@@ -232,6 +225,23 @@ def read_floor(mnist=None, log=None) -> dict:
             "data": data, "rows": rows}
 
 
+def learned_cells(table: dict) -> list[dict]:
+    """A read-noise table's cells within its target points of the ideal, read through the noise."""
+    return [c for c in table["cells"] if c["points_below_ideal_noisy_read"] <= table["meta"]["target_points"]]
+
+
+def cheapest_learning_read(floor: dict, gated_table: dict) -> tuple[dict, float] | None:
+    """Of the gated table's cells that learned, the one with the cheapest read (of two at one cost, the realisable
+    front end), and that read's energy per node and sample (J): V_source^2 T times the floor's read conductance
+    (the training subset's with the ideal weights, else the golden stream's); None if no cell learned."""
+    learned = learned_cells(gated_table)
+    if not learned:
+        return None
+    g_read = floor["data"].get("train_trained", floor["data"]["golden"])["read_conductance_S"]
+    cheap = min(learned, key=lambda c: (c["v_source_V"] ** 2 * c["t_sample_s"], c["front_end"] != "virtual_ground"))
+    return cheap, g_read * cheap["v_source_V"] ** 2 * cheap["t_sample_s"]
+
+
 def summary_line(floor: dict | None, gated_table: dict | None, switches: dict | None = None) -> str:
     """One sentence for the report: the read architectures' energy-noise products (golden stream), what row
     gating does to learning (the committed gated read-noise table: its cheapest read within the target), and,
@@ -253,14 +263,10 @@ def summary_line(floor: dict | None, gated_table: dict | None, switches: dict | 
     if gated_table is None:
         return words + " No committed row-gated read-noise table."
     m = gated_table["meta"]
-    learned = [c for c in gated_table["cells"] if c["points_below_ideal_noisy_read"] <= m["target_points"]]
-    g_read = floor["data"].get("train_trained", floor["data"]["golden"])["read_conductance_S"]
-    words += (f" With row gating, {len(learned)} of {len(gated_table['cells'])} cells of the accuracy table learn "
-              f"within {m['target_points']:g} points of the ideal")
-    if learned:
-        # the cheapest read; of two at one cost, the realisable front end
-        cheap = min(learned, key=lambda c: (c["v_source_V"] ** 2 * c["t_sample_s"], c["front_end"] != "virtual_ground"))
-        read_pj = g_read * cheap["v_source_V"] ** 2 * cheap["t_sample_s"] * 1e12
+    words += (f" With row gating, {len(learned_cells(gated_table))} of {len(gated_table['cells'])} cells of the "
+              f"accuracy table learn within {m['target_points']:g} points of the ideal")
+    if (found := cheapest_learning_read(floor, gated_table)) is not None:
+        cheap, read_pj = found[0], found[1] * 1e12
         words += (f"; the cheapest read among them, {cheap['front_end']} at {cheap['v_source_V']:g} V and "
                   f"{cheap['t_sample_s'] * 1e9:g} ns, costs {read_pj:.3g} pJ per node and sample "
                   f"({100 * cheap['test_accuracy_noisy_read']:.2f} % test)")
@@ -331,11 +337,11 @@ def files(table: dict) -> dict:
 
 
 def main(argv=None) -> int:
+    from cosim.circuit_training.studies import MNIST_HELP
     from cosim.output.files import study_main
 
     return study_main(argv, "python -m cosim.circuit_training.read_floor", __doc__.split("\n\n")[0],
-                      "read_floor.json, .csv and .md",
-                      "MNIST directory (default $MNIST_DIR or the cache; else the golden stream only)", read_floor, files)
+                      "read_floor.json, .csv and .md", MNIST_HELP, read_floor, files)
 
 
 if __name__ == "__main__":

@@ -46,9 +46,6 @@ V_DS_ON_V = 10e-3
 R_ON_FRACTIONS = (0.1, 0.03, 0.01)
 #: The row voltage at which the row side of the cell is probed, to show why the switch sits on the column side (V).
 ROW_SIDE_PROBE_V = 0.3
-#: The gated read that learned at the least energy (docs/results/read_noise_table/current_opfree_row_gating):
-#: 0.1 V, 0.5 ns. Its read energy per node and sample comes from the read floor's read conductance.
-CHEAPEST_GATED_READ = (0.1, 0.5e-9)
 
 LEAVES_OUT = (
     "the switch's R_on in series with its cell (the weights lose up to R_on C_max of their conductance, "
@@ -134,7 +131,8 @@ def row_switches(engine, mnist=None, log=None) -> dict:
     """The study (golden stream; with MNIST also the training subset), as a dict for JSON."""
     import json
 
-    from cosim.paths import golden_path, read_floor_path
+    from cosim.circuit_training.read_floor import cheapest_learning_read
+    from cosim.paths import gated_read_noise_table_path, golden_path, read_floor_path
     from cosim.training.mnist import locate_if_any
 
     log = log or (lambda msg: None)
@@ -148,12 +146,11 @@ def row_switches(engine, mnist=None, log=None) -> dict:
         from cosim.training.mnist import load_dataset
 
         sets["train"] = load_dataset(mnist).x_train
-    floor = read_floor_path()
-    g_read = None
-    if floor is not None:
-        data = json.loads(floor.read_text())["data"]
-        g_read = data.get("train_trained", data["golden"])["read_conductance_S"]
-    v, t = CHEAPEST_GATED_READ
+    # what the switches are set against: the cheapest read among the gated table's cells that learned
+    floor, gated = read_floor_path(), gated_read_noise_table_path("current_opfree")
+    cheapest = (cheapest_learning_read(json.loads(floor.read_text()), json.loads(gated.read_text()))
+                if floor and gated else None)
+    cell, read_J = cheapest if cheapest else ({"v_source_V": None, "t_sample_s": None}, None)
     data = {}
     for name, x in sets.items():
         toggles = toggles_per_sample(x)
@@ -163,8 +160,8 @@ def row_switches(engine, mnist=None, log=None) -> dict:
     return {"meta": {"command": "python -m cosim.circuit_training.row_switches --out docs/results/row_switches "
                                 "--mnist ../shared/data/mnist",
                      "rows_per_column": CROSSBAR_ROWS, "c_max_S": PAPER.C_max_S,
-                     "cheapest_gated_read": {"v_source_V": v, "t_sample_s": t,
-                                             "read_energy_J": None if g_read is None else g_read * v * v * t},
+                     "cheapest_gated_read": {"v_source_V": cell["v_source_V"], "t_sample_s": cell["t_sample_s"],
+                                             "read_energy_J": read_J},
                      "leaves_out": list(LEAVES_OUT)},
             "measured": measured, "data": data}
 

@@ -663,10 +663,10 @@ def run_seeds(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SEED
     return runs, spread
 
 
-#: The read-path ladder of the honest Fig. 7: what each step adds to the paper's ideal source.
-LADDER = (("ideal", {}), ("norton", {"model": "norton"}),
-          ("norton + parasitics", {"model": "norton", "parasitics": True}),
-          ("norton + parasitics + noise", {"model": "norton", "parasitics": True, "noise": True}))
+#: The read-path ladder of the honest Fig. 7: what each step adds to the paper's ideal source (each step is
+#: labelled by its read path: ideal, norton, norton + parasitics, norton + parasitics + noise).
+LADDER = ({}, {"model": "norton"}, {"model": "norton", "parasitics": True},
+          {"model": "norton", "parasitics": True, "noise": True})
 
 
 def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SEEDS, progress=None,
@@ -679,13 +679,13 @@ def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SE
 
     rows = []
     base = config.read
-    for label, changes in LADDER:
+    for changes in LADDER:
         if changes:
             read = ReadPath(v_source_V=base.v_source_V, front_end=base.front_end, c_cell_F=base.c_cell_F,
                             noise_seed=base.noise_seed, row_gating=base.row_gating, **changes)
         else:  # the paper's assumption itself: the ideal source at its 1 mV
             read = ReadPath()
-        label = read.label() if read.row_gating else label  # the step says that its rows are gated
+        label = read.label()  # e.g. "norton + row gating + parasitics"
         if progress:
             progress(f"read path: {label}")
         step_engine = engine_for(label) if engine_for else engine

@@ -302,10 +302,12 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
         # without gating G_col moves by < 0.1 % over a window: its mean stands for all samples; with gating it
         # moves up to several times, and each sample's noise takes its own
         r_load = r_load_ohm if front_end == "recalibrated" else None
-        densities = noise_density_A2_per_Hz(g_col, front_end, r_load)
-        density = float(np.mean(densities)) if read.row_gating else noise_density_A2_per_Hz(float(g_col.mean()),
-                                                                                              front_end, r_load)
-        wave = noise_waveform(len(i_read), t_sample_s, densities if read.row_gating else density, read.noise_seed)
+        if read.row_gating:
+            per_sample = noise_density_A2_per_Hz(g_col, front_end, r_load)
+            density = float(np.mean(per_sample))
+        else:
+            per_sample = density = noise_density_A2_per_Hz(float(g_col.mean()), front_end, r_load)
+        wave = noise_waveform(len(i_read), t_sample_s, per_sample, read.noise_seed)
         if data_dir is None:
             raise ValueError("noise needs a data_dir for its filesource")
         lines.append(wave.filesource_card("inoise", "0", "col", "i", Path(data_dir) / "inoise.txt"))
