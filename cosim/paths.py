@@ -84,6 +84,11 @@ def row_switches_path() -> Path | None:
     return committed_path("docs", "results", "row_switches", "row_switches.json")
 
 
+def front_end_floor_path() -> Path | None:
+    """The committed front-end floor (cosim.circuit_training.front_end_floor) in this checkout, or None."""
+    return committed_path("docs", "results", "front_end_floor", "front_end_floor.json")
+
+
 def gated_read_noise_table_path(neuron: str) -> Path | None:
     """The committed row-gated read-noise table of a neuron kind in this checkout, or None."""
     return committed_path(*READ_NOISE_TABLES, f"{neuron}_row_gating", "read_noise_table.json")

@@ -175,7 +175,9 @@ def test_the_report_quotes_the_floor_and_the_gated_tables_cheapest_learning_read
     assert "7.07 pJ for current summation" in line and "1.29 pJ with row gating" in line
     assert "67.4 pJ for resistance summation" in line and "33,003" in line
     assert "30 of 30 cells" in line and "virtual_ground at 0.1 V and 0.5 ns, costs 4 pJ" in line
-    assert "add at least 5.28 pJ (R_on 10 % of the largest cell's resistance): at least 9.29 pJ on the read side" in line
+    # the front end's own supply counts on the read side: vg_front_end's 2.76 mW for 0.5 ns
+    assert "costs 4 pJ per node and sample in the cells and 1.38 pJ in vg_front_end's supplies (2.76 mW" in line
+    assert "add at least 5.28 pJ (R_on 10 % of the largest cell's resistance): at least 10.7 pJ on the read side" in line
     assert "Leaves out:" in line and "row switches" in line
     table = _committed()
     gated = json.loads(gated_read_noise_table_path("current_opfree").read_text())

@@ -39,6 +39,7 @@ def test_defaults_meet_the_checks_and_the_calibrated_model(default_characterizat
     assert m["g_in_S"] == pytest.approx(fe.G_IN_S, rel=1e-3)
     assert m["mirror_gain"] == pytest.approx(fe.MIRROR_GAIN, rel=1e-3)
     assert m["output_resistance_ohm"] == pytest.approx(fe.R_OUT_OHM, rel=2e-3)
+    assert m["power_W"] == pytest.approx(fe.SUPPLY_POWER_W, rel=1e-3)
     assert m["v_trim_solved_V"] == pytest.approx(m["v_trim_used_V"], abs=2e-10)  # 1.4 nA x G_col ...
     assert m["i_out_trim_solved_A"] == pytest.approx(m["i_out_trim_used_A"], abs=1e-11)  # ... 1e-4 z
     # the design goal: the neuron's r_in receives the paper's current per unit z from a 0.3 V read

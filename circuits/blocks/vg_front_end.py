@@ -62,6 +62,9 @@ G_IN_S = 16.124
 #: Output current per unit of common-gate current change, per unit mirror_ratio (PMOS mirror with
 #: unequal drain voltages, then the 1:1 NMOS mirror).
 MIRROR_GAIN = 1.0617
+#: Supply power of the defaults (W, metric power_W: the common-gate path, the booster and the references, +-0.6 V),
+#: for analyses that count the front end without simulating it (cosim.circuit_training.front_end_floor).
+SUPPLY_POWER_W = 2.7586e-3
 #: Offset trims solved at the defaults (metrics v_trim_solved_V, i_out_trim_solved_A).
 V_TRIM_DEFAULT_V = -184.8030156e-6
 I_OUT_TRIM_DEFAULT_A = -363.844834e-9

@@ -53,6 +53,7 @@ import sys
 
 import numpy as np
 
+from circuits.blocks.vg_front_end import SUPPLY_POWER_W
 from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
 from circuits.hardware import HardwareModel
@@ -267,16 +268,20 @@ def summary_line(floor: dict | None, gated_table: dict | None, switches: dict | 
               f"accuracy table learn within {m['target_points']:g} points of the ideal")
     if (found := cheapest_learning_read(floor, gated_table)) is not None:
         cheap, read_pj = found[0], found[1] * 1e12
+        # the front end's own supply for the sample (vg_front_end's; the ideal virtual ground draws none)
+        front_pj = (SUPPLY_POWER_W * cheap["t_sample_s"] * 1e12 if cheap["front_end"] == "virtual_ground" else 0.0)
         words += (f"; the cheapest read among them, {cheap['front_end']} at {cheap['v_source_V']:g} V and "
-                  f"{cheap['t_sample_s'] * 1e9:g} ns, costs {read_pj:.3g} pJ per node and sample "
-                  f"({100 * cheap['test_accuracy_noisy_read']:.2f} % test)")
+                  f"{cheap['t_sample_s'] * 1e9:g} ns, costs {read_pj:.3g} pJ per node and sample in the cells"
+                  + (f" and {front_pj:.3g} pJ in vg_front_end's supplies ({SUPPLY_POWER_W * 1e3:.3g} mW at its defaults)"
+                     if front_pj else "")
+                  + f" ({100 * cheap['test_accuracy_noisy_read']:.2f} % test)")
         if switches is not None:
             rows = switches["data"].get("train", switches["data"]["golden"])["rows"]
             best = min(rows, key=lambda r: r["energy_per_node_sample_J"])
             words += (f", and the switches gating needs (one per cell, measured on PTM 65 nm) add at least "
                       f"{best['energy_per_node_sample_J'] * 1e12:.3g} pJ (R_on {100 * best['r_on_fraction']:g} % of the "
-                      f"largest cell's resistance): at least {read_pj + best['energy_per_node_sample_J'] * 1e12:.3g} "
-                      "pJ on the read side")
+                      f"largest cell's resistance): at least "
+                      f"{read_pj + front_pj + best['energy_per_node_sample_J'] * 1e12:.3g} pJ on the read side")
     return words + ". Leaves out: " + "; ".join(floor["meta"]["leaves_out"]) + "."
 
 

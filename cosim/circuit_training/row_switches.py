@@ -57,7 +57,7 @@ LEAVES_OUT = (
 )
 
 
-def _supplies() -> tuple[float, float]:
+def block_supplies_V() -> tuple[float, float]:
     """(vss, vdd) of the blocks (the current neuron's defaults, V)."""
     from circuits.registry import get_block
 
@@ -77,7 +77,7 @@ def measure(engine) -> dict:
     from circuits.netlist import Op, Tran
     from circuits.params import spice_number
 
-    vss, vdd = _supplies()
+    vss, vdd = block_supplies_V()
     length = spice_number(SWITCH_L_M)
 
     def r_on_w(source_V: float) -> float:

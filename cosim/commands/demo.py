@@ -344,6 +344,17 @@ def _committed_read_floor() -> str:
     return ("Committed, not rerun: " if floor else "") + summary_line(floor, gated, switches)
 
 
+def _committed_front_end_floor() -> str:
+    """The committed front-end floor (the least read-side energy at NRMSE <= 0.10), in one sentence (read, not rerun)."""
+    import json
+
+    from cosim.circuit_training.front_end_floor import summary_line
+    from cosim.paths import front_end_floor_path
+
+    path = front_end_floor_path()
+    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+
+
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     """The paper's path and the op-amp-free one, side by side at nanosecond samples, simulated here."""
     from circuits.mosfet_lines import count_mosfets
@@ -384,7 +395,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "once each instance is calibrated: the yield column, whose calibration has ideal sensing, ideal or "
         "12-bit trim sources and no drift after it), the node's other "
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
-        _committed_read_floor()],
+        _committed_read_floor(), _committed_front_end_floor()],
         tables=[(header, rows)]), measured
 
 
