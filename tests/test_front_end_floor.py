@@ -14,6 +14,7 @@ from circuits.blocks.vg_front_end import SUPPLY_POWER_W
 from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
 from cosim.circuit_training import front_end_floor as ff
+from cosim.circuit_training.read_floor import allowed_sigma_z
 from cosim.paths import front_end_floor_path, read_floor_path
 
 KT4 = 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
@@ -79,29 +80,63 @@ def test_the_committed_table_is_the_committed_read_floor_and_the_measurement_com
     for name, text in ff.files(table).items():
         assert (where / name).read_text() == text, name
     floor = json.loads(read_floor_path().read_text())
-    assert ff.bound_rows(floor, table["measured"], SUPPLY_POWER_W) == table["rows"]
+    realistic = {t: table["meta"]["cosim"]["realistic_sigma_z"][f"{t:g}"] for t in ff.T_SAMPLES_S}
+    assert ff.bound_rows(floor, table["measured"], SUPPLY_POWER_W, ff.targets_sigma_z(floor, realistic)) == table["rows"]
+    # the realistic target's sigma_z: the read noise left to 0.10 on top of the circuits with parasitics
+    stream = ff.golden_stream()
+    z, Y = np.asarray(stream["z"], float), np.asarray(stream["Y"], float)
+    for t in ff.T_SAMPLES_S:
+        circuits = table["meta"]["cosim"]["circuits_nrmse_with_parasitics"][f"{t:g}"]
+        if circuits < 0.10:
+            assert realistic[t] == pytest.approx(allowed_sigma_z(z, Y, circuits), rel=1e-9)
+        else:
+            assert realistic[t] is None
     assert table["meta"]["e_1_V_per_rtHz"] == floor["meta"]["front_end_e_n_V_per_rtHz"]["virtual_ground"]
     assert "Leaves out:" in (where / "front_end_floor.md").read_text()
 
 
-def test_the_conclusion_no_realistic_read_meets_nrmse_0_10_within_5_pj():
-    """With the bias write's own 0.093, a read within NRMSE 0.10 costs more than 5 pJ per node and sample on every
-    architecture, cell factor and sample time, even with a one-transistor front end; vg_front_end as it is sits
-    above the bound everywhere (the bound is a bound)."""
+def test_the_circuits_alone_and_the_check_of_the_optimum_are_what_the_cosimulation_gives_now(shared_engine):
+    table = _committed()
+    stream = ff.golden_stream()
+    for t in ff.T_SAMPLES_S:
+        assert ff.circuits_nrmse(shared_engine, stream, t) == pytest.approx(
+            table["meta"]["cosim"]["circuits_nrmse_with_parasitics"][f"{t:g}"], rel=1e-6)
+    committed = ff.check_for(table, ff.REALISTIC, 1e-9)
+    row = ff.headline(table, 1e-9)
+    fresh = ff.check_row(shared_engine, stream, row, parasitics=True, seeds=1)
+    assert fresh["i_write_nrmse_per_seed"][0] == pytest.approx(committed["i_write_nrmse_per_seed"][0], rel=1e-6)
+    assert fresh["read_energy_J"] == pytest.approx(committed["read_energy_J"], rel=1e-6)
+    with pytest.raises(InputError, match="row"):
+        ff.check_row(shared_engine, stream, ff.headline(table, 1e-9, 100.0), parasitics=True, seeds=1)
+
+
+def test_the_conclusion_the_realistic_read_meets_nrmse_0_10_only_far_above_5_pj():
+    """At 1 ns the bound's optimum, co-simulated with parasitics and noise, gives the target NRMSE (within its seed
+    spread) and reads the energy the bound says; it costs over 100 pJ on the read side. At 0.5 ns the circuits with
+    parasitics leave no noise budget. No target within 0.10 is reached for 5 pJ on any architecture, cell factor or
+    sample time, and vg_front_end as it is sits above the bound everywhere (the bound is a bound)."""
     table = _committed()
     for r in table["rows"]:
         assert r["e_vg_front_end_J"] >= r["e_min_J"]
-        if r["target"] == "circuits 0.093":
+        if r["target"] in ("circuits 0.093", ff.REALISTIC):
             assert r["e_min_J"] > 5e-12, r
-    best_1ns, best_05ns = ff.headline(table, 1e-9), ff.headline(table, 0.5e-9)
-    assert best_1ns["architecture"] == best_05ns["architecture"] == "current_sum_gated"
-    assert 80e-12 < best_1ns["e_min_J"] < 110e-12 and best_1ns["v_source_in_range"]
-    assert 60e-12 < best_05ns["e_min_J"] < 90e-12
+    best = ff.headline(table, 1e-9)
+    assert best["architecture"] == "current_sum_gated" and best["v_source_in_range"]
+    assert 100e-12 < best["e_min_J"] < 200e-12
+    assert ff.headline(table, 0.5e-9) is None
+    assert table["meta"]["cosim"]["circuits_nrmse_with_parasitics"]["5e-10"] > 0.10
+    for c in table["checks"]:
+        assert c["read_energy_J"] == pytest.approx(c["bound_read_energy_J"], rel=1e-3)
+        # the target, within two standard errors of the mean over the seeds
+        assert abs(c["i_write_nrmse_mean"] - 0.10) < 2 * c["i_write_nrmse_std"] / math.sqrt(c["seeds"]) + 0.006
+    realistic = ff.check_for(table, ff.REALISTIC, 1e-9)
+    assert realistic["parasitics"] and realistic["i_write_nrmse_mean"] <= 0.10 + realistic["i_write_nrmse_std"]
+    # the front end the target asks is far quieter than vg_front_end's 3.31 nV/rtHz
+    assert table["meta"]["e_1_V_per_rtHz"] / best["e_n_V_per_rtHz"] > 15
     # more resistive cells lower the front end's part, but the read then needs volts
     k100 = ff.headline(table, 1e-9, 100.0)
-    assert k100["e_min_J"] < best_1ns["e_min_J"] and not k100["v_source_in_range"]
-    with pytest.raises(InputError, match="front_end_floor"):
-        ff.headline(table, 2e-9)
+    assert k100["e_min_J"] < best["e_min_J"] and not k100["v_source_in_range"]
+    assert ff.headline(table, 2e-9) is None
 
 
 def test_vg_front_end_is_far_from_the_one_transistor_line():
@@ -119,8 +154,10 @@ def test_the_report_quotes_the_bound_and_a_bad_command_line_is_refused(tmp_path,
     from cosim.commands.demo import _committed_front_end_floor
 
     line = _committed_front_end_floor()
-    assert line.startswith("Committed, not rerun: A realistic read path within i_write NRMSE <= 0.1")
-    assert "pJ at 1 ns (current_sum_gated" in line and "Leaves out: row gating's switches" in line
+    assert line.startswith("Committed, not rerun: With the realistic read path (norton column, row gating, parasitics")
+    assert "on the read side at 1 ns (current_sum_gated" in line and "co-simulated at that optimum it gives" in line
+    assert "at 0.5 ns nothing: the circuits with parasitics alone give" in line
+    assert "Leaves out: row gating's switches" in line
     assert ff.summary_line(None).startswith("no committed front-end floor")
     blocker = tmp_path / "file"
     blocker.write_text("x")

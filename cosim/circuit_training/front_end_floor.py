@@ -46,6 +46,7 @@ from circuits.blocks.vg_front_end import SUPPLY_POWER_W
 from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
 from circuits.validate import check_real
+from cosim.circuit_training.read_floor import allowed_sigma_z
 from cosim.cosimulation.read_path import V_SOURCE_RANGE_V
 
 #: Channel lengths the transistor is measured at (m).
@@ -60,6 +61,13 @@ NOISE_FIT_PER_F_T = (0.05, 0.5)
 F_T_PER_RATE = 14.7
 #: Sample times the bound is given at (s): issue 19's 1 ns and its stretch, 0.5 ns.
 T_SAMPLES_S = (1e-9, 0.5e-9)
+#: The learning path the realistic target is measured and the bound checked on: the op-amp-free path, issue 19's
+#: 0.5 ns write pulses, on the golden stream with row gating (the cheapest read architecture).
+COSIM_NEURON, COSIM_PULSE = "current_opfree", "0.5ns"
+#: Noise seeds of each check of the bound in the co-simulation.
+CHECK_SEEDS = 10
+#: The target of the realistic read path: the circuits' own write NRMSE with parasitics, measured here per T.
+REALISTIC = "circuits with parasitics"
 #: Cell resistance factors of the read floor the markdown lists (the JSON and CSV hold all).
 MARKDOWN_RESISTANCE_FACTORS = (1.0, 100.0)
 
@@ -160,13 +168,21 @@ def least_energy(a0_J: float, b1_J: float, e_1: float, sigma_z: float, t_sample_
             "e_n_V_per_rtHz": math.sqrt(u), "gm_S": gm, "i_d_A": i_d, "width_um": i_d / point["i_d_A_per_um"]}
 
 
-def bound_rows(floor: dict, measured: dict, vg_power_W: float) -> list[dict]:
-    """Per read-floor data set x architecture x cell resistance factor x target sigma_z x sample time: the bound,
-    and vg_front_end as it is (its e_n, its supply power for the whole sample) beside it."""
-    e_1 = floor["meta"]["front_end_e_n_V_per_rtHz"]["virtual_ground"]
-    targets = {f"circuits {c}": s for c, s in floor["meta"]["allowed_sigma_z"].items()}
+def targets_sigma_z(floor: dict, realistic: dict) -> dict:
+    """{sample time (s): {target name: sigma_z}}: the read floor's allowed sigma_z (ideal circuits, the bias write's
+    0.093), the largest sigma_z the loop learned through, and the realistic target (``realistic``: {T: its allowed
+    sigma_z, None where the circuits with parasitics leave no noise budget})."""
+    base = {f"circuits {c}": s for c, s in floor["meta"]["allowed_sigma_z"].items()}
     if floor["meta"].get("learning_sigma_z"):
-        targets["to learn"] = floor["meta"]["learning_sigma_z"]["value"]
+        base["to learn"] = floor["meta"]["learning_sigma_z"]["value"]
+    return {t: {**base, **({REALISTIC: realistic[t]} if realistic.get(t) is not None else {})} for t in T_SAMPLES_S}
+
+
+def bound_rows(floor: dict, measured: dict, vg_power_W: float, targets: dict) -> list[dict]:
+    """Per read-floor data set x architecture x cell resistance factor x sample time x target sigma_z (``targets``,
+    from :func:`targets_sigma_z`): the bound, and vg_front_end as it is (its e_n, its supply power for the whole
+    sample) beside it."""
+    e_1 = floor["meta"]["front_end_e_n_V_per_rtHz"]["virtual_ground"]
     v_span = measured["vdd_V"] - measured["vss_V"]
     by = {}
     for r in floor["rows"]:
@@ -175,8 +191,8 @@ def bound_rows(floor: dict, measured: dict, vg_power_W: float) -> list[dict]:
     for (data, arch, k), fe in by.items():
         a0, a1 = fe["ideal_virtual_ground"] * 1e-12, fe["virtual_ground"] * 1e-12
         g_read = floor["data"][data]["read_conductance_S"] / k
-        for target, sigma in targets.items():
-            for t in T_SAMPLES_S:
+        for t in T_SAMPLES_S:
+            for target, sigma in targets[t].items():
                 point = best_point(measured["points"], t)
                 bound = least_energy(a0, a1 - a0, e_1, sigma, t, point, v_span)
                 # the read voltage that read energy asks of current summation (resistance summation reads with a current)
@@ -187,6 +203,49 @@ def bound_rows(floor: dict, measured: dict, vg_power_W: float) -> list[dict]:
                              "bias_point": {"l_m": point["l_m"], "v_gs_V": point["v_gs_V"]},
                              "e_vg_front_end_J": a1 / sigma ** 2 + vg_power_W * t})
     return rows
+
+
+def _cosim_config(t_sample_s: float, read):
+    from cosim.cosimulation.harness import CosimConfig
+
+    return CosimConfig(neuron=COSIM_NEURON, pulse=COSIM_PULSE, t_sample=t_sample_s, read=read)
+
+
+def golden_stream() -> dict:
+    """The committed golden stream (never MNIST: the read floor's golden rows are on it)."""
+    from cosim.cosimulation.harness import CosimConfig
+    from cosim.training.streams import golden_stream_for
+
+    c = CosimConfig(neuron=COSIM_NEURON)
+    return golden_stream_for(c.node, c.epoch, c.start, c.stop)[0]
+
+
+def circuits_nrmse(engine, stream: dict, t_sample_s: float) -> float:
+    """The path's own i_write NRMSE with parasitics and no noise at ``t_sample_s``: norton column with row gating,
+    the noiseless ideal virtual ground (V_source does not matter then: it scales the current it undoes)."""
+    from cosim.cosimulation.harness import run
+    from cosim.cosimulation.read_path import ReadPath
+
+    read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", row_gating=True, parasitics=True)
+    return float(run(_cosim_config(t_sample_s, read), engine, stream=stream).metrics["i_write"]["nrmse"])
+
+
+def check_row(engine, stream: dict, row: dict, parasitics: bool, seeds: int = CHECK_SEEDS) -> dict:
+    """Co-simulate a gated golden row's optimum: the ideal virtual ground given the bound's e_n, read at its
+    V_source, with noise (and ``parasitics``) over ``seeds`` seeds: i_write NRMSE per seed and the read energy."""
+    from cosim.cosimulation.harness import run_seeds
+    from cosim.cosimulation.read_path import ReadPath
+
+    if row["architecture"] != "current_sum_gated" or row["data"] != "golden" or row["resistance_factor"] != 1.0:
+        raise InputError("the co-simulation checks gated golden rows with the cells as they are", "row")
+    read = ReadPath("norton", v_source_V=row["v_source_V"], front_end="ideal_virtual_ground", row_gating=True,
+                    parasitics=parasitics, noise=True, front_end_e_n_V_per_rtHz=row["e_n_V_per_rtHz"])
+    runs, spread = run_seeds(_cosim_config(row["t_sample_s"], read), engine, stream, seeds)
+    return {"target": row["target"], "t_sample_s": row["t_sample_s"], "parasitics": parasitics, "seeds": seeds,
+            "v_source_V": row["v_source_V"], "e_n_V_per_rtHz": row["e_n_V_per_rtHz"],
+            "i_write_nrmse_per_seed": [float(r.metrics["i_write"]["nrmse"]) for r in runs],
+            "i_write_nrmse_mean": spread["i_write.nrmse"]["mean"], "i_write_nrmse_std": spread["i_write.nrmse"]["std"],
+            "read_energy_J": float(runs[0].energy["per_sample_mean_J"]["read"]), "bound_read_energy_J": row["e_read_J"]}
 
 
 def front_end_floor(engine, mnist=None, log=None) -> dict:
@@ -201,50 +260,86 @@ def front_end_floor(engine, mnist=None, log=None) -> dict:
         raise InputError("needs the committed read floor (python -m cosim.circuit_training.read_floor)", "read_floor")
     floor = json.loads(path.read_text())
     measured = measure(engine)
+    stream = golden_stream()
+    z, Y = np.asarray(stream["z"], float), np.asarray(stream["Y"], float)
+    circuits = {t: circuits_nrmse(engine, stream, t) for t in T_SAMPLES_S}
+    realistic = {t: (allowed_sigma_z(z, Y, c) if c < floor["meta"]["nrmse_target"] else None) for t, c in circuits.items()}
+    for t, c in circuits.items():
+        log(f"T {t * 1e9:g} ns: the circuits with parasitics give i_write NRMSE {c:.4f}"
+            + (f": sigma_z <= {realistic[t]:.4g}" if realistic[t] else ": no noise budget left"))
     for t in T_SAMPLES_S:
         p = best_point(measured["points"], t)
         log(f"T {t * 1e9:g} ns: bias point L {p['l_m'] * 1e9:g} nm, V_gs {p['v_gs_V']:g} V: gm/I_D "
             f"{p['gm_per_id_per_V']:.3g} /V, gamma {p['gamma']:.3g}, f_T {p['f_t_Hz'] / 1e9:.3g} GHz")
     vg_power = SUPPLY_POWER_W
+    rows = bound_rows(floor, measured, vg_power, targets_sigma_z(floor, realistic))
+    checks = []
+    for target, parasitics in (("circuits 0.093", False), (REALISTIC, True)):
+        for t in T_SAMPLES_S:
+            row = next((r for r in rows if r["data"] == "golden" and r["architecture"] == "current_sum_gated"
+                        and r["resistance_factor"] == 1.0 and r["target"] == target and r["t_sample_s"] == t), None)
+            if row is not None:
+                log(f"co-simulating the bound's optimum: {target}, {t * 1e9:g} ns, {CHECK_SEEDS} seeds")
+                checks.append(check_row(engine, stream, row, parasitics))
     return {"meta": {"command": "python -m cosim.circuit_training.front_end_floor --out docs/results/front_end_floor",
                      "read_floor": "docs/results/read_floor/read_floor.json",
                      "e_1_V_per_rtHz": floor["meta"]["front_end_e_n_V_per_rtHz"]["virtual_ground"],
                      "nrmse_target": floor["meta"]["nrmse_target"], "energy_target_pJ": floor["meta"]["energy_target_pJ"],
                      "f_t_per_rate": F_T_PER_RATE, "vg_front_end_power_W": vg_power,
+                     "cosim": {"neuron": COSIM_NEURON, "pulse": COSIM_PULSE, "stream": "golden",
+                               "circuits_nrmse_with_parasitics": {f"{t:g}": c for t, c in circuits.items()},
+                               "realistic_sigma_z": {f"{t:g}": s for t, s in realistic.items()}},
                      "bias_point": {f"{t:g}": _point_words(best_point(measured["points"], t)) for t in T_SAMPLES_S},
                      "bias_point_without_f_t": _point_words(min(measured["points"], key=_noise_per_efficiency)),
                      "leaves_out": list(LEAVES_OUT) + [f"read floor: {x}" for x in floor["meta"]["leaves_out"]]},
-            "measured": measured, "rows": bound_rows(floor, measured, vg_power)}
+            "measured": measured, "rows": rows, "checks": checks}
 
 
-def headline(table: dict, t_sample_s: float, resistance_factor: float = 1.0,
-             target: str = "circuits 0.093") -> dict:
-    """The least bound over the architectures (golden stream) at one sample time, cell factor and target."""
+def headline(table: dict, t_sample_s: float, resistance_factor: float = 1.0, target: str = REALISTIC) -> dict | None:
+    """The least bound over the architectures (golden stream) at one sample time, cell factor and target; None
+    where that target has no row (the realistic target at a T where the circuits leave no noise budget)."""
     rows = [r for r in table["rows"] if r["data"] == "golden" and r["t_sample_s"] == t_sample_s
             and r["resistance_factor"] == resistance_factor and r["target"] == target]
-    if not rows:
-        raise InputError(f"no row at T = {t_sample_s:g} s, cell factor {resistance_factor:g}, target {target!r}",
-                         "front_end_floor")
-    return min(rows, key=lambda r: r["e_min_J"])
+    return min(rows, key=lambda r: r["e_min_J"]) if rows else None
+
+
+def check_for(table: dict, target: str, t_sample_s: float) -> dict | None:
+    """The co-simulation check of the bound's optimum at a target and T, if it was run."""
+    return next((c for c in table["checks"] if c["target"] == target and c["t_sample_s"] == t_sample_s), None)
 
 
 def summary_line(table: dict | None) -> str:
-    """One sentence for the report: the least read-side energy a realistic read allows at NRMSE <= 0.10."""
+    """One sentence for the report: the least read-side energy a realistic read allows at NRMSE <= 0.10, and what
+    the co-simulation gives at that optimum."""
     if table is None:
         return "no committed front-end floor (python -m cosim.circuit_training.front_end_floor)"
-    m = table["meta"]
+    m, cos = table["meta"], table["meta"]["cosim"]
+    words = (f"With the realistic read path (norton column, row gating, parasitics, noise) and the front end bounded by "
+             f"one PTM 65 nm transistor's channel noise and bias current (docs/results/front_end_floor), i_write NRMSE "
+             f"<= {m['nrmse_target']:g} on the golden stream costs at least")
     parts = []
     for t in T_SAMPLES_S:
-        best, ideal = headline(table, t), headline(table, t, target="circuits 0")
-        parts.append(f"{best['e_min_J'] * 1e12:.3g} pJ at {t * 1e9:g} ns ({best['architecture']}; "
-                     f"{ideal['e_min_J'] * 1e12:.3g} pJ with ideal circuits)")
+        circuits = cos["circuits_nrmse_with_parasitics"][f"{t:g}"]
+        best = headline(table, t)
+        if best is None:
+            parts.append(f"at {t * 1e9:g} ns nothing: the circuits with parasitics alone give {circuits:.3g}")
+            continue
+        text = (f" {best['e_min_J'] * 1e12:.3g} pJ per node and sample on the read side at {t * 1e9:g} ns "
+                f"({best['architecture']}: {best['e_read_J'] * 1e12:.3g} pJ in the cells at {best['v_source_V']:.3g} V, "
+                f"{best['e_front_end_J'] * 1e12:.3g} pJ for a front end of {best['e_n_V_per_rtHz'] * 1e9:.3g} nV/rtHz; "
+                f"the circuits alone give {circuits:.3g})")
+        check = check_for(table, REALISTIC, t)
+        if check is not None:
+            text += (f", and co-simulated at that optimum it gives {check['i_write_nrmse_mean']:.4f} +- "
+                     f"{check['i_write_nrmse_std']:.4f} ({check['seeds']} seeds)")
+        parts.append(text)
+    ideal = headline(table, T_SAMPLES_S[0], target="circuits 0")
     k100 = headline(table, T_SAMPLES_S[0], 100.0)
-    return (f"A realistic read path within i_write NRMSE <= {m['nrmse_target']:g} (the bias write's own 0.093 added in "
-            f"quadrature) costs at least " + ", ".join(parts) + " per node and sample on the read side, with the front "
-            "end bounded by one PTM 65 nm transistor's channel noise and bias current (docs/results/front_end_floor); "
-            f"cells 100x more resistive: {k100['e_min_J'] * 1e12:.3g} pJ at 1 ns ({k100['architecture']}), but read at "
-            f"{k100['v_source_V']:.3g} V, above the supplies. Target {m['energy_target_pJ']:g} pJ "
-            "for the whole node. Leaves out: row gating's switches; " + "; ".join(m["leaves_out"][1:5]) + ".")
+    return (words + "; ".join(parts) + f". With ideal circuits it would be {ideal['e_min_J'] * 1e12:.3g} pJ at 1 ns; "
+            f"with cells 100x more resistive {k100['e_min_J'] * 1e12:.3g} pJ, but read at {k100['v_source_V']:.3g} V, "
+            f"above the supplies. vg_front_end's e_n is {m['e_1_V_per_rtHz'] * 1e9:.3g} nV/rtHz. Target "
+            f"{m['energy_target_pJ']:g} pJ for the whole node. Leaves out: row gating's switches; "
+            + "; ".join(m["leaves_out"][1:5]) + ".")
 
 
 CSV_FIELDS = ("data", "architecture", "resistance_factor", "target", "sigma_z", "t_sample_s", "e_min_J", "e_read_J",
@@ -280,6 +375,13 @@ def table_markdown(table: dict) -> str:
         lines.append(f"| {p['l_m'] * 1e9:g} | {p['v_gs_V']:g} | {p['i_d_A_per_um'] * 1e6:.3g} | "
                      f"{p['gm_per_id_per_V']:.3g} | {p['f_t_Hz'] / 1e9:.3g} | {p['gamma']:.3g} | {p['flicker_share_at_f1']:.2f} |")
     free = m["bias_point_without_f_t"]
+    cos = m["cosim"]
+    lines += ["", f"The realistic target: {COSIM_NEURON} with {cos['pulse']} pulses on the golden stream, norton column "
+              "with row gating, the noiseless ideal virtual ground and parasitics, gives i_write NRMSE "
+              + ", ".join(f"{c:.4g} at {float(t) * 1e9:g} ns" for t, c in cos["circuits_nrmse_with_parasitics"].items())
+              + "; the read noise allowed on top (in quadrature, to 0.10): "
+              + ", ".join((f"sigma_z <= {sz:.4g}" if sz else "none") + f" at {float(t) * 1e9:g} ns"
+                          for t, sz in cos["realistic_sigma_z"].items()) + "."]
     lines += ["", f"The bound takes the bias point with the least gamma / (gm/I_D) whose f_T >= {m['f_t_per_rate']:g} / T: "
               + "; ".join(f"at {float(t) * 1e9:g} ns L {p['l_m'] * 1e9:g} nm, V_gs {p['v_gs_V']:g} V "
                           f"({p['gamma_per_gm_id_V'] * 1e3:.3g} mV, f_T {p['f_t_Hz'] / 1e9:.3g} GHz)"
@@ -303,7 +405,17 @@ def table_markdown(table: dict) -> str:
                          f"{r['e_front_end_J'] * 1e12:.4g} | {r['e_n_V_per_rtHz'] * 1e9:.3g} | {r['i_d_A'] * 1e3:.3g} | "
                          f"{v} | {r['e_vg_front_end_J'] * 1e12:.4g} |")
         lines.append("")
-    lines += [f"V_source (over range): above the {V_SOURCE_RANGE_V[1]:g} V the read path allows (the blocks run on "
+    lines += ["## The bound's optimum, co-simulated", "",
+              "The gated golden rows with the cells as they are: the ideal virtual ground given the bound's e_n, read at "
+              "its V_source, with noise, over the seeds.", "",
+              "| target | T ns | parasitics | V_source V | e_n nV/rtHz | i_write NRMSE mean +- std | seeds | read pJ "
+              "(co-simulated / bound) |", "|---|---|---|---|---|---|---|---|"]
+    for c in table["checks"]:
+        lines.append(f"| {c['target']} | {c['t_sample_s'] * 1e9:g} | {'yes' if c['parasitics'] else 'no'} | "
+                     f"{c['v_source_V']:.4g} | {c['e_n_V_per_rtHz'] * 1e9:.4g} | {c['i_write_nrmse_mean']:.4f} +- "
+                     f"{c['i_write_nrmse_std']:.4f} | {c['seeds']} | {c['read_energy_J'] * 1e12:.4g} / "
+                     f"{c['bound_read_energy_J'] * 1e12:.4g} |")
+    lines += ["", f"V_source (over range): above the {V_SOURCE_RANGE_V[1]:g} V the read path allows (the blocks run on "
               f"+-{meas['vdd_V']:g} V): the bound stands, as a bound, but that read cannot be built at these supplies.",
               "", "Leaves out: " + "; ".join(m["leaves_out"]) + ".", ""]
     return "\n".join(lines)

@@ -36,7 +36,8 @@ def _read_path(args):
                 raise InputError("not with --read-ladder: the ladder runs ideal, norton, + parasitics and "
                                  "+ noise itself", flag)
     seeded = args.noise or args.read_ladder
-    for flag, given in (("noise_seed", args.noise_seed), ("noise_seeds", args.noise_seeds)):
+    for flag, given in (("noise_seed", args.noise_seed), ("noise_seeds", args.noise_seeds),
+                        ("front_end_noise", args.front_end_noise)):
         if given is not None and not seeded:
             raise InputError("applies only with --noise (or --read-ladder)", flag)
     return ReadPath(model="norton" if args.read_ladder else args.read,
@@ -44,7 +45,9 @@ def _read_path(args):
                     front_end=args.front_end,
                     c_cell_F=None if args.c_cell is None else parse_number(args.c_cell, "--c-cell"),
                     parasitics=args.parasitics, noise=args.noise,
-                    noise_seed=0 if args.noise_seed is None else args.noise_seed, row_gating=args.row_gating)
+                    noise_seed=0 if args.noise_seed is None else args.noise_seed, row_gating=args.row_gating,
+                    front_end_e_n_V_per_rtHz=(None if args.front_end_noise is None
+                                              else parse_number(args.front_end_noise, "--front-end-noise")))
 
 
 def _metric_line(name: str, m: dict, spread: dict | None, unit: str = "") -> str:
@@ -245,6 +248,10 @@ def register(sub) -> None:
                         "eq. 8's gain x (1 + G_col R_load), trims solved for the window's G_col) or 'direct'; current "
                         "neuron 'direct' (default), "
                         "'virtual_ground' (the vg_front_end block, V_source 0.082..0.6 V) or 'ideal_virtual_ground' (a bound)")
+    r.add_argument("--front-end-noise", default=None, metavar="V_PER_RTHZ",
+                   help="white input voltage noise of the ideal virtual ground, 0 .. 33n (V/sqrt(Hz); default none): "
+                        "what e_n a front end may have (needs --front-end ideal_virtual_ground and --noise or "
+                        "--read-ladder; docs/results/front_end_floor says what it costs at least)")
     r.add_argument("--c-cell", default=None, metavar="FARADS",
                    help="capacitance per cell on the column line, 0 .. 20f (default 1.25f, an assumption)")
     r.add_argument("--row-gating", action="store_true",
@@ -262,7 +269,8 @@ def register(sub) -> None:
                         "with --noise or --read-ladder)")
     r.add_argument("--read-ladder", action="store_true",
                    help="run ideal, norton, norton + parasitics and norton + parasitics + noise side by side "
-                        "(the honest Fig. 7); --v-source, --front-end and --c-cell set its loaded steps; not with "
+                        "(the honest Fig. 7); --v-source, --front-end and --c-cell set its loaded steps (--front-end-noise "
+                        "its noise step); not with "
                         "--read, --parasitics or --noise")
     p.add_argument("--require-nrmse", type=float, default=None, metavar="X",
                    help="exit 1 when the i_write NRMSE (mean over noise seeds) is above X (for scripts and CI)")
@@ -273,5 +281,6 @@ def register(sub) -> None:
     p.set_defaults(func=_cmd_cosim, field_flags={"pulse": "--t-pulse", "inputs": "--input", "v_source_V": "--v-source",
                                                  "v_source": "--v-source",
                                                  "c_cell_F": "--c-cell", "row_gating": "--row-gating",
+                                                 "front_end_e_n": "--front-end-noise", "front_end_noise": "--front-end-noise",
                                                  "neuron_overrides": "--set-neuron",
                                                  "feedback_overrides": "--set-feedback"})

@@ -129,7 +129,9 @@ def leaves_out(config, stream_has_inputs: bool = True) -> list[str]:
         left.append("ideal read path: the read energy assumes the column held at 0 V (there is no column in "
                     "the circuit)")
     if config.read.front_end_for(config.neuron) == "ideal_virtual_ground":
-        left.append("the ideal virtual ground draws no power (a bound, not a design)")
+        left.append("the ideal virtual ground draws no power (a bound, not a design)"
+                    + ("; a front end of the input noise it is given needs some: docs/results/front_end_floor bounds it"
+                       if config.read.front_end_e_n_V_per_rtHz is not None else ""))
     if not stream_has_inputs:
         left.append("read energy not computed: the stream carries no inputs (x_pixels)")
     return left

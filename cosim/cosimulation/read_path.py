@@ -89,6 +89,8 @@ FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.30e-9, "direct": 0.0, "ideal_vi
                               "virtual_ground": 3.31e-9}
 
 
+#: Input voltage noise the ideal virtual ground may be given (V/sqrt(Hz)): none to 10x vg_front_end's.
+FRONT_END_E_N_RANGE_V_PER_RTHZ = (0.0, 33e-9)
 #: Read voltages per unit input the read path accepts (V): a tenth of the paper's 1 mV to 0.5 V, below
 #: the 0.6 V supply; which part of it a neuron can be sized for: harness.v_source_range.
 V_SOURCE_RANGE_V = (1e-4, 0.5)
@@ -108,6 +110,9 @@ class ReadPath:
     noise: bool = False
     noise_seed: int = 0
     row_gating: bool = False  # undriven rows (x_m = 0) switched off the column, per sample
+    # the ideal virtual ground given a white input voltage noise (V/sqrt(Hz)): what e_n a design needs; it acts
+    # with noise only (the command line and sweeps refuse it without; the read ladder carries it to its noise step)
+    front_end_e_n_V_per_rtHz: float | None = None
 
     def __post_init__(self) -> None:
         check_choice("read", self.model, READ_MODELS)
@@ -126,6 +131,11 @@ class ReadPath:
                                  "no rows to switch off)", "row_gating")
         if self.c_cell_F is not None:
             check_real("c_cell_F", self.c_cell_F, *C_CELL_RANGE_F, unit="F")
+        if self.front_end_e_n_V_per_rtHz is not None:
+            check_real("front_end_e_n", self.front_end_e_n_V_per_rtHz, *FRONT_END_E_N_RANGE_V_PER_RTHZ, unit="V/rtHz")
+            if self.front_end != "ideal_virtual_ground":
+                raise InputError("applies only with front_end = ideal_virtual_ground (vg_front_end and the R_load "
+                                 "path have their own measured noise)", "front_end_e_n")
 
     @property
     def loaded(self) -> bool:
@@ -144,6 +154,12 @@ class ReadPath:
     @property
     def c_col_F(self) -> float:
         return 2 * N_ROWS * (C_CELL_F if self.c_cell_F is None else self.c_cell_F)
+
+    def e_n_V_per_rtHz(self, front_end: str) -> float:
+        """The front end's white input voltage noise (V/sqrt(Hz)): the one given, else its measured value."""
+        if self.front_end_e_n_V_per_rtHz is not None:
+            return self.front_end_e_n_V_per_rtHz
+        return FRONT_END_NOISE_V_PER_RTHZ[front_end]
 
     def front_end_for(self, neuron: str) -> str | None:
         """The front end of this read path for a neuron kind (None: the ideal source, none)."""
@@ -184,7 +200,12 @@ class ReadPath:
                          f"{SHOT_NOISE_CROSSOVER_V * 1e3:.3g} mV it exceeds the cells' thermal noise: optimistic)")
             left.append(shot)
         if front_end == "ideal_virtual_ground" and self.loaded:
-            left.append("an ideal virtual-ground front end (no offset, no noise, no delay: a bound)")
+            if self.front_end_e_n_V_per_rtHz is None:
+                left.append("an ideal virtual-ground front end (no offset, no noise, no delay: a bound)")
+            else:
+                left.append(f"an ideal virtual-ground front end given a white input noise of "
+                            f"{self.front_end_e_n_V_per_rtHz * 1e9:.4g} nV/rtHz (no offset, no delay, no 1/f noise, no "
+                            "power: what a front end of that noise costs at least is in docs/results/front_end_floor)")
         if self.row_gating:
             left.append("row gating with ideal switches (no on-resistance, charge injection or leakage; their "
                         "gate energy, measured in docs/results/row_switches as more than the read they gate, and the "
@@ -232,13 +253,14 @@ def front_end_g_col_S(read: ReadPath, stream: Mapping) -> float | None:
     return float(np.mean(column_conductance_per_sample(stream, True))) if read.row_gating else None
 
 
-def noise_density_A2_per_Hz(g_col_S, front_end: str, r_load_ohm: float | None):
+def noise_density_A2_per_Hz(g_col_S, front_end: str, r_load_ohm: float | None, e_n_V_per_rtHz: float | None = None):
     """One-sided current noise density on the column node (A^2/Hz): the column's 4kT G_col, the
     front end's 4kT/R_load (R_load path), and its input voltage noise e_n times the conductance it
-    sees (G_col, plus 1/R_load on the R_load path). ``g_col_S``: a conductance (S) or an array of them."""
+    sees (G_col, plus 1/R_load on the R_load path). ``g_col_S``: a conductance (S) or an array of them;
+    ``e_n_V_per_rtHz``: the front end's e_n when not its measured one (:attr:`ReadPath.front_end_e_n_V_per_rtHz`)."""
     kt4 = 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
     g_load = 1.0 / r_load_ohm if r_load_ohm else 0.0
-    e_n = FRONT_END_NOISE_V_PER_RTHZ[front_end]
+    e_n = FRONT_END_NOISE_V_PER_RTHZ[front_end] if e_n_V_per_rtHz is None else e_n_V_per_rtHz
     return kt4 * (g_col_S + g_load) + (e_n * (g_col_S + g_load)) ** 2
 
 
@@ -302,17 +324,18 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
         # without gating G_col moves by < 0.1 % over a window: its mean stands for all samples; with gating it
         # moves up to several times, and each sample's noise takes its own
         r_load = r_load_ohm if front_end == "recalibrated" else None
+        e_n = read.e_n_V_per_rtHz(front_end)
         if read.row_gating:
-            per_sample = noise_density_A2_per_Hz(g_col, front_end, r_load)
+            per_sample = noise_density_A2_per_Hz(g_col, front_end, r_load, e_n)
             density = float(np.mean(per_sample))
         else:
-            per_sample = density = noise_density_A2_per_Hz(float(g_col.mean()), front_end, r_load)
+            per_sample = density = noise_density_A2_per_Hz(float(g_col.mean()), front_end, r_load, e_n)
         wave = noise_waveform(len(i_read), t_sample_s, per_sample, read.noise_seed)
         if data_dir is None:
             raise ValueError("noise needs a data_dir for its filesource")
         lines.append(wave.filesource_card("inoise", "0", "col", "i", Path(data_dir) / "inoise.txt"))
         notes["noise_model"] = {"seed": read.noise_seed, "density_A2_per_Hz": density,
-                          "front_end_e_n_V_per_rtHz": FRONT_END_NOISE_V_PER_RTHZ[front_end],
+                          "front_end_e_n_V_per_rtHz": e_n,
                           "rms_per_sample_A": math.sqrt(density / (2 * t_sample_s)),
                           "points_per_sample": NOISE_POINTS_PER_SAMPLE}
     return ReadPathCircuit(lines, input_node, saves, notes, supplies, "col")

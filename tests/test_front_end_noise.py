@@ -1,0 +1,106 @@
+"""The ideal virtual ground given an input voltage noise (``ReadPath.front_end_e_n_V_per_rtHz``, ``dwcosim cosim
+--front-end-noise``, sweep ``read__front_end_noise``): what e_n a front end may have, simulated, and refused where it
+would change nothing."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from circuits.errors import InputError
+from cosim.cli import main
+from cosim.cosimulation import harness
+from cosim.cosimulation.read_path import (FRONT_END_NOISE_V_PER_RTHZ, ReadPath, column_conductance_per_sample,
+                                          noise_density_A2_per_Hz)
+from cosim.training.streams import load_golden, slice_stream
+
+
+def test_the_read_path_takes_e_n_only_for_the_ideal_virtual_ground_and_in_range():
+    read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", noise=True,
+                    front_end_e_n_V_per_rtHz=0.2e-9)
+    assert read.e_n_V_per_rtHz("ideal_virtual_ground") == 0.2e-9
+    assert ReadPath("norton", front_end="virtual_ground", v_source_V=0.3).e_n_V_per_rtHz("virtual_ground") == \
+        FRONT_END_NOISE_V_PER_RTHZ["virtual_ground"]
+    assert any("given a white input noise of 0.2 nV/rtHz" in s for s in read.idealisations("current"))
+    for front_end in (None, "virtual_ground", "direct"):
+        with pytest.raises(InputError, match="ideal_virtual_ground") as err:
+            ReadPath("norton", v_source_V=0.3, front_end=front_end, noise=True, front_end_e_n_V_per_rtHz=1e-9)
+        assert err.value.field == "front_end_e_n"
+    with pytest.raises(InputError, match="front_end_e_n") as err:
+        ReadPath("norton", front_end="ideal_virtual_ground", noise=True, front_end_e_n_V_per_rtHz=1e-6)
+    assert "[0, 3.3e-08] V/rtHz" in str(err.value)
+
+
+def test_the_given_e_n_sets_the_noise_the_column_node_gets(shared_engine):
+    """Current neuron behind the ideal virtual ground, row gating, 0.3 V, 1 ns: the noise density is the column's
+    4kT G_col plus (e_n G_col)^2 for the e_n given, and a louder front end raises y's error, seed for seed."""
+    golden = load_golden()
+    window = slice_stream(golden, 0, 12)
+    runs = {}
+    for e_n in (None, 2e-9):
+        read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", noise=True, row_gating=True,
+                        front_end_e_n_V_per_rtHz=e_n)
+        config = harness.CosimConfig(neuron="current_opfree", t_sample=1e-9, stop=12, read=read)
+        runs[e_n], _ = harness.run_seeds(config, shared_engine, window, seeds=2)
+    g = column_conductance_per_sample(window, True)
+    notes = runs[2e-9][0].read_path["noise_model"]
+    assert notes["front_end_e_n_V_per_rtHz"] == 2e-9
+    assert notes["density_A2_per_Hz"] == pytest.approx(
+        float(np.mean(noise_density_A2_per_Hz(g, "ideal_virtual_ground", None, 2e-9))), rel=1e-12)
+    assert notes["density_A2_per_Hz"] > 100 * runs[None][0].read_path["noise_model"]["density_A2_per_Hz"]
+    for quiet, loud in zip(runs[None], runs[2e-9]):
+        assert loud.metrics["y"]["nrmse"] > quiet.metrics["y"]["nrmse"]
+
+
+def test_cli_front_end_noise_is_simulated_and_refused_where_it_changes_nothing(tmp_path, capsys):
+    base = ["cosim", "--neuron", "current", "--iterations", "0:4", "--read", "norton", "--v-source", "0.3"]
+    # without noise it would change nothing; with another front end it is not that front end's noise
+    assert main([*base, "--front-end", "ideal_virtual_ground", "--front-end-noise", "1n", "--out", str(tmp_path / "a")]) == 2
+    assert "--front-end-noise: applies only with --noise" in capsys.readouterr().err
+    assert main([*base, "--front-end", "virtual_ground", "--noise", "--front-end-noise", "1n",
+                 "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert "--front-end-noise: applies only with front_end = ideal_virtual_ground" in err and "Traceback" not in err
+    assert main([*base, "--front-end", "ideal_virtual_ground", "--noise", "--front-end-noise", "1 volt",
+                 "--out", str(tmp_path / "c")]) == 2
+    assert "--front-end-noise" in capsys.readouterr().err
+    assert not any((tmp_path / d).exists() for d in "abc")
+    assert main([*base, "--front-end", "ideal_virtual_ground", "--noise", "--noise-seeds", "1", "--front-end-noise",
+                 "1n", "--out", str(tmp_path / "d")]) == 0
+    out = capsys.readouterr().out
+    assert "given a white input noise of 1 nV/rtHz" in out
+    assert "a front end of the input noise it is given needs some: docs/results/front_end_floor bounds it" in out
+    rp = json.loads((tmp_path / "d" / "results.json").read_text())["read_path"]
+    assert rp["noise_model"]["front_end_e_n_V_per_rtHz"] == 1e-9
+
+
+def test_the_read_ladder_gives_e_n_to_its_noise_step_only(tmp_path, capsys):
+    out = tmp_path / "ladder"
+    assert main(["cosim", "--neuron", "current", "--iterations", "0:4", "--read-ladder", "--front-end",
+                 "ideal_virtual_ground", "--v-source", "0.3", "--noise-seeds", "1", "--front-end-noise", "0.5n",
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    noisy = json.loads((out / "norton_parasitics_noise" / "results.json").read_text())["read_path"]
+    assert noisy["noise_model"]["front_end_e_n_V_per_rtHz"] == 0.5e-9
+    quiet = json.loads((out / "norton_parasitics" / "results.json").read_text())["read_path"]
+    assert "noise_model" not in quiet and not any("white input noise" in s for s in quiet["leaves_out"])
+
+
+def test_the_sweep_target_sweeps_e_n_and_refuses_it_without_noise():
+    from cosim.sweep.target_cosim import CosimTarget
+
+    options = {"read": "norton", "front_end": "ideal_virtual_ground", "iterations": "0:3"}
+    target = CosimTarget("current", {**options, "noise": True})
+    assert target.param("read__front_end_noise").max == pytest.approx(33e-9)
+    config = target._config({"read__front_end_noise": 1e-9})
+    assert config.read.front_end_e_n_V_per_rtHz == 1e-9
+    assert "--front-end-noise 1n" in target.render_command({"read__front_end_noise": 1e-9})
+    with pytest.raises(InputError) as err:
+        CosimTarget("current", options)._config({"read__front_end_noise": 1e-9})
+    assert err.value.field == "read__front_end_noise"
+    with pytest.raises(InputError) as err:
+        CosimTarget("current", {"read": "norton", "noise": True, "iterations": "0:3"})._config(
+            {"read__front_end_noise": 1e-9})
+    assert err.value.field == "front_end_e_n"
