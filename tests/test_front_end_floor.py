@@ -81,12 +81,16 @@ def test_the_committed_table_is_the_committed_read_floor_and_the_measurement_com
         assert (where / name).read_text() == text, name
     floor = json.loads(read_floor_path().read_text())
     realistic = {t: table["meta"]["cosim"]["realistic_sigma_z"][f"{t:g}"] for t in ff.T_SAMPLES_S}
-    assert ff.bound_rows(floor, table["measured"], SUPPLY_POWER_W, ff.targets_sigma_z(floor, realistic)) == table["rows"]
+    gains = {t: table["meta"]["cosim"]["neuron_gain"][f"{t:g}"] for t in ff.T_SAMPLES_S}
+    assert ff.bound_rows(floor, table["measured"], SUPPLY_POWER_W, ff.targets_sigma_z(floor, realistic),
+                         gains) == table["rows"]
     # the realistic target's sigma_z: the read noise left to 0.10 on top of the circuits with parasitics
     stream = ff.golden_stream()
     z, Y = np.asarray(stream["z"], float), np.asarray(stream["Y"], float)
     for t in ff.T_SAMPLES_S:
         circuits = table["meta"]["cosim"]["circuits_nrmse_with_parasitics"][f"{t:g}"]
+        # the study reads at the neuron gain whose circuits err least
+        assert circuits == min(table["meta"]["cosim"]["circuits_nrmse_by_neuron_gain"][f"{t:g}"].values())
         if circuits < 0.10:
             assert realistic[t] == pytest.approx(allowed_sigma_z(z, Y, circuits), rel=1e-9)
         else:
@@ -99,7 +103,8 @@ def test_the_circuits_alone_and_the_check_of_the_optimum_are_what_the_cosimulati
     table = _committed()
     stream = ff.golden_stream()
     for t in ff.T_SAMPLES_S:
-        assert ff.circuits_nrmse(shared_engine, stream, t) == pytest.approx(
+        gain = table["meta"]["cosim"]["neuron_gain"][f"{t:g}"]
+        assert ff.circuits_nrmse(shared_engine, stream, t, gain) == pytest.approx(
             table["meta"]["cosim"]["circuits_nrmse_with_parasitics"][f"{t:g}"], rel=1e-6)
     committed = ff.check_for(table, ff.REALISTIC, 1e-9)
     row = ff.headline(table, 1e-9)
@@ -111,10 +116,11 @@ def test_the_circuits_alone_and_the_check_of_the_optimum_are_what_the_cosimulati
 
 
 def test_the_conclusion_the_realistic_read_meets_nrmse_0_10_only_far_above_5_pj():
-    """At 1 ns the bound's optimum, co-simulated with parasitics and noise, gives the target NRMSE (within its seed
-    spread) and reads the energy the bound says; it costs over 100 pJ on the read side. At 0.5 ns the circuits with
-    parasitics leave no noise budget. No target within 0.10 is reached for 5 pJ on any architecture, cell factor or
-    sample time, and vg_front_end as it is sits above the bound everywhere (the bound is a bound)."""
+    """At 1 ns and 0.5 ns the bound's optimum, co-simulated with parasitics and noise, gives the target NRMSE (within
+    its seed spread) and reads the energy the bound says; it costs 10x the 5 pJ target on the read side alone. Without
+    the neuron gain the circuits with parasitics leave no noise budget at 0.5 ns. No target within 0.10 is reached
+    for 5 pJ on any architecture, cell factor or sample time, and vg_front_end as it is sits above the bound
+    everywhere (the bound is a bound)."""
     table = _committed()
     for r in table["rows"]:
         assert r["e_vg_front_end_J"] >= r["e_min_J"]
@@ -122,17 +128,21 @@ def test_the_conclusion_the_realistic_read_meets_nrmse_0_10_only_far_above_5_pj(
             assert r["e_min_J"] > 5e-12, r
     best = ff.headline(table, 1e-9)
     assert best["architecture"] == "current_sum_gated" and best["v_source_in_range"]
-    assert 100e-12 < best["e_min_J"] < 200e-12
-    assert ff.headline(table, 0.5e-9) is None
-    assert table["meta"]["cosim"]["circuits_nrmse_with_parasitics"]["5e-10"] > 0.10
+    assert 40e-12 < best["e_min_J"] < 80e-12
+    stretch = ff.headline(table, 0.5e-9)
+    assert stretch["architecture"] == "current_sum_gated" and 40e-12 < stretch["e_min_J"] < 80e-12
+    by_gain = table["meta"]["cosim"]["circuits_nrmse_by_neuron_gain"]
+    assert by_gain["5e-10"]["1"] > 0.10 > min(by_gain["5e-10"].values())  # the neuron gain makes room at 0.5 ns
     for c in table["checks"]:
         assert c["read_energy_J"] == pytest.approx(c["bound_read_energy_J"], rel=1e-3)
         # the target, within two standard errors of the mean over the seeds
         assert abs(c["i_write_nrmse_mean"] - 0.10) < 2 * c["i_write_nrmse_std"] / math.sqrt(c["seeds"]) + 0.006
-    realistic = ff.check_for(table, ff.REALISTIC, 1e-9)
-    assert realistic["parasitics"] and realistic["i_write_nrmse_mean"] <= 0.10 + realistic["i_write_nrmse_std"]
+    for t in ff.T_SAMPLES_S:
+        realistic = ff.check_for(table, ff.REALISTIC, t)
+        assert realistic["parasitics"] and realistic["i_write_nrmse_mean"] <= 0.10 + realistic["i_write_nrmse_std"]
+        assert realistic["neuron_gain"] == table["meta"]["cosim"]["neuron_gain"][f"{t:g}"]
     # the front end the target asks is far quieter than vg_front_end's 3.31 nV/rtHz
-    assert table["meta"]["e_1_V_per_rtHz"] / best["e_n_V_per_rtHz"] > 15
+    assert table["meta"]["e_1_V_per_rtHz"] / best["e_n_V_per_rtHz"] > 10
     # more resistive cells lower the front end's part, but the read then needs volts
     k100 = ff.headline(table, 1e-9, 100.0)
     assert k100["e_min_J"] < best["e_min_J"] and not k100["v_source_in_range"]
@@ -156,7 +166,7 @@ def test_the_report_quotes_the_bound_and_a_bad_command_line_is_refused(tmp_path,
     line = _committed_front_end_floor()
     assert line.startswith("Committed, not rerun: With the realistic read path (norton column, row gating, parasitics")
     assert "on the read side at 1 ns (current_sum_gated" in line and "co-simulated at that optimum it gives" in line
-    assert "at 0.5 ns nothing: the circuits with parasitics alone give" in line
+    assert "pJ per node and sample on the read side at 0.5 ns" in line and "with the neuron gain" in line
     assert "Leaves out: row gating's switches" in line
     assert ff.summary_line(None).startswith("no committed front-end floor")
     blocker = tmp_path / "file"

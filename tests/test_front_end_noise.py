@@ -1,6 +1,7 @@
-"""The ideal virtual ground given an input voltage noise (``ReadPath.front_end_e_n_V_per_rtHz``, ``dwcosim cosim
---front-end-noise``, sweep ``read__front_end_noise``): what e_n a front end may have, simulated, and refused where it
-would change nothing."""
+"""Two knobs of the virtual ground in front of the current neuron: an input voltage noise for the ideal one
+(``ReadPath.front_end_e_n_V_per_rtHz``, ``dwcosim cosim --front-end-noise``, sweep ``read__front_end_noise``: what
+e_n a front end may have) and a current gain into the neuron with r_in sized for it (``ReadPath.neuron_gain``,
+``--neuron-gain``, ``read__neuron_gain``): each simulated, and refused where it would change nothing."""
 
 from __future__ import annotations
 
@@ -104,3 +105,69 @@ def test_the_sweep_target_sweeps_e_n_and_refuses_it_without_noise():
         CosimTarget("current", {"read": "norton", "noise": True, "iterations": "0:3"})._config(
             {"read__front_end_noise": 1e-9})
     assert err.value.field == "front_end_e_n"
+
+
+# ------------------------------------------------------------------ the virtual ground's current gain into the neuron
+
+def test_neuron_gain_needs_a_virtual_ground_and_a_range():
+    for front_end in (None, "direct"):
+        with pytest.raises(InputError, match="virtual_ground") as err:
+            ReadPath("norton", v_source_V=0.3, front_end=front_end, neuron_gain=2.0)
+        assert err.value.field == "neuron_gain"
+    with pytest.raises(InputError) as err:
+        ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", neuron_gain=32.0)
+    assert err.value.field == "neuron_gain"
+    read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", neuron_gain=4.0)
+    assert read.front_end_current_gain("current") == pytest.approx(4.0 * 1e-3 / 0.3, rel=1e-12)
+
+
+def test_the_neuron_is_sized_for_the_gain_and_vg_front_end_delivers_it():
+    """r_in falls as the gain rises (the input node swings as before); vg_front_end's mirror delivers k times the
+    current into that r_in/k, with the same share of its output current (R_out falls as 1/k too)."""
+    from circuits.blocks import vg_front_end as fe
+    from circuits.blocks.current_neuron import R_IN_PER_W_MAX_OHM
+
+    golden = load_golden()
+    w_max = float(golden["w_max"])
+    for front_end in ("ideal_virtual_ground", "virtual_ground"):
+        for k in (1.0, 4.0):
+            read = ReadPath("norton", v_source_V=0.3, front_end=front_end, neuron_gain=k)
+            nv, _ = harness.block_values(harness.CosimConfig(neuron="current_opfree", read=read), golden)
+            assert nv["r_in"] == pytest.approx(R_IN_PER_W_MAX_OHM * w_max / k, rel=1e-12)
+    one, four = fe.cosim_overrides(0.3, w_max), fe.cosim_overrides(0.3, w_max, neuron_gain=4.0)
+    assert four["r_load"] == pytest.approx(one["r_load"] / 4, rel=1e-12)
+    assert four["mirror_ratio"] == pytest.approx(4 * one["mirror_ratio"], rel=1e-12)
+    assert four["output_multiplier"] == pytest.approx(4 * one["output_multiplier"], rel=1e-12)
+    assert four["i_step"] == one["i_step"]  # the column side is unchanged
+    with pytest.raises(InputError) as err:
+        fe.cosim_overrides(0.3, w_max, neuron_gain=0.5)
+    assert err.value.field == "neuron_gain"
+
+
+def test_the_gain_speeds_the_neurons_input_at_half_a_nanosecond(shared_engine):
+    """current_opfree at 0.5 ns with parasitics behind the noiseless ideal virtual ground (row gating): the neuron's
+    r_in c_in pole is 1.3 ns at gain 1; at gain 4 the write error falls (0.109 -> 0.089, docs/read_path.md)."""
+    golden = load_golden()
+    nrmse = {}
+    for k in (1.0, 4.0):
+        read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", row_gating=True, parasitics=True,
+                        neuron_gain=k)
+        config = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=0.5e-9, read=read)
+        nrmse[k] = harness.run(config, shared_engine, stream=golden).metrics["i_write"]["nrmse"]
+    assert nrmse[1.0] > 0.10 > nrmse[4.0]
+    assert nrmse[1.0] - nrmse[4.0] > 0.015
+
+
+def test_cli_and_sweeps_take_the_neuron_gain(tmp_path, capsys):
+    from cosim.sweep.target_cosim import CosimTarget
+
+    base = ["cosim", "--neuron", "current", "--iterations", "0:4", "--read", "norton", "--v-source", "0.3"]
+    assert main([*base, "--neuron-gain", "2", "--out", str(tmp_path / "a")]) == 2  # the default front end: direct
+    assert "--neuron-gain: applies only with front_end = virtual_ground or ideal_virtual_ground" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
+    assert main([*base, "--front-end", "ideal_virtual_ground", "--neuron-gain", "2", "--out", str(tmp_path / "b")]) == 0
+    capsys.readouterr()
+    assert json.loads((tmp_path / "b" / "results.json").read_text())["read_path"]["neuron_gain"] == 2.0
+    target = CosimTarget("current", {"read": "norton", "front_end": "ideal_virtual_ground", "iterations": "0:3"})
+    assert target._config({"read__neuron_gain": 4.0}).read.neuron_gain == 4.0
+    assert "--neuron-gain 4" in target.render_command({"read__neuron_gain": 4.0})

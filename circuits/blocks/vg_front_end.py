@@ -121,14 +121,17 @@ RATIO_DEFAULT = mirror_ratio_for(V_SOURCE_DESIGN_V) * (1.0 + R_LOAD_DEFAULT_OHM 
 #: 1/V_source and R_out falls, so less of the current reaches the neuron (LOAD_FRACTION_MIN).
 V_SOURCE_MAX_V = 0.6
 LOAD_FRACTION_MIN = 0.75
+#: The current gains into the neuron cosim_overrides serves (times the paper's current per unit z).
+NEURON_GAIN_RANGE = (1.0, 16.0)
 
 
 def cosim_overrides(v_source: float, w_max: float = W_MAX_GOLDEN, sum_w: float = 0.0,
-                    g_col_S: float | None = None) -> dict:
+                    g_col_S: float | None = None, neuron_gain: float = 1.0) -> dict:
     """Parameters for a column read at ``v_source`` (V per unit x) whose weights sum to ``sum_w``,
-    driving current_neuron sized for ``w_max`` (r_in = 30 kohm w_max): the neuron receives
-    PAPER.V_source scale z, the current per unit z of eq. 7 at the paper's 1 mV. ``g_col_S``: the
-    column's conductance when it is not that of all rows (row gating: the driven rows'; S).
+    driving current_neuron sized for ``w_max / neuron_gain`` (r_in = 30 kohm w_max / neuron_gain): the neuron
+    receives neuron_gain x PAPER.V_source scale z, ``neuron_gain`` times the current per unit z of eq. 7 at the
+    paper's 1 mV (so its input node swings as before and its r_in c_in pole is neuron_gain times faster).
+    ``g_col_S``: the column's conductance when it is not that of all rows (row gating: the driven rows'; S).
 
     The column side (bias, common gate, booster, shunt, mirror diode) stays at the defaults, so
     G_in, v_trim and the node voltages are those the defaults were solved for; mirror_ratio follows
@@ -139,11 +142,12 @@ def cosim_overrides(v_source: float, w_max: float = W_MAX_GOLDEN, sum_w: float =
     current or the mirror could not carry |z| = 7.
     """
     check_real("v_source", v_source, 0.0, V_SOURCE_MAX_V, lo_open=True, unit="V")
+    check_real("neuron_gain", neuron_gain, *NEURON_GAIN_RANGE)
     hw = HardwareModel(w_max)
     g_col = float(hw.column_conductance_S(sum_w)) if g_col_S is None else check_real("g_col_S", g_col_S, 0.0,
                                                                                        lo_open=True, unit="S")
-    r_load = R_IN_PER_W_MAX_OHM * w_max
-    ratio_0v = mirror_ratio_for(v_source, g_col)  # into a 0 V load
+    r_load = R_IN_PER_W_MAX_OHM * w_max / neuron_gain
+    ratio_0v = mirror_ratio_for(v_source, g_col) * neuron_gain  # into a 0 V load
     # into r_load: R_out = R_OUT_OHM RATIO_DEFAULT / ratio; the share r_load receives is 1 - x
     load_fraction = 1.0 - ratio_0v * r_load / (R_OUT_OHM * RATIO_DEFAULT)
     if load_fraction < LOAD_FRACTION_MIN:

@@ -68,6 +68,9 @@ COSIM_NEURON, COSIM_PULSE = "current_opfree", "0.5ns"
 CHECK_SEEDS = 10
 #: The target of the realistic read path: the circuits' own write NRMSE with parasitics, measured here per T.
 REALISTIC = "circuits with parasitics"
+#: The virtual ground's current gains into the neuron tried for the realistic target (ReadPath.neuron_gain: r_in
+#: sized for it, so its r_in c_in pole is that much faster); the study takes the one with the least NRMSE.
+NEURON_GAINS = (1.0, 2.0, 4.0, 8.0)
 #: Cell resistance factors of the read floor the markdown lists (the JSON and CSV hold all).
 MARKDOWN_RESISTANCE_FACTORS = (1.0, 100.0)
 
@@ -178,10 +181,10 @@ def targets_sigma_z(floor: dict, realistic: dict) -> dict:
     return {t: {**base, **({REALISTIC: realistic[t]} if realistic.get(t) is not None else {})} for t in T_SAMPLES_S}
 
 
-def bound_rows(floor: dict, measured: dict, vg_power_W: float, targets: dict) -> list[dict]:
+def bound_rows(floor: dict, measured: dict, vg_power_W: float, targets: dict, neuron_gains: dict) -> list[dict]:
     """Per read-floor data set x architecture x cell resistance factor x sample time x target sigma_z (``targets``,
     from :func:`targets_sigma_z`): the bound, and vg_front_end as it is (its e_n, its supply power for the whole
-    sample) beside it."""
+    sample) beside it. ``neuron_gains``: {T: the neuron gain the realistic target was measured with}."""
     e_1 = floor["meta"]["front_end_e_n_V_per_rtHz"]["virtual_ground"]
     v_span = measured["vdd_V"] - measured["vss_V"]
     by = {}
@@ -198,7 +201,8 @@ def bound_rows(floor: dict, measured: dict, vg_power_W: float, targets: dict) ->
                 # the read voltage that read energy asks of current summation (resistance summation reads with a current)
                 v_source = math.sqrt(bound["e_read_J"] / (t * g_read)) if arch != "resistance_sum" else None
                 rows.append({"data": data, "architecture": arch, "resistance_factor": k, "target": target,
-                             "sigma_z": sigma, "t_sample_s": t, **bound, "v_source_V": v_source,
+                             "sigma_z": sigma, "t_sample_s": t,
+                             "neuron_gain": neuron_gains[t] if target == REALISTIC else 1.0, **bound, "v_source_V": v_source,
                              "v_source_in_range": None if v_source is None else bool(v_source <= V_SOURCE_RANGE_V[1]),
                              "bias_point": {"l_m": point["l_m"], "v_gs_V": point["v_gs_V"]},
                              "e_vg_front_end_J": a1 / sigma ** 2 + vg_power_W * t})
@@ -220,13 +224,15 @@ def golden_stream() -> dict:
     return golden_stream_for(c.node, c.epoch, c.start, c.stop)[0]
 
 
-def circuits_nrmse(engine, stream: dict, t_sample_s: float) -> float:
+def circuits_nrmse(engine, stream: dict, t_sample_s: float, neuron_gain: float = 1.0) -> float:
     """The path's own i_write NRMSE with parasitics and no noise at ``t_sample_s``: norton column with row gating,
-    the noiseless ideal virtual ground (V_source does not matter then: it scales the current it undoes)."""
+    the noiseless ideal virtual ground at ``neuron_gain`` (V_source does not matter then: it scales the current
+    it undoes)."""
     from cosim.cosimulation.harness import run
     from cosim.cosimulation.read_path import ReadPath
 
-    read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", row_gating=True, parasitics=True)
+    read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", row_gating=True, parasitics=True,
+                    neuron_gain=neuron_gain)
     return float(run(_cosim_config(t_sample_s, read), engine, stream=stream).metrics["i_write"]["nrmse"])
 
 
@@ -239,9 +245,11 @@ def check_row(engine, stream: dict, row: dict, parasitics: bool, seeds: int = CH
     if row["architecture"] != "current_sum_gated" or row["data"] != "golden" or row["resistance_factor"] != 1.0:
         raise InputError("the co-simulation checks gated golden rows with the cells as they are", "row")
     read = ReadPath("norton", v_source_V=row["v_source_V"], front_end="ideal_virtual_ground", row_gating=True,
-                    parasitics=parasitics, noise=True, front_end_e_n_V_per_rtHz=row["e_n_V_per_rtHz"])
+                    parasitics=parasitics, noise=True, front_end_e_n_V_per_rtHz=row["e_n_V_per_rtHz"],
+                    neuron_gain=row["neuron_gain"])
     runs, spread = run_seeds(_cosim_config(row["t_sample_s"], read), engine, stream, seeds)
     return {"target": row["target"], "t_sample_s": row["t_sample_s"], "parasitics": parasitics, "seeds": seeds,
+            "neuron_gain": row["neuron_gain"],
             "v_source_V": row["v_source_V"], "e_n_V_per_rtHz": row["e_n_V_per_rtHz"],
             "i_write_nrmse_per_seed": [float(r.metrics["i_write"]["nrmse"]) for r in runs],
             "i_write_nrmse_mean": spread["i_write.nrmse"]["mean"], "i_write_nrmse_std": spread["i_write.nrmse"]["std"],
@@ -262,17 +270,20 @@ def front_end_floor(engine, mnist=None, log=None) -> dict:
     measured = measure(engine)
     stream = golden_stream()
     z, Y = np.asarray(stream["z"], float), np.asarray(stream["Y"], float)
-    circuits = {t: circuits_nrmse(engine, stream, t) for t in T_SAMPLES_S}
+    by_gain = {t: {g: circuits_nrmse(engine, stream, t, g) for g in NEURON_GAINS} for t in T_SAMPLES_S}
+    gains = {t: min(NEURON_GAINS, key=lambda g, t=t: by_gain[t][g]) for t in T_SAMPLES_S}
+    circuits = {t: by_gain[t][gains[t]] for t in T_SAMPLES_S}
     realistic = {t: (allowed_sigma_z(z, Y, c) if c < floor["meta"]["nrmse_target"] else None) for t, c in circuits.items()}
     for t, c in circuits.items():
-        log(f"T {t * 1e9:g} ns: the circuits with parasitics give i_write NRMSE {c:.4f}"
-            + (f": sigma_z <= {realistic[t]:.4g}" if realistic[t] else ": no noise budget left"))
+        log(f"T {t * 1e9:g} ns: the circuits with parasitics give i_write NRMSE "
+            + ", ".join(f"{v:.4f} at neuron gain {g:g}" for g, v in by_gain[t].items())
+            + (f": sigma_z <= {realistic[t]:.4g} at gain {gains[t]:g}" if realistic[t] else ": no noise budget left"))
     for t in T_SAMPLES_S:
         p = best_point(measured["points"], t)
         log(f"T {t * 1e9:g} ns: bias point L {p['l_m'] * 1e9:g} nm, V_gs {p['v_gs_V']:g} V: gm/I_D "
             f"{p['gm_per_id_per_V']:.3g} /V, gamma {p['gamma']:.3g}, f_T {p['f_t_Hz'] / 1e9:.3g} GHz")
     vg_power = SUPPLY_POWER_W
-    rows = bound_rows(floor, measured, vg_power, targets_sigma_z(floor, realistic))
+    rows = bound_rows(floor, measured, vg_power, targets_sigma_z(floor, realistic), gains)
     checks = []
     for target, parasitics in (("circuits 0.093", False), (REALISTIC, True)):
         for t in T_SAMPLES_S:
@@ -287,6 +298,9 @@ def front_end_floor(engine, mnist=None, log=None) -> dict:
                      "nrmse_target": floor["meta"]["nrmse_target"], "energy_target_pJ": floor["meta"]["energy_target_pJ"],
                      "f_t_per_rate": F_T_PER_RATE, "vg_front_end_power_W": vg_power,
                      "cosim": {"neuron": COSIM_NEURON, "pulse": COSIM_PULSE, "stream": "golden",
+                               "circuits_nrmse_by_neuron_gain": {f"{t:g}": {f"{g:g}": v for g, v in by_gain[t].items()}
+                                                                 for t in T_SAMPLES_S},
+                               "neuron_gain": {f"{t:g}": g for t, g in gains.items()},
                                "circuits_nrmse_with_parasitics": {f"{t:g}": c for t, c in circuits.items()},
                                "realistic_sigma_z": {f"{t:g}": s for t, s in realistic.items()}},
                      "bias_point": {f"{t:g}": _point_words(best_point(measured["points"], t)) for t in T_SAMPLES_S},
@@ -320,14 +334,16 @@ def summary_line(table: dict | None) -> str:
     parts = []
     for t in T_SAMPLES_S:
         circuits = cos["circuits_nrmse_with_parasitics"][f"{t:g}"]
+        gain = cos["neuron_gain"][f"{t:g}"]
         best = headline(table, t)
         if best is None:
-            parts.append(f"at {t * 1e9:g} ns nothing: the circuits with parasitics alone give {circuits:.3g}")
+            parts.append(f"at {t * 1e9:g} ns nothing: the circuits with parasitics alone give {circuits:.3g} "
+                         f"(at their best neuron gain, {gain:g})")
             continue
         text = (f" {best['e_min_J'] * 1e12:.3g} pJ per node and sample on the read side at {t * 1e9:g} ns "
                 f"({best['architecture']}: {best['e_read_J'] * 1e12:.3g} pJ in the cells at {best['v_source_V']:.3g} V, "
                 f"{best['e_front_end_J'] * 1e12:.3g} pJ for a front end of {best['e_n_V_per_rtHz'] * 1e9:.3g} nV/rtHz; "
-                f"the circuits alone give {circuits:.3g})")
+                f"the circuits alone give {circuits:.3g} with the neuron gain {gain:g})")
         check = check_for(table, REALISTIC, t)
         if check is not None:
             text += (f", and co-simulated at that optimum it gives {check['i_write_nrmse_mean']:.4f} +- "
@@ -335,14 +351,15 @@ def summary_line(table: dict | None) -> str:
         parts.append(text)
     ideal = headline(table, T_SAMPLES_S[0], target="circuits 0")
     k100 = headline(table, T_SAMPLES_S[0], 100.0)
-    return (words + "; ".join(parts) + f". With ideal circuits it would be {ideal['e_min_J'] * 1e12:.3g} pJ at 1 ns; "
+    return (words + " " + "; ".join(p.strip() for p in parts) + f". With ideal circuits it would be {ideal['e_min_J'] * 1e12:.3g} pJ at 1 ns; "
             f"with cells 100x more resistive {k100['e_min_J'] * 1e12:.3g} pJ, but read at {k100['v_source_V']:.3g} V, "
             f"above the supplies. vg_front_end's e_n is {m['e_1_V_per_rtHz'] * 1e9:.3g} nV/rtHz. Target "
             f"{m['energy_target_pJ']:g} pJ for the whole node. Leaves out: row gating's switches; "
             + "; ".join(m["leaves_out"][1:5]) + ".")
 
 
-CSV_FIELDS = ("data", "architecture", "resistance_factor", "target", "sigma_z", "t_sample_s", "e_min_J", "e_read_J",
+CSV_FIELDS = ("data", "architecture", "resistance_factor", "target", "sigma_z", "t_sample_s", "neuron_gain", "e_min_J",
+              "e_read_J",
               "e_front_end_J", "e_n_V_per_rtHz", "gm_S", "i_d_A", "width_um", "v_source_V", "v_source_in_range",
               "e_vg_front_end_J")
 
@@ -378,7 +395,11 @@ def table_markdown(table: dict) -> str:
     cos = m["cosim"]
     lines += ["", f"The realistic target: {COSIM_NEURON} with {cos['pulse']} pulses on the golden stream, norton column "
               "with row gating, the noiseless ideal virtual ground and parasitics, gives i_write NRMSE "
-              + ", ".join(f"{c:.4g} at {float(t) * 1e9:g} ns" for t, c in cos["circuits_nrmse_with_parasitics"].items())
+              + "; ".join(f"at {float(t) * 1e9:g} ns " + ", ".join(f"{v:.4g} (neuron gain {g})" for g, v in gv.items())
+                          for t, gv in cos["circuits_nrmse_by_neuron_gain"].items())
+              + "; the study takes the least: " + ", ".join(
+                  f"{cos['circuits_nrmse_with_parasitics'][t]:.4g} at gain {g:g} at {float(t) * 1e9:g} ns"
+                  for t, g in cos["neuron_gain"].items())
               + "; the read noise allowed on top (in quadrature, to 0.10): "
               + ", ".join((f"sigma_z <= {sz:.4g}" if sz else "none") + f" at {float(t) * 1e9:g} ns"
                           for t, sz in cos["realistic_sigma_z"].items()) + "."]
@@ -408,10 +429,11 @@ def table_markdown(table: dict) -> str:
     lines += ["## The bound's optimum, co-simulated", "",
               "The gated golden rows with the cells as they are: the ideal virtual ground given the bound's e_n, read at "
               "its V_source, with noise, over the seeds.", "",
-              "| target | T ns | parasitics | V_source V | e_n nV/rtHz | i_write NRMSE mean +- std | seeds | read pJ "
-              "(co-simulated / bound) |", "|---|---|---|---|---|---|---|---|"]
+              "| target | T ns | parasitics | neuron gain | V_source V | e_n nV/rtHz | i_write NRMSE mean +- std | seeds | "
+              "read pJ (co-simulated / bound) |", "|---|---|---|---|---|---|---|---|---|"]
     for c in table["checks"]:
         lines.append(f"| {c['target']} | {c['t_sample_s'] * 1e9:g} | {'yes' if c['parasitics'] else 'no'} | "
+                     f"{c['neuron_gain']:g} | "
                      f"{c['v_source_V']:.4g} | {c['e_n_V_per_rtHz'] * 1e9:.4g} | {c['i_write_nrmse_mean']:.4f} +- "
                      f"{c['i_write_nrmse_std']:.4f} | {c['seeds']} | {c['read_energy_J'] * 1e12:.4g} / "
                      f"{c['bound_read_energy_J'] * 1e12:.4g} |")

@@ -47,7 +47,8 @@ def _read_path(args):
                     parasitics=args.parasitics, noise=args.noise,
                     noise_seed=0 if args.noise_seed is None else args.noise_seed, row_gating=args.row_gating,
                     front_end_e_n_V_per_rtHz=(None if args.front_end_noise is None
-                                              else parse_number(args.front_end_noise, "--front-end-noise")))
+                                              else parse_number(args.front_end_noise, "--front-end-noise")),
+                    neuron_gain=1.0 if args.neuron_gain is None else parse_number(args.neuron_gain, "--neuron-gain"))
 
 
 def _metric_line(name: str, m: dict, spread: dict | None, unit: str = "") -> str:
@@ -252,6 +253,10 @@ def register(sub) -> None:
                    help="white input voltage noise of the ideal virtual ground, 0 .. 33n (V/sqrt(Hz); default none): "
                         "what e_n a front end may have (needs --front-end ideal_virtual_ground and --noise or "
                         "--read-ladder; docs/results/front_end_floor says what it costs at least)")
+    r.add_argument("--neuron-gain", default=None, metavar="K",
+                   help="the virtual ground (virtual_ground or ideal_virtual_ground) delivers K x eq. 7's current per "
+                        "unit z at 1 mV and the current neuron's r_in is sized for it (r_in / K): the same input swing, "
+                        "a K times faster input pole; 1 .. 16 (default 1)")
     r.add_argument("--c-cell", default=None, metavar="FARADS",
                    help="capacitance per cell on the column line, 0 .. 20f (default 1.25f, an assumption)")
     r.add_argument("--row-gating", action="store_true",
@@ -269,7 +274,7 @@ def register(sub) -> None:
                         "with --noise or --read-ladder)")
     r.add_argument("--read-ladder", action="store_true",
                    help="run ideal, norton, norton + parasitics and norton + parasitics + noise side by side "
-                        "(the honest Fig. 7); --v-source, --front-end and --c-cell set its loaded steps (--front-end-noise "
+                        "(the honest Fig. 7); --v-source, --front-end, --neuron-gain and --c-cell set its loaded steps (--front-end-noise "
                         "its noise step); not with "
                         "--read, --parasitics or --noise")
     p.add_argument("--require-nrmse", type=float, default=None, metavar="X",
@@ -282,5 +287,6 @@ def register(sub) -> None:
                                                  "v_source": "--v-source",
                                                  "c_cell_F": "--c-cell", "row_gating": "--row-gating",
                                                  "front_end_e_n": "--front-end-noise", "front_end_noise": "--front-end-noise",
+                                                 "neuron_gain": "--neuron-gain",
                                                  "neuron_overrides": "--set-neuron",
                                                  "feedback_overrides": "--set-feedback"})

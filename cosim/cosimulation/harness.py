@@ -682,7 +682,7 @@ def read_ladder(config: CosimConfig, engine, stream: dict, seeds: int = NOISE_SE
     for changes in LADDER:
         if changes:
             read = ReadPath(v_source_V=base.v_source_V, front_end=base.front_end, c_cell_F=base.c_cell_F,
-                            noise_seed=base.noise_seed, row_gating=base.row_gating,
+                            noise_seed=base.noise_seed, row_gating=base.row_gating, neuron_gain=base.neuron_gain,
                             front_end_e_n_V_per_rtHz=base.front_end_e_n_V_per_rtHz if changes.get("noise") else None,
                             **changes)
         else:  # the paper's assumption itself: the ideal source at its 1 mV

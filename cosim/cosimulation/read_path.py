@@ -58,6 +58,7 @@ import numpy as np
 from circuits.device import BOLTZMANN_J_PER_K, ELEMENTARY_CHARGE_C, PAPER, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
+from circuits.blocks.vg_front_end import NEURON_GAIN_RANGE
 from circuits.params import spice_number
 from circuits.validate import check_choice, check_int, check_real
 from cosim.cosimulation.stimulus import HeldStream, SampledWaveform, filesource_vector_card, source_card
@@ -113,6 +114,9 @@ class ReadPath:
     # the ideal virtual ground given a white input voltage noise (V/sqrt(Hz)): what e_n a design needs; it acts
     # with noise only (the command line and sweeps refuse it without; the read ladder carries it to its noise step)
     front_end_e_n_V_per_rtHz: float | None = None
+    # the (ideal or vg_front_end) virtual ground delivers neuron_gain x eq. 7's current per unit z at 1 mV, and the
+    # neuron's r_in is sized for it (r_in / neuron_gain): the same input swing, a neuron_gain times faster input pole
+    neuron_gain: float = 1.0
 
     def __post_init__(self) -> None:
         check_choice("read", self.model, READ_MODELS)
@@ -131,6 +135,10 @@ class ReadPath:
                                  "no rows to switch off)", "row_gating")
         if self.c_cell_F is not None:
             check_real("c_cell_F", self.c_cell_F, *C_CELL_RANGE_F, unit="F")
+        check_real("neuron_gain", self.neuron_gain, *NEURON_GAIN_RANGE)
+        if self.neuron_gain != 1.0 and self.front_end not in ("virtual_ground", "ideal_virtual_ground"):
+            raise InputError("applies only with front_end = virtual_ground or ideal_virtual_ground (a front end that "
+                             "scales the column's current into the neuron)", "neuron_gain")
         if self.front_end_e_n_V_per_rtHz is not None:
             check_real("front_end_e_n", self.front_end_e_n_V_per_rtHz, *FRONT_END_E_N_RANGE_V_PER_RTHZ, unit="V/rtHz")
             if self.front_end != "ideal_virtual_ground":
@@ -149,7 +157,9 @@ class ReadPath:
     def front_end_current_gain(self, neuron: str) -> float:
         """Neuron input current per ampere of the column's short-circuit current (the front end's
         scaling; the R_load path's loss is recalibrated in its gain instead)."""
-        return 1.0 / self.v_scale if self.front_end_for(neuron) in ("virtual_ground", "ideal_virtual_ground") else 1.0
+        if self.front_end_for(neuron) in ("virtual_ground", "ideal_virtual_ground"):
+            return self.neuron_gain / self.v_scale
+        return 1.0
 
     @property
     def c_col_F(self) -> float:
@@ -318,7 +328,7 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
     notes = {"read": read.model, "front_end": front_end, "v_source_V": read.v_source_V,
              **({"front_end_mirror_ratio": fe_values["mirror_ratio"]} if front_end == "virtual_ground" else {}),
              "g_col_S": {"min": float(g_col.min()), "max": float(g_col.max()), "mean": float(g_col.mean())},
-             "row_gating": read.row_gating,
+             "row_gating": read.row_gating, "neuron_gain": read.neuron_gain,
              "c_col_F": read.c_col_F, "c_cell_F": read.c_col_F / (2 * N_ROWS), "c_cell_assumed": True}
     if read.noise:
         # without gating G_col moves by < 0.1 % over a window: its mean stands for all samples; with gating it
@@ -349,7 +359,7 @@ def virtual_ground_values(read: ReadPath, stream: Mapping) -> dict:
 
     return get_block("vg_front_end").resolve(cosim_overrides(read.v_source_V, float(stream["w_max"]),
                                                              float(np.mean(np.asarray(stream["sum_w"], float))),
-                                                             front_end_g_col_S(read, stream)))
+                                                             front_end_g_col_S(read, stream), read.neuron_gain))
 
 
 def virtual_ground_cards(read: ReadPath, stream: Mapping) -> tuple[list[str], dict, list]:

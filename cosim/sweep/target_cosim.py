@@ -20,6 +20,7 @@ Spec::
     read__v_source = { log = ["1m", "300m"], num = 6 }   # read voltage per unit input (V)
     read__c_cell = ["0.5f", "2f"]    # capacitance per column cell (F)
     read__front_end_noise = ["0.1n", "1n"]  # e_n of front_end = "ideal_virtual_ground" (V/rtHz; noise = true)
+    read__neuron_gain = [1, 4]       # the virtual ground's current gain into the neuron (r_in sized for it)
     run__t_sample = ["5n", "200n"]   # time per sample (s)
 
 Parameters are the neuron's and the feedback block's own (validated by their
@@ -44,6 +45,7 @@ from circuits.device import PAPER
 from circuits.params import Param, parse_number, spice_number
 from circuits.errors import InputError
 from cosim.cosimulation.energy import TERMS
+from circuits.blocks.vg_front_end import NEURON_GAIN_RANGE
 from cosim.cosimulation.read_path import C_CELL_F, C_CELL_RANGE_F, FRONT_END_E_N_RANGE_V_PER_RTHZ, V_SOURCE_RANGE_V
 
 PREFIXES = {"neuron": "neuron__", "feedback": "feedback__", "read": "read__", "run": "run__"}
@@ -57,7 +59,10 @@ READ_PARAMS = {"v_source": Param("v_source", "V", PAPER.V_source_V, *V_SOURCE_RA
                "c_cell": Param("c_cell", "F", C_CELL_F, *C_CELL_RANGE_F, "capacitance per column cell"),
                "front_end_noise": Param("front_end_noise", "V/rtHz", 0.0, *FRONT_END_E_N_RANGE_V_PER_RTHZ,
                                         "white input noise of the ideal virtual ground (front_end = "
-                                        "ideal_virtual_ground, noise = true)")}
+                                        "ideal_virtual_ground, noise = true)"),
+               "neuron_gain": Param("neuron_gain", "1", 1.0, *NEURON_GAIN_RANGE,
+                                    "current gain of the virtual ground into the neuron, r_in sized for it "
+                                    "(front_end = virtual_ground or ideal_virtual_ground)")}
 RUN_PARAMS = {"t_sample": Param("t_sample", "s", 5e-9, 0.1e-9, 1e-6, "time each sample is held")}
 #: The energy metrics: the total and every term of cosim.cosimulation.energy, per sample (J).
 ENERGY_TERMS = ("total", *TERMS)
@@ -180,6 +185,8 @@ class CosimTarget:
             read = dataclasses.replace(read, v_source_V=READ_PARAMS["v_source"].check(parts["read"]["v_source"]))
         if "c_cell" in parts["read"]:
             read = dataclasses.replace(read, c_cell_F=READ_PARAMS["c_cell"].check(parts["read"]["c_cell"]))
+        if "neuron_gain" in parts["read"]:
+            read = dataclasses.replace(read, neuron_gain=READ_PARAMS["neuron_gain"].check(parts["read"]["neuron_gain"]))
         if "front_end_noise" in parts["read"]:
             if not read.noise:
                 raise InputError("applies only with noise = true (it is the front end's noise)", "read__front_end_noise")
@@ -287,6 +294,8 @@ class CosimTarget:
             args.append(f"--front-end {read.front_end}")
         if read.c_cell_F is not None:
             args.append(f"--c-cell {spice_number(read.c_cell_F)}")
+        if read.neuron_gain != 1.0:
+            args.append(f"--neuron-gain {spice_number(read.neuron_gain)}")
         if read.front_end_e_n_V_per_rtHz is not None:
             args.append(f"--front-end-noise {spice_number(read.front_end_e_n_V_per_rtHz)}")
         args += ["--row-gating"] if read.row_gating else []
