@@ -89,6 +89,11 @@ def front_end_floor_path() -> Path | None:
     return committed_path("docs", "results", "front_end_floor", "front_end_floor.json")
 
 
+def node_budget_path() -> Path | None:
+    """The committed node energy budget (cosim.circuit_training.node_budget) in this checkout, or None."""
+    return committed_path("docs", "results", "node_budget", "node_budget.json")
+
+
 def gated_read_noise_table_path(neuron: str) -> Path | None:
     """The committed row-gated read-noise table of a neuron kind in this checkout, or None."""
     return committed_path(*READ_NOISE_TABLES, f"{neuron}_row_gating", "read_noise_table.json")

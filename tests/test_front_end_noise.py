@@ -166,7 +166,7 @@ def test_cli_and_sweeps_take_the_neuron_gain(tmp_path, capsys):
     assert "--neuron-gain: applies only with front_end = virtual_ground or ideal_virtual_ground" in capsys.readouterr().err
     assert not (tmp_path / "a").exists()
     assert main([*base, "--front-end", "ideal_virtual_ground", "--neuron-gain", "2", "--out", str(tmp_path / "b")]) == 0
-    capsys.readouterr()
+    assert "front end ideal_virtual_ground, neuron gain 2, V_source 0.3 V" in capsys.readouterr().out
     assert json.loads((tmp_path / "b" / "results.json").read_text())["read_path"]["neuron_gain"] == 2.0
     target = CosimTarget("current", {"read": "norton", "front_end": "ideal_virtual_ground", "iterations": "0:3"})
     assert target._config({"read__neuron_gain": 4.0}).read.neuron_gain == 4.0

@@ -253,7 +253,8 @@ def check_row(engine, stream: dict, row: dict, parasitics: bool, seeds: int = CH
             "v_source_V": row["v_source_V"], "e_n_V_per_rtHz": row["e_n_V_per_rtHz"],
             "i_write_nrmse_per_seed": [float(r.metrics["i_write"]["nrmse"]) for r in runs],
             "i_write_nrmse_mean": spread["i_write.nrmse"]["mean"], "i_write_nrmse_std": spread["i_write.nrmse"]["std"],
-            "read_energy_J": float(runs[0].energy["per_sample_mean_J"]["read"]), "bound_read_energy_J": row["e_read_J"]}
+            "read_energy_J": float(runs[0].energy["per_sample_mean_J"]["read"]), "bound_read_energy_J": row["e_read_J"],
+            "neuron_energy_J": float(runs[0].energy["per_sample_mean_J"]["neuron"])}
 
 
 def front_end_floor(engine, mnist=None, log=None) -> dict:

@@ -122,6 +122,7 @@ def _cmd_cosim(args) -> int:
               f"node {config.node}, iterations {start}:{stop} ({source})")
         rp = data["read_path"]
         print(f"  read path: {rp['label']}" + (f", front end {rp['front_end']}" if rp.get("front_end") else "")
+              + (f", neuron gain {config.read.neuron_gain:g}" if config.read.neuron_gain != 1.0 else "")
               + f", V_source {config.read.v_source_V:g} V; leaves out: {'; '.join(rp['leaves_out'])}")
         print(f"  i_write: {_metric_line('i_write', m['i_write'], spread, 'A')}")
         print(f"  y:       {_metric_line('y', m['y'], spread)}")

@@ -355,6 +355,17 @@ def _committed_front_end_floor() -> str:
     return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
 
 
+def _committed_node_budget() -> str:
+    """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
+    import json
+
+    from cosim.circuit_training.node_budget import summary_line
+    from cosim.paths import node_budget_path
+
+    path = node_budget_path()
+    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+
+
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     """The paper's path and the op-amp-free one, side by side at nanosecond samples, simulated here."""
     from circuits.mosfet_lines import count_mosfets
@@ -390,12 +401,13 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "The paper's current neuron and SGD feedback (op-amp subtractors) beside the same neuron with opfree_feedback "
         "(followers, Gilbert cells, passive sums, transconductor writes; no op-amps), both at 0.5 ns write pulses and "
         f"1 ns per sample on {result.source}. Leaves out: the read path (ideal current source: no column, "
-        "parasitics or noise; with them neither path reaches NRMSE 0.10, the read noise dominates), mismatch and "
+        "parasitics or noise; with them and vg_front_end neither path reaches NRMSE 0.10, its noise dominates; a front "
+        "end bounded by one transistor lets the op-amp-free path reach it, at the read-side cost quoted below), mismatch and "
         "temperature (under 1 x Pelgrom neither feedback meets its checks with nominal trims; opfree_feedback does "
         "once each instance is calibrated: the yield column, whose calibration has ideal sensing, ideal or "
         "12-bit trim sources and no drift after it), the node's other "
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
-        _committed_read_floor(), _committed_front_end_floor()],
+        _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget()],
         tables=[(header, rows)]), measured
 
 

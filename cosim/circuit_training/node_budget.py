@@ -1,0 +1,195 @@
+"""Every energy term of one output node and sample, at the operating points issue 19 asks about (its 5 pJ target).
+
+Composed from the committed studies, none rerun here, each term with its source:
+
+- ``feedback``: the op-amp-free feedback for the whole node (784 input stages and the shared parts at the largest
+  fan-out within the block's checks), from the energy-levers study (co-simulated at 1 ns and at its 0.5 ns
+  stretch), with that point's own bias-write NRMSE on the ideal read path;
+- ``read``: what the cells take, and ``front_end``: the front end's supplies, either bounded by one transistor
+  (the front-end floor) or vg_front_end as designed (its 2.76 mW for the sample);
+- ``row_switches``: row gating's switches at 10 % R_on, where a point gates (the row-switch study);
+- ``neuron``: the current neuron's supplies, co-simulated (the front-end floor's checks).
+
+Operating points (:data:`POINTS`): the realistic read within i_write NRMSE 0.10 (the front-end floor's optimum,
+gated) at 1 ns and 0.5 ns; the cheapest read the loop learned through with the designed front end (the gated
+read-noise table); the same learning noise with a one-transistor front end and no gating (the front-end floor's
+"to learn" rows, current summation on all rows).
+
+    python -m cosim.circuit_training.node_budget --out docs/results/node_budget
+
+writes node_budget.json and node_budget.md.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from circuits.blocks.vg_front_end import SUPPLY_POWER_W
+from circuits.errors import InputError
+
+TERMS = ("neuron", "front_end", "read", "row_switches", "feedback")
+#: Issue 19's target per output node and sample (J).
+TARGET_J = 5e-12
+LEAVES_OUT = (
+    "the write energy itself (eq. 15, below 1 fJ per node and sample)",
+    "the label and input drivers, clocking and control, wires, row drivers' own losses",
+    "mismatch and its trims' own power (nominal devices, 27 C)",
+    "each study's own omissions, written with it (docs/results/*)",
+)
+
+
+def _committed(path_fn, what: str) -> dict:
+    path = path_fn()
+    if path is None:
+        raise InputError(f"needs the committed {what}", what.replace(" ", "_"))
+    return json.loads(path.read_text())
+
+
+def feedback_term(levers: dict, t_sample_s: float) -> dict:
+    """The feedback for the whole node at ``t_sample_s`` (J): as designed (the path every NRMSE and accuracy result
+    here was measured with; static power, so its energy goes as T), and the cheapest point of the energy-levers
+    study whose own bias write still meets 0.10 at that T on the ideal read path, if one does (not measured with
+    these reads)."""
+    from cosim.circuit_training.energy_levers import STRETCH_T_SAMPLE_S
+
+    designed = levers["rows"][0]
+    prefix = "stretch_" if t_sample_s == STRETCH_T_SAMPLE_S else ""
+    if not prefix and t_sample_s != levers["t_sample_s"]:
+        raise InputError(f"the energy-levers study has no point at {t_sample_s:g} s", "t_sample_s")
+    within = [r for r in levers["fanout"]["rows"] if r["checks_pass"] and r[f"{prefix}cosim_i_write_nrmse_bias"] <= 0.10]
+    best = min(within, key=lambda r: r[f"{prefix}energy_per_node_sample_J"], default=None)
+    return {"as_designed_J": designed["energy_per_node_sample_J"] * t_sample_s / levers["t_sample_s"],
+            "levers_J": None if best is None else best[f"{prefix}energy_per_node_sample_J"],
+            "levers_point": None if best is None else (f"fan-out {best['cells_per_dw']}, {levers['rows'][-1]['design']}, "
+                                                       f"bias NRMSE {best[f'{prefix}cosim_i_write_nrmse_bias']:.3f}"),
+            "source": "docs/results/energy_levers (as designed; static power, so x T / "
+                      f"{levers['t_sample_s'] * 1e9:g} ns)"}
+
+
+def node_budget() -> dict:
+    """The table, as a dict for JSON."""
+    from cosim.circuit_training import front_end_floor as ff
+    from cosim.circuit_training.read_floor import cheapest_learning_read
+    from cosim.paths import (energy_levers_path, front_end_floor_path, gated_read_noise_table_path, read_floor_path,
+                             row_switches_path)
+
+    floor_fe = _committed(front_end_floor_path, "front-end floor")
+    levers = _committed(energy_levers_path, "energy levers")
+    switches = _committed(row_switches_path, "row switches")
+    floor = _committed(read_floor_path, "read floor")
+    gated = _committed(lambda: gated_read_noise_table_path("current_opfree"), "gated read-noise table")
+    switch_rows = switches["data"].get("train", switches["data"]["golden"])["rows"]
+    switch = min(switch_rows, key=lambda r: r["energy_per_node_sample_J"])
+    neuron = {ff.check_for(floor_fe, ff.REALISTIC, t)["t_sample_s"]: ff.check_for(floor_fe, ff.REALISTIC, t)
+              ["neuron_energy_J"] for t in ff.T_SAMPLES_S}
+    switch_term = {"energy_J": switch["energy_per_node_sample_J"],
+                   "source": f"docs/results/row_switches (R_on {100 * switch['r_on_fraction']:g} % of the largest cell)"}
+    points = []
+    for t in ff.T_SAMPLES_S:
+        best = ff.headline(floor_fe, t)
+        check = ff.check_for(floor_fe, ff.REALISTIC, t)
+        points.append({"point": "i_write NRMSE <= 0.10, realistic read", "t_sample_s": t,
+                       "evidence": f"co-simulated at the bound's optimum: {check['i_write_nrmse_mean']:.4f} +- "
+                                   f"{check['i_write_nrmse_std']:.4f} ({check['seeds']} seeds, gated, neuron gain "
+                                   f"{check['neuron_gain']:g}, V_source {best['v_source_V']:.3g} V)",
+                       "terms": {"read": {"energy_J": best["e_read_J"], "source": "docs/results/front_end_floor"},
+                                 "front_end": {"energy_J": best["e_front_end_J"],
+                                               "source": "docs/results/front_end_floor (one transistor: a bound, "
+                                                         f"e_n {best['e_n_V_per_rtHz'] * 1e9:.3g} nV/rtHz)"},
+                                 "row_switches": switch_term}, "t": t})
+    cheap, read_J = cheapest_learning_read(floor, gated)
+    t_cheap = cheap["t_sample_s"]
+    points.append({"point": "learns within 3 points, designed front end (the cheapest gated cell)", "t_sample_s": t_cheap,
+                   "evidence": f"{100 * cheap['test_accuracy_noisy_read']:.2f} % test after 200 epochs (the gated "
+                               f"read-noise table, {cheap['front_end']} at {cheap['v_source_V']:g} V)",
+                   "terms": {"read": {"energy_J": read_J, "source": "docs/results/read_floor x the gated table's cell"},
+                             "front_end": {"energy_J": SUPPLY_POWER_W * t_cheap,
+                                           "source": "vg_front_end's 2.76 mW for the sample"},
+                             "row_switches": switch_term}, "t": t_cheap})
+    for t in ff.T_SAMPLES_S:
+        def row(arch, t=t):
+            return next(r for r in floor_fe["rows"] if r["data"] == "golden" and r["architecture"] == arch
+                        and r["resistance_factor"] == 1.0 and r["target"] == "to learn" and r["t_sample_s"] == t)
+
+        ungated, learn = row("current_sum"), row("current_sum_gated")
+        points.append({"point": "learning noise (sigma_z 31.5), one-transistor front end, no gating",
+                       "t_sample_s": t,
+                       "evidence": "the sigma_z of the noisiest cell the loop learned through (the read-noise table); "
+                                   f"not trained at this point; with gating the read alone would be "
+                                   f"{learn['e_min_J'] * 1e12:.3g} pJ, but its switches cost more",
+                       "terms": {"read": {"energy_J": ungated["e_read_J"], "source": "docs/results/front_end_floor"},
+                                 "front_end": {"energy_J": ungated["e_front_end_J"],
+                                               "source": "docs/results/front_end_floor (one transistor: a bound)"}},
+                       "t": t})
+    for p in points:
+        t = p.pop("t")
+        fb = feedback_term(levers, t)
+        p["terms"]["feedback"] = {"energy_J": fb["as_designed_J"], "source": fb["source"]}
+        p["terms"]["neuron"] = {"energy_J": neuron[t], "source": "co-simulated (docs/results/front_end_floor checks)"}
+        p["terms"] = {k: p["terms"][k] for k in TERMS if k in p["terms"]}
+        p["total_J"] = sum(term["energy_J"] for term in p["terms"].values())
+        p["over_target"] = p["total_J"] / TARGET_J
+        p["without_feedback_J"] = p["total_J"] - p["terms"]["feedback"]["energy_J"]
+        p["with_levers_J"] = None if fb["levers_J"] is None else p["without_feedback_J"] + fb["levers_J"]
+        p["levers_point"] = fb["levers_point"]
+    return {"meta": {"command": "python -m cosim.circuit_training.node_budget --out docs/results/node_budget",
+                     "target_J": TARGET_J, "leaves_out": list(LEAVES_OUT)}, "points": points}
+
+
+def table_markdown(table: dict) -> str:
+    m = table["meta"]
+    lines = ["# Every energy term of one output node and sample (issue 19's target: "
+             f"{m['target_J'] * 1e12:g} pJ)", "", "Composed from the committed studies, none rerun; each term names its "
+             "source.", "", f"Regenerate: `{m['command']}`", "",
+             "| operating point | T ns | " + " | ".join(f"{t} pJ" for t in TERMS) + " | total pJ | x target | "
+             "without the feedback pJ | total with the feedback's cheapest lever point pJ |",
+             "|---|---|" + "---|" * (len(TERMS) + 4)]
+    for p in table["points"]:
+        cells = [f"{p['terms'][t]['energy_J'] * 1e12:.3g}" if t in p["terms"] else "-" for t in TERMS]
+        lines.append(f"| {p['point']} | {p['t_sample_s'] * 1e9:g} | " + " | ".join(cells)
+                     + f" | **{p['total_J'] * 1e12:.3g}** | {p['over_target']:.0f} | {p['without_feedback_J'] * 1e12:.3g} | "
+                     + ("none meets 0.10 at this T" if p["with_levers_J"] is None else
+                        f"{p['with_levers_J'] * 1e12:.3g} ({p['levers_point']})") + " |")
+    lines += ["", "The feedback is the design every NRMSE and accuracy result here was measured with (as designed); the "
+              "last column puts in the energy-levers study's cheapest point whose own bias write still meets 0.10 on "
+              "the ideal read path at that T (not co-simulated with these reads).", "", "## Evidence and sources", ""]
+    for p in table["points"]:
+        lines.append(f"- **{p['point']}, {p['t_sample_s'] * 1e9:g} ns**: {p['evidence']}. Terms: "
+                     + "; ".join(f"{k}: {v['source']}" for k, v in p["terms"].items()) + ".")
+    lines += ["", "Leaves out: " + "; ".join(m["leaves_out"]) + ".", ""]
+    return "\n".join(lines)
+
+
+def summary_line(table: dict | None) -> str:
+    """One sentence for the report: the least total per node and sample, and what dominates it."""
+    if table is None:
+        return "no committed node budget (python -m cosim.circuit_training.node_budget)"
+    least = min(table["points"], key=lambda p: p["total_J"])
+    nrmse = [p for p in table["points"] if p["point"].startswith("i_write")]
+    levers = [p["with_levers_J"] for p in table["points"] if p["with_levers_J"] is not None]
+    return (f"All terms per output node and sample (docs/results/node_budget): at least "
+            f"{least['total_J'] * 1e12:.3g} pJ ({least['point']}, {least['t_sample_s'] * 1e9:g} ns), "
+            f"{least['over_target']:.0f}x the {table['meta']['target_J'] * 1e12:g} pJ target, of which the feedback as "
+            f"designed is {least['terms']['feedback']['energy_J'] * 1e12:.3g} pJ and everything else "
+            f"{least['without_feedback_J'] * 1e12:.3g} pJ; within i_write NRMSE 0.10 on the realistic read "
+            + ", ".join(f"{p['total_J'] * 1e12:.3g} pJ at {p['t_sample_s'] * 1e9:g} ns" for p in nrmse)
+            + (f"; with the feedback's cheapest lever point that still meets 0.10, at least {min(levers) * 1e12:.3g} pJ"
+               if levers else "") + ". Leaves out: " + "; ".join(table["meta"]["leaves_out"]) + ".")
+
+
+def files(table: dict) -> dict:
+    from cosim.output.files import to_json
+
+    return {"node_budget.json": to_json(table) + "\n", "node_budget.md": table_markdown(table)}
+
+
+def main(argv=None) -> int:
+    from cosim.output.files import study_main
+
+    return study_main(argv, "python -m cosim.circuit_training.node_budget", __doc__.split("\n\n")[0],
+                      "node_budget.json and .md", None, lambda mnist, log: node_budget(), files)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,65 @@
+"""Every energy term of one output node and sample (cosim.circuit_training.node_budget, docs/results/node_budget/):
+the committed table against the committed studies it is composed from, and the conclusion the docs draw."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cosim.circuit_training import node_budget as nb
+from cosim.paths import energy_levers_path, node_budget_path
+
+
+def _committed():
+    return json.loads(node_budget_path().read_text())
+
+
+def test_the_committed_table_is_the_committed_studies_composed():
+    table = _committed()
+    assert table == json.loads(json.dumps(nb.node_budget()))
+    where = node_budget_path().parent
+    for name, text in nb.files(table).items():
+        assert (where / name).read_text() == text, name
+    for p in table["points"]:
+        assert p["total_J"] == pytest.approx(sum(t["energy_J"] for t in p["terms"].values()), rel=1e-12)
+        assert all(t["source"] for t in p["terms"].values())
+    assert "Leaves out:" in (where / "node_budget.md").read_text()
+
+
+def test_the_feedback_term_is_the_design_the_results_were_measured_with():
+    levers = json.loads(energy_levers_path().read_text())
+    one, half = nb.feedback_term(levers, 1e-9), nb.feedback_term(levers, 0.5e-9)
+    assert one["as_designed_J"] == levers["rows"][0]["energy_per_node_sample_J"]
+    assert half["as_designed_J"] == pytest.approx(one["as_designed_J"] / 2, rel=1e-12)  # static power
+    assert one["levers_J"] < one["as_designed_J"] and "fan-out 6" in one["levers_point"]
+    assert half["levers_J"] is None  # no lever point's bias write meets 0.10 at 0.5 ns
+    with pytest.raises(Exception, match="t_sample_s"):
+        nb.feedback_term(levers, 2e-9)
+
+
+def test_the_conclusion_the_feedback_keeps_every_point_over_5_pj():
+    """Every operating point is over the 5 pJ target. Where the read only has to let the loop learn, everything but
+    the feedback fits in 5 pJ (a one-transistor front end, no gating); where the write must meet NRMSE 0.10 on the
+    realistic read, the read side alone is over 10x the target."""
+    table = _committed()
+    for p in table["points"]:
+        assert p["total_J"] > 5e-12 and p["over_target"] > 10
+        assert p["terms"]["feedback"]["energy_J"] > p["without_feedback_J"] or p["point"].startswith("i_write")
+    learn = [p for p in table["points"] if p["point"].startswith("learning noise")]
+    assert min(p["without_feedback_J"] for p in learn) < 5e-12
+    for p in (p for p in table["points"] if p["point"].startswith("i_write")):
+        assert p["without_feedback_J"] > 10 * 5e-12
+
+
+def test_the_report_quotes_it_and_a_bad_out_is_refused(tmp_path, capsys):
+    from cosim.commands.demo import _committed_node_budget
+
+    line = _committed_node_budget()
+    assert line.startswith("Committed, not rerun: All terms per output node and sample")
+    assert "of which the feedback as designed is" in line and "Leaves out:" in line
+    assert nb.summary_line(None).startswith("no committed node budget")
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert nb.main(["--out", str(blocker / "sub")]) == 2
+    assert capsys.readouterr().err.startswith("node_budget: error: out:") and blocker.read_text() == "x"
