@@ -38,6 +38,20 @@ def test_the_feedback_term_is_the_design_the_results_were_measured_with():
         nb.feedback_term(levers, 2e-9)
 
 
+def test_the_input_writes_floor_is_eqs_13_14_at_full_scale_across_the_supplies():
+    from circuits.hardware import HardwareModel
+    from circuits.device import W_MAX_GOLDEN
+
+    i_fs = abs(float(HardwareModel(W_MAX_GOLDEN).i_write_A(0.1, "0.5ns")))  # dw_max = 0.05 x 2 x 1
+    assert 1.5e-6 < i_fs < 1.8e-6
+    assert nb.write_stage_floor_J(1e-9, 1.2) == pytest.approx(784 * i_fs * 1.2 * 1e-9, rel=1e-12)
+    table = _committed()
+    floor = table["meta"]["write_stage_floor_J"]["5e-10"]
+    assert floor < 1e-12 < 5e-12  # the writes alone leave room under the target
+    as_designed = min(p["terms"]["feedback"]["energy_J"] for p in table["points"])
+    assert as_designed > 100 * floor
+
+
 def test_the_conclusion_the_feedback_keeps_every_point_over_5_pj():
     """Every operating point is over the 5 pJ target. Where the read only has to let the loop learn, everything but
     the feedback fits in 5 pJ (a one-transistor front end, no gating); where the write must meet NRMSE 0.10 on the

@@ -25,6 +25,8 @@ from __future__ import annotations
 import json
 import sys
 
+from circuits.hardware import CROSSBAR_ROWS
+
 from circuits.blocks.vg_front_end import SUPPLY_POWER_W
 from circuits.errors import InputError
 
@@ -65,6 +67,18 @@ def feedback_term(levers: dict, t_sample_s: float) -> dict:
                                                        f"bias NRMSE {best[f'{prefix}cosim_i_write_nrmse_bias']:.3f}"),
             "source": "docs/results/energy_levers (as designed; static power, so x T / "
                       f"{levers['t_sample_s'] * 1e9:g} ns)"}
+
+
+def write_stage_floor_J(t_sample_s: float, v_span_V: float, n_inputs: int = CROSSBAR_ROWS - 1) -> float:
+    """The least a node's input writes can draw (J per sample): each of ``n_inputs`` class-A stages biased at the
+    full-scale write current for the sample, i_fs = |di/dC dC/dw| dw_max (eqs 13-14, dw_max = eta lambda/2 x 2 x 1,
+    at the golden w_max, 0.5 ns pulses), across the supplies."""
+    from circuits.hardware import block_write_scale_A
+    from cosim.training.reference import TrainConfig
+
+    cfg = TrainConfig()
+    dw_max = cfg.eta * cfg.lam / 2 * 2.0  # |Y - y| <= 2, 1 - y^2 <= 1
+    return n_inputs * abs(block_write_scale_A("0.5ns")) * dw_max * v_span_V * t_sample_s
 
 
 def node_budget() -> dict:
@@ -133,8 +147,16 @@ def node_budget() -> dict:
         p["without_feedback_J"] = p["total_J"] - p["terms"]["feedback"]["energy_J"]
         p["with_levers_J"] = None if fb["levers_J"] is None else p["without_feedback_J"] + fb["levers_J"]
         p["levers_point"] = fb["levers_point"]
+    from cosim.circuit_training.row_switches import block_supplies_V
+
+    vss, vdd = block_supplies_V()
+    floor_words = {f"{t:g}": write_stage_floor_J(t, vdd - vss) for t in ff.T_SAMPLES_S}
     return {"meta": {"command": "python -m cosim.circuit_training.node_budget --out docs/results/node_budget",
-                     "target_J": TARGET_J, "leaves_out": list(LEAVES_OUT)}, "points": points}
+                     "target_J": TARGET_J, "leaves_out": list(LEAVES_OUT),
+                     "write_stage_floor_J": floor_words,
+                     "write_stage_floor": f"{CROSSBAR_ROWS - 1} class-A input stages at the full-scale write current "
+                                          f"(eqs 13-14, 0.5 ns pulses) across the {vdd - vss:g} V supplies"},
+            "points": points}
 
 
 def table_markdown(table: dict) -> str:
@@ -151,6 +173,10 @@ def table_markdown(table: dict) -> str:
                      + f" | **{p['total_J'] * 1e12:.3g}** | {p['over_target']:.0f} | {p['without_feedback_J'] * 1e12:.3g} | "
                      + ("none meets 0.10 at this T" if p["with_levers_J"] is None else
                         f"{p['with_levers_J'] * 1e12:.3g} ({p['levers_point']})") + " |")
+    lines += ["", f"What the input writes need at least: {m['write_stage_floor']}: "
+              + ", ".join(f"{v * 1e12:.3g} pJ at {float(t) * 1e9:g} ns" for t, v in m["write_stage_floor_J"].items())
+              + " per node and sample, against the feedback's as designed above: a feedback within the target is not "
+              "ruled out by the writes, it is not designed."]
     lines += ["", "The feedback is the design every NRMSE and accuracy result here was measured with (as designed); the "
               "last column puts in the energy-levers study's cheapest point whose own bias write still meets 0.10 on "
               "the ideal read path at that T (not co-simulated with these reads).", "", "## Evidence and sources", ""]
@@ -175,7 +201,9 @@ def summary_line(table: dict | None) -> str:
             f"{least['without_feedback_J'] * 1e12:.3g} pJ; within i_write NRMSE 0.10 on the realistic read "
             + ", ".join(f"{p['total_J'] * 1e12:.3g} pJ at {p['t_sample_s'] * 1e9:g} ns" for p in nrmse)
             + (f"; with the feedback's cheapest lever point that still meets 0.10, at least {min(levers) * 1e12:.3g} pJ"
-               if levers else "") + ". Leaves out: " + "; ".join(table["meta"]["leaves_out"]) + ".")
+               if levers else "")
+            + f". The input writes themselves need at least {table['meta']['write_stage_floor_J']['5e-10'] * 1e12:.2g} pJ "
+            f"at 0.5 ns ({table['meta']['write_stage_floor']}). Leaves out: " + "; ".join(table["meta"]["leaves_out"]) + ".")
 
 
 def files(table: dict) -> dict:
