@@ -77,3 +77,26 @@ def test_the_report_quotes_it_and_a_bad_out_is_refused(tmp_path, capsys):
     blocker.write_text("x")
     assert nb.main(["--out", str(blocker / "sub")]) == 2
     assert capsys.readouterr().err.startswith("node_budget: error: out:") and blocker.read_text() == "x"
+
+
+def test_the_cheapest_point_was_trained_at_its_read_and_learns_within_three_points():
+    """The committed 200-epoch training (learning_point_train.json, the command in the table's meta) reads at the
+    budget's cheapest point: V_source and e_n of the front-end floor's ungated "to learn" row at 0.5 ns."""
+    from cosim.paths import front_end_floor_path
+
+    train = nb.learning_point_training()
+    rn = train["hardware"]["read_noise"]
+    floor = json.loads(front_end_floor_path().read_text())
+    row = next(r for r in floor["rows"] if r["data"] == "golden" and r["architecture"] == "current_sum"
+               and r["resistance_factor"] == 1.0 and r["target"] == "to learn" and r["t_sample_s"] == 0.5e-9)
+    assert rn["v_source_V"] == pytest.approx(row["v_source_V"], rel=1e-3)
+    assert rn["front_end_e_n_V_per_rtHz"] == pytest.approx(row["e_n_V_per_rtHz"], rel=1e-3)
+    assert rn["front_end"] == "ideal_virtual_ground" and not rn["row_gating"] and rn["t_sample_s"] == 0.5e-9
+    assert rn["sigma_z_at_zero_weights"] == pytest.approx(row["sigma_z"], rel=0.01)
+    ideal = train["hardware"]["ideal_test_accuracy"][-1]
+    assert len(train["test_accuracy"]) == 200
+    assert ideal - train["test_accuracy"][-1] < 0.03 and ideal - rn["test_accuracy_noisy_read"] < 0.03
+    point = next(p for p in _committed()["points"] if p["point"].startswith("learning noise")
+                 and p["t_sample_s"] == 0.5e-9)
+    assert point["evidence"].startswith("trained at this read") and point["without_feedback_J"] < 5e-12
+    assert nb.training_words(None, 0.06, 7e-10, 0.5e-9).endswith("not trained at this point")

@@ -223,3 +223,27 @@ def test_noise_only_write_nrmse_on_the_golden_stream():
     with pytest.raises(InputError, match="sigma_z"):
         noise_only_write_nrmse(-1.0, z, Y)
 
+
+
+def test_training_takes_the_ideal_virtual_grounds_given_noise(tmp_path, capsys):
+    """train --read-noise --front-end ideal_virtual_ground --front-end-noise: the noise the co-simulation's
+    --front-end-noise gives (same density formula), refused with another front end or without --read-noise."""
+    from circuits.errors import InputError
+    from cosim.circuit_training.read_noise import TrainingReadNoise
+    from cosim.cli import main
+    from cosim.cosimulation.read_path import noise_density_A2_per_Hz
+
+    quiet = TrainingReadNoise(0.063, 0.5e-9, "current_opfree", "ideal_virtual_ground")
+    given = TrainingReadNoise(0.063, 0.5e-9, "current_opfree", "ideal_virtual_ground", front_end_e_n_V_per_rtHz=0.69e-9)
+    assert given.density_A2_per_Hz(7.0) == pytest.approx(
+        noise_density_A2_per_Hz(7.0, "ideal_virtual_ground", None, 0.69e-9), rel=1e-12)
+    # the budget's learning point (docs/results/node_budget): sigma_z about 31.5, the noisiest cell that learned
+    assert 28 < given.sigma_z_at_zero_weights(21.5415) < 35 < 100 * quiet.sigma_z_at_zero_weights(21.5415)
+    assert given.describe(21.5415)["front_end_e_n_V_per_rtHz"] == 0.69e-9
+    assert any("given a white input noise of 0.69 nV/rtHz" in s for s in given.idealisations())
+    with pytest.raises(InputError) as err:
+        TrainingReadNoise(0.3, 1e-9, "current_opfree", "virtual_ground", front_end_e_n_V_per_rtHz=1e-9)
+    assert err.value.field == "front_end_noise"
+    assert main(["train", "--hardware", "circuits", "--front-end-noise", "1n", "--out", str(tmp_path / "a")]) == 2
+    assert "--front-end-noise: sets the column's read noise in training: give --read-noise" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()

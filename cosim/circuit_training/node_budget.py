@@ -31,6 +31,12 @@ from circuits.blocks.vg_front_end import SUPPLY_POWER_W
 from circuits.errors import InputError
 
 TERMS = ("neuron", "front_end", "read", "row_switches", "feedback")
+#: The 200-epoch training at the cheapest learning point's read (train.json of the command beside it, committed).
+LEARNING_TRAIN_JSON = "learning_point_train.json"
+LEARNING_TRAIN_COMMAND = ("dwcosim train --hardware circuits --neuron current_opfree --read-noise --front-end "
+                          "ideal_virtual_ground --front-end-noise 0.6927n --v-source 0.06292 --t-sample 0.5n --no-table "
+                          "--mnist ../shared/data/mnist --out OUT; cp OUT/train.json docs/results/node_budget/"
+                          + LEARNING_TRAIN_JSON)
 #: Issue 19's target per output node and sample (J).
 TARGET_J = 5e-12
 LEAVES_OUT = (
@@ -81,6 +87,29 @@ def write_stage_floor_J(t_sample_s: float, v_span_V: float, n_inputs: int = CROS
     return n_inputs * abs(block_write_scale_A("0.5ns")) * dw_max * v_span_V * t_sample_s
 
 
+def learning_point_training() -> dict | None:
+    """The committed training at the cheapest learning point's read (its train.json), or None."""
+    from cosim.paths import committed_path
+
+    path = committed_path("docs", "results", "node_budget", LEARNING_TRAIN_JSON)
+    return json.loads(path.read_text()) if path else None
+
+
+def training_words(train: dict | None, v_source_V: float, e_n: float, t_sample_s: float) -> str:
+    """The evidence of a learning point: the committed training at its read, if one matches it (V_source, e_n and
+    T within 0.1 %: the command gives them to 4 digits), else that it was not trained."""
+    if train is not None:
+        rn, hw = train["hardware"]["read_noise"], train["hardware"]
+        if (abs(rn["v_source_V"] / v_source_V - 1) < 1e-3 and abs(rn["front_end_e_n_V_per_rtHz"] / e_n - 1) < 1e-3
+                and rn["t_sample_s"] == t_sample_s and not rn["row_gating"]):
+            return (f"trained at this read ({LEARNING_TRAIN_JSON}: sigma_z {rn['sigma_z_at_zero_weights']:.3g} "
+                    f"at zero weights): {100 * train['test_accuracy'][-1]:.2f} % test after "
+                    f"{len(train['test_accuracy'])} epochs, {100 * rn['test_accuracy_noisy_read']:.2f} % read once "
+                    f"through the noise, against the ideal {100 * hw['ideal_test_accuracy'][-1]:.2f} %")
+    return ("the sigma_z of the noisiest cell the loop learned through (the read-noise table); not trained at this "
+            "point")
+
+
 def node_budget() -> dict:
     """The table, as a dict for JSON."""
     from cosim.circuit_training import front_end_floor as ff
@@ -121,6 +150,7 @@ def node_budget() -> dict:
                              "front_end": {"energy_J": SUPPLY_POWER_W * t_cheap,
                                            "source": "vg_front_end's 2.76 mW for the sample"},
                              "row_switches": switch_term}, "t": t_cheap})
+    train = learning_point_training()
     for t in ff.T_SAMPLES_S:
         def row(arch, t=t):
             return next(r for r in floor_fe["rows"] if r["data"] == "golden" and r["architecture"] == arch
@@ -129,9 +159,9 @@ def node_budget() -> dict:
         ungated, learn = row("current_sum"), row("current_sum_gated")
         points.append({"point": "learning noise (sigma_z 31.5), one-transistor front end, no gating",
                        "t_sample_s": t,
-                       "evidence": "the sigma_z of the noisiest cell the loop learned through (the read-noise table); "
-                                   f"not trained at this point; with gating the read alone would be "
-                                   f"{learn['e_min_J'] * 1e12:.3g} pJ, but its switches cost more",
+                       "evidence": training_words(train, ungated["v_source_V"], ungated["e_n_V_per_rtHz"], t)
+                                   + f"; with gating the read alone would be {learn['e_min_J'] * 1e12:.3g} pJ, but its "
+                                   "switches cost more",
                        "terms": {"read": {"energy_J": ungated["e_read_J"], "source": "docs/results/front_end_floor"},
                                  "front_end": {"energy_J": ungated["e_front_end_J"],
                                                "source": "docs/results/front_end_floor (one transistor: a bound)"}},
@@ -153,6 +183,7 @@ def node_budget() -> dict:
     floor_words = {f"{t:g}": write_stage_floor_J(t, vdd - vss) for t in ff.T_SAMPLES_S}
     return {"meta": {"command": "python -m cosim.circuit_training.node_budget --out docs/results/node_budget",
                      "target_J": TARGET_J, "leaves_out": list(LEAVES_OUT),
+                     "learning_point_training": LEARNING_TRAIN_COMMAND,
                      "write_stage_floor_J": floor_words,
                      "write_stage_floor": f"{CROSSBAR_ROWS - 1} class-A input stages at the full-scale write current "
                                           f"(eqs 13-14, 0.5 ns pulses) across the {vdd - vss:g} V supplies"},

@@ -35,7 +35,8 @@ import numpy as np
 from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from circuits.validate import check_choice, check_real
-from cosim.cosimulation.read_path import (FRONT_END_NOISE_V_PER_RTHZ, FRONT_ENDS, SHOT_NOISE_CROSSOVER_V,
+from cosim.cosimulation.read_path import (FRONT_END_E_N_RANGE_V_PER_RTHZ, FRONT_END_NOISE_V_PER_RTHZ, FRONT_ENDS,
+                                          SHOT_NOISE_CROSSOVER_V,
                                           V_SOURCE_RANGE_V, noise_density_A2_per_Hz)
 
 #: Times per sample training accepts (s): the co-simulation's range.
@@ -57,6 +58,9 @@ class TrainingReadNoise:
     neuron: str
     front_end: str | None = None
     row_gating: bool = False  # undriven rows off the column: G_col of each sample's driven rows
+    # the ideal virtual ground given a white input voltage noise (V/sqrt(Hz)), as the co-simulation's
+    # ReadPath.front_end_e_n_V_per_rtHz: what a front end of that noise lets the loop learn
+    front_end_e_n_V_per_rtHz: float | None = None
 
     def __post_init__(self) -> None:
         check_real("v_source", self.v_source_V, *V_SOURCE_RANGE_V, unit="V")
@@ -76,7 +80,19 @@ class TrainingReadNoise:
                 cosim_overrides(self.v_source_V)
             except InputError as exc:
                 raise InputError(f"the virtual-ground front end cannot serve it: {exc.detail}", "v_source") from None
+        if self.front_end_e_n_V_per_rtHz is not None:
+            check_real("front_end_noise", self.front_end_e_n_V_per_rtHz, *FRONT_END_E_N_RANGE_V_PER_RTHZ, unit="V/rtHz")
+            if front_end != "ideal_virtual_ground":
+                raise InputError("applies only with front_end = ideal_virtual_ground (vg_front_end and the R_load "
+                                 "path have their own measured noise)", "front_end_noise")
         object.__setattr__(self, "front_end", front_end)
+
+    @property
+    def e_n_V_per_rtHz(self) -> float:
+        """The front end's white input voltage noise (V/sqrt(Hz)): the one given, else its measured value."""
+        if self.front_end_e_n_V_per_rtHz is not None:
+            return self.front_end_e_n_V_per_rtHz
+        return FRONT_END_NOISE_V_PER_RTHZ[self.front_end]
 
     @property
     def r_load_ohm(self) -> float | None:
@@ -88,7 +104,7 @@ class TrainingReadNoise:
 
     def density_A2_per_Hz(self, g_col_S):
         """The co-simulation's noise density (A^2/Hz) for a column conductance, or an array of them."""
-        return noise_density_A2_per_Hz(g_col_S, self.front_end, self.r_load_ohm)
+        return noise_density_A2_per_Hz(g_col_S, self.front_end, self.r_load_ohm, self.front_end_e_n_V_per_rtHz)
 
     def sigma_z(self, sum_w, w_max: float) -> np.ndarray:
         """Noise rms per sample in units of z for columns whose weights sum to ``sum_w`` (one per node)."""
@@ -133,7 +149,7 @@ class TrainingReadNoise:
             dens = self.density_A2_per_Hz(g0)
         thermal = noise_density_A2_per_Hz(g0, "ideal_virtual_ground", None)
         return {"v_source_V": self.v_source_V, "t_sample_s": self.t_sample_s, "front_end": self.front_end,
-                "front_end_e_n_V_per_rtHz": FRONT_END_NOISE_V_PER_RTHZ[self.front_end],
+                "front_end_e_n_V_per_rtHz": self.e_n_V_per_rtHz,
                 "rows": CROSSBAR_ROWS, "row_gating": self.row_gating,
                 **({"driven_row_share": float(np.mean(np.diff(inputs.indptr))) / CROSSBAR_ROWS}
                    if self.row_gating else {}),
@@ -153,7 +169,11 @@ class TrainingReadNoise:
                         "cells' thermal noise: optimistic)")
         else:
             left.append("no tunnel shot noise")
-        if self.front_end == "ideal_virtual_ground":
+        if self.front_end == "ideal_virtual_ground" and self.front_end_e_n_V_per_rtHz is not None:
+            left.append(f"an ideal virtual-ground front end given a white input noise of "
+                        f"{self.front_end_e_n_V_per_rtHz * 1e9:.4g} nV/rtHz (no 1/f noise, offset, gain error or power: "
+                        "what it costs at least is in docs/results/front_end_floor)")
+        elif self.front_end == "ideal_virtual_ground":
             left.append("an ideal virtual-ground front end (no noise, offset or gain error: a bound)")
         else:
             left.append("the front end's white input noise only (no 1/f noise, offset or gain error)")

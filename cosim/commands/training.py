@@ -158,7 +158,8 @@ def _chips_options(args) -> dict:
 def _read_noise_option(args):
     """``--read-noise`` with ``--v-source``, ``--t-sample``, ``--front-end``, checked before any work
     (each of the three refused without it), as a TrainingReadNoise for the run's neuron, or None."""
-    given = [name for name in ("v_source", "t_sample", "front_end") if getattr(args, name, None) is not None]
+    given = [name for name in ("v_source", "t_sample", "front_end", "front_end_noise")
+             if getattr(args, name, None) is not None]
     given += ["row_gating"] if getattr(args, "row_gating", False) else []
     if not getattr(args, "read_noise", False):
         if given:
@@ -175,7 +176,9 @@ def _read_noise_option(args):
         v_source_V=0.3 if args.v_source is None else parse_number(args.v_source, "--v-source"),
         t_sample_s=1e-9 if args.t_sample is None else parse_number(args.t_sample, "--t-sample"),
         neuron=args.neuron or NEURON_FOR_PULSE[args.pulse], front_end=args.front_end,
-        row_gating=getattr(args, "row_gating", False))
+        row_gating=getattr(args, "row_gating", False),
+        front_end_e_n_V_per_rtHz=(None if getattr(args, "front_end_noise", None) is None
+                                  else parse_number(args.front_end_noise, "--front-end-noise")))
 
 
 def _cmd_train(args) -> int:
@@ -458,6 +461,9 @@ def register(subparsers) -> None:
                    help="with --read-noise: virtual_ground (default; the vg_front_end block's measured input noise) "
                         "or ideal_virtual_ground (the column's thermal noise only: a bound) for the current "
                         "neurons; recalibrated for the voltage neuron")
+    n.add_argument("--front-end-noise", default=None, metavar="V_PER_RTHZ",
+                   help="with --read-noise and --front-end ideal_virtual_ground: its white input voltage noise, "
+                        "0 .. 33n V/sqrt(Hz) (default none; cosim --front-end-noise)")
     n.add_argument("--row-gating", action="store_true",
                    help="with --read-noise: each sample's undriven rows (x = 0) are off the column, so G_col, and "
                         "the noise, are those of the rows it drives (cosim --row-gating; docs/results/read_floor)")
