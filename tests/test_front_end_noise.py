@@ -77,16 +77,19 @@ def test_cli_front_end_noise_is_simulated_and_refused_where_it_changes_nothing(t
     assert rp["noise_model"]["front_end_e_n_V_per_rtHz"] == 1e-9
 
 
-def test_the_read_ladder_gives_e_n_to_its_noise_step_only(tmp_path, capsys):
+def test_the_read_ladder_gives_e_n_to_its_noise_step_only_and_the_gain_to_its_loaded_steps(tmp_path, capsys):
     out = tmp_path / "ladder"
     assert main(["cosim", "--neuron", "current", "--iterations", "0:4", "--read-ladder", "--front-end",
                  "ideal_virtual_ground", "--v-source", "0.3", "--noise-seeds", "1", "--front-end-noise", "0.5n",
-                 "--out", str(out)]) == 0
+                 "--neuron-gain", "2", "--out", str(out)]) == 0
     capsys.readouterr()
     noisy = json.loads((out / "norton_parasitics_noise" / "results.json").read_text())["read_path"]
     assert noisy["noise_model"]["front_end_e_n_V_per_rtHz"] == 0.5e-9
     quiet = json.loads((out / "norton_parasitics" / "results.json").read_text())["read_path"]
     assert "noise_model" not in quiet and not any("white input noise" in s for s in quiet["leaves_out"])
+    # the neuron gain is the loaded steps' (the ideal step is the paper's source, which has no front end)
+    assert noisy["neuron_gain"] == quiet["neuron_gain"] == 2.0
+    assert "neuron_gain" not in json.loads((out / "ideal" / "results.json").read_text())["read_path"]
 
 
 def test_the_sweep_target_sweeps_e_n_and_refuses_it_without_noise():
