@@ -25,6 +25,8 @@ from __future__ import annotations
 import json
 import sys
 
+import numpy as np
+
 from circuits.hardware import CROSSBAR_ROWS
 
 from circuits.blocks.vg_front_end import SUPPLY_POWER_W
@@ -124,8 +126,8 @@ def node_budget() -> dict:
     gated = _committed(lambda: gated_read_noise_table_path("current_opfree"), "gated read-noise table")
     switch_rows = switches["data"].get("train", switches["data"]["golden"])["rows"]
     switch = min(switch_rows, key=lambda r: r["energy_per_node_sample_J"])
-    neuron = {ff.check_for(floor_fe, ff.REALISTIC, t)["t_sample_s"]: ff.check_for(floor_fe, ff.REALISTIC, t)
-              ["neuron_energy_J"] for t in ff.T_SAMPLES_S}
+    # the neuron's supplies are static: its co-simulated energy per second of sample, from the checks
+    neuron_W = float(np.mean([c["neuron_energy_J"] / c["t_sample_s"] for c in floor_fe["checks"]]))
     switch_term = {"energy_J": switch["energy_per_node_sample_J"],
                    "source": f"docs/results/row_switches (R_on {100 * switch['r_on_fraction']:g} % of the largest cell)"}
     points = []
@@ -144,8 +146,8 @@ def node_budget() -> dict:
     cheap, read_J = cheapest_learning_read(floor, gated)
     t_cheap = cheap["t_sample_s"]
     points.append({"point": "learns within 3 points, designed front end (the cheapest gated cell)", "t_sample_s": t_cheap,
-                   "evidence": f"{100 * cheap['test_accuracy_noisy_read']:.2f} % test after 200 epochs (the gated "
-                               f"read-noise table, {cheap['front_end']} at {cheap['v_source_V']:g} V)",
+                   "evidence": f"{100 * cheap['test_accuracy_noisy_read']:.2f} % test read once through the noise after "
+                               f"200 epochs (the gated read-noise table, {cheap['front_end']} at {cheap['v_source_V']:g} V)",
                    "terms": {"read": {"energy_J": read_J, "source": "docs/results/read_floor x the gated table's cell"},
                              "front_end": {"energy_J": SUPPLY_POWER_W * t_cheap,
                                            "source": "vg_front_end's 2.76 mW for the sample"},
@@ -157,7 +159,7 @@ def node_budget() -> dict:
                         and r["resistance_factor"] == 1.0 and r["target"] == "to learn" and r["t_sample_s"] == t)
 
         ungated, learn = row("current_sum"), row("current_sum_gated")
-        points.append({"point": "learning noise (sigma_z 31.5), one-transistor front end, no gating",
+        points.append({"point": f"learning noise (sigma_z {ungated['sigma_z']:.3g}), one-transistor front end, no gating",
                        "t_sample_s": t,
                        "evidence": training_words(train, ungated["v_source_V"], ungated["e_n_V_per_rtHz"], t)
                                    + f"; with gating the read alone would be {learn['e_min_J'] * 1e12:.3g} pJ, but its "
@@ -170,7 +172,8 @@ def node_budget() -> dict:
         t = p.pop("t")
         fb = feedback_term(levers, t)
         p["terms"]["feedback"] = {"energy_J": fb["as_designed_J"], "source": fb["source"]}
-        p["terms"]["neuron"] = {"energy_J": neuron[t], "source": "co-simulated (docs/results/front_end_floor checks)"}
+        p["terms"]["neuron"] = {"energy_J": neuron_W * t,
+                                "source": f"co-simulated, {neuron_W * 1e6:.3g} uW (docs/results/front_end_floor checks)"}
         p["terms"] = {k: p["terms"][k] for k in TERMS if k in p["terms"]}
         p["total_J"] = sum(term["energy_J"] for term in p["terms"].values())
         p["over_target"] = p["total_J"] / TARGET_J
