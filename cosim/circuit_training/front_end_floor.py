@@ -25,13 +25,21 @@ f_T / 20 and f_T / 2). The bound takes the bias point with the least gamma / (gm
 whose f_T reaches F_T_PER_RATE / T: a virtual-ground loop that settles to 1 % in half the sample needs about
 ln(100) / (pi T) = 1.47 / T of closed-loop bandwidth, and a decade of loop gain there.
 
+Targets (:func:`targets_sigma_z`): the read floor's (ideal circuits; the bias write's own 0.093), the largest
+sigma_z the loop learned through, and the realistic one (:data:`REALISTIC`), measured here: the op-amp-free path's
+own i_write NRMSE with parasitics and row gating behind the noiseless ideal virtual ground, at the neuron gain of
+:data:`NEURON_GAINS` that errs least (:func:`circuits_nrmse`), and the read noise that leaves to 0.10. The gated
+golden optima are then co-simulated (:func:`check_row`): the ideal virtual ground given the bound's e_n, at its
+V_source, with noise over :data:`CHECK_SEEDS` seeds.
+
 What this leaves out (:data:`LEAVES_OUT`, written with every table): the read floor's own omissions, the
 front end's every noise source but one channel, 1/f noise, its gain, offset and settling, and any power but that
 transistor's bias.
 
     python -m cosim.circuit_training.front_end_floor --out docs/results/front_end_floor
 
-writes front_end_floor.json, .csv and .md from the committed read floor and a fresh device measurement.
+writes front_end_floor.json, .csv and .md from the committed read floor, a fresh device measurement and the
+co-simulations (about 35 s).
 """
 
 from __future__ import annotations
