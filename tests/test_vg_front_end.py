@@ -134,11 +134,27 @@ def test_macro_booster_stands_in_for_the_transistor_one(shared_engine, default_c
 @pytest.mark.parametrize("bad", [
     {"opamp_macro": 0.5}, {"auto_cal": 2}, {"opamp_macro": 1, "booster_scale": 4},
     {"i_mirror": 0.99e-3}, {"i_fs": 400e-6}, {"mirror_ratio": 2e-4}, {"r_load": 10e6},
-    {"vdd": 0.7}, {"booster_scale": 31}, {"g_col": 0},
+    {"vdd": 0.7}, {"booster_scale": 31}, {"g_col": 0}, {"opamp_macro": 1, "booster_fingers": 8},
+    {"booster_fingers": 2.5}, {"booster_fingers": 65},
 ])
 def test_refused_parameters(bad):
     with pytest.raises(ParameterError):
         render("vg_front_end", bad)
+
+
+def test_fingers_take_the_gate_resistance_noise_out_of_a_wide_booster(shared_engine, default_characterization):
+    """A wide single-finger gate's resistance (the card's rgatemod 1) dominates a widened booster's noise, so
+    widening alone does not lower e_n (3.31 nV/rtHz at 8x, 3.34 at 30x, docs/blocks/vg_front_end.md); in 30
+    fingers the 30x booster gives 1.28 nV/rtHz, the checks still met, trims solved again."""
+    assert " nf=30\n" in render("vg_front_end", {"booster_scale": 30, "booster_fingers": 30}).circuit
+    assert " nf=" not in render("vg_front_end", {}).circuit  # the defaults render as before
+    ref = default_characterization("vg_front_end").metrics
+    result = characterize("vg_front_end", shared_engine, {"booster_scale": 30, "booster_fingers": 30, "auto_cal": 1})
+    m = result.metrics
+    assert result.ok, [c.as_dict() for c in result.checks if not c.ok]
+    e_n, e_ref = m["noise_equivalent_voltage_10MHz_V_per_rtHz"], ref["noise_equivalent_voltage_10MHz_V_per_rtHz"]
+    assert e_n == pytest.approx(1.284e-9, rel=0.02) and e_n < 0.45 * e_ref
+    assert m["power_W"] < 2 * ref["power_W"]
 
 
 def test_integrated_rms_on_synthetic_densities():

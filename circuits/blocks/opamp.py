@@ -44,6 +44,9 @@ PARAMS = SUPPLY_PARAMS + (
     Param("l_in", "m", 150 * NM, 60 * NM, 2 * UM, "input pair length"),
     Param("w_load", "m", 6 * UM, 120 * NM, 200 * UM, "PMOS mirror load m_ld1/m_ld2 width"),
     Param("l_load", "m", 150 * NM, 60 * NM, 2 * UM, "PMOS mirror load length"),
+    Param("nf_first", "1", 1, 1, 64,
+          "gate fingers (BSIM4 nf) of the pair and the mirror load: the card's gate resistance (rgatemod 1) of one "
+          "wide finger adds noise that grows with its width (docs/blocks/vg_front_end.md)"),
     Param("w_cs", "m", 24 * UM, 120 * NM, 400 * UM, "second-stage PMOS m_cs width"),
     Param("l_cs", "m", 100 * NM, 60 * NM, 2 * UM, "second-stage PMOS length"),
     Param("w_sink", "m", 18 * UM, 120 * NM, 400 * UM, "second-stage NMOS sink m_sink width (I_2 = i_bias w_sink/w_bias)"),
@@ -77,6 +80,13 @@ PORTS = (
 SIGNAL_SCALING = ("all voltages in volts referred to 0 V (mid-supply); V(out) = A (V(inp) - V(inn)) "
                   "open loop; supplies vdd = +0.6 V, vss = -0.6 V")
 
+def integer_fingers_constraint(values):
+    """nf must be a whole number of fingers."""
+    if values["nf_first"] != round(values["nf_first"]):
+        return f"nf_first must be an integer, got {values['nf_first']:g}"
+    return None
+
+
 BLOCK = register(Block(
     name="opamp",
     characterizer="cosim.characterize.opamp",
@@ -87,6 +97,6 @@ BLOCK = register(Block(
     template="opamp.cir.j2",
     testbench="opamp_tb.cir.j2",
     testbench_analyses=testbench_analyses,
-    constraints=(supply_span_constraint("vdd", "vss"),),
+    constraints=(supply_span_constraint("vdd", "vss"), integer_fingers_constraint),
     signal_scaling=SIGNAL_SCALING,
 ))

@@ -196,6 +196,9 @@ PARAMS = (
           "devices in parallel (SPICE m) of the output side: m_pm_out, the NMOS mirror, m_cancel and its diode"),
     Param("booster_scale", "1", BOOSTER_SCALE_DEFAULT, 1.0, 30.0,
           "booster = opamp with w_in = w_load = w_tail = 6 um x booster_scale (tail current x booster_scale)"),
+    Param("booster_fingers", "1", 1, 1, 64,
+          "gate fingers (BSIM4 nf) of the booster's pair and load: one wide finger's gate resistance dominates its "
+          "noise when widened (docs/blocks/vg_front_end.md)"),
     Param("booster_c_c", "F", BOOSTER_C_C_DEFAULT_F, 1e-15, 10e-12,
           "booster Miller capacitor (1 fF: none; the loop is attenuated by gm/G_col, "
           "the opamp's own 80 fF is not needed)"),
@@ -260,9 +263,11 @@ def _checks(values: Mapping[str, float]) -> str | None:
         if values[flag] not in (0.0, 1.0):
             return f"{flag} must be 0 or 1, not {values[flag]:g}"
     if values["opamp_macro"] >= 0.5 and (values["booster_scale"] != BOOSTER_SCALE_DEFAULT
-                                         or values["booster_c_c"] != BOOSTER_C_C_DEFAULT_F):
+                                         or values["booster_c_c"] != BOOSTER_C_C_DEFAULT_F
+                                         or values["booster_fingers"] != 1):
         return ("opamp_macro = 1 stands in for the default booster only (booster_scale "
-                f"{BOOSTER_SCALE_DEFAULT:g}, booster_c_c {BOOSTER_C_C_DEFAULT_F:g} F); refit BOOSTER_MACRO first")
+                f"{BOOSTER_SCALE_DEFAULT:g}, booster_c_c {BOOSTER_C_C_DEFAULT_F:g} F, booster_fingers 1); refit "
+                "BOOSTER_MACRO first")
     d = design(values)
     if values["i_mirror"] > 0.95 * values["i_bias"]:
         return (f"i_mirror {values['i_mirror']:.3g} A must stay below 0.95 i_bias ({0.95 * values['i_bias']:.3g} A): "
@@ -286,7 +291,8 @@ def children(values: Mapping[str, float]) -> dict:
     if values["opamp_macro"] >= 0.5:
         return {"booster": ("opamp_macro", {**supplies, **BOOSTER_MACRO})}
     w = OPAMP_FIRST_STAGE_W_M * values["booster_scale"]
-    return {"booster": ("opamp", {**supplies, "w_in": w, "w_load": w, "w_tail": w, "c_c": values["booster_c_c"]})}
+    return {"booster": ("opamp", {**supplies, "w_in": w, "w_load": w, "w_tail": w, "c_c": values["booster_c_c"],
+                                  "nf_first": values["booster_fingers"]})}
 
 
 def testbench_analyses(values: Mapping[str, float]):
