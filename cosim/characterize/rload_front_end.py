@@ -39,7 +39,7 @@ import numpy as np
 from circuits.blocks import rload_front_end as rf
 from circuits.blocks.gain_chain import design as chain_design
 from circuits.blocks.voltage_neuron import attenuation
-from circuits.device import BOLTZMANN_J_PER_K, PAPER, PULSE_WIDTHS_S, SIMULATION_TEMPERATURE_K
+from circuits.device import FOUR_KT_J, PAPER, PULSE_WIDTHS_S
 from circuits.hardware import HardwareModel
 from circuits.netlist import Op
 from circuits.render import render
@@ -62,7 +62,7 @@ SAMPLE_TIMES_S = {**{key.replace(".", "p"): t for key, t in PULSE_WIDTHS_S.items
 NOISE_FREQUENCIES_HZ = (1e5, 1e6, 1e7, 1e8)
 F_NOISE_MIN_HZ = 1e3           # lower end of the integrated noise (a trim refresh every ~1 ms)
 V_SOURCES_V = {"1mV": 1e-3, "300mV": 0.3}  # read voltages the noise is stated at in units of z
-KT4 = 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
+KT4 = FOUR_KT_J
 
 
 def _interp_log(freq: np.ndarray, y: np.ndarray, f: float) -> float:

@@ -33,7 +33,7 @@ import numpy as np
 
 from circuits.blocks.vg_front_end import (T_STEP_S, design, nominal_fraction, nominal_transfer, trim_names,
                                           trim_values)
-from circuits.device import BOLTZMANN_J_PER_K, PULSE_WIDTHS_S, SIMULATION_TEMPERATURE_K
+from circuits.device import FOUR_KT_J, PULSE_WIDTHS_S
 from circuits.hardware import HardwareModel
 from circuits.netlist import Op
 from circuits.render import render
@@ -158,7 +158,7 @@ def _measure(engine, netlist) -> Characterization:
     # ---- noise, input-referred to the Norton current
     nz = result.plot("noise").vectors
     f_n, s_in = np.real(nz["frequency"]), nz["inoise_spectrum"]
-    thermal = math.sqrt(4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K * g_col)
+    thermal = math.sqrt(FOUR_KT_J * g_col)
 
     metrics = {
         "g_col_S": g_col,

@@ -51,7 +51,7 @@ import sys
 import numpy as np
 
 from circuits.blocks.vg_front_end import SUPPLY_POWER_W
-from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
+from circuits.device import FOUR_KT_J
 from circuits.errors import InputError
 from circuits.validate import check_real
 from cosim.circuit_training.read_floor import allowed_sigma_z
@@ -92,10 +92,6 @@ LEAVES_OUT = (
 )
 
 
-def _kt4() -> float:
-    return 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
-
-
 def _deck(lines: list[str]) -> str:
     from circuits.render import model_include
 
@@ -129,7 +125,7 @@ def measure_point(engine, l_m: float, v_gs: float, v_ds: float) -> dict:
     s1, s2 = (float(np.exp(np.interp(np.log(fx), np.log(f_n), np.log(s)))) for fx in (f1, f2))
     s_white = (s2 * f2 - s1 * f1) / (f2 - f1)  # S = S_white + A / f through both points
     return {"l_m": l_m, "v_gs_V": v_gs, "i_d_A_per_um": i_d, "gm_S_per_um": gm, "gm_per_id_per_V": gm / i_d,
-            "f_t_Hz": f_t, "gamma": s_white / (_kt4() * gm), "noise_fit_Hz": [f1, f2],
+            "f_t_Hz": f_t, "gamma": s_white / (FOUR_KT_J * gm), "noise_fit_Hz": [f1, f2],
             "flicker_share_at_f1": 1.0 - s_white / s1}
 
 
@@ -169,11 +165,11 @@ def least_energy(a0_J: float, b1_J: float, e_1: float, sigma_z: float, t_sample_
     check_real("sigma_z", sigma_z, 0.0, lo_open=True)
     check_real("a0_J", a0_J, 0.0, lo_open=True, unit="J")
     check_real("b1_J", b1_J, 0.0, lo_open=True, unit="J")
-    c = _kt4() * point["gamma"] * v_span_V * t_sample_s / point["gm_per_id_per_V"]
+    c = FOUR_KT_J * point["gamma"] * v_span_V * t_sample_s / point["gm_per_id_per_V"]
     u = e_1 * sigma_z * math.sqrt(c / b1_J)  # e_n^2 at the optimum (V^2/Hz)
     e_front = c / u
     e_read = (a0_J + b1_J * u / e_1 ** 2) / sigma_z ** 2
-    gm = _kt4() * point["gamma"] / u
+    gm = FOUR_KT_J * point["gamma"] / u
     i_d = gm / point["gm_per_id_per_V"]
     return {"e_min_J": e_read + e_front, "e_read_J": e_read, "e_front_end_J": e_front,
             "e_n_V_per_rtHz": math.sqrt(u), "gm_S": gm, "i_d_A": i_d, "width_um": i_d / point["i_d_A_per_um"]}
@@ -296,9 +292,9 @@ def front_end_floor(engine, mnist=None, log=None) -> dict:
     checks = []
     for target, parasitics in (("circuits 0.093", False), (REALISTIC, True)):
         for t in T_SAMPLES_S:
-            row = next((r for r in rows if r["data"] == "golden" and r["architecture"] == "current_sum_gated"
-                        and r["resistance_factor"] == 1.0 and r["target"] == target and r["t_sample_s"] == t), None)
-            if row is not None:
+            found = golden_rows(rows, t, target, architecture="current_sum_gated")
+            if found:
+                row = found[0]
                 log(f"co-simulating the bound's optimum: {target}, {t * 1e9:g} ns, {CHECK_SEEDS} seeds")
                 checks.append(check_row(engine, stream, row, parasitics))
     return {"meta": {"command": "python -m cosim.circuit_training.front_end_floor --out docs/results/front_end_floor",
@@ -318,11 +314,17 @@ def front_end_floor(engine, mnist=None, log=None) -> dict:
             "measured": measured, "rows": rows, "checks": checks}
 
 
+def golden_rows(rows: list[dict], t_sample_s: float, target: str, resistance_factor: float = 1.0,
+                architecture: str | None = None) -> list[dict]:
+    """The bound's golden-stream rows at one sample time, target and cell factor (of one architecture, if given)."""
+    return [r for r in rows if r["data"] == "golden" and r["t_sample_s"] == t_sample_s and r["target"] == target
+            and r["resistance_factor"] == resistance_factor and architecture in (None, r["architecture"])]
+
+
 def headline(table: dict, t_sample_s: float, resistance_factor: float = 1.0, target: str = REALISTIC) -> dict | None:
     """The least bound over the architectures (golden stream) at one sample time, cell factor and target; None
     where that target has no row (the realistic target at a T where the circuits leave no noise budget)."""
-    rows = [r for r in table["rows"] if r["data"] == "golden" and r["t_sample_s"] == t_sample_s
-            and r["resistance_factor"] == resistance_factor and r["target"] == target]
+    rows = golden_rows(table["rows"], t_sample_s, target, resistance_factor)
     return min(rows, key=lambda r: r["e_min_J"]) if rows else None
 
 

@@ -154,11 +154,8 @@ def node_budget() -> dict:
                              "row_switches": switch_term}, "t": t_cheap})
     train = learning_point_training()
     for t in ff.T_SAMPLES_S:
-        def row(arch, t=t):
-            return next(r for r in floor_fe["rows"] if r["data"] == "golden" and r["architecture"] == arch
-                        and r["resistance_factor"] == 1.0 and r["target"] == "to learn" and r["t_sample_s"] == t)
-
-        ungated, learn = row("current_sum"), row("current_sum_gated")
+        (ungated,), (learn,) = (ff.golden_rows(floor_fe["rows"], t, "to learn", architecture=a)
+                                for a in ("current_sum", "current_sum_gated"))
         points.append({"point": f"learning noise (sigma_z {ungated['sigma_z']:.3g}), one-transistor front end, no gating",
                        "t_sample_s": t,
                        "evidence": training_words(train, ungated["v_source_V"], ungated["e_n_V_per_rtHz"], t)

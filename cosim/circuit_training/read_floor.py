@@ -54,7 +54,7 @@ import sys
 import numpy as np
 
 from circuits.blocks.vg_front_end import SUPPLY_POWER_W
-from circuits.device import BOLTZMANN_J_PER_K, SIMULATION_TEMPERATURE_K
+from circuits.device import FOUR_KT_J
 from circuits.errors import InputError
 from circuits.hardware import HardwareModel
 from circuits.validate import check_choice, check_real
@@ -88,10 +88,6 @@ LEAVES_OUT = (
 )
 
 
-def _kt4() -> float:
-    return 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
-
-
 def energy_noise_product_J(architecture: str, w, x, w_max: float, front_end: str,
                            resistance_factor: float = 1.0) -> float:
     """E_read x sigma_z^2 (J) of one node's reads, averaged over the samples as the co-simulation's NRMSE
@@ -112,7 +108,7 @@ def energy_noise_product_J(architecture: str, w, x, w_max: float, front_end: str
         d_r = scale * np.mean(1.0 / cells[..., :w.shape[-1]] ** 2, axis=-1)  # per unit weight on a weight cell
         e_n = FRONT_END_NOISE_V_PER_RTHZ[front_end]
         # per sample at the same read current I: E = I^2 R T, sigma^2 = v_n^2 / (2 T I^2 dR^2)
-        return float(np.mean(r_tot) * np.mean((_kt4() * r_tot + e_n ** 2) / d_r ** 2) / 2)
+        return float(np.mean(r_tot) * np.mean((FOUR_KT_J * r_tot + e_n ** 2) / d_r ** 2) / 2)
     p_per_v2 = hw.column_read_power_W(w, x, 1.0) / k  # the column at 0 V
     g_col = (hw.gated_column_conductance_S(w, x) if architecture == "current_sum_gated"
              else hw.column_conductance_S(w.sum(axis=-1))) / k

@@ -35,9 +35,8 @@ import numpy as np
 from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from circuits.validate import check_choice, check_real
-from cosim.cosimulation.read_path import (FRONT_END_E_N_RANGE_V_PER_RTHZ, FRONT_END_NOISE_V_PER_RTHZ, FRONT_ENDS,
-                                          SHOT_NOISE_CROSSOVER_V,
-                                          V_SOURCE_RANGE_V, noise_density_A2_per_Hz)
+from cosim.cosimulation.read_path import (FRONT_ENDS, SHOT_NOISE_CROSSOVER_V, V_SOURCE_RANGE_V, check_front_end_e_n,
+                                          front_end_e_n, noise_density_A2_per_Hz)
 
 #: Times per sample training accepts (s): the co-simulation's range.
 T_SAMPLE_RANGE_S = (0.1e-9, 1e-6)
@@ -81,18 +80,13 @@ class TrainingReadNoise:
             except InputError as exc:
                 raise InputError(f"the virtual-ground front end cannot serve it: {exc.detail}", "v_source") from None
         if self.front_end_e_n_V_per_rtHz is not None:
-            check_real("front_end_noise", self.front_end_e_n_V_per_rtHz, *FRONT_END_E_N_RANGE_V_PER_RTHZ, unit="V/rtHz")
-            if front_end != "ideal_virtual_ground":
-                raise InputError("applies only with front_end = ideal_virtual_ground (vg_front_end and the R_load "
-                                 "path have their own measured noise)", "front_end_noise")
+            check_front_end_e_n(self.front_end_e_n_V_per_rtHz, front_end, "front_end_noise")
         object.__setattr__(self, "front_end", front_end)
 
     @property
     def e_n_V_per_rtHz(self) -> float:
         """The front end's white input voltage noise (V/sqrt(Hz)): the one given, else its measured value."""
-        if self.front_end_e_n_V_per_rtHz is not None:
-            return self.front_end_e_n_V_per_rtHz
-        return FRONT_END_NOISE_V_PER_RTHZ[self.front_end]
+        return front_end_e_n(self.front_end, self.front_end_e_n_V_per_rtHz)
 
     @property
     def r_load_ohm(self) -> float | None:

@@ -25,6 +25,19 @@ def add_keep_raw_option(parser) -> None:
                              "beside the decks; readable by any raw-file reader)")
 
 
+def add_front_end_noise_option(group, needs: str) -> None:
+    """``--front-end-noise V_PER_RTHZ``: the ideal virtual ground's white input noise, the same in every command
+    that models the read noise (``needs``: the other flags it applies with, in words)."""
+    from circuits.params import spice_number
+    from cosim.cosimulation.read_path import FRONT_END_E_N_RANGE_V_PER_RTHZ
+
+    lo, hi = (spice_number(v) for v in FRONT_END_E_N_RANGE_V_PER_RTHZ)
+    group.add_argument("--front-end-noise", default=None, metavar="V_PER_RTHZ",
+                       help=f"white input voltage noise of the ideal virtual ground, {lo} .. {hi} (V/sqrt(Hz); default "
+                            f"none): what e_n a front end may have (needs {needs}; docs/results/front_end_floor says "
+                            "what it costs at least)")
+
+
 def add_conditions_options(parser) -> None:
     """``--temp C`` and ``--corner NAME``: the operating conditions of every simulation the command
     runs (circuits.conditions; checked, exit 2 naming the flag, before anything is simulated)."""

@@ -9,8 +9,8 @@ from pathlib import Path
 from circuits.errors import InputError
 from circuits.params import parse_assignments, parse_number
 from circuits.validate import check_int, check_real
-from cosim.commands._common import (add_conditions_options, add_engine_option, add_keep_raw_option,
-                                   conditions_from_args)
+from cosim.commands._common import (add_conditions_options, add_engine_option, add_front_end_noise_option,
+                                   add_keep_raw_option, conditions_from_args)
 from cosim.engines.conditions import AtConditions
 from cosim.engines.recorder import DeckRecorder
 from cosim.output.files import to_json
@@ -250,10 +250,7 @@ def register(sub) -> None:
                         "eq. 8's gain x (1 + G_col R_load), trims solved for the window's G_col) or 'direct'; current "
                         "neuron 'direct' (default), "
                         "'virtual_ground' (the vg_front_end block, V_source 0.082..0.6 V) or 'ideal_virtual_ground' (a bound)")
-    r.add_argument("--front-end-noise", default=None, metavar="V_PER_RTHZ",
-                   help="white input voltage noise of the ideal virtual ground, 0 .. 33n (V/sqrt(Hz); default none): "
-                        "what e_n a front end may have (needs --front-end ideal_virtual_ground and --noise or "
-                        "--read-ladder; docs/results/front_end_floor says what it costs at least)")
+    add_front_end_noise_option(r, "--front-end ideal_virtual_ground and --noise or --read-ladder")
     r.add_argument("--neuron-gain", default=None, metavar="K",
                    help="the virtual ground (virtual_ground or ideal_virtual_ground) delivers K x eq. 7's current per "
                         "unit z at 1 mV and the current neuron's r_in is sized for it (r_in / K): the same input swing, "

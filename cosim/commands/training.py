@@ -11,7 +11,7 @@ from pathlib import Path
 
 from circuits.device import PULSE_WIDTHS_S
 from circuits.errors import InputError
-from cosim.commands._common import add_conditions_options, conditions_from_args
+from cosim.commands._common import add_conditions_options, add_front_end_noise_option, conditions_from_args
 from cosim.output.files import to_json
 
 _MNIST_HELP = ("directory with MNIST IDX files (.gz or raw: train-images-idx3-ubyte etc. or the "
@@ -461,9 +461,7 @@ def register(subparsers) -> None:
                    help="with --read-noise: virtual_ground (default; the vg_front_end block's measured input noise) "
                         "or ideal_virtual_ground (the column's thermal noise only: a bound) for the current "
                         "neurons; recalibrated for the voltage neuron")
-    n.add_argument("--front-end-noise", default=None, metavar="V_PER_RTHZ",
-                   help="with --read-noise and --front-end ideal_virtual_ground: its white input voltage noise, "
-                        "0 .. 33n V/sqrt(Hz) (default none; cosim --front-end-noise)")
+    add_front_end_noise_option(n, "--read-noise and --front-end ideal_virtual_ground")
     n.add_argument("--row-gating", action="store_true",
                    help="with --read-noise: each sample's undriven rows (x = 0) are off the column, so G_col, and "
                         "the noise, are those of the rows it drives (cosim --row-gating; docs/results/read_floor)")

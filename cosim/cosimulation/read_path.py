@@ -55,7 +55,7 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.device import BOLTZMANN_J_PER_K, ELEMENTARY_CHARGE_C, PAPER, SIMULATION_TEMPERATURE_K
+from circuits.device import BOLTZMANN_J_PER_K, ELEMENTARY_CHARGE_C, FOUR_KT_J, PAPER, SIMULATION_TEMPERATURE_K
 from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from circuits.blocks.vg_front_end import NEURON_GAIN_RANGE
@@ -92,6 +92,23 @@ FRONT_END_NOISE_V_PER_RTHZ = {"recalibrated": 15.30e-9, "direct": 0.0, "ideal_vi
 
 #: Input voltage noise the ideal virtual ground may be given (V/sqrt(Hz)): none to 10x vg_front_end's.
 FRONT_END_E_N_RANGE_V_PER_RTHZ = (0.0, 33e-9)
+
+
+def front_end_e_n(front_end: str, given: float | None = None) -> float:
+    """A front end's white input voltage noise (V/sqrt(Hz)): ``given`` (the ideal virtual ground's, set by the
+    user), else the front end's measured one (:data:`FRONT_END_NOISE_V_PER_RTHZ`)."""
+    return FRONT_END_NOISE_V_PER_RTHZ[front_end] if given is None else given
+
+
+def check_front_end_e_n(given: float, front_end: str | None, field: str) -> None:
+    """A given input noise (V/sqrt(Hz)) must be in range and the ideal virtual ground's: the other front ends
+    have their measured noise. Refused naming ``field``."""
+    check_real(field, given, *FRONT_END_E_N_RANGE_V_PER_RTHZ, unit="V/rtHz")
+    if front_end != "ideal_virtual_ground":
+        raise InputError("applies only with front_end = ideal_virtual_ground (vg_front_end and the R_load "
+                         "path have their own measured noise)", field)
+
+
 #: Read voltages per unit input the read path accepts (V): a tenth of the paper's 1 mV to 0.5 V, below
 #: the 0.6 V supply; which part of it a neuron can be sized for: harness.v_source_range.
 V_SOURCE_RANGE_V = (1e-4, 0.5)
@@ -140,10 +157,7 @@ class ReadPath:
             raise InputError("applies only with front_end = virtual_ground or ideal_virtual_ground (a front end that "
                              "scales the column's current into the neuron)", "neuron_gain")
         if self.front_end_e_n_V_per_rtHz is not None:
-            check_real("front_end_e_n", self.front_end_e_n_V_per_rtHz, *FRONT_END_E_N_RANGE_V_PER_RTHZ, unit="V/rtHz")
-            if self.front_end != "ideal_virtual_ground":
-                raise InputError("applies only with front_end = ideal_virtual_ground (vg_front_end and the R_load "
-                                 "path have their own measured noise)", "front_end_e_n")
+            check_front_end_e_n(self.front_end_e_n_V_per_rtHz, self.front_end, "front_end_e_n")
 
     @property
     def loaded(self) -> bool:
@@ -167,9 +181,7 @@ class ReadPath:
 
     def e_n_V_per_rtHz(self, front_end: str) -> float:
         """The front end's white input voltage noise (V/sqrt(Hz)): the one given, else its measured value."""
-        if self.front_end_e_n_V_per_rtHz is not None:
-            return self.front_end_e_n_V_per_rtHz
-        return FRONT_END_NOISE_V_PER_RTHZ[front_end]
+        return front_end_e_n(front_end, self.front_end_e_n_V_per_rtHz)
 
     def front_end_for(self, neuron: str) -> str | None:
         """The front end of this read path for a neuron kind (None: the ideal source, none)."""
@@ -268,9 +280,9 @@ def noise_density_A2_per_Hz(g_col_S, front_end: str, r_load_ohm: float | None, e
     front end's 4kT/R_load (R_load path), and its input voltage noise e_n times the conductance it
     sees (G_col, plus 1/R_load on the R_load path). ``g_col_S``: a conductance (S) or an array of them;
     ``e_n_V_per_rtHz``: the front end's e_n when not its measured one (:attr:`ReadPath.front_end_e_n_V_per_rtHz`)."""
-    kt4 = 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
+    kt4 = FOUR_KT_J
     g_load = 1.0 / r_load_ohm if r_load_ohm else 0.0
-    e_n = FRONT_END_NOISE_V_PER_RTHZ[front_end] if e_n_V_per_rtHz is None else e_n_V_per_rtHz
+    e_n = front_end_e_n(front_end, e_n_V_per_rtHz)
     return kt4 * (g_col_S + g_load) + (e_n * (g_col_S + g_load)) ** 2
 
 
