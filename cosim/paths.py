@@ -60,7 +60,8 @@ FEEDBACK_MC = ("docs", "results", "feedback_mc")
 
 #: The committed Monte-Carlo variants of a feedback, each in ``<block>`` + suffix: nominal trims; each instance
 #: calibrated first (``--set tb_calibrate=1``) with ideal trims; the same with 12-bit trim DACs.
-FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_12bit": "_calibrated_12bit"}
+FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_12bit": "_calibrated_12bit",
+                        "steering_calibrated": "_steering_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
@@ -102,6 +103,15 @@ def gated_read_noise_table_path(neuron: str) -> Path | None:
 def energy_levers_path() -> Path | None:
     """The committed energy-levers table in this checkout, or None."""
     return committed_path(*ENERGY_LEVERS)
+
+
+#: The committed steering-cells study of opfree_feedback (``python -m cosim.circuit_training.steering_feedback``).
+STEERING_FEEDBACK = ("docs", "results", "steering_feedback", "steering_feedback.json")
+
+
+def steering_feedback_path() -> Path | None:
+    """The committed steering-cells study in this checkout, or None."""
+    return committed_path(*STEERING_FEEDBACK)
 
 
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).

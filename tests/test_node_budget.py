@@ -100,3 +100,16 @@ def test_the_cheapest_point_was_trained_at_its_read_and_learns_within_three_poin
                  and p["t_sample_s"] == 0.5e-9)
     assert point["evidence"].startswith("trained at this read") and point["without_feedback_J"] < 5e-12
     assert nb.training_words(None, 0.06, 7e-10, 0.5e-9).endswith("not trained at this point")
+
+
+def test_the_steering_cells_column_is_the_steering_study_composed():
+    """The last column: the feedback with steering input cells (docs/results/steering_feedback) in place of the
+    design the results were measured with; several times below each total, and still above the 5 pJ target."""
+    from cosim.paths import steering_feedback_path
+
+    steering = json.loads(steering_feedback_path().read_text())
+    for p in _committed()["points"]:
+        term = nb.steering_term(steering, p["t_sample_s"])
+        assert p["with_steering_J"] == pytest.approx(p["without_feedback_J"] + term["energy_J"], rel=1e-12)
+        assert 5e-12 < p["with_steering_J"] < p["total_J"] / 3
+    assert "with steering input cells (input_stage 1), at least 13.1 pJ" in nb.summary_line(_committed())

@@ -202,7 +202,7 @@ def test_the_committed_monte_carlo_summaries_and_the_reports_yield_line():
     """docs/results/feedback_mc/BLOCK/: both feedbacks' 100-sample Monte-Carlo at 1 x Pelgrom, summarised as the
     sweep wrote them; the report quotes their yield (0 % for both: docs/blocks/opfree_feedback.md)."""
     from cosim.commands.demo import _committed_yield
-    from cosim.paths import feedback_mc_path
+    from cosim.paths import FEEDBACK_MC_VARIANTS, feedback_mc_path
     from cosim.sweep.analysis import mc_yield_line
 
     for block, median_bias in (("opfree_feedback", 609.0), ("sgd_feedback", 111.0)):
@@ -215,7 +215,7 @@ def test_the_committed_monte_carlo_summaries_and_the_reports_yield_line():
         assert doc["units"]["settling_1pct_fs_s"] == "s"
         line = mc_yield_line(doc)
         assert line.startswith("yield 0 % of 100 samples") and "settling_1pct_fs_s" in line and "nominal trims" in line
-        calibrated = [feedback_mc_path(block, variant) for variant in ("calibrated", "calibrated_12bit")]
+        calibrated = [feedback_mc_path(block, variant) for variant in FEEDBACK_MC_VARIANTS if variant != "nominal"]
         assert all((p is not None) == (block == "opfree_feedback") for p in calibrated)
         expected = " | ".join([line] + [mc_yield_line(json.loads(p.read_text())) for p in calibrated if p])
         assert _committed_yield(block) == "committed, not rerun: " + expected
@@ -247,10 +247,13 @@ def test_the_yield_line_words_the_trims_as_the_block_says():
     ("calibrated", {"tb_calibrate": 1.0}, 1.294, "each instance calibrated (ideal trims)"),
     ("calibrated_12bit", {"tb_calibrate": 1.0, "tb_trim_bits": 12.0}, 1.726,
      "each instance calibrated (12-bit trim DACs)"),
+    ("steering_calibrated", {"tb_calibrate": 1.0, "input_stage": 1.0}, 1.326,
+     "steering input cells, each instance calibrated (ideal trims)"),
 ])
 def test_the_committed_calibrated_monte_carlo(variant, fixed, median_bias_pct, trims):
     """docs/results/feedback_mc/opfree_feedback_<variant>/: the same 100 draws with every instance calibrated
-    first; each sample is one instance (the testbench's copies share its draws). Yield 100 % (issue 19: >= 90)."""
+    first; each sample is one instance (the testbench's copies share its draws). Yield 100 % with the input stage as
+    designed (issue 19: >= 90), 65 % with steering input cells."""
     from cosim.paths import feedback_mc_path
     from cosim.sweep.analysis import mc_yield_line
 
@@ -259,7 +262,9 @@ def test_the_committed_calibrated_monte_carlo(variant, fixed, median_bias_pct, t
     assert doc["spec"]["fixed"] == {"n_inputs": 3.0, **fixed}
     assert doc["spec"]["montecarlo"]["samples"] == 100 and doc["spec"]["montecarlo"]["seed"] == 1
     entry = doc["montecarlo"][0]
-    assert entry["failed"] == 0 and entry["yield"]["overall"] >= 0.9
+    # the steering cells' inputs miss 5 % FS on 35 of 100 draws (docs/blocks/opfree_feedback.md): issue 19's 90 %
+    # is not met there
+    assert entry["failed"] == 0 and (entry["yield"]["overall"] >= 0.9) == (variant != "steering_calibrated")
     assert entry["metrics"]["bias_max_error_pct_fs"]["p50"] == pytest.approx(median_bias_pct, rel=0.01)
     assert trims in mc_yield_line(doc)
     assert len((path.parent / "results.csv").read_text().splitlines()) == 101

@@ -21,6 +21,14 @@ Topology (numbers in docs/blocks/opfree_feedback.md):
   current per unit (Y - y)(1 - y^2)); the sign is the pair's orientation. i_trim_bias at ob
   cancels the mirrors' systematic offset (their drains sit at different voltages).
 - input k: Gilbert ``mult_x`` (dw x_k), a transconductor, i_trim_x + di_trim_x{k}, divider into ``w{k}``.
+- or, with ``input_stage`` = 1, input k is a steering cell (a tenth of the current; cosim.circuit_training.
+  steering_feedback): dw is amplified once (pair, resistor loads) and buffered by followers onto the line
+  dwb/dwbn; each cell is a pair on that line with a tail of i_standby + x_k full scale (an x-coded current DAC, an
+  ideal x-controlled source here), cascoded into a short cascoded PMOS mirror whose output is ``w{k}``, and a
+  second pair, gates crossed, with the standby alone, which cancels the standby's write. The standby keeps the
+  cell's nodes biased where x = 0 (switched off instead, they take nanoseconds to come back). The write scale is
+  the DAC's full scale (k_steer, measured); trims: v_trim_steer + v_trim_p{k} at its dw port, i_trim_steer +
+  di_trim_steer{k} at its pin, g_trim_x{k} on its DAC.
 
 Per-instance trims (0 at the defaults; ideal sources): series offsets at the dw cell's ports (v_trim_e,
 v_trim_o), between its upper pairs (v_trim_quad_dw), at the squarer's x port (v_trim_sq), at each
@@ -77,6 +85,28 @@ X_PIN_NET = ("r_y_in", "r_y_up", "r_y_dn")
 MAX_DW_LOADS = 252
 #: An input-network arm left open (gilbert_multiplier's largest value, ohm).
 OPEN_ARM_OHM = 100e6
+#: input_stage values: the Gilbert cell and transconductor per input (as designed), or the steering cell.
+INPUT_STAGES = {0: "gilbert_transconductor", 1: "steering"}
+#: Steering cell's write current per unit (Y - y)(1 - y^2) per ampere of its tail at x = 1 (dimensionless),
+#: measured by ``cosim.characterize.opfree_feedback.stage_gains`` at the defaults. Re-measure after changing a size.
+K_STEER = 0.10587
+#: The steering cells' systematic offset at the defaults (V at their dw port), solved at y = 0, Y = 0, x = 1.
+V_TRIM_STEER_V = 4.134e-4
+#: The steering cells' standby tail (A per pair) and the output trim that nulls their write at x = 0 (A).
+I_STANDBY_A = 3e-6
+I_TRIM_STEER_A = -2.9813e-8
+#: Parameters only the one input stage uses: set away from their defaults with the other, they are refused
+#: (the circuit would never see them).
+GILBERT_INPUT_PARAMS = ("r_load_x", "i_bias_x", "x_pin_net_scale", "i_gm_x", "k_write_x", "i_trim_x",
+                        *(f"di_trim_x{k}" for k in range(1, MAX_INPUTS + 1)),
+                        *(f"v_trim_w{k}" for k in range(1, MAX_INPUTS + 1)),
+                        *(f"v_trim_q{k}" for k in range(1, MAX_INPUTS + 1)))
+STEERING_INPUT_PARAMS = ("k_steer", "v_trim_steer", "i_trim_steer",
+                         *(f"di_trim_steer{k}" for k in range(1, MAX_INPUTS + 1)),
+                         *(f"g_trim_sb{k}" for k in range(1, MAX_INPUTS + 1)),
+                         "w_st", "l_st", "w_st_cas", "l_st_cas", "v_st_cas", "w_st_p", "l_st_p", "v_st_pcas",
+                         "i_standby", "w_pre", "l_pre", "r_pre", "i_pre", "w_buf", "l_buf", "w_buf_sink",
+                         "l_buf_sink", "i_dw_buf", "c_dw_line")
 
 PARAMS = (
     Param("vdd", "V", 0.6, 0.3, 1.2, "positive supply"),
@@ -91,6 +121,12 @@ PARAMS = (
     Param("x_scale_v", "V", 0.25, 0.05, 0.5, "V(x_k) per unit x (x in [0, 1]); tuned for 0.25"),
     Param("eta_lambda_half", "1", 0.05, 1e-3, 0.2, "eta lambda / 2 (paper: 0.1 x 1 / 2), folded into the write scale"),
     Param("n_inputs", "1", 0, 0, MAX_INPUTS, "number of input synapses driven (ports x1..xK, w1..wK)"),
+    Param("input_stage", "1", 0, 0, 1,
+          "each input's write stage: 0 = a Gilbert cell dw x_k and a transconductor with a divider (as designed); "
+          "1 = a steering cell: an NMOS pair on the pre-amplified, buffered dw line, cascoded, into a cascoded PMOS "
+          "mirror whose output is the pin; its tail is a standby plus x_k times a full scale (an x-coded current "
+          "DAC, simulated as an ideal x-controlled source), and a second pair, gates crossed, cancels the "
+          "standby's write"),
     Param("n_dw_loads", "1", 0, 0, MAX_DW_LOADS,
           "extra input cells on the dw node, without write stages: the load of the other inputs one dw cell would "
           "drive if it served more than n_inputs (a fan-out study; each draws its Gilbert cell's current)"),
@@ -161,6 +197,52 @@ PARAMS = (
     Param("l_gm_tail", "m", 400 * NM, 60 * NM, 5 * UM, "transconductor tail and bias diode length"),
     Param("i_gm_bias", "A", 40 * UM, 1 * UM, 300 * UM, "bias transconductor tail current"),
     Param("i_gm_x", "A", 40 * UM, 1 * UM, 300 * UM, "input transconductors' tail current"),
+    # steering input cells (input_stage 1)
+    Param("k_steer", "1", K_STEER, 1e-3, 1.0,
+          "steering cell: write current per unit (Y - y)(1 - y^2) per ampere of tail at x = 1 (measured at the "
+          "defaults); the tail's full scale is |i_write_per_dw_a| eta_lambda_half (1 + g_trim_x{k}) / k_steer"),
+    Param("v_trim_steer", "V", V_TRIM_STEER_V, -V_TRIM_RANGE_V, V_TRIM_RANGE_V,
+          "steering cells: offset trim at every cell's dw port (their systematic offset; v_trim_p{k} adds each "
+          "instance's own)"),
+    Param("w_st", "m", 4 * UM, 120 * NM, 20 * UM, "steering cell pair width (weak inversion at its tail)"),
+    Param("l_st", "m", 60 * NM, 60 * NM, 2 * UM, "steering cell pair length"),
+    Param("w_st_cas", "m", 4 * UM, 120 * NM, 20 * UM, "steering cell NMOS cascodes' width"),
+    Param("l_st_cas", "m", 200 * NM, 60 * NM, 2 * UM, "steering cell NMOS cascodes' length"),
+    Param("v_st_cas", "V", 0.25, -0.6, 0.6,
+          "steering cells' cascode gate (a shared bias, ideal here): their pair drains sit one V_GS below it"),
+    Param("w_st_p", "m", 1 * UM, 120 * NM, 20 * UM, "steering cell PMOS mirror (and its cascodes') width"),
+    Param("l_st_p", "m", 100 * NM, 60 * NM, 2 * UM,
+          "steering cell PMOS mirror (and its cascodes') length: short, so that the mirror follows the pair as its "
+          "tail switches with x"),
+    Param("v_st_pcas", "V", -0.05, -0.6, 0.6,
+          "steering cells' mirror cascode gate (a shared bias, ideal here)"),
+    Param("i_trim_steer", "A", I_TRIM_STEER_A, -I_TRIM_RANGE_A, I_TRIM_RANGE_A,
+          "steering cells: output offset trim, current into every cell's pin (the mirror's error on the standby)"),
+    *(Param(f"di_trim_steer{k}", "A", 0.0, -I_TRIM_RANGE_A, I_TRIM_RANGE_A,
+            f"per-instance output offset trim of steering cell {k}, added to i_trim_steer (a chip's calibration)")
+      for k in range(1, MAX_INPUTS + 1)),
+    *(Param(f"g_trim_sb{k}", "1", 0.0, -G_TRIM_RANGE, G_TRIM_RANGE,
+            f"steering cell {k}: gain trim of its cancelling pair's standby ((1 + g) i_standby), for the two pairs' "
+            "mismatch, which leaves a write at x = 0 (a chip's calibration sets it)")
+      for k in range(1, MAX_INPUTS + 1)),
+    Param("i_standby", "A", I_STANDBY_A, 0.0, 20e-6,
+          "steering cells: standby tail of each cell's two pairs (the x-coded pair's DAC adds it; the second pair, "
+          "gates crossed, cancels its write), so that the cell's nodes stay biased where x = 0"),
+    Param("w_pre", "m", 4 * UM, 120 * NM, 20 * UM, "dw pre-amplifier pair width (input_stage 1)"),
+    Param("l_pre", "m", 60 * NM, 60 * NM, 2 * UM, "dw pre-amplifier pair length"),
+    Param("r_pre", "ohm", 10 * K_OHM, 1 * K_OHM, 100 * K_OHM,
+          "dw pre-amplifier load resistors: its gain is about gm r_pre, its output common mode vdd - r_pre i_pre / 2"),
+    Param("i_pre", "A", 50 * UM, 1 * UM, 1e-3, "dw pre-amplifier tail current (a mirror of the followers' bias)"),
+    Param("w_buf", "m", 20 * UM, 120 * NM, 200 * UM, "dw line followers' width (input_stage 1)"),
+    Param("l_buf", "m", 60 * NM, 60 * NM, 2 * UM, "dw line followers' length"),
+    Param("w_buf_sink", "m", 80 * UM, 120 * NM, 200 * UM, "dw line followers' sinks and bias diode width (1:1)"),
+    Param("l_buf_sink", "m", 200 * NM, 60 * NM, 5 * UM, "dw line followers' sinks and bias diode length"),
+    Param("i_dw_buf", "A", 1e-3, 1 * UM, 5e-3,
+          "dw line followers' bias current, each: 1 mA drives a node's 784 cells (their line load, about 6.8 pF a "
+          "line: cosim.circuit_training.steering_feedback) within the block's settling check"),
+    Param("c_dw_line", "F", 0.0, 0.0, 20e-12,
+          "dw line (input_stage 1): capacitance lumped on each of dwb and dwbn, for the cells not simulated and the "
+          "wire (a node's 784 cells' pair gates are about 0.25 pF a line: cosim.circuit_training.steering_feedback)"),
     # testbench only
     Param("tb_y_cm", "V", 0.475, 0.0, 0.6, "testbench: common mode of yp/yn (current_neuron 0.475 V)"),
     Param("tb_r_y_src", "ohm", 50e3, 1.0, 1e6, "testbench: source resistance of yp/yn (the neuron's r_load)"),
@@ -203,15 +285,43 @@ def derived(v) -> dict:
     stages = [{"tag": "b", "in_p": "dwn" if neg else "dw", "in_n": "dw" if neg else "dwn",
                "i_tail": v["i_gm_bias"], "v_trim": v["v_trim_wb"],
                "i_trim": v["i_trim_bias"], "r_ser": divider(v, *stage_gain(v, "bias"))["r_ser"], "pin": "wbias"}]
-    for k in range(1, int(v["n_inputs"]) + 1):
+    steering = bool(v["input_stage"])
+    for k in range(1, 0 if steering else int(v["n_inputs"]) + 1):
         p, n = f"gxp{k}", f"gxn{k}"
         stages.append({"tag": f"x{k}", "in_p": n if neg else p, "in_n": p if neg else n,
                        "i_tail": v["i_gm_x"], "v_trim": v[f"v_trim_w{k}"],
                        "i_trim": v["i_trim_x"] + v[f"di_trim_x{k}"], "r_ser": divider(v, *stage_gain(v, k))["r_ser"],
                        "pin": f"w{k}"})
-    return {"stages": stages,
+    return {"stages": stages, "steer": steering_cells(v) if steering else [],
+            "w_pre_tail": v["w_buf_sink"] * v["i_pre"] / v["i_dw_buf"],
             "r_e_tgt": v["r_sum"] / v["w_y_tgt"], "r_e_y": v["r_sum"] / (1 - v["w_y_tgt"]),
             "r_one_ref": v["r_sum"] / v["a_one"], "r_one_sq": v["r_sum"] / (1 - v["a_one"])}
+
+
+def steering_tail_A(v, k: int) -> float:
+    """Steering cell k's tail current at x = 1 (A): the write scale over the cell's gain k_steer, times its gain
+    trim (the x-coded DAC's full scale)."""
+    return abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * (1 + v[f"g_trim_x{k}"]) / v["k_steer"]
+
+
+def steering_cells(v) -> list[dict]:
+    """Template rows of the steering cells: the n_inputs driven ones (tail: the standby plus x_k times its full
+    scale), then the n_dw_loads fan-out loads (tail at x = 1, output to ground)."""
+    neg = v["i_write_per_dw_a"] < 0
+    # the pair's a side feeds the PMOS diode, so the pin gets I_a - I_b: a on dwb gives + for dw > dwn
+    in_p, in_n = ("dwbn", "dwb") if neg else ("dwb", "dwbn")
+    cells = [{"tag": f"x{k}", "trim_source": f"v_tp{k}", "pin": f"w{k}", "in_p": in_p, "in_n": in_n,
+              "v_trim": v["v_trim_steer"] + v[f"v_trim_p{k}"], "x_node": f"x{k}", "load": 0,
+              "i_per_v": steering_tail_A(v, k) / v["x_scale_v"], "i_tail": steering_tail_A(v, k),
+              "i_trim": v["i_trim_steer"] + v[f"di_trim_steer{k}"],
+              "i_standby_cancel": v["i_standby"] * (1 + v[f"g_trim_sb{k}"])}
+             for k in range(1, int(v["n_inputs"]) + 1)]
+    full = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] / v["k_steer"]
+    cells += [{"tag": f"l{j}", "trim_source": f"v_tpl{j}", "pin": f"wl{j}", "in_p": in_p, "in_n": in_n,
+               "v_trim": v["v_trim_steer"], "load": 1, "i_tail_with_standby": full + v["i_standby"],
+               "i_standby_cancel": v["i_standby"]}
+              for j in range(1, int(v["n_dw_loads"]) + 1)]
+    return cells
 
 
 def scales(v) -> dict[str, float]:
@@ -235,7 +345,15 @@ def _checks(v):
                     f"{TUNED_SCALE_V:g} V per unit (the current neuron at its defaults); other scales are refused")
     if abs(v["i_write_per_dw_a"]) < 1e-10:
         return "|i_write_per_dw_a| must be at least 1e-10 A"
-    for stage in ("bias", *range(1, int(v["n_inputs"]) + 1)):
+    if v["input_stage"] != int(v["input_stage"]):
+        stages = ", ".join(f"{k} = {name}" for k, name in INPUT_STAGES.items())
+        return f"input_stage must be 0 or 1 ({stages}), got {v['input_stage']:g}"
+    schema = {p.name: p.default for p in PARAMS}
+    unused = STEERING_INPUT_PARAMS if not v["input_stage"] else GILBERT_INPUT_PARAMS
+    if given := [name for name in unused if v[name] != schema[name]]:
+        return (f"{', '.join(given)}: set away from the default, but input_stage = {int(v['input_stage'])} "
+                f"({INPUT_STAGES[int(v['input_stage'])]}) has no such part; refused rather than ignored")
+    for stage in ("bias", *range(1, 0 if v["input_stage"] else int(v["n_inputs"]) + 1)):
         k, g = stage_gain(v, stage)
         d = divider(v, k, g)
         if d["r_ser"] < 0:
@@ -262,7 +380,7 @@ def children(v):
             "mult": ("gilbert_multiplier", {**supplies, **arms, "r_x_in": SUM_CELL_R_IN_OHM,
                                             "r_y_in": SUM_CELL_R_IN_OHM, "r_load": v["r_load_dw"],
                                             "v_trim_quad": v["v_trim_quad_dw"]})}
-    if v["n_inputs"] >= 1 or v["n_dw_loads"] >= 1:
+    if not v["input_stage"] and (v["n_inputs"] >= 1 or v["n_dw_loads"] >= 1):
         # dw reaches the input cells' upper quads directly (its common mode is their gate level): no
         # resistor network loads dw, so the bias write does not depend on how many inputs there are
         kids["mult_x"] = ("gilbert_multiplier", {**supplies, "r_load": v["r_load_x"], "i_bias": v["i_bias_x"],
@@ -274,11 +392,13 @@ def children(v):
 
 
 def trim_wording(fixed) -> str:
-    """The trims a run with these fixed values has, in words: nominal, or each instance calibrated first."""
+    """The trims a run with these fixed values has, in words: nominal, or each instance calibrated first (with
+    steering input cells, said so)."""
+    cells = "steering input cells, " if fixed.get("input_stage") else ""
     if not fixed.get("tb_calibrate"):
-        return trims_as_given(fixed, PARAMS)
+        return cells + trims_as_given(fixed, PARAMS)
     bits = int(fixed.get("tb_trim_bits", 0))
-    return f"each instance calibrated ({f'{bits}-bit trim DACs' if bits else 'ideal trims'})"
+    return f"{cells}each instance calibrated ({f'{bits}-bit trim DACs' if bits else 'ideal trims'})"
 
 
 def testbench_analyses(v):

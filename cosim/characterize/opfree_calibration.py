@@ -88,10 +88,16 @@ STATES = (
 )
 
 
-def trim_names(n_inputs: int) -> tuple[str, ...]:
-    """The trims solved for an instance with ``n_inputs`` input stages (6 + 4 n_inputs)."""
-    per_input = tuple(f"{t}{k}" for k in range(1, n_inputs + 1)
-                      for t in ("v_trim_w", "v_trim_p", "v_trim_q", "g_trim_x"))
+#: Each input's trims, by input stage (opfree_feedback input_stage): the Gilbert cell and transconductor's four;
+#: a steering cell's output offset (its mirror's error on the standby), dw-port offset, gain (its tail DAC's full
+#: scale) and its cancelling pair's standby (the two pairs' mismatch writes at x = 0): its x is exact.
+INPUT_TRIMS = {0: ("v_trim_w", "v_trim_p", "v_trim_q", "g_trim_x"), 1: ("di_trim_steer", "v_trim_p", "g_trim_x", "g_trim_sb")}
+
+
+def trim_names(n_inputs: int, input_stage: int = 0) -> tuple[str, ...]:
+    """The trims solved for an instance with ``n_inputs`` input stages (6 + 4 n_inputs; 6 + 4 n_inputs with
+    steering cells)."""
+    per_input = tuple(f"{t}{k}" for k in range(1, n_inputs + 1) for t in INPUT_TRIMS[int(input_stage)])
     return ("v_trim_e", "v_trim_o", "v_trim_quad_dw", "v_trim_sq", "v_trim_wb", "g_trim_bias") + per_input
 
 
@@ -165,15 +171,20 @@ def measure_writes(engine, v: Mapping[str, float]) -> np.ndarray:
 #: The output-side offset trims and their sources in the template (nulled one by one before the joint solve).
 NULL_SOURCES = {"v_trim_wb": "v_tw_b", **{f"v_trim_{t}{k}": source
                                           for k in range(1, 5)
-                                          for t, source in (("w", f"v_tw_x{k}"), ("p", f"v_tp{k}"), ("q", f"v_tq{k}"))}}
+                                          for t, source in (("w", f"v_tw_x{k}"), ("p", f"v_tp{k}"), ("q", f"v_tq{k}"))},
+                **{f"di_trim_steer{k}": f"i_otsx{k}" for k in range(1, 5)}}
 NULL_POINTS = 241
 
 
-def null_sequence(n_inputs: int) -> tuple[tuple[str, str, int], ...]:
+def null_sequence(n_inputs: int, input_stage: int = 0) -> tuple[tuple[str, str, int], ...]:
     """(trim, state, write column) in the order a chip's SAR would null them: the bias transconductor's
     input offset at E = 0; per input, its transconductor at x = 0, its cell's dw port at x = 1, the
-    transconductor again, then the cell's x port at x = 0 with dw at full scale."""
+    transconductor again, then the cell's x port at x = 0 with dw at full scale (a steering cell: its output
+    at x = 0, then its dw port at x = 1)."""
     seq = [("v_trim_wb", "zero", 0)]
+    if input_stage:
+        return tuple(seq + [step for k in range(1, n_inputs + 1)
+                            for step in ((f"di_trim_steer{k}", "zero", k), (f"v_trim_p{k}", "zero_x1", k))])
     for k in range(1, n_inputs + 1):
         seq += [(f"v_trim_w{k}", "zero", k), (f"v_trim_p{k}", "zero_x1", k), (f"v_trim_w{k}", "zero", k),
                 (f"v_trim_q{k}", "full_x0", k)]
@@ -188,18 +199,20 @@ def null_offsets(engine, v: dict, schema) -> tuple[dict, int]:
 
     v = dict(v)
     names = [s.name for s in STATES]
-    for trim, state, column in null_sequence(int(v["n_inputs"])):
+    sequence = null_sequence(int(v["n_inputs"]), int(v["input_stage"]))
+    for trim, state, column in sequence:
         p = schema[trim]
         meter = "i(vmb)" if column == 0 else f"i(vm{column})"
         step = (p.max - p.min) / (NULL_POINTS - 1)
         result = engine.run(calibration_circuit(v, names.index(state)),
-                            [DC(f"v.x{CAL_INSTANCE}.{NULL_SOURCES[trim]}", p.min, p.max, step, printable=(meter,))])
+                            [DC(f"{NULL_SOURCES[trim][0]}.x{CAL_INSTANCE}.{NULL_SOURCES[trim]}", p.min, p.max, step,
+                                printable=(meter,))])
         dc = result.plot("dc").vectors
         f = np.asarray(dc[meter], dtype=float)
         # of several crossings (a pair saturating far out), the one nearest the trim's present value
         root = sampled_root(np.asarray(dc["sweep"], dtype=float)[: f.size], f, near=v[trim])[0]
         v[trim] = float(np.clip(root, p.min, p.max))
-    return v, len(null_sequence(int(v["n_inputs"])))
+    return v, len(sequence)
 
 
 def quantize(value: float, lo: float, hi: float, bits: int) -> float:
@@ -258,7 +271,7 @@ def calibrate(engine, values: Mapping[str, float], bits: int = 0) -> tuple[dict[
     if n < 1:
         raise InputError("the calibration needs at least one input stage (it solves the inputs' trims too)",
                          "n_inputs")
-    names = trim_names(n)
+    names = trim_names(n, int(v["input_stage"]))
     lo = np.array([schema[t].min for t in names])
     hi = np.array([schema[t].max for t in names])
     probes = np.array([PROBES[schema[t].unit] for t in names])

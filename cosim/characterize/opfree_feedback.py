@@ -29,6 +29,7 @@ MAX_SETTLING_S = 2.5e-9  # 1 % of FS within 2.5 ns (measured 1.69 ns); the 1 ns 
 TARGET_SAMPLE_S = 1e-9   # issue 19: nanosecond samples
 SETTLE_BAND = 0.01
 TRIM_PROBE_A = 1e-6      # the trim current of the second operating point of solve_offset_trims
+TRIM_PROBE_V = 1e-3      # its port trim for a steering cell
 
 
 def solve_offset_trims(engine, overrides: Mapping[str, object] | None = None) -> tuple[float, float]:
@@ -53,10 +54,36 @@ def solve_offset_trims(engine, overrides: Mapping[str, object] | None = None) ->
     return float(bias), float(x)
 
 
+def solve_steering_trims(engine, overrides: Mapping[str, object] | None = None) -> dict[str, float]:
+    """With steering cells (input_stage 1), the three shared offset trims, at y = 0 and Y = 0: i_trim_bias and
+    i_trim_steer (a cell's output trim) null the bias write and a cell's write at x = 0, where a cell's dw-port
+    trim has no effect (its two pairs carry the same standby); then v_trim_steer nulls the cell's write at x = 1.
+    Each write is linear in its trim, so two operating points give each."""
+    from circuits.netlist import Op
+    from circuits.registry import get_block
+
+    block = get_block("opfree_feedback")
+    trims = {"i_trim_bias": 0.0, "i_trim_steer": 0.0, "v_trim_steer": 0.0}
+    base = {**(overrides or {}), "n_inputs": 1, "di_trim_steer1": 0.0, "v_trim_p1": 0.0}
+
+    def writes(x1: float, **given) -> np.ndarray:
+        v = block.resolve({**base, **trims, **given})
+        op = engine.run(offset_circuit("opfree_feedback", v, x1=x1), [Op()])
+        return np.array([float(op["i(vmb)"][0]), float(op["i(vm1)"][0])])
+
+    at_zero = writes(0.0)
+    slope = (writes(0.0, i_trim_bias=TRIM_PROBE_A, i_trim_steer=TRIM_PROBE_A) - at_zero) / TRIM_PROBE_A
+    trims["i_trim_bias"], trims["i_trim_steer"] = (float(t) for t in -at_zero / slope)
+    at_one = writes(1.0)[1]
+    trims["v_trim_steer"] = float(-at_one * TRIM_PROBE_V / (writes(1.0, v_trim_steer=TRIM_PROBE_V)[1] - at_one))
+    return trims
+
+
 def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
     """Each transconductor's current per unit (Y - y)(1 - y^2) (x = 1 for an input), as the block's
     k_write_bias / k_write_x would have to be for the write scale to be exact: the DC slope of
-    circuit against analytic times the k the divider was computed for."""
+    circuit against analytic times the k the divider was computed for. With steering cells, their k_steer
+    (write per unit per ampere of tail) likewise."""
     def slope(names):
         a = np.concatenate([curves[n][0] for n in names])
         c = np.concatenate([curves[n][1] for n in names])
@@ -66,7 +93,9 @@ def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
     bias = [n for n in curves if n.startswith("bias")]
     inputs = [n for n in curves if n.startswith("w") and " x=0 " not in n]
     gains = {"k_write_bias_measured_A": slope(bias) * v["k_write_bias"]}
-    if inputs:
+    if inputs and v["input_stage"]:
+        gains["k_steer_measured"] = slope(inputs) * v["k_steer"]
+    elif inputs:
         gains["k_write_x_measured_A"] = slope(inputs) * v["k_write_x"]
     return gains
 
@@ -89,8 +118,10 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
                        "calibration_trims_at_limit": float(len(report["at_range_limit"])),
                        **{trim_metric(name): value for name, value in trims.items()}}
     else:
-        nominal_solve = dict(zip(("offset_trim_bias_solved_A", "offset_trim_x_solved_A"),
-                                 solve_offset_trims(engine, overrides)))
+        nominal_solve = (
+            {f"offset_{name}_solved_{get_block('opfree_feedback').schema[name].unit}": value
+             for name, value in solve_steering_trims(engine, overrides).items()} if v0["input_stage"] else
+            dict(zip(("offset_trim_bias_solved_A", "offset_trim_x_solved_A"), solve_offset_trims(engine, overrides))))
     bench = run_write_testbench("opfree_feedback", overrides, engine)
     v, n, fs, y, dc, tr, curves = bench.values, bench.n, bench.fs, bench.y, bench.dc, bench.tr, bench.curves
     k_i = v["i_write_per_dw_a"]
@@ -105,7 +136,8 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         **stage_gains(v, curves),
         **nominal_solve,
         "offset_trim_bias_used_A": v["i_trim_bias"],
-        "offset_trim_x_used_A": v["i_trim_x"],
+        **({"offset_v_trim_steer_used_V": v["v_trim_steer"], "offset_i_trim_steer_used_A": v["i_trim_steer"]}
+           if v["input_stage"] else {"offset_trim_x_used_A": v["i_trim_x"]}),
         "settling_10pct_fs_s": max(settle10.values()),
         **calibration,
     }

@@ -116,15 +116,24 @@ def read_static_power_W(stream: Mapping, v_source_V: float) -> np.ndarray | None
 def leaves_out(config, stream_has_inputs: bool = True) -> list[str]:
     """What the co-simulation's energy leaves out, in words (results.json, the CLI, the report)."""
     k = len(config.inputs)
+    steering = float(config.feedback_overrides.get("input_stage", 0) or 0) != 0
+    others = (f"the node's other {CROSSBAR_ROWS - 1 - k} input stages: steering cells (input_stage 1), whose energy "
+              "goes as each sample's x (a standby plus x-coded tails), their dw line's load beyond c_dw_line, and the "
+              "other nodes: per node, cosim.circuit_training.steering_feedback adds them up (`dwcosim train` counts "
+              "the feedback as designed)" if steering else
+              f"the node's other {CROSSBAR_ROWS - 1 - k} input stages of the feedback (a feedback instance drives "
+              "at most 4) and the other nodes: per node and per chip, `dwcosim train` adds them up")
     left = ["clocking, control and sequencing logic",
             "wires: row and column line resistance and capacitance (C V^2 per sample), and the row drivers' "
             "own losses (the read term is what the cells take)",
-            f"the node's other {CROSSBAR_ROWS - 1 - k} input stages of the feedback (a feedback instance drives "
-            "at most 4) and the other nodes: per node and per chip, `dwcosim train` adds them up",
+            others,
             "power gating: every circuit is on for the whole sample (write currents flow for the whole sample, "
             "not only for t_pulse)",
             "ideal bias and trim sources inside the blocks (the op-amps' bias references, the chain's and the "
             "feedback's trims) count only through the supplies they draw from"]
+    if steering:
+        left.append("the steering cells' tails are ideal x-controlled sources (an x-coded current DAC: its mismatch, "
+                    "settling and switching are not simulated; its current is counted)")
     if not config.read.loaded:
         left.append("ideal read path: the read energy assumes the column held at 0 V (there is no column in "
                     "the circuit)")
