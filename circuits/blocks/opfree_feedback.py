@@ -21,7 +21,7 @@ Topology (numbers in docs/blocks/opfree_feedback.md):
   current per unit (Y - y)(1 - y^2)); the sign is the pair's orientation. i_trim_bias at ob
   cancels the mirrors' systematic offset (their drains sit at different voltages).
 - input k: Gilbert ``mult_x`` (dw x_k), a transconductor, i_trim_x + di_trim_x{k}, divider into ``w{k}``.
-- or, with ``input_stage`` = 1, input k is a steering cell (a tenth of the current; cosim.circuit_training.
+- or, with ``input_stage`` = 1, input k is a steering cell of a few microamperes (cosim.circuit_training.
   steering_feedback): dw is amplified once (pair, resistor loads) and buffered by followers onto the line
   dwb/dwbn; each cell is a pair on that line with a tail of i_standby + x_k full scale (an x-coded current DAC, an
   ideal x-controlled source here), cascoded into a short cascoded PMOS mirror whose output is ``w{k}``, and a
@@ -204,7 +204,7 @@ PARAMS = (
     Param("v_trim_steer", "V", V_TRIM_STEER_V, -V_TRIM_RANGE_V, V_TRIM_RANGE_V,
           "steering cells: offset trim at every cell's dw port (their systematic offset; v_trim_p{k} adds each "
           "instance's own)"),
-    Param("w_st", "m", 4 * UM, 120 * NM, 20 * UM, "steering cell pair width (weak inversion at its tail)"),
+    Param("w_st", "m", 4 * UM, 120 * NM, 20 * UM, "steering cell pair width (moderate inversion at its tail)"),
     Param("l_st", "m", 60 * NM, 60 * NM, 2 * UM, "steering cell pair length"),
     Param("w_st_cas", "m", 4 * UM, 120 * NM, 20 * UM, "steering cell NMOS cascodes' width"),
     Param("l_st_cas", "m", 200 * NM, 60 * NM, 2 * UM, "steering cell NMOS cascodes' length"),
@@ -242,7 +242,7 @@ PARAMS = (
           "line: cosim.circuit_training.steering_feedback) within the block's settling check"),
     Param("c_dw_line", "F", 0.0, 0.0, 20e-12,
           "dw line (input_stage 1): capacitance lumped on each of dwb and dwbn, for the cells not simulated and the "
-          "wire (a node's 784 cells' pair gates are about 0.25 pF a line: cosim.circuit_training.steering_feedback)"),
+          "wire (a node's 784 cells load each line like 6.8 pF: cosim.circuit_training.steering_feedback)"),
     # testbench only
     Param("tb_y_cm", "V", 0.475, 0.0, 0.6, "testbench: common mode of yp/yn (current_neuron 0.475 V)"),
     Param("tb_r_y_src", "ohm", 50e3, 1.0, 1e6, "testbench: source resistance of yp/yn (the neuron's r_load)"),
