@@ -42,6 +42,8 @@ current neuron at its defaults); other scales are refused rather than run with a
 
 from __future__ import annotations
 
+import math
+
 from circuits.feedback_contract import (MAX_INPUTS, T_STEP_S, TB_INPUTS, check_n_inputs, dc_printables, feedback_ports,
                                         input_ports, trims_as_given)
 from circuits.hardware import block_write_scale_A
@@ -350,7 +352,8 @@ def _checks(v):
         return f"input_stage must be 0 or 1 ({stages}), got {v['input_stage']:g}"
     schema = {p.name: p.default for p in PARAMS}
     unused = STEERING_INPUT_PARAMS if not v["input_stage"] else GILBERT_INPUT_PARAMS
-    if given := [name for name in unused if v[name] != schema[name]]:
+    # a default as printed ("60n") may parse to a float a rounding away from the Python default (60 * 1e-9)
+    if given := [name for name in unused if not math.isclose(v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]:
         return (f"{', '.join(given)}: set away from the default, but input_stage = {int(v['input_stage'])} "
                 f"({INPUT_STAGES[int(v['input_stage'])]}) has no such part; refused rather than ignored")
     for stage in ("bias", *range(1, 0 if v["input_stage"] else int(v["n_inputs"]) + 1)):
