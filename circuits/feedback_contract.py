@@ -18,10 +18,15 @@ T_STEP_S = 0.2e-9
 T_EDGE_S = 10e-12
 
 
+def write_per_unit_A(v) -> float:
+    """|i_write| per unit (Y - y)(1 - y^2) (A): |i_write_per_dw_a| eta_lambda_half (eqs 11-14)."""
+    return abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"]
+
+
 def write_full_scale_A(v) -> float:
-    """The largest |i_write| of the bias write (A): |i_write_per_dw_a| eta_lambda_half PEAK_PRODUCT; the feedbacks'
-    errors are in % of it."""
-    return abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * PEAK_PRODUCT
+    """The largest |i_write| of the bias write (A): write_per_unit_A PEAK_PRODUCT; the feedbacks' errors are in %
+    of it."""
+    return write_per_unit_A(v) * PEAK_PRODUCT
 
 
 def feedback_ports(dw_ports: tuple[Port, ...], y_common_mode: str) -> tuple[Port, ...]:

@@ -46,9 +46,8 @@ def _writes_at_rest(engine, overrides, extra_inputs=0, ytgt_V=0.0):
     from cosim.characterize.feedback_writes import offset_circuit
 
     v = get_block("opfree_feedback").resolve({"n_inputs": 1 + extra_inputs, **overrides})
-    text = offset_circuit("opfree_feedback", v).replace("vytgt ytgt 0 dc 0", f"vytgt ytgt 0 dc {ytgt_V}")
-    text += "".join(f"vx{k} x{k} 0 dc 0\nrw{k} w{k} 0 100\n" for k in range(2, 2 + extra_inputs))
-    op = engine.run(text, [Op()])
+    text = offset_circuit("opfree_feedback", v, (0.0,) * (1 + extra_inputs))
+    op = engine.run(text.replace("vytgt ytgt 0 dc 0", f"vytgt ytgt 0 dc {ytgt_V}"), [Op()])
     return float(op["i(vmb)"][0]), float(op["i(vm1)"][0])
 
 

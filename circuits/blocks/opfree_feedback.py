@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 
 from circuits.feedback_contract import (MAX_INPUTS, T_STEP_S, TB_INPUTS, check_n_inputs, dc_printables, feedback_ports,
-                                        input_ports, trims_as_given)
+                                        input_ports, trims_as_given, write_per_unit_A)
 from circuits.hardware import block_write_scale_A
 from circuits.netlist import DC, Tran
 from circuits.params import Param
@@ -272,7 +272,7 @@ def divider(v, k_stage: float, gain_trim: float = 0.0) -> dict:
     that gives it: the current divides between the transconductor's own output resistance r_gm_out,
     r_sh, and r_ser + r_write. ``gain_trim`` g asks for (1 + g) times the nominal fraction (the stage's
     gain trim is its r_ser: a switched resistor bank)."""
-    target = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * (1 + gain_trim)
+    target = write_per_unit_A(v) * (1 + gain_trim)
     fraction = target / k_stage
     g_rest = 1 / v["r_gm_out"] + 1 / v["r_sh"]
     # r_ser = 1/g_write - r_write with g_write = fraction g_rest / (1 - fraction); < 0: out of reach
@@ -300,10 +300,10 @@ def derived(v) -> dict:
             "r_one_ref": v["r_sum"] / v["a_one"], "r_one_sq": v["r_sum"] / (1 - v["a_one"])}
 
 
-def steering_tail_A(v, k: int) -> float:
-    """Steering cell k's tail current at x = 1 (A): the write scale over the cell's gain k_steer, times its gain
-    trim (the x-coded DAC's full scale)."""
-    return abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] * (1 + v[f"g_trim_x{k}"]) / v["k_steer"]
+def steering_tail_A(v, gain_trim: float = 0.0) -> float:
+    """A steering cell's x-coded tail at x = 1 (A), beyond its standby: the write scale over the cell's gain k_steer,
+    times (1 + its gain trim) (the x-coded DAC's full scale)."""
+    return write_per_unit_A(v) * (1 + gain_trim) / v["k_steer"]
 
 
 def steering_cells(v) -> list[dict]:
@@ -314,13 +314,13 @@ def steering_cells(v) -> list[dict]:
     in_p, in_n = ("dwbn", "dwb") if neg else ("dwb", "dwbn")
     cells = [{"tag": f"x{k}", "trim_source": f"v_tp{k}", "pin": f"w{k}", "in_p": in_p, "in_n": in_n,
               "v_trim": v["v_trim_steer"] + v[f"v_trim_p{k}"], "x_node": f"x{k}", "load": 0,
-              "i_per_v": steering_tail_A(v, k) / v["x_scale_v"], "i_tail": steering_tail_A(v, k),
+              "i_per_v": steering_tail_A(v, v[f"g_trim_x{k}"]) / v["x_scale_v"],
+              "i_tail": steering_tail_A(v, v[f"g_trim_x{k}"]),
               "i_trim": v["i_trim_steer"] + v[f"di_trim_steer{k}"],
               "i_standby_cancel": v["i_standby"] * (1 + v[f"g_trim_sb{k}"])}
              for k in range(1, int(v["n_inputs"]) + 1)]
-    full = abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"] / v["k_steer"]
     cells += [{"tag": f"l{j}", "trim_source": f"v_tpl{j}", "pin": f"wl{j}", "in_p": in_p, "in_n": in_n,
-               "v_trim": v["v_trim_steer"], "load": 1, "i_tail_with_standby": full + v["i_standby"],
+               "v_trim": v["v_trim_steer"], "load": 1, "i_tail_with_standby": steering_tail_A(v) + v["i_standby"],
                "i_standby_cancel": v["i_standby"]}
               for j in range(1, int(v["n_dw_loads"]) + 1)]
     return cells

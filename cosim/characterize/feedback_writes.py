@@ -83,21 +83,26 @@ def plot_transfer(ax, ax_e, curves: Mapping, y: np.ndarray, fs: float, limit_pct
     ax_e.set_ylabel("error (% of FS)")
 
 
-def offset_circuit(block_name: str, v: Mapping[str, float], x1: float = 0.0) -> str:
-    """The feedback alone (instance ``xfb``) at y = 0 (yp = yn at the testbench's common mode), Y = 0 and
-    x1 (0 unless given, in units of x), for operating points: the bias write metered by ``vmb``, input 1's by
-    ``vm1``."""
+def offset_circuit(block_name: str, v: Mapping[str, float], xs: tuple[float, ...] = (0.0,)) -> str:
+    """The feedback alone (instance ``xfb``) at y = 0 (yp = yn at the testbench's common mode), Y = 0 and the
+    inputs x1, x2, ... at ``xs`` (units of x; v's n_inputs of them), for operating points: the bias write metered
+    by ``vmb``, input 1's by ``vm1``, the other inputs' writes into 100 Ohm."""
     from circuits.params import spice_number as sn
     from circuits.registry import get_block
     from circuits.render import instance_card, model_include, render_subckt
 
     block = get_block(block_name)
-    lines = [f"* {block_name} offset solve: y = 0, Y = 0, x1 = {x1:g}", f".include {model_include()}",
+    if len(xs) != int(v["n_inputs"]):
+        raise ValueError(f"offset_circuit: {len(xs)} input levels for n_inputs = {int(v['n_inputs'])}")
+    lines = [f"* {block_name} offset solve: y = 0, Y = 0, x = {', '.join(f'{x:g}' for x in xs)}",
+             f".include {model_include()}",
              render_subckt(block, v, "fb")]
     lines += [f"v{p.name} {p.name} 0 dc {sn(v[p.bias_param])}" for p in block.port_list(v) if p.kind == "supply"]
     lines += [f"vyp yp 0 dc {sn(v['tb_y_cm'])}", f"vyn yn 0 dc {sn(v['tb_y_cm'])}", "vytgt ytgt 0 dc 0",
-              f"vx1 x1 0 dc {sn(x1 * v['x_scale_v'])}", "vmb wbias wbh 0", "rwb wbh 0 100", "vm1 w1 w1h 0", "rw1 w1h 0 100",
-              instance_card("fb", block, v, "fb", {})]
+              "vmb wbias wbh 0", "rwb wbh 0 100", "vm1 w1 w1h 0", "rw1 w1h 0 100"]
+    lines += [f"vx{k} x{k} 0 dc {sn(x * v['x_scale_v'])}" for k, x in enumerate(xs, 1)]
+    lines += [f"rw{k} w{k} 0 100" for k in range(2, len(xs) + 1)]
+    lines.append(instance_card("fb", block, v, "fb", {}))
     return "\n".join(lines) + "\n"
 
 

@@ -68,7 +68,7 @@ def solve_steering_trims(engine, overrides: Mapping[str, object] | None = None) 
 
     def writes(x1: float, **given) -> np.ndarray:
         v = block.resolve({**base, **trims, **given})
-        op = engine.run(offset_circuit("opfree_feedback", v, x1=x1), [Op()])
+        op = engine.run(offset_circuit("opfree_feedback", v, (x1,)), [Op()])
         return np.array([float(op["i(vmb)"][0]), float(op["i(vm1)"][0])])
 
     at_zero = writes(0.0)

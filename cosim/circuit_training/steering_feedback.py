@@ -93,9 +93,7 @@ def _power_W(engine, values: dict, xs: tuple[float, ...]) -> float:
 
     block = get_block("opfree_feedback")
     v = block.resolve({**values, "n_inputs": len(xs)})
-    text = offset_circuit("opfree_feedback", v, x1=xs[0])
-    text += "".join(f"vx{k} x{k} 0 dc {xs[k - 1] * v['x_scale_v']:.9g}\nrw{k} w{k} 0 100\n" for k in range(2, len(xs) + 1))
-    op = engine.run(text, [Op()])
+    op = engine.run(offset_circuit("opfree_feedback", v, xs), [Op()])
     supplies = [p for p in block.port_list(v) if p.kind == "supply"]
     return float(-sum(v[p.bias_param] * float(op[f"i(v{p.name})"][0]) for p in supplies))
 
@@ -120,7 +118,7 @@ def line_capacitance_per_cell_F(engine, values: dict) -> float:
 
     v = get_block("opfree_feedback").resolve({**values, "n_inputs": 1})
     names = [f"@m.xfb.m_{dev}x1[cgg]" for dev in ("sa", "rb")]
-    op = engine.run(offset_circuit("opfree_feedback", v, x1=1.0) + ".save all " + " ".join(names) + "\n", [Op()])
+    op = engine.run(offset_circuit("opfree_feedback", v, (1.0,)) + ".save all " + " ".join(names) + "\n", [Op()])
     return float(sum(float(op[name][0]) for name in names))
 
 
@@ -194,6 +192,7 @@ def node_energy_J(power: dict, sum_x: float, t_sample_s: float, cells: int = NOD
 
 def steering_feedback(engine, mnist=None, log=None) -> dict:
     """Every point of STANDBY_POINTS: tuned, characterized, its power split, line and co-simulation; a dict for JSON."""
+    from circuits.registry import get_block
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
     from cosim.cosimulation import harness
     from cosim.paths import energy_levers_path, golden_path
@@ -241,8 +240,6 @@ def steering_feedback(engine, mnist=None, log=None) -> dict:
         row = levers["rows"][0]
         designed = {"energy_per_node_sample_J_at_1ns": row["energy_per_node_sample_J"] * 1e-9 / levers["t_sample_s"],
                     "cosim_1ns": {k: v for k, v in row.items() if k.startswith("cosim_i_write_nrmse")}}
-    from circuits.registry import get_block
-
     return {"points": points, "sum_x": sums, "stream_source": source,
             "follower_A": get_block("opfree_feedback").schema["i_dw_buf"].default,
             "as_designed": designed, "target_J": 5e-12, "leaves_out": list(LEAVES_OUT),
