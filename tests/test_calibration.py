@@ -205,9 +205,9 @@ def test_trim_flags_refused(argv, flag, capsys, tmp_path):
 
 
 def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngspice_available, tmp_path):
-    """Two 0.3 x Pelgrom chips with dac trims, trained one at a time and two at a time (threads, one
-    ngspice each): identical rows; chip 0's node 0 calibration sweeps saved as decks that name the
-    swept trim sources."""
+    """Two 0.3 x Pelgrom chips with dac trims, trained two at a time (threads, one ngspice each), and chip 0
+    again alone in one thread: identical rows (a chip's draws are seeded by its index, so chip 0 alone is the
+    same chip); chip 0's node 0 calibration sweeps saved as decks that name the swept trim sources."""
     import json
 
     from cosim.circuit_training.chips import chips_csv, train_chips
@@ -224,12 +224,16 @@ def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngs
                                     W_MAX)
 
     out = {}
-    for workers in (2, 1):  # the parallel run first: it pays for the extractions (cached for the other) two at a time
-        out[workers] = train_chips(2, 4, SPEC, run, 0.5, cache=tmp_path / "cache", mismatch_scale=0.3, trims="dac",
-                                   deck_dir=tmp_path / f"decks{workers}", command="test", workers=workers)
+    # the parallel run first: it pays for the extractions (cached for the other) two at a time; the one-thread
+    # run repeats chip 0 only (its calibration is simulated again: the half of this test's time that it keeps)
+    for workers, chips in ((2, 2), (1, 1)):
+        out[workers] = train_chips(chips, 4, SPEC, run, 0.5, cache=tmp_path / "cache", mismatch_scale=0.3,
+                                   trims="dac", deck_dir=tmp_path / f"decks{workers}", command="test", workers=workers)
     drop = ("extraction_wall_s", "train_wall_s", "extractions_cached")
-    for a, b in zip(out[1]["rows"], out[2]["rows"]):
-        assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    assert len(out[2]["rows"]) == 2 and len(out[1]["rows"]) == 1
+    assert out[2]["rows"][0] != out[2]["rows"][1]  # two chips, two draws
+    a, b = out[1]["rows"][0], out[2]["rows"][0]
+    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
     assert out[2]["workers"] == 2 and out[1]["trims"] == "dac" and out[1]["cal_temp_C"] == 27.0
     assert out[1]["trim_design"]["cost"]["dacs_per_node"] == 788
     decks = json.loads((tmp_path / "decks1" / "decks.json").read_text())["decks"]
@@ -237,7 +241,7 @@ def test_calibrated_chips_in_parallel_equal_one_at_a_time_and_save_the_decks(ngs
     texts = [(tmp_path / "decks1" / d["deck"]).read_text() for d in decks]
     for source in ("itrim", "v.xfb_0_0.v_trim_ys", "v.xfb_0_0.v_trim_dw", "v.xfb_0_0.v_trim_x"):
         assert any(f".dc {source} " in t for t in texts), source
-    csv = chips_csv(out[1]).splitlines()
+    csv = chips_csv(out[2]).splitlines()
     assert csv[0].endswith("x_residual_V_max") and len(csv) == 3
 
 

@@ -44,17 +44,25 @@ def test_wheel_ships_models_and_templates(installed):
 
 
 def test_wheel_netlists_run(installed):
+    """The wheel's `dwcosim netlist --all` writes the committed netlists (its --check against netlists/, which
+    test_render runs one by one with plain ngspice); two of its own files run with plain ngspice from anywhere,
+    and a characterization runs from the wheel."""
     venv, tmp = installed
     out = tmp / "netlists"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    subprocess.run([str(venv / "bin" / "dwcosim"), "netlist", "--all", "--out", str(out)],
-                   cwd=tmp, check=True, capture_output=True, env=env)
-    files = sorted(out.glob("*.cir"))
-    assert files
-    for f in files:
-        proc = subprocess.run(["ngspice", "-b", str(f)], cwd="/", capture_output=True, text=True)
-        assert proc.returncode == 0, f.name + proc.stdout[-1000:]
-    proc = subprocess.run([str(venv / "bin" / "dwcosim"), "characterize", "diffpair_neuron", "--json",
+    dwcosim = str(venv / "bin" / "dwcosim")
+    # from the repository, as its Makefile writes them (the command is in their headers); the console script
+    # imports the wheel's packages, not the checkout's
+    check = subprocess.run([dwcosim, "netlist", "--all", "--check", "--out", "netlists"],
+                           cwd=REPO, capture_output=True, text=True, env=env)
+    assert check.returncode == 0, check.stdout[-2000:] + check.stderr[-2000:]
+    subprocess.run([dwcosim, "netlist", "--all", "--out", str(out)], cwd=tmp, check=True, capture_output=True, env=env)
+    files = {f.name for f in out.glob("*.cir")}
+    assert files == {f.name for f in (REPO / "netlists").glob("*.cir")}
+    for name in ("diffpair_neuron.cir", "opfree_feedback_tb.cir"):
+        proc = subprocess.run(["ngspice", "-b", str(out / name)], cwd="/", capture_output=True, text=True)
+        assert proc.returncode == 0, name + proc.stdout[-1000:]
+    proc = subprocess.run([dwcosim, "characterize", "diffpair_neuron", "--json",
                            "--out", str(tmp / "char")], cwd=tmp, capture_output=True, text=True, env=env)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["ok"] is True
