@@ -3,6 +3,8 @@ put either behind a neuron: its ports, its extra input ports and what its testbe
 
 from __future__ import annotations
 
+import numpy as np
+
 from circuits.registry import Port
 
 #: (1 - y)(1 - y^2) peaks at y = -1/3: 32/27, the largest |(Y - y)(1 - y^2)| for Y = +-1.
@@ -70,3 +72,26 @@ def trims_as_given(fixed, block_params) -> str:
     given = [f"{p.name} = {fixed[p.name]:g}" + ("" if p.unit == "1" else f" {p.unit}") for p in block_params
              if "trim" in p.name and not p.name.startswith("tb_") and p.name in fixed]
     return "nominal trims" if not given else "trims as set: " + ", ".join(given)
+
+
+#: Steering cells gated by look-ahead (opfree_feedback standby_gate = 1) are told apart by their x pin's code: at
+#: X_OFF_CODE (units of x, below 0) the cell's standby is off too; from 0 to X_CONNECT_CODE it is biased but its
+#: output goes to ground; above that (x >= 1/255, the smallest pixel) its output is the write pin. One pin carries
+#: the DAC code and the two controls, so the harness's x stream is the only drive.
+X_OFF_CODE = -0.25
+X_CONNECT_CODE = 0.5 / 255
+
+
+def x_pin_codes(v, x) -> np.ndarray:
+    """The codes (units of x) a feedback's input pins get for the samples' x (each in [0, 1]): x itself, or with
+    ``standby_gate`` X_OFF_CODE wherever x is 0 in this sample and in the next ``standby_lookahead`` (the cell is
+    switched on that many samples before its pixel is, so that its nodes come back while its output is grounded;
+    the stream's last samples look ahead as far as the stream goes: in a chunked co-simulation, as far as its window,
+    where either code grounds the cell's output, and the next window starts from its operating point)."""
+    x = np.asarray(x, dtype=float)
+    if not v.get("standby_gate"):
+        return x
+    needed = x > 0
+    for shift in range(1, int(v["standby_lookahead"]) + 1):
+        needed[:-shift] |= x[shift:] > 0
+    return np.where(needed, x, X_OFF_CODE)

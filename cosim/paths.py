@@ -114,6 +114,15 @@ def steering_feedback_path() -> Path | None:
     return committed_path(*STEERING_FEEDBACK)
 
 
+#: The committed look-ahead gating study of the steering cells (``python -m cosim.circuit_training.standby_gating``).
+STANDBY_GATING = ("docs", "results", "standby_gating", "standby_gating.json")
+
+
+def standby_gating_path() -> Path | None:
+    """The committed standby-gating study in this checkout, or None."""
+    return committed_path(*STANDBY_GATING)
+
+
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).
 GOLDEN_NAME = "stream_node1_epoch1_0-50.json"
 

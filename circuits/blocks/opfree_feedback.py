@@ -29,6 +29,10 @@ Topology (numbers in docs/blocks/opfree_feedback.md):
   cell's nodes biased where x = 0 (switched off instead, they take nanoseconds to come back). The write scale is
   the DAC's full scale (k_steer, measured); trims: v_trim_steer + v_trim_p{k} at its dw port, i_trim_steer +
   di_trim_steer{k} at its pin, g_trim_x{k} on its DAC.
+- with ``standby_gate`` = 1 the steering cells are gated by look-ahead: a cell's standby is off where its pixel is 0
+  now and in the next ``standby_lookahead`` samples (its x pin's code is then below 0:
+  circuits.feedback_contract.x_pin_codes, which the harness applies), and its output reaches ``w{k}`` through an
+  NMOS switch only where x > 0 (a second switch grounds it otherwise); cosim.circuit_training.standby_gating.
 
 Per-instance trims (0 at the defaults; ideal sources): series offsets at the dw cell's ports (v_trim_e,
 v_trim_o), between its upper pairs (v_trim_quad_dw), at the squarer's x port (v_trim_sq), at each
@@ -44,8 +48,8 @@ from __future__ import annotations
 
 import math
 
-from circuits.feedback_contract import (MAX_INPUTS, T_STEP_S, TB_INPUTS, check_n_inputs, dc_printables, feedback_ports,
-                                        input_ports, trims_as_given, write_per_unit_A)
+from circuits.feedback_contract import (MAX_INPUTS, T_STEP_S, TB_INPUTS, X_CONNECT_CODE, X_OFF_CODE, check_n_inputs,
+                                        dc_printables, feedback_ports, input_ports, trims_as_given, write_per_unit_A)
 from circuits.hardware import block_write_scale_A
 from circuits.netlist import DC, Tran
 from circuits.params import Param
@@ -108,7 +112,12 @@ STEERING_INPUT_PARAMS = ("k_steer", "v_trim_steer", "i_trim_steer",
                          *(f"g_trim_sb{k}" for k in range(1, MAX_INPUTS + 1)),
                          "w_st", "l_st", "w_st_cas", "l_st_cas", "v_st_cas", "w_st_p", "l_st_p", "v_st_pcas",
                          "i_standby", "w_pre", "l_pre", "r_pre", "i_pre", "w_buf", "l_buf", "w_buf_sink",
-                         "l_buf_sink", "i_dw_buf", "c_dw_line")
+                         "l_buf_sink", "i_dw_buf", "c_dw_line", "standby_gate", "standby_lookahead", "w_st_sw",
+                         "l_st_sw", "r_st_sw_drive")
+#: Parameters of the look-ahead gating alone: set away from their defaults without standby_gate, refused.
+GATING_PARAMS = ("standby_lookahead", "w_st_sw", "l_st_sw", "r_st_sw_drive")
+#: Most samples a gated cell may be switched on ahead of its pixel (standby_lookahead).
+MAX_LOOKAHEAD = 4
 
 PARAMS = (
     Param("vdd", "V", 0.6, 0.3, 1.2, "positive supply"),
@@ -230,6 +239,20 @@ PARAMS = (
     Param("i_standby", "A", I_STANDBY_A, 0.0, 20e-6,
           "steering cells: standby tail of each cell's two pairs (the x-coded pair's DAC adds it; the second pair, "
           "gates crossed, cancels its write), so that the cell's nodes stay biased where x = 0"),
+    Param("standby_gate", "1", 0, 0, 1,
+          "steering cells (input_stage 1): 1 = each cell's standby is switched off where its x is 0 in this sample "
+          "and the next standby_lookahead (its x pin's code is then X_OFF_CODE, circuits.feedback_contract), and its "
+          "output reaches the pin through an NMOS switch only where x > 0 (grounded by a second switch otherwise); "
+          "0 = every cell biased at every sample"),
+    Param("standby_lookahead", "1", 2, 1, MAX_LOOKAHEAD,
+          "standby_gate: samples a cell is switched on before its pixel, so that its nodes come back while its output "
+          "is grounded (the controller reads that far ahead in the input stream)"),
+    Param("w_st_sw", "m", 1 * UM, 120 * NM, 20 * UM,
+          "standby_gate: width of each cell's two output switches (to the pin, to ground)"),
+    Param("l_st_sw", "m", 60 * NM, 60 * NM, 1 * UM, "standby_gate: length of the output switches"),
+    Param("r_st_sw_drive", "ohm", 20 * K_OHM, 100.0, 1e6,
+          "standby_gate: output resistance of the switches' gate drivers (rail-to-rail); with a switch's gate it sets "
+          "the edge (an RC of about 8 ps with the switch's 0.4 fF cgg at the defaults)"),
     Param("w_pre", "m", 4 * UM, 120 * NM, 20 * UM, "dw pre-amplifier pair width (input_stage 1)"),
     Param("l_pre", "m", 60 * NM, 60 * NM, 2 * UM, "dw pre-amplifier pair length"),
     Param("r_pre", "ohm", 10 * K_OHM, 1 * K_OHM, 100 * K_OHM,
@@ -312,14 +335,19 @@ def steering_cells(v) -> list[dict]:
     neg = v["i_write_per_dw_a"] < 0
     # the pair's a side feeds the PMOS diode, so the pin gets I_a - I_b: a on dwb gives + for dw > dwn
     in_p, in_n = ("dwbn", "dwb") if neg else ("dwb", "dwbn")
-    cells = [{"tag": f"x{k}", "trim_source": f"v_tp{k}", "pin": f"w{k}", "in_p": in_p, "in_n": in_n,
+    gated = bool(v["standby_gate"])
+    # gated: the x pin's code below 0 turns the standby off (fully at X_OFF_CODE), above X_CONNECT_CODE the output on
+    gate = {"gate": gated, "v_off": -X_OFF_CODE * v["x_scale_v"], "v_connect": X_CONNECT_CODE * v["x_scale_v"]}
+    cells = [{"tag": f"x{k}", "trim_source": f"v_tp{k}", "pin": f"w{k}", "out": f"co{k}" if gated else f"w{k}",
+              "in_p": in_p, "in_n": in_n, **gate,
               "v_trim": v["v_trim_steer"] + v[f"v_trim_p{k}"], "x_node": f"x{k}", "load": 0,
               "i_per_v": steering_tail_A(v, v[f"g_trim_x{k}"]) / v["x_scale_v"],
               "i_tail": steering_tail_A(v, v[f"g_trim_x{k}"]),
               "i_trim": v["i_trim_steer"] + v[f"di_trim_steer{k}"],
               "i_standby_cancel": v["i_standby"] * (1 + v[f"g_trim_sb{k}"])}
              for k in range(1, int(v["n_inputs"]) + 1)]
-    cells += [{"tag": f"l{j}", "trim_source": f"v_tpl{j}", "pin": f"wl{j}", "in_p": in_p, "in_n": in_n,
+    cells += [{"tag": f"l{j}", "trim_source": f"v_tpl{j}", "pin": f"wl{j}", "out": f"wl{j}", "gate": False,
+               "in_p": in_p, "in_n": in_n,
                "v_trim": v["v_trim_steer"], "load": 1, "i_tail_with_standby": steering_tail_A(v) + v["i_standby"],
                "i_standby_cancel": v["i_standby"]}
               for j in range(1, int(v["n_dw_loads"]) + 1)]
@@ -351,6 +379,16 @@ def _checks(v):
         stages = ", ".join(f"{k} = {name}" for k, name in INPUT_STAGES.items())
         return f"input_stage must be 0 or 1 ({stages}), got {v['input_stage']:g}"
     schema = {p.name: p.default for p in PARAMS}
+    if v["standby_gate"] not in (0, 1) or v["standby_lookahead"] != int(v["standby_lookahead"]):
+        return (f"standby_gate must be 0 or 1 and standby_lookahead an integer, got {v['standby_gate']:g} and "
+                f"{v['standby_lookahead']:g}")
+    if v["standby_gate"] and v["tb_calibrate"]:
+        return ("tb_calibrate = 1 with standby_gate = 1: the calibration senses each cell's write at x = 0, where a "
+                "gated cell's output is grounded; refused rather than calibrated blind")
+    if not v["standby_gate"] and (given := [name for name in GATING_PARAMS if not math.isclose(
+            v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]):
+        return (f"{', '.join(given)}: set away from the default, but standby_gate = 0 has no gating; refused rather "
+                "than ignored")
     unused = STEERING_INPUT_PARAMS if not v["input_stage"] else GILBERT_INPUT_PARAMS
     # a default as printed ("60n") may parse to a float a rounding away from the Python default (60 * 1e-9)
     if given := [name for name in unused if not math.isclose(v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]:
@@ -397,7 +435,7 @@ def children(v):
 def trim_wording(fixed) -> str:
     """The trims a run with these fixed values has, in words: nominal, or each instance calibrated first (with
     steering input cells, said so)."""
-    cells = "steering input cells, " if fixed.get("input_stage") else ""
+    cells = (("gated " if fixed.get("standby_gate") else "") + "steering input cells, ") if fixed.get("input_stage") else ""
     if not fixed.get("tb_calibrate"):
         return cells + trims_as_given(fixed, PARAMS)
     bits = int(fixed.get("tb_trim_bits", 0))

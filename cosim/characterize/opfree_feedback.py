@@ -58,13 +58,16 @@ def solve_steering_trims(engine, overrides: Mapping[str, object] | None = None) 
     """With steering cells (input_stage 1), the three shared offset trims, at y = 0 and Y = 0: i_trim_bias and
     i_trim_steer (a cell's output trim) null the bias write and a cell's write at x = 0, where a cell's dw-port
     trim has no effect (its two pairs carry the same standby); then v_trim_steer nulls the cell's write at x = 1.
-    Each write is linear in its trim, so two operating points give each."""
+    Each write is linear in its trim, so two operating points give each. Gated cells (standby_gate) are solved
+    ungated: at x = 0 a gated cell's output is grounded, and the cell is the same devices up to its output switch."""
+    from circuits.blocks.opfree_feedback import GATING_PARAMS
     from circuits.netlist import Op
     from circuits.registry import get_block
 
     block = get_block("opfree_feedback")
     trims = {"i_trim_bias": 0.0, "i_trim_steer": 0.0, "v_trim_steer": 0.0}
-    base = {**(overrides or {}), "n_inputs": 1, "di_trim_steer1": 0.0, "v_trim_p1": 0.0}
+    base = {k: value for k, value in (overrides or {}).items() if k not in GATING_PARAMS}
+    base.update({"n_inputs": 1, "di_trim_steer1": 0.0, "v_trim_p1": 0.0, "standby_gate": 0})
 
     def writes(x1: float, **given) -> np.ndarray:
         v = block.resolve({**base, **trims, **given})

@@ -89,9 +89,10 @@ def write_stage_floor_J(t_sample_s: float, v_span_V: float, n_inputs: int = CROS
     return n_inputs * abs(block_write_scale_A("0.5ns")) * dw_max * v_span_V * t_sample_s
 
 
-def steering_term(steering: dict | None, t_sample_s: float) -> dict | None:
+def steering_term(steering: dict | None, t_sample_s: float, label: str = "steering cells") -> dict | None:
     """The feedback with steering input cells for the whole node at ``t_sample_s`` (J, the golden stream's mean
-    sum_m x_m), from the steering-cells study's point at that T, with its co-simulated input NRMSE; None without one."""
+    sum_m x_m), from the steering-cells study's point at that T (or the standby-gating study's, which has the same
+    shape), with its co-simulated input NRMSE; None without one."""
     point = next((p for p in (steering or {}).get("points", ()) if p["t_sample_s"] == t_sample_s), None)
     if point is None:
         return None
@@ -99,7 +100,7 @@ def steering_term(steering: dict | None, t_sample_s: float) -> dict | None:
     nrmse = ("" if cosim is None else ", co-simulated input NRMSE " + " / ".join(
         f"{cosim[k]:.3f}" for k in sorted(cosim) if k.startswith("cosim_i_write_nrmse_input_")))
     return {"energy_J": point["node_energy_J"]["golden"]["mean"],
-            "point": f"steering cells, standby {point['i_standby_A'] * 1e6:g} uA{nrmse}"}
+            "point": f"{label}, standby {point['i_standby_A'] * 1e6:g} uA{nrmse}"}
 
 
 def learning_point_training() -> dict | None:
@@ -130,13 +131,15 @@ def node_budget() -> dict:
     from cosim.circuit_training import front_end_floor as ff
     from cosim.circuit_training.read_floor import cheapest_learning_read
     from cosim.paths import (energy_levers_path, front_end_floor_path, gated_read_noise_table_path, read_floor_path,
-                             row_switches_path, steering_feedback_path)
+                             row_switches_path, standby_gating_path, steering_feedback_path)
 
     floor_fe = _committed(front_end_floor_path, "front-end floor")
     levers = _committed(energy_levers_path, "energy levers")
     switches = _committed(row_switches_path, "row switches")
     path = steering_feedback_path()
     steering = json.loads(path.read_text()) if path else None
+    path = standby_gating_path()
+    gating = json.loads(path.read_text()) if path else None
     floor = _committed(read_floor_path, "read floor")
     gated = _committed(lambda: gated_read_noise_table_path("current_opfree"), "gated read-noise table")
     switch_rows = switches["data"].get("train", switches["data"]["golden"])["rows"]
@@ -195,6 +198,9 @@ def node_budget() -> dict:
         st = steering_term(steering, t)
         p["with_steering_J"] = None if st is None else p["without_feedback_J"] + st["energy_J"]
         p["steering_point"] = None if st is None else st["point"]
+        gated = steering_term(gating, t, f"gated steering cells, look-ahead {(gating or {}).get('lookahead')}")
+        p["with_gated_steering_J"] = None if gated is None else p["without_feedback_J"] + gated["energy_J"]
+        p["gated_steering_point"] = None if gated is None else gated["point"]
     from cosim.circuit_training.row_switches import block_supplies_V
 
     vss, vdd = block_supplies_V()
@@ -215,8 +221,8 @@ def table_markdown(table: dict) -> str:
              "source.", "", f"Regenerate: `{m['command']}`", "",
              "| operating point | T ns | " + " | ".join(f"{t} pJ" for t in TERMS) + " | total pJ | x target | "
              "without the feedback pJ | total with the feedback's cheapest lever point pJ | total with steering input "
-             "cells pJ |",
-             "|---|---|" + "---|" * (len(TERMS) + 5)]
+             "cells pJ | total with gated steering cells pJ |",
+             "|---|---|" + "---|" * (len(TERMS) + 6)]
     for p in table["points"]:
         cells = [f"{p['terms'][t]['energy_J'] * 1e12:.3g}" if t in p["terms"] else "-" for t in TERMS]
         lines.append(f"| {p['point']} | {p['t_sample_s'] * 1e9:g} | " + " | ".join(cells)
@@ -224,19 +230,26 @@ def table_markdown(table: dict) -> str:
                      + ("none meets 0.10 at this T" if p["with_levers_J"] is None else
                         f"{p['with_levers_J'] * 1e12:.3g} ({p['levers_point']})") + " | "
                      + ("-" if p.get("with_steering_J") is None else
-                        f"{p['with_steering_J'] * 1e12:.3g} ({p['steering_point']})") + " |")
+                        f"{p['with_steering_J'] * 1e12:.3g} ({p['steering_point']})") + " | "
+                     + ("-" if p.get("with_gated_steering_J") is None else
+                        f"{p['with_gated_steering_J'] * 1e12:.3g} ({p['gated_steering_point']})") + " |")
     lines += ["", f"What the input writes need at least: {m['write_stage_floor']}: "
               + ", ".join(f"{v * 1e12:.3g} pJ at {float(t) * 1e9:g} ns" for t, v in m["write_stage_floor_J"].items())
               + " per node and sample, against the feedback's as designed above: a feedback within the target is not "
-              "ruled out by the writes. The steering input cells (last column) come within 2-3x of the target: their "
-              "standby, which keeps a cell fast where x = 0, and the followers that drive the node's 784-cell dw line "
-              "are what they spend beyond the writes (docs/results/steering_feedback)."]
+              "ruled out by the writes. The steering input cells (the two last columns) come within a few times the "
+              "target: ungated, their standby, which keeps a cell fast where x = 0, and the followers that drive the "
+              "node's 784-cell dw line are what they spend beyond the writes (docs/results/steering_feedback); gated "
+              "by look-ahead, the standby of the cells whose pixels stay dark is gone and the followers are the "
+              "largest part left (docs/results/standby_gating)."]
     lines += ["", "The feedback is the design every NRMSE and accuracy result here was measured with (as designed); the "
-              "last column puts in the energy-levers study's cheapest point whose own bias write still meets 0.10 on "
+              "column of the cheapest lever point puts in the energy-levers study's cheapest point whose own bias write still meets 0.10 on "
               "the ideal read path at that T (not co-simulated with these reads). The one after it puts in the feedback "
               "with steering input cells (opfree_feedback input_stage 1: docs/results/steering_feedback), for the "
               "golden stream's mean sum_m x_m, with its input writes' NRMSE co-simulated on the ideal read path "
-              "(not with these reads).", "", "## Evidence and sources", ""]
+              "(not with these reads). The last, the same cells gated by look-ahead (standby_gate: a cell's standby "
+              "off where its pixel is 0 now and in the next samples, its output switched to the pin only where its "
+              "pixel is above 0; the switches' toggles counted: docs/results/standby_gating).", "",
+              "## Evidence and sources", ""]
     for p in table["points"]:
         lines.append(f"- **{p['point']}, {p['t_sample_s'] * 1e9:g} ns**: {p['evidence']}. Terms: "
                      + "; ".join(f"{k}: {v['source']}" for k, v in p["terms"].items()) + ".")
@@ -253,6 +266,8 @@ def summary_line(table: dict | None) -> str:
     levers = [p["with_levers_J"] for p in table["points"] if p["with_levers_J"] is not None]
     steering = sorted((p for p in table["points"] if p.get("with_steering_J") is not None),
                       key=lambda p: p["with_steering_J"])
+    gated = sorted((p for p in table["points"] if p.get("with_gated_steering_J") is not None),
+                   key=lambda p: p["with_gated_steering_J"])
     return (f"All terms per output node and sample (docs/results/node_budget): at least "
             f"{least['total_J'] * 1e12:.3g} pJ ({least['point']}, {least['t_sample_s'] * 1e9:g} ns), "
             f"{least['over_target']:.0f}x the {table['meta']['target_J'] * 1e12:g} pJ target, of which the feedback as "
@@ -263,6 +278,8 @@ def summary_line(table: dict | None) -> str:
                if levers else "")
             + (f"; with steering input cells (input_stage 1), at least {steering[0]['with_steering_J'] * 1e12:.3g} pJ "
                f"({steering[0]['steering_point']}, {steering[0]['t_sample_s'] * 1e9:g} ns)" if steering else "")
+            + (f"; gated by look-ahead, at least {gated[0]['with_gated_steering_J'] * 1e12:.3g} pJ "
+               f"({gated[0]['gated_steering_point']}, {gated[0]['t_sample_s'] * 1e9:g} ns)" if gated else "")
             + f". The input writes themselves need at least {table['meta']['write_stage_floor_J']['5e-10'] * 1e12:.2g} pJ "
             f"at 0.5 ns ({table['meta']['write_stage_floor']}). Leaves out: " + "; ".join(table["meta"]["leaves_out"]) + ".")
 

@@ -134,6 +134,11 @@ def leaves_out(config, stream_has_inputs: bool = True) -> list[str]:
     if steering:
         left.append("the steering cells' tails are ideal x-controlled sources (an x-coded current DAC: its mismatch, "
                     "settling and switching are not simulated; its current is counted)")
+    if steering and config.feedback_overrides.get("standby_gate"):
+        left.append("the gated steering cells' switch drives are ideal sources drawing from ground, not from the "
+                    "supplies: their toggles' energy is not in the feedback term (cosim.circuit_training.standby_gating "
+                    "counts it per node); the look-ahead reads the stream's next samples, whose controller is not "
+                    "counted")
     if not config.read.loaded:
         left.append("ideal read path: the read energy assumes the column held at 0 V (there is no column in "
                     "the circuit)")

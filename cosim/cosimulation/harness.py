@@ -38,6 +38,7 @@ from circuits.params import spice_number
 from circuits.registry import get_block
 from circuits.render import instance_card, model_include, port_nets, render_subckt
 from circuits.device import PAPER, PULSE_WIDTHS_S, pulse_key
+from circuits.feedback_contract import x_pin_codes
 from circuits.errors import InputError
 from circuits.validate import check_choice, check_int, check_real
 from cosim.presets import DEFAULT_PULSE, FEEDBACKS, NEURON_DEFAULTS, NEURONS, preset_for
@@ -387,7 +388,8 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
     lines.append(source_card("vytgt", "ytgt", "0", held(np.asarray(stream["Y"]) * fv["ytgt_scale_v"]), "v", data_dir))
     sources.append(energy_mod.Source("stimulus", "vytgt", "ytgt"))
     for k, m in enumerate(config.inputs, start=1):
-        x = np.asarray(stream["x_input"][str(m)]) * fv["x_scale_v"]
+        # a gated feedback's pins carry its cells' on/off codes too (look-ahead in the stream)
+        x = x_pin_codes(fv, stream["x_input"][str(m)]) * fv["x_scale_v"]
         lines.append(source_card(f"vx{k}", f"x{k}", "0", held(x), "v", data_dir))
         sources.append(energy_mod.Source("stimulus", f"vx{k}", f"x{k}"))
     lines.append(instance_card("neuron", neuron, nv, "neuron", nets_n))
@@ -416,12 +418,32 @@ SOLVER_DEFAULT = {"method": "trap", "retried": False}
 SOLVER_RETRY_OPTIONS = {"method": "gear", "maxord": 2}
 
 
-def run_transient(engine, circuit: str, analyses: list, timeout_s: float, progress=None) -> tuple[dict, dict]:
+#: Gated steering cells (opfree_feedback standby_gate = 1) are integrated with Gear's method from the start: a cell's
+#: output behind its switch has a time constant of picoseconds, where trapezoidal integration at the harness's step
+#: rings point to point (numerical: about 0.2 uA at a grounded cell's pin at 1 ns samples, where Gear and a 2 ps
+#: step both give 0).
+SOLVER_SWITCHED = {"method": "gear", "maxord": 2, "retried": False,
+                   "note": "Gear's method from the start: switched steering cells (trapezoidal integration rings at "
+                           "their switched outputs)"}
+
+
+def solver_for(feedback_values) -> dict:
+    """How the co-simulation integrates with these feedback values: SOLVER_DEFAULT, or SOLVER_SWITCHED for gated
+    steering cells."""
+    return dict(SOLVER_SWITCHED if feedback_values.get("standby_gate") else SOLVER_DEFAULT)
+
+
+def run_transient(engine, circuit: str, analyses: list, timeout_s: float, progress=None,
+                  solver: dict | None = None) -> tuple[dict, dict]:
     """``engine.run`` of the co-simulation's transient; if it stops without converging, one retry
     with :data:`SOLVER_RETRY_OPTIONS`. Returns the result and how it was integrated (the retry
-    names the first run's failure); a retry that fails too raises both failures."""
+    names the first run's failure); a retry that fails too raises both failures. ``solver`` (from
+    :func:`solver_for`) other than trapezoidal runs that way from the start, without a retry."""
     from cosim.engines.errors import ConvergenceError
 
+    if solver is not None and solver["method"] != SOLVER_DEFAULT["method"]:
+        options = " ".join(f"{k}={solver[k]}" for k in SOLVER_RETRY_OPTIONS)
+        return engine.run(circuit.rstrip("\n") + f"\n.options {options}\n", analyses, timeout_s=timeout_s), dict(solver)
     try:
         return engine.run(circuit, analyses, timeout_s=timeout_s), dict(SOLVER_DEFAULT)
     except ConvergenceError as first:
@@ -508,7 +530,7 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
         if progress:
             progress(f"simulating {len(stream['I_read_A'])} samples of {config.pulse} ({source}; "
                      f"read path {config.read.label()})")
-        result, solver = run_transient(engine, circuit, analyses, timeout_s, progress)
+        result, solver = run_transient(engine, circuit, analyses, timeout_s, progress, solver_for(fv))
     t = result["time"]
     T = config.t_sample_s
     held = HeldStream(np.asarray(stream["I_read_A"], float), T, config.edge_fraction * T)
@@ -626,7 +648,7 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
                        waveforms={"time_s": times, "y": y_c, "i_write_A": i_c},
                        neuron_values=nv, feedback_values=fv, wall_s=time.perf_counter() - t0,
                        ngspice_s=ngspice_s, energy=energy,
-                       solver={**SOLVER_DEFAULT, "retried": bool(retried), "retried_windows": retried,
+                       solver={**solver_for(fv), "retried": bool(retried), "retried_windows": retried,
                                **({"note": f"{len(retried)} windows were integrated with "
                                            f"{SOLVER_RETRY_OPTIONS} after trapezoidal integration did not "
                                            "converge"} if retried else {})})

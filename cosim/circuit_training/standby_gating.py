@@ -1,0 +1,258 @@
+"""Steering cells gated by look-ahead (opfree_feedback ``standby_gate`` 1): a cell's standby is off wherever its
+pixel is 0 now and in the next ``standby_lookahead`` samples, and its output reaches the write pin only where its
+pixel is above 0 (a second switch grounds it otherwise). The standby was the largest term of the steering cells'
+node energy (784 cells x 2 pairs at every sample, docs/results/steering_feedback), while an MNIST image lights
+about 150 of its 784 pixels.
+
+Measured, nominal devices at 27 C, at the steering study's two design points with their tuned values (the cells are
+the same devices up to their output switches; the trims are solved ungated: circuits' solve_steering_trims):
+
+1. the block's characterization with gating (DC error over the (y, Y, x) grid, 1 % settling, write at x = 0, where
+   the gated cell's output is grounded);
+2. power by operating points at y = 0, Y = 0: the shared part, a biased cell (x = 0, its output grounded), an off
+   cell (its x pin at X_OFF_CODE), a cell per unit x;
+3. the switches' gate capacitance (BSIM4 cgg at their operating points), for the energy of a toggle;
+4. the co-simulation (with MNIST: inputs 300 and 400, iterations 0-50, 0.5 ns pulses) at 1 ns and 0.5 ns per
+   sample, the node's line lumped on the dw line as in the steering study, beside that study's ungated figures;
+5. the streams' counts per sample (golden, and with MNIST the training subset as stored and shuffled): cells biased
+   (the look-ahead), cells connected (x > 0), toggles of each;
+6. the node: (P_shared + n_biased P_biased + (784 - n_biased) P_off + P_x sum_m x_m) T + toggles E_toggle.
+
+    python -m cosim.circuit_training.standby_gating --out docs/results/standby_gating [--mnist DIR]
+
+writes standby_gating.json and standby_gating.md. Without MNIST there is no co-simulation of the inputs and no
+training-subset count.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from circuits.hardware import CROSSBAR_ROWS
+
+NODE_CELLS = CROSSBAR_ROWS - 1
+#: The look-aheads counted on the streams (samples); the block's default is the one simulated.
+LOOKAHEADS = (1, 2)
+#: A toggle charges one switch gate from vss to vdd (its complement discharges): C_gg V^2 from the supply; the driver's
+#: own output and wire are taken equal to the gate it drives (DRIVER_FACTOR 2). An enable toggle (the DAC's standby
+#: switched on or off) is counted alike, as one more switch of the same size.
+DRIVER_FACTOR = 2.0
+#: Seed of the shuffled training order (the reference trains on a shuffled order each epoch).
+SHUFFLE_SEED = 0
+LEAVES_OUT = (
+    "the tails, the standby and its enable are ideal x-controlled sources (an x-coded current DAC with an enable: its "
+    "branch mismatch and settling are not simulated; its current is counted, its enable's toggles as one switch each)",
+    "the switches' gate drivers are ideal rail-to-rail sources through r_st_sw_drive (their energy is counted from "
+    f"the switches' cgg, x {DRIVER_FACTOR:g} for the driver itself); the controller that reads the input stream "
+    "ahead is not counted",
+    "the dw line's load stays that of 784 biased cells (an off cell's gates load it less; not measured)",
+    "mismatch (nominal devices; gated cells are not in the calibrated Monte-Carlo: the calibration senses x = 0, "
+    "where a gated cell's output is grounded)",
+    "the read path (ideal current source), clocking and control",
+)
+
+
+def stream_counts(x, lookahead: int) -> dict:
+    """Per sample, over the samples (rows of x: the 784 pixel inputs in [0, 1]) in this order: the cells biased
+    (x > 0 now or in the next ``lookahead`` samples), the cells connected (x > 0), and the toggles of each from the
+    sample before (the first sample counts from all off); means and largest."""
+    from circuits.feedback_contract import X_OFF_CODE, x_pin_codes
+
+    x = np.asarray(x, float)
+    codes = x_pin_codes({"standby_gate": 1, "standby_lookahead": lookahead}, x)
+    biased, connected = codes > X_OFF_CODE, x > 0
+
+    def toggles(state):
+        return np.count_nonzero(np.diff(np.vstack([np.zeros_like(state[:1]), state]), axis=0), axis=1)
+
+    out = {"samples": int(x.shape[0]), "lookahead": lookahead}
+    for name, per in (("biased", biased.sum(axis=1)), ("connected", connected.sum(axis=1)),
+                      ("enable_toggles", toggles(biased)), ("connect_toggles", toggles(connected)),
+                      ("sum_x", x.sum(axis=1))):
+        out[name] = {"mean": float(np.mean(per)), "max": float(np.max(per))}
+    return out
+
+
+def power_split(engine, values: dict) -> dict:
+    """With gating: the shared part, a biased cell (x = 0, output grounded), an off cell (X_OFF_CODE) and a cell per
+    unit x (W), from operating points at y = 0, Y = 0."""
+    from circuits.feedback_contract import X_OFF_CODE
+    from cosim.circuit_training.steering_feedback import _power_W
+
+    one, two = _power_W(engine, values, (0.0,)), _power_W(engine, values, (0.0, 0.0))
+    biased = two - one
+    return {"shared_W": one - biased, "cell_biased_W": biased,
+            "cell_off_W": _power_W(engine, values, (0.0, X_OFF_CODE)) - one,
+            "cell_per_unit_x_W": _power_W(engine, values, (1.0,)) - one}
+
+
+def switch_gate_capacitance_F(engine, values: dict) -> dict:
+    """BSIM4 cgg of a cell's two output switches (F): the connect switch on (x = 1), the grounding switch on (x = 0)."""
+    from circuits.netlist import Op
+    from circuits.registry import get_block
+    from cosim.characterize.feedback_writes import offset_circuit
+
+    v = get_block("opfree_feedback").resolve({**values, "n_inputs": 1})
+    out = {}
+    for name, x, dev in (("connect_on_F", 1.0, "swc"), ("ground_on_F", 0.0, "swd")):
+        probe = f"@m.xfb.m_{dev}x1[cgg]"
+        op = engine.run(offset_circuit("opfree_feedback", v, (x,)) + f".save all {probe}\n", [Op()])
+        out[name] = float(op[probe][0])
+    return out
+
+
+def toggle_energy_J(cgg_F: dict, values: dict) -> float:
+    """One toggle's energy (J): DRIVER_FACTOR x the larger switch cgg x (vdd - vss)^2."""
+    from circuits.registry import get_block
+
+    v = get_block("opfree_feedback").resolve(values)
+    return DRIVER_FACTOR * max(cgg_F.values()) * (v["vdd"] - v["vss"]) ** 2
+
+
+def node_energy_J(power: dict, counts: dict, t_sample_s: float, e_toggle_J: float, cells: int = NODE_CELLS,
+                  stat: str = "mean") -> float:
+    """A node's gated feedback per sample (J) for a stream's counts (``stat``: their mean or largest, each taken
+    alone): the shared part, the biased and the off cells, the x-coded tails, for T; and the toggles."""
+    n_biased = counts["biased"][stat]
+    static = (power["shared_W"] + n_biased * power["cell_biased_W"] + (cells - n_biased) * power["cell_off_W"]
+              + counts["sum_x"][stat] * power["cell_per_unit_x_W"]) * t_sample_s
+    return static + (counts["enable_toggles"][stat] + counts["connect_toggles"][stat]) * e_toggle_J
+
+
+def _bench(engine, values: dict) -> dict:
+    from cosim.characterize import characterize
+    from cosim.circuit_training.steering_feedback import HOLD_S
+
+    m = characterize("opfree_feedback", engine, {**values, "tb_t_hold": HOLD_S})
+    return {k: m.metrics[k] for k in ("bias_max_error_pct_fs", "inputs_max_error_pct_fs", "write_at_x0_pct_fs",
+                                      "settling_1pct_fs_s", "k_steer_measured")} | {"checks_pass": m.ok}
+
+
+def standby_gating(engine, mnist=None, log=None) -> dict:
+    """Both design points of the steering study, gated: bench, power, switches, co-simulation, counts, node energy."""
+    from circuits.registry import get_block
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.cosimulation import harness
+    from cosim.paths import golden_path, steering_feedback_path
+    from cosim.training.mnist import load_dataset, locate_if_any
+
+    log = log or (lambda msg: None)
+    path = steering_feedback_path()
+    if path is None:
+        raise FileNotFoundError("docs/results/steering_feedback/steering_feedback.json: the steering study, whose "
+                                "tuned points this study gates (python -m cosim.circuit_training.steering_feedback)")
+    steering = json.loads(path.read_text())
+    lookahead = int(get_block("opfree_feedback").schema["standby_lookahead"].default)
+    golden = json.loads(golden_path().read_text())
+    xs = {"golden": np.asarray(golden["x_pixels"], float) / float(golden["pixel_scale"])}
+    stream = None
+    if locate_if_any(mnist) is not None:
+        train = load_dataset(mnist).x_train
+        xs["train"] = train
+        xs["train, shuffled"] = train[np.random.default_rng(SHUFFLE_SEED).permutation(len(train))]
+        stream, _ = harness.load_stream(harness.CosimConfig(
+            neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
+            stop=COSIM_ITERATIONS[1]), mnist)
+    log("counting the streams ...")
+    counts = {name: {f"{la}": stream_counts(x, la) for la in LOOKAHEADS} for name, x in xs.items()}
+    c_cell = steering["points"][0]["line"]["c_per_cell_F"]
+    points = []
+    for i, ungated in enumerate(steering["points"], 1):
+        standby, t_sample = ungated["i_standby_A"], ungated["t_sample_s"]
+        log(f"[{i}/{len(steering['points'])}] standby {standby * 1e6:g} uA, gated: bench, power, switches ...")
+        values = {"input_stage": 1, "i_standby": standby, **ungated["tuned"], "standby_gate": 1}
+        power = power_split(engine, values)
+        cgg = switch_gate_capacitance_F(engine, values)
+        e_toggle = toggle_energy_J(cgg, values)
+        point = {"i_standby_A": standby, "t_sample_s": t_sample, "tuned": ungated["tuned"], "lookahead": lookahead,
+                 "bench": _bench(engine, values), "power": power, "switch_cgg_F": cgg, "e_toggle_J": e_toggle,
+                 "node_energy_J": {name: {stat: node_energy_J(power, c[f"{lookahead}"], t_sample, e_toggle, stat=stat)
+                                          for stat in ("mean", "max")} for name, c in counts.items()},
+                 "ungated": {"bench": ungated["bench"], "power": ungated["power"],
+                             "node_energy_J": ungated["node_energy_J"], "cosim": ungated.get("cosim", {})}}
+        if stream is not None:
+            log("  co-simulating (inputs 300, 400) at 1 ns and 0.5 ns ...")
+            loaded = {**values, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
+            point["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
+        points.append(point)
+    return {"points": points, "counts": counts, "lookahead": lookahead, "c_line_per_cell_F": c_cell,
+            "target_J": steering["target_J"], "leaves_out": list(LEAVES_OUT),
+            "regenerate": "python -m cosim.circuit_training.standby_gating --out docs/results/standby_gating "
+                          "--mnist ../shared/data/mnist"}
+
+
+def table_markdown(table: dict) -> str:
+    pj, ns, ua, uw = 1e12, 1e9, 1e6, 1e6
+    la = table["lookahead"]
+    lines = ["# Steering cells gated by look-ahead (opfree_feedback standby_gate = 1)", "",
+             f"A cell's standby is off where its pixel is 0 now and in the next {la} samples (standby_lookahead); its "
+             "output reaches the pin only where its pixel is above 0. The steering study's tuned points "
+             "(docs/results/steering_feedback), nominal devices, 27 C.", "",
+             "| standby per pair | for T | DC error bias / inputs (% FS) | write at x = 0 (% FS) | 1 % settling (ns) | "
+             "shared part | a biased cell | an off cell | a cell per unit x | switch cgg (connect / ground on) | "
+             "a toggle |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for p in table["points"]:
+        b, w, c = p["bench"], p["power"], p["switch_cgg_F"]
+        lines.append(f"| {p['i_standby_A'] * ua:g} uA | {p['t_sample_s'] * ns:g} ns | "
+                     f"{b['bias_max_error_pct_fs']:.2f} / {b['inputs_max_error_pct_fs']:.2f} | "
+                     f"{b['write_at_x0_pct_fs']:.3f} | {b['settling_1pct_fs_s'] * ns:.2f} | {w['shared_W'] * 1e3:.3f} mW | "
+                     f"{w['cell_biased_W'] * uw:.2f} uW | {w['cell_off_W'] * 1e9:.3g} nW | "
+                     f"{w['cell_per_unit_x_W'] * uw:.2f} uW | {c['connect_on_F'] * 1e15:.2f} / "
+                     f"{c['ground_on_F'] * 1e15:.2f} fF | {p['e_toggle_J'] * 1e15:.2f} fJ |")
+    lines += ["", "The streams, per sample (mean / largest): cells biased for each look-ahead, connected, toggles:", "",
+              "| stream | look-ahead | biased | connected | enable toggles | connect toggles | sum x |",
+              "|---|---|---|---|---|---|---|"]
+    for name, by_la in table["counts"].items():
+        for key, c in by_la.items():
+            lines.append(f"| {name} ({c['samples']} samples) | {key} | " + " | ".join(
+                f"{c[k]['mean']:.1f} / {c[k]['max']:.0f}" for k in ("biased", "connected", "enable_toggles",
+                                                                      "connect_toggles")) +
+                f" | {c['sum_x']['mean']:.1f} / {c['sum_x']['max']:.1f} |")
+    if any("cosim" in p for p in table["points"]):
+        lines += ["", "Co-simulated i_write NRMSE (reference training on MNIST, iterations 0-50, 0.5 ns pulses, the "
+                  f"node's line lumped on the dw line, {table['c_line_per_cell_F'] * 1e15:.2f} fF per cell; Gear's "
+                  "integration for the switched cells, harness.SOLVER_SWITCHED), gated against ungated (the steering "
+                  "study):", "",
+                  "| standby | T | bias | input 300 | input 400 | input 300, ungated | input 400, ungated |",
+                  "|---|---|---|---|---|---|---|"]
+        for p in table["points"]:
+            for t, c in p.get("cosim", {}).items():
+                u = p["ungated"]["cosim"].get(t, {})
+                lines.append(f"| {p['i_standby_A'] * ua:g} uA | {t} | {c['cosim_i_write_nrmse_bias']:.4f} | "
+                             f"{c['cosim_i_write_nrmse_input_300']:.4f} | {c['cosim_i_write_nrmse_input_400']:.4f} | "
+                             + " | ".join(f"{u[k]:.4f}" if k in u else "-" for k in (
+                                 "cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400")) + " |")
+    lines += ["", f"A node's feedback per sample ({NODE_CELLS} cells, look-ahead {la}; mean / the largest of each count "
+              f"taken alone), against issue 19's {table['target_J'] * pj:g} pJ for everything:", "",
+              "| standby | T | stream | gated, mean / max | ungated (the steering study), mean / max |",
+              "|---|---|---|---|---|"]
+    for p in table["points"]:
+        for name, e in p["node_energy_J"].items():
+            u = p["ungated"]["node_energy_J"].get(name.split(",")[0])
+            lines.append(f"| {p['i_standby_A'] * ua:g} uA | {p['t_sample_s'] * ns:g} ns | {name} | "
+                         f"**{e['mean'] * pj:.2f}** / {e['max'] * pj:.2f} pJ | "
+                         + ("-" if u is None else f"{u['mean'] * pj:.2f} / {u['max'] * pj:.2f} pJ") + " |")
+    lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]
+    return "\n".join(lines)
+
+
+def files(table: dict) -> dict:
+    """The study's files: {name: text}."""
+    from cosim.output.files import to_json
+
+    return {"standby_gating.json": to_json(table) + "\n", "standby_gating.md": table_markdown(table)}
+
+
+def main(argv=None) -> int:
+    from cosim.circuit_training.studies import engine_study_main
+
+    return engine_study_main(argv, __name__, __doc__, "standby_gating.json and standby_gating.md", standby_gating,
+                             files)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,140 @@
+"""Steering cells gated by look-ahead (opfree_feedback ``standby_gate`` 1) and their study.
+
+Tolerance: the gated block keeps the block's own checks (writes within 5 % of full scale; 1 % settling within
+2.5 ns) and writes under 0.05 % FS at x = 0 (its output grounded: 0.018 % measured); co-simulated, a gated cell's
+input NRMSE is within 0.01 of the ungated cell's or below it at every point (measured: 0.0008 above at worst, 0.12
+below at best); the committed study is this checkout's circuits (power and co-simulation again, rel 1e-6).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from circuits.errors import ParameterError
+from circuits.feedback_contract import X_OFF_CODE, x_pin_codes
+from circuits.mosfet_lines import count_mosfets
+from circuits.registry import get_block
+from circuits.render import render_subckt
+from _mnist import mnist_dir
+
+X = np.array([0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+
+
+def test_the_x_pins_carry_the_cells_on_off_codes_ahead_of_the_pixels():
+    off = X_OFF_CODE
+    assert np.array_equal(x_pin_codes({"standby_gate": 0, "standby_lookahead": 2}, X), X)
+    assert np.array_equal(x_pin_codes({}, X), X)  # sgd_feedback has no gating
+    assert np.array_equal(x_pin_codes({"standby_gate": 1, "standby_lookahead": 1}, X),
+                          [off, off, 0, 0.5, off, off, off, 0, 1.0, off])
+    assert np.array_equal(x_pin_codes({"standby_gate": 1, "standby_lookahead": 2}, X),
+                          [off, 0, 0, 0.5, off, off, 0, 0, 1.0, off])
+
+
+def test_a_gated_cell_adds_its_two_switches_and_gates_its_standby():
+    block = get_block("opfree_feedback")
+    plain = render_subckt(block, block.resolve({"input_stage": 1, "n_inputs": 2}), "fb")
+    gated = render_subckt(block, block.resolve({"input_stage": 1, "n_inputs": 2, "standby_gate": 1}), "fb")
+    count = lambda text: count_mosfets(text + "\nx1 fb\n")  # noqa: E731
+    assert count(gated) - count(plain) == 4
+    for k in (1, 2):
+        assert f"m_swcx{k} w{k} gcx{k} co{k} 0 ptm65n w=1u l=60n" in gated
+        assert f"m_swdx{k} 0 gdx{k} co{k} 0 ptm65n" in gated and f"i_otsx{k} 0 co{k} dc" in gated
+        assert f"b_srx{k} srx{k} vss i = 3u * min(max(1 + v(x{k}) / 62.5m, 0), 1)" in gated
+        assert f"r_gcx{k} gcsx{k} gcx{k} 20k" in gated
+        assert f"i_srx{k} srx{k} vss dc 3u" in plain and "m_sw" not in plain and "co1" not in plain
+
+
+@pytest.mark.parametrize("override, words", [
+    ({"standby_gate": 1}, "standby_gate"),  # the Gilbert input stage has no steering cells to gate
+    ({"input_stage": 1, "w_st_sw": 2e-6}, "standby_gate = 0 has no gating"),
+    ({"input_stage": 1, "standby_lookahead": 3}, "standby_lookahead"),
+    ({"input_stage": 1, "standby_gate": 0.5}, "standby_gate must be 0 or 1"),
+    ({"input_stage": 1, "standby_gate": 1, "n_inputs": 1, "tb_calibrate": 1}, "calibrated blind"),
+    ({"input_stage": 1, "standby_gate": 1, "standby_lookahead": 5}, "standby_lookahead"),
+])
+def test_gating_refuses_what_the_circuit_would_not_see(override, words):
+    with pytest.raises(ParameterError, match=words):
+        get_block("opfree_feedback").resolve(override)
+
+
+def test_the_harness_integrates_switched_cells_with_gear():
+    from cosim.cosimulation.harness import SOLVER_DEFAULT, solver_for
+
+    assert solver_for({"standby_gate": 1})["method"] == "gear"
+    assert solver_for({"standby_gate": 0}) == SOLVER_DEFAULT and solver_for({}) == SOLVER_DEFAULT
+
+
+def test_the_gated_block_meets_its_checks_with_its_output_grounded_at_x0(shared_engine):
+    from cosim.characterize import characterize
+
+    r = characterize("opfree_feedback", shared_engine, {"input_stage": 1, "standby_gate": 1})
+    m = r.metrics
+    assert r.ok and m["inputs_max_error_pct_fs"] <= 5.0 and m["settling_1pct_fs_s"] <= 2.5e-9
+    assert m["write_at_x0_pct_fs"] <= 0.05
+
+
+def test_the_cosim_says_the_switch_drives_are_counted_elsewhere():
+    from cosim.cosimulation.energy import leaves_out
+    from cosim.cosimulation.harness import CosimConfig
+
+    gated = leaves_out(CosimConfig(neuron="current_opfree", feedback_overrides={"input_stage": 1, "standby_gate": 1}))
+    plain = leaves_out(CosimConfig(neuron="current_opfree", feedback_overrides={"input_stage": 1}))
+    assert any("switch drives" in w and "standby_gating" in w for w in gated)
+    assert not any("switch drives" in w for w in plain)
+
+
+def _committed():
+    from cosim.paths import standby_gating_path
+
+    path = standby_gating_path()
+    assert path is not None, "docs/results/standby_gating/standby_gating.json is committed"
+    return path, json.loads(path.read_text())
+
+
+def test_the_committed_study_regenerates_its_files_counts_and_node_energy():
+    from cosim.circuit_training import standby_gating as sg
+    from cosim.paths import golden_path
+
+    path, table = _committed()
+    for name, text in sg.files(table).items():
+        assert (path.parent / name).read_text() == text
+    golden = json.loads(golden_path().read_text())
+    x = np.asarray(golden["x_pixels"], float) / float(golden["pixel_scale"])
+    for la, counts in table["counts"]["golden"].items():
+        assert counts == sg.stream_counts(x, int(la))
+    assert table["lookahead"] == get_block("opfree_feedback").schema["standby_lookahead"].default
+    for p in table["points"]:
+        assert p["bench"]["checks_pass"]
+        assert p["power"]["cell_off_W"] < 1e-3 * p["power"]["cell_biased_W"]
+        for name, e in p["node_energy_J"].items():
+            counts = table["counts"][name][str(table["lookahead"])]
+            assert e["mean"] == pytest.approx(sg.node_energy_J(p["power"], counts, p["t_sample_s"], p["e_toggle_J"]),
+                                              rel=1e-12)
+            # gating saves more than a quarter of the node's feedback at either point, on every stream
+            assert e["mean"] < 0.75 * p["ungated"]["node_energy_J"][name.split(",")[0]]["mean"]
+        for t, c in p["cosim"].items():
+            for k in ("cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400"):
+                assert c[k] <= p["ungated"]["cosim"][t][k] + 0.01
+
+
+def test_the_committed_study_is_the_circuits(shared_engine):
+    """The 0.5 ns point's power split and switches, and its 1 ns co-simulation, run again (rel 1e-6)."""
+    from cosim.circuit_training import standby_gating as sg
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.cosimulation import harness
+
+    _, table = _committed()
+    p = table["points"][1]
+    values = {"input_stage": 1, "i_standby": p["i_standby_A"], **p["tuned"], "standby_gate": 1}
+    for key, value in sg.power_split(shared_engine, values).items():
+        assert value == pytest.approx(p["power"][key], rel=1e-6)
+    assert sg.switch_gate_capacitance_F(shared_engine, values) == pytest.approx(p["switch_cgg_F"], rel=1e-6)
+    stream, _ = harness.load_stream(harness.CosimConfig(
+        neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
+        stop=COSIM_ITERATIONS[1]), mnist_dir())
+    loaded = {**values, "c_dw_line": (sg.NODE_CELLS - len(COSIM_INPUTS)) * table["c_line_per_cell_F"]}
+    fresh = cosimulated(shared_engine, loaded, stream, 1e-9)
+    for key, value in p["cosim"]["1ns"].items():
+        assert fresh[key] == pytest.approx(value, rel=1e-6, abs=1e-18)
