@@ -59,9 +59,14 @@ FEEDBACK_MC = ("docs", "results", "feedback_mc")
 
 
 #: The committed Monte-Carlo variants of a feedback, each in ``<block>`` + suffix: nominal trims; each instance
-#: calibrated first (``--set tb_calibrate=1``) with ideal trims; the same with 12-bit trim DACs.
+#: calibrated first (``--set tb_calibrate=1``) with ideal trims; the same with 12-bit trim DACs; with steering input
+#: cells (input_stage 1), gated by look-ahead or not (standby_gate), at the default mirror or the wide one
+#: (w_st_p 4 um, 8 uA standby: cosim.circuit_training.standby_gating.WIDE_MIRROR).
 FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_12bit": "_calibrated_12bit",
-                        "steering_calibrated": "_steering_calibrated"}
+                        "steering_calibrated": "_steering_calibrated",
+                        "steering_gated_calibrated": "_steering_gated_calibrated",
+                        "steering_wide_calibrated": "_steering_wide_calibrated",
+                        "steering_wide_gated_calibrated": "_steering_wide_gated_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:

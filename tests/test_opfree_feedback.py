@@ -242,17 +242,29 @@ def test_the_yield_line_words_the_trims_as_the_block_says():
     assert "trims" not in mc_yield_line(other) and "% um: " in mc_yield_line(other)
 
 
-@pytest.mark.parametrize("variant, fixed, median_bias_pct, trims", [
-    ("calibrated", {"tb_calibrate": 1.0}, 1.294, "each instance calibrated (ideal trims)"),
+WIDE_MIRROR_FIXED = {"w_st_p": 4e-6, "i_standby": 8e-6, "k_steer": 0.09951519690709948,
+                     "v_trim_steer": 0.0004118613825763447, "i_trim_steer": -8.442850862446236e-08}
+
+
+@pytest.mark.parametrize("variant, fixed, median_bias_pct, trims, yield_pct", [
+    ("calibrated", {"tb_calibrate": 1.0}, 1.294, "each instance calibrated (ideal trims)", 100),
     ("calibrated_12bit", {"tb_calibrate": 1.0, "tb_trim_bits": 12.0}, 1.726,
-     "each instance calibrated (12-bit trim DACs)"),
+     "each instance calibrated (12-bit trim DACs)", 100),
     ("steering_calibrated", {"tb_calibrate": 1.0, "input_stage": 1.0}, 1.326,
-     "steering input cells, each instance calibrated (ideal trims)"),
+     "steering input cells, each instance calibrated (ideal trims)", 65),
+    ("steering_gated_calibrated", {"tb_calibrate": 1.0, "input_stage": 1.0, "standby_gate": 1.0}, 1.326,
+     "gated steering input cells, each instance calibrated (ideal trims)", 65),
+    ("steering_wide_calibrated", {"tb_calibrate": 1.0, "input_stage": 1.0, **WIDE_MIRROR_FIXED}, 1.377,
+     "steering input cells (w_st_p 4u, i_standby 8u), each instance calibrated (ideal trims)", 91),
+    ("steering_wide_gated_calibrated", {"tb_calibrate": 1.0, "input_stage": 1.0, **WIDE_MIRROR_FIXED,
+                                        "standby_gate": 1.0}, 1.377,
+     "gated steering input cells (w_st_p 4u, i_standby 8u), each instance calibrated (ideal trims)", 98),
 ])
-def test_the_committed_calibrated_monte_carlo(variant, fixed, median_bias_pct, trims):
+def test_the_committed_calibrated_monte_carlo(variant, fixed, median_bias_pct, trims, yield_pct):
     """docs/results/feedback_mc/opfree_feedback_<variant>/: the same 100 draws with every instance calibrated
     first; each sample is one instance (the testbench's copies share its draws). Yield 100 % with the input stage as
-    designed (issue 19: >= 90), 65 % with steering input cells."""
+    designed (issue 19: >= 90), 65 % with steering input cells, gated or not (the x = 0.5 cell's mirror), 91 % with
+    the mirror four times as wide and 98 % with it gated (a gated cell grounds its output at x = 0)."""
     from cosim.paths import feedback_mc_path
     from cosim.sweep.analysis import mc_yield_line
 
@@ -261,9 +273,9 @@ def test_the_committed_calibrated_monte_carlo(variant, fixed, median_bias_pct, t
     assert doc["spec"]["fixed"] == {"n_inputs": 3.0, **fixed}
     assert doc["spec"]["montecarlo"]["samples"] == 100 and doc["spec"]["montecarlo"]["seed"] == 1
     entry = doc["montecarlo"][0]
-    # the steering cells' inputs miss 5 % FS on 35 of 100 draws (docs/blocks/opfree_feedback.md): issue 19's 90 %
-    # is not met there
-    assert entry["failed"] == 0 and (entry["yield"]["overall"] >= 0.9) == (variant != "steering_calibrated")
+    # the default steering cells' inputs miss 5 % FS on 35 of 100 draws (docs/blocks/opfree_feedback.md): issue 19's
+    # 90 % is met as designed and with the wide mirror, not with the default cells
+    assert entry["failed"] == 0 and round(100 * entry["yield"]["overall"]) == yield_pct
     assert entry["metrics"]["bias_max_error_pct_fs"]["p50"] == pytest.approx(median_bias_pct, rel=0.01)
     assert trims in mc_yield_line(doc)
     assert len((path.parent / "results.csv").read_text().splitlines()) == 101

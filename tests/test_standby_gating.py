@@ -50,7 +50,6 @@ def test_a_gated_cell_adds_its_two_switches_and_gates_its_standby():
     ({"input_stage": 1, "w_st_sw": 2e-6}, "standby_gate = 0 has no gating"),
     ({"input_stage": 1, "standby_lookahead": 3}, "standby_lookahead"),
     ({"input_stage": 1, "standby_gate": 0.5}, "standby_gate must be 0 or 1"),
-    ({"input_stage": 1, "standby_gate": 1, "n_inputs": 1, "tb_calibrate": 1}, "calibrated blind"),
     ({"input_stage": 1, "standby_gate": 1, "standby_lookahead": 5}, "standby_lookahead"),
 ])
 def test_gating_refuses_what_the_circuit_would_not_see(override, words):
@@ -72,6 +71,21 @@ def test_the_gated_block_meets_its_checks_with_its_output_grounded_at_x0(shared_
     m = r.metrics
     assert r.ok and m["inputs_max_error_pct_fs"] <= 5.0 and m["settling_1pct_fs_s"] <= 2.5e-9
     assert m["write_at_x0_pct_fs"] <= 0.05
+
+
+def test_a_gated_instance_is_calibrated_with_its_cells_held_connected(shared_engine):
+    """The calibration senses each cell's write at x = 0, where a gated cell's output is grounded: the instance is
+    calibrated ungated (the same devices and draws up to the switches), and its trims then serve the gated bench."""
+    from circuits.blocks.opfree_feedback import GATING_PARAMS, ungated
+    from cosim.characterize import characterize
+
+    v = get_block("opfree_feedback").resolve({"input_stage": 1, "standby_gate": 1, "w_st_sw": 2e-6})
+    plain = ungated(v)
+    assert plain["standby_gate"] == 0 and plain["w_st_sw"] == 1e-6 and set(GATING_PARAMS) <= set(plain)
+    get_block("opfree_feedback").resolve(plain)  # accepted: nothing of the gating is left set
+    r = characterize("opfree_feedback", shared_engine, {"input_stage": 1, "standby_gate": 1, "n_inputs": 2,
+                                                        "tb_calibrate": 1})
+    assert r.ok and r.metrics["calibration_residual_max_pct_fs"] < 3.0 and r.metrics["write_at_x0_pct_fs"] <= 0.05
 
 
 def test_the_cosim_says_the_switch_drives_are_counted_elsewhere():
@@ -112,10 +126,27 @@ def test_the_committed_study_regenerates_its_files_counts_and_node_energy():
             assert e["mean"] == pytest.approx(sg.node_energy_J(p["power"], counts, p["t_sample_s"], p["e_toggle_J"]),
                                               rel=1e-12)
             # gating saves more than a quarter of the node's feedback at either point, on every stream
-            assert e["mean"] < 0.75 * p["ungated"]["node_energy_J"][name.split(",")[0]]["mean"]
+            assert e["mean"] < 0.75 * p["ungated"]["node_energy_J"][name]["mean"]
         for t, c in p["cosim"].items():
             for k in ("cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400"):
                 assert c[k] <= p["ungated"]["cosim"][t][k] + 0.01
+    # the steering study's points, measured here ungated, are that study's figures
+    from cosim.paths import steering_feedback_path
+
+    steering = json.loads(steering_feedback_path().read_text())["points"]
+    for p, s in zip(table["points"], steering):
+        assert p["tuned"] == s["tuned"] and p["i_standby_A"] == s["i_standby_A"]
+        for key, value in s["power"].items():
+            assert p["ungated"]["power"][key] == pytest.approx(value, rel=1e-9)
+        assert p["ungated"]["node_energy_J"]["golden"]["mean"] == pytest.approx(s["node_energy_J"]["golden"]["mean"],
+                                                                                rel=1e-9)
+        for t, c in s["cosim"].items():
+            assert p["ungated"]["cosim"][t] == pytest.approx(c, rel=1e-9)
+    # the wide mirror: gated, its node costs what the default's 8 uA point does at 0.5 ns (the same currents)
+    wide = {p["t_sample_s"]: p for p in table["points"] if p["overrides"].get("w_st_p") == sg.WIDE_MIRROR["w_st_p"]}
+    assert set(wide) == set(sg.WIDE_MIRROR_T_S)
+    assert wide[0.5e-9]["node_energy_J"]["golden"]["mean"] == pytest.approx(
+        table["points"][1]["node_energy_J"]["golden"]["mean"], rel=0.02)
 
 
 def test_the_committed_study_is_the_circuits(shared_engine):

@@ -116,6 +116,8 @@ STEERING_INPUT_PARAMS = ("k_steer", "v_trim_steer", "i_trim_steer",
                          "l_st_sw", "r_st_sw_drive")
 #: Parameters of the look-ahead gating alone: set away from their defaults without standby_gate, refused.
 GATING_PARAMS = ("standby_lookahead", "w_st_sw", "l_st_sw", "r_st_sw_drive")
+#: The steering cells' parameters a Monte-Carlo's yield line names where its run sets them (trim_wording).
+STEERING_SIZES_WORDED = ("w_st_p", "i_standby")
 #: Most samples a gated cell may be switched on ahead of its pixel (standby_lookahead).
 MAX_LOOKAHEAD = 4
 
@@ -283,6 +285,14 @@ PARAMS = (
 )
 
 
+def ungated(v) -> dict:
+    """``v`` with the gating off and its own parameters at their defaults: how a gated instance is calibrated (a chip
+    holds every cell biased and connected while it calibrates; the cells are the same devices up to their output
+    switches, with the same mismatch draws, which circuits.mismatch keys by device path)."""
+    schema = {p.name: p.default for p in PARAMS}
+    return {**v, "standby_gate": 0, **{name: schema[name] for name in GATING_PARAMS}}
+
+
 def stage_gain(v, stage) -> tuple[float, float]:
     """(k_write, gain trim) of write stage ``stage``: "bias" or an input's number."""
     if stage == "bias":
@@ -382,9 +392,6 @@ def _checks(v):
     if v["standby_gate"] not in (0, 1) or v["standby_lookahead"] != int(v["standby_lookahead"]):
         return (f"standby_gate must be 0 or 1 and standby_lookahead an integer, got {v['standby_gate']:g} and "
                 f"{v['standby_lookahead']:g}")
-    if v["standby_gate"] and v["tb_calibrate"]:
-        return ("tb_calibrate = 1 with standby_gate = 1: the calibration senses each cell's write at x = 0, where a "
-                "gated cell's output is grounded; refused rather than calibrated blind")
     if not v["standby_gate"] and (given := [name for name in GATING_PARAMS if not math.isclose(
             v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]):
         return (f"{', '.join(given)}: set away from the default, but standby_gate = 0 has no gating; refused rather "
@@ -434,8 +441,12 @@ def children(v):
 
 def trim_wording(fixed) -> str:
     """The trims a run with these fixed values has, in words: nominal, or each instance calibrated first (with
-    steering input cells, said so)."""
-    cells = (("gated " if fixed.get("standby_gate") else "") + "steering input cells, ") if fixed.get("input_stage") else ""
+    steering input cells, said so, gated or not, with their mirror width and standby where set)."""
+    from circuits.params import spice_number
+
+    sized = ", ".join(f"{name} {spice_number(fixed[name])}" for name in STEERING_SIZES_WORDED if name in fixed)
+    cells = ((("gated " if fixed.get("standby_gate") else "") + "steering input cells"
+              + (f" ({sized})" if sized else "") + ", ") if fixed.get("input_stage") else "")
     if not fixed.get("tb_calibrate"):
         return cells + trims_as_given(fixed, PARAMS)
     bits = int(fixed.get("tb_trim_bits", 0))

@@ -60,14 +60,13 @@ def solve_steering_trims(engine, overrides: Mapping[str, object] | None = None) 
     trim has no effect (its two pairs carry the same standby); then v_trim_steer nulls the cell's write at x = 1.
     Each write is linear in its trim, so two operating points give each. Gated cells (standby_gate) are solved
     ungated: at x = 0 a gated cell's output is grounded, and the cell is the same devices up to its output switch."""
-    from circuits.blocks.opfree_feedback import GATING_PARAMS
+    from circuits.blocks.opfree_feedback import ungated
     from circuits.netlist import Op
     from circuits.registry import get_block
 
     block = get_block("opfree_feedback")
     trims = {"i_trim_bias": 0.0, "i_trim_steer": 0.0, "v_trim_steer": 0.0}
-    base = {k: value for k, value in (overrides or {}).items() if k not in GATING_PARAMS}
-    base.update({"n_inputs": 1, "di_trim_steer1": 0.0, "v_trim_p1": 0.0, "standby_gate": 0})
+    base = {**ungated(dict(overrides or {})), "n_inputs": 1, "di_trim_steer1": 0.0, "v_trim_p1": 0.0}
 
     def writes(x1: float, **given) -> np.ndarray:
         v = block.resolve({**base, **trims, **given})
@@ -104,6 +103,7 @@ def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
 
 
 def characterize(engine, overrides: Mapping[str, object] | None = None) -> Characterization:
+    from circuits.blocks.opfree_feedback import ungated
     from circuits.registry import get_block
     from cosim.characterize.opfree_calibration import calibrate, trim_metric
 
@@ -114,7 +114,8 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
     if v0["tb_calibrate"]:
         # the chip's calibration on this very instance (under a sweep's mismatch, the same draws); the output
         # trims i_trim_* stay at their defaults, so no nominal solve is reported
-        trims, report = calibrate(engine, v0, bits=int(v0["tb_trim_bits"]))
+        # a gated instance is calibrated with its cells held biased and connected (ungated: the same draws)
+        trims, report = calibrate(engine, ungated(v0) if v0["standby_gate"] else v0, bits=int(v0["tb_trim_bits"]))
         overrides.update(trims)
         calibration = {"calibration_residual_max_pct_fs": report["residual_max_pct_fs"],
                        "calibration_decks": float(report["decks_run"]),

@@ -99,8 +99,9 @@ def steering_term(steering: dict | None, t_sample_s: float, label: str = "steeri
     cosim = point.get("cosim", {}).get(f"{t_sample_s * 1e9:g}ns")
     nrmse = ("" if cosim is None else ", co-simulated input NRMSE " + " / ".join(
         f"{cosim[k]:.3f}" for k in sorted(cosim) if k.startswith("cosim_i_write_nrmse_input_")))
-    return {"energy_J": point["node_energy_J"]["golden"]["mean"],
-            "point": f"{label}, standby {point['i_standby_A'] * 1e6:g} uA{nrmse}"}
+    # the gating study names its points (its first at each T is the steering study's, gated)
+    name = point.get("name", f"standby {point['i_standby_A'] * 1e6:g} uA")
+    return {"energy_J": point["node_energy_J"]["golden"]["mean"], "point": f"{label}, {name}{nrmse}"}
 
 
 def learning_point_training() -> dict | None:

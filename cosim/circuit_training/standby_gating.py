@@ -4,8 +4,10 @@ pixel is above 0 (a second switch grounds it otherwise). The standby was the lar
 node energy (784 cells x 2 pairs at every sample, docs/results/steering_feedback), while an MNIST image lights
 about 150 of its 784 pixels.
 
-Measured, nominal devices at 27 C, at the steering study's two design points with their tuned values (the cells are
-the same devices up to their output switches; the trims are solved ungated: circuits' solve_steering_trims):
+Measured, nominal devices at 27 C, at the steering study's two design points with their tuned values, and at
+:data:`WIDE_MIRROR` (the cells' PMOS mirror four times as wide, for mismatch; tuned here), each gated and ungated
+alike (the cells are the same devices up to their output switches; the trims are solved ungated:
+cosim.characterize.opfree_feedback.solve_steering_trims):
 
 1. the block's characterization with gating (DC error over the (y, Y, x) grid, 1 % settling, write at x = 0, where
    the gated cell's output is grounded);
@@ -13,7 +15,7 @@ the same devices up to their output switches; the trims are solved ungated: circ
    cell (its x pin at X_OFF_CODE), a cell per unit x;
 3. the switches' gate capacitance (BSIM4 cgg at their operating points), for the energy of a toggle;
 4. the co-simulation (with MNIST: inputs 300 and 400, iterations 0-50, 0.5 ns pulses) at 1 ns and 0.5 ns per
-   sample, the node's line lumped on the dw line as in the steering study, beside that study's ungated figures;
+   sample, the node's line lumped on the dw line as in the steering study;
 5. the streams' counts per sample (golden, and with MNIST the training subset as stored and shuffled): cells biased
    (the look-ahead), cells connected (x > 0), toggles of each;
 6. the node: (P_shared + n_biased P_biased + (784 - n_biased) P_off + P_x sum_m x_m) T + toggles E_toggle.
@@ -40,6 +42,12 @@ LOOKAHEADS = (1, 2)
 #: own output and wire are taken equal to the gate it drives (DRIVER_FACTOR 2). An enable toggle (the DAC's standby
 #: switched on or off) is counted alike, as one more switch of the same size.
 DRIVER_FACTOR = 2.0
+#: The mismatch-tolerant point: the cells' PMOS mirror four times as wide (sigma(V_T) halved), the standby that keeps
+#: it as fast as the default's (8 uA; 3 uA leaves its wider node slow), each at these sample times. Ungated, its
+#: standby on all 784 cells would cost 2.7x the default's; gated, only the biased cells pay it.
+WIDE_MIRROR = {"w_st_p": 4e-6, "i_standby": 8e-6}
+WIDE_MIRROR_NAME = "mirror 4 um, 8 uA standby"
+WIDE_MIRROR_T_S = (1e-9, 0.5e-9)
 #: Seed of the shuffled training order (the reference trains on a shuffled order each epoch).
 SHUFFLE_SEED = 0
 LEAVES_OUT = (
@@ -49,8 +57,7 @@ LEAVES_OUT = (
     f"the switches' cgg, x {DRIVER_FACTOR:g} for the driver itself); the controller that reads the input stream "
     "ahead is not counted",
     "the dw line's load stays that of 784 biased cells (an off cell's gates load it less; not measured)",
-    "mismatch (nominal devices; gated cells are not in the calibrated Monte-Carlo: the calibration senses x = 0, "
-    "where a gated cell's output is grounded)",
+    "mismatch (nominal devices here; the calibrated Monte-Carlo of the gated cells is in docs/results/feedback_mc/)",
     "the read path (ideal current source), clocking and control",
 )
 
@@ -131,11 +138,42 @@ def _bench(engine, values: dict) -> dict:
                                       "settling_1pct_fs_s", "k_steer_measured")} | {"checks_pass": m.ok}
 
 
+def design_points(steering: dict) -> list[dict]:
+    """The points gated here: the steering study's two (its tuned values), then WIDE_MIRROR at each of
+    WIDE_MIRROR_T_S (tuned here)."""
+    from circuits.registry import get_block
+
+    mirror_um = get_block("opfree_feedback").schema["w_st_p"].default * 1e6
+    points = [{"name": f"mirror {mirror_um:g} um, {p['i_standby_A'] * 1e6:g} uA standby",
+               "overrides": {"i_standby": p["i_standby_A"]},
+               "t_sample_s": p["t_sample_s"], "tuned": p["tuned"]} for p in steering["points"]]
+    return points + [{"name": WIDE_MIRROR_NAME, "overrides": dict(WIDE_MIRROR), "t_sample_s": t, "tuned": None}
+                     for t in WIDE_MIRROR_T_S]
+
+
+def _ungated(engine, values: dict, sums: dict, t_sample_s: float, stream, c_cell: float) -> dict:
+    """The same point ungated, measured here alike (bench, power split, node energy, co-simulation)."""
+    from circuits.blocks.opfree_feedback import ungated
+    from cosim.circuit_training import steering_feedback as sf
+    from cosim.circuit_training.energy_levers import cosimulated
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+
+    plain = ungated(values)
+    power = sf.power_split(engine, plain)
+    out = {"bench": _bench(engine, plain), "power": power,
+           "node_energy_J": {name: {stat: sf.node_energy_J(power, s[stat], t_sample_s) for stat in ("mean", "max")}
+                             for name, s in sums.items()}}
+    if stream is not None:
+        loaded = {**plain, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
+        out["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
+    return out
+
+
 def standby_gating(engine, mnist=None, log=None) -> dict:
-    """Both design points of the steering study, gated: bench, power, switches, co-simulation, counts, node energy."""
+    """Every design point, gated and ungated: bench, power, switches, co-simulation, counts, node energy."""
     from circuits.registry import get_block
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS, tuned
     from cosim.cosimulation import harness
     from cosim.paths import golden_path, steering_feedback_path
     from cosim.training.mnist import load_dataset, locate_if_any
@@ -159,23 +197,28 @@ def standby_gating(engine, mnist=None, log=None) -> dict:
             stop=COSIM_ITERATIONS[1]), mnist)
     log("counting the streams ...")
     counts = {name: {f"{la}": stream_counts(x, la) for la in LOOKAHEADS} for name, x in xs.items()}
+    sums = {name: c[f"{lookahead}"]["sum_x"] for name, c in counts.items()}
     c_cell = steering["points"][0]["line"]["c_per_cell_F"]
-    points = []
-    for i, ungated in enumerate(steering["points"], 1):
-        standby, t_sample = ungated["i_standby_A"], ungated["t_sample_s"]
-        log(f"[{i}/{len(steering['points'])}] standby {standby * 1e6:g} uA, gated: bench, power, switches ...")
-        values = {"input_stage": 1, "i_standby": standby, **ungated["tuned"], "standby_gate": 1}
+    design, points, tunings = design_points(steering), [], {}
+    for i, d in enumerate(design, 1):
+        t_sample = d["t_sample_s"]
+        log(f"[{i}/{len(design)}] {d['name']}, {t_sample * 1e9:g} ns: tuning, bench, power, switches, co-simulation ...")
+        key = json.dumps(d["overrides"], sort_keys=True)
+        if d["tuned"] is None and key not in tunings:
+            found = tuned(engine, d["overrides"])
+            tunings[key] = {k: found[k] for k in ("k_steer", "v_trim_steer", "i_trim_steer", "i_trim_bias")}
+        fit = d["tuned"] or tunings[key]
+        values = {"input_stage": 1, **d["overrides"], **fit, "standby_gate": 1}
         power = power_split(engine, values)
         cgg = switch_gate_capacitance_F(engine, values)
         e_toggle = toggle_energy_J(cgg, values)
-        point = {"i_standby_A": standby, "t_sample_s": t_sample, "tuned": ungated["tuned"], "lookahead": lookahead,
+        point = {"name": d["name"], "overrides": d["overrides"], "i_standby_A": values["i_standby"],
+                 "t_sample_s": t_sample, "tuned": fit, "lookahead": lookahead,
                  "bench": _bench(engine, values), "power": power, "switch_cgg_F": cgg, "e_toggle_J": e_toggle,
                  "node_energy_J": {name: {stat: node_energy_J(power, c[f"{lookahead}"], t_sample, e_toggle, stat=stat)
                                           for stat in ("mean", "max")} for name, c in counts.items()},
-                 "ungated": {"bench": ungated["bench"], "power": ungated["power"],
-                             "node_energy_J": ungated["node_energy_J"], "cosim": ungated.get("cosim", {})}}
+                 "ungated": _ungated(engine, values, sums, t_sample, stream, c_cell)}
         if stream is not None:
-            log("  co-simulating (inputs 300, 400) at 1 ns and 0.5 ns ...")
             loaded = {**values, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
             point["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
         points.append(point)
@@ -186,24 +229,27 @@ def standby_gating(engine, mnist=None, log=None) -> dict:
 
 
 def table_markdown(table: dict) -> str:
-    pj, ns, ua, uw = 1e12, 1e9, 1e6, 1e6
+    pj, ns, uw = 1e12, 1e9, 1e6
     la = table["lookahead"]
     lines = ["# Steering cells gated by look-ahead (opfree_feedback standby_gate = 1)", "",
              f"A cell's standby is off where its pixel is 0 now and in the next {la} samples (standby_lookahead); its "
              "output reaches the pin only where its pixel is above 0. The steering study's tuned points "
-             "(docs/results/steering_feedback), nominal devices, 27 C.", "",
-             "| standby per pair | for T | DC error bias / inputs (% FS) | write at x = 0 (% FS) | 1 % settling (ns) | "
+             "(docs/results/steering_feedback) and a point with the cells' PMOS mirror four times as wide (tuned "
+             "here), each measured gated and ungated; nominal devices, 27 C.", "",
+             "| point | for T | DC error bias / inputs (% FS) | write at x = 0 (% FS), ungated | 1 % settling (ns) | "
              "shared part | a biased cell | an off cell | a cell per unit x | switch cgg (connect / ground on) | "
              "a toggle |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for p in table["points"]:
         b, w, c = p["bench"], p["power"], p["switch_cgg_F"]
-        lines.append(f"| {p['i_standby_A'] * ua:g} uA | {p['t_sample_s'] * ns:g} ns | "
+        lines.append(f"| {p['name']} | {p['t_sample_s'] * ns:g} ns | "
                      f"{b['bias_max_error_pct_fs']:.2f} / {b['inputs_max_error_pct_fs']:.2f} | "
-                     f"{b['write_at_x0_pct_fs']:.3f} | {b['settling_1pct_fs_s'] * ns:.2f} | {w['shared_W'] * 1e3:.3f} mW | "
+                     f"{b['write_at_x0_pct_fs']:.3f}, {p['ungated']['bench']['write_at_x0_pct_fs']:.3f} | "
+                     f"{b['settling_1pct_fs_s'] * ns:.2f} | {w['shared_W'] * 1e3:.3f} mW | "
                      f"{w['cell_biased_W'] * uw:.2f} uW | {w['cell_off_W'] * 1e9:.3g} nW | "
                      f"{w['cell_per_unit_x_W'] * uw:.2f} uW | {c['connect_on_F'] * 1e15:.2f} / "
                      f"{c['ground_on_F'] * 1e15:.2f} fF | {p['e_toggle_J'] * 1e15:.2f} fJ |")
-    lines += ["", "The streams, per sample (mean / largest): cells biased for each look-ahead, connected, toggles:", "",
+    lines += ["", "The streams, per sample (mean / largest; the first sample's toggles count from all off): cells "
+              "biased for each look-ahead, connected, toggles:", "",
               "| stream | look-ahead | biased | connected | enable toggles | connect toggles | sum x |",
               "|---|---|---|---|---|---|---|"]
     for name, by_la in table["counts"].items():
@@ -215,27 +261,27 @@ def table_markdown(table: dict) -> str:
     if any("cosim" in p for p in table["points"]):
         lines += ["", "Co-simulated i_write NRMSE (reference training on MNIST, iterations 0-50, 0.5 ns pulses, the "
                   f"node's line lumped on the dw line, {table['c_line_per_cell_F'] * 1e15:.2f} fF per cell; Gear's "
-                  "integration for the switched cells, harness.SOLVER_SWITCHED), gated against ungated (the steering "
-                  "study):", "",
-                  "| standby | T | bias | input 300 | input 400 | input 300, ungated | input 400, ungated |",
+                  "integration for the switched cells, harness.SOLVER_SWITCHED), gated against ungated:", "",
+                  "| point | T | bias | input 300 | input 400 | input 300, ungated | input 400, ungated |",
                   "|---|---|---|---|---|---|---|"]
+        seen = set()
         for p in table["points"]:
             for t, c in p.get("cosim", {}).items():
-                u = p["ungated"]["cosim"].get(t, {})
-                lines.append(f"| {p['i_standby_A'] * ua:g} uA | {t} | {c['cosim_i_write_nrmse_bias']:.4f} | "
+                if (p["name"], t) in seen:  # a design point listed at two sample times is co-simulated alike
+                    continue
+                seen.add((p["name"], t))
+                u = p["ungated"]["cosim"][t]
+                lines.append(f"| {p['name']} | {t} | {c['cosim_i_write_nrmse_bias']:.4f} | "
                              f"{c['cosim_i_write_nrmse_input_300']:.4f} | {c['cosim_i_write_nrmse_input_400']:.4f} | "
-                             + " | ".join(f"{u[k]:.4f}" if k in u else "-" for k in (
-                                 "cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400")) + " |")
+                             f"{u['cosim_i_write_nrmse_input_300']:.4f} | {u['cosim_i_write_nrmse_input_400']:.4f} |")
     lines += ["", f"A node's feedback per sample ({NODE_CELLS} cells, look-ahead {la}; mean / the largest of each count "
               f"taken alone), against issue 19's {table['target_J'] * pj:g} pJ for everything:", "",
-              "| standby | T | stream | gated, mean / max | ungated (the steering study), mean / max |",
-              "|---|---|---|---|---|"]
+              "| point | T | stream | gated, mean / max | ungated, mean / max |", "|---|---|---|---|---|"]
     for p in table["points"]:
         for name, e in p["node_energy_J"].items():
-            u = p["ungated"]["node_energy_J"].get(name.split(",")[0])
-            lines.append(f"| {p['i_standby_A'] * ua:g} uA | {p['t_sample_s'] * ns:g} ns | {name} | "
-                         f"**{e['mean'] * pj:.2f}** / {e['max'] * pj:.2f} pJ | "
-                         + ("-" if u is None else f"{u['mean'] * pj:.2f} / {u['max'] * pj:.2f} pJ") + " |")
+            u = p["ungated"]["node_energy_J"][name]
+            lines.append(f"| {p['name']} | {p['t_sample_s'] * ns:g} ns | {name} | "
+                         f"**{e['mean'] * pj:.2f}** / {e['max'] * pj:.2f} pJ | {u['mean'] * pj:.2f} / {u['max'] * pj:.2f} pJ |")
     lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]
     return "\n".join(lines)
 
