@@ -43,6 +43,9 @@ def test_a_gated_cell_adds_its_two_switches_and_gates_its_standby():
         assert f"b_srx{k} srx{k} vss i = 3u * min(max(1 + v(x{k}) / 62.5m, 0), 1)" in gated
         assert f"r_gcx{k} gcsx{k} gcx{k} 20k" in gated
         assert f"i_srx{k} srx{k} vss dc 3u" in plain and "m_sw" not in plain and "co1" not in plain
+    off = render_subckt(block, block.resolve({"input_stage": 1, "n_inputs": 1, "n_dw_loads": 2, "dw_loads_off": 1}),
+                        "fb")
+    assert "i_taill2 ssl2 vss dc 0\n" in off and "i_srl2 srl2 vss dc 0\n" in off and "switched off" in off
 
 
 @pytest.mark.parametrize("override, words", [
@@ -51,6 +54,8 @@ def test_a_gated_cell_adds_its_two_switches_and_gates_its_standby():
     ({"input_stage": 1, "standby_lookahead": 3}, "standby_lookahead"),
     ({"input_stage": 1, "standby_gate": 0.5}, "standby_gate must be 0 or 1"),
     ({"input_stage": 1, "standby_gate": 1, "standby_lookahead": 5}, "standby_lookahead"),
+    ({"input_stage": 1, "dw_loads_off": 1}, "needs n_dw_loads >= 1"),
+    ({"dw_loads_off": 1, "n_dw_loads": 2}, "dw_loads_off"),
 ])
 def test_gating_refuses_what_the_circuit_would_not_see(override, words):
     with pytest.raises(ParameterError, match=words):
@@ -130,6 +135,12 @@ def test_the_committed_study_regenerates_its_files_counts_and_node_energy():
         for t, c in p["cosim"].items():
             for k in ("cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400"):
                 assert c[k] <= p["ungated"]["cosim"][t][k] + 0.01
+    # a switched-off cell loads the line nearly as a biased one: the heaviest gated sample's line still settles
+    line = table["line"]
+    assert 0.5 * line["c_on_per_cell_F"] < line["c_off_per_cell_F"] < line["c_on_per_cell_F"]
+    assert line["matched_at"]["lumped"]["settling_1pct_fs_s"] == pytest.approx(
+        line["matched_at"]["real"]["settling_1pct_fs_s"], rel=0.05)
+    assert line["node_line"]["checks_pass"] and line["node_line_F"] < sg.NODE_CELLS * line["c_on_per_cell_F"]
     # the steering study's points, measured here ungated, are that study's figures
     from cosim.paths import steering_feedback_path
 

@@ -113,7 +113,7 @@ STEERING_INPUT_PARAMS = ("k_steer", "v_trim_steer", "i_trim_steer",
                          "w_st", "l_st", "w_st_cas", "l_st_cas", "v_st_cas", "w_st_p", "l_st_p", "v_st_pcas",
                          "i_standby", "w_pre", "l_pre", "r_pre", "i_pre", "w_buf", "l_buf", "w_buf_sink",
                          "l_buf_sink", "i_dw_buf", "c_dw_line", "standby_gate", "standby_lookahead", "w_st_sw",
-                         "l_st_sw", "r_st_sw_drive")
+                         "l_st_sw", "r_st_sw_drive", "dw_loads_off")
 #: Parameters of the look-ahead gating alone: set away from their defaults without standby_gate, refused.
 GATING_PARAMS = ("standby_lookahead", "w_st_sw", "l_st_sw", "r_st_sw_drive")
 #: The steering cells' parameters a Monte-Carlo's yield line names where its run sets them (trim_wording).
@@ -143,6 +143,10 @@ PARAMS = (
     Param("n_dw_loads", "1", 0, 0, MAX_DW_LOADS,
           "extra input cells on the dw node, without write stages: the load of the other inputs one dw cell would "
           "drive if it served more than n_inputs (a fan-out study; each draws its Gilbert cell's current)"),
+    Param("dw_loads_off", "1", 0, 0, 1,
+          "steering cells (input_stage 1) with n_dw_loads: 1 = the fan-out loads are cells switched off by the "
+          "standby gating (no tail, no standby: the line load of a gated node's dark pixels); 0 = at x = 1, the "
+          "load's worst case"),
     Param("i_write_per_dw_a", "A", I_WRITE_PER_DW_0P5NS_A, -1e-3, 1e-3,
           "write current per unit dw, signed (eqs 13-14); sets the dividers and the pairs' orientation"),
     Param("r_write", "ohm", 100.0, 0.0, 10e3, "the external R_write the dividers are computed for"),
@@ -358,8 +362,10 @@ def steering_cells(v) -> list[dict]:
              for k in range(1, int(v["n_inputs"]) + 1)]
     cells += [{"tag": f"l{j}", "trim_source": f"v_tpl{j}", "pin": f"wl{j}", "out": f"wl{j}", "gate": False,
                "in_p": in_p, "in_n": in_n,
-               "v_trim": v["v_trim_steer"], "load": 1, "i_tail_with_standby": steering_tail_A(v) + v["i_standby"],
-               "i_standby_cancel": v["i_standby"]}
+               "v_trim": v["v_trim_steer"], "load": 1,
+               # dw_loads_off: the loads stand for gated cells switched off (no tail, no standby)
+               "i_tail_with_standby": 0.0 if v["dw_loads_off"] else steering_tail_A(v) + v["i_standby"],
+               "i_standby_cancel": 0.0 if v["dw_loads_off"] else v["i_standby"]}
               for j in range(1, int(v["n_dw_loads"]) + 1)]
     return cells
 
@@ -372,7 +378,7 @@ def scales(v) -> dict[str, float]:
 def _checks(v):
     if problem := check_n_inputs(v):
         return problem
-    for name in ("tb_calibrate", "tb_trim_bits", "n_dw_loads"):
+    for name in ("tb_calibrate", "tb_trim_bits", "n_dw_loads", "dw_loads_off"):
         if v[name] != int(v[name]):
             return f"{name} must be an integer, got {v[name]:g}"
     if v["tb_calibrate"] and v["n_inputs"] < 1:
@@ -389,6 +395,8 @@ def _checks(v):
         stages = ", ".join(f"{k} = {name}" for k, name in INPUT_STAGES.items())
         return f"input_stage must be 0 or 1 ({stages}), got {v['input_stage']:g}"
     schema = {p.name: p.default for p in PARAMS}
+    if v["dw_loads_off"] and (v["dw_loads_off"] != 1 or v["n_dw_loads"] < 1):
+        return f"dw_loads_off must be 0 or 1 and needs n_dw_loads >= 1 (the loads it switches off), got {v['dw_loads_off']:g}"
     if v["standby_gate"] not in (0, 1) or v["standby_lookahead"] != int(v["standby_lookahead"]):
         return (f"standby_gate must be 0 or 1 and standby_lookahead an integer, got {v['standby_gate']:g} and "
                 f"{v['standby_lookahead']:g}")

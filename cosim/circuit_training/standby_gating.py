@@ -56,7 +56,8 @@ LEAVES_OUT = (
     "the switches' gate drivers are ideal rail-to-rail sources through r_st_sw_drive (their energy is counted from "
     f"the switches' cgg, x {DRIVER_FACTOR:g} for the driver itself); the controller that reads the input stream "
     "ahead is not counted",
-    "the dw line's load stays that of 784 biased cells (an off cell's gates load it less; not measured)",
+    "the dw line's load in the co-simulation stays that of 784 biased cells (an off cell loads it a little less: "
+    "measured here, the line of the heaviest gated sample is checked at the block's followers)",
     "mismatch (nominal devices here; the calibrated Monte-Carlo of the gated cells is in docs/results/feedback_mc/)",
     "the read path (ideal current source), clocking and control",
 )
@@ -138,6 +139,30 @@ def _bench(engine, values: dict) -> dict:
                                       "settling_1pct_fs_s", "k_steer_measured")} | {"checks_pass": m.ok}
 
 
+def off_cell_line(engine, values: dict, c_on_F: float, biased_max: float, log) -> dict:
+    """The dw line's load per switched-off cell (F): the lumped capacitance whose settling matches LUMP_CELLS real off
+    cells on weak followers (the steering study's method for biased cells), and the node's line when ``biased_max``
+    cells are biased (each c_on_F, the steering study's) and the rest off, at the block's followers."""
+    from circuits.feedback_contract import TB_INPUTS
+    from cosim.circuit_training import steering_feedback as sf
+
+    weak = {**values, **sf._followers(sf.LUMP_FOLLOWER_A)}
+    extra = sf.LUMP_CELLS - TB_INPUTS
+    log(f"  the line: {sf.LUMP_CELLS} real cells switched off, then the lumped capacitance that settles alike ...")
+    real = _bench(engine, {**weak, "n_dw_loads": extra, "dw_loads_off": 1})
+    lo, hi = np.log(sf.LUMP_RANGE_F[0]), np.log(sf.LUMP_RANGE_F[1])
+    for _ in range(sf.LUMP_STEPS):
+        mid = 0.5 * (lo + hi)
+        settle = _bench(engine, {**weak, "c_dw_line": extra * float(np.exp(mid))})["settling_1pct_fs_s"]
+        lo, hi = (mid, hi) if settle < real["settling_1pct_fs_s"] else (lo, mid)
+    c_off = float(np.exp(0.5 * (lo + hi)))
+    lumped = _bench(engine, {**weak, "c_dw_line": extra * c_off})
+    node_c = (biased_max - TB_INPUTS) * c_on_F + (NODE_CELLS - biased_max) * c_off
+    return {"c_off_per_cell_F": c_off, "c_on_per_cell_F": c_on_F, "matched_at": {"cells": sf.LUMP_CELLS,
+            "real": real, "lumped": lumped}, "biased_max": biased_max, "node_line_F": node_c,
+            "node_line": _bench(engine, {**values, "c_dw_line": node_c})}
+
+
 def design_points(steering: dict) -> list[dict]:
     """The points gated here: the steering study's two (its tuned values), then WIDE_MIRROR at each of
     WIDE_MIRROR_T_S (tuned here)."""
@@ -199,6 +224,10 @@ def standby_gating(engine, mnist=None, log=None) -> dict:
     counts = {name: {f"{la}": stream_counts(x, la) for la in LOOKAHEADS} for name, x in xs.items()}
     sums = {name: c[f"{lookahead}"]["sum_x"] for name, c in counts.items()}
     c_cell = steering["points"][0]["line"]["c_per_cell_F"]
+    # the most cells any sample of the streams has biased (the line's heaviest gated load)
+    biased_max = max(c[f"{lookahead}"]["biased"]["max"] for c in counts.values())
+    line = off_cell_line(engine, {"input_stage": 1, "i_standby": steering["points"][0]["i_standby_A"],
+                                  **steering["points"][0]["tuned"]}, c_cell, biased_max, log)
     design, points, tunings = design_points(steering), [], {}
     for i, d in enumerate(design, 1):
         t_sample = d["t_sample_s"]
@@ -222,7 +251,7 @@ def standby_gating(engine, mnist=None, log=None) -> dict:
             loaded = {**values, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
             point["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
         points.append(point)
-    return {"points": points, "counts": counts, "lookahead": lookahead, "c_line_per_cell_F": c_cell,
+    return {"points": points, "counts": counts, "lookahead": lookahead, "c_line_per_cell_F": c_cell, "line": line,
             "target_J": steering["target_J"], "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.standby_gating --out docs/results/standby_gating "
                           "--mnist ../shared/data/mnist"}
@@ -258,6 +287,16 @@ def table_markdown(table: dict) -> str:
                 f"{c[k]['mean']:.1f} / {c[k]['max']:.0f}" for k in ("biased", "connected", "enable_toggles",
                                                                       "connect_toggles")) +
                 f" | {c['sum_x']['mean']:.1f} / {c['sum_x']['max']:.1f} |")
+    ln, ns_ = table["line"], 1e9
+    lines += ["", f"The dw line with cells switched off: {ln['matched_at']['cells']} real off cells on weak followers "
+              f"settle in {ln['matched_at']['real']['settling_1pct_fs_s'] * ns_:.2f} ns, as "
+              f"{ln['c_off_per_cell_F'] * 1e15:.2f} fF per cell lumped does ({ln['matched_at']['lumped']['settling_1pct_fs_s'] * ns_:.2f} "
+              f"ns), against {ln['c_on_per_cell_F'] * 1e15:.2f} fF for a biased cell (the steering study): switching cells "
+              "off hardly lightens the line (both are far above the gates' own cgg; the followers stay as they are). "
+              f"The heaviest gated sample ({ln['biased_max']:.0f} cells biased, the rest off: "
+              f"{ln['node_line_F'] * 1e12:.2f} pF on each line) settles in {ln['node_line']['settling_1pct_fs_s'] * ns_:.2f} "
+              f"ns at the block's followers ({'checks pass' if ln['node_line']['checks_pass'] else 'checks FAIL'}); "
+              "the co-simulations below lump the 784 biased cells' line (more).", ""]
     if any("cosim" in p for p in table["points"]):
         lines += ["", "Co-simulated i_write NRMSE (reference training on MNIST, iterations 0-50, 0.5 ns pulses, the "
                   f"node's line lumped on the dw line, {table['c_line_per_cell_F'] * 1e15:.2f} fF per cell; Gear's "
