@@ -113,3 +113,18 @@ def test_the_steering_cells_column_is_the_steering_study_composed():
         assert p["with_steering_J"] == pytest.approx(p["without_feedback_J"] + term["energy_J"], rel=1e-12)
         assert 5e-12 < p["with_steering_J"] < p["total_J"] / 3
     assert "with steering input cells (input_stage 1), at least 13.1 pJ" in nb.summary_line(_committed())
+
+
+def test_the_gated_steering_column_is_the_gating_study_composed():
+    """The last column: the gated steering cells with the followers' bias diode scaled (docs/results/standby_gating),
+    below the ungated column at every point, and still above the 5 pJ target."""
+    from cosim.paths import standby_gating_path
+
+    gating = json.loads(standby_gating_path().read_text())
+    for p in _committed()["points"]:
+        point = next(g for g in gating["points"] if g["t_sample_s"] == p["t_sample_s"])
+        energy = point["with_bias_ratio"]["node_energy_J"]["golden"]["mean"]
+        assert p["with_gated_steering_J"] == pytest.approx(p["without_feedback_J"] + energy, rel=1e-12)
+        assert 5e-12 < p["with_gated_steering_J"] < p["with_steering_J"]
+        assert "bias diode at 1/8" in p["gated_steering_point"]
+    assert "gated by look-ahead, at least 7.79 pJ" in nb.summary_line(_committed())

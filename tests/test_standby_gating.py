@@ -45,6 +45,9 @@ def test_a_gated_cell_adds_its_two_switches_and_gates_its_standby():
         assert f"i_srx{k} srx{k} vss dc 3u" in plain and "m_sw" not in plain and "co1" not in plain
     off = render_subckt(block, block.resolve({"input_stage": 1, "n_inputs": 1, "n_dw_loads": 2, "dw_loads_off": 1}),
                         "fb")
+    lean = render_subckt(block, block.resolve({"input_stage": 1, "n_inputs": 1, "buf_bias_ratio": 8}), "fb")
+    assert "m_bfb bfb bfb vss vss ptm65n w=10u l=200n" in lean and "i_bf vdd bfb dc 125u" in lean
+    assert "m_bfb bfb bfb vss vss ptm65n w=80u l=200n" in plain and "m_qt qs bfb vss vss ptm65n w=4u" in lean
     assert "i_taill2 ssl2 vss dc 0\n" in off and "i_srl2 srl2 vss dc 0\n" in off and "switched off" in off
 
 
@@ -55,6 +58,7 @@ def test_a_gated_cell_adds_its_two_switches_and_gates_its_standby():
     ({"input_stage": 1, "standby_gate": 0.5}, "standby_gate must be 0 or 1"),
     ({"input_stage": 1, "standby_gate": 1, "standby_lookahead": 5}, "standby_lookahead"),
     ({"input_stage": 1, "dw_loads_off": 1}, "needs n_dw_loads >= 1"),
+    ({"buf_bias_ratio": 8}, "buf_bias_ratio"),  # the Gilbert input stage has no line followers
     ({"dw_loads_off": 1, "n_dw_loads": 2}, "dw_loads_off"),
 ])
 def test_gating_refuses_what_the_circuit_would_not_see(override, words):
@@ -141,6 +145,14 @@ def test_the_committed_study_regenerates_its_files_counts_and_node_energy():
     assert line["matched_at"]["lumped"]["settling_1pct_fs_s"] == pytest.approx(
         line["matched_at"]["real"]["settling_1pct_fs_s"], rel=0.05)
     assert line["node_line"]["checks_pass"] and line["node_line_F"] < sg.NODE_CELLS * line["c_on_per_cell_F"]
+    # the followers' bias diode at 1/8: the same writes (NRMSE within 1e-3), about 1 mW less shared, checks pass
+    for p in table["points"]:
+        lean = p["with_bias_ratio"]
+        assert lean["bench"]["checks_pass"] and lean["buf_bias_ratio"] == sg.BUF_BIAS_RATIO
+        assert 0.9e-3 < p["power"]["shared_W"] - lean["power"]["shared_W"] < 1.1e-3
+        for t, c in lean["cosim"].items():
+            assert c == pytest.approx(p["cosim"][t], abs=1e-3)
+        assert lean["node_energy_J"]["golden"]["mean"] < p["node_energy_J"]["golden"]["mean"]
     # the steering study's points, measured here ungated, are that study's figures
     from cosim.paths import steering_feedback_path
 

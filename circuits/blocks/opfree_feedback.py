@@ -113,7 +113,7 @@ STEERING_INPUT_PARAMS = ("k_steer", "v_trim_steer", "i_trim_steer",
                          "w_st", "l_st", "w_st_cas", "l_st_cas", "v_st_cas", "w_st_p", "l_st_p", "v_st_pcas",
                          "i_standby", "w_pre", "l_pre", "r_pre", "i_pre", "w_buf", "l_buf", "w_buf_sink",
                          "l_buf_sink", "i_dw_buf", "c_dw_line", "standby_gate", "standby_lookahead", "w_st_sw",
-                         "l_st_sw", "r_st_sw_drive", "dw_loads_off")
+                         "l_st_sw", "r_st_sw_drive", "dw_loads_off", "buf_bias_ratio")
 #: Parameters of the look-ahead gating alone: set away from their defaults without standby_gate, refused.
 GATING_PARAMS = ("standby_lookahead", "w_st_sw", "l_st_sw", "r_st_sw_drive")
 #: The steering cells' parameters a Monte-Carlo's yield line names where its run sets them (trim_wording).
@@ -271,6 +271,9 @@ PARAMS = (
     Param("i_dw_buf", "A", 1e-3, 1 * UM, 5e-3,
           "dw line followers' bias current, each: 1 mA drives a node's 784 cells (their line load, about 6.8 pF a "
           "line: cosim.circuit_training.steering_feedback) within the block's settling check"),
+    Param("buf_bias_ratio", "1", 1.0, 1.0, 32.0,
+          "dw line followers (input_stage 1): their bias diode carries i_dw_buf / buf_bias_ratio at w_buf_sink / "
+          "buf_bias_ratio (the same current density, so the same sink currents), and its current is saved"),
     Param("c_dw_line", "F", 0.0, 0.0, 20e-12,
           "dw line (input_stage 1): capacitance lumped on each of dwb and dwbn, for the cells not simulated and the "
           "wire (a node's 784 cells load each line like 6.8 pF: cosim.circuit_training.steering_feedback)"),
@@ -333,6 +336,8 @@ def derived(v) -> dict:
                        "pin": f"w{k}"})
     return {"stages": stages, "steer": steering_cells(v) if steering else [],
             "w_pre_tail": v["w_buf_sink"] * v["i_pre"] / v["i_dw_buf"],
+            # the followers' bias diode at 1/buf_bias_ratio of their current and width: the same current density
+            "w_buf_diode": v["w_buf_sink"] / v["buf_bias_ratio"], "i_buf_ref": v["i_dw_buf"] / v["buf_bias_ratio"],
             "r_e_tgt": v["r_sum"] / v["w_y_tgt"], "r_e_y": v["r_sum"] / (1 - v["w_y_tgt"]),
             "r_one_ref": v["r_sum"] / v["a_one"], "r_one_sq": v["r_sum"] / (1 - v["a_one"])}
 

@@ -96,11 +96,14 @@ def steering_term(steering: dict | None, t_sample_s: float, label: str = "steeri
     point = next((p for p in (steering or {}).get("points", ()) if p["t_sample_s"] == t_sample_s), None)
     if point is None:
         return None
+    # the gating study's point with the followers' bias diode scaled too, where it has one
+    name = point.get("name", f"standby {point['i_standby_A'] * 1e6:g} uA")
+    if "with_bias_ratio" in point:
+        name += f", the followers' bias diode at 1/{point['with_bias_ratio']['buf_bias_ratio']:g}"
+        point = point["with_bias_ratio"]
     cosim = point.get("cosim", {}).get(f"{t_sample_s * 1e9:g}ns")
     nrmse = ("" if cosim is None else ", co-simulated input NRMSE " + " / ".join(
         f"{cosim[k]:.3f}" for k in sorted(cosim) if k.startswith("cosim_i_write_nrmse_input_")))
-    # the gating study names its points (its first at each T is the steering study's, gated)
-    name = point.get("name", f"standby {point['i_standby_A'] * 1e6:g} uA")
     return {"energy_J": point["node_energy_J"]["golden"]["mean"], "point": f"{label}, {name}{nrmse}"}
 
 

@@ -48,6 +48,9 @@ DRIVER_FACTOR = 2.0
 WIDE_MIRROR = {"w_st_p": 4e-6, "i_standby": 8e-6}
 WIDE_MIRROR_NAME = "mirror 4 um, 8 uA standby"
 WIDE_MIRROR_T_S = (1e-9, 0.5e-9)
+#: The line followers' bias diode at 1/8 of their current (opfree_feedback buf_bias_ratio): the same sink currents, a
+#: third of the shared part's 3 mA of follower bias saved; measured beside each gated point.
+BUF_BIAS_RATIO = 8.0
 #: Seed of the shuffled training order (the reference trains on a shuffled order each epoch).
 SHUFFLE_SEED = 0
 LEAVES_OUT = (
@@ -247,9 +250,18 @@ def standby_gating(engine, mnist=None, log=None) -> dict:
                  "node_energy_J": {name: {stat: node_energy_J(power, c[f"{lookahead}"], t_sample, e_toggle, stat=stat)
                                           for stat in ("mean", "max")} for name, c in counts.items()},
                  "ungated": _ungated(engine, values, sums, t_sample, stream, c_cell)}
+        # the same, gated, with the line followers' bias diode at 1/BUF_BIAS_RATIO (the shared part's lever)
+        lean = {**values, "buf_bias_ratio": BUF_BIAS_RATIO}
+        lean_power = power_split(engine, lean)
+        point["with_bias_ratio"] = {
+            "buf_bias_ratio": BUF_BIAS_RATIO, "power": lean_power, "bench": _bench(engine, lean),
+            "node_energy_J": {name: {stat: node_energy_J(lean_power, c[f"{lookahead}"], t_sample, e_toggle, stat=stat)
+                                     for stat in ("mean", "max")} for name, c in counts.items()}}
         if stream is not None:
-            loaded = {**values, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
-            point["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
+            for key, v in (("cosim", values), ("with_bias_ratio", lean)):
+                loaded = {**v, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
+                target = point if key == "cosim" else point[key]
+                target["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
         points.append(point)
     return {"points": points, "counts": counts, "lookahead": lookahead, "c_line_per_cell_F": c_cell, "line": line,
             "target_J": steering["target_J"], "leaves_out": list(LEAVES_OUT),
@@ -301,8 +313,8 @@ def table_markdown(table: dict) -> str:
         lines += ["", "Co-simulated i_write NRMSE (reference training on MNIST, iterations 0-50, 0.5 ns pulses, the "
                   f"node's line lumped on the dw line, {table['c_line_per_cell_F'] * 1e15:.2f} fF per cell; Gear's "
                   "integration for the switched cells, harness.SOLVER_SWITCHED), gated against ungated:", "",
-                  "| point | T | bias | input 300 | input 400 | input 300, ungated | input 400, ungated |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| point | T | bias | input 300 | input 400 | input 300, ungated | input 400, ungated | inputs, gated, "
+                  f"bias diode at 1/{BUF_BIAS_RATIO:g} |", "|---|---|---|---|---|---|---|---|"]
         seen = set()
         for p in table["points"]:
             for t, c in p.get("cosim", {}).items():
@@ -312,15 +324,20 @@ def table_markdown(table: dict) -> str:
                 u = p["ungated"]["cosim"][t]
                 lines.append(f"| {p['name']} | {t} | {c['cosim_i_write_nrmse_bias']:.4f} | "
                              f"{c['cosim_i_write_nrmse_input_300']:.4f} | {c['cosim_i_write_nrmse_input_400']:.4f} | "
-                             f"{u['cosim_i_write_nrmse_input_300']:.4f} | {u['cosim_i_write_nrmse_input_400']:.4f} |")
+                             f"{u['cosim_i_write_nrmse_input_300']:.4f} | {u['cosim_i_write_nrmse_input_400']:.4f} | "
+                             + " / ".join(f"{p['with_bias_ratio']['cosim'][t][k]:.4f}" for k in (
+                                 "cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400")) + " |")
     lines += ["", f"A node's feedback per sample ({NODE_CELLS} cells, look-ahead {la}; mean / the largest of each count "
               f"taken alone), against issue 19's {table['target_J'] * pj:g} pJ for everything:", "",
-              "| point | T | stream | gated, mean / max | ungated, mean / max |", "|---|---|---|---|---|"]
+              "| point | T | stream | ungated, mean / max | gated, mean / max | gated, the followers' bias diode at "
+              f"1/{BUF_BIAS_RATIO:g} (shared part {table['points'][0]['with_bias_ratio']['power']['shared_W'] * 1e3:.3f} "
+              "mW), mean / max |", "|---|---|---|---|---|---|"]
     for p in table["points"]:
         for name, e in p["node_energy_J"].items():
-            u = p["ungated"]["node_energy_J"][name]
-            lines.append(f"| {p['name']} | {p['t_sample_s'] * ns:g} ns | {name} | "
-                         f"**{e['mean'] * pj:.2f}** / {e['max'] * pj:.2f} pJ | {u['mean'] * pj:.2f} / {u['max'] * pj:.2f} pJ |")
+            u, b = p["ungated"]["node_energy_J"][name], p["with_bias_ratio"]["node_energy_J"][name]
+            lines.append(f"| {p['name']} | {p['t_sample_s'] * ns:g} ns | {name} | {u['mean'] * pj:.2f} / "
+                         f"{u['max'] * pj:.2f} pJ | {e['mean'] * pj:.2f} / {e['max'] * pj:.2f} pJ | "
+                         f"**{b['mean'] * pj:.2f}** / {b['max'] * pj:.2f} pJ |")
     lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]
     return "\n".join(lines)
 
