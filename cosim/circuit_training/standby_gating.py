@@ -153,12 +153,7 @@ def off_cell_line(engine, values: dict, c_on_F: float, biased_max: float, log) -
     extra = sf.LUMP_CELLS - TB_INPUTS
     log(f"  the line: {sf.LUMP_CELLS} real cells switched off, then the lumped capacitance that settles alike ...")
     real = _bench(engine, {**weak, "n_dw_loads": extra, "dw_loads_off": 1})
-    lo, hi = np.log(sf.LUMP_RANGE_F[0]), np.log(sf.LUMP_RANGE_F[1])
-    for _ in range(sf.LUMP_STEPS):
-        mid = 0.5 * (lo + hi)
-        settle = _bench(engine, {**weak, "c_dw_line": extra * float(np.exp(mid))})["settling_1pct_fs_s"]
-        lo, hi = (mid, hi) if settle < real["settling_1pct_fs_s"] else (lo, mid)
-    c_off = float(np.exp(0.5 * (lo + hi)))
+    c_off = sf.lumped_c_matching(engine, weak, extra, real["settling_1pct_fs_s"])
     lumped = _bench(engine, {**weak, "c_dw_line": extra * c_off})
     node_c = (biased_max - TB_INPUTS) * c_on_F + (NODE_CELLS - biased_max) * c_off
     return {"c_off_per_cell_F": c_off, "c_on_per_cell_F": c_on_F, "matched_at": {"cells": sf.LUMP_CELLS,

@@ -143,6 +143,17 @@ def _followers(bias_A: float) -> dict:
     return {"i_dw_buf": bias_A, "w_buf": d["w_buf"].default * scale, "w_buf_sink": d["w_buf_sink"].default * scale}
 
 
+def lumped_c_matching(engine, values: dict, cells: int, settling_s: float) -> float:
+    """The capacitance per cell (F) whose ``cells`` x lumped on each line gives the testbench ``settling_s`` with
+    these values: bisection over LUMP_RANGE_F in LUMP_STEPS halvings (log scale)."""
+    lo, hi = np.log(LUMP_RANGE_F[0]), np.log(LUMP_RANGE_F[1])
+    for _ in range(LUMP_STEPS):
+        mid = 0.5 * (lo + hi)
+        settle = _bench(engine, {**values, "c_dw_line": cells * float(np.exp(mid))})["settling_1pct_fs_s"]
+        lo, hi = (mid, hi) if settle < settling_s else (lo, mid)
+    return float(np.exp(0.5 * (lo + hi)))
+
+
 def equivalent_line_c_per_cell_F(engine, values: dict, log) -> dict:
     """The lumped capacitance per cell (F, on each line) whose settling matches LUMP_CELLS real cells on weak
     followers, and the check of it at LUMP_CHECK_CELLS real cells."""
@@ -152,12 +163,7 @@ def equivalent_line_c_per_cell_F(engine, values: dict, log) -> dict:
     extra = LUMP_CELLS - TB_INPUTS
     log(f"  the line: {LUMP_CELLS} real cells, then the lumped capacitance that settles alike ...")
     real = _bench(engine, {**weak, "n_dw_loads": extra})
-    lo, hi = np.log(LUMP_RANGE_F[0]), np.log(LUMP_RANGE_F[1])
-    for _ in range(LUMP_STEPS):
-        mid = 0.5 * (lo + hi)
-        settle = _bench(engine, {**weak, "c_dw_line": extra * float(np.exp(mid))})["settling_1pct_fs_s"]
-        lo, hi = (mid, hi) if settle < real["settling_1pct_fs_s"] else (lo, mid)
-    c_cell = float(np.exp(0.5 * (lo + hi)))
+    c_cell = lumped_c_matching(engine, weak, extra, real["settling_1pct_fs_s"])
     log(f"  {c_cell * 1e15:.3g} fF per cell; checking at {LUMP_CHECK_CELLS} real cells ...")
     check_extra = LUMP_CHECK_CELLS - TB_INPUTS
     return {"c_per_cell_F": c_cell, "follower_A": LUMP_FOLLOWER_A, "matched_at": {
