@@ -54,6 +54,7 @@ def test_demo_writes_a_self_contained_report(tmp_path, monkeypatch, ngspice_avai
     # issue 19: the op-amp-free feedback beside the paper's at 1 ns per sample (ideal read path)
     assert "Two learning paths at nanosecond samples" in html
     assert "67.4 pJ for resistance summation" in html and "With row gating, 30 of 30 cells" in html  # committed
+    assert "gated steering input cells (PMOS mirror 4 um, 8 uA standby; committed" in html  # the third path's row
     fast = {r["feedback_block"]: r for r in summary["fast_path"]}
     assert fast["opfree_feedback"]["i_write NRMSE"] <= 0.10 < fast["sgd_feedback"]["i_write NRMSE"]
     assert fast["opfree_feedback"]["E/sample feedback (J)"] < fast["sgd_feedback"]["E/sample feedback (J)"]

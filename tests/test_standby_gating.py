@@ -192,3 +192,16 @@ def test_the_committed_study_is_the_circuits(shared_engine):
     fresh = cosimulated(shared_engine, loaded, stream, 1e-9)
     for key, value in p["cosim"]["1ns"].items():
         assert fresh[key] == pytest.approx(value, rel=1e-6, abs=1e-18)
+
+
+def test_the_reports_row_of_the_gated_path_is_the_committed_study():
+    """The fast-path table's third row: the wide mirror gated at 0.5 ns, its energy and yield as committed, and its
+    cells counted from the rendered netlist (10 per cell, 2 switches)."""
+    from cosim.commands.demo import _gated_steering_row
+
+    _, table = _committed()
+    row = _gated_steering_row()
+    point = next(p for p in table["points"] if p["overrides"].get("w_st_p") == 4e-6 and p["t_sample_s"] == 0.5e-9)
+    assert f"{point['with_bias_ratio']['node_energy_J']['golden']['mean']:.3g} J" in row[4]
+    assert row[5].endswith("+ 12 per input") and "yield 98 % of 100 samples" in row[7]
+    assert "not trained" in row[6]

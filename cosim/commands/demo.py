@@ -355,6 +355,45 @@ def _committed_front_end_floor() -> str:
     return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
 
 
+def _gated_steering_row() -> list[str] | None:
+    """The fast-path table's row of opfree_feedback with gated steering input cells (the wide mirror at 0.5 ns per
+    sample, the point with the yield), read from the committed gating study and Monte-Carlo, not rerun; None
+    without them."""
+    import json
+
+    from circuits.mosfet_lines import count_mosfets
+    from circuits.registry import get_block
+    from circuits.render import render_subckt
+    from cosim.circuit_training.standby_gating import WIDE_MIRROR
+    from cosim.paths import feedback_mc_path, standby_gating_path
+
+    path, mc = standby_gating_path(), feedback_mc_path("opfree_feedback", "steering_wide_gated_calibrated")
+    if path is None or mc is None:
+        return None
+    table = json.loads(path.read_text())
+    point = next(p for p in table["points"] if p["overrides"] == WIDE_MIRROR and p["t_sample_s"] == 0.5e-9)
+    lean, c = point["with_bias_ratio"], point["cosim"]["0.5ns"]
+    feedback = get_block("opfree_feedback")
+
+    def transistors(n_inputs: int) -> int:
+        values = feedback.resolve({"n_inputs": n_inputs, "input_stage": 1, "standby_gate": 1, **point["tuned"],
+                                   **point["overrides"]})
+        return count_mosfets(render_subckt(feedback, values, "fb") + "\nx1 fb\n")
+
+    per_input = transistors(2) - transistors(1)
+    from cosim.sweep.analysis import mc_yield_line
+
+    return ["current_neuron + opfree_feedback, gated steering input cells (PMOS mirror 4 um, 8 uA standby; committed, "
+            "not rerun: docs/results/standby_gating)", "0.5 ns pulse, 0.5 ns per sample",
+            f"{c['cosim_i_write_nrmse_bias']:.3f} (inputs 300 / 400: {c['cosim_i_write_nrmse_input_300']:.3f} / "
+            f"{c['cosim_i_write_nrmse_input_400']:.3f})", "-",
+            f"the node's whole feedback, {lean['node_energy_J']['golden']['mean']:.3g} J for its 784 inputs (the "
+            f"golden stream's mean; followers' bias diode at 1/{lean['buf_bias_ratio']:g})",
+            f"{transistors(1) - per_input} + {per_input} per input",
+            "not trained with this input stage (train --hardware counts the feedback as designed)",
+            "committed, not rerun: " + mc_yield_line(json.loads(mc.read_text()))]
+
+
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
     import json
@@ -395,6 +434,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      f"{bare} + {transistors(1) - bare} per input",
                      _committed_accuracy(kind),
                      _committed_yield(config.feedback_block)])
+    if (gated := _gated_steering_row()) is not None:
+        rows.append(gated)
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
     return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[
