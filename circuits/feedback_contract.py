@@ -86,8 +86,8 @@ def x_pin_codes(v, x) -> np.ndarray:
     """The codes (units of x) a feedback's input pins get for the samples' x (each in [0, 1]): x itself, or with
     ``standby_gate`` X_OFF_CODE wherever x is 0 in this sample and in the next ``standby_lookahead`` (the cell is
     switched on that many samples before its pixel is, so that its nodes come back while its output is grounded;
-    the stream's last samples look ahead as far as the stream goes: in a chunked co-simulation, as far as its window,
-    where either code grounds the cell's output, and the next window starts from its operating point)."""
+    the stream's last samples look ahead as far as the stream goes; a chunked co-simulation's windows run that many
+    samples past their end for it: cosim.cosimulation.harness.run_chunked)."""
     x = np.asarray(x, dtype=float)
     if not v.get("standby_gate"):
         return x

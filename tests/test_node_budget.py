@@ -127,4 +127,4 @@ def test_the_gated_steering_column_is_the_gating_study_composed():
         assert p["with_gated_steering_J"] == pytest.approx(p["without_feedback_J"] + energy, rel=1e-12)
         assert 5e-12 < p["with_gated_steering_J"] < p["with_steering_J"]
         assert "bias diode at 1/8" in p["gated_steering_point"]
-    assert "gated by look-ahead, at least 7.79 pJ" in nb.summary_line(_committed())
+    assert "gated by look-ahead, at least 7.89 pJ" in nb.summary_line(_committed())

@@ -40,7 +40,7 @@ def test_a_gated_cell_adds_its_two_switches_and_gates_its_standby():
     for k in (1, 2):
         assert f"m_swcx{k} w{k} gcx{k} co{k} 0 ptm65n w=1u l=60n" in gated
         assert f"m_swdx{k} 0 gdx{k} co{k} 0 ptm65n" in gated and f"i_otsx{k} 0 co{k} dc" in gated
-        assert f"b_srx{k} srx{k} vss i = 3u * min(max(1 + v(x{k}) / 62.5m, 0), 1)" in gated
+        assert f"b_srx{k} srx{k} vss i = 3u * (20m + 980m * min(max(1 + v(x{k}) / 62.5m, 0), 1))" in gated
         assert f"r_gcx{k} gcsx{k} gcx{k} 20k" in gated
         assert f"i_srx{k} srx{k} vss dc 3u" in plain and "m_sw" not in plain and "co1" not in plain
     off = render_subckt(block, block.resolve({"input_stage": 1, "n_inputs": 1, "n_dw_loads": 2, "dw_loads_off": 1}),
@@ -129,7 +129,8 @@ def test_the_committed_study_regenerates_its_files_counts_and_node_energy():
     assert table["lookahead"] == get_block("opfree_feedback").schema["standby_lookahead"].default
     for p in table["points"]:
         assert p["bench"]["checks_pass"]
-        assert p["power"]["cell_off_W"] < 1e-3 * p["power"]["cell_biased_W"]
+        # an off cell draws its kept standby (2 %) and nothing else
+        assert p["power"]["cell_off_W"] == pytest.approx(p["standby_keep"] * p["power"]["cell_biased_W"], rel=0.1)
         for name, e in p["node_energy_J"].items():
             counts = table["counts"][name][str(table["lookahead"])]
             assert e["mean"] == pytest.approx(sg.node_energy_J(p["power"], counts, p["t_sample_s"], p["e_toggle_J"]),
@@ -139,6 +140,14 @@ def test_the_committed_study_regenerates_its_files_counts_and_node_energy():
         for t, c in p["cosim"].items():
             for k in ("cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400"):
                 assert c[k] <= p["ungated"]["cosim"][t][k] + 0.01
+    # a cell dark for long comes back within 10 % FS with the block's standby_keep and two samples of look-ahead
+    # (the x step's own transient); with no standby kept, the wide mirror does not come back at 0.5 ns
+    keep = get_block("opfree_feedback").schema["standby_keep"].default
+    for p in table["points"]:
+        woken = {(r["standby_keep"], r["lookahead"]): abs(r["write_A"]) / p["full_scale_A"] for r in p["wake_up_from_dark"]}
+        assert woken[(keep, 2)] < 0.10 and woken[(keep, 2)] <= woken[(0.0, 2)] + 1e-3
+    wide_fast = next(p for p in table["points"] if p["overrides"].get("w_st_p") == 4e-6 and p["t_sample_s"] == 0.5e-9)
+    assert abs(wide_fast["wake_up_from_dark"][1]["write_A"]) > wide_fast["full_scale_A"]  # keep 0, look-ahead 2
     # a switched-off cell loads the line nearly as a biased one: the heaviest gated sample's line still settles
     line = table["line"]
     assert 0.5 * line["c_on_per_cell_F"] < line["c_off_per_cell_F"] < line["c_on_per_cell_F"]
@@ -205,3 +214,24 @@ def test_the_reports_row_of_the_gated_path_is_the_committed_study():
     assert f"{point['with_bias_ratio']['node_energy_J']['golden']['mean']:.3g} J" in row[4]
     assert row[5].endswith("+ 12 per input") and "yield 98 % of 100 samples" in row[7]
     assert "not trained" in row[6]
+
+
+def test_a_chunked_gated_run_reproduces_the_continuous_run(shared_engine, tmp_path):
+    """Windows of 12 samples start 1 + standby_lookahead samples early and run standby_lookahead past their end, so a
+    gated cell's wake-up and its look-ahead are those of the continuous run (within 1e-3 of the analytic range)."""
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.cosimulation import harness
+
+    config = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=COSIM_INPUTS,
+                                 start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1],
+                                 feedback_overrides={"input_stage": 1, "standby_gate": 1})
+    stream, _ = harness.load_stream(config, mnist_dir())
+    full = harness.run(config, shared_engine, stream=stream)
+    chunked = harness.run_chunked(config, shared_engine, stream, 12, tmp_path / "s.csv")
+    assert full.solver["method"] == chunked.solver["method"] == "gear"
+    for m in COSIM_INPUTS:
+        key = f"i_write_input_{m}_circuit_A"
+        a, b = (np.array([s[key] for s in r.samples]) for r in (full, chunked))
+        span = np.ptp([s[f"i_write_input_{m}_analytic_A"] for s in full.samples])
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-3 * span)

@@ -113,11 +113,15 @@ STEERING_INPUT_PARAMS = ("k_steer", "v_trim_steer", "i_trim_steer",
                          "w_st", "l_st", "w_st_cas", "l_st_cas", "v_st_cas", "w_st_p", "l_st_p", "v_st_pcas",
                          "i_standby", "w_pre", "l_pre", "r_pre", "i_pre", "w_buf", "l_buf", "w_buf_sink",
                          "l_buf_sink", "i_dw_buf", "c_dw_line", "standby_gate", "standby_lookahead", "w_st_sw",
-                         "l_st_sw", "r_st_sw_drive", "dw_loads_off", "buf_bias_ratio")
+                         "l_st_sw", "r_st_sw_drive", "dw_loads_off", "buf_bias_ratio", "standby_keep")
 #: Parameters of the look-ahead gating alone: set away from their defaults without standby_gate, refused.
-GATING_PARAMS = ("standby_lookahead", "w_st_sw", "l_st_sw", "r_st_sw_drive")
+GATING_PARAMS = ("standby_lookahead", "standby_keep", "w_st_sw", "l_st_sw", "r_st_sw_drive")
 #: The steering cells' parameters a Monte-Carlo's yield line names where its run sets them (trim_wording).
 STEERING_SIZES_WORDED = ("w_st_p", "i_standby")
+#: The fraction of the standby a gated cell keeps while off (standby_keep): with none, a cell dark for long drifts to
+#: its operating point's off state, and two samples of look-ahead bring it back only to 0.25 uA (25 % FS) at 0.5 ns
+#: (0.05 uA at 1 ns); 2 % keeps it within the x step's own transient (cosim.circuit_training.standby_gating).
+STANDBY_KEEP = 0.02
 #: Most samples a gated cell may be switched on ahead of its pixel (standby_lookahead).
 MAX_LOOKAHEAD = 4
 
@@ -253,6 +257,9 @@ PARAMS = (
     Param("standby_lookahead", "1", 2, 1, MAX_LOOKAHEAD,
           "standby_gate: samples a cell is switched on before its pixel, so that its nodes come back while its output "
           "is grounded (the controller reads that far ahead in the input stream)"),
+    Param("standby_keep", "1", STANDBY_KEEP, 0.0, 0.5,
+          "standby_gate: the fraction of the standby an off cell keeps. With none, a cell dark for long drifts to its "
+          "operating point's off state, from which it takes longer to come back"),
     Param("w_st_sw", "m", 1 * UM, 120 * NM, 20 * UM,
           "standby_gate: width of each cell's two output switches (to the pin, to ground)"),
     Param("l_st_sw", "m", 60 * NM, 60 * NM, 1 * UM, "standby_gate: length of the output switches"),
@@ -356,7 +363,8 @@ def steering_cells(v) -> list[dict]:
     in_p, in_n = ("dwbn", "dwb") if neg else ("dwb", "dwbn")
     gated = bool(v["standby_gate"])
     # gated: the x pin's code below 0 turns the standby off (fully at X_OFF_CODE), above X_CONNECT_CODE the output on
-    gate = {"gate": gated, "v_off": -X_OFF_CODE * v["x_scale_v"], "v_connect": X_CONNECT_CODE * v["x_scale_v"]}
+    gate = {"gate": gated, "v_off": -X_OFF_CODE * v["x_scale_v"], "v_connect": X_CONNECT_CODE * v["x_scale_v"],
+            "keep_rest": 1.0 - v["standby_keep"]}
     cells = [{"tag": f"x{k}", "trim_source": f"v_tp{k}", "pin": f"w{k}", "out": f"co{k}" if gated else f"w{k}",
               "in_p": in_p, "in_n": in_n, **gate,
               "v_trim": v["v_trim_steer"] + v[f"v_trim_p{k}"], "x_node": f"x{k}", "load": 0,

@@ -13,7 +13,8 @@ cosim.characterize.opfree_feedback.solve_steering_trims):
    the gated cell's output is grounded);
 2. power by operating points at y = 0, Y = 0: the shared part, a biased cell (x = 0, its output grounded), an off
    cell (its x pin at X_OFF_CODE), a cell per unit x;
-3. the switches' gate capacitance (BSIM4 cgg at their operating points), for the energy of a toggle;
+3. the switches' gate capacitance (BSIM4 cgg at their operating points), for the energy of a toggle; and a cell's
+   wake-up from a long dark (the operating point's off state), with and without the standby it keeps while off;
 4. the co-simulation (with MNIST: inputs 300 and 400, iterations 0-50, 0.5 ns pulses) at 1 ns and 0.5 ns per
    sample, the node's line lumped on the dw line as in the steering study;
 5. the streams' counts per sample (golden, and with MNIST the training subset as stored and shuffled): cells biased
@@ -115,6 +116,36 @@ def switch_gate_capacitance_F(engine, values: dict) -> dict:
     return out
 
 
+def wake_up_from_dark(engine, values: dict, t_sample_s: float) -> list[dict]:
+    """A cell dark for long, then lit: its write (A, y = 0, Y = 0, where the settled write is 0) at the sample point
+    (0.9 T) of the first sample its pixel (x = 0.8) is lit, starting from the operating point with its code at
+    X_OFF_CODE (the state a cell dark for long drifts to), for each look-ahead of LOOKAHEADS, with no standby kept
+    and with the block's standby_keep; Gear's integration (harness.SOLVER_SWITCHED)."""
+    from circuits.feedback_contract import X_OFF_CODE
+    from circuits.netlist import Tran
+    from circuits.params import spice_number as sn
+    from circuits.registry import get_block
+    from cosim.characterize.feedback_writes import offset_circuit
+    from cosim.cosimulation.harness import SOLVER_RETRY_OPTIONS, SOLVER_SWITCHED
+
+    block = get_block("opfree_feedback")
+    options = " ".join(f"{k}={SOLVER_SWITCHED[k]}" for k in SOLVER_RETRY_OPTIONS)
+    T, edge, x_lit = t_sample_s, 0.02 * t_sample_s, 0.8
+    rows = []
+    for keep in (0.0, block.schema["standby_keep"].default):
+        for la in LOOKAHEADS:
+            v = block.resolve({**values, "standby_keep": keep, "standby_lookahead": la, "n_inputs": 1})
+            off, lit = X_OFF_CODE * v["x_scale_v"], x_lit * v["x_scale_v"]
+            t_on, t_lit = 2 * T, (2 + la) * T
+            deck = offset_circuit("opfree_feedback", v, (X_OFF_CODE,)).replace(
+                f"vx1 x1 0 dc {sn(off)}", f"vx1 x1 0 pwl(0 {sn(off)} {sn(t_on)} {sn(off)} {sn(t_on + edge)} 0 "
+                                          f"{sn(t_lit)} 0 {sn(t_lit + edge)} {sn(lit)} {sn(t_lit + 2 * T)} {sn(lit)})")
+            r = engine.run(deck + f".save i(vm1)\n.options {options}\n", [Tran(T / 50, t_lit + 2 * T, 0.0, T / 50)])
+            rows.append({"standby_keep": keep, "lookahead": la,
+                         "write_A": float(np.interp(t_lit + 0.9 * T, np.asarray(r["time"]), np.asarray(r["i(vm1)"])))})
+    return rows
+
+
 def toggle_energy_J(cgg_F: dict, values: dict) -> float:
     """One toggle's energy (J): DRIVER_FACTOR x the larger switch cgg x (vdd - vss)^2."""
     from circuits.registry import get_block
@@ -194,6 +225,7 @@ def _ungated(engine, values: dict, sums: dict, t_sample_s: float, stream, c_cell
 
 def standby_gating(engine, mnist=None, log=None) -> dict:
     """Every design point, gated and ungated: bench, power, switches, co-simulation, counts, node energy."""
+    from circuits.feedback_contract import write_full_scale_A
     from circuits.registry import get_block
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS, tuned
@@ -240,8 +272,11 @@ def standby_gating(engine, mnist=None, log=None) -> dict:
         cgg = switch_gate_capacitance_F(engine, values)
         e_toggle = toggle_energy_J(cgg, values)
         point = {"name": d["name"], "overrides": d["overrides"], "i_standby_A": values["i_standby"],
-                 "t_sample_s": t_sample, "tuned": fit, "lookahead": lookahead,
+                 "t_sample_s": t_sample, "tuned": fit, "lookahead": lookahead, "full_scale_A": write_full_scale_A(
+                     get_block("opfree_feedback").resolve(values)), "standby_keep": values.get(
+                     "standby_keep", get_block("opfree_feedback").schema["standby_keep"].default),
                  "bench": _bench(engine, values), "power": power, "switch_cgg_F": cgg, "e_toggle_J": e_toggle,
+                 "wake_up_from_dark": wake_up_from_dark(engine, values, t_sample),
                  "node_energy_J": {name: {stat: node_energy_J(power, c[f"{lookahead}"], t_sample, e_toggle, stat=stat)
                                           for stat in ("mean", "max")} for name, c in counts.items()},
                  "ungated": _ungated(engine, values, sums, t_sample, stream, c_cell)}
@@ -284,6 +319,16 @@ def table_markdown(table: dict) -> str:
                      f"{w['cell_biased_W'] * uw:.2f} uW | {w['cell_off_W'] * 1e9:.3g} nW | "
                      f"{w['cell_per_unit_x_W'] * uw:.2f} uW | {c['connect_on_F'] * 1e15:.2f} / "
                      f"{c['ground_on_F'] * 1e15:.2f} fF | {p['e_toggle_J'] * 1e15:.2f} fJ |")
+    lines += ["", "A cell dark for long (from the operating point at X_OFF_CODE), then lit at x = 0.8 with y = 0, Y = 0 "
+              "(where the settled write is 0): its write at the first lit sample's sample point, % of full scale, for "
+              "each look-ahead, with no standby kept while off and with the block's standby_keep:", "",
+              "| point | T | " + " | ".join(f"keep {r['standby_keep']:g}, look-ahead {r['lookahead']}"
+                                           for r in table["points"][0]["wake_up_from_dark"]) + " |",
+              "|---|---|" + "---|" * len(table["points"][0]["wake_up_from_dark"])]
+    for p in table["points"]:
+        fs = p["full_scale_A"]
+        lines.append(f"| {p['name']} | {p['t_sample_s'] * ns:g} ns | " + " | ".join(
+            f"{100 * r['write_A'] / fs:.1f}" for r in p["wake_up_from_dark"]) + " |")
     lines += ["", "The streams, per sample (mean / largest; the first sample's toggles count from all off): cells "
               "biased for each look-ahead, connected, toggles:", "",
               "| stream | look-ahead | biased | connected | enable toggles | connect toggles | sum x |",

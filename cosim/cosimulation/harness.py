@@ -599,14 +599,20 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
 
     The neuron and feedback circuits hold no state from one sample to the next
     beyond settling, so a window that starts one sample early and drops that
-    sample reproduces the continuous run. Samples are appended to ``csv_path`` as
-    each window ends; only the samples (not the time points) are kept in memory.
+    sample reproduces the continuous run. Gated steering cells (standby_gate) are
+    switched on standby_lookahead samples before their pixels: their windows start
+    that many samples earlier still, so that a wake-up is simulated whole, and run
+    that many samples past their end, dropped too, so that the last samples' codes
+    look as far ahead as in the continuous run. Samples are appended to ``csv_path``
+    as each window ends; only the samples (not the time points) are kept in memory.
     """
     from cosim.training.streams import slice_stream  # streams imports numba: only when chunking
 
     n = len(stream["iteration"])
     if chunk < 2:
         raise InputError(f"must be at least 2 samples, got {chunk}", "chunk")
+    fv = block_values(config, stream)[1]
+    ahead = int(fv["standby_lookahead"]) if fv.get("standby_gate") else 0
     samples: list[dict] = []
     retried: list[dict] = []  # windows whose transient needed the solver retry (run_transient)
     ngspice_s, t0 = 0.0, time.perf_counter()
@@ -615,8 +621,8 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     with open(partial, "w", newline="") as fh:
         writer = None
         for a in range(0, n, chunk):
-            b, lo = min(n, a + chunk), max(0, a - 1)
-            window = slice_stream(stream, lo, b)
+            b, lo = min(n, a + chunk), max(0, a - 1 - ahead)
+            window = slice_stream(stream, lo, min(n, b + ahead))
             sub = CosimConfig(**{**config.__dict__, "start": int(window["iteration"][0]),
                                  "stop": int(window["iteration"][-1]) + 1})
             res = run(sub, engine, stream=window, data_dir=data_dir)
@@ -624,7 +630,7 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
             if res.solver["retried"]:
                 retried.append({"window": [int(window["iteration"][0]), int(window["iteration"][-1]) + 1],
                                 "first_run": res.solver["first_run"]})
-            fresh = res.samples[a - lo:]
+            fresh = res.samples[a - lo:b - lo]
             if writer is None:
                 writer = csv.DictWriter(fh, fieldnames=list(fresh[0]))
                 writer.writeheader()
