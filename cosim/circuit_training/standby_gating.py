@@ -2,7 +2,7 @@
 pixel is 0 now and in the next ``standby_lookahead`` samples, and its output reaches the write pin only where its
 pixel is above 0 (a second switch grounds it otherwise). The standby was the largest term of the steering cells'
 node energy (784 cells x 2 pairs at every sample, docs/results/steering_feedback), while an MNIST image lights
-about 150 of its 784 pixels.
+142 of its 784 pixels on the golden stream's mean (151 on the training subset's).
 
 Measured, nominal devices at 27 C, at the steering study's two design points with their tuned values, and at
 :data:`WIDE_MIRROR` (the cells' PMOS mirror four times as wide, for mismatch; tuned here), each gated and ungated
@@ -137,9 +137,12 @@ def wake_up_from_dark(engine, values: dict, t_sample_s: float) -> list[dict]:
             v = block.resolve({**values, "standby_keep": keep, "standby_lookahead": la, "n_inputs": 1})
             off, lit = X_OFF_CODE * v["x_scale_v"], x_lit * v["x_scale_v"]
             t_on, t_lit = 2 * T, (2 + la) * T
-            deck = offset_circuit("opfree_feedback", v, (X_OFF_CODE,)).replace(
-                f"vx1 x1 0 dc {sn(off)}", f"vx1 x1 0 pwl(0 {sn(off)} {sn(t_on)} {sn(off)} {sn(t_on + edge)} 0 "
-                                          f"{sn(t_lit)} 0 {sn(t_lit + edge)} {sn(lit)} {sn(t_lit + 2 * T)} {sn(lit)})")
+            dark = offset_circuit("opfree_feedback", v, (X_OFF_CODE,))
+            held = f"vx1 x1 0 dc {sn(off)}"  # the input's DC source, made the dark-then-lit waveform
+            if held not in dark:
+                raise RuntimeError(f"wake_up_from_dark: no '{held}' in the offset circuit to replace")
+            deck = dark.replace(held, f"vx1 x1 0 pwl(0 {sn(off)} {sn(t_on)} {sn(off)} {sn(t_on + edge)} 0 {sn(t_lit)} "
+                                      f"0 {sn(t_lit + edge)} {sn(lit)} {sn(t_lit + 2 * T)} {sn(lit)})")
             r = engine.run(deck + f".save i(vm1)\n.options {options}\n", [Tran(T / 50, t_lit + 2 * T, 0.0, T / 50)])
             rows.append({"standby_keep": keep, "lookahead": la,
                          "write_A": float(np.interp(t_lit + 0.9 * T, np.asarray(r["time"]), np.asarray(r["i(vm1)"])))})
