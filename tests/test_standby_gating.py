@@ -235,3 +235,29 @@ def test_a_chunked_gated_run_reproduces_the_continuous_run(shared_engine, tmp_pa
         a, b = (np.array([s[key] for s in r.samples]) for r in (full, chunked))
         span = np.ptp([s[f"i_write_input_{m}_analytic_A"] for s in full.samples])
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-3 * span)
+
+
+def test_the_command_line_runs_gated_cells_and_says_how(tmp_path, ngspice_available, capsys):
+    """`dwcosim cosim --set-feedback standby_gate=1` with inputs: Gear's integration recorded, the switch drives named
+    among what the energy leaves out, the look-ahead reaching the circuit (at 3 uA and 1 ns, with 2 % of the standby
+    kept, one sample of it is nearly as good as two: 0.162 against 0.160); on the golden stream (no inputs) the gating
+    changes nothing and is refused, writing nothing."""
+    from cosim.cli import main
+
+    base = ["cosim", "--neuron", "current_opfree", "--t-pulse", "0.5ns", "--t-sample", "1n", "--set-feedback",
+            "input_stage=1", "--set-feedback", "standby_gate=1"]
+    assert main(base + ["--out", str(tmp_path / "golden")]) == 2
+    assert "standby_gate = 1 does not change the co-simulated circuit" in capsys.readouterr().err
+    assert not (tmp_path / "golden").exists()
+    inputs = ["--input", "300", "--mnist", str(mnist_dir()), "--set-feedback", "c_dw_line=6.81p"]
+    runs = {}
+    for la in (1, 2):
+        out = tmp_path / f"la{la}"
+        assert main(base + inputs + ["--set-feedback", f"standby_lookahead={la}", "--out", str(out)]) == 0
+        runs[la] = json.loads((out / "results.json").read_text())
+    capsys.readouterr()
+    for r in runs.values():
+        assert r["solver"]["method"] == "gear" and "switched steering cells" in r["solver"]["note"]
+        assert any("switch drives" in w for w in r["energy"]["leaves_out"])
+    nrmse = {la: r["metrics"]["i_write_input_300"]["nrmse"] for la, r in runs.items()}
+    assert nrmse[1] != nrmse[2] and max(nrmse.values()) < 0.17
