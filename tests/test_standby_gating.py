@@ -213,7 +213,8 @@ def test_the_reports_row_of_the_gated_path_is_the_committed_study():
     point = next(p for p in table["points"] if p["overrides"].get("w_st_p") == 4e-6 and p["t_sample_s"] == 0.5e-9)
     assert f"{point['with_bias_ratio']['node_energy_J']['golden']['mean']:.3g} J" in row[4]
     assert row[5].endswith("+ 12 per input") and "yield 98 % of 100 samples" in row[7]
-    assert "not trained" in row[6]
+    assert row[6].startswith("ungated steering cells, extracted: 89.55 % test after 200 epochs against the ideal "
+                             "88.89 %")
 
 
 def test_a_chunked_gated_run_reproduces_the_continuous_run(shared_engine, tmp_path):
@@ -261,3 +262,46 @@ def test_the_command_line_runs_gated_cells_and_says_how(tmp_path, ngspice_availa
         assert any("switch drives" in w for w in r["energy"]["leaves_out"])
     nrmse = {la: r["metrics"]["i_write_input_300"]["nrmse"] for la, r in runs.items()}
     assert nrmse[1] != nrmse[2] and max(nrmse.values()) < 0.17
+
+
+@pytest.mark.parametrize("extra, words", [
+    ([], "software training simulates no circuit; --set-feedback"),
+    (["--hardware", "devices"], "overrides the extracted feedback: give --hardware circuits"),
+    (["--hardware", "circuits", "--chips", "2"], "without --chips"),
+    (["--hardware", "circuits", "--set-feedback", "standby_gate=1"], "a gated steering cell writes nothing"),
+])
+def test_train_refuses_a_feedback_override_it_would_not_model(tmp_path, capsys, extra, words):
+    from cosim.cli import main
+
+    out = tmp_path / "out"
+    assert main(["train", "--neuron", "current_opfree", "--set-feedback", "input_stage=1", *extra, "--epochs", "1",
+                 "--n-train", "100", "--mnist", str(mnist_dir()), "--out", str(out)]) == 2
+    assert words in capsys.readouterr().err and not out.exists()
+
+
+def test_train_with_steering_cells_extracts_them_and_says_so(tmp_path, capsys):
+    """A short run extracts the steering cells (their x = 0 offset, 0.04 % FS, is not the as-designed stage's) and
+    records the override; the energy breakdown, which counts the feedback as designed, is not computed."""
+    from cosim.cli import main
+
+    out = tmp_path / "st"
+    assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", "--set-feedback", "input_stage=1",
+                 "--epochs", "1", "--n-train", "200", "--w-max", "21.5415", "--no-table", "--mnist", str(mnist_dir()),
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    hw = json.loads((out / "train.json").read_text())["hardware"]
+    assert hw["feedback_overrides"] == {"input_stage": "1"}
+    assert hw["circuit_model"]["fit"]["input_offset_x0_max_pct_fs"] > 0.01
+    assert hw["energy_breakdown"]["total_J"] is None and "--set-feedback input_stage=1" in hw["energy_breakdown"]["lines"][0]
+
+
+def test_the_committed_steering_training_learns_within_three_points():
+    """docs/results/steering_training: 200 epochs of the paper setup with the steering cells' extracted behaviour,
+    within 3 points of the ideal reference (issue 19's learning target; 89.55 % against 88.89 %)."""
+    from cosim.paths import committed_path
+
+    s = json.loads(committed_path("docs", "results", "steering_training", "train.json").read_text())
+    hw = s["hardware"]
+    assert hw["feedback_overrides"] == {"input_stage": "1"} and hw["neuron"] == "current_opfree"
+    assert len(s["test_accuracy"]) == 200 and (s["n_train"], s["n_test"]) == (5000, 10000)
+    assert abs(s["test_accuracy"][-1] - hw["ideal_test_accuracy"][-1]) < 0.03

@@ -457,7 +457,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                              mismatch_parts: tuple = ("neuron", "feedback"),
                              y_buffer: bool = False, trims: str = "nominal", cal_temp_C: float | None = None,
                              x_trim_bits: int | None = None, command: str = "",
-                             chip_workers: int = 1, read_noise=None) -> tuple[dict, list[str]]:
+                             chip_workers: int = 1, read_noise=None,
+                             feedback_overrides: dict | None = None) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
     (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
@@ -513,6 +514,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     if "circuits" in hardware or table:
         at = {} if conditions is None else conditions.as_dict()  # the extraction's temperature and corner
         model, cached = load_or_extract(ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, y_buffer=y_buffer,
+                                                       feedback_overrides=tuple(sorted((feedback_overrides or {}).items())),
                                                        **at), cache=cache, progress=log)
         log(f"behavioural model ({'cached' if cached else 'extracted'}): extraction "
             f"{model.meta['extraction_wall_s']:.1f} s; quadratic-in-x fit residual "
@@ -556,14 +558,20 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     from cosim.cosimulation import training_energy as energy
 
     # with read noise the run reads at its V_source for its time per sample: the energy counts the same
-    breakdowns, skipped = energy.training_breakdowns(
-        main, [(pulse, neuron)], w_max, progress=log,
-        **({} if read_noise is None else {"v_source_V": read_noise.v_source_V, "t_sample_s": read_noise.t_sample_s}))
+    if feedback_overrides:  # the breakdown's blocks are the feedback as designed: not this run's
+        breakdowns, skipped = [], {pulse: "not computed: the breakdown counts the feedback as designed, and this run's "
+                                          "feedback has --set-feedback " + ", ".join(
+                                              f"{k}={v}" for k, v in sorted(feedback_overrides.items()))}
+    else:
+        breakdowns, skipped = energy.training_breakdowns(
+            main, [(pulse, neuron)], w_max, progress=log,
+            **({} if read_noise is None else {"v_source_V": read_noise.v_source_V,
+                                              "t_sample_s": read_noise.t_sample_s}))
     summary = hardware_summary(main, ideal_summary)
     summary["hardware"]["energy_breakdown"] = {"lines": energy.breakdown_lines(breakdowns, skipped),
                                                "total_J": breakdowns[0]["total_J"] if breakdowns else None}
     summary["hardware"].update({"parts": list(hardware), "device_preset": preset.name, "neuron": neuron,
-                                "y_buffer": y_buffer,
+                                "y_buffer": y_buffer, "feedback_overrides": dict(feedback_overrides or {}),
                                 "circuit_model": None if "circuits" not in hardware else {
                                     "key": model.meta["key"], "fit": model.meta["fit"],
                                     "extraction_wall_s": model.meta["extraction_wall_s"], "cached": cached},

@@ -390,8 +390,23 @@ def _gated_steering_row() -> list[str] | None:
             f"the node's whole feedback, {lean['node_energy_J']['golden']['mean']:.3g} J for its 784 inputs (the "
             f"golden stream's mean; followers' bias diode at 1/{lean['buf_bias_ratio']:g})",
             f"{transistors(1) - per_input} + {per_input} per input",
-            "not trained with this input stage (train --hardware counts the feedback as designed)",
+            _steering_training_words(),
             "committed, not rerun: " + mc_yield_line(json.loads(mc.read_text()))]
+
+
+def _steering_training_words() -> str:
+    """The committed training with steering input cells (ungated), in words; or that there is none."""
+    import json
+
+    from cosim.paths import committed_path
+
+    path = committed_path("docs", "results", "steering_training", "train.json")
+    if path is None:
+        return "not trained with steering input cells"
+    s = json.loads(path.read_text())
+    return (f"ungated steering cells, extracted: {100 * s['test_accuracy'][-1]:.2f} % test after "
+            f"{len(s['test_accuracy'])} epochs against the ideal {100 * s['hardware']['ideal_test_accuracy'][-1]:.2f} % "
+            "(committed, not rerun; gated cells are not modelled by the loop)")
 
 
 def _committed_node_budget() -> str:

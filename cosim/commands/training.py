@@ -200,6 +200,9 @@ def _cmd_train(args) -> int:
     if args.y_buffer:
         raise InputError("software training simulates no circuit; --y-buffer applies with --hardware circuits",
                          "y_buffer")
+    if args.set_feedback:
+        raise InputError("software training simulates no circuit; --set-feedback applies with --hardware circuits",
+                         "set_feedback")
     data = _dataset(args)
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
@@ -290,6 +293,28 @@ def _cmd_read_noise_table(args) -> int:
     return 0
 
 
+def _feedback_overrides(args, hardware, chips: dict) -> dict[str, str]:
+    """``--set-feedback`` of train --hardware, checked: only with the circuits, not with --chips (their draws and
+    trims are those of the feedback as designed), and not a gated steering cell (the loop's kernel writes every zero
+    input the feedback's offset c0; a gated cell writes nothing there, which it does not model)."""
+    from circuits.params import parse_assignments, parse_number
+
+    overrides = parse_assignments(args.set_feedback)
+    if not overrides:
+        return {}
+    if "circuits" not in hardware:
+        raise InputError("overrides the extracted feedback: give --hardware circuits (or circuits,devices)",
+                         "set_feedback")
+    if chips.get("chips") is not None:
+        raise InputError("the chips' mismatch draws and trims are those of the feedback as designed; give "
+                         "--set-feedback without --chips", "set_feedback")
+    if "standby_gate" in overrides and parse_number(overrides["standby_gate"], "standby_gate"):
+        raise InputError("standby_gate = 1: a gated steering cell writes nothing to a zero input, while the loop "
+                         "writes every zero input the feedback's offset (its kernel's model); not modelled, so "
+                         "refused", "set_feedback")
+    return overrides
+
+
 def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
     from cosim.circuit_training.loop import hardware_train_and_write, parse_hardware
     from cosim.training.reference import console_progress
@@ -306,6 +331,7 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
     if args.y_buffer and "circuits" not in hardware and args.no_table:
         raise InputError("the y buffer is part of the circuits: give --hardware circuits or the hardware table",
                          "y_buffer")
+    feedback_overrides = _feedback_overrides(args, hardware, chips)
     data = _dataset(args)
     _log(args, f"train --hardware {','.join(hardware)}: {data.n_train} training / {data.n_test} test images "
                f"from {data.source}; {config.epochs} epochs; {args.pulse} pulses; device preset {preset}")
@@ -313,7 +339,8 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
     summary, files = hardware_train_and_write(
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
-        y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), read_noise=read_noise, **chips)
+        y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), read_noise=read_noise,
+        feedback_overrides=feedback_overrides, **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -447,6 +474,11 @@ def register(subparsers) -> None:
                         "a 784-input node needs to drive its 196 feedback copies; docs/closed_loop.md)")
     h.add_argument("--no-table", action="store_true",
                    help="only the requested run, not the other rows of the table")
+    h.add_argument("--set-feedback", action="append", default=[], metavar="NAME=VALUE",
+                   help="with --hardware circuits: override a parameter of the feedback the circuits are extracted "
+                        "with (opfree_feedback's with --neuron current_opfree, e.g. input_stage=1 for steering input "
+                        "cells; sgd_feedback's otherwise); not with --chips, and not standby_gate=1 (the loop writes "
+                        "every zero input its offset, which a gated cell does not)")
     n = p.add_argument_group("read noise in training (issue 19; docs/hardware_loop.md)")
     n.add_argument("--read-noise", action="store_true",
                    help="with --hardware: every z the circuits see carries the column's read noise, its rms per "
