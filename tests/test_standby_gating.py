@@ -305,3 +305,19 @@ def test_the_committed_steering_training_learns_within_three_points():
     assert hw["feedback_overrides"] == {"input_stage": "1"} and hw["neuron"] == "current_opfree"
     assert len(s["test_accuracy"]) == 200 and (s["n_train"], s["n_test"]) == (5000, 10000)
     assert abs(s["test_accuracy"][-1] - hw["ideal_test_accuracy"][-1]) < 0.03
+
+
+def test_the_committed_steering_training_is_this_checkouts(tmp_path, capsys):
+    """Its first two epochs, trained again at its w_max: the same accuracies (the loop is deterministic)."""
+    from cosim.cli import main
+    from cosim.paths import committed_path
+
+    committed = json.loads(committed_path("docs", "results", "steering_training", "train.json").read_text())
+    out = tmp_path / "again"
+    assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", "--set-feedback", "input_stage=1",
+                 "--epochs", "2", "--w-max", f"{committed['w_max']!r}", "--no-table", "--mnist", str(mnist_dir()),
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    again = json.loads((out / "train.json").read_text())
+    for key in ("train_accuracy", "test_accuracy"):
+        assert again[key] == committed[key][:2]
