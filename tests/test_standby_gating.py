@@ -213,8 +213,8 @@ def test_the_reports_row_of_the_gated_path_is_the_committed_study():
     point = next(p for p in table["points"] if p["overrides"].get("w_st_p") == 4e-6 and p["t_sample_s"] == 0.5e-9)
     assert f"{point['with_bias_ratio']['node_energy_J']['golden']['mean']:.3g} J" in row[4]
     assert row[5].endswith("+ 12 per input") and "yield 98 % of 100 samples" in row[7]
-    assert row[6].startswith("ungated steering cells, extracted: 89.55 % test after 200 epochs against the ideal "
-                             "88.89 %")
+    assert row[6].startswith("gated steering cells (default mirror), extracted: 88.71 % test after 200 epochs "
+                             "against the ideal 88.89 %")
 
 
 def test_a_chunked_gated_run_reproduces_the_continuous_run(shared_engine, tmp_path):
@@ -268,7 +268,6 @@ def test_the_command_line_runs_gated_cells_and_says_how(tmp_path, ngspice_availa
     ([], "software training simulates no circuit; --set-feedback"),
     (["--hardware", "devices"], "overrides the extracted feedback: give --hardware circuits"),
     (["--hardware", "circuits", "--chips", "2"], "without --chips"),
-    (["--hardware", "circuits", "--set-feedback", "standby_gate=1"], "a gated steering cell writes nothing"),
 ])
 def test_train_refuses_a_feedback_override_it_would_not_model(tmp_path, capsys, extra, words):
     from cosim.cli import main
@@ -295,26 +294,46 @@ def test_train_with_steering_cells_extracts_them_and_says_so(tmp_path, capsys):
     assert hw["energy_breakdown"]["total_J"] is None and "--set-feedback input_stage=1" in hw["energy_breakdown"]["lines"][0]
 
 
-def test_the_committed_steering_training_learns_within_three_points():
+STEERING_TRAININGS = {("train.json",): {"input_stage": "1"},
+                      ("gated", "train.json"): {"input_stage": "1", "standby_gate": "1"}}
+
+
+@pytest.mark.parametrize("where, overrides", STEERING_TRAININGS.items())
+def test_the_committed_steering_training_learns_within_three_points(where, overrides):
     """docs/results/steering_training: 200 epochs of the paper setup with the steering cells' extracted behaviour,
-    within 3 points of the ideal reference (issue 19's learning target; 89.55 % against 88.89 %)."""
+    ungated and gated, within 3 points of the ideal reference (issue 19's learning target; 89.55 % and 88.71 %
+    against 88.89 %)."""
     from cosim.paths import committed_path
 
-    s = json.loads(committed_path("docs", "results", "steering_training", "train.json").read_text())
+    s = json.loads(committed_path("docs", "results", "steering_training", *where).read_text())
     hw = s["hardware"]
-    assert hw["feedback_overrides"] == {"input_stage": "1"} and hw["neuron"] == "current_opfree"
+    assert hw["feedback_overrides"] == overrides and hw["neuron"] == "current_opfree"
     assert len(s["test_accuracy"]) == 200 and (s["n_train"], s["n_test"]) == (5000, 10000)
     assert abs(s["test_accuracy"][-1] - hw["ideal_test_accuracy"][-1]) < 0.03
 
 
-def test_the_committed_steering_training_is_this_checkouts(tmp_path, capsys):
+def test_a_gated_extraction_has_no_offset_at_x0(shared_engine):
+    """A gated cell writes nothing at x = 0 (its output grounded): its model is c1 x + c2 x^2 over the lit levels,
+    within 0.2 % FS of every level, so the loop writes a zero input nothing."""
+    from cosim.cosimulation.behavioural import ExtractionSpec, extract
+
+    m = extract(ExtractionSpec(w_max=21.5415, neuron="current_opfree", pulse="0.5ns",
+                               feedback_overrides=(("input_stage", "1"), ("standby_gate", "1"))), shared_engine)
+    assert np.all(m.coef_A[..., 0] == 0.0) and "x > 0" in m.meta["x_model"]
+    fit = m.meta["fit"]
+    assert fit["quadratic_fit_max_residual_pct_fs"] < 0.2 and fit["input_offset_x0_max_pct_fs"] < 0.05
+
+
+@pytest.mark.parametrize("where, overrides", STEERING_TRAININGS.items())
+def test_the_committed_steering_training_is_this_checkouts(tmp_path, capsys, where, overrides):
     """Its first two epochs, trained again at its w_max: the same accuracies (the loop is deterministic)."""
     from cosim.cli import main
     from cosim.paths import committed_path
 
-    committed = json.loads(committed_path("docs", "results", "steering_training", "train.json").read_text())
+    committed = json.loads(committed_path("docs", "results", "steering_training", *where).read_text())
     out = tmp_path / "again"
-    assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", "--set-feedback", "input_stage=1",
+    sets = [a for k, v in overrides.items() for a in ("--set-feedback", f"{k}={v}")]
+    assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", *sets,
                  "--epochs", "2", "--w-max", f"{committed['w_max']!r}", "--no-table", "--mnist", str(mnist_dir()),
                  "--out", str(out)]) == 0
     capsys.readouterr()

@@ -9,7 +9,8 @@ Per sample (784 x 10 network, same order and hyper-parameters as :mod:`cosim.tra
    (:mod:`cosim.cosimulation.behavioural`) give the write the circuit produces, in weight units
    dw = i_write / i_write_per_dw:  bias  T_b(z, Y),  input m  c0 + c1 x_m + c2 x_m^2
    with c_p(z, Y). A zero input still receives c0 (the feedback's offset at x = 0),
-   so every synapse is written every sample. Without circuits the write is the
+   so every synapse is written every sample (c0 = 0 for gated steering cells, which write nothing
+   there: cosim.cosimulation.behavioural.fit_quadratic). Without circuits the write is the
    analytic dw_n0 x_m and only the non-zero inputs are written (a zero write changes
    no device state);
 3. devices: each write goes through the law of :mod:`cosim.devices.synapse` (asymmetry, edge

@@ -395,18 +395,18 @@ def _gated_steering_row() -> list[str] | None:
 
 
 def _steering_training_words() -> str:
-    """The committed training with steering input cells (ungated), in words; or that there is none."""
+    """The committed training with gated steering input cells (default mirror), in words; or that there is none."""
     import json
 
     from cosim.paths import committed_path
 
-    path = committed_path("docs", "results", "steering_training", "train.json")
+    path = committed_path("docs", "results", "steering_training", "gated", "train.json")
     if path is None:
-        return "not trained with steering input cells"
+        return "not trained with gated steering input cells"
     s = json.loads(path.read_text())
-    return (f"ungated steering cells, extracted: {100 * s['test_accuracy'][-1]:.2f} % test after "
+    return (f"gated steering cells (default mirror), extracted: {100 * s['test_accuracy'][-1]:.2f} % test after "
             f"{len(s['test_accuracy'])} epochs against the ideal {100 * s['hardware']['ideal_test_accuracy'][-1]:.2f} % "
-            "(committed, not rerun; gated cells are not modelled by the loop)")
+            "(committed, not rerun: docs/results/steering_training)")
 
 
 def _committed_node_budget() -> str:

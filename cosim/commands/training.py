@@ -294,10 +294,10 @@ def _cmd_read_noise_table(args) -> int:
 
 
 def _feedback_overrides(args, hardware, chips: dict) -> dict[str, str]:
-    """``--set-feedback`` of train --hardware, checked: only with the circuits, not with --chips (their draws and
-    trims are those of the feedback as designed), and not a gated steering cell (the loop's kernel writes every zero
-    input the feedback's offset c0; a gated cell writes nothing there, which it does not model)."""
-    from circuits.params import parse_assignments, parse_number
+    """``--set-feedback`` of train --hardware, checked: only with the circuits, and not with --chips (their draws and
+    trims are those of the feedback as designed). Gated steering cells (standby_gate=1) are extracted with no offset
+    at x = 0 (cosim.cosimulation.behavioural.fit_quadratic), so the loop writes their zero inputs nothing."""
+    from circuits.params import parse_assignments
 
     overrides = parse_assignments(args.set_feedback)
     if not overrides:
@@ -308,10 +308,6 @@ def _feedback_overrides(args, hardware, chips: dict) -> dict[str, str]:
     if chips.get("chips") is not None:
         raise InputError("the chips' mismatch draws and trims are those of the feedback as designed; give "
                          "--set-feedback without --chips", "set_feedback")
-    if "standby_gate" in overrides and parse_number(overrides["standby_gate"], "standby_gate"):
-        raise InputError("standby_gate = 1: a gated steering cell writes nothing to a zero input, while the loop "
-                         "writes every zero input the feedback's offset (its kernel's model); not modelled, so "
-                         "refused", "set_feedback")
     return overrides
 
 
@@ -477,8 +473,7 @@ def register(subparsers) -> None:
     h.add_argument("--set-feedback", action="append", default=[], metavar="NAME=VALUE",
                    help="with --hardware circuits: override a parameter of the feedback the circuits are extracted "
                         "with (opfree_feedback's with --neuron current_opfree, e.g. input_stage=1 for steering input "
-                        "cells; sgd_feedback's otherwise); not with --chips, and not standby_gate=1 (the loop writes "
-                        "every zero input its offset, which a gated cell does not)")
+                        "cells, with standby_gate=1 gated; sgd_feedback's otherwise); not with --chips")
     n = p.add_argument_group("read noise in training (issue 19; docs/hardware_loop.md)")
     n.add_argument("--read-noise", action="store_true",
                    help="with --hardware: every z the circuits see carries the column's read noise, its rms per "

@@ -269,10 +269,19 @@ class CircuitModel:
                        meta=json.loads(str(d["meta"])))
 
 
-def fit_quadratic(x_levels: np.ndarray, i_input: np.ndarray) -> np.ndarray:
-    """Least-squares c0 + c1 x + c2 x^2 for every (Y, z): (2, n_z, 3)."""
-    flat = i_input.reshape(-1, x_levels.size).T
-    c = np.polynomial.polynomial.polyfit(x_levels, flat, 2)  # (3, 2*n_z)
+def fit_quadratic(x_levels: np.ndarray, i_input: np.ndarray, through_origin: bool = False) -> np.ndarray:
+    """Least-squares c0 + c1 x + c2 x^2 for every (Y, z): (2, n_z, 3). ``through_origin``: c0 = 0 and c1, c2 fitted
+    over the levels x > 0 alone, for an input stage that writes nothing at x = 0 (gated steering cells: the loop
+    then writes a zero input c0 = 0, as the cell does)."""
+    if not through_origin:
+        flat = i_input.reshape(-1, x_levels.size).T
+        c = np.polynomial.polynomial.polyfit(x_levels, flat, 2)  # (3, 2*n_z)
+        return np.ascontiguousarray(c.T.reshape(i_input.shape[0], i_input.shape[1], 3))
+    lit = x_levels > 0
+    A = np.vstack([x_levels[lit], x_levels[lit] ** 2]).T
+    flat = i_input[..., lit].reshape(-1, int(lit.sum())).T
+    c12 = np.linalg.lstsq(A, flat, rcond=None)[0]  # (2, 2*n_z)
+    c = np.vstack([np.zeros((1, c12.shape[1])), c12])
     return np.ascontiguousarray(c.T.reshape(i_input.shape[0], i_input.shape[1], 3))
 
 
@@ -476,13 +485,16 @@ def extract(spec: ExtractionSpec, engine=None, timeout_s: float = 900.0) -> Circ
     spread = max(float(np.max(np.abs(np.asarray(dc[f"i(vm_wb_{t}_{j})"])[:n] - i_bias[t])))
                  for t in (0, 1) for j in range(n_copies))
     X = np.asarray(X_LEVELS)
+    gated = bool(fv.get("standby_gate"))  # gated steering cells write nothing at x = 0: no offset term
     model = CircuitModel(z=z, y=y, i_bias_A=i_bias, x_levels=X, i_input_A=i_in,
-                         coef_A=fit_quadratic(X, i_in), i_write_per_dw_A=float(fv["i_write_per_dw_a"]),
-                         eta_lambda_half=float(fv["eta_lambda_half"]))
+                         coef_A=fit_quadratic(X, i_in, through_origin=gated),
+                         i_write_per_dw_A=float(fv["i_write_per_dw_a"]), eta_lambda_half=float(fv["eta_lambda_half"]))
     model.meta = {"spec": asdict(spec), "neuron_block": spec.cosim_config().neuron_block,
                   "y_scale_v": float(fv["y_scale_v"]), "i_read_per_z_A": i_per_z,
                   "extraction_wall_s": time.perf_counter() - start, "ngspice_s": result.elapsed_s,
-                  "engine": result.engine, "bias_copy_spread_A": spread, "key": cache_key(spec)}
+                  "engine": result.engine, "bias_copy_spread_A": spread, "key": cache_key(spec),
+                  "x_model": ("c1 x + c2 x^2 fitted over x > 0 (gated steering cells write nothing at x = 0)" if gated
+                              else "c0 + c1 x + c2 x^2 fitted over every level")}
     model.meta["fit"] = model.fit_report()
     return model
 
