@@ -295,7 +295,11 @@ def test_train_with_steering_cells_extracts_them_and_says_so(tmp_path, capsys):
 
 
 STEERING_TRAININGS = {("train.json",): {"input_stage": "1"},
-                      ("gated", "train.json"): {"input_stage": "1", "standby_gate": "1"}}
+                      ("gated", "train.json"): {"input_stage": "1", "standby_gate": "1"},
+                      ("gated_read_noise", "train.json"): {"input_stage": "1", "standby_gate": "1"}}
+#: The read the gated_read_noise run trains through: the node budget's learning point (sigma_z 31.5 at 0.5 ns).
+LEARNING_READ = ("--read-noise", "--front-end", "ideal_virtual_ground", "--front-end-noise", "0.6927n", "--v-source",
+                 "0.06292", "--t-sample", "0.5n")
 
 
 @pytest.mark.parametrize("where, overrides", STEERING_TRAININGS.items())
@@ -310,6 +314,9 @@ def test_the_committed_steering_training_learns_within_three_points(where, overr
     assert hw["feedback_overrides"] == overrides and hw["neuron"] == "current_opfree"
     assert len(s["test_accuracy"]) == 200 and (s["n_train"], s["n_test"]) == (5000, 10000)
     assert abs(s["test_accuracy"][-1] - hw["ideal_test_accuracy"][-1]) < 0.03
+    if where[0] == "gated_read_noise":  # read once through the noise too (87.50 %)
+        assert hw["read_noise"]["sigma_z_at_zero_weights"] == pytest.approx(31.5, abs=0.1)
+        assert abs(hw["read_noise"]["test_accuracy_noisy_read"] - hw["ideal_test_accuracy"][-1]) < 0.03
 
 
 def test_a_gated_extraction_has_no_offset_at_x0(shared_engine):
@@ -333,6 +340,7 @@ def test_the_committed_steering_training_is_this_checkouts(tmp_path, capsys, whe
     committed = json.loads(committed_path("docs", "results", "steering_training", *where).read_text())
     out = tmp_path / "again"
     sets = [a for k, v in overrides.items() for a in ("--set-feedback", f"{k}={v}")]
+    sets += list(LEARNING_READ) if where[0] == "gated_read_noise" else []
     assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", *sets,
                  "--epochs", "2", "--w-max", f"{committed['w_max']!r}", "--no-table", "--mnist", str(mnist_dir()),
                  "--out", str(out)]) == 0
