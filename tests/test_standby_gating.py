@@ -213,8 +213,8 @@ def test_the_reports_row_of_the_gated_path_is_the_committed_study():
     point = next(p for p in table["points"] if p["overrides"].get("w_st_p") == 4e-6 and p["t_sample_s"] == 0.5e-9)
     assert f"{point['with_bias_ratio']['node_energy_J']['golden']['mean']:.3g} J" in row[4]
     assert row[5].endswith("+ 12 per input") and "yield 98 % of 100 samples" in row[7]
-    assert row[6].startswith("gated steering cells (default mirror), extracted: 88.71 % test after 200 epochs "
-                             "against the ideal 88.89 %")
+    assert row[6].startswith("extracted, 200 epochs: 87.80 % test; through the read noise sigma_z 31.5 (V_source "
+                             "0.06292 V, 0.5 ns): 86.54 %, read once through it 85.84 %; ideal 88.89 %")
 
 
 def test_a_chunked_gated_run_reproduces_the_continuous_run(shared_engine, tmp_path):
@@ -294,9 +294,12 @@ def test_train_with_steering_cells_extracts_them_and_says_so(tmp_path, capsys):
     assert hw["energy_breakdown"]["total_J"] is None and "--set-feedback input_stage=1" in hw["energy_breakdown"]["lines"][0]
 
 
-STEERING_TRAININGS = {("train.json",): {"input_stage": "1"},
-                      ("gated", "train.json"): {"input_stage": "1", "standby_gate": "1"},
-                      ("gated_read_noise", "train.json"): {"input_stage": "1", "standby_gate": "1"}}
+GATED = {"input_stage": "1", "standby_gate": "1"}
+WIDE = {**GATED, "w_st_p": "4u", "i_standby": "8u", "k_steer": "0.09951519690709948",
+        "v_trim_steer": "0.0004118613825763447", "i_trim_steer": "-8.442850862446236e-08"}
+STEERING_TRAININGS = {("train.json",): {"input_stage": "1"}, ("gated", "train.json"): GATED,
+                      ("gated_read_noise", "train.json"): GATED, ("gated_wide", "train.json"): WIDE,
+                      ("gated_wide_read_noise", "train.json"): WIDE}
 #: The read the gated_read_noise run trains through: the node budget's learning point (sigma_z 31.5 at 0.5 ns).
 LEARNING_READ = ("--read-noise", "--front-end", "ideal_virtual_ground", "--front-end-noise", "0.6927n", "--v-source",
                  "0.06292", "--t-sample", "0.5n")
@@ -314,9 +317,12 @@ def test_the_committed_steering_training_learns_within_three_points(where, overr
     assert hw["feedback_overrides"] == overrides and hw["neuron"] == "current_opfree"
     assert len(s["test_accuracy"]) == 200 and (s["n_train"], s["n_test"]) == (5000, 10000)
     assert abs(s["test_accuracy"][-1] - hw["ideal_test_accuracy"][-1]) < 0.03
-    if where[0] == "gated_read_noise":  # read once through the noise too (87.50 %)
+    if where[0].endswith("read_noise"):  # the learning point's read (sigma_z 31.5)
+        noisy = hw["ideal_test_accuracy"][-1] - hw["read_noise"]["test_accuracy_noisy_read"]
         assert hw["read_noise"]["sigma_z_at_zero_weights"] == pytest.approx(31.5, abs=0.1)
-        assert abs(hw["read_noise"]["test_accuracy_noisy_read"] - hw["ideal_test_accuracy"][-1]) < 0.03
+        # read once through the noise: 1.39 points below the ideal with the default mirror, 3.05 with the wide one
+        # (docs/results/steering_training/README.md: it misses the 3 points by 0.05 there)
+        assert noisy == pytest.approx({"gated_read_noise": 0.0139, "gated_wide_read_noise": 0.0305}[where[0]], abs=1e-4)
 
 
 def test_a_gated_extraction_has_no_offset_at_x0(shared_engine):
@@ -340,7 +346,7 @@ def test_the_committed_steering_training_is_this_checkouts(tmp_path, capsys, whe
     committed = json.loads(committed_path("docs", "results", "steering_training", *where).read_text())
     out = tmp_path / "again"
     sets = [a for k, v in overrides.items() for a in ("--set-feedback", f"{k}={v}")]
-    sets += list(LEARNING_READ) if where[0] == "gated_read_noise" else []
+    sets += list(LEARNING_READ) if where[0].endswith("read_noise") else []
     assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", *sets,
                  "--epochs", "2", "--w-max", f"{committed['w_max']!r}", "--no-table", "--mnist", str(mnist_dir()),
                  "--out", str(out)]) == 0

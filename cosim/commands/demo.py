@@ -395,17 +395,22 @@ def _gated_steering_row() -> list[str] | None:
 
 
 def _steering_training_words() -> str:
-    """The committed training with gated steering input cells (default mirror), in words; or that there is none."""
+    """The committed trainings of the row's point (gated steering cells, the wide mirror), without and with the
+    learning point's read noise, in words; or that there are none."""
     import json
 
     from cosim.paths import committed_path
 
-    path = committed_path("docs", "results", "steering_training", "gated", "train.json")
-    if path is None:
-        return "not trained with gated steering input cells"
-    s = json.loads(path.read_text())
-    return (f"gated steering cells (default mirror), extracted: {100 * s['test_accuracy'][-1]:.2f} % test after "
-            f"{len(s['test_accuracy'])} epochs against the ideal {100 * s['hardware']['ideal_test_accuracy'][-1]:.2f} % "
+    plain, noisy = (committed_path("docs", "results", "steering_training", where, "train.json")
+                    for where in ("gated_wide", "gated_wide_read_noise"))
+    if plain is None or noisy is None:
+        return "not trained with these cells"
+    s, n = json.loads(plain.read_text()), json.loads(noisy.read_text())
+    rn = n["hardware"]["read_noise"]
+    return (f"extracted, {len(s['test_accuracy'])} epochs: {100 * s['test_accuracy'][-1]:.2f} % test; through the "
+            f"read noise sigma_z {rn['sigma_z_at_zero_weights']:.3g} (V_source {rn['v_source_V']:g} V, "
+            f"{rn['t_sample_s'] * 1e9:g} ns): {100 * n['test_accuracy'][-1]:.2f} %, read once through it "
+            f"{100 * rn['test_accuracy_noisy_read']:.2f} %; ideal {100 * s['hardware']['ideal_test_accuracy'][-1]:.2f} % "
             "(committed, not rerun: docs/results/steering_training)")
 
 
