@@ -83,10 +83,12 @@ def plot_transfer(ax, ax_e, curves: Mapping, y: np.ndarray, fs: float, limit_pct
     ax_e.set_ylabel("error (% of FS)")
 
 
-def offset_circuit(block_name: str, v: Mapping[str, float], xs: tuple[float, ...] = (0.0,)) -> str:
+def offset_circuit(block_name: str, v: Mapping[str, float], xs: tuple[float, ...] = (0.0,),
+                   waveforms: Mapping[int, tuple[tuple[float, float], ...]] | None = None) -> str:
     """The feedback alone (instance ``xfb``) at y = 0 (yp = yn at the testbench's common mode), Y = 0 and the
     inputs x1, x2, ... at ``xs`` (units of x; v's n_inputs of them), for operating points: the bias write metered
-    by ``vmb``, input 1's by ``vm1``, the other inputs' writes into 100 Ohm."""
+    by ``vmb``, input 1's by ``vm1``, the other inputs' writes into 100 Ohm. ``waveforms``: input k (from 1)
+    follows these (time s, x) points instead (a PWL source, for a transient; its first point is its level at t = 0)."""
     from circuits.params import spice_number as sn
     from circuits.registry import get_block
     from circuits.render import instance_card, model_include, render_subckt
@@ -100,7 +102,16 @@ def offset_circuit(block_name: str, v: Mapping[str, float], xs: tuple[float, ...
     lines += [f"v{p.name} {p.name} 0 dc {sn(v[p.bias_param])}" for p in block.port_list(v) if p.kind == "supply"]
     lines += [f"vyp yp 0 dc {sn(v['tb_y_cm'])}", f"vyn yn 0 dc {sn(v['tb_y_cm'])}", "vytgt ytgt 0 dc 0",
               "vmb wbias wbh 0", "rwb wbh 0 100", "vm1 w1 w1h 0", "rw1 w1h 0 100"]
-    lines += [f"vx{k} x{k} 0 dc {sn(x * v['x_scale_v'])}" for k, x in enumerate(xs, 1)]
+    waveforms = waveforms or {}
+    if unknown := sorted(set(waveforms) - set(range(1, len(xs) + 1))):
+        raise ValueError(f"offset_circuit: waveforms for inputs {unknown}, which the circuit has not")
+
+    def source(k: int, x: float) -> str:
+        if k not in waveforms:
+            return f"dc {sn(x * v['x_scale_v'])}"
+        return "pwl(" + " ".join(f"{sn(t)} {sn(level * v['x_scale_v'])}" for t, level in waveforms[k]) + ")"
+
+    lines += [f"vx{k} x{k} 0 {source(k, x)}" for k, x in enumerate(xs, 1)]
     lines += [f"rw{k} w{k} 0 100" for k in range(2, len(xs) + 1)]
     lines.append(instance_card("fb", block, v, "fb", {}))
     return "\n".join(lines) + "\n"

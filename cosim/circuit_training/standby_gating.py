@@ -123,27 +123,22 @@ def wake_up_from_dark(engine, values: dict, t_sample_s: float) -> list[dict]:
     and with the block's standby_keep; Gear's integration (harness.SOLVER_SWITCHED)."""
     from circuits.feedback_contract import X_OFF_CODE
     from circuits.netlist import Tran
-    from circuits.params import spice_number as sn
     from circuits.registry import get_block
     from cosim.characterize.feedback_writes import offset_circuit
-    from cosim.cosimulation.harness import SOLVER_RETRY_OPTIONS, SOLVER_SWITCHED
+    from cosim.cosimulation.harness import SOLVER_SWITCHED, with_solver
 
     block = get_block("opfree_feedback")
-    options = " ".join(f"{k}={SOLVER_SWITCHED[k]}" for k in SOLVER_RETRY_OPTIONS)
     T, edge, x_lit = t_sample_s, 0.02 * t_sample_s, 0.8
     rows = []
     for keep in (0.0, block.schema["standby_keep"].default):
         for la in LOOKAHEADS:
             v = block.resolve({**values, "standby_keep": keep, "standby_lookahead": la, "n_inputs": 1})
-            off, lit = X_OFF_CODE * v["x_scale_v"], x_lit * v["x_scale_v"]
             t_on, t_lit = 2 * T, (2 + la) * T
-            dark = offset_circuit("opfree_feedback", v, (X_OFF_CODE,))
-            held = f"vx1 x1 0 dc {sn(off)}"  # the input's DC source, made the dark-then-lit waveform
-            if held not in dark:
-                raise RuntimeError(f"wake_up_from_dark: no '{held}' in the offset circuit to replace")
-            deck = dark.replace(held, f"vx1 x1 0 pwl(0 {sn(off)} {sn(t_on)} {sn(off)} {sn(t_on + edge)} 0 {sn(t_lit)} "
-                                      f"0 {sn(t_lit + edge)} {sn(lit)} {sn(t_lit + 2 * T)} {sn(lit)})")
-            r = engine.run(deck + f".save i(vm1)\n.options {options}\n", [Tran(T / 50, t_lit + 2 * T, 0.0, T / 50)])
+            # dark (off from the operating point), biased la samples before the pixel, then lit
+            codes = ((0.0, X_OFF_CODE), (t_on, X_OFF_CODE), (t_on + edge, 0.0), (t_lit, 0.0), (t_lit + edge, x_lit),
+                     (t_lit + 2 * T, x_lit))
+            deck = offset_circuit("opfree_feedback", v, (X_OFF_CODE,), waveforms={1: codes})
+            r = engine.run(with_solver(deck + ".save i(vm1)\n", SOLVER_SWITCHED), [Tran(T / 50, t_lit + 2 * T, 0.0, T / 50)])
             rows.append({"standby_keep": keep, "lookahead": la,
                          "write_A": float(np.interp(t_lit + 0.9 * T, np.asarray(r["time"]), np.asarray(r["i(vm1)"])))})
     return rows
@@ -208,12 +203,25 @@ def design_points(steering: dict) -> list[dict]:
                      for t in WIDE_MIRROR_T_S]
 
 
+def _cosims(engine, values: dict, stream, c_cell: float) -> dict:
+    """The co-simulation at 1 ns and 0.5 ns per sample, the node's line lumped (c_cell per cell not simulated)."""
+    from cosim.circuit_training.energy_levers import cosimulated
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+
+    loaded = {**values, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
+    return {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
+
+
+def _node_energies(power: dict, counts: dict, lookahead: int, t_sample_s: float, e_toggle_J: float) -> dict:
+    """node_energy_J for every stream's counts at this look-ahead, its mean and largest."""
+    return {name: {stat: node_energy_J(power, c[f"{lookahead}"], t_sample_s, e_toggle_J, stat=stat)
+                   for stat in ("mean", "max")} for name, c in counts.items()}
+
+
 def _ungated(engine, values: dict, sums: dict, t_sample_s: float, stream, c_cell: float) -> dict:
     """The same point ungated, measured here alike (bench, power split, node energy, co-simulation)."""
     from circuits.blocks.opfree_feedback import ungated
     from cosim.circuit_training import steering_feedback as sf
-    from cosim.circuit_training.energy_levers import cosimulated
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
 
     plain = ungated(values)
     power = sf.power_split(engine, plain)
@@ -221,8 +229,7 @@ def _ungated(engine, values: dict, sums: dict, t_sample_s: float, stream, c_cell
            "node_energy_J": {name: {stat: sf.node_energy_J(power, s[stat], t_sample_s) for stat in ("mean", "max")}
                              for name, s in sums.items()}}
     if stream is not None:
-        loaded = {**plain, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
-        out["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
+        out["cosim"] = _cosims(engine, plain, stream, c_cell)
     return out
 
 
@@ -230,7 +237,7 @@ def standby_gating(engine, mnist=None, log=None) -> dict:
     """Every design point, gated and ungated: bench, power, switches, co-simulation, counts, node energy."""
     from circuits.feedback_contract import write_full_scale_A
     from circuits.registry import get_block
-    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS, tuned
     from cosim.cosimulation import harness
     from cosim.paths import golden_path, steering_feedback_path
@@ -271,30 +278,26 @@ def standby_gating(engine, mnist=None, log=None) -> dict:
             tunings[key] = {k: found[k] for k in ("k_steer", "v_trim_steer", "i_trim_steer", "i_trim_bias")}
         fit = d["tuned"] or tunings[key]
         values = {"input_stage": 1, **d["overrides"], **fit, "standby_gate": 1}
+        resolved = get_block("opfree_feedback").resolve(values)
         power = power_split(engine, values)
         cgg = switch_gate_capacitance_F(engine, values)
         e_toggle = toggle_energy_J(cgg, values)
         point = {"name": d["name"], "overrides": d["overrides"], "i_standby_A": values["i_standby"],
-                 "t_sample_s": t_sample, "tuned": fit, "lookahead": lookahead, "full_scale_A": write_full_scale_A(
-                     get_block("opfree_feedback").resolve(values)), "standby_keep": values.get(
-                     "standby_keep", get_block("opfree_feedback").schema["standby_keep"].default),
+                 "t_sample_s": t_sample, "tuned": fit, "lookahead": lookahead,
+                 "full_scale_A": write_full_scale_A(resolved), "standby_keep": resolved["standby_keep"],
                  "bench": _bench(engine, values), "power": power, "switch_cgg_F": cgg, "e_toggle_J": e_toggle,
                  "wake_up_from_dark": wake_up_from_dark(engine, values, t_sample),
-                 "node_energy_J": {name: {stat: node_energy_J(power, c[f"{lookahead}"], t_sample, e_toggle, stat=stat)
-                                          for stat in ("mean", "max")} for name, c in counts.items()},
+                 "node_energy_J": _node_energies(power, counts, lookahead, t_sample, e_toggle),
                  "ungated": _ungated(engine, values, sums, t_sample, stream, c_cell)}
         # the same, gated, with the line followers' bias diode at 1/BUF_BIAS_RATIO (the shared part's lever)
         lean = {**values, "buf_bias_ratio": BUF_BIAS_RATIO}
         lean_power = power_split(engine, lean)
         point["with_bias_ratio"] = {
             "buf_bias_ratio": BUF_BIAS_RATIO, "power": lean_power, "bench": _bench(engine, lean),
-            "node_energy_J": {name: {stat: node_energy_J(lean_power, c[f"{lookahead}"], t_sample, e_toggle, stat=stat)
-                                     for stat in ("mean", "max")} for name, c in counts.items()}}
+            "node_energy_J": _node_energies(lean_power, counts, lookahead, t_sample, e_toggle)}
         if stream is not None:
-            for key, v in (("cosim", values), ("with_bias_ratio", lean)):
-                loaded = {**v, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
-                target = point if key == "cosim" else point[key]
-                target["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
+            point["cosim"] = _cosims(engine, values, stream, c_cell)
+            point["with_bias_ratio"]["cosim"] = _cosims(engine, lean, stream, c_cell)
         points.append(point)
     return {"points": points, "counts": counts, "lookahead": lookahead, "c_line_per_cell_F": c_cell, "line": line,
             "target_J": steering["target_J"], "leaves_out": list(LEAVES_OUT),

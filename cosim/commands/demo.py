@@ -355,15 +355,22 @@ def _committed_front_end_floor() -> str:
     return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
 
 
+def _feedback_transistors(feedback, n_inputs: int, overrides: dict | None = None) -> int:
+    """MOSFETs of one ``feedback`` instance with ``n_inputs`` inputs and these parameters."""
+    from circuits.mosfet_lines import count_mosfets
+    from circuits.render import render_subckt
+
+    values = feedback.resolve({**(overrides or {}), "n_inputs": n_inputs})
+    return count_mosfets(render_subckt(feedback, values, "fb") + "\nx1 fb\n")
+
+
 def _gated_steering_row() -> list[str] | None:
     """The fast-path table's row of opfree_feedback with gated steering input cells (the wide mirror at 0.5 ns per
     sample, the point with the yield), read from the committed gating study and Monte-Carlo, not rerun; None
     without them."""
     import json
 
-    from circuits.mosfet_lines import count_mosfets
     from circuits.registry import get_block
-    from circuits.render import render_subckt
     from cosim.circuit_training.standby_gating import WIDE_MIRROR
     from cosim.paths import feedback_mc_path, standby_gating_path
 
@@ -374,13 +381,9 @@ def _gated_steering_row() -> list[str] | None:
     point = next(p for p in table["points"] if p["overrides"] == WIDE_MIRROR and p["t_sample_s"] == 0.5e-9)
     lean, c = point["with_bias_ratio"], point["cosim"]["0.5ns"]
     feedback = get_block("opfree_feedback")
-
-    def transistors(n_inputs: int) -> int:
-        values = feedback.resolve({"n_inputs": n_inputs, "input_stage": 1, "standby_gate": 1, **point["tuned"],
-                                   **point["overrides"]})
-        return count_mosfets(render_subckt(feedback, values, "fb") + "\nx1 fb\n")
-
-    per_input = transistors(2) - transistors(1)
+    cells = {"input_stage": 1, "standby_gate": 1, **point["tuned"], **point["overrides"]}
+    # with steering cells the shared line followers appear with the first input: count per input from the second
+    per_input = _feedback_transistors(feedback, 2, cells) - _feedback_transistors(feedback, 1, cells)
     from cosim.sweep.analysis import mc_yield_line
 
     return ["current_neuron + opfree_feedback, gated steering input cells (PMOS mirror 4 um, 8 uA standby; committed, "
@@ -389,7 +392,7 @@ def _gated_steering_row() -> list[str] | None:
             f"{c['cosim_i_write_nrmse_input_400']:.3f})", "-",
             f"the node's whole feedback, {lean['node_energy_J']['golden']['mean']:.3g} J for its 784 inputs (the "
             f"golden stream's mean; followers' bias diode at 1/{lean['buf_bias_ratio']:g})",
-            f"{transistors(1) - per_input} + {per_input} per input",
+            f"{_feedback_transistors(feedback, 1, cells) - per_input} + {per_input} per input",
             _steering_training_words(),
             "committed, not rerun: " + mc_yield_line(json.loads(mc.read_text()))]
 
@@ -427,9 +430,7 @@ def _committed_node_budget() -> str:
 
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
     """The paper's path and the op-amp-free one, side by side at nanosecond samples, simulated here."""
-    from circuits.mosfet_lines import count_mosfets
     from circuits.registry import get_block
-    from circuits.render import render_subckt
     from cosim.cosimulation import harness
 
     rows, measured = [], []
@@ -440,10 +441,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         harness.write_outputs(result, out / "fast_path" / harness.output_tag(config))
         feedback = get_block(config.feedback_block)
 
-        def transistors(n_inputs: int) -> int:
-            return count_mosfets(render_subckt(feedback, feedback.resolve({"n_inputs": n_inputs}), "fb") + "\nx1 fb\n")
-
-        bare = transistors(0)
+        bare = _feedback_transistors(feedback, 0)
         e = result.energy["per_sample_mean_J"]
         measured.append({"neuron": kind, "feedback_block": config.feedback_block, "t_sample_s": config.t_sample_s,
                          "i_write NRMSE": result.metrics["i_write"]["nrmse"], "y NRMSE": result.metrics["y"]["nrmse"],
@@ -451,7 +449,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         rows.append([f"{config.neuron_block} + {config.feedback_block}", "0.5 ns pulse, 1 ns per sample",
                      f"{result.metrics['i_write']['nrmse']:.3f}", f"{result.metrics['y']['nrmse']:.3f}",
                      f"{e['total']:.3g} J (feedback {e['feedback']:.3g} J)",
-                     f"{bare} + {transistors(1) - bare} per input",
+                     f"{bare} + {_feedback_transistors(feedback, 1) - bare} per input",
                      _committed_accuracy(kind),
                      _committed_yield(config.feedback_block)])
     if (gated := _gated_steering_row()) is not None:

@@ -433,6 +433,17 @@ def solver_for(feedback_values) -> dict:
     return dict(SOLVER_SWITCHED if feedback_values.get("standby_gate") else SOLVER_DEFAULT)
 
 
+def solver_options(solver) -> str:
+    """The ``.options`` assignments of a non-default integration (``solver``: SOLVER_RETRY_OPTIONS or
+    SOLVER_SWITCHED, which set the same keys)."""
+    return " ".join(f"{k}={solver[k]}" for k in SOLVER_RETRY_OPTIONS)
+
+
+def with_solver(circuit: str, solver) -> str:
+    """``circuit`` with an ``.options`` card for ``solver``'s integration appended."""
+    return circuit.rstrip("\n") + f"\n.options {solver_options(solver)}\n"
+
+
 def run_transient(engine, circuit: str, analyses: list, timeout_s: float, progress=None,
                   solver: dict | None = None) -> tuple[dict, dict]:
     """``engine.run`` of the co-simulation's transient; if it stops without converging, one retry
@@ -442,16 +453,15 @@ def run_transient(engine, circuit: str, analyses: list, timeout_s: float, progre
     from cosim.engines.errors import ConvergenceError
 
     if solver is not None and solver["method"] != SOLVER_DEFAULT["method"]:
-        options = " ".join(f"{k}={solver[k]}" for k in SOLVER_RETRY_OPTIONS)
-        return engine.run(circuit.rstrip("\n") + f"\n.options {options}\n", analyses, timeout_s=timeout_s), dict(solver)
+        return engine.run(with_solver(circuit, solver), analyses, timeout_s=timeout_s), dict(solver)
     try:
         return engine.run(circuit, analyses, timeout_s=timeout_s), dict(SOLVER_DEFAULT)
     except ConvergenceError as first:
-        options = " ".join(f"{k}={v}" for k, v in SOLVER_RETRY_OPTIONS.items())
+        options = solver_options(SOLVER_RETRY_OPTIONS)
         if progress:
             progress(f"the transient did not converge with trapezoidal integration; retrying with {options}")
         try:
-            result = engine.run(circuit.rstrip("\n") + f"\n.options {options}\n", analyses, timeout_s=timeout_s)
+            result = engine.run(with_solver(circuit, SOLVER_RETRY_OPTIONS), analyses, timeout_s=timeout_s)
         except ConvergenceError as second:
             raise ConvergenceError(f"{first}\n  and again with .options {options}:\n{second}") from second
         return result, {**SOLVER_RETRY_OPTIONS, "retried": True,
@@ -611,7 +621,7 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     n = len(stream["iteration"])
     if chunk < 2:
         raise InputError(f"must be at least 2 samples, got {chunk}", "chunk")
-    fv = block_values(config, stream)[1]
+    nv, fv = block_values(config, stream)
     ahead = int(fv["standby_lookahead"]) if fv.get("standby_gate") else 0
     samples: list[dict] = []
     retried: list[dict] = []  # windows whose transient needed the solver retry (run_transient)
@@ -645,7 +655,6 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     i_c, i_a, y_c, y_a, margins = (np.array([s[k] for s in samples]) for k in (
         "i_write_circuit_A", "i_write_analytic_A", "y_circuit", "y_analytic", "settling_margin_s"))
     metrics = _metrics(config, i_c, i_a, y_c, y_a, margins)
-    nv, fv = block_values(config, stream)
     times = (np.array([s["iteration"] for s in samples]) - config.start + config.sample_fraction) * config.t_sample_s
     per = {term: np.array([s[col] for s in samples]) for term, col in energy_mod.COLUMNS.items()}
     energy = energy_mod.summary(config, per, {"stream_has_inputs": bool(np.all(np.isfinite(per["read"])))},
