@@ -66,7 +66,8 @@ FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_
                         "steering_calibrated": "_steering_calibrated",
                         "steering_gated_calibrated": "_steering_gated_calibrated",
                         "steering_wide_calibrated": "_steering_wide_calibrated",
-                        "steering_wide_gated_calibrated": "_steering_wide_gated_calibrated"}
+                        "steering_wide_gated_calibrated": "_steering_wide_gated_calibrated",
+                        "steering_complementary_gated_calibrated": "_steering_complementary_gated_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
@@ -126,6 +127,15 @@ STANDBY_GATING = ("docs", "results", "standby_gating", "standby_gating.json")
 def standby_gating_path() -> Path | None:
     """The committed standby-gating study in this checkout, or None."""
     return committed_path(*STANDBY_GATING)
+
+
+#: The committed complementary-tails study (cosim.circuit_training.complementary_tails), under this in a checkout.
+COMPLEMENTARY_TAILS = ("docs", "results", "complementary_tails", "complementary_tails.json")
+
+
+def complementary_tails_path() -> Path | None:
+    """The committed complementary-tails study in this checkout, or None."""
+    return committed_path(*COMPLEMENTARY_TAILS)
 
 
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).

@@ -297,9 +297,13 @@ def test_train_with_steering_cells_extracts_them_and_says_so(tmp_path, capsys):
 GATED = {"input_stage": "1", "standby_gate": "1"}
 WIDE = {**GATED, "w_st_p": "4u", "i_standby": "8u", "k_steer": "0.09951519690709948",
         "v_trim_steer": "0.0004118613825763447", "i_trim_steer": "-8.442850862446236e-08"}
+#: The complementary tails' design point (docs/results/complementary_tails, its calibrated Monte-Carlo yields 100 %).
+COMPLEMENTARY = {**GATED, "complementary_tails": "1", "i_standby": "1u", "k_steer": "0.10827077411894105",
+                 "v_trim_steer": "9.214201573748536e-06", "i_trim_steer": "-4.20494805800791e-08"}
 STEERING_TRAININGS = {("train.json",): {"input_stage": "1"}, ("gated", "train.json"): GATED,
                       ("gated_read_noise", "train.json"): GATED, ("gated_wide", "train.json"): WIDE,
-                      ("gated_wide_read_noise", "train.json"): WIDE}
+                      ("gated_wide_read_noise", "train.json"): WIDE, ("complementary", "train.json"): COMPLEMENTARY,
+                      ("complementary_read_noise", "train.json"): COMPLEMENTARY}
 #: The read the gated_read_noise run trains through: the node budget's learning point (sigma_z 31.5 at 0.5 ns).
 LEARNING_READ = ("--read-noise", "--front-end", "ideal_virtual_ground", "--front-end-noise", "0.6927n", "--v-source",
                  "0.06292", "--t-sample", "0.5n")
@@ -321,8 +325,10 @@ def test_the_committed_steering_training_learns_within_three_points(where, overr
         noisy = hw["ideal_test_accuracy"][-1] - hw["read_noise"]["test_accuracy_noisy_read"]
         assert hw["read_noise"]["sigma_z_at_zero_weights"] == pytest.approx(31.5, abs=0.1)
         # read once through the noise: 1.39 points below the ideal with the default mirror, 3.05 with the wide one
-        # (docs/results/steering_training/README.md: it misses the 3 points by 0.05 there)
-        assert noisy == pytest.approx({"gated_read_noise": 0.0139, "gated_wide_read_noise": 0.0305}[where[0]], abs=1e-4)
+        # (docs/results/steering_training/README.md: it misses the 3 points by 0.05 there), 2.73 with the
+        # complementary tails (within the 3)
+        assert noisy == pytest.approx({"gated_read_noise": 0.0139, "gated_wide_read_noise": 0.0305,
+                                       "complementary_read_noise": 0.0273}[where[0]], abs=1e-4)
 
 
 def test_a_gated_extraction_has_no_offset_at_x0(shared_engine):

@@ -29,6 +29,9 @@ Topology (numbers in docs/blocks/opfree_feedback.md):
   cell's nodes biased where x = 0 (switched off instead, they take nanoseconds to come back). The write scale is
   the DAC's full scale (k_steer, measured); trims: v_trim_steer + v_trim_p{k} at its dw port, i_trim_steer +
   di_trim_steer{k} at its pin, g_trim_x{k} on its DAC.
+- with ``complementary_tails`` = 1 the steering cell's two tails are i_standby + FS (1 + x_k) / 2 and i_standby +
+  FS (1 - x_k) / 2: the same write, and the same current through the cell's mirror at every x
+  (cosim.circuit_training.complementary_tails);
 - with ``standby_gate`` = 1 the steering cells are gated by look-ahead: a cell's standby is off where its pixel is 0
   now and in the next ``standby_lookahead`` samples (its x pin's code is then below 0:
   circuits.feedback_contract.x_pin_codes, which the harness applies), and its output reaches ``w{k}`` through an
@@ -113,7 +116,8 @@ STEERING_INPUT_PARAMS = ("k_steer", "v_trim_steer", "i_trim_steer",
                          "w_st", "l_st", "w_st_cas", "l_st_cas", "v_st_cas", "w_st_p", "l_st_p", "v_st_pcas",
                          "i_standby", "w_pre", "l_pre", "r_pre", "i_pre", "w_buf", "l_buf", "w_buf_sink",
                          "l_buf_sink", "i_dw_buf", "c_dw_line", "standby_gate", "standby_lookahead", "w_st_sw",
-                         "l_st_sw", "r_st_sw_drive", "dw_loads_off", "buf_bias_ratio", "standby_keep")
+                         "l_st_sw", "r_st_sw_drive", "dw_loads_off", "buf_bias_ratio", "standby_keep",
+                         "complementary_tails")
 #: Parameters of the look-ahead gating alone: set away from their defaults without standby_gate, refused.
 GATING_PARAMS = ("standby_lookahead", "standby_keep", "w_st_sw", "l_st_sw", "r_st_sw_drive")
 #: The steering cells' parameters a Monte-Carlo's yield line names where its run sets them (trim_wording).
@@ -249,6 +253,11 @@ PARAMS = (
     Param("i_standby", "A", I_STANDBY_A, 0.0, 20e-6,
           "steering cells: standby tail of each cell's two pairs (the x-coded pair's DAC adds it; the second pair, "
           "gates crossed, cancels its write), so that the cell's nodes stay biased where x = 0"),
+    Param("complementary_tails", "1", 0, 0, 1,
+          "steering cells (input_stage 1): 1 = the two pairs' tails are complementary, i_standby + FS (1 + x_k) / 2 "
+          "and i_standby + FS (1 - x_k) / 2 (FS the x-coded full scale): their difference writes x_k as before, and "
+          "their sum, the current the cell's cascodes and mirror carry, is the same at every x, so a change of x is "
+          "no common-mode step for the mirror; 0 = i_standby + FS x_k and i_standby"),
     Param("standby_gate", "1", 0, 0, 1,
           "steering cells (input_stage 1): 1 = each cell's standby is switched off where its x is 0 in this sample "
           "and the next standby_lookahead (its x pin's code is then X_OFF_CODE, circuits.feedback_contract), and its "
@@ -355,6 +364,17 @@ def steering_tail_A(v, gain_trim: float = 0.0) -> float:
     return write_per_unit_A(v) * (1 + gain_trim) / v["k_steer"]
 
 
+def complementary_tails(v, full_scale_A: float, standby_trim: float) -> dict:
+    """With ``complementary_tails``: each tail's constant part (A, at x = 0) and its slope per volt of the x pin:
+    the x-coded pair i_standby + FS/2 + FS x/2, the cancelling pair (1 + g_trim_sb)(i_standby + FS/2) - FS x/2 (the
+    gain trim balances the two at x = 0). Their difference writes FS x as without; their sum does not move with x."""
+    if not v["complementary_tails"]:
+        return {"complementary": False}
+    half = full_scale_A / 2
+    return {"complementary": True, "i_base": v["i_standby"] + half, "i_half_per_v": half / v["x_scale_v"],
+            "i_base_cancel": (v["i_standby"] + half) * (1 + standby_trim)}
+
+
 def steering_cells(v) -> list[dict]:
     """Template rows of the steering cells: the n_inputs driven ones (tail: the standby plus x_k times its full
     scale), then the n_dw_loads fan-out loads (tail at x = 1, output to ground)."""
@@ -371,9 +391,12 @@ def steering_cells(v) -> list[dict]:
               "i_per_v": steering_tail_A(v, v[f"g_trim_x{k}"]) / v["x_scale_v"],
               "i_tail": steering_tail_A(v, v[f"g_trim_x{k}"]),
               "i_trim": v["i_trim_steer"] + v[f"di_trim_steer{k}"],
-              "i_standby_cancel": v["i_standby"] * (1 + v[f"g_trim_sb{k}"])}
+              "i_standby_cancel": v["i_standby"] * (1 + v[f"g_trim_sb{k}"]),
+              **complementary_tails(v, steering_tail_A(v, v[f"g_trim_x{k}"]), v[f"g_trim_sb{k}"])}
              for k in range(1, int(v["n_inputs"]) + 1)]
+    # a load's tails are held at x = 1, where complementary tails are the same as the designed ones
     cells += [{"tag": f"l{j}", "trim_source": f"v_tpl{j}", "pin": f"wl{j}", "out": f"wl{j}", "gate": False,
+               "complementary": False,
                "in_p": in_p, "in_n": in_n,
                "v_trim": v["v_trim_steer"], "load": 1,
                # dw_loads_off: the loads stand for gated cells switched off (no tail, no standby)
@@ -410,6 +433,8 @@ def _checks(v):
     schema = {p.name: p.default for p in PARAMS}
     if v["dw_loads_off"] and (v["dw_loads_off"] != 1 or v["n_dw_loads"] < 1):
         return f"dw_loads_off must be 0 or 1 and needs n_dw_loads >= 1 (the loads it switches off), got {v['dw_loads_off']:g}"
+    if v["complementary_tails"] not in (0, 1):
+        return f"complementary_tails must be 0 or 1, got {v['complementary_tails']:g}"
     if v["standby_gate"] not in (0, 1) or v["standby_lookahead"] != int(v["standby_lookahead"]):
         return (f"standby_gate must be 0 or 1 and standby_lookahead an integer, got {v['standby_gate']:g} and "
                 f"{v['standby_lookahead']:g}")

@@ -30,6 +30,8 @@ from __future__ import annotations
 import io
 import sys
 
+import numpy as np
+
 #: Cumulative design points: (name, the overrides on opfree_feedback's defaults).
 LEVERS = (
     ("as designed", {}),
@@ -110,9 +112,20 @@ def node_energy_J(shared_W: float, per_input_W: float, inputs_per_shared_part: i
             + NODE_INPUTS * per_input_W) * t_sample_s
 
 
-def cosimulated(engine, values: dict, stream: dict, t_sample_s: float = COSIM_T_SAMPLE_S) -> dict:
+def shared_path_floor(samples: list[dict], input_k: int) -> float:
+    """Input ``input_k``'s write NRMSE that a perfect input cell would give on this run: x_k times the circuit's own
+    bias write (the dw every cell is given: neuron, sums, dw cell) against the analytic input write."""
+    bias = np.array([s["i_write_analytic_A"] for s in samples])
+    bias_circuit = np.array([s["i_write_circuit_A"] for s in samples])
+    write = np.array([s[f"i_write_input_{input_k}_analytic_A"] for s in samples])
+    x = np.divide(write, bias, out=np.zeros_like(write), where=bias != 0)
+    return float(np.sqrt(np.mean((x * bias_circuit - write) ** 2)) / (write.max() - write.min()))
+
+
+def cosimulated(engine, values: dict, stream: dict, t_sample_s: float = COSIM_T_SAMPLE_S, floor: bool = False) -> dict:
     """The co-simulation's write NRMSE (bias and each input), feedback energy and unsettled samples with these
-    feedback values, at 0.5 ns pulses and ``t_sample_s`` per sample (default 1 ns)."""
+    feedback values, at 0.5 ns pulses and ``t_sample_s`` per sample (default 1 ns); ``floor``: each input's
+    shared_path_floor too (``cosim_shared_path_floor_input_<k>``)."""
     from cosim.cosimulation import harness
 
     inputs = tuple(stream.get("inputs", ()))
@@ -124,7 +137,9 @@ def cosimulated(engine, values: dict, stream: dict, t_sample_s: float = COSIM_T_
     return {"cosim_i_write_nrmse_bias": m["i_write"]["nrmse"],
             **{f"cosim_i_write_nrmse_input_{k}": m[f"i_write_input_{k}"]["nrmse"] for k in inputs},
             "cosim_feedback_energy_per_sample_J": result.energy["per_sample_mean_J"]["feedback"],
-            "cosim_samples_unsettled": m["settling_margin_s"]["samples_unsettled"]}
+            "cosim_samples_unsettled": m["settling_margin_s"]["samples_unsettled"],
+            **({f"cosim_shared_path_floor_input_{k}": shared_path_floor(result.samples, k) for k in inputs}
+               if floor else {})}
 
 
 def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:

@@ -134,8 +134,9 @@ def node_budget() -> dict:
     """The table, as a dict for JSON."""
     from cosim.circuit_training import front_end_floor as ff
     from cosim.circuit_training.read_floor import cheapest_learning_read
-    from cosim.paths import (energy_levers_path, front_end_floor_path, gated_read_noise_table_path, read_floor_path,
-                             row_switches_path, standby_gating_path, steering_feedback_path)
+    from cosim.paths import (complementary_tails_path, energy_levers_path, front_end_floor_path,
+                             gated_read_noise_table_path, read_floor_path, row_switches_path, standby_gating_path,
+                             steering_feedback_path)
 
     floor_fe = _committed(front_end_floor_path, "front-end floor")
     levers = _committed(energy_levers_path, "energy levers")
@@ -144,6 +145,8 @@ def node_budget() -> dict:
     steering = json.loads(path.read_text()) if path else None
     path = standby_gating_path()
     gating = json.loads(path.read_text()) if path else None
+    path = complementary_tails_path()
+    complementary = json.loads(path.read_text()) if path else None
     floor = _committed(read_floor_path, "read floor")
     gated = _committed(lambda: gated_read_noise_table_path("current_opfree"), "gated read-noise table")
     switch_rows = switches["data"].get("train", switches["data"]["golden"])["rows"]
@@ -205,6 +208,9 @@ def node_budget() -> dict:
         gated = steering_term(gating, t, f"gated steering cells, look-ahead {(gating or {}).get('lookahead')}")
         p["with_gated_steering_J"] = None if gated is None else p["without_feedback_J"] + gated["energy_J"]
         p["gated_steering_point"] = None if gated is None else gated["point"]
+        comp = steering_term(complementary, t, f"gated steering cells, look-ahead {(gating or {}).get('lookahead')}")
+        p["with_complementary_J"] = None if comp is None else p["without_feedback_J"] + comp["energy_J"]
+        p["complementary_point"] = None if comp is None else comp["point"]
     from cosim.circuit_training.row_switches import block_supplies_V
 
     vss, vdd = block_supplies_V()
@@ -225,8 +231,8 @@ def table_markdown(table: dict) -> str:
              "source.", "", f"Regenerate: `{m['command']}`", "",
              "| operating point | T ns | " + " | ".join(f"{t} pJ" for t in TERMS) + " | total pJ | x target | "
              "without the feedback pJ | total with the feedback's cheapest lever point pJ | total with steering input "
-             "cells pJ | total with gated steering cells pJ |",
-             "|---|---|" + "---|" * (len(TERMS) + 6)]
+             "cells pJ | total with gated steering cells pJ | total with gated steering cells, complementary tails pJ |",
+             "|---|---|" + "---|" * (len(TERMS) + 7)]
     for p in table["points"]:
         cells = [f"{p['terms'][t]['energy_J'] * 1e12:.3g}" if t in p["terms"] else "-" for t in TERMS]
         lines.append(f"| {p['point']} | {p['t_sample_s'] * 1e9:g} | " + " | ".join(cells)
@@ -236,11 +242,13 @@ def table_markdown(table: dict) -> str:
                      + ("-" if p.get("with_steering_J") is None else
                         f"{p['with_steering_J'] * 1e12:.3g} ({p['steering_point']})") + " | "
                      + ("-" if p.get("with_gated_steering_J") is None else
-                        f"{p['with_gated_steering_J'] * 1e12:.3g} ({p['gated_steering_point']})") + " |")
+                        f"{p['with_gated_steering_J'] * 1e12:.3g} ({p['gated_steering_point']})") + " | "
+                     + ("-" if p.get("with_complementary_J") is None else
+                        f"{p['with_complementary_J'] * 1e12:.3g} ({p['complementary_point']})") + " |")
     lines += ["", f"What the input writes need at least: {m['write_stage_floor']}: "
               + ", ".join(f"{v * 1e12:.3g} pJ at {float(t) * 1e9:g} ns" for t, v in m["write_stage_floor_J"].items())
               + " per node and sample, against the feedback's as designed above: a feedback within the target is not "
-              "ruled out by the writes. The steering input cells (the two last columns) come within a few times the "
+              "ruled out by the writes. The steering input cells (the three last columns) come within a few times the "
               "target: ungated, their standby, which keeps a cell fast where x = 0, and the followers that drive the "
               "node's 784-cell dw line are what they spend beyond the writes (docs/results/steering_feedback); gated "
               "by look-ahead, the standby of the cells whose pixels stay dark is gone and the followers are the "
@@ -252,7 +260,9 @@ def table_markdown(table: dict) -> str:
               "golden stream's mean sum_m x_m, with its input writes' NRMSE co-simulated on the ideal read path "
               "(not with these reads). The last, the same cells gated by look-ahead (standby_gate: a cell's standby "
               "off where its pixel is 0 now and in the next samples, its output switched to the pin only where its "
-              "pixel is above 0; the switches' toggles counted: docs/results/standby_gating).", "",
+              "pixel is above 0; the switches' toggles counted: docs/results/standby_gating). The last, the gated "
+              "cells with complementary tails (complementary_tails: the two pairs' tails sum to the same current at "
+              "every x, so the standby is only the least tail either keeps: docs/results/complementary_tails).", "",
               "## Evidence and sources", ""]
     for p in table["points"]:
         lines.append(f"- **{p['point']}, {p['t_sample_s'] * 1e9:g} ns**: {p['evidence']}. Terms: "
@@ -272,6 +282,8 @@ def summary_line(table: dict | None) -> str:
                       key=lambda p: p["with_steering_J"])
     gated = sorted((p for p in table["points"] if p.get("with_gated_steering_J") is not None),
                    key=lambda p: p["with_gated_steering_J"])
+    comp = sorted((p for p in table["points"] if p.get("with_complementary_J") is not None),
+                  key=lambda p: p["with_complementary_J"])
     return (f"All terms per output node and sample (docs/results/node_budget): at least "
             f"{least['total_J'] * 1e12:.3g} pJ ({least['point']}, {least['t_sample_s'] * 1e9:g} ns), "
             f"{least['over_target']:.0f}x the {table['meta']['target_J'] * 1e12:g} pJ target, of which the feedback as "
@@ -284,6 +296,8 @@ def summary_line(table: dict | None) -> str:
                f"({steering[0]['steering_point']}, {steering[0]['t_sample_s'] * 1e9:g} ns)" if steering else "")
             + (f"; gated by look-ahead, at least {gated[0]['with_gated_steering_J'] * 1e12:.3g} pJ "
                f"({gated[0]['gated_steering_point']}, {gated[0]['t_sample_s'] * 1e9:g} ns)" if gated else "")
+            + (f"; gated with complementary tails, at least {comp[0]['with_complementary_J'] * 1e12:.3g} pJ "
+               f"({comp[0]['complementary_point']}, {comp[0]['t_sample_s'] * 1e9:g} ns)" if comp else "")
             + f". The input writes themselves need at least {table['meta']['write_stage_floor_J']['5e-10'] * 1e12:.2g} pJ "
             f"at 0.5 ns ({table['meta']['write_stage_floor']}). Leaves out: " + "; ".join(table["meta"]["leaves_out"]) + ".")
 

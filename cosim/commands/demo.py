@@ -370,42 +370,78 @@ def _gated_steering_row() -> list[str] | None:
     without them."""
     import json
 
-    from circuits.registry import get_block
     from cosim.circuit_training.standby_gating import WIDE_MIRROR
-    from cosim.paths import feedback_mc_path, standby_gating_path
+    from cosim.paths import standby_gating_path
 
-    path, mc = standby_gating_path(), feedback_mc_path("opfree_feedback", "steering_wide_gated_calibrated")
-    if path is None or mc is None:
+    path = standby_gating_path()
+    if path is None:
         return None
     table = json.loads(path.read_text())
     point = next(p for p in table["points"] if p["overrides"] == WIDE_MIRROR and p["t_sample_s"] == 0.5e-9)
-    lean, c = point["with_bias_ratio"], point["cosim"]["0.5ns"]
-    feedback = get_block("opfree_feedback")
-    cells = {"input_stage": 1, "standby_gate": 1, **point["tuned"], **point["overrides"]}
-    # with steering cells the shared line followers appear with the first input: count per input from the second
-    per_input = _feedback_transistors(feedback, 2, cells) - _feedback_transistors(feedback, 1, cells)
+    lean = point["with_bias_ratio"]
+    return _steering_row("gated steering input cells (PMOS mirror 4 um, 8 uA standby; committed, not rerun: "
+                         "docs/results/standby_gating)", point["cosim"]["0.5ns"], lean["node_energy_J"],
+                         lean["buf_bias_ratio"], {"standby_gate": 1, **point["tuned"], **point["overrides"]},
+                         "steering_wide_gated_calibrated", ("gated_wide", "gated_wide_read_noise"))
+
+
+def _complementary_steering_row() -> list[str] | None:
+    """The same for the gated steering cells with complementary tails (their design point at 0.5 ns), read from the
+    committed complementary-tails study and Monte-Carlo; None without them."""
+    import json
+
+    from cosim.circuit_training.standby_gating import BUF_BIAS_RATIO
+    from cosim.paths import complementary_tails_path
+
+    path = complementary_tails_path()
+    if path is None:
+        return None
+    table = json.loads(path.read_text())
+    point = next(p for p in table["points"] if p["t_sample_s"] == 0.5e-9)
+    return _steering_row(f"gated steering input cells, complementary tails ({point['i_standby_A'] * 1e6:g} uA "
+                         "standby; committed, not rerun: docs/results/complementary_tails)", point["cosim"]["0.5ns"],
+                         point["node_energy_J"], BUF_BIAS_RATIO,
+                         {"standby_gate": 1, "complementary_tails": 1, "i_standby": point["i_standby_A"],
+                          **point["tuned"]},
+                         "steering_complementary_gated_calibrated", ("complementary", "complementary_read_noise"))
+
+
+def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: float, cells: dict, mc_variant: str,
+                  trainings: tuple[str, str]) -> list[str] | None:
+    """A fast-path table row of a committed steering-cell point at 0.5 ns per sample: its co-simulated NRMSE, its
+    node's feedback energy, its transistors (counted from the rendered netlist), its trainings and its yield."""
+    import json
+
+    from circuits.registry import get_block
+    from cosim.paths import feedback_mc_path
     from cosim.sweep.analysis import mc_yield_line
 
-    return ["current_neuron + opfree_feedback, gated steering input cells (PMOS mirror 4 um, 8 uA standby; committed, "
-            "not rerun: docs/results/standby_gating)", "0.5 ns pulse, 0.5 ns per sample",
-            f"{c['cosim_i_write_nrmse_bias']:.3f} (inputs 300 / 400: {c['cosim_i_write_nrmse_input_300']:.3f} / "
-            f"{c['cosim_i_write_nrmse_input_400']:.3f})", "-",
-            f"the node's whole feedback, {lean['node_energy_J']['golden']['mean']:.3g} J for its 784 inputs (the "
-            f"golden stream's mean; followers' bias diode at 1/{lean['buf_bias_ratio']:g})",
+    mc = feedback_mc_path("opfree_feedback", mc_variant)
+    if mc is None:
+        return None
+    feedback = get_block("opfree_feedback")
+    cells = {"input_stage": 1, **cells}
+    # with steering cells the shared line followers appear with the first input: count per input from the second
+    per_input = _feedback_transistors(feedback, 2, cells) - _feedback_transistors(feedback, 1, cells)
+    return [f"current_neuron + opfree_feedback, {label}", "0.5 ns pulse, 0.5 ns per sample",
+            f"{cosim['cosim_i_write_nrmse_bias']:.3f} (inputs 300 / 400: {cosim['cosim_i_write_nrmse_input_300']:.3f} / "
+            f"{cosim['cosim_i_write_nrmse_input_400']:.3f})", "-",
+            f"the node's whole feedback, {node_energy_J['golden']['mean']:.3g} J for its 784 inputs (the "
+            f"golden stream's mean; followers' bias diode at 1/{bias_ratio:g})",
             f"{_feedback_transistors(feedback, 1, cells) - per_input} + {per_input} per input",
-            _steering_training_words(),
+            _steering_training_words(trainings),
             "committed, not rerun: " + mc_yield_line(json.loads(mc.read_text()))]
 
 
-def _steering_training_words() -> str:
-    """The committed trainings of the row's point (gated steering cells, the wide mirror), without and with the
-    learning point's read noise, in words; or that there are none."""
+def _steering_training_words(trainings: tuple[str, str]) -> str:
+    """The committed trainings of a row's point (steering_training/<plain>, <noisy>), without and with the learning
+    point's read noise, in words; or that there are none."""
     import json
 
     from cosim.paths import committed_path
 
     plain, noisy = (committed_path("docs", "results", "steering_training", where, "train.json")
-                    for where in ("gated_wide", "gated_wide_read_noise"))
+                    for where in trainings)
     if plain is None or noisy is None:
         return "not trained with these cells"
     s, n = json.loads(plain.read_text()), json.loads(noisy.read_text())
@@ -452,8 +488,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      f"{bare} + {_feedback_transistors(feedback, 1) - bare} per input",
                      _committed_accuracy(kind),
                      _committed_yield(config.feedback_block)])
-    if (gated := _gated_steering_row()) is not None:
-        rows.append(gated)
+    rows += [row for row in (_gated_steering_row(), _complementary_steering_row()) if row is not None]
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
     return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[

@@ -1,0 +1,204 @@
+"""Steering cells with complementary tails (opfree_feedback ``complementary_tails`` 1), gated by look-ahead.
+
+A steering cell's two pairs share their cascodes and PMOS mirror. With the tails as designed (the x-coded pair
+i_standby + FS x, the cancelling pair i_standby) the mirror's current moves by FS x whenever x changes, and the
+write, a few percent of that current, waits for the mirror: co-simulated at 1 ns, a cell lit at x = 0.78 after a
+dark sample wrote -1.7 uA for 0.2 ns where it should write +0.46 uA. With complementary tails (i_standby + FS (1 + x)
+/ 2 and i_standby + FS (1 - x) / 2) their difference writes FS x as before and their sum is the same at every x: a
+change of x is no common-mode step. The standby is then only the least tail either pair keeps at x = 1, so it can
+be small.
+
+Measured, nominal devices at 27 C, gated (look-ahead and kept standby at the block's defaults) with the line
+followers' bias diode at 1/BUF_BIAS_RATIO as the gating study's leanest points, for each standby of
+:data:`STANDBYS_A` (each tuned first: k_steer re-measured, the shared trims re-solved):
+
+1. the block's characterization (DC error, write at x = 0, 1 % settling) and power by operating points;
+2. a cell's wake-up from a long dark (as the gating study measures it);
+3. the co-simulation at 1 ns and 0.5 ns per sample (with MNIST: inputs 300 and 400, iterations 0-50, 0.5 ns pulses,
+   the node's line lumped), and each input's shared-path floor: the NRMSE a perfect cell would give on that run's
+   own bias write (x_k times it), which no input cell can beat on average;
+4. the node's feedback per sample, counted on the gating study's streams, and the node's total with the node
+   budget's other terms (its learning-noise rows).
+
+The design point (:data:`DESIGN_STANDBY_A`) is the one the node budget and the calibrated Monte-Carlo take.
+
+    python -m cosim.circuit_training.complementary_tails --out docs/results/complementary_tails [--mnist DIR]
+
+writes complementary_tails.json and complementary_tails.md. Without MNIST there is no co-simulation.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+#: The standbys measured (A per pair, the least tail either pair keeps at x = 1).
+STANDBYS_A = (0.25e-6, 1e-6, 4e-6)
+#: The design point's standby: a margin above 0 so that the cancelling pair is never switched off at x = 1 (from
+#: off, a pair comes back slowly).
+DESIGN_STANDBY_A = 1e-6
+T_SAMPLES_S = (1e-9, 0.5e-9)
+LEAVES_OUT = (
+    "the two tails are ideal x-controlled sources (a complementary x-coded current DAC: its branch mismatch, "
+    "settling and switching are not simulated; its current is counted)",
+    "everything the gating study leaves out (docs/results/standby_gating)",
+    "mismatch (nominal devices here; the calibrated Monte-Carlo of the design point is in docs/results/feedback_mc/)",
+    "the read path (ideal current source) in the co-simulation; the node total takes the node budget's read terms",
+)
+
+
+def _committed(path_fn, what: str) -> dict:
+    path = path_fn()
+    if path is None:
+        raise FileNotFoundError(f"the committed {what} study, which this one builds on")
+    return json.loads(path.read_text())
+
+
+def point_name(i_standby_A: float) -> str:
+    return f"complementary tails, {i_standby_A * 1e6:g} uA standby"
+
+
+def complementary_tails(engine, mnist=None, log=None) -> dict:
+    """Every standby of STANDBYS_A at both sample times: bench, power, wake-up, co-simulation, node energy."""
+    from circuits.feedback_contract import write_full_scale_A
+    from circuits.registry import get_block
+    from cosim.circuit_training import standby_gating as sg
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS, tuned
+    from cosim.cosimulation import harness
+    from cosim.paths import node_budget_path, standby_gating_path
+    from cosim.training.mnist import locate_if_any
+
+    log = log or (lambda msg: None)
+    block = get_block("opfree_feedback")
+    gating = _committed(standby_gating_path, "standby-gating")
+    budget = _committed(node_budget_path, "node budget")
+    counts = {name: c[f"{gating['lookahead']}"] for name, c in gating["counts"].items()}
+    c_line = (sg.NODE_CELLS - len(COSIM_INPUTS)) * gating["c_line_per_cell_F"]
+    # the node budget's other terms, from its learning-noise rows (the least read side per T)
+    others = {p["t_sample_s"]: p["without_feedback_J"] for p in budget["points"] if p["point"].startswith("learning noise")}
+    stream = None
+    if locate_if_any(mnist) is not None:
+        stream, _ = harness.load_stream(harness.CosimConfig(
+            neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
+            stop=COSIM_ITERATIONS[1]), mnist)
+    rows = []
+    for i, i_sb in enumerate(STANDBYS_A, 1):
+        log(f"[{i}/{len(STANDBYS_A)}] {point_name(i_sb)}: tuning, bench, power, wake-up, co-simulation ...")
+        found = tuned(engine, {"complementary_tails": 1, "i_standby": i_sb})
+        fit = {k: found[k] for k in ("k_steer", "v_trim_steer", "i_trim_steer", "i_trim_bias")}
+        values = {"input_stage": 1, "complementary_tails": 1, "i_standby": i_sb, **fit, "standby_gate": 1,
+                  "buf_bias_ratio": sg.BUF_BIAS_RATIO}
+        power = sg.power_split(engine, values)
+        e_toggle = sg.toggle_energy_J(sg.switch_gate_capacitance_F(engine, values), values)
+        row = {"i_standby_A": i_sb, "tuned": fit, "full_scale_A": write_full_scale_A(block.resolve(values)),
+               "bench": sg._bench(engine, values), "power": power,
+               "e_toggle_J": e_toggle, "by_t": {}}
+        for t in T_SAMPLES_S:
+            energy = {name: {stat: sg.node_energy_J(power, c, t, e_toggle, stat=stat) for stat in ("mean", "max")}
+                      for name, c in counts.items()}
+            by_t = {"wake_up_from_dark": sg.wake_up_from_dark(engine, values, t), "node_energy_J": energy,
+                    "node_total_J": others[t] + energy["golden"]["mean"]}
+            if stream is not None:
+                by_t["cosim"] = cosimulated(engine, {**values, "c_dw_line": c_line}, stream, t, floor=True)
+            row["by_t"][f"{t * 1e9:g}ns"] = by_t
+        rows.append(row)
+    design = next(r for r in rows if r["i_standby_A"] == DESIGN_STANDBY_A)
+    # the design point in the gating study's shape, one per T (cosim.circuit_training.node_budget.steering_term)
+    points = [{"name": f"{point_name(DESIGN_STANDBY_A)}, the followers' bias diode at 1/{sg.BUF_BIAS_RATIO:g}",
+               "t_sample_s": t, "i_standby_A": DESIGN_STANDBY_A, "tuned": design["tuned"],
+               "node_energy_J": design["by_t"][f"{t * 1e9:g}ns"]["node_energy_J"],
+               **({"cosim": {f"{t * 1e9:g}ns": design["by_t"][f"{t * 1e9:g}ns"]["cosim"]}} if stream is not None
+                  else {})} for t in T_SAMPLES_S]
+    reference = [{"name": p["name"], "t_sample_s": p["t_sample_s"],
+                  "node_energy_J": p["with_bias_ratio"]["node_energy_J"]["golden"]["mean"],
+                  "cosim": p["with_bias_ratio"].get("cosim", {}).get(f"{p['t_sample_s'] * 1e9:g}ns")}
+                 for p in gating["points"] if p["overrides"].get("w_st_p") is None]
+    return {"rows": rows, "points": points, "reference": reference, "lookahead": gating["lookahead"],
+            "design_standby_A": DESIGN_STANDBY_A, "node_other_terms_J": {f"{t * 1e9:g}ns": v for t, v in others.items()},
+            "target_J": gating["target_J"], "leaves_out": list(LEAVES_OUT),
+            "regenerate": "python -m cosim.circuit_training.complementary_tails --out docs/results/complementary_tails "
+                          "--mnist ../shared/data/mnist"}
+
+
+def table_markdown(table: dict) -> str:
+    from cosim.paths import feedback_mc_path
+
+    pj, ns, uw = 1e12, 1e9, 1e6
+    lines = ["# Steering cells with complementary tails (opfree_feedback complementary_tails = 1), gated", "",
+             "The two pairs' tails are i_standby + FS (1 + x) / 2 and i_standby + FS (1 - x) / 2: the same write, and "
+             "the same current through the cell's mirror at every x. Gated by look-ahead "
+             f"({table['lookahead']} samples), the line followers' bias diode at 1/8; nominal devices, 27 C; each "
+             "standby tuned first.", "",
+             "| standby per pair | DC error bias / inputs (% FS) | write at x = 0 (% FS) | 1 % settling (ns) | checks | "
+             "shared part | a biased cell | an off cell | a cell per unit x |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in table["rows"]:
+        b, w = r["bench"], r["power"]
+        lines.append(f"| {r['i_standby_A'] * uw:g} uA | {b['bias_max_error_pct_fs']:.2f} / "
+                     f"{b['inputs_max_error_pct_fs']:.2f} | {b['write_at_x0_pct_fs']:.3f} | "
+                     f"{b['settling_1pct_fs_s'] * ns:.2f} | {'pass' if b['checks_pass'] else 'FAIL'} | "
+                     f"{w['shared_W'] * 1e3:.3f} mW | {w['cell_biased_W'] * uw:.2f} uW | {w['cell_off_W'] * 1e9:.3g} nW | "
+                     f"{w['cell_per_unit_x_W'] * uw:.2g} uW |")
+    cosim = all("cosim" in b for r in table["rows"] for b in r["by_t"].values())
+    lines += ["", "Per sample time: the inputs' co-simulated i_write NRMSE (MNIST, iterations 0-50, 0.5 ns pulses, "
+              "the node's line lumped; ideal read path), the shared-path floor (a perfect cell on the same run's bias "
+              "write), the wake-up from a long dark (% FS at the first lit sample, the block's standby_keep and "
+              "look-ahead), the node's feedback (golden stream, mean / largest sample) and the node's total with the "
+              "node budget's other terms (its learning-noise row at that T):", "",
+              "| point | T | bias NRMSE | input 300 / 400 | shared-path floor 300 / 400 | wake-up (% FS) | feedback pJ | "
+              "node total pJ |", "|---|---|---|---|---|---|---|---|"]
+    keep = None
+    for r in table["rows"]:
+        for t, b in r["by_t"].items():
+            wake = next(w for w in b["wake_up_from_dark"] if w["lookahead"] == table["lookahead"] and w["standby_keep"] > 0)
+            keep = wake["standby_keep"]
+            c = b.get("cosim")
+            lines.append(f"| {point_name(r['i_standby_A'])} | {t} | "
+                         + (f"{c['cosim_i_write_nrmse_bias']:.4f} | {c['cosim_i_write_nrmse_input_300']:.3f} / "
+                            f"{c['cosim_i_write_nrmse_input_400']:.3f} | {c['cosim_shared_path_floor_input_300']:.3f} / "
+                            f"{c['cosim_shared_path_floor_input_400']:.3f}" if c else "- | - | -")
+                         + f" | {100 * wake['write_A'] / r['full_scale_A']:.1f} | "
+                         f"{b['node_energy_J']['golden']['mean'] * pj:.2f} / {b['node_energy_J']['golden']['max'] * pj:.2f}"
+                         f" | **{b['node_total_J'] * pj:.2f}** |")
+    for p in table["reference"]:
+        t = f"{p['t_sample_s'] * ns:g}ns"
+        other = table["node_other_terms_J"][t]
+        c = p["cosim"]
+        lines.append(f"| tails as designed: {p['name']} (the gating study) | {t} | "
+                     + (f"{c['cosim_i_write_nrmse_bias']:.4f} | {c['cosim_i_write_nrmse_input_300']:.3f} / "
+                        f"{c['cosim_i_write_nrmse_input_400']:.3f} | - " if c else "- | - | - ")
+                     + f"| - | {p['node_energy_J'] * pj:.2f} | {(other + p['node_energy_J']) * pj:.2f} |")
+    mc = feedback_mc_path("opfree_feedback", "steering_complementary_gated_calibrated")
+    lines += ["", f"Wake-up with standby_keep {keep:g}. Against issue 19's {table['target_J'] * pj:g} pJ per node and "
+              f"sample for everything. The design point is {table['design_standby_A'] * uw:g} uA (the node budget's "
+              "column)."]
+    if mc is not None:
+        s = json.loads(mc.read_text())
+        run = s["montecarlo"][0]
+        inputs = run["metrics"]["inputs_max_error_pct_fs"]
+        lines += ["", f"Calibrated Monte-Carlo of the design point (docs/results/feedback_mc/{mc.parent.name}/, "
+                  f"{run['samples']} draws at 1 x Pelgrom, each instance calibrated with ideal trims): yield "
+                  f"**{100 * run['yield']['overall']:.0f} %**; the inputs' largest error median "
+                  f"{inputs['p50']:.2f} % FS, largest {inputs['max']:.2f} % FS. Regenerate: `{s['regenerate']}`."]
+    if not cosim:
+        lines += ["", "No co-simulation: run with --mnist."]
+    lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]
+    return "\n".join(lines)
+
+
+def files(table: dict) -> dict:
+    """The study's files: {name: text}."""
+    from cosim.output.files import to_json
+
+    return {"complementary_tails.json": to_json(table) + "\n", "complementary_tails.md": table_markdown(table)}
+
+
+def main(argv=None) -> int:
+    from cosim.circuit_training.studies import engine_study_main
+
+    return engine_study_main(argv, __name__, __doc__, "complementary_tails.json and complementary_tails.md",
+                             complementary_tails, files)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
