@@ -143,5 +143,6 @@ def test_the_reports_row_of_the_complementary_cells_is_the_committed_study():
     assert "complementary tails (1 uA standby" in row[0]
     assert f"{point['node_energy_J']['golden']['mean']:.3g} J" in row[4] and "1/8" in row[4]
     assert row[5].endswith("+ 12 per input") and "yield 100 % of 100 samples" in row[7]
+    assert "gated steering input cells with complementary tails (i_standby 1u)" in row[7]
     assert row[6].startswith("extracted, 200 epochs: 88.07 % test; through the read noise sigma_z 31.5 (V_source "
                              "0.06292 V, 0.5 ns): 86.96 %, read once through it 86.16 %; ideal 88.89 %")

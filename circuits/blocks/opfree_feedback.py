@@ -492,6 +492,7 @@ def trim_wording(fixed) -> str:
 
     sized = ", ".join(f"{name} {spice_number(fixed[name])}" for name in STEERING_SIZES_WORDED if name in fixed)
     cells = ((("gated " if fixed.get("standby_gate") else "") + "steering input cells"
+              + (" with complementary tails" if fixed.get("complementary_tails") else "")
               + (f" ({sized})" if sized else "") + ", ") if fixed.get("input_stage") else "")
     if not fixed.get("tb_calibrate"):
         return cells + trims_as_given(fixed, PARAMS)
