@@ -67,7 +67,11 @@ FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_
                         "steering_gated_calibrated": "_steering_gated_calibrated",
                         "steering_wide_calibrated": "_steering_wide_calibrated",
                         "steering_wide_gated_calibrated": "_steering_wide_gated_calibrated",
-                        "steering_complementary_gated_calibrated": "_steering_complementary_gated_calibrated"}
+                        "steering_complementary_gated_calibrated": "_steering_complementary_gated_calibrated",
+                        "steering_complementary_gated_calibrated_12bit":
+                            "_steering_complementary_gated_calibrated_12bit",
+                        "steering_complementary_lean_gated_calibrated":
+                            "_steering_complementary_lean_gated_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:

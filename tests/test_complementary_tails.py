@@ -87,12 +87,12 @@ def test_the_committed_study_regenerates_its_files_and_node_energy():
     path, table = _committed()
     assert ct.files(table)["complementary_tails.md"] == (path.parent / "complementary_tails.md").read_text()
     counts = json.loads(standby_gating_path().read_text())["counts"]
-    for row in table["rows"]:
+    for row in (*table["rows"], *table["levers"]):
         for t, by_t in row["by_t"].items():
             t_s = float(t.removesuffix("ns")) * 1e-9
             for name, e in by_t["node_energy_J"].items():
-                assert e["mean"] == pytest.approx(sg.node_energy_J(row["power"], counts[name]["2"], t_s,
-                                                                   row["e_toggle_J"]), rel=1e-12)
+                assert e["mean"] == pytest.approx(sg.node_energy_J(row["power"], counts[name][f"{row['lookahead']}"],
+                                                                   t_s, row["e_toggle_J"]), rel=1e-12)
             assert by_t["node_total_J"] == pytest.approx(table["node_other_terms_J"][t] + by_t["node_energy_J"][
                 "golden"]["mean"], rel=1e-12)
             c = by_t["cosim"]

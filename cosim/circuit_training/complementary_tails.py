@@ -38,6 +38,22 @@ STANDBYS_A = (0.25e-6, 1e-6, 4e-6)
 #: off, a pair comes back slowly).
 DESIGN_STANDBY_A = 1e-6
 T_SAMPLES_S = (1e-9, 0.5e-9)
+#: Levers on the design point, each at the sample times given: (name, overrides, sample times). The line followers
+#: at half their current (their line then settles in more than the block's 2.5 ns check, which is for 5 ns samples;
+#: at 0.5 ns per sample no follower current settles it within the sample), with the least standby too; and one
+#: sample of look-ahead at 1 ns (at 0.5 ns one sample is not enough: the study's wake-up table).
+LEVERS = (
+    ("followers at 0.5 mA", {"i_dw_buf": 0.5e-3}, (0.5e-9,)),
+    ("followers at 0.5 mA, 0.25 uA standby", {"i_dw_buf": 0.5e-3, "i_standby": 0.25e-6}, (0.5e-9,)),
+    ("look-ahead 1", {"standby_lookahead": 1}, (1e-9,)),
+)
+#: The committed calibrated Monte-Carlo runs of this study's points: (cosim.paths.FEEDBACK_MC_VARIANTS key, point,
+#: trims).
+MC_RUNS = (
+    ("steering_complementary_gated_calibrated", "design point (1 uA standby)", "ideal"),
+    ("steering_complementary_gated_calibrated_12bit", "design point (1 uA standby)", "12-bit trim DACs"),
+    ("steering_complementary_lean_gated_calibrated", "followers at 0.5 mA, 0.25 uA standby", "ideal"),
+)
 LEAVES_OUT = (
     "the two tails are ideal x-controlled sources (a complementary x-coded current DAC: its branch mismatch, "
     "settling and switching are not simulated; its current is counted)",
@@ -47,62 +63,83 @@ LEAVES_OUT = (
 )
 
 
-def _committed(path_fn, what: str) -> dict:
-    path = path_fn()
-    if path is None:
-        raise FileNotFoundError(f"the committed {what} study, which this one builds on")
-    return json.loads(path.read_text())
-
-
 def point_name(i_standby_A: float) -> str:
     return f"complementary tails, {i_standby_A * 1e6:g} uA standby"
 
 
-def complementary_tails(engine, mnist=None, log=None) -> dict:
-    """Every standby of STANDBYS_A at both sample times: bench, power, wake-up, co-simulation, node energy."""
+def _row_name(row: dict) -> str:
+    """A standby row by its standby, a lever by what it changes on the design point."""
+    return f"design point, {row['name']}" if "name" in row else point_name(row["i_standby_A"])
+
+
+def measure(engine, overrides: dict, t_samples_s, ctx: dict) -> dict:
+    """One complementary-tails point (``overrides`` on the gated cells with the followers' bias diode at
+    1/BUF_BIAS_RATIO), tuned first: bench, power, the toggle's energy, and per sample time the wake-up from a long
+    dark, the node's feedback on the gating study's streams at the point's look-ahead, the node's total with the
+    node budget's other terms, and (with a stream) the co-simulation with each input's shared-path floor."""
+    from circuits.blocks.opfree_feedback import GATING_PARAMS
     from circuits.feedback_contract import write_full_scale_A
     from circuits.registry import get_block
     from cosim.circuit_training import standby_gating as sg
-    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS, tuned
+    from cosim.circuit_training.energy_levers import cosimulated
+    from cosim.circuit_training.steering_feedback import tuned
+
+    block = get_block("opfree_feedback")
+    # tuned as the calibration is, ungated (the gating's own parameters are refused there)
+    found = tuned(engine, {"complementary_tails": 1, **{k: v for k, v in overrides.items() if k not in GATING_PARAMS}})
+    fit = {k: found[k] for k in ("k_steer", "v_trim_steer", "i_trim_steer", "i_trim_bias")}
+    values = {"input_stage": 1, "complementary_tails": 1, **overrides, **fit, "standby_gate": 1,
+              "buf_bias_ratio": sg.BUF_BIAS_RATIO}
+    resolved = block.resolve(values)
+    lookahead = int(resolved["standby_lookahead"])
+    power = sg.power_split(engine, values)
+    e_toggle = sg.toggle_energy_J(sg.switch_gate_capacitance_F(engine, values), values)
+    row = {"overrides": overrides, "i_standby_A": resolved["i_standby"], "lookahead": lookahead, "tuned": fit,
+           "full_scale_A": write_full_scale_A(resolved), "bench": sg._bench(engine, values),
+           "bench_node_line": sg._bench(engine, {**values, "c_dw_line": ctx["c_line_F"]}), "power": power,
+           "e_toggle_J": e_toggle, "by_t": {}}
+    for t in t_samples_s:
+        energy = {name: {stat: sg.node_energy_J(power, c[f"{lookahead}"], t, e_toggle, stat=stat)
+                         for stat in ("mean", "max")} for name, c in ctx["counts"].items()}
+        by_t = {"wake_up_from_dark": sg.wake_up_from_dark(engine, values, t), "node_energy_J": energy,
+                "node_total_J": ctx["others"][t] + energy["golden"]["mean"]}
+        if ctx["stream"] is not None:
+            by_t["cosim"] = cosimulated(engine, {**values, "c_dw_line": ctx["c_line_F"]}, ctx["stream"], t, floor=True)
+        row["by_t"][f"{t * 1e9:g}ns"] = by_t
+    return row
+
+
+def complementary_tails(engine, mnist=None, log=None) -> dict:
+    """Every standby of STANDBYS_A at both sample times, then each of LEVERS on the design point: bench, power,
+    wake-up, co-simulation, node energy."""
+    from cosim.circuit_training import standby_gating as sg
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
+    from cosim.circuit_training.node_budget import committed_study
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
     from cosim.cosimulation import harness
     from cosim.paths import node_budget_path, standby_gating_path
     from cosim.training.mnist import locate_if_any
 
     log = log or (lambda msg: None)
-    block = get_block("opfree_feedback")
-    gating = _committed(standby_gating_path, "standby-gating")
-    budget = _committed(node_budget_path, "node budget")
-    counts = {name: c[f"{gating['lookahead']}"] for name, c in gating["counts"].items()}
-    c_line = (sg.NODE_CELLS - len(COSIM_INPUTS)) * gating["c_line_per_cell_F"]
-    # the node budget's other terms, from its learning-noise rows (the least read side per T)
-    others = {p["t_sample_s"]: p["without_feedback_J"] for p in budget["points"] if p["point"].startswith("learning noise")}
+    gating = committed_study(standby_gating_path, "standby-gating study")
+    budget = committed_study(node_budget_path, "node budget")
     stream = None
     if locate_if_any(mnist) is not None:
         stream, _ = harness.load_stream(harness.CosimConfig(
             neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
             stop=COSIM_ITERATIONS[1]), mnist)
+    # the node budget's other terms, from its learning-noise rows (the least read side per T)
+    ctx = {"counts": gating["counts"], "c_line_F": (sg.NODE_CELLS - len(COSIM_INPUTS)) * gating["c_line_per_cell_F"],
+           "others": {p["t_sample_s"]: p["without_feedback_J"] for p in budget["points"]
+                      if p["point"].startswith("learning noise")}, "stream": stream}
     rows = []
     for i, i_sb in enumerate(STANDBYS_A, 1):
         log(f"[{i}/{len(STANDBYS_A)}] {point_name(i_sb)}: tuning, bench, power, wake-up, co-simulation ...")
-        found = tuned(engine, {"complementary_tails": 1, "i_standby": i_sb})
-        fit = {k: found[k] for k in ("k_steer", "v_trim_steer", "i_trim_steer", "i_trim_bias")}
-        values = {"input_stage": 1, "complementary_tails": 1, "i_standby": i_sb, **fit, "standby_gate": 1,
-                  "buf_bias_ratio": sg.BUF_BIAS_RATIO}
-        power = sg.power_split(engine, values)
-        e_toggle = sg.toggle_energy_J(sg.switch_gate_capacitance_F(engine, values), values)
-        row = {"i_standby_A": i_sb, "tuned": fit, "full_scale_A": write_full_scale_A(block.resolve(values)),
-               "bench": sg._bench(engine, values), "power": power,
-               "e_toggle_J": e_toggle, "by_t": {}}
-        for t in T_SAMPLES_S:
-            energy = {name: {stat: sg.node_energy_J(power, c, t, e_toggle, stat=stat) for stat in ("mean", "max")}
-                      for name, c in counts.items()}
-            by_t = {"wake_up_from_dark": sg.wake_up_from_dark(engine, values, t), "node_energy_J": energy,
-                    "node_total_J": others[t] + energy["golden"]["mean"]}
-            if stream is not None:
-                by_t["cosim"] = cosimulated(engine, {**values, "c_dw_line": c_line}, stream, t, floor=True)
-            row["by_t"][f"{t * 1e9:g}ns"] = by_t
-        rows.append(row)
+        rows.append(measure(engine, {"i_standby": i_sb}, T_SAMPLES_S, ctx))
+    levers = []
+    for i, (name, overrides, ts) in enumerate(LEVERS, 1):
+        log(f"[lever {i}/{len(LEVERS)}] {name} ...")
+        levers.append({"name": name, **measure(engine, {"i_standby": DESIGN_STANDBY_A, **overrides}, ts, ctx)})
     design = next(r for r in rows if r["i_standby_A"] == DESIGN_STANDBY_A)
     # the design point in the gating study's shape, one per T (cosim.circuit_training.node_budget.steering_term)
     points = [{"name": f"{point_name(DESIGN_STANDBY_A)}, the followers' bias diode at 1/{sg.BUF_BIAS_RATIO:g}",
@@ -114,8 +151,9 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
                   "node_energy_J": p["with_bias_ratio"]["node_energy_J"]["golden"]["mean"],
                   "cosim": p["with_bias_ratio"].get("cosim", {}).get(f"{p['t_sample_s'] * 1e9:g}ns")}
                  for p in gating["points"] if p["overrides"].get("w_st_p") is None]
-    return {"rows": rows, "points": points, "reference": reference, "lookahead": gating["lookahead"],
-            "design_standby_A": DESIGN_STANDBY_A, "node_other_terms_J": {f"{t * 1e9:g}ns": v for t, v in others.items()},
+    return {"rows": rows, "levers": levers, "points": points, "reference": reference, "lookahead": gating["lookahead"],
+            "design_standby_A": DESIGN_STANDBY_A,
+            "node_other_terms_J": {f"{t * 1e9:g}ns": v for t, v in ctx["others"].items()},
             "target_J": gating["target_J"], "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.complementary_tails --out docs/results/complementary_tails "
                           "--mnist ../shared/data/mnist"}
@@ -130,30 +168,34 @@ def table_markdown(table: dict) -> str:
              "the same current through the cell's mirror at every x. Gated by look-ahead "
              f"({table['lookahead']} samples), the line followers' bias diode at 1/8; nominal devices, 27 C; each "
              "standby tuned first.", "",
-             "| standby per pair | DC error bias / inputs (% FS) | write at x = 0 (% FS) | 1 % settling (ns) | checks | "
-             "shared part | a biased cell | an off cell | a cell per unit x |", "|---|---|---|---|---|---|---|---|---|"]
-    for r in table["rows"]:
-        b, w = r["bench"], r["power"]
-        lines.append(f"| {r['i_standby_A'] * uw:g} uA | {b['bias_max_error_pct_fs']:.2f} / "
+             "| point | DC error bias / inputs (% FS) | write at x = 0 (% FS) | 1 % settling (ns), the node's line | "
+             "checks | shared part | a biased cell | an off cell | a cell per unit x |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in (*table["rows"], *table["levers"]):
+        b, n, w = r["bench"], r["bench_node_line"], r["power"]
+        lines.append(f"| {_row_name(r)} | {b['bias_max_error_pct_fs']:.2f} / "
                      f"{b['inputs_max_error_pct_fs']:.2f} | {b['write_at_x0_pct_fs']:.3f} | "
-                     f"{b['settling_1pct_fs_s'] * ns:.2f} | {'pass' if b['checks_pass'] else 'FAIL'} | "
+                     f"{b['settling_1pct_fs_s'] * ns:.2f}, {n['settling_1pct_fs_s'] * ns:.2f} | "
+                     f"{'pass' if b['checks_pass'] else 'FAIL'}, {'pass' if n['checks_pass'] else 'FAIL'} | "
                      f"{w['shared_W'] * 1e3:.3f} mW | {w['cell_biased_W'] * uw:.2f} uW | {w['cell_off_W'] * 1e9:.3g} nW | "
                      f"{w['cell_per_unit_x_W'] * uw:.2g} uW |")
-    cosim = all("cosim" in b for r in table["rows"] for b in r["by_t"].values())
-    lines += ["", "Per sample time: the inputs' co-simulated i_write NRMSE (MNIST, iterations 0-50, 0.5 ns pulses, "
+    cosim = all("cosim" in b for r in (*table["rows"], *table["levers"]) for b in r["by_t"].values())
+    lines += ["", "The bench's settling and checks are with its three cells alone, then with the node's line lumped on "
+              "the dw line (the 2.5 ns check is for 5 ns samples).", "",
+              "Per sample time: the inputs' co-simulated i_write NRMSE (MNIST, iterations 0-50, 0.5 ns pulses, "
               "the node's line lumped; ideal read path), the shared-path floor (a perfect cell on the same run's bias "
-              "write), the wake-up from a long dark (% FS at the first lit sample, the block's standby_keep and "
-              "look-ahead), the node's feedback (golden stream, mean / largest sample) and the node's total with the "
-              "node budget's other terms (its learning-noise row at that T):", "",
+              "write), the wake-up from a long dark (% FS at the first lit sample, with the block's standby_keep, at "
+              "the point's look-ahead), the node's feedback (golden stream, mean / largest sample) and the node's "
+              "total with the node budget's other terms (its learning-noise row at that T):", "",
               "| point | T | bias NRMSE | input 300 / 400 | shared-path floor 300 / 400 | wake-up (% FS) | feedback pJ | "
               "node total pJ |", "|---|---|---|---|---|---|---|---|"]
     keep = None
-    for r in table["rows"]:
+    for r in (*table["rows"], *table["levers"]):
         for t, b in r["by_t"].items():
-            wake = next(w for w in b["wake_up_from_dark"] if w["lookahead"] == table["lookahead"] and w["standby_keep"] > 0)
+            wake = next(w for w in b["wake_up_from_dark"] if w["lookahead"] == r["lookahead"] and w["standby_keep"] > 0)
             keep = wake["standby_keep"]
             c = b.get("cosim")
-            lines.append(f"| {point_name(r['i_standby_A'])} | {t} | "
+            lines.append(f"| {_row_name(r)} | {t} | "
                          + (f"{c['cosim_i_write_nrmse_bias']:.4f} | {c['cosim_i_write_nrmse_input_300']:.3f} / "
                             f"{c['cosim_i_write_nrmse_input_400']:.3f} | {c['cosim_shared_path_floor_input_300']:.3f} / "
                             f"{c['cosim_shared_path_floor_input_400']:.3f}" if c else "- | - | -")
@@ -168,18 +210,23 @@ def table_markdown(table: dict) -> str:
                      + (f"{c['cosim_i_write_nrmse_bias']:.4f} | {c['cosim_i_write_nrmse_input_300']:.3f} / "
                         f"{c['cosim_i_write_nrmse_input_400']:.3f} | - " if c else "- | - | - ")
                      + f"| - | {p['node_energy_J'] * pj:.2f} | {(other + p['node_energy_J']) * pj:.2f} |")
-    mc = feedback_mc_path("opfree_feedback", "steering_complementary_gated_calibrated")
     lines += ["", f"Wake-up with standby_keep {keep:g}. Against issue 19's {table['target_J'] * pj:g} pJ per node and "
               f"sample for everything. The design point is {table['design_standby_A'] * uw:g} uA (the node budget's "
-              "column)."]
-    if mc is not None:
-        s = json.loads(mc.read_text())
-        run = s["montecarlo"][0]
-        inputs = run["metrics"]["inputs_max_error_pct_fs"]
-        lines += ["", f"Calibrated Monte-Carlo of the design point (docs/results/feedback_mc/{mc.parent.name}/, "
-                  f"{run['samples']} draws at 1 x Pelgrom, each instance calibrated with ideal trims): yield "
-                  f"**{100 * run['yield']['overall']:.0f} %**; the inputs' largest error median "
-                  f"{inputs['p50']:.2f} % FS, largest {inputs['max']:.2f} % FS. Regenerate: `{s['regenerate']}`."]
+              "column).", "", "Calibrated Monte-Carlo (100 draws at 1 x Pelgrom, n_inputs 3, each instance calibrated "
+              "first; docs/results/feedback_mc/):", "",
+              "| point | trims | yield | inputs' largest error, median / max (% FS) | bias, median / max (% FS) | "
+              "1 % settling, max (ns) |", "|---|---|---|---|---|---|"]
+    for variant, point, trims in MC_RUNS:
+        mc = feedback_mc_path("opfree_feedback", variant)
+        if mc is None:
+            continue
+        run = json.loads(mc.read_text())["montecarlo"][0]
+        m = run["metrics"]
+        lines.append(f"| {point} | {trims} | **{100 * run['yield']['overall']:.0f} %** | "
+                     f"{m['inputs_max_error_pct_fs']['p50']:.2f} / {m['inputs_max_error_pct_fs']['max']:.2f} | "
+                     f"{m['bias_max_error_pct_fs']['p50']:.2f} / {m['bias_max_error_pct_fs']['max']:.2f} | "
+                     f"{m['settling_1pct_fs_s']['max'] * ns:.2f} |")
+    lines += ["", "Each run's command is its mc_summary.json's `regenerate`."]
     if not cosim:
         lines += ["", "No co-simulation: run with --mnist."]
     lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]

@@ -49,7 +49,8 @@ LEAVES_OUT = (
 )
 
 
-def _committed(path_fn, what: str) -> dict:
+def committed_study(path_fn, what: str) -> dict:
+    """A committed study's JSON (``path_fn()``, a cosim.paths function), refused naming ``what`` where it is missing."""
     path = path_fn()
     if path is None:
         raise InputError(f"needs the committed {what}", what.replace(" ", "_"))
@@ -138,17 +139,17 @@ def node_budget() -> dict:
                              gated_read_noise_table_path, read_floor_path, row_switches_path, standby_gating_path,
                              steering_feedback_path)
 
-    floor_fe = _committed(front_end_floor_path, "front-end floor")
-    levers = _committed(energy_levers_path, "energy levers")
-    switches = _committed(row_switches_path, "row switches")
+    floor_fe = committed_study(front_end_floor_path, "front-end floor")
+    levers = committed_study(energy_levers_path, "energy levers")
+    switches = committed_study(row_switches_path, "row switches")
     path = steering_feedback_path()
     steering = json.loads(path.read_text()) if path else None
     path = standby_gating_path()
     gating = json.loads(path.read_text()) if path else None
     path = complementary_tails_path()
     complementary = json.loads(path.read_text()) if path else None
-    floor = _committed(read_floor_path, "read floor")
-    gated = _committed(lambda: gated_read_noise_table_path("current_opfree"), "gated read-noise table")
+    floor = committed_study(read_floor_path, "read floor")
+    gated = committed_study(lambda: gated_read_noise_table_path("current_opfree"), "gated read-noise table")
     switch_rows = switches["data"].get("train", switches["data"]["golden"])["rows"]
     switch = min(switch_rows, key=lambda r: r["energy_per_node_sample_J"])
     # the neuron's supplies are static: its co-simulated energy per second of sample, from the checks
