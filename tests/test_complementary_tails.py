@@ -114,6 +114,24 @@ def test_the_node_budget_puts_in_the_complementary_design_point():
         assert p["with_complementary_J"] == pytest.approx(
             p["without_feedback_J"] + point["node_energy_J"]["golden"]["mean"], rel=1e-12)
         assert "complementary tails" in p["complementary_point"]
+        least = [q for q in table["least_points"] if q["t_sample_s"] == p["t_sample_s"]]
+        if least:  # the levers are at 0.5 ns only
+            assert p["with_complementary_least_J"] == pytest.approx(
+                p["without_feedback_J"] + least[0]["node_energy_J"]["golden"]["mean"], rel=1e-12)
+        else:
+            assert p["with_complementary_least_J"] is None
+
+
+def test_the_levers_are_cumulative_from_the_design_point():
+    from cosim.circuit_training import complementary_tails as ct
+
+    _, table = _committed()
+    step = {"i_standby": ct.DESIGN_STANDBY_A}
+    for (name, overrides), lever in zip(ct.LEVERS, table["levers"]):
+        step = {**step, **overrides}
+        assert lever["name"] == name and lever["overrides"] == step and list(lever["by_t"]) == ["0.5ns"]
+    assert table["levers"][-1]["overrides"] == {"i_standby": ct.DESIGN_STANDBY_A, **ct.LOOKAHEAD_LEVER[1]}
+    assert table["levers"][-1]["lookahead"] == 1 and list(table["levers"][-1]["by_t"]) == ["1ns"]
 
 
 def test_the_committed_study_is_the_circuits(shared_engine):

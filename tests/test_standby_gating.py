@@ -300,9 +300,10 @@ WIDE = {**GATED, "w_st_p": "4u", "i_standby": "8u", "k_steer": "0.09951519690709
 #: The complementary tails' design point (docs/results/complementary_tails, its calibrated Monte-Carlo yields 100 %).
 COMPLEMENTARY = {**GATED, "complementary_tails": "1", "i_standby": "1u", "k_steer": "0.10827077411894105",
                  "v_trim_steer": "9.214201573748536e-06", "i_trim_steer": "-4.20494805800791e-08"}
-#: A lever on it: the line followers at 0.5 mA and 0.25 uA standby (5.60 pJ per node and sample with the read side).
-LEAN = {**GATED, "complementary_tails": "1", "i_standby": "250n", "i_dw_buf": "500u", "k_steer": "0.10070982431433932",
-        "v_trim_steer": "3.308604422904405e-05", "i_trim_steer": "-4.5322075972933755e-08"}
+#: Its least-energy lever (docs/results/complementary_tails: 4.93 pJ per node and sample with the read side at 0.5 ns).
+LEAN = {**GATED, "complementary_tails": "1", "i_standby": "250n", "i_dw_buf": "250u", "w_st_sw": "250n",
+        "v_st_cas": "0.35", "k_steer": "0.11467533477253328", "v_trim_steer": "1.6735752749684694e-06",
+        "i_trim_steer": "-5.29684090032972e-08"}
 STEERING_TRAININGS = {("train.json",): {"input_stage": "1"}, ("gated", "train.json"): GATED,
                       ("gated_read_noise", "train.json"): GATED, ("gated_wide", "train.json"): WIDE,
                       ("gated_wide_read_noise", "train.json"): WIDE, ("complementary", "train.json"): COMPLEMENTARY,
@@ -330,10 +331,10 @@ def test_the_committed_steering_training_learns_within_three_points(where, overr
         assert hw["read_noise"]["sigma_z_at_zero_weights"] == pytest.approx(31.5, abs=0.1)
         # read once through the noise: 1.39 points below the ideal with the default mirror, 3.05 with the wide one
         # (docs/results/steering_training/README.md: it misses the 3 points by 0.05 there), 2.73 with the
-        # complementary tails, 2.68 with them on the lean lever (both within the 3)
+        # complementary tails, 1.90 with them at their least-energy lever (both within the 3)
         assert noisy == pytest.approx({"gated_read_noise": 0.0139, "gated_wide_read_noise": 0.0305,
                                        "complementary_read_noise": 0.0273,
-                                       "complementary_lean_read_noise": 0.0268}[where[0]], abs=1e-4)
+                                       "complementary_lean_read_noise": 0.0190}[where[0]], abs=1e-4)
 
 
 def test_a_gated_extraction_has_no_offset_at_x0(shared_engine):

@@ -20,7 +20,9 @@ followers' bias diode at 1/BUF_BIAS_RATIO as the gating study's leanest points, 
 4. the node's feedback per sample, counted on the gating study's streams, and the node's total with the node
    budget's other terms (its learning-noise rows).
 
-The design point (:data:`DESIGN_STANDBY_A`) is the one the node budget and the calibrated Monte-Carlo take.
+The design point (:data:`DESIGN_STANDBY_A`) is the one the node budget takes. Then :data:`LEVERS`, each step on top
+of the last from the design point at 0.5 ns per sample, and one sample of look-ahead alone at 1 ns, measured alike.
+The calibrated Monte-Carlo runs are of the design point and of the last lever (docs/results/feedback_mc/).
 
     python -m cosim.circuit_training.complementary_tails --out docs/results/complementary_tails [--mnist DIR]
 
@@ -38,21 +40,31 @@ STANDBYS_A = (0.25e-6, 1e-6, 4e-6)
 #: off, a pair comes back slowly).
 DESIGN_STANDBY_A = 1e-6
 T_SAMPLES_S = (1e-9, 0.5e-9)
-#: Levers on the design point, each at the sample times given: (name, overrides, sample times). The line followers
+#: Levers on the design point at 0.5 ns per sample, each step on top of the last: (name, overrides). The line followers
 #: at half their current (their line then settles in more than the block's 2.5 ns check, which is for 5 ns samples;
-#: at 0.5 ns per sample no follower current settles it within the sample), with the least standby too; and one
-#: sample of look-ahead at 1 ns (at 0.5 ns one sample is not enough: the study's wake-up table).
+#: at 0.5 ns per sample no follower current settles it within the sample); the least standby; output switches a
+#: quarter as wide (a cell's output is a current source: the switch's resistance hardly matters, its gate charge does);
+#: the cells' cascode gate 0.35 V (at 0.25 V the pairs sit at V_DS 0.055 V, barely saturated in weak inversion, which
+#: costs gain k_steer and so tail current); the followers at a quarter of their current.
 LEVERS = (
-    ("followers at 0.5 mA", {"i_dw_buf": 0.5e-3}, (0.5e-9,)),
-    ("followers at 0.5 mA, 0.25 uA standby", {"i_dw_buf": 0.5e-3, "i_standby": 0.25e-6}, (0.5e-9,)),
-    ("look-ahead 1", {"standby_lookahead": 1}, (1e-9,)),
+    ("followers at 0.5 mA", {"i_dw_buf": 0.5e-3}),
+    ("+ 0.25 uA standby", {"i_standby": 0.25e-6}),
+    ("+ output switches 0.25 um", {"w_st_sw": 0.25e-6}),
+    ("+ cascode gate 0.35 V", {"v_st_cas": 0.35}),
+    ("+ followers at 0.25 mA", {"i_dw_buf": 0.25e-3}),
 )
+LEVERS_T_S = 0.5e-9
+#: One lever alone at 1 ns per sample: one sample of look-ahead (at 0.5 ns one is not enough: the wake-up table).
+LOOKAHEAD_LEVER = ("look-ahead 1 (1 ns)", {"standby_lookahead": 1})
+#: The last step of LEVERS: the study's least energy, whose Monte-Carlo and trainings are committed.
+LEAST = LEVERS[-1][0]
+
 #: The committed calibrated Monte-Carlo runs of this study's points: (cosim.paths.FEEDBACK_MC_VARIANTS key, point,
 #: trims).
 MC_RUNS = (
     ("steering_complementary_gated_calibrated", "design point (1 uA standby)", "ideal"),
     ("steering_complementary_gated_calibrated_12bit", "design point (1 uA standby)", "12-bit trim DACs"),
-    ("steering_complementary_lean_gated_calibrated", "followers at 0.5 mA, 0.25 uA standby", "ideal"),
+    ("steering_complementary_lean_gated_calibrated", f"the last lever ({LEAST}: the least energy)", "ideal"),
 )
 LEAVES_OUT = (
     "the two tails are ideal x-controlled sources (a complementary x-coded current DAC: its branch mismatch, "
@@ -69,7 +81,7 @@ def point_name(i_standby_A: float) -> str:
 
 def _row_name(row: dict) -> str:
     """A standby row by its standby, a lever by what it changes on the design point."""
-    return f"design point, {row['name']}" if "name" in row else point_name(row["i_standby_A"])
+    return f"lever: {row['name']}" if "name" in row else point_name(row["i_standby_A"])
 
 
 def measure(engine, overrides: dict, t_samples_s, ctx: dict) -> dict:
@@ -136,10 +148,14 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
     for i, i_sb in enumerate(STANDBYS_A, 1):
         log(f"[{i}/{len(STANDBYS_A)}] {point_name(i_sb)}: tuning, bench, power, wake-up, co-simulation ...")
         rows.append(measure(engine, {"i_standby": i_sb}, T_SAMPLES_S, ctx))
-    levers = []
-    for i, (name, overrides, ts) in enumerate(LEVERS, 1):
-        log(f"[lever {i}/{len(LEVERS)}] {name} ...")
-        levers.append({"name": name, **measure(engine, {"i_standby": DESIGN_STANDBY_A, **overrides}, ts, ctx)})
+    levers, step = [], {"i_standby": DESIGN_STANDBY_A}
+    for i, (name, overrides) in enumerate(LEVERS, 1):
+        log(f"[lever {i}/{len(LEVERS) + 1}] {name} ...")
+        step = {**step, **overrides}
+        levers.append({"name": name, **measure(engine, step, (LEVERS_T_S,), ctx)})
+    log(f"[lever {len(LEVERS) + 1}/{len(LEVERS) + 1}] {LOOKAHEAD_LEVER[0]} ...")
+    levers.append({"name": LOOKAHEAD_LEVER[0],
+                   **measure(engine, {"i_standby": DESIGN_STANDBY_A, **LOOKAHEAD_LEVER[1]}, (1e-9,), ctx)})
     design = next(r for r in rows if r["i_standby_A"] == DESIGN_STANDBY_A)
     # the design point in the gating study's shape, one per T (cosim.circuit_training.node_budget.steering_term)
     points = [{"name": f"{point_name(DESIGN_STANDBY_A)}, the followers' bias diode at 1/{sg.BUF_BIAS_RATIO:g}",
@@ -147,11 +163,20 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
                "node_energy_J": design["by_t"][f"{t * 1e9:g}ns"]["node_energy_J"],
                **({"cosim": {f"{t * 1e9:g}ns": design["by_t"][f"{t * 1e9:g}ns"]["cosim"]}} if stream is not None
                   else {})} for t in T_SAMPLES_S]
+    least = next(r for r in levers if r["name"] == LEAST)
+    # the least-energy lever in the same shape, at its one sample time
+    least_points = [{"name": f"{point_name(DESIGN_STANDBY_A)} with the levers to '{LEAST}' "
+                             f"({', '.join(f'{k} {v:g}' for k, v in least['overrides'].items())})",
+                     "t_sample_s": LEVERS_T_S, "i_standby_A": least["i_standby_A"], "tuned": least["tuned"],
+                     "node_energy_J": least["by_t"][f"{LEVERS_T_S * 1e9:g}ns"]["node_energy_J"],
+                     **({"cosim": {f"{LEVERS_T_S * 1e9:g}ns": least["by_t"][f"{LEVERS_T_S * 1e9:g}ns"]["cosim"]}}
+                        if stream is not None else {})}]
     reference = [{"name": p["name"], "t_sample_s": p["t_sample_s"],
                   "node_energy_J": p["with_bias_ratio"]["node_energy_J"]["golden"]["mean"],
                   "cosim": p["with_bias_ratio"].get("cosim", {}).get(f"{p['t_sample_s'] * 1e9:g}ns")}
                  for p in gating["points"] if p["overrides"].get("w_st_p") is None]
-    return {"rows": rows, "levers": levers, "points": points, "reference": reference, "lookahead": gating["lookahead"],
+    return {"rows": rows, "levers": levers, "points": points, "least_points": least_points, "reference": reference,
+            "lookahead": gating["lookahead"],
             "design_standby_A": DESIGN_STANDBY_A,
             "node_other_terms_J": {f"{t * 1e9:g}ns": v for t, v in ctx["others"].items()},
             "target_J": gating["target_J"], "leaves_out": list(LEAVES_OUT),
@@ -181,7 +206,9 @@ def table_markdown(table: dict) -> str:
                      f"{w['cell_per_unit_x_W'] * uw:.2g} uW |")
     cosim = all("cosim" in b for r in (*table["rows"], *table["levers"]) for b in r["by_t"].values())
     lines += ["", "The bench's settling and checks are with its three cells alone, then with the node's line lumped on "
-              "the dw line (the 2.5 ns check is for 5 ns samples).", "",
+              "the dw line (the 2.5 ns check is for 5 ns samples). The levers: each step on top of the last, from the "
+              f"design point ({table['design_standby_A'] * uw:g} uA), at 0.5 ns per sample; the look-ahead lever alone "
+              "on the design point at 1 ns.", "",
               "Per sample time: the inputs' co-simulated i_write NRMSE (MNIST, iterations 0-50, 0.5 ns pulses, "
               "the node's line lumped; ideal read path), the shared-path floor (a perfect cell on the same run's bias "
               "write), the wake-up from a long dark (% FS at the first lit sample, with the block's standby_keep, at "

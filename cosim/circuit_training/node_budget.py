@@ -212,6 +212,10 @@ def node_budget() -> dict:
         comp = steering_term(complementary, t, f"gated steering cells, look-ahead {(gating or {}).get('lookahead')}")
         p["with_complementary_J"] = None if comp is None else p["without_feedback_J"] + comp["energy_J"]
         p["complementary_point"] = None if comp is None else comp["point"]
+        least = steering_term({"points": (complementary or {}).get("least_points", ())}, t,
+                              f"gated steering cells, look-ahead {(gating or {}).get('lookahead')}")
+        p["with_complementary_least_J"] = None if least is None else p["without_feedback_J"] + least["energy_J"]
+        p["complementary_least_point"] = None if least is None else least["point"]
     from cosim.circuit_training.row_switches import block_supplies_V
 
     vss, vdd = block_supplies_V()
@@ -232,8 +236,9 @@ def table_markdown(table: dict) -> str:
              "source.", "", f"Regenerate: `{m['command']}`", "",
              "| operating point | T ns | " + " | ".join(f"{t} pJ" for t in TERMS) + " | total pJ | x target | "
              "without the feedback pJ | total with the feedback's cheapest lever point pJ | total with steering input "
-             "cells pJ | total with gated steering cells pJ | total with gated steering cells, complementary tails pJ |",
-             "|---|---|" + "---|" * (len(TERMS) + 7)]
+             "cells pJ | total with gated steering cells pJ | total with gated steering cells, complementary tails pJ | "
+             "the same with the study's levers pJ |",
+             "|---|---|" + "---|" * (len(TERMS) + 8)]
     for p in table["points"]:
         cells = [f"{p['terms'][t]['energy_J'] * 1e12:.3g}" if t in p["terms"] else "-" for t in TERMS]
         lines.append(f"| {p['point']} | {p['t_sample_s'] * 1e9:g} | " + " | ".join(cells)
@@ -245,7 +250,9 @@ def table_markdown(table: dict) -> str:
                      + ("-" if p.get("with_gated_steering_J") is None else
                         f"{p['with_gated_steering_J'] * 1e12:.3g} ({p['gated_steering_point']})") + " | "
                      + ("-" if p.get("with_complementary_J") is None else
-                        f"{p['with_complementary_J'] * 1e12:.3g} ({p['complementary_point']})") + " |")
+                        f"{p['with_complementary_J'] * 1e12:.3g} ({p['complementary_point']})") + " | "
+                     + ("-" if p.get("with_complementary_least_J") is None else
+                        f"{p['with_complementary_least_J'] * 1e12:.3g} ({p['complementary_least_point']})") + " |")
     lines += ["", f"What the input writes need at least: {m['write_stage_floor']}: "
               + ", ".join(f"{v * 1e12:.3g} pJ at {float(t) * 1e9:g} ns" for t, v in m["write_stage_floor_J"].items())
               + " per node and sample, against the feedback's as designed above: a feedback within the target is not "
@@ -263,7 +270,10 @@ def table_markdown(table: dict) -> str:
               "off where its pixel is 0 now and in the next samples, its output switched to the pin only where its "
               "pixel is above 0; the switches' toggles counted: docs/results/standby_gating). The last, the gated "
               "cells with complementary tails (complementary_tails: the two pairs' tails sum to the same current at "
-              "every x, so the standby is only the least tail either keeps: docs/results/complementary_tails).", "",
+              "every x, so the standby is only the least tail either keeps: docs/results/complementary_tails), at its "
+              "design point, whose bench meets the block's checks with the node's line; and with the study's levers "
+              "at 0.5 ns (followers at a quarter of their current, whose line then fails the block's 2.5 ns check, a "
+              "check for 5 ns samples).", "",
               "## Evidence and sources", ""]
     for p in table["points"]:
         lines.append(f"- **{p['point']}, {p['t_sample_s'] * 1e9:g} ns**: {p['evidence']}. Terms: "
@@ -285,6 +295,8 @@ def summary_line(table: dict | None) -> str:
                    key=lambda p: p["with_gated_steering_J"])
     comp = sorted((p for p in table["points"] if p.get("with_complementary_J") is not None),
                   key=lambda p: p["with_complementary_J"])
+    levered = sorted((p for p in table["points"] if p.get("with_complementary_least_J") is not None),
+                     key=lambda p: p["with_complementary_least_J"])
     return (f"All terms per output node and sample (docs/results/node_budget): at least "
             f"{least['total_J'] * 1e12:.3g} pJ ({least['point']}, {least['t_sample_s'] * 1e9:g} ns), "
             f"{least['over_target']:.0f}x the {table['meta']['target_J'] * 1e12:g} pJ target, of which the feedback as "
@@ -299,6 +311,8 @@ def summary_line(table: dict | None) -> str:
                f"({gated[0]['gated_steering_point']}, {gated[0]['t_sample_s'] * 1e9:g} ns)" if gated else "")
             + (f"; gated with complementary tails, at least {comp[0]['with_complementary_J'] * 1e12:.3g} pJ "
                f"({comp[0]['complementary_point']}, {comp[0]['t_sample_s'] * 1e9:g} ns)" if comp else "")
+            + (f", and with the study's levers {levered[0]['with_complementary_least_J'] * 1e12:.3g} pJ "
+               f"({levered[0]['t_sample_s'] * 1e9:g} ns)" if levered else "")
             + f". The input writes themselves need at least {table['meta']['write_stage_floor_J']['5e-10'] * 1e12:.2g} pJ "
             f"at 0.5 ns ({table['meta']['write_stage_floor']}). Leaves out: " + "; ".join(table["meta"]["leaves_out"]) + ".")
 
