@@ -122,6 +122,21 @@ def test_the_node_budget_puts_in_the_complementary_design_point():
             assert p["with_complementary_least_J"] is None
 
 
+def test_the_design_points_nrmse_is_split_into_the_shared_path_the_cells_and_the_line():
+    """The diagnostic: the same co-simulation without the node's line. The bias write does not see the line, so the
+    shared-path floor is the design row's (within 5 %); at 0.5 ns the floor alone is above issue 19's 0.10."""
+    from cosim.circuit_training import complementary_tails as ct
+
+    _, table = _committed()
+    design = next(r for r in table["rows"] if r["i_standby_A"] == ct.DESIGN_STANDBY_A)
+    assert list(table["design_without_line"]) == ["1ns", "0.5ns"]
+    for t, c in table["design_without_line"].items():
+        for k in (300, 400):
+            key = f"cosim_shared_path_floor_input_{k}"
+            assert c[key] == pytest.approx(design["by_t"][t]["cosim"][key], rel=0.05)
+    assert min(table["design_without_line"]["0.5ns"][f"cosim_shared_path_floor_input_{k}"] for k in (300, 400)) > 0.10
+
+
 def test_the_levers_are_cumulative_from_the_design_point():
     from cosim.circuit_training import complementary_tails as ct
 

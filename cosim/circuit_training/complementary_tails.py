@@ -125,7 +125,7 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
     """Every standby of STANDBYS_A at both sample times, then each of LEVERS on the design point: bench, power,
     wake-up, co-simulation, node energy."""
     from cosim.circuit_training import standby_gating as sg
-    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
     from cosim.circuit_training.node_budget import committed_study
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
     from cosim.cosimulation import harness
@@ -157,6 +157,12 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
     levers.append({"name": LOOKAHEAD_LEVER[0],
                    **measure(engine, {"i_standby": DESIGN_STANDBY_A, **LOOKAHEAD_LEVER[1]}, (1e-9,), ctx)})
     design = next(r for r in rows if r["i_standby_A"] == DESIGN_STANDBY_A)
+    without_line = {}
+    if stream is not None:
+        log("the design point without the node's line (its co-simulated cells alone on the dw line) ...")
+        values = {"input_stage": 1, "complementary_tails": 1, "i_standby": DESIGN_STANDBY_A, **design["tuned"],
+                  "standby_gate": 1, "buf_bias_ratio": sg.BUF_BIAS_RATIO}
+        without_line = {f"{t * 1e9:g}ns": cosimulated(engine, values, stream, t, floor=True) for t in T_SAMPLES_S}
     # the design point in the gating study's shape, one per T (cosim.circuit_training.node_budget.steering_term)
     points = [{"name": f"{point_name(DESIGN_STANDBY_A)}, the followers' bias diode at 1/{sg.BUF_BIAS_RATIO:g}",
                "t_sample_s": t, "i_standby_A": DESIGN_STANDBY_A, "tuned": design["tuned"],
@@ -176,7 +182,7 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
                   "cosim": p["with_bias_ratio"].get("cosim", {}).get(f"{p['t_sample_s'] * 1e9:g}ns")}
                  for p in gating["points"] if p["overrides"].get("w_st_p") is None]
     return {"rows": rows, "levers": levers, "points": points, "least_points": least_points, "reference": reference,
-            "lookahead": gating["lookahead"],
+            "design_without_line": without_line, "lookahead": gating["lookahead"],
             "design_standby_A": DESIGN_STANDBY_A,
             "node_other_terms_J": {f"{t * 1e9:g}ns": v for t, v in ctx["others"].items()},
             "target_J": gating["target_J"], "leaves_out": list(LEAVES_OUT),
@@ -254,6 +260,17 @@ def table_markdown(table: dict) -> str:
                      f"{m['bias_max_error_pct_fs']['p50']:.2f} / {m['bias_max_error_pct_fs']['max']:.2f} | "
                      f"{m['settling_1pct_fs_s']['max'] * ns:.2f} |")
     lines += ["", "Each run's command is its mc_summary.json's `regenerate`."]
+    if table.get("design_without_line"):
+        lines += ["", "What the design point's input NRMSE is made of (input 300 / 400): the shared-path floor (a perfect "
+                  "cell on the run's own bias write), the cells with only the co-simulated cells on the dw line, and "
+                  "with the node's line lumped on it:", "", "| T | shared-path floor | cells, no node line | cells, the "
+                  "node's line |", "|---|---|---|---|"]
+        design = next(r for r in table["rows"] if r["i_standby_A"] == table["design_standby_A"])
+        for t, c in table["design_without_line"].items():
+            full = design["by_t"][t]["cosim"]
+            lines.append(f"| {t} | " + " | ".join(" / ".join(f"{d[f'{key}_{k}']:.3f}" for k in (300, 400)) for d, key in (
+                (c, "cosim_shared_path_floor_input"), (c, "cosim_i_write_nrmse_input"),
+                (full, "cosim_i_write_nrmse_input"))) + " |")
     if not cosim:
         lines += ["", "No co-simulation: run with --mnist."]
     lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]
