@@ -16,13 +16,16 @@ followers' bias diode at 1/BUF_BIAS_RATIO as the gating study's leanest points, 
 2. a cell's wake-up from a long dark (as the gating study measures it);
 3. the co-simulation at 1 ns and 0.5 ns per sample (with MNIST: inputs 300 and 400, iterations 0-50, 0.5 ns pulses,
    the node's line lumped), and each input's shared-path floor: the NRMSE a perfect cell would give on that run's
-   own bias write (x_k times it), which no input cell can beat on average;
+   own bias write (x_k times it); a cell's own lag can partly cancel the shared path's error, so on a short stream a
+   cell may come in below it;
 4. the node's feedback per sample, counted on the gating study's streams, and the node's total with the node
    budget's other terms (its learning-noise rows).
 
 The design point (:data:`DESIGN_STANDBY_A`) is the one the node budget takes. Then :data:`LEVERS`, each step on top
 of the last from the design point at 0.5 ns per sample, and one sample of look-ahead alone at 1 ns, measured alike.
-The calibrated Monte-Carlo runs are of the design point and of the last lever (docs/results/feedback_mc/).
+The calibrated Monte-Carlo runs are of the design point and of the last lever (docs/results/feedback_mc/). Last, the
+design point co-simulated without the node's line, which splits its input NRMSE into the shared path, the cells and
+the line.
 
     python -m cosim.circuit_training.complementary_tails --out docs/results/complementary_tails [--mnist DIR]
 
@@ -36,8 +39,7 @@ import sys
 
 #: The standbys measured (A per pair, the least tail either pair keeps at x = 1).
 STANDBYS_A = (0.25e-6, 1e-6, 4e-6)
-#: The design point's standby: a margin above 0 so that the cancelling pair is never switched off at x = 1 (from
-#: off, a pair comes back slowly).
+#: The design point's standby: a margin above 0, so that the cancelling pair keeps a current at x = 1.
 DESIGN_STANDBY_A = 1e-6
 T_SAMPLES_S = (1e-9, 0.5e-9)
 #: Levers on the design point at 0.5 ns per sample, each step on top of the last: (name, overrides). The line followers
