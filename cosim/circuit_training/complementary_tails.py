@@ -221,9 +221,10 @@ def table_markdown(table: dict) -> str:
               "the node's line lumped; ideal read path), the shared-path floor (a perfect cell on the same run's bias "
               "write), the wake-up from a long dark (% FS at the first lit sample, with the block's standby_keep, at "
               "the point's look-ahead), the node's feedback (golden stream, mean / largest sample) and the node's "
-              "total with the node budget's other terms (its learning-noise row at that T):", "",
+              "total with the node budget's other terms (its learning-noise row at that T), on the golden stream's "
+              "mean and on the training subset's (more pixels are lit there: its own counts, the gating study's):", "",
               "| point | T | bias NRMSE | input 300 / 400 | shared-path floor 300 / 400 | wake-up (% FS) | feedback pJ | "
-              "node total pJ |", "|---|---|---|---|---|---|---|---|"]
+              "node total pJ | node total, training subset pJ |", "|---|---|---|---|---|---|---|---|---|"]
     keep = None
     for r in (*table["rows"], *table["levers"]):
         for t, b in r["by_t"].items():
@@ -236,7 +237,8 @@ def table_markdown(table: dict) -> str:
                             f"{c['cosim_shared_path_floor_input_400']:.3f}" if c else "- | - | -")
                          + f" | {100 * wake['write_A'] / r['full_scale_A']:.1f} | "
                          f"{b['node_energy_J']['golden']['mean'] * pj:.2f} / {b['node_energy_J']['golden']['max'] * pj:.2f}"
-                         f" | **{b['node_total_J'] * pj:.2f}** |")
+                         f" | **{b['node_total_J'] * pj:.2f}** | "
+                         f"{(b['node_total_J'] - b['node_energy_J']['golden']['mean'] + b['node_energy_J']['train']['mean']) * pj:.2f} |")
     for p in table["reference"]:
         t = f"{p['t_sample_s'] * ns:g}ns"
         other = table["node_other_terms_J"][t]
@@ -244,7 +246,7 @@ def table_markdown(table: dict) -> str:
         lines.append(f"| tails as designed: {p['name']} (the gating study) | {t} | "
                      + (f"{c['cosim_i_write_nrmse_bias']:.4f} | {c['cosim_i_write_nrmse_input_300']:.3f} / "
                         f"{c['cosim_i_write_nrmse_input_400']:.3f} | - " if c else "- | - | - ")
-                     + f"| - | {p['node_energy_J'] * pj:.2f} | {(other + p['node_energy_J']) * pj:.2f} |")
+                     + f"| - | {p['node_energy_J'] * pj:.2f} | {(other + p['node_energy_J']) * pj:.2f} | - |")
     lines += ["", f"Wake-up with standby_keep {keep:g}. Against issue 19's {table['target_J'] * pj:g} pJ per node and "
               f"sample for everything. The design point is {table['design_standby_A'] * uw:g} uA (the node budget's "
               "column).", "", "Calibrated Monte-Carlo (100 draws at 1 x Pelgrom, n_inputs 3, each instance calibrated "
