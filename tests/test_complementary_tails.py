@@ -13,6 +13,7 @@ import pytest
 from circuits.errors import ParameterError
 from circuits.registry import get_block
 from circuits.render import render_subckt
+from _committed import committed_study
 
 
 def test_the_two_tails_write_fs_x_and_sum_to_the_same_current_at_every_x():
@@ -74,9 +75,7 @@ def test_a_complementary_cell_draws_the_same_at_every_x_and_meets_its_checks(sha
 def _committed():
     from cosim.paths import complementary_tails_path
 
-    path = complementary_tails_path()
-    assert path is not None, "docs/results/complementary_tails is committed"
-    return path, json.loads(path.read_text())
+    return committed_study(complementary_tails_path, "docs/results/complementary_tails")
 
 
 def test_the_committed_study_regenerates_its_files_and_node_energy():
@@ -85,7 +84,8 @@ def test_the_committed_study_regenerates_its_files_and_node_energy():
     from cosim.paths import standby_gating_path
 
     path, table = _committed()
-    assert ct.files(table)["complementary_tails.md"] == (path.parent / "complementary_tails.md").read_text()
+    for name, text in ct.files(table).items():
+        assert (path.parent / name).read_text() == text
     counts = json.loads(standby_gating_path().read_text())["counts"]
     for row in (*table["rows"], *table["levers"]):
         for t, by_t in row["by_t"].items():
@@ -155,8 +155,7 @@ def test_the_committed_study_is_the_circuits(shared_engine):
 
     _, table = _committed()
     row = next(r for r in table["rows"] if r["i_standby_A"] == ct.DESIGN_STANDBY_A)
-    values = {"input_stage": 1, "complementary_tails": 1, "i_standby": row["i_standby_A"], **row["tuned"],
-              "standby_gate": 1, "buf_bias_ratio": sg.BUF_BIAS_RATIO}
+    values = ct.gated_values(row["overrides"], row["tuned"])
     power = sg.power_split(shared_engine, values)
     for k, v in row["power"].items():
         assert power[k] == pytest.approx(v, rel=1e-6, abs=1e-15)

@@ -16,6 +16,7 @@ from circuits.feedback_contract import X_OFF_CODE, x_pin_codes
 from circuits.mosfet_lines import count_mosfets
 from circuits.registry import get_block
 from circuits.render import render_subckt
+from _committed import committed_study
 from _mnist import mnist_dir
 
 X = np.array([0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
@@ -110,9 +111,7 @@ def test_the_cosim_says_the_switch_drives_are_counted_elsewhere():
 def _committed():
     from cosim.paths import standby_gating_path
 
-    path = standby_gating_path()
-    assert path is not None, "docs/results/standby_gating/standby_gating.json is committed"
-    return path, json.loads(path.read_text())
+    return committed_study(standby_gating_path, "docs/results/standby_gating/standby_gating.json")
 
 
 def test_the_committed_study_regenerates_its_files_counts_and_node_energy():

@@ -6,7 +6,6 @@ constants the block states are what its characterization measures (k_steer to 0.
 output trim to 0.5 nA).
 """
 
-import json
 
 import pytest
 
@@ -16,6 +15,7 @@ from circuits.mosfet_lines import count_mosfets
 from circuits.registry import get_block
 from circuits.render import render_subckt
 from cosim.characterize import characterize
+from _committed import committed_study
 
 
 def test_steering_cells_meet_the_blocks_checks_and_its_stated_constants(shared_engine):
@@ -77,9 +77,7 @@ def test_the_cosim_says_what_the_steering_cells_energy_leaves_out():
 def _committed():
     from cosim.paths import steering_feedback_path
 
-    path = steering_feedback_path()
-    assert path is not None, "docs/results/steering_feedback/steering_feedback.json is committed"
-    return path, json.loads(path.read_text())
+    return committed_study(steering_feedback_path, "docs/results/steering_feedback/steering_feedback.json")
 
 
 def test_the_committed_study_regenerates_its_files_and_its_node_energy():

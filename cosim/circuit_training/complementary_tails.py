@@ -86,6 +86,15 @@ def _row_name(row: dict) -> str:
     return f"lever: {row['name']}" if "name" in row else point_name(row["i_standby_A"])
 
 
+def gated_values(overrides: dict, tuned: dict) -> dict:
+    """opfree_feedback's values at a point of this study: steering cells with complementary tails, ``overrides`` and
+    their ``tuned`` gain and trims, gated, the followers' bias diode at 1/BUF_BIAS_RATIO."""
+    from cosim.circuit_training.standby_gating import BUF_BIAS_RATIO
+
+    return {"input_stage": 1, "complementary_tails": 1, **overrides, **tuned, "standby_gate": 1,
+            "buf_bias_ratio": BUF_BIAS_RATIO}
+
+
 def measure(engine, overrides: dict, t_samples_s, ctx: dict) -> dict:
     """One complementary-tails point (``overrides`` on the gated cells with the followers' bias diode at
     1/BUF_BIAS_RATIO), tuned first: bench, power, the toggle's energy, and per sample time the wake-up from a long
@@ -102,8 +111,7 @@ def measure(engine, overrides: dict, t_samples_s, ctx: dict) -> dict:
     # tuned as the calibration is, ungated (the gating's own parameters are refused there)
     found = tuned(engine, {"complementary_tails": 1, **{k: v for k, v in overrides.items() if k not in GATING_PARAMS}})
     fit = {k: found[k] for k in ("k_steer", "v_trim_steer", "i_trim_steer", "i_trim_bias")}
-    values = {"input_stage": 1, "complementary_tails": 1, **overrides, **fit, "standby_gate": 1,
-              "buf_bias_ratio": sg.BUF_BIAS_RATIO}
+    values = gated_values(overrides, fit)
     resolved = block.resolve(values)
     lookahead = int(resolved["standby_lookahead"])
     power = sg.power_split(engine, values)
@@ -162,8 +170,7 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
     without_line = {}
     if stream is not None:
         log("the design point without the node's line (its co-simulated cells alone on the dw line) ...")
-        values = {"input_stage": 1, "complementary_tails": 1, "i_standby": DESIGN_STANDBY_A, **design["tuned"],
-                  "standby_gate": 1, "buf_bias_ratio": sg.BUF_BIAS_RATIO}
+        values = gated_values(design["overrides"], design["tuned"])
         without_line = {f"{t * 1e9:g}ns": cosimulated(engine, values, stream, t, floor=True) for t in T_SAMPLES_S}
     # the design point in the gating study's shape, one per T (cosim.circuit_training.node_budget.steering_term)
     points = [{"name": f"{point_name(DESIGN_STANDBY_A)}, the followers' bias diode at 1/{sg.BUF_BIAS_RATIO:g}",
@@ -238,7 +245,7 @@ def table_markdown(table: dict) -> str:
                          + f" | {100 * wake['write_A'] / r['full_scale_A']:.1f} | "
                          f"{b['node_energy_J']['golden']['mean'] * pj:.2f} / {b['node_energy_J']['golden']['max'] * pj:.2f}"
                          f" | **{b['node_total_J'] * pj:.2f}** | "
-                         f"{(b['node_total_J'] - b['node_energy_J']['golden']['mean'] + b['node_energy_J']['train']['mean']) * pj:.2f} |")
+                         f"{(table['node_other_terms_J'][t] + b['node_energy_J']['train']['mean']) * pj:.2f} |")
     for p in table["reference"]:
         t = f"{p['t_sample_s'] * ns:g}ns"
         other = table["node_other_terms_J"][t]

@@ -390,6 +390,7 @@ def _complementary_steering_row() -> list[str] | None:
     committed complementary-tails study and Monte-Carlo; None without them."""
     import json
 
+    from cosim.circuit_training.complementary_tails import gated_values
     from cosim.circuit_training.standby_gating import BUF_BIAS_RATIO
     from cosim.paths import complementary_tails_path
 
@@ -401,8 +402,7 @@ def _complementary_steering_row() -> list[str] | None:
     return _steering_row(f"gated steering input cells, complementary tails ({point['i_standby_A'] * 1e6:g} uA "
                          "standby; committed, not rerun: docs/results/complementary_tails)", point["cosim"]["0.5ns"],
                          point["node_energy_J"], BUF_BIAS_RATIO,
-                         {"standby_gate": 1, "complementary_tails": 1, "i_standby": point["i_standby_A"],
-                          **point["tuned"]},
+                         gated_values({"i_standby": point["i_standby_A"]}, point["tuned"]),
                          "steering_complementary_gated_calibrated", ("complementary", "complementary_read_noise"))
 
 

@@ -1,0 +1,14 @@
+"""Test helper: a committed study's JSON and where it lies."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def committed_study(path_fn, where: str) -> tuple[Path, dict]:
+    """(its path, its table) of the committed study ``path_fn()`` (a cosim.paths function) finds; ``where`` names it in
+    the failure when it is not committed."""
+    path = path_fn()
+    assert path is not None, f"{where} is committed"
+    return path, json.loads(path.read_text())
