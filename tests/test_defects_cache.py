@@ -40,6 +40,9 @@ KINDS = ["null", "list", "string", "no_status", "no_metrics", "string_metric", "
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_invalid_entry_is_reported_once_moved_aside_and_replaceable(tmp_path, capsys, kind):
+    from cosim.output.messages import configure_cli
+
+    configure_cli()  # the command line's stderr handler: this test passed alone only after a test that ran the CLI
     cache = ResultCache(tmp_path)
     _corrupt(cache.path(KEY), kind, KEY)
     assert cache.get(KEY) is None
