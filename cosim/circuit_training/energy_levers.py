@@ -122,17 +122,24 @@ def shared_path_floor(samples: list[dict], input_k: int) -> float:
     return float(np.sqrt(np.mean((x * bias_circuit - write) ** 2)) / (write.max() - write.min()))
 
 
-def cosimulated(engine, values: dict, stream: dict, t_sample_s: float = COSIM_T_SAMPLE_S, floor: bool = False) -> dict:
-    """The co-simulation's write NRMSE (bias and each input), feedback energy and unsettled samples with these
-    feedback values, at 0.5 ns pulses and ``t_sample_s`` per sample (default 1 ns); ``floor``: each input's
-    shared_path_floor too (``cosim_shared_path_floor_input_<k>``)."""
+def cosim_config(values: dict, inputs: tuple, t_sample_s: float = COSIM_T_SAMPLE_S, read=None,
+                 neuron_overrides: dict | None = None):
+    """The co-simulation every opfree_feedback study runs: current_opfree, 0.5 ns pulses, ``t_sample_s`` per
+    sample, these feedback values, iterations COSIM_ITERATIONS; ``read`` (a ReadPath: default the ideal current
+    source) and ``neuron_overrides`` (the current neuron's parameters) as given."""
     from cosim.cosimulation import harness
 
-    inputs = tuple(stream.get("inputs", ()))
-    config = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=t_sample_s, inputs=inputs,
-                                 start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1],
-                                 feedback_overrides={k: v for k, v in values.items() if k != "n_inputs"})
-    result = harness.run(config, engine, stream=stream)
+    return harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=t_sample_s, inputs=tuple(inputs),
+                               start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1],
+                               feedback_overrides={k: v for k, v in values.items() if k != "n_inputs"},
+                               neuron_overrides=dict(neuron_overrides or {}),
+                               **({} if read is None else {"read": read}))
+
+
+def cosim_metrics(result, floor: bool = False) -> dict:
+    """A co-simulation's write NRMSE (bias and each input), feedback energy and unsettled samples; ``floor``: each
+    input's shared_path_floor too (``cosim_shared_path_floor_input_<k>``)."""
+    inputs = result.config.inputs
     m = result.metrics
     return {"cosim_i_write_nrmse_bias": m["i_write"]["nrmse"],
             **{f"cosim_i_write_nrmse_input_{k}": m[f"i_write_input_{k}"]["nrmse"] for k in inputs},
@@ -140,6 +147,16 @@ def cosimulated(engine, values: dict, stream: dict, t_sample_s: float = COSIM_T_
             "cosim_samples_unsettled": m["settling_margin_s"]["samples_unsettled"],
             **({f"cosim_shared_path_floor_input_{k}": shared_path_floor(result.samples, k) for k in inputs}
                if floor else {})}
+
+
+def cosimulated(engine, values: dict, stream: dict, t_sample_s: float = COSIM_T_SAMPLE_S, floor: bool = False) -> dict:
+    """The co-simulation's write NRMSE (bias and each input), feedback energy and unsettled samples with these
+    feedback values, at 0.5 ns pulses and ``t_sample_s`` per sample (default 1 ns), on the ideal read path;
+    ``floor``: each input's shared_path_floor too (``cosim_shared_path_floor_input_<k>``)."""
+    from cosim.cosimulation import harness
+
+    config = cosim_config(values, tuple(stream.get("inputs", ())), t_sample_s)
+    return cosim_metrics(harness.run(config, engine, stream=stream), floor)
 
 
 def fanout(engine, row: dict, stream: dict, log=None) -> list[dict]:

@@ -228,29 +228,36 @@ def golden_stream() -> dict:
     return golden_stream_for(c.node, c.epoch, c.start, c.stop)[0]
 
 
+def realistic_read(neuron_gain: float = 1.0, parasitics: bool = True, **noise):
+    """Issue 19's realistic read path as the op-amp-free studies co-simulate it: the norton column with row gating
+    and (``parasitics``) the neuron's parasitics, behind the ideal virtual ground at ``neuron_gain``; ``noise``:
+    ReadPath's read voltage and noise fields (without noise, V_source does not matter: it scales the current the
+    virtual ground undoes)."""
+    from cosim.cosimulation.read_path import ReadPath
+
+    return ReadPath("norton", **{"v_source_V": 0.3, **noise}, front_end="ideal_virtual_ground", row_gating=True,
+                    parasitics=parasitics, neuron_gain=neuron_gain)
+
+
 def circuits_nrmse(engine, stream: dict, t_sample_s: float, neuron_gain: float = 1.0) -> float:
     """The path's own i_write NRMSE with parasitics and no noise at ``t_sample_s``: norton column with row gating,
     the noiseless ideal virtual ground at ``neuron_gain`` (V_source does not matter then: it scales the current
     it undoes)."""
     from cosim.cosimulation.harness import run
-    from cosim.cosimulation.read_path import ReadPath
 
-    read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", row_gating=True, parasitics=True,
-                    neuron_gain=neuron_gain)
-    return float(run(_cosim_config(t_sample_s, read), engine, stream=stream).metrics["i_write"]["nrmse"])
+    return float(run(_cosim_config(t_sample_s, realistic_read(neuron_gain)), engine,
+                     stream=stream).metrics["i_write"]["nrmse"])
 
 
 def check_row(engine, stream: dict, row: dict, parasitics: bool, seeds: int = CHECK_SEEDS) -> dict:
     """Co-simulate a gated golden row's optimum: the ideal virtual ground given the bound's e_n, read at its
     V_source, with noise (and ``parasitics``) over ``seeds`` seeds: i_write NRMSE per seed and the read energy."""
     from cosim.cosimulation.harness import run_seeds
-    from cosim.cosimulation.read_path import ReadPath
 
     if row["architecture"] != "current_sum_gated" or row["data"] != "golden" or row["resistance_factor"] != 1.0:
         raise InputError("the co-simulation checks gated golden rows with the cells as they are", "row")
-    read = ReadPath("norton", v_source_V=row["v_source_V"], front_end="ideal_virtual_ground", row_gating=True,
-                    parasitics=parasitics, noise=True, front_end_e_n_V_per_rtHz=row["e_n_V_per_rtHz"],
-                    neuron_gain=row["neuron_gain"])
+    read = realistic_read(row["neuron_gain"], parasitics, v_source_V=row["v_source_V"], noise=True,
+                          front_end_e_n_V_per_rtHz=row["e_n_V_per_rtHz"])
     runs, spread = run_seeds(_cosim_config(row["t_sample_s"], read), engine, stream, seeds)
     return {"target": row["target"], "t_sample_s": row["t_sample_s"], "parasitics": parasitics, "seeds": seeds,
             "neuron_gain": row["neuron_gain"],
