@@ -71,7 +71,9 @@ FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_
                         "steering_complementary_gated_calibrated_12bit":
                             "_steering_complementary_gated_calibrated_12bit",
                         "steering_complementary_lean_gated_calibrated":
-                            "_steering_complementary_lean_gated_calibrated"}
+                            "_steering_complementary_lean_gated_calibrated",
+                        "steering_complementary_fast_gated_calibrated":
+                            "_steering_complementary_fast_gated_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
@@ -144,6 +146,12 @@ def complementary_tails_path() -> Path | None:
 
 #: The committed golden stream (node 1, epoch 1, iterations 0:50; see cosim.training.streams).
 GOLDEN_NAME = "stream_node1_epoch1_0-50.json"
+
+
+def input_nrmse_path() -> Path | None:
+    """The committed input-NRMSE study (``python -m cosim.circuit_training.input_nrmse``: what the steering input
+    writes need at 1 ns on the realistic read path) in this checkout, or None."""
+    return committed_path("docs", "results", "input_nrmse", "input_nrmse.json")
 
 
 def golden_path() -> Path:
