@@ -14,6 +14,7 @@ import pytest
 from circuits.errors import ParameterError
 from circuits.feedback_contract import X_OFF_CODE, x_pin_codes
 from circuits.mosfet_lines import count_mosfets
+from circuits.params import parse_number
 from circuits.registry import get_block
 from circuits.render import render_subckt
 from _committed import committed_study
@@ -303,14 +304,25 @@ COMPLEMENTARY = {**GATED, "complementary_tails": "1", "i_standby": "1u", "k_stee
 LEAN = {**GATED, "complementary_tails": "1", "i_standby": "250n", "i_dw_buf": "250u", "w_st_sw": "250n",
         "v_st_cas": "0.35", "k_steer": "0.11467533477253328", "v_trim_steer": "1.6735752749684694e-06",
         "i_trim_steer": "-5.29684090032972e-08"}
+#: The input-NRMSE study's last step (docs/results/input_nrmse: both inputs within 0.10 at 1 ns), its feedback.
+FAST = {**GATED, "complementary_tails": "1", "i_standby": "1u", "w_st": "1u", "i_dw_buf": "500u",
+        "k_steer": "0.0999566086704468", "v_trim_steer": "1.8142862028855657e-07",
+        "i_trim_steer": "-4.119321921834665e-08"}
 STEERING_TRAININGS = {("train.json",): {"input_stage": "1"}, ("gated", "train.json"): GATED,
                       ("gated_read_noise", "train.json"): GATED, ("gated_wide", "train.json"): WIDE,
                       ("gated_wide_read_noise", "train.json"): WIDE, ("complementary", "train.json"): COMPLEMENTARY,
                       ("complementary_read_noise", "train.json"): COMPLEMENTARY,
-                      ("complementary_lean", "train.json"): LEAN, ("complementary_lean_read_noise", "train.json"): LEAN}
+                      ("complementary_lean", "train.json"): LEAN, ("complementary_lean_read_noise", "train.json"): LEAN,
+                      ("fast", "train.json"): FAST, ("fast_read_noise", "train.json"): FAST}
 #: The read the gated_read_noise run trains through: the node budget's learning point (sigma_z 31.5 at 0.5 ns).
 LEARNING_READ = ("--read-noise", "--front-end", "ideal_virtual_ground", "--front-end-noise", "0.6927n", "--v-source",
                  "0.06292", "--t-sample", "0.5n")
+#: The same learning noise at 1 ns (the node budget's 1 ns learning row: its V_source and e_n), which the 1 ns point
+#: trains through.
+LEARNING_READ_1NS = ("--read-noise", "--front-end", "ideal_virtual_ground", "--front-end-noise", "0.7956n",
+                     "--v-source", "0.05107", "--t-sample", "1n")
+#: Each noisy run's read.
+NOISY_READS = {"fast_read_noise": LEARNING_READ_1NS}
 
 
 @pytest.mark.parametrize("where, overrides", STEERING_TRAININGS.items())
@@ -330,10 +342,15 @@ def test_the_committed_steering_training_learns_within_three_points(where, overr
         assert hw["read_noise"]["sigma_z_at_zero_weights"] == pytest.approx(31.5, abs=0.1)
         # read once through the noise: 1.39 points below the ideal with the default mirror, 3.05 with the wide one
         # (docs/results/steering_training/README.md: it misses the 3 points by 0.05 there), 2.73 with the
-        # complementary tails, 1.90 with them at their least-energy lever (both within the 3)
+        # complementary tails, 1.90 with them at their least-energy lever (both within the 3), and 3.16 at the
+        # input-NRMSE study's 1 ns point through the 1 ns learning noise (it misses the 3 points by 0.16)
         assert noisy == pytest.approx({"gated_read_noise": 0.0139, "gated_wide_read_noise": 0.0305,
                                        "complementary_read_noise": 0.0273,
-                                       "complementary_lean_read_noise": 0.0190}[where[0]], abs=1e-4)
+                                       "complementary_lean_read_noise": 0.0190,
+                                       "fast_read_noise": 0.0316}[where[0]], abs=1e-4)
+        read = NOISY_READS.get(where[0], LEARNING_READ)
+        assert (hw["read_noise"]["v_source_V"], hw["read_noise"]["t_sample_s"]) == (float(read[6]),
+                                                                                    parse_number(read[8], "t"))
 
 
 def test_a_gated_extraction_has_no_offset_at_x0(shared_engine):
@@ -357,7 +374,7 @@ def test_the_committed_steering_training_is_this_checkouts(tmp_path, capsys, whe
     committed = json.loads(committed_path("docs", "results", "steering_training", *where).read_text())
     out = tmp_path / "again"
     sets = [a for k, v in overrides.items() for a in ("--set-feedback", f"{k}={v}")]
-    sets += list(LEARNING_READ) if where[0].endswith("read_noise") else []
+    sets += list(NOISY_READS.get(where[0], LEARNING_READ)) if where[0].endswith("read_noise") else []
     assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", *sets,
                  "--epochs", "2", "--w-max", f"{committed['w_max']!r}", "--no-table", "--mnist", str(mnist_dir()),
                  "--out", str(out)]) == 0
