@@ -143,3 +143,21 @@ def test_the_last_steps_monte_carlo_is_its_feedback_and_yields():
     assert entry["yield"]["overall"] >= 0.9
     assert "each instance calibrated (ideal trims)" in mc_yield_line(doc)
 
+
+def test_the_reports_row_of_the_levered_point_is_the_committed_study():
+    """The fast-path table's fifth row: the last step at 1 ns on the realistic read, its energy, trainings and yield
+    as committed, its transistors counted from the rendered netlist (with 1 um pairs, as many as the gated cells)."""
+    from cosim.commands.demo import _complementary_steering_row, _input_nrmse_row
+
+    _, table = _committed()
+    last = table["steps"][-1]["by_t"]["1ns"]
+    row = _input_nrmse_row()
+    assert "pairs 1 um, line followers at 0.5 mA" in row[0]
+    assert "1 ns per sample" in row[1] and "neuron gain 16" in row[1] and "tail 10 uA, loads 25 kOhm" in row[1]
+    assert f"{last['cosim']['cosim_i_write_nrmse_input_300']:.3f} / {last['cosim']['cosim_i_write_nrmse_input_400']:.3f}" \
+        in row[2] and row[3] == f"{last['cosim']['cosim_y_nrmse']:.3f}"
+    assert f"{last['node_energy_J']['golden']['mean']:.3g} J" in row[4]
+    assert row[5] == _complementary_steering_row()[5]
+    assert row[6].startswith("extracted, 200 epochs: 87.75 % test; through the read noise sigma_z 31.5 (V_source "
+                             "0.05107 V, 1 ns): 86.32 %, read once through it 85.73 %; ideal 88.89 %")
+    assert "(w_st 1u, i_standby 1u, i_dw_buf 500u)" in row[7] and "yield 100 % of 100 samples" in row[7]

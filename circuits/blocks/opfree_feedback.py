@@ -121,7 +121,7 @@ STEERING_INPUT_PARAMS = ("k_steer", "v_trim_steer", "i_trim_steer",
 #: Parameters of the look-ahead gating alone: set away from their defaults without standby_gate, refused.
 GATING_PARAMS = ("standby_lookahead", "standby_keep", "w_st_sw", "l_st_sw", "r_st_sw_drive")
 #: The steering cells' parameters a Monte-Carlo's yield line names where its run sets them (trim_wording).
-STEERING_SIZES_WORDED = ("w_st_p", "i_standby")
+STEERING_SIZES_WORDED = ("w_st", "w_st_p", "i_standby", "i_dw_buf")
 #: The fraction of the standby a gated cell keeps while off (standby_keep): with none, a cell dark for long drifts to
 #: its operating point's off state, and two samples of look-ahead bring it back only to 0.25 uA (25 % FS) at 0.5 ns
 #: (0.05 uA at 1 ns); 2 % keeps it within the x step's own transient (cosim.circuit_training.standby_gating).

@@ -406,10 +406,39 @@ def _complementary_steering_row() -> list[str] | None:
                          "steering_complementary_gated_calibrated", ("complementary", "complementary_read_noise"))
 
 
+def _input_nrmse_row() -> list[str] | None:
+    """The same for the input-NRMSE study's last step at 1 ns (its inputs within 0.10 on the realistic read path),
+    read from the committed study and Monte-Carlo; None without them."""
+    import json
+
+    from cosim.circuit_training.complementary_tails import gated_values
+    from cosim.circuit_training.input_nrmse import MC_VARIANT
+    from cosim.circuit_training.standby_gating import BUF_BIAS_RATIO
+    from cosim.paths import input_nrmse_path
+
+    path = input_nrmse_path()
+    if path is None:
+        return None
+    last = json.loads(path.read_text())["steps"][-1]
+    at, fb, nv = last["by_t"]["1ns"], last["feedback"], last["neuron"]
+    return _steering_row(f"gated steering input cells, complementary tails ({fb['i_standby'] * 1e6:g} uA standby), "
+                         f"pairs {fb['w_st'] * 1e6:g} um, line followers at {fb['i_dw_buf'] * 1e3:g} mA (the "
+                         "input-NRMSE study's last step; committed, not rerun: docs/results/input_nrmse)",
+                         at["cosim"], at["node_energy_J"], BUF_BIAS_RATIO, gated_values(fb, last["feedback_tuned"]),
+                         MC_VARIANT, ("fast", "fast_read_noise"),
+                         timing=f"0.5 ns pulse, 1 ns per sample; realistic read (norton, row gating, parasitics, "
+                                f"noiseless ideal virtual ground at neuron gain {last['neuron_gain']:g}); the neuron's "
+                                f"tail {nv['i_bias'] * 1e6:g} uA, loads {nv['r_load'] / 1e3:g} kOhm, pair "
+                                f"{nv['w_in'] * 1e6:g} um",
+                         y_nrmse=f"{at['cosim']['cosim_y_nrmse']:.3f}")
+
+
 def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: float, cells: dict, mc_variant: str,
-                  trainings: tuple[str, str]) -> list[str] | None:
-    """A fast-path table row of a committed steering-cell point at 0.5 ns per sample: its co-simulated NRMSE, its
-    node's feedback energy, its transistors (counted from the rendered netlist), its trainings and its yield."""
+                  trainings: tuple[str, str], timing: str = "0.5 ns pulse, 0.5 ns per sample",
+                  y_nrmse: str = "-") -> list[str] | None:
+    """A fast-path table row of a committed steering-cell point (default at 0.5 ns per sample): its co-simulated
+    NRMSE, its node's feedback energy, its transistors (counted from the rendered netlist), its trainings and its
+    yield."""
     import json
 
     from circuits.registry import get_block
@@ -423,9 +452,9 @@ def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: floa
     cells = {"input_stage": 1, **cells}
     # with steering cells the shared line followers appear with the first input: count per input from the second
     per_input = _feedback_transistors(feedback, 2, cells) - _feedback_transistors(feedback, 1, cells)
-    return [f"current_neuron + opfree_feedback, {label}", "0.5 ns pulse, 0.5 ns per sample",
+    return [f"current_neuron + opfree_feedback, {label}", timing,
             f"{cosim['cosim_i_write_nrmse_bias']:.3f} (inputs 300 / 400: {cosim['cosim_i_write_nrmse_input_300']:.3f} / "
-            f"{cosim['cosim_i_write_nrmse_input_400']:.3f})", "-",
+            f"{cosim['cosim_i_write_nrmse_input_400']:.3f})", y_nrmse,
             f"the node's whole feedback, {node_energy_J['golden']['mean']:.3g} J for its 784 inputs (the "
             f"golden stream's mean; followers' bias diode at 1/{bias_ratio:g})",
             f"{_feedback_transistors(feedback, 1, cells) - per_input} + {per_input} per input",
@@ -451,6 +480,17 @@ def _steering_training_words(trainings: tuple[str, str]) -> str:
             f"{rn['t_sample_s'] * 1e9:g} ns): {100 * n['test_accuracy'][-1]:.2f} %, read once through it "
             f"{100 * rn['test_accuracy_noisy_read']:.2f} %; ideal {100 * s['hardware']['ideal_test_accuracy'][-1]:.2f} % "
             "(committed, not rerun: docs/results/steering_training)")
+
+
+def _committed_input_nrmse() -> str:
+    """The committed input-NRMSE study (what the steering input writes need at 1 ns), in one sentence."""
+    import json
+
+    from cosim.circuit_training.input_nrmse import summary_line
+    from cosim.paths import input_nrmse_path
+
+    path = input_nrmse_path()
+    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
 
 
 def _committed_node_budget() -> str:
@@ -488,7 +528,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      f"{bare} + {_feedback_transistors(feedback, 1) - bare} per input",
                      _committed_accuracy(kind),
                      _committed_yield(config.feedback_block)])
-    rows += [row for row in (_gated_steering_row(), _complementary_steering_row()) if row is not None]
+    rows += [row for row in (_gated_steering_row(), _complementary_steering_row(), _input_nrmse_row())
+             if row is not None]
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
     return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[
@@ -501,7 +542,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "once each instance is calibrated: the yield column, whose calibration has ideal sensing, ideal or "
         "12-bit trim sources and no drift after it), the node's other "
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
-        _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget()],
+        _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse()],
         tables=[(header, rows)]), measured
 
 
