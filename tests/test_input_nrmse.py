@@ -161,3 +161,20 @@ def test_the_reports_row_of_the_levered_point_is_the_committed_study():
     assert row[6].startswith("extracted, 200 epochs: 87.75 % test; through the read noise sigma_z 31.5 (V_source "
                              "0.05107 V, 1 ns): 86.32 %, read once through it 85.73 %; ideal 88.89 %")
     assert "(w_st 1u, i_standby 1u, i_dw_buf 500u)" in row[7] and "yield 100 % of 100 samples" in row[7]
+
+
+def test_the_last_step_from_the_command_line_is_the_studys(tmp_path, capsys):
+    """The command the study's markdown gives: the same NRMSE as the committed last step (rel 1e-6)."""
+    from cosim.circuit_training import input_nrmse as st
+    from cosim.cli import main
+
+    _, table = _committed()
+    last = table["steps"][-1]
+    out = tmp_path / "cli"
+    assert main([*st.cli_args(last), "--mnist", str(mnist_dir()), "--out", str(out)]) == 0
+    capsys.readouterr()
+    m = json.loads((out / "results.json").read_text())["metrics"]
+    c = last["by_t"]["1ns"]["cosim"]
+    assert m["i_write"]["nrmse"] == pytest.approx(c["cosim_i_write_nrmse_bias"], rel=1e-6)
+    for k in (300, 400):
+        assert m[f"i_write_input_{k}"]["nrmse"] == pytest.approx(c[f"cosim_i_write_nrmse_input_{k}"], rel=1e-6)

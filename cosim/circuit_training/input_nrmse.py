@@ -221,6 +221,23 @@ def input_nrmse(engine, mnist=None, log=None) -> dict:
                           "--mnist ../shared/data/mnist"}
 
 
+def cli_args(step: dict, t_sample: str = "1n") -> list[str]:
+    """The ``dwcosim cosim`` arguments that run a committed step's co-simulation (the study's own, noiseless realistic
+    read) from the command line, without ``--mnist`` and ``--out``."""
+    from cosim.circuit_training import standby_gating as sg
+    from cosim.circuit_training.complementary_tails import gated_values
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+
+    values = {**gated_values(step["feedback"], step["feedback_tuned"]),
+              "c_dw_line": (sg.NODE_CELLS - len(COSIM_INPUTS)) * step["c_line_per_cell_F"]}
+    return (["cosim", "--neuron", "current_opfree", "--t-sample", t_sample]
+            + [a for k in COSIM_INPUTS for a in ("--input", str(k))]
+            + ["--read", "norton", "--front-end", "ideal_virtual_ground", "--neuron-gain", f"{step['neuron_gain']:g}",
+               "--row-gating", "--parasitics"]
+            + [a for k, v in step["neuron"].items() for a in ("--set-neuron", f"{k}={v!r}")]
+            + [a for k, v in values.items() for a in ("--set-feedback", f"{k}={v!r}")])
+
+
 def meets(c: dict, target: float = NRMSE_TARGET) -> bool:
     """Both inputs' writes within the target."""
     return all(c[f"cosim_i_write_nrmse_input_{k}"] <= target for k in (300, 400))
@@ -323,6 +340,8 @@ def table_markdown(table: dict) -> str:
                   f"FS, the bias write's {m['bias_max_error_pct_fs']['p50']:.2f} / "
                   f"{m['bias_max_error_pct_fs']['max']:.2f} % FS, 1 % settling at most "
                   f"{m['settling_1pct_fs_s']['max'] * ns:.2f} ns."]
+    lines += ["", "The last step at 1 ns from the command line (the same co-simulation):", "",
+              f"    dwcosim {' '.join(cli_args(last))} --mnist DIR --out OUT"]
     lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]
     return "\n".join(lines)
 
