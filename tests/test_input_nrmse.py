@@ -68,8 +68,15 @@ def test_the_levers_meet_the_target_at_1ns_and_not_at_half():
     # the neuron gain is what makes the shared path fast: the bias write's NRMSE falls with it
     assert table["steps"][1]["by_t"]["1ns"]["cosim"]["cosim_i_write_nrmse_bias"] < \
         0.75 * first["by_t"]["1ns"]["cosim"]["cosim_i_write_nrmse_bias"]
-    assert [c["step"] for c in table["noise_checks"]] == [first["name"], last["name"]]
-    assert all(len(c["per_seed"]) == c["seeds"] == st.CHECK_SEEDS for c in table["noise_checks"])
+    checks = table["noise_checks"]
+    assert [c["step"] for c in checks] == [first["name"]] + [last["name"]] * (1 + len(st.QUIETER_V_SOURCES_V))
+    assert [c["v_source_V"] for c in checks[2:]] == list(st.QUIETER_V_SOURCES_V)
+    assert all(len(c["per_seed"]) == c["seeds"] == st.CHECK_SEEDS for c in checks)
+    # with the read noise, the levered point misses 0.10 at the front-end floor's optimum (on average over the seeds)
+    # and meets it at 0.3 V, whose read side costs more: the circuits' own error leaves that noise budget
+    assert not st.meets(checks[1]["mean"]) and st.meets(checks[2]["mean"])
+    assert checks[2]["read_J"] > 2 * checks[1]["read_J"] and checks[2]["front_end_bound_J"] == checks[1]["front_end_bound_J"]
+    assert f"a read at 0.3 V brings it to {st._inputs(checks[2]['mean'])}" in st.summary_line(table)
     assert st.summary_line(None).startswith("no committed input-NRMSE study")
     assert f"{last['by_t']['1ns']['cosim']['cosim_i_write_nrmse_input_300']:.3f}" in st.summary_line(table)
 

@@ -62,6 +62,8 @@ STEPS = (
 MC_VARIANT = "steering_complementary_fast_gated_calibrated"
 #: Noise seeds of the read-noise check.
 CHECK_SEEDS = 10
+#: Quieter reads the last step is checked at as well (V): the optimum's e_n at a larger read voltage.
+QUIETER_V_SOURCES_V = (0.3, 0.4)
 LEAVES_OUT = (
     "the virtual ground is ideal: its current gain into the neuron (neuron gain) costs no power in the simulation; "
     "its output branch is estimated (class A at the stream's largest neuron input current), not designed",
@@ -126,9 +128,11 @@ def cosimulated(engine, point: dict, values: dict, stream: dict, t_sample_s: flo
             "neuron_supply_span_V": result.neuron_values["vdd"] - result.neuron_values["vss"]}
 
 
-def noise_check(engine, point: dict, values: dict, stream: dict, floor_fe: dict) -> dict:
-    """``point`` with the read noise of the front-end floor's 1 ns optimum (its V_source and e_n) at the point's
-    neuron gain, over CHECK_SEEDS seeds: each seed's bias and input NRMSE, their mean and spread."""
+def noise_check(engine, point: dict, values: dict, stream: dict, floor_fe: dict, v_source_V: float | None = None) -> dict:
+    """``point`` at 1 ns with the read noise of the front-end floor's 1 ns optimum (its front-end e_n, and its V_source
+    unless ``v_source_V`` is given) at the point's neuron gain, over CHECK_SEEDS seeds: each seed's bias and input
+    NRMSE, their mean and spread, and the read side's energy (the cells' read co-simulated, the front end's bound at
+    that e_n from the floor)."""
     from cosim.circuit_training import front_end_floor as ff
     from cosim.circuit_training.energy_levers import cosim_config, cosim_metrics
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
@@ -136,18 +140,20 @@ def noise_check(engine, point: dict, values: dict, stream: dict, floor_fe: dict)
 
     t = T_SAMPLES_S[0]
     best = ff.headline(floor_fe, t)
-    read = ff.realistic_read(point["neuron_gain"], v_source_V=best["v_source_V"], noise=True,
+    v_source = best["v_source_V"] if v_source_V is None else v_source_V
+    read = ff.realistic_read(point["neuron_gain"], v_source_V=v_source, noise=True,
                              front_end_e_n_V_per_rtHz=best["e_n_V_per_rtHz"])
     runs, _ = harness.run_seeds(cosim_config(values, COSIM_INPUTS, t, read, point["neuron"]), engine, stream,
                                 CHECK_SEEDS)
     per_seed = [cosim_metrics(r) for r in runs]
     keys = ["cosim_i_write_nrmse_bias", *(f"cosim_i_write_nrmse_input_{k}" for k in COSIM_INPUTS)]
-    return {"step": point["name"], "t_sample_s": t, "v_source_V": best["v_source_V"],
+    return {"step": point["name"], "t_sample_s": t, "v_source_V": v_source,
             "e_n_V_per_rtHz": best["e_n_V_per_rtHz"], "neuron_gain": point["neuron_gain"], "seeds": CHECK_SEEDS,
             "per_seed": [{k: s[k] for k in keys} for s in per_seed],
             "mean": {k: float(np.mean([s[k] for s in per_seed])) for k in keys},
             "std": {k: float(np.std([s[k] for s in per_seed], ddof=1)) for k in keys},
-            "y_nrmse_mean": float(np.mean([r.metrics["y"]["nrmse"] for r in runs]))}
+            "y_nrmse_mean": float(np.mean([r.metrics["y"]["nrmse"] for r in runs])),
+            "read_J": float(runs[0].energy["per_sample_mean_J"]["read"]), "front_end_bound_J": best["e_front_end_J"]}
 
 
 def node_total_J(fb_node_J: float, others_J: float, neuron_J: float, branch_J: float) -> float:
@@ -208,12 +214,13 @@ def input_nrmse(engine, mnist=None, log=None) -> dict:
                 f"node {row['by_t'][f'{t * 1e9:g}ns']['node_total_J'] * 1e12:.2f} pJ")
         steps.append(row)
     checks = []
-    for row in (steps[0], steps[-1]):
-        log(f"the read noise at the front-end floor's 1 ns optimum: {row['name']}, {CHECK_SEEDS} seeds ...")
+    for row, v_source in ((steps[0], None), (steps[-1], None), *((steps[-1], v) for v in QUIETER_V_SOURCES_V)):
+        log(f"the read noise of the front-end floor's 1 ns optimum: {row['name']}, V_source "
+            f"{'the optimum' if v_source is None else f'{v_source:g} V'}, {CHECK_SEEDS} seeds ...")
         key = json.dumps(row["feedback"], sort_keys=True)
         values = {**ct.gated_values(row["feedback"], feedback_points[key]["tuned"]),
                   "c_dw_line": feedback_points[key]["c_line_F"]}
-        checks.append(noise_check(engine, row, values, stream, floor_fe))
+        checks.append(noise_check(engine, row, values, stream, floor_fe, v_source))
     return {"steps": steps, "noise_checks": checks, "nrmse_target": NRMSE_TARGET, "target_J": TARGET_J,
             "largest_neuron_current_per_gain_A": largest_neuron_current_A(stream, 1.0),
             "iterations": list(COSIM_ITERATIONS), "inputs": list(COSIM_INPUTS), "leaves_out": list(LEAVES_OUT),
@@ -260,12 +267,15 @@ def summary_line(table: dict | None) -> str:
         a, b = first["by_t"][t]["cosim"], last["by_t"][t]["cosim"]
         words.append(f"at {t.removesuffix('ns')} ns {_inputs(a)} at the design point and {_inputs(b)} after the "
                      f"levers ({last['by_t'][t]['node_total_J'] * 1e12:.2f} pJ per node and sample)")
-    noisy = next(c for c in table["noise_checks"] if c["step"] == last["name"])
+    noisy = [c for c in table["noise_checks"] if c["step"] == last["name"]]
+    quiet = next((c for c in noisy if meets(c["mean"], table["nrmse_target"])), None)
     return ("On the realistic read path (norton, row gating, parasitics; noiseless ideal virtual ground), the steering "
             f"input writes' NRMSE (300 / 400) is {words[0]}; {words[1]}. With the read noise of the front-end floor's "
-            f"1 ns optimum (V_source {noisy['v_source_V']:.3g} V, {noisy['seeds']} seeds) the levered point gives "
-            f"{_inputs(noisy['mean'])} on average (docs/results/input_nrmse). Leaves out: "
-            + "; ".join(table["leaves_out"]) + ".")
+            f"1 ns optimum (V_source {noisy[0]['v_source_V']:.3g} V, {noisy[0]['seeds']} seeds) the levered point gives "
+            f"{_inputs(noisy[0]['mean'])} on average"
+            + (f"; a read at {quiet['v_source_V']:g} V brings it to {_inputs(quiet['mean'])}, for a read side of "
+               f"{(quiet['read_J'] + quiet['front_end_bound_J']) * 1e12:.0f} pJ" if quiet else "")
+            + " (docs/results/input_nrmse). Leaves out: " + "; ".join(table["leaves_out"]) + ".")
 
 
 def _inputs(c: dict) -> str:
@@ -319,16 +329,20 @@ def table_markdown(table: dict) -> str:
                      f"{'pass' if b['checks_pass'] else 'FAIL'}, {'pass' if n['checks_pass'] else 'FAIL'} | "
                      f"{w['shared_W'] * 1e3:.3f} mW | {w['cell_biased_W'] * 1e6:.2f} uW |")
     lines += ["", "With the read noise of the front-end floor's 1 ns optimum (the ideal virtual ground given its e_n, "
-              "at its V_source; parasitics and row gating as above):", "",
+              "at its V_source, then at larger ones; parasitics and row gating as above). The read side is the cells' "
+              "read (co-simulated) and the front end's one-transistor bound at that e_n; row gating's switches come on top "
+              "(docs/results/row_switches):", "",
               "| step | neuron gain | V_source | e_n | seeds | bias NRMSE mean +- std | input 300 | input 400 | "
-              "y NRMSE mean |", "|---|---|---|---|---|---|---|---|---|"]
+              "y NRMSE mean | read side pJ |", "|---|---|---|---|---|---|---|---|---|---|"]
     for c in table["noise_checks"]:
         m, sd = c["mean"], c["std"]
         cell = [f"{m[k]:.3f} +- {sd[k]:.3f}" for k in ("cosim_i_write_nrmse_bias", "cosim_i_write_nrmse_input_300",
                                                           "cosim_i_write_nrmse_input_400")]
+        ok = "**" if meets(m, table["nrmse_target"]) else ""
+        cell[1:] = [f"{ok}{x}{ok}" for x in cell[1:]]
         lines.append(f"| {c['step']} | {c['neuron_gain']:g} | {c['v_source_V']:.3g} V | "
                      f"{c['e_n_V_per_rtHz'] * 1e9:.3g} nV/rtHz | {c['seeds']} | " + " | ".join(cell)
-                     + f" | {c['y_nrmse_mean']:.3f} |")
+                     + f" | {c['y_nrmse_mean']:.3f} | {(c['read_J'] + c['front_end_bound_J']) * pj:.1f} |")
     mc = feedback_mc_path("opfree_feedback", MC_VARIANT)
     if mc is not None:
         run = json.loads(mc.read_text())["montecarlo"][0]
