@@ -83,11 +83,9 @@ def test_the_levers_meet_the_target_at_1ns_and_not_at_half():
 
 def test_the_last_step_is_this_checkouts_circuits(shared_engine):
     """The last step co-simulated again at 1 ns from the committed tuning: the same NRMSE and energies."""
-    from cosim.circuit_training import complementary_tails as ct
     from cosim.circuit_training import input_nrmse as st
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
-    from cosim.circuit_training.standby_gating import NODE_CELLS
     from cosim.cosimulation import harness
 
     _, table = _committed()
@@ -95,8 +93,7 @@ def test_the_last_step_is_this_checkouts_circuits(shared_engine):
     stream, _ = harness.load_stream(harness.CosimConfig(
         neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
         stop=COSIM_ITERATIONS[1]), mnist_dir())
-    values = {**ct.gated_values(last["feedback"], last["feedback_tuned"]),
-              "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * last["c_line_per_cell_F"]}
+    values = st.feedback_values(last["feedback"], last["feedback_tuned"], last["c_line_per_cell_F"])
     fresh = st.cosimulated(shared_engine, last, values, stream, 1e-9)
     for k, v in last["by_t"]["1ns"]["cosim"].items():
         assert fresh[k] == pytest.approx(v, rel=1e-6), k

@@ -26,13 +26,13 @@ gating study's streams). The node's total puts in the node budget's learning-noi
 front end), the co-simulated neuron, and the virtual ground's output branch estimated (class A at the stream's
 largest neuron current: not simulated).
 
-Then the read noise: the last step and the design point with the noise of the front-end floor's 1 ns optimum (its
-V_source and front-end e_n, the noise a read within NRMSE 0.10 may have) over CHECK_SEEDS seeds: a faster neuron
-passes more of the noise.
+Then the read noise: the design point and the last step with the noise of the front-end floor's 1 ns optimum (its
+V_source and front-end e_n, the noise a read within NRMSE 0.10 may have) over CHECK_SEEDS seeds, and the last step at
+the larger read voltages of QUIETER_V_SOURCES_V with that e_n: a faster neuron passes more of the noise.
 
     python -m cosim.circuit_training.input_nrmse --out docs/results/input_nrmse [--mnist DIR]
 
-writes input_nrmse.json and input_nrmse.md (about 6 min here). It needs MNIST (the inputs' streams).
+writes input_nrmse.json and input_nrmse.md (about 5 min here). It needs MNIST (the inputs' streams).
 """
 
 from __future__ import annotations
@@ -98,11 +98,21 @@ def line_c_per_cell_F(engine, overrides: dict, gating: dict, log) -> float:
     from circuits.registry import get_block
     from cosim.circuit_training.steering_feedback import equivalent_line_c_per_cell_F, tuned
 
-    if overrides.get("w_st", get_block("opfree_feedback").schema["w_st"].default) == \
-            get_block("opfree_feedback").schema["w_st"].default:
+    default_w = get_block("opfree_feedback").schema["w_st"].default
+    if overrides.get("w_st", default_w) == default_w:
         return gating["c_line_per_cell_F"]
     cell = tuned(engine, {"complementary_tails": 1, **{k: v for k, v in overrides.items() if k not in GATING_PARAMS}})
     return equivalent_line_c_per_cell_F(engine, cell, log)["c_per_cell_F"]
+
+
+def feedback_values(feedback: dict, tuned: dict, c_line_per_cell_F: float) -> dict:
+    """opfree_feedback's values at a step: the complementary study's gated cells with ``feedback`` and their ``tuned``
+    gain and trims, the node's line lumped on the dw line (its cells but the co-simulated ones)."""
+    from cosim.circuit_training import standby_gating as sg
+    from cosim.circuit_training.complementary_tails import gated_values
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+
+    return {**gated_values(feedback, tuned), "c_dw_line": (sg.NODE_CELLS - len(COSIM_INPUTS)) * c_line_per_cell_F}
 
 
 def largest_neuron_current_A(stream: dict, neuron_gain: float) -> float:
@@ -194,10 +204,10 @@ def input_nrmse(engine, mnist=None, log=None) -> dict:
             c_cell = line_c_per_cell_F(engine, point["feedback"], gating, log)
             ctx = {"counts": gating["counts"], "c_line_F": (sg.NODE_CELLS - len(COSIM_INPUTS)) * c_cell,
                    "others": others, "stream": None}
-            feedback_points[key] = {"c_line_per_cell_F": c_cell, "c_line_F": ctx["c_line_F"],
+            feedback_points[key] = {"c_line_per_cell_F": c_cell,
                                     **ct.measure(engine, point["feedback"], T_SAMPLES_S, ctx)}
         fb = feedback_points[key]
-        values = {**ct.gated_values(point["feedback"], fb["tuned"]), "c_dw_line": fb["c_line_F"]}
+        values = feedback_values(point["feedback"], fb["tuned"], fb["c_line_per_cell_F"])
         row = {**point, "feedback_tuned": fb["tuned"], "c_line_per_cell_F": fb["c_line_per_cell_F"],
                "bench": fb["bench"], "bench_node_line": fb["bench_node_line"], "power": fb["power"], "by_t": {}}
         for t in T_SAMPLES_S:
@@ -217,9 +227,7 @@ def input_nrmse(engine, mnist=None, log=None) -> dict:
     for row, v_source in ((steps[0], None), (steps[-1], None), *((steps[-1], v) for v in QUIETER_V_SOURCES_V)):
         log(f"the read noise of the front-end floor's 1 ns optimum: {row['name']}, V_source "
             f"{'the optimum' if v_source is None else f'{v_source:g} V'}, {CHECK_SEEDS} seeds ...")
-        key = json.dumps(row["feedback"], sort_keys=True)
-        values = {**ct.gated_values(row["feedback"], feedback_points[key]["tuned"]),
-                  "c_dw_line": feedback_points[key]["c_line_F"]}
+        values = feedback_values(row["feedback"], row["feedback_tuned"], row["c_line_per_cell_F"])
         checks.append(noise_check(engine, row, values, stream, floor_fe, v_source))
     return {"steps": steps, "noise_checks": checks, "nrmse_target": NRMSE_TARGET, "target_J": TARGET_J,
             "largest_neuron_current_per_gain_A": largest_neuron_current_A(stream, 1.0),
@@ -231,12 +239,9 @@ def input_nrmse(engine, mnist=None, log=None) -> dict:
 def cli_args(step: dict, t_sample: str = "1n") -> list[str]:
     """The ``dwcosim cosim`` arguments that run a committed step's co-simulation (the study's own, noiseless realistic
     read) from the command line, without ``--mnist`` and ``--out``."""
-    from cosim.circuit_training import standby_gating as sg
-    from cosim.circuit_training.complementary_tails import gated_values
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
 
-    values = {**gated_values(step["feedback"], step["feedback_tuned"]),
-              "c_dw_line": (sg.NODE_CELLS - len(COSIM_INPUTS)) * step["c_line_per_cell_F"]}
+    values = feedback_values(step["feedback"], step["feedback_tuned"], step["c_line_per_cell_F"])
     return (["cosim", "--neuron", "current_opfree", "--t-sample", t_sample]
             + [a for k in COSIM_INPUTS for a in ("--input", str(k))]
             + ["--read", "norton", "--front-end", "ideal_virtual_ground", "--neuron-gain", f"{step['neuron_gain']:g}",
