@@ -182,3 +182,26 @@ def test_the_last_step_from_the_command_line_is_the_studys(tmp_path, capsys):
     assert m["i_write"]["nrmse"] == pytest.approx(c["cosim_i_write_nrmse_bias"], rel=1e-6)
     for k in (300, 400):
         assert m[f"i_write_input_{k}"]["nrmse"] == pytest.approx(c[f"cosim_i_write_nrmse_input_{k}"], rel=1e-6)
+
+
+def test_the_later_windows_show_what_the_golden_window_does_not():
+    """The two points on later windows of the epoch: each NRMSE is the RMS error over the write's own analytic range
+    (rel 1e-9). On iterations 100-150 the last step's bias write still meets 0.10 but its inputs' writes are small
+    against the cells' errors: their NRMSE is far above 0.10 (the golden window's result does not carry over)."""
+    from cosim.circuit_training import input_nrmse as st
+
+    _, table = _committed()
+    first, last = table["steps"][0]["name"], table["steps"][-1]["name"]
+    windows = table["windows"]
+    assert [(w["step"], tuple(w["iterations"]), w["t_sample_s"]) for w in windows] == [
+        (name, window, 1e-9) for name in (first, last) for window in st.LATER_WINDOWS] + [
+        (last, st.LATER_WINDOWS[-1], st.SETTLED_T_SAMPLE_S)]
+    for w in windows:
+        for k in ("bias", "input_300", "input_400"):
+            assert w[k]["nrmse"] == pytest.approx(w[k]["rms_error_A"] / w[k]["range_A"], rel=1e-9)
+    late, settled = (w for w in windows if w["step"] == last and w["iterations"] == [100, 150])
+    assert late["bias"]["nrmse"] <= 0.10 and min(late["input_300"]["nrmse"], late["input_400"]["nrmse"]) > 0.3
+    assert late["input_300"]["range_A"] < 0.2 * late["bias"]["range_A"]
+    # settled (5 ns per sample) the same cells meet it by far: the error at 1 ns is settling, not static
+    assert max(settled[k]["nrmse"] for k in ("bias", "input_300", "input_400")) < 0.05
+

@@ -64,6 +64,12 @@ MC_VARIANT = "steering_complementary_fast_gated_calibrated"
 CHECK_SEEDS = 10
 #: Quieter reads the last step is checked at as well (V): the optimum's e_n at a larger read voltage.
 QUIETER_V_SOURCES_V = (0.3, 0.4)
+#: Later windows of the same epoch (iterations [a, b)) the design point and the last step are co-simulated on too, at
+#: 1 ns: the golden window's writes are its first, largest ones; later the network has learned and they are smaller.
+LATER_WINDOWS = ((50, 100), (100, 150))
+#: The sample time the last step is run at on the last later window too (s): long enough for every stage to settle, so
+#: what is left is the circuits' static error.
+SETTLED_T_SAMPLE_S = 5e-9
 LEAVES_OUT = (
     "the virtual ground is ideal: its current gain into the neuron (neuron gain) costs no power in the simulation; "
     "its output branch is estimated (class A at the stream's largest neuron input current), not designed",
@@ -166,6 +172,33 @@ def noise_check(engine, point: dict, values: dict, stream: dict, floor_fe: dict,
             "read_J": float(runs[0].energy["per_sample_mean_J"]["read"]), "front_end_bound_J": best["e_front_end_J"]}
 
 
+def window_check(engine, point: dict, values: dict, window: tuple[int, int], mnist,
+                 t_sample_s: float = T_SAMPLES_S[0]) -> dict:
+    """``point`` at ``t_sample_s`` (default 1 ns) on the noiseless realistic read over another window of iterations:
+    each write's NRMSE, the analytic range it is normalised by, its RMS error (A) and, for the inputs, the samples
+    where the pixel is lit."""
+    import dataclasses
+
+    from cosim.circuit_training.energy_levers import cosim_config
+    from cosim.circuit_training.front_end_floor import realistic_read
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.cosimulation import harness
+
+    config = dataclasses.replace(cosim_config(values, COSIM_INPUTS, t_sample_s, realistic_read(point["neuron_gain"]),
+                                              point["neuron"]), start=window[0], stop=window[1])
+    result = harness.run(config, engine, mnist=mnist)
+    writes = {"bias": ("i_write_analytic_A", "i_write_circuit_A", "i_write")}
+    writes.update({f"input_{k}": (f"i_write_input_{k}_analytic_A", f"i_write_input_{k}_circuit_A", f"i_write_input_{k}")
+                   for k in COSIM_INPUTS})
+    out = {"step": point["name"], "iterations": list(window), "t_sample_s": t_sample_s}
+    for name, (analytic, circuit, metric) in writes.items():
+        a = np.array([s[analytic] for s in result.samples])
+        c = np.array([s[circuit] for s in result.samples])
+        out[name] = {"nrmse": result.metrics[metric]["nrmse"], "range_A": float(np.ptp(a)),
+                     "rms_error_A": float(np.sqrt(np.mean((c - a) ** 2))), "lit": int(np.count_nonzero(a))}
+    return out
+
+
 def node_total_J(fb_node_J: float, others_J: float, neuron_J: float, branch_J: float) -> float:
     """The node's total per sample (J): its feedback, the node budget's read side (learning-noise row, less its
     neuron), the co-simulated neuron and the virtual ground's estimated output branch."""
@@ -229,7 +262,19 @@ def input_nrmse(engine, mnist=None, log=None) -> dict:
             f"{'the optimum' if v_source is None else f'{v_source:g} V'}, {CHECK_SEEDS} seeds ...")
         values = feedback_values(row["feedback"], row["feedback_tuned"], row["c_line_per_cell_F"])
         checks.append(noise_check(engine, row, values, stream, floor_fe, v_source))
-    return {"steps": steps, "noise_checks": checks, "nrmse_target": NRMSE_TARGET, "target_J": TARGET_J,
+    windows = []
+    for row in (steps[0], steps[-1]):
+        for window in LATER_WINDOWS:
+            log(f"{row['name']} on iterations {window[0]}-{window[1]} ...")
+            values = feedback_values(row["feedback"], row["feedback_tuned"], row["c_line_per_cell_F"])
+            windows.append(window_check(engine, row, values, window, mnist))
+    log(f"{steps[-1]['name']} on iterations {LATER_WINDOWS[-1][0]}-{LATER_WINDOWS[-1][1]} at "
+        f"{SETTLED_T_SAMPLE_S * 1e9:g} ns per sample ...")
+    windows.append(window_check(engine, steps[-1], feedback_values(steps[-1]["feedback"], steps[-1]["feedback_tuned"],
+                                                                   steps[-1]["c_line_per_cell_F"]),
+                                LATER_WINDOWS[-1], mnist, SETTLED_T_SAMPLE_S))
+    return {"steps": steps, "noise_checks": checks, "windows": windows, "nrmse_target": NRMSE_TARGET,
+            "target_J": TARGET_J,
             "largest_neuron_current_per_gain_A": largest_neuron_current_A(stream, 1.0),
             "iterations": list(COSIM_ITERATIONS), "inputs": list(COSIM_INPUTS), "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.input_nrmse --out docs/results/input_nrmse "
@@ -280,7 +325,24 @@ def summary_line(table: dict | None) -> str:
             f"{_inputs(noisy[0]['mean'])} on average"
             + (f"; a read at {quiet['v_source_V']:g} V brings it to {_inputs(quiet['mean'])}, for a read side of "
                f"{(quiet['read_J'] + quiet['front_end_bound_J']) * 1e12:.0f} pJ" if quiet else "")
-            + " (docs/results/input_nrmse). Leaves out: " + "; ".join(table["leaves_out"]) + ".")
+            + late_window_words(table) + " (docs/results/input_nrmse). Leaves out: " + "; ".join(table["leaves_out"])
+            + ".")
+
+
+def late_window_words(table: dict) -> str:
+    """The last step on the study's last later window, in words: where its inputs' writes are small, against the
+    cells' errors."""
+    last = table["steps"][-1]["name"]
+    w = [w for w in table.get("windows", ()) if w["step"] == last and w["t_sample_s"] == T_SAMPLES_S[0]]
+    if not w:
+        return ""
+    w = w[-1]
+    a, b = w["iterations"]
+    return (f". On iterations {a}-{b} of the same epoch the inputs' writes span only "
+            f"{w['input_300']['range_A'] * 1e9:.0f} / {w['input_400']['range_A'] * 1e9:.0f} nA while the cells err by "
+            f"{w['input_300']['rms_error_A'] * 1e9:.0f} / {w['input_400']['rms_error_A'] * 1e9:.0f} nA RMS: NRMSE "
+            f"{w['input_300']['nrmse']:.2f} / {w['input_400']['nrmse']:.2f} (the bias write "
+            f"{w['bias']['nrmse']:.3f}): the golden window's result does not carry over")
 
 
 def _inputs(c: dict) -> str:
@@ -348,6 +410,18 @@ def table_markdown(table: dict) -> str:
         lines.append(f"| {c['step']} | {c['neuron_gain']:g} | {c['v_source_V']:.3g} V | "
                      f"{c['e_n_V_per_rtHz'] * 1e9:.3g} nV/rtHz | {c['seeds']} | " + " | ".join(cell)
                      + f" | {c['y_nrmse_mean']:.3f} | {(c['read_J'] + c['front_end_bound_J']) * pj:.1f} |")
+    lines += ["", "The design point and the last step on later windows of the same epoch (1 ns, noiseless realistic read). "
+              "Each write's NRMSE is its RMS error over its own analytic range on the window; later the network has "
+              "learned, the inputs' writes are small, and the errors do not shrink with them:", "",
+              "| step | iterations | T | bias NRMSE (range, RMS error) | input 300 | input 400 | lit samples 300 / 400 |",
+              "|---|---|---|---|---|---|---|"]
+    for w in table["windows"]:
+        cells = [f"{w[k]['nrmse']:.3f} ({w[k]['range_A'] * 1e9:.0f} nA, {w[k]['rms_error_A'] * 1e9:.1f} nA)"
+                 for k in ("bias", "input_300", "input_400")]
+        lines.append(f"| {w['step']} | {w['iterations'][0]}-{w['iterations'][1]} | {w['t_sample_s'] * 1e9:g} ns | "
+                     + " | ".join(cells) + f" | {w['input_300']['lit']} / {w['input_400']['lit']} |")
+    lines += ["", f"At {SETTLED_T_SAMPLE_S * 1e9:g} ns per sample every stage settles: what is left there is the circuits' "
+              "static error, so the rest of the error at 1 ns is settling."]
     mc = feedback_mc_path("opfree_feedback", MC_VARIANT)
     if mc is not None:
         run = json.loads(mc.read_text())["montecarlo"][0]
