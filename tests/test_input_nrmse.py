@@ -202,6 +202,8 @@ def test_the_later_windows_show_what_the_golden_window_does_not():
     late, settled = (w for w in windows if w["step"] == last and w["iterations"] == [100, 150])
     assert late["bias"]["nrmse"] <= 0.10 and min(late["input_300"]["nrmse"], late["input_400"]["nrmse"]) > 0.3
     assert late["input_300"]["range_A"] < 0.2 * late["bias"]["range_A"]
-    # settled (5 ns per sample) the same cells meet it by far: the error at 1 ns is settling, not static
+    # settled (5 ns per sample) the same cells meet it by far: the error at 1 ns is settling, not static; the shared
+    # path's own error alone (its floor) keeps the small input writes above 0.10 there
     assert max(settled[k]["nrmse"] for k in ("bias", "input_300", "input_400")) < 0.05
+    assert min(late["input_300"]["shared_path_floor"], late["input_400"]["shared_path_floor"]) > 0.10
 

@@ -179,7 +179,7 @@ def window_check(engine, point: dict, values: dict, window: tuple[int, int], mni
     where the pixel is lit."""
     import dataclasses
 
-    from cosim.circuit_training.energy_levers import cosim_config
+    from cosim.circuit_training.energy_levers import cosim_config, shared_path_floor
     from cosim.circuit_training.front_end_floor import realistic_read
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
     from cosim.cosimulation import harness
@@ -196,6 +196,8 @@ def window_check(engine, point: dict, values: dict, window: tuple[int, int], mni
         c = np.array([s[circuit] for s in result.samples])
         out[name] = {"nrmse": result.metrics[metric]["nrmse"], "range_A": float(np.ptp(a)),
                      "rms_error_A": float(np.sqrt(np.mean((c - a) ** 2))), "lit": int(np.count_nonzero(a))}
+    for k in COSIM_INPUTS:
+        out[f"input_{k}"]["shared_path_floor"] = shared_path_floor(result.samples, k)
     return out
 
 
@@ -413,15 +415,19 @@ def table_markdown(table: dict) -> str:
     lines += ["", "The design point and the last step on later windows of the same epoch (1 ns, noiseless realistic read). "
               "Each write's NRMSE is its RMS error over its own analytic range on the window; later the network has "
               "learned, the inputs' writes are small, and the errors do not shrink with them:", "",
-              "| step | iterations | T | bias NRMSE (range, RMS error) | input 300 | input 400 | lit samples 300 / 400 |",
-              "|---|---|---|---|---|---|---|"]
+              "| step | iterations | T | bias NRMSE (range, RMS error) | input 300 | input 400 | shared-path floor "
+              "300 / 400 | lit samples 300 / 400 |", "|---|---|---|---|---|---|---|---|"]
     for w in table["windows"]:
         cells = [f"{w[k]['nrmse']:.3f} ({w[k]['range_A'] * 1e9:.0f} nA, {w[k]['rms_error_A'] * 1e9:.1f} nA)"
                  for k in ("bias", "input_300", "input_400")]
         lines.append(f"| {w['step']} | {w['iterations'][0]}-{w['iterations'][1]} | {w['t_sample_s'] * 1e9:g} ns | "
-                     + " | ".join(cells) + f" | {w['input_300']['lit']} / {w['input_400']['lit']} |")
+                     + " | ".join(cells) + f" | {w['input_300']['shared_path_floor']:.3f} / "
+                     f"{w['input_400']['shared_path_floor']:.3f} | {w['input_300']['lit']} / {w['input_400']['lit']} |")
     lines += ["", f"At {SETTLED_T_SAMPLE_S * 1e9:g} ns per sample every stage settles: what is left there is the circuits' "
-              "static error, so the rest of the error at 1 ns is settling."]
+              "static error, so the rest of the error at 1 ns is settling. The shared-path floor (a perfect cell on the "
+              "run's own bias write) shows how much of it the shared path makes: an input's NRMSE is over its own "
+              "range, so where its writes are small against the bias write's, the bias write's error counts that many "
+              "times over."]
     mc = feedback_mc_path("opfree_feedback", MC_VARIANT)
     if mc is not None:
         run = json.loads(mc.read_text())["montecarlo"][0]
