@@ -11,11 +11,11 @@ order along the path:
    faster pole.
 2. The neuron's outputs: r_load (50 kOhm) on c_load (5 fF with parasitics) and the feedback's followers. Halving
    r_load with twice the tail current and a pair twice as wide keeps the pair's current density, so its gm/I_D,
-   lambda_I (r_in gm/I_D) and A (I_tail r_load) are the same, and the pole is twice as fast.
+   lambda_I (r_in gm/I_D) and A (I_tail r_load) are the same, and the pole is about twice as fast.
 3. The dw line. A cell's steering pair loads each line by its own width: 8.72 fF at 4 um, 2.14 fF at 1 um (each
    measured as the steering study measures it: the lumped capacitance that settles like 32 real cells), while the
    pair's gain k_steer hardly moves (0.108 to 0.100), so the cells' tails, and their power, hardly grow. A line four
-   times lighter then needs the followers at half their current, not more.
+   times lighter lets the followers run at half their current.
 
 :data:`STEPS` takes them one by one, each on top of the last, from the design point; every step is co-simulated at
 1 ns and 0.5 ns per sample on the realistic read path (norton column, row gating, the neuron's parasitics, the
@@ -28,7 +28,9 @@ largest neuron current: not simulated).
 
 Then the read noise: the design point and the last step with the noise of the front-end floor's 1 ns optimum (its
 V_source and front-end e_n, the noise a read within NRMSE 0.10 may have) over CHECK_SEEDS seeds, and the last step at
-the larger read voltages of QUIETER_V_SOURCES_V with that e_n: a faster neuron passes more of the noise.
+the larger read voltages of QUIETER_V_SOURCES_V with that e_n: a faster neuron passes more of the noise. Last, both
+points on LATER_WINDOWS of the same epoch, where the network has learned and the input writes are small, and the last
+step on the last of them at SETTLED_T_SAMPLE_S, which separates settling from static error.
 
     python -m cosim.circuit_training.input_nrmse --out docs/results/input_nrmse [--mnist DIR]
 
