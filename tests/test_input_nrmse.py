@@ -207,3 +207,19 @@ def test_the_later_windows_show_what_the_golden_window_does_not():
     assert max(settled[k]["nrmse"] for k in ("bias", "input_300", "input_400")) < 0.05
     assert min(late["input_300"]["shared_path_floor"], late["input_400"]["shared_path_floor"]) > 0.10
 
+
+
+def test_the_node_budget_puts_in_the_levered_point():
+    """The budget's last column: its other terms plus the last step's node feedback at each T; the study's own total
+    adds the co-simulated neuron and the virtual ground's branch instead of the budget's neuron (within 0.1 pJ)."""
+    from cosim.circuit_training.node_budget import node_budget
+
+    _, table = _committed()
+    last = table["steps"][-1]
+    for p in node_budget()["points"]:
+        at = last["by_t"][f"{p['t_sample_s'] * 1e9:g}ns"]
+        assert p["with_input_nrmse_J"] == pytest.approx(
+            p["without_feedback_J"] + at["node_energy_J"]["golden"]["mean"], rel=1e-12)
+        assert "input-NRMSE study's last step (pairs 1 um, followers 0.5 mA, neuron gain 16)" in p["input_nrmse_point"]
+        if p["point"].startswith("learning noise"):
+            assert p["with_input_nrmse_J"] == pytest.approx(at["node_total_J"], abs=1e-13)

@@ -136,8 +136,8 @@ def node_budget() -> dict:
     from cosim.circuit_training import front_end_floor as ff
     from cosim.circuit_training.read_floor import cheapest_learning_read
     from cosim.paths import (complementary_tails_path, energy_levers_path, front_end_floor_path,
-                             gated_read_noise_table_path, read_floor_path, row_switches_path, standby_gating_path,
-                             steering_feedback_path)
+                             gated_read_noise_table_path, input_nrmse_path, read_floor_path, row_switches_path,
+                             standby_gating_path, steering_feedback_path)
 
     floor_fe = committed_study(front_end_floor_path, "front-end floor")
     levers = committed_study(energy_levers_path, "energy levers")
@@ -148,6 +148,8 @@ def node_budget() -> dict:
     gating = json.loads(path.read_text()) if path else None
     path = complementary_tails_path()
     complementary = json.loads(path.read_text()) if path else None
+    path = input_nrmse_path()
+    fast = json.loads(path.read_text())["steps"][-1] if path else None
     floor = committed_study(read_floor_path, "read floor")
     gated = committed_study(lambda: gated_read_noise_table_path("current_opfree"), "gated read-noise table")
     switch_rows = switches["data"].get("train", switches["data"]["golden"])["rows"]
@@ -216,6 +218,13 @@ def node_budget() -> dict:
                               f"gated steering cells, look-ahead {(gating or {}).get('lookahead')}")
         p["with_complementary_least_J"] = None if least is None else p["without_feedback_J"] + least["energy_J"]
         p["complementary_least_point"] = None if least is None else least["point"]
+        at = None if fast is None else fast["by_t"].get(f"{t * 1e9:g}ns")
+        p["with_input_nrmse_J"] = None if at is None else p["without_feedback_J"] + at["node_energy_J"]["golden"]["mean"]
+        p["input_nrmse_point"] = None if at is None else (
+            f"the input-NRMSE study's last step (pairs {fast['feedback']['w_st'] * 1e6:g} um, followers "
+            f"{fast['feedback']['i_dw_buf'] * 1e3:g} mA, neuron gain {fast['neuron_gain']:g}), co-simulated input NRMSE "
+            f"{at['cosim']['cosim_i_write_nrmse_input_300']:.3f} / {at['cosim']['cosim_i_write_nrmse_input_400']:.3f} on "
+            "the noiseless realistic read")
     from cosim.circuit_training.row_switches import block_supplies_V
 
     vss, vdd = block_supplies_V()
@@ -237,8 +246,8 @@ def table_markdown(table: dict) -> str:
              "| operating point | T ns | " + " | ".join(f"{t} pJ" for t in TERMS) + " | total pJ | x target | "
              "without the feedback pJ | total with the feedback's cheapest lever point pJ | total with steering input "
              "cells pJ | total with gated steering cells pJ | total with gated steering cells, complementary tails pJ | "
-             "the same with the study's levers pJ |",
-             "|---|---|" + "---|" * (len(TERMS) + 8)]
+             "the same with the study's levers pJ | the same with the input-NRMSE levers pJ |",
+             "|---|---|" + "---|" * (len(TERMS) + 9)]
     for p in table["points"]:
         cells = [f"{p['terms'][t]['energy_J'] * 1e12:.3g}" if t in p["terms"] else "-" for t in TERMS]
         lines.append(f"| {p['point']} | {p['t_sample_s'] * 1e9:g} | " + " | ".join(cells)
@@ -252,7 +261,9 @@ def table_markdown(table: dict) -> str:
                      + ("-" if p.get("with_complementary_J") is None else
                         f"{p['with_complementary_J'] * 1e12:.3g} ({p['complementary_point']})") + " | "
                      + ("-" if p.get("with_complementary_least_J") is None else
-                        f"{p['with_complementary_least_J'] * 1e12:.3g} ({p['complementary_least_point']})") + " |")
+                        f"{p['with_complementary_least_J'] * 1e12:.3g} ({p['complementary_least_point']})") + " | "
+                     + ("-" if p.get("with_input_nrmse_J") is None else
+                        f"{p['with_input_nrmse_J'] * 1e12:.3g} ({p['input_nrmse_point']})") + " |")
     lines += ["", f"What the input writes need at least: {m['write_stage_floor']}: "
               + ", ".join(f"{v * 1e12:.3g} pJ at {float(t) * 1e9:g} ns" for t, v in m["write_stage_floor_J"].items())
               + " per node and sample, against the feedback's as designed above: a feedback within the target is not "
@@ -273,7 +284,9 @@ def table_markdown(table: dict) -> str:
               "every x, so the standby is only the least tail either keeps: docs/results/complementary_tails), at its "
               "design point, whose bench meets the block's checks with the node's line; and with the study's levers "
               "at 0.5 ns (followers at a quarter of their current, whose line then fails the block's 2.5 ns check, a "
-              "check for 5 ns samples).", "",
+              "check for 5 ns samples). The last column puts in the input-NRMSE study's last step (docs/results/"
+              "input_nrmse: 1 um steering pairs, followers at 0.5 mA; with it the neuron at neuron gain 16 and twice "
+              "its tail, whose energy, and the virtual ground's output branch, are in that study's own total).", "",
               "## Evidence and sources", ""]
     for p in table["points"]:
         lines.append(f"- **{p['point']}, {p['t_sample_s'] * 1e9:g} ns**: {p['evidence']}. Terms: "
