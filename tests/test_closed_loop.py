@@ -75,6 +75,23 @@ def test_compare_trajectories_known_values():
     assert c["nrmse_per_weight"][0, 1] == 0.0
     assert c["nrmse_worst_weight"] == [0, 0]
     assert c["nrmse_overall"] == pytest.approx(np.sqrt(0.2 ** 2 / 2) / 4)
+    assert c["weights_unmoved"] == 0 and c["unmoved_max_abs_error"] == 0.0
+
+
+def test_a_weight_the_model_never_moves_is_counted_not_divided_by_zero():
+    """A gated cell whose pixel stays dark: the Python model writes it exactly 0, so its trajectory has no range;
+    it is left out of the per-weight NRMSE (NaN), and SPICE's drift on it is reported."""
+    wp = np.zeros((5, 1, 3))
+    wp[:, 0, 0] = [0, 1, 2, 3, 4]
+    ws = wp.copy()
+    ws[1:, 0, 0] += 0.2
+    ws[1:, 0, 2] = 1e-3  # SPICE drifts where the model does not move
+    c = cl.compare_trajectories(ws, wp)
+    assert np.isnan(c["nrmse_per_weight"][0, 2]) and np.isnan(c["nrmse_per_weight"][0, 1])
+    assert c["nrmse_worst"] == pytest.approx(0.05) and c["nrmse_worst_weight"] == [0, 0]
+    assert c["weights_unmoved"] == 2 and c["unmoved_max_abs_error"] == pytest.approx(1e-3)
+    with pytest.raises(InputError, match="moves no weight"):
+        cl.compare_trajectories(np.zeros((3, 1, 2)), np.zeros((3, 1, 2)))
 
 
 def test_python_model_with_analytic_circuits_is_sgd():
@@ -177,7 +194,8 @@ def test_cli_closed_loop(shared_engine, cache_root, small_run, tmp_path, capsys,
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
     assert data["network"] == {"inputs_side": 1, "inputs": 1, "outputs": 2, "synapses": 4, "samples": 3,
-                               "neuron": "current", "feedback_block": "sgd_feedback"}
+                               "neuron": "current", "feedback_block": "sgd_feedback",
+                               "feedback_overrides": {}}
     assert data["spice"]["unused_write_stages_per_output"] == 3
     assert (tmp_path / "out" / "trajectories.png").is_file()
     assert data["comparison"]["nrmse_overall"] <= 0.05
@@ -232,3 +250,87 @@ def test_the_fast_path_follows_its_twin_at_nanosecond_samples(shared_engine, cac
     # and it is near ideal SGD itself (analytic circuits, measured 1.62 %); the paper's path is not (17.6 % off its twin)
     assert fast.comparison["nrmse_overall_vs_analytic"] <= 0.03, fast.comparison
     assert cl.summary(fast)["network"]["feedback_block"] == "opfree_feedback"
+
+
+# ---------------------------------------------------------------- issue 19: steering input cells in the loop
+
+STEERING = (("input_stage", 1), ("standby_gate", 1), ("complementary_tails", 1), ("i_standby", 1e-6),
+            ("k_steer", 0.10827077411894105), ("v_trim_steer", 9.214201573748536e-06),
+            ("i_trim_steer", -4.20494805800791e-08))
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"feedback_overrides": (("input_stage", 1),)}, "give neuron current_opfree"),  # the paper's kind
+    ({"neuron": "current_opfree", "feedback_overrides": (("n_inputs", 2),)}, "the loop sets n_inputs"),
+    ({"neuron": "current_opfree", "feedback_overrides": (("w_nope", 1),)}, "not a parameter of opfree_feedback"),
+    ({"neuron": "current_opfree", "feedback_overrides": (("input_stage", 3),)}, "input_stage"),
+])
+def test_the_loop_refuses_feedback_overrides_it_would_not_simulate(kwargs, words):
+    from circuits.errors import ParameterError
+
+    with pytest.raises((InputError, ParameterError), match=words):
+        cl.ClosedLoopConfig(**SMALL, pulse="0.5ns", **kwargs)
+
+
+def test_gated_steering_cells_get_their_off_codes_in_the_loops_netlist():
+    """The feedback copies' x pins carry x_pin_codes of the whole stream: the off code where a cell is dark now and
+    for its look-ahead, x elsewhere (ungated cells: x itself); the twin's extraction is the same circuit."""
+    from circuits.feedback_contract import X_OFF_CODE, x_pin_codes
+    from circuits.params import spice_number as sn
+
+    cfg = cl.ClosedLoopConfig(inputs_side=4, outputs=1, samples=12, neuron="current_opfree", pulse="0.5ns",
+                              t_read_s=1e-9, chunk_samples=0, feedback_overrides=STEERING)
+    assert dict(cl.extraction_spec(cfg).feedback_overrides) == dict(cfg.feedback_overrides)
+    inputs = cl.load_inputs(cfg, mnist_dir())
+    _, fv = cl.block_values(cfg)
+    off = sn(X_OFF_CODE * fv["x_scale_v"])
+    codes = {m: x_pin_codes(fv, inputs.x_aug[:, m])[:12] for m in range(1, cfg.n_inputs + 1)}
+    dark = [m for m, c in codes.items() if np.all(c == X_OFF_CODE)]
+    mixed = [m for m, c in codes.items() if np.any(c == X_OFF_CODE) and np.any(c != X_OFF_CODE)]
+    assert dark and mixed  # 4 x 4 MNIST: corner pixels stay dark, some others are off for a few samples
+    circuit, _, _ = cl.build_circuit(cfg, inputs, np.zeros((1, cfg.n_inputs + 1)))
+    cards = {}
+    for line in circuit.splitlines():  # each x-pin source with its "+" continuation lines
+        if line.startswith("vxf"):
+            name = line.split()[0]
+            cards[name] = line
+        elif line.startswith("+") and cards and name in cards:
+            cards[name] += " " + line[1:].strip()
+        else:
+            name = None
+    assert cards[f"vxf{dark[0]}"] == f"vxf{dark[0]} xf{dark[0]} 0 dc {off}"
+    assert "pwl(" in cards[f"vxf{mixed[0]}"] and f" {off}" in cards[f"vxf{mixed[0]}"]
+    ungated = cl.ClosedLoopConfig(inputs_side=4, outputs=1, samples=12, neuron="current_opfree", pulse="0.5ns",
+                                  t_read_s=1e-9, chunk_samples=0, feedback_overrides=(("input_stage", 1),))
+    plain, _, _ = cl.build_circuit(ungated, inputs, np.zeros((1, cfg.n_inputs + 1)))
+    assert f"vxf{dark[0]} xf{dark[0]} 0 dc 0" in plain.splitlines()
+
+
+@slow
+def test_gated_steering_cells_follow_their_twin_in_the_loop(shared_engine, cache_root):
+    """4 x 4 MNIST inputs, 2 outputs, 20 samples of 1 ns read + 0.5 ns write in one transient: the loop with gated
+    complementary steering cells follows its DC twin as closely as the input stage as designed does there (measured
+    8.95 % overall against 9.43 %); the weights whose pixels stay dark, which the twin never moves, are left out of
+    the per-weight NRMSE and counted."""
+    timing = dict(inputs_side=4, outputs=2, samples=20, neuron="current_opfree", pulse="0.5ns", t_read_s=1e-9,
+                  chunk_samples=0)
+    steering = cl.run(cl.ClosedLoopConfig(**timing, feedback_overrides=STEERING), shared_engine, mnist=mnist_dir(),
+                      cache=cache_root / "behavioural")
+    designed = cl.run(cl.ClosedLoopConfig(**timing), shared_engine, mnist=mnist_dir(),
+                      cache=cache_root / "behavioural")
+    c = steering.comparison
+    assert c["mean_abs_change"] > 0.02 and c["nrmse_overall"] <= designed.comparison["nrmse_overall"] * 1.05
+    assert np.isfinite(c["nrmse_worst"]) and c["weights_unmoved"] >= 1
+    assert c["unmoved_max_abs_error"] < 0.1 * c["mean_abs_change"]
+    s = cl.summary(steering)
+    assert s["network"]["feedback_overrides"] == {k: float(v) for k, v in STEERING}
+
+
+def test_the_command_line_takes_set_feedback_for_the_fast_kind_only(tmp_path, capsys):
+    out = tmp_path / "cl"
+    assert main(["closed-loop", "--set-feedback", "input_stage=1", "--samples", "2", "--builtin",
+                 "--out", str(out)]) == 2
+    assert "give neuron current_opfree" in capsys.readouterr().err and not out.exists()
+    assert main(["closed-loop", "--neuron", "current_opfree", "--set-feedback", "input_stage=2", "--samples", "2",
+                 "--builtin", "--out", str(out)]) == 2
+    assert "input_stage" in capsys.readouterr().err and not out.exists()

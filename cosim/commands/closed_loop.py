@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from circuits.params import parse_number
+from circuits.params import parse_assignments, parse_number
 from cosim.commands._common import (add_conditions_options, add_engine_option, add_keep_raw_option,
                                    conditions_from_args)
 from cosim.output.files import to_json
@@ -50,7 +50,8 @@ def _cmd_closed_loop(args) -> int:
         synapse=args.synapse, y_buffer=args.y_buffer, shard=args.shard, chunk_samples=args.chunk_samples,
         spice_options=_spice_options(args.spice_option),
         max_step_s=None if args.max_step is None else _seconds(args.max_step, "--max-step"),
-        power_up_s=_seconds(args.power_up, "--power-up"))
+        power_up_s=_seconds(args.power_up, "--power-up"),
+        feedback_overrides=tuple(parse_assignments(args.set_feedback).items()))
     check_timeout(args.timeout, "timeout")  # before the inputs are read and the behaviour extracted
     conditions = conditions_from_args(args)
     shards = len(config.shard_outputs())
@@ -94,7 +95,10 @@ def _cmd_closed_loop(args) -> int:
               f"{config.t_read_s * 1e9:g} ns read + {config.t_write_s * 1e9:g} ns write ({res.inputs.source})")
         print(f"  weight trajectories, SPICE vs Python: NRMSE overall {c['nrmse_overall'] * 100:.3f} %, "
               f"median {c['nrmse_median'] * 100:.3f} %, worst {c['nrmse_worst'] * 100:.3f} % "
-              f"(w{c['nrmse_worst_weight']}), {c['weights_over_5pct']} weights over 5 %")
+              f"(w{c['nrmse_worst_weight']}), {c['weights_over_5pct']} weights over 5 %"
+              + (f"; {c['weights_unmoved']} weights the Python model never moves (gated cells with dark pixels: "
+                 f"left out), SPICE moves them by at most {c['unmoved_max_abs_error']:.3g}" if c["weights_unmoved"]
+                 else ""))
         print(f"  max |z_spice - z_python| {c['z_read_max_abs_diff']:.3g}, "
               f"max |y_spice - y_python| {c['y_read_max_abs_diff']:.3g}")
         info = res.spice.info
@@ -146,6 +150,10 @@ def register(sub) -> None:
     p.add_argument("--opamp-macro", action="store_true",
                    help="feedback op-amps as the behavioural opamp_macro (faster) instead of transistor level; "
                         "the Python model is extracted with the same setting")
+    p.add_argument("--set-feedback", action="append", default=[], metavar="NAME=VALUE",
+                   help="with --neuron current_opfree: an opfree_feedback parameter (repeatable), e.g. input_stage=1 "
+                        "for steering input cells, standby_gate=1 to gate them (their x pins get the off code where a "
+                        "cell is off); the Python model is extracted from the same circuit")
     p.add_argument("--y-buffer", action="store_true",
                    help="drive each output's ceil(K/4) feedback copies through a unity-gain follower per neuron "
                         "output (yp, yn) instead of from the neuron directly (whose 50 kOhm outputs then settle "

@@ -106,6 +106,9 @@ class ClosedLoopConfig:
     max_step_s: float | None = None  # transient step limit; None: min(2 t_edge, T / 40)
     power_up_s: float = 10e-9  # > 0: each transient starts unpowered (uic) and settles this long first; 0: from the OP
     neuron: str = CLOSED_LOOP_NEURON  # CLOSED_LOOP_NEURONS: the neuron kind, and with it the feedback block
+    # ((name, value), ...) opfree_feedback's parameters (the current_opfree kind only; e.g. input_stage 1 for steering
+    # input cells): the SPICE run's feedback and its twin's extraction are both that circuit
+    feedback_overrides: tuple = ()
 
     def __post_init__(self) -> None:
         if self.inputs_side not in SIDES:
@@ -134,6 +137,7 @@ class ClosedLoopConfig:
         if self.opamp_macro and FEEDBACKS[self.neuron] != "sgd_feedback":
             raise InputError(f"replaces sgd_feedback's op-amps; the {self.neuron} kind's {FEEDBACKS[self.neuron]} "
                              "has none", "opamp_macro")
+        object.__setattr__(self, "feedback_overrides", check_feedback_overrides(self.feedback_overrides, self.neuron))
 
     @property
     def feedback_block(self) -> str:
@@ -268,11 +272,36 @@ def initial_weights(config: ClosedLoopConfig) -> np.ndarray:
 
 # ------------------------------------------------------------------------------ blocks
 
+def check_feedback_overrides(overrides, neuron: str) -> tuple:
+    """``feedback_overrides`` as sorted (name, float) pairs: only with the current_opfree kind (the paper's feedback
+    has its op-amp switch, opamp_macro), each a parameter of its feedback that the loop does not set itself
+    (n_inputs: the extraction's 4 stages per copy), each value in the parameter's range (the block resolves them)."""
+    from circuits.params import parse_number
+    from circuits.registry import get_block
+
+    pairs = tuple(sorted((str(k), parse_number(v, str(k)) if isinstance(v, str) else float(v))
+                         for k, v in dict(overrides).items()))
+    if not pairs:
+        return ()
+    if FEEDBACKS[neuron] != "opfree_feedback":
+        raise InputError(f"sets opfree_feedback's parameters: give neuron current_opfree (the {neuron} kind's "
+                         f"{FEEDBACKS[neuron]} takes opamp_macro)", "feedback_overrides")
+    block = get_block(FEEDBACKS[neuron])
+    for name, _ in pairs:
+        if name not in block.schema:
+            raise InputError(f"{name!r} is not a parameter of {block.name}", "feedback_overrides")
+        if name == "n_inputs":
+            raise InputError("the loop sets n_inputs: each feedback copy has the extraction's 4 input stages",
+                             "feedback_overrides")
+    block.resolve(dict(pairs))  # each value in its range: ParameterError naming it
+    return pairs
+
+
 def extraction_spec(config: ClosedLoopConfig):
     """The behavioural extraction (cosim.cosimulation.behavioural) of exactly the SPICE run's neuron + feedback."""
     from cosim.cosimulation.behavioural import ExtractionSpec
 
-    fo = (("opamp_macro", 1.0),) if config.opamp_macro else ()
+    fo = (("opamp_macro", 1.0),) if config.opamp_macro else config.feedback_overrides
     return ExtractionSpec(w_max=config.w_max_value, neuron=config.neuron, pulse=config.pulse, feedback_overrides=fo,
                           y_buffer=config.y_buffer)
 

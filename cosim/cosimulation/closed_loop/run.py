@@ -81,7 +81,7 @@ def summary(res: ClosedLoopResult) -> dict:
     return {
         "network": {"inputs_side": c.inputs_side, "inputs": c.n_inputs, "outputs": c.outputs,
                     "synapses": c.n_synapses, "samples": c.samples, "neuron": c.neuron,
-                    "feedback_block": c.feedback_block},
+                    "feedback_block": c.feedback_block, "feedback_overrides": dict(c.feedback_overrides)},
         "config": {**asdict(c), "w_max_used": c.w_max_value, "t_write_s": c.t_write_s,
                    "t_sample_s": c.t_sample_s},
         "inputs_source": res.inputs.source,
@@ -122,7 +122,9 @@ def write_outputs(res: ClosedLoopResult, out: Path, decks: dict | None = None,
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "closed_loop.json", out / "trajectories.csv", out / "trajectories.npz"]
     data = summary(res)
-    data["nrmse_per_weight"] = res.comparison["nrmse_per_weight"]
+    # a weight the Python model never moves has no NRMSE (NaN): null in the JSON
+    data["nrmse_per_weight"] = [[None if np.isnan(v) else float(v) for v in row]
+                                for row in np.asarray(res.comparison["nrmse_per_weight"], float)]
     if decks:
         data["decks"] = decks
     if conditions:  # the temperature and corner it ran at (circuits.conditions)
@@ -151,7 +153,8 @@ def write_outputs(res: ClosedLoopResult, out: Path, decks: dict | None = None,
     k = np.arange(ws.shape[0])
     for j, (o, m) in enumerate(picks):
         color = f"C{j % 10}"
-        label = f"w[{o},{'b' if m == 0 else m}] (NRMSE {per[o, m] * 100:.1f} %)"
+        label = (f"w[{o},{'b' if m == 0 else m}] ("
+                 + ("not moved by the model" if np.isnan(per[o, m]) else f"NRMSE {per[o, m] * 100:.1f} %") + ")")
         ax.plot(k, ws[:, o, m] - ws[0, o, m], "-", color=color, lw=1.4, label=label)
         ax.plot(k, wp[:, o, m] - wp[0, o, m], "--", color=color, lw=1.2)
     ax.set_xlabel("sample")

@@ -12,6 +12,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from circuits.device import PAPER
+from circuits.feedback_contract import x_pin_codes
 from cosim.cosimulation.closed_loop.config import (
     FEEDBACK_STAGES,
     R_SWITCH_OFF_OHM,
@@ -196,13 +197,17 @@ def build_circuit(config: ClosedLoopConfig, inputs: Inputs, w0: np.ndarray,
     t0 = config.power_up_s  # 0: the transient starts from the operating point
     lines.append(f"vclkr clkr 0 pulse(1 0 {sn(t0 + tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
     lines.append(f"vclkw clkw 0 pulse(0 1 {sn(t0 + tr - ce)} {sn(ce)} {sn(ce)} {sn(config.t_write_s - ce)} {sn(T)})")
-    # input lines: crossbar read (V_source x), parallel line (-V_source x), feedback copy (x_scale_v x)
+    # input lines: crossbar read (V_source x), parallel line (-V_source x), feedback copy (x_scale_v times the x
+    # pin's code: x itself, or for gated steering cells X_OFF_CODE where the cell is off, from the whole stream so that
+    # a transient's last samples look ahead into the next)
     for m in range(K + 1):
         lines.append(_const_or_pwl(f"vxp{m}", f"xp{m}", "0", Vs * xa[:, m], T, edge, before(x_before, m, Vs), t0))
         lines.append(_const_or_pwl(f"vxn{m}", f"xn{m}", "0", -Vs * xa[:, m], T, edge, before(x_before, m, -Vs), t0))
         if m >= 1:
             xs = fv["x_scale_v"]
-            lines.append(_const_or_pwl(f"vxf{m}", f"xf{m}", "0", xs * xa[:, m], T, edge, before(x_before, m, xs), t0))
+            codes = x_pin_codes(fv, inputs.x_aug[:, m])
+            lines.append(_const_or_pwl(f"vxf{m}", f"xf{m}", "0", xs * codes[a:b], T, edge,
+                                       None if a == 0 else xs * float(codes[a - 1]), t0))
     if config.spice_options:
         lines.append(".options " + " ".join(f"{k}={v if isinstance(v, str) else sn(v)}"
                                             for k, v in config.spice_options))

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from circuits.errors import InputError
+
 from circuits.device import PAPER
 from cosim.cosimulation.closed_loop.config import ClosedLoopConfig, Inputs
 
@@ -92,23 +94,34 @@ def compare_trajectories(w_spice: np.ndarray, w_python: np.ndarray) -> dict:
     min over the trajectory, w(0) included) of the Python trajectory. Overall: the RMS
     of all the errors divided by the RMS of the per-weight ranges. Also the error of the
     final weights in units of the mean |change| per weight.
+
+    A weight the Python model never moves (a gated steering cell whose pixel stays dark writes exactly 0) has no
+    range: its per-weight NRMSE is NaN, it is left out of the worst and the median, and it is counted in
+    ``weights_unmoved`` with the largest |error| SPICE leaves on such weights (``unmoved_max_abs_error``).
     """
     ws, wp = np.asarray(w_spice, float), np.asarray(w_python, float)
     err = (ws - wp)[1:]  # w(0) is the same initial state in both
     ranges = np.ptp(wp, axis=0)
     rms = np.sqrt(np.mean(err ** 2, axis=0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        per = np.where(ranges > 0, rms / ranges, np.inf)
+    moved = ranges > 0
+    if not moved.any():
+        raise InputError("the Python model moves no weight over these samples: there is no trajectory to compare "
+                         "(give more samples)", "samples")
+    per = np.full(ranges.shape, np.nan)
+    per[moved] = rms[moved] / ranges[moved]
     overall = float(np.sqrt(np.mean(err ** 2)) / np.sqrt(np.mean(ranges ** 2)))
-    worst = np.unravel_index(int(np.argmax(per)), per.shape)
+    worst = np.unravel_index(int(np.nanargmax(per)), per.shape)
     change = np.abs(wp[-1] - wp[0])
+    unmoved = np.abs(err[:, ~moved])
     return {
         "nrmse_overall": overall,
         "nrmse_per_weight": per,
-        "nrmse_worst": float(per.max()),
+        "nrmse_worst": float(per[worst]),
         "nrmse_worst_weight": [int(worst[0]), int(worst[1])],
-        "nrmse_median": float(np.median(per)),
-        "weights_over_5pct": int(np.sum(per > 0.05)),
+        "nrmse_median": float(np.nanmedian(per)),
+        "weights_over_5pct": int(np.sum(per[moved] > 0.05)),
+        "weights_unmoved": int(np.sum(~moved)),
+        "unmoved_max_abs_error": float(unmoved.max()) if unmoved.size else 0.0,
         "max_abs_error": float(np.max(np.abs(err))),
         "range_min": float(ranges.min()),
         "range_median": float(np.median(ranges)),
