@@ -264,6 +264,8 @@ STEERING = (("input_stage", 1), ("standby_gate", 1), ("complementary_tails", 1),
     ({"neuron": "current_opfree", "feedback_overrides": (("n_inputs", 2),)}, "the loop sets n_inputs"),
     ({"neuron": "current_opfree", "feedback_overrides": (("w_nope", 1),)}, "not a parameter of opfree_feedback"),
     ({"neuron": "current_opfree", "feedback_overrides": (("input_stage", 3),)}, "input_stage"),
+    ({"neuron": "current_opfree", "feedback_overrides": (("tb_c_load", 1e-15),)}, "testbench setting"),
+    ({"neuron": "current_opfree", "feedback_overrides": (("y_scale_v", 0.2),)}, "set by the co-simulation"),
 ])
 def test_the_loop_refuses_feedback_overrides_it_would_not_simulate(kwargs, words):
     from circuits.errors import ParameterError

@@ -138,6 +138,8 @@ class ClosedLoopConfig:
             raise InputError(f"replaces sgd_feedback's op-amps; the {self.neuron} kind's {FEEDBACKS[self.neuron]} "
                              "has none", "opamp_macro")
         object.__setattr__(self, "feedback_overrides", check_feedback_overrides(self.feedback_overrides, self.neuron))
+        if self.feedback_overrides:  # the extraction's own checks: unknown names, testbench settings, ranges
+            extraction_spec(self).block_values()
 
     @property
     def feedback_block(self) -> str:
@@ -274,10 +276,9 @@ def initial_weights(config: ClosedLoopConfig) -> np.ndarray:
 
 def check_feedback_overrides(overrides, neuron: str) -> tuple:
     """``feedback_overrides`` as sorted (name, float) pairs: only with the current_opfree kind (the paper's feedback
-    has its op-amp switch, opamp_macro), each a parameter of its feedback that the loop does not set itself
-    (n_inputs: the extraction's 4 stages per copy), each value in the parameter's range (the block resolves them)."""
+    has its op-amp switch, opamp_macro), and not n_inputs (the extraction's 4 stages per copy). The rest (unknown
+    names, testbench settings, ranges) is the extraction's own check, which the config runs on them."""
     from circuits.params import parse_number
-    from circuits.registry import get_block
 
     pairs = tuple(sorted((str(k), parse_number(v, str(k)) if isinstance(v, str) else float(v))
                          for k, v in dict(overrides).items()))
@@ -286,14 +287,9 @@ def check_feedback_overrides(overrides, neuron: str) -> tuple:
     if FEEDBACKS[neuron] != "opfree_feedback":
         raise InputError(f"sets opfree_feedback's parameters: give neuron current_opfree (the {neuron} kind's "
                          f"{FEEDBACKS[neuron]} takes opamp_macro)", "feedback_overrides")
-    block = get_block(FEEDBACKS[neuron])
-    for name, _ in pairs:
-        if name not in block.schema:
-            raise InputError(f"{name!r} is not a parameter of {block.name}", "feedback_overrides")
-        if name == "n_inputs":
-            raise InputError("the loop sets n_inputs: each feedback copy has the extraction's 4 input stages",
-                             "feedback_overrides")
-    block.resolve(dict(pairs))  # each value in its range: ParameterError naming it
+    if "n_inputs" in dict(pairs):
+        raise InputError("the loop sets n_inputs: each feedback copy has the extraction's 4 input stages",
+                         "feedback_overrides")
     return pairs
 
 
