@@ -17,7 +17,7 @@ from circuits.mosfet_lines import count_mosfets
 from circuits.params import parse_number
 from circuits.registry import get_block
 from circuits.render import render_subckt
-from _committed import committed_study
+from _committed import assert_files_are, committed_study
 from _mnist import mnist_dir
 
 X = np.array([0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
@@ -120,8 +120,7 @@ def test_the_committed_study_regenerates_its_files_counts_and_node_energy():
     from cosim.paths import golden_path
 
     path, table = _committed()
-    for name, text in sg.files(table).items():
-        assert (path.parent / name).read_text() == text
+    assert_files_are(path.parent, sg.files(table))
     golden = json.loads(golden_path().read_text())
     x = np.asarray(golden["x_pixels"], float) / float(golden["pixel_scale"])
     for la, counts in table["counts"]["golden"].items():
@@ -185,7 +184,7 @@ def test_the_committed_study_is_the_circuits(shared_engine):
     """The 0.5 ns point's power split and switches, and its 1 ns co-simulation, run again (rel 1e-6)."""
     from cosim.circuit_training import standby_gating as sg
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS, node_line_F
     from cosim.cosimulation import harness
 
     _, table = _committed()
@@ -197,7 +196,7 @@ def test_the_committed_study_is_the_circuits(shared_engine):
     stream, _ = harness.load_stream(harness.CosimConfig(
         neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
         stop=COSIM_ITERATIONS[1]), mnist_dir())
-    loaded = {**values, "c_dw_line": (sg.NODE_CELLS - len(COSIM_INPUTS)) * table["c_line_per_cell_F"]}
+    loaded = {**values, "c_dw_line": node_line_F(table["c_line_per_cell_F"])}
     fresh = cosimulated(shared_engine, loaded, stream, 1e-9)
     for key, value in p["cosim"]["1ns"].items():
         assert fresh[key] == pytest.approx(value, rel=1e-6, abs=1e-18)

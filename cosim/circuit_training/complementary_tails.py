@@ -137,7 +137,7 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
     from cosim.circuit_training import standby_gating as sg
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS, cosimulated
     from cosim.circuit_training.node_budget import committed_study
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS, node_line_F
     from cosim.cosimulation import harness
     from cosim.paths import node_budget_path, standby_gating_path
     from cosim.training.mnist import locate_if_any
@@ -151,7 +151,7 @@ def complementary_tails(engine, mnist=None, log=None) -> dict:
             neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
             stop=COSIM_ITERATIONS[1]), mnist)
     # the node budget's other terms, from its learning-noise rows (the least read side per T)
-    ctx = {"counts": gating["counts"], "c_line_F": (sg.NODE_CELLS - len(COSIM_INPUTS)) * gating["c_line_per_cell_F"],
+    ctx = {"counts": gating["counts"], "c_line_F": node_line_F(gating["c_line_per_cell_F"]),
            "others": {p["t_sample_s"]: p["without_feedback_J"] for p in budget["points"]
                       if p["point"].startswith("learning noise")}, "stream": stream}
     rows = []

@@ -116,11 +116,10 @@ def line_c_per_cell_F(engine, overrides: dict, gating: dict, log) -> float:
 def feedback_values(feedback: dict, tuned: dict, c_line_per_cell_F: float) -> dict:
     """opfree_feedback's values at a step: the complementary study's gated cells with ``feedback`` and their ``tuned``
     gain and trims, the node's line lumped on the dw line (its cells but the co-simulated ones)."""
-    from cosim.circuit_training import standby_gating as sg
     from cosim.circuit_training.complementary_tails import gated_values
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.circuit_training.steering_feedback import node_line_F
 
-    return {**gated_values(feedback, tuned), "c_dw_line": (sg.NODE_CELLS - len(COSIM_INPUTS)) * c_line_per_cell_F}
+    return {**gated_values(feedback, tuned), "c_dw_line": node_line_F(c_line_per_cell_F)}
 
 
 def largest_neuron_current_A(stream: dict, neuron_gain: float) -> float:
@@ -213,10 +212,9 @@ def input_nrmse(engine, mnist=None, log=None) -> dict:
     """Every step of STEPS at both sample times, the noise check, and what each costs; a dict for input_nrmse.json."""
     from circuits.errors import InputError
     from cosim.circuit_training import complementary_tails as ct
-    from cosim.circuit_training import standby_gating as sg
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
     from cosim.circuit_training.node_budget import TARGET_J, committed_study
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS, node_line_F
     from cosim.cosimulation import harness
     from cosim.paths import front_end_floor_path, node_budget_path, standby_gating_path
     from cosim.training.mnist import locate_if_any
@@ -239,7 +237,7 @@ def input_nrmse(engine, mnist=None, log=None) -> dict:
         if key not in feedback_points:
             log(f"[{i}/{len(STEPS)}] {point['name']}: the feedback point (tuning, bench, power, wake-up) ...")
             c_cell = line_c_per_cell_F(engine, point["feedback"], gating, log)
-            ctx = {"counts": gating["counts"], "c_line_F": (sg.NODE_CELLS - len(COSIM_INPUTS)) * c_cell,
+            ctx = {"counts": gating["counts"], "c_line_F": node_line_F(c_cell),
                    "others": others, "stream": None}
             feedback_points[key] = {"c_line_per_cell_F": c_cell,
                                     **ct.measure(engine, point["feedback"], T_SAMPLES_S, ctx)}

@@ -34,9 +34,7 @@ import sys
 
 import numpy as np
 
-from circuits.hardware import CROSSBAR_ROWS
-
-NODE_CELLS = CROSSBAR_ROWS - 1
+from cosim.circuit_training.steering_feedback import NODE_CELLS
 #: The look-aheads counted on the streams (samples); the block's default is the one simulated.
 LOOKAHEADS = (1, 2)
 #: A toggle charges one switch gate from vss to vdd (its complement discharges): C_gg V^2 from the supply; the driver's
@@ -206,9 +204,9 @@ def design_points(steering: dict) -> list[dict]:
 def _cosims(engine, values: dict, stream, c_cell: float) -> dict:
     """The co-simulation at 1 ns and 0.5 ns per sample, the node's line lumped (c_cell per cell not simulated)."""
     from cosim.circuit_training.energy_levers import cosimulated
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.circuit_training.steering_feedback import node_line_F
 
-    loaded = {**values, "c_dw_line": (NODE_CELLS - len(COSIM_INPUTS)) * c_cell}
+    loaded = {**values, "c_dw_line": node_line_F(c_cell)}
     return {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
 
 

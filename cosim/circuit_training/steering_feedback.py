@@ -61,6 +61,13 @@ HOLD_S = 10e-9
 TUNE_PASSES = 3
 NODE_CELLS = CROSSBAR_ROWS - 1
 COSIM_INPUTS = (300, 400)
+
+
+def node_line_F(c_per_cell_F: float, cells_simulated: int = len(COSIM_INPUTS)) -> float:
+    """What ``c_dw_line`` lumps on each dw line (F): the node's cells that are not simulated as real cells."""
+    return (NODE_CELLS - cells_simulated) * c_per_cell_F
+
+
 LEAVES_OUT = (
     "the tails and the standby are ideal x-controlled sources (an x-coded current DAC: its branch mismatch, settling "
     "and switching are not simulated; its current is counted)",
@@ -179,7 +186,7 @@ def node_line_rows(engine, values: dict, c_cell_F: float, log) -> list[dict]:
     rows = []
     for bias in FOLLOWER_BIASES_A:
         log(f"  the node's line ({NODE_CELLS} cells, lumped), followers at {bias * 1e3:g} mA ...")
-        line = {**_followers(bias), "c_dw_line": (NODE_CELLS - TB_INPUTS) * c_cell_F}
+        line = {**_followers(bias), "c_dw_line": node_line_F(c_cell_F, TB_INPUTS)}
         rows.append({"i_dw_buf_A": bias, "c_dw_line_F": line["c_dw_line"], **_bench(engine, {**values, **line})})
     return rows
 
@@ -238,7 +245,7 @@ def steering_feedback(engine, mnist=None, log=None) -> dict:
                                           "max": node_energy_J(power, s["max"], t_sample)} for name, s in sums.items()}}
         if stream is not None:
             log("  co-simulating (inputs 300, 400) ...")
-            loaded = {**values, "c_dw_line": (NODE_CELLS - len(inputs)) * c_cell}
+            loaded = {**values, "c_dw_line": node_line_F(c_cell, len(inputs))}
             point["cosim"] = {f"{t * 1e9:g}ns": cosimulated(engine, loaded, stream, t) for t in (1e-9, 0.5e-9)}
         points.append(point)
     designed = None
