@@ -12,3 +12,9 @@ def committed_study(path_fn, where: str) -> tuple[Path, dict]:
     path = path_fn()
     assert path is not None, f"{where} is committed"
     return path, json.loads(path.read_text())
+
+
+def assert_files_are(where: Path, files: dict[str, str]) -> None:
+    """Each committed file in ``where`` is exactly the text a study's ``files(table)`` writes for its table."""
+    for name, text in files.items():
+        assert (where / name).read_text() == text, name

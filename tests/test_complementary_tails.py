@@ -13,7 +13,7 @@ import pytest
 from circuits.errors import ParameterError
 from circuits.registry import get_block
 from circuits.render import render_subckt
-from _committed import committed_study
+from _committed import assert_files_are, committed_study
 
 
 def test_the_two_tails_write_fs_x_and_sum_to_the_same_current_at_every_x():
@@ -84,8 +84,7 @@ def test_the_committed_study_regenerates_its_files_and_node_energy():
     from cosim.paths import standby_gating_path
 
     path, table = _committed()
-    for name, text in ct.files(table).items():
-        assert (path.parent / name).read_text() == text
+    assert_files_are(path.parent, ct.files(table))
     counts = json.loads(standby_gating_path().read_text())["counts"]
     for row in (*table["rows"], *table["levers"]):
         for t, by_t in row["by_t"].items():

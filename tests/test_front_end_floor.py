@@ -16,6 +16,7 @@ from circuits.errors import InputError
 from cosim.circuit_training import front_end_floor as ff
 from cosim.circuit_training.read_floor import allowed_sigma_z
 from cosim.paths import front_end_floor_path, read_floor_path
+from _committed import assert_files_are
 
 KT4 = 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
 #: The thermal voltage at 27 C (V): gm/I_D of a MOSFET cannot exceed 1/U_T (about 38.7 /V).
@@ -77,8 +78,7 @@ def test_the_bias_point_must_be_fast_enough():
 def test_the_committed_table_is_the_committed_read_floor_and_the_measurement_combined():
     table = _committed()
     where = front_end_floor_path().parent
-    for name, text in ff.files(table).items():
-        assert (where / name).read_text() == text, name
+    assert_files_are(where, ff.files(table))
     floor = json.loads(read_floor_path().read_text())
     realistic = {t: table["meta"]["cosim"]["realistic_sigma_z"][f"{t:g}"] for t in ff.T_SAMPLES_S}
     gains = {t: table["meta"]["cosim"]["neuron_gain"][f"{t:g}"] for t in ff.T_SAMPLES_S}

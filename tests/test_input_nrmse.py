@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-from _committed import committed_study
+from _committed import assert_files_are, committed_study
 from _mnist import mnist_dir
 
 
@@ -25,8 +25,7 @@ def test_the_committed_study_regenerates_its_files_and_its_steps_are_cumulative(
     from cosim.circuit_training import input_nrmse as st
 
     path, table = _committed()
-    for name, text in st.files(table).items():
-        assert (path.parent / name).read_text() == text
+    assert_files_are(path.parent, st.files(table))
     expected = st.cumulative_steps()
     assert [s["name"] for s in table["steps"]] == [name for name, _ in st.STEPS]
     for step, want in zip(table["steps"], expected):

@@ -9,6 +9,7 @@ import pytest
 
 from cosim.circuit_training import node_budget as nb
 from cosim.paths import energy_levers_path, node_budget_path
+from _committed import assert_files_are
 
 
 def _committed():
@@ -19,8 +20,7 @@ def test_the_committed_table_is_the_committed_studies_composed():
     table = _committed()
     assert table == json.loads(json.dumps(nb.node_budget()))
     where = node_budget_path().parent
-    for name, text in nb.files(table).items():
-        assert (where / name).read_text() == text, name
+    assert_files_are(where, nb.files(table))
     for p in table["points"]:
         assert p["total_J"] == pytest.approx(sum(t["energy_J"] for t in p["terms"].values()), rel=1e-12)
         assert all(t["source"] for t in p["terms"].values())

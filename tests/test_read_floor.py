@@ -18,6 +18,7 @@ from cosim.circuit_training.read_noise import TrainingReadNoise
 from cosim.paths import (committed_path, gated_read_noise_table_path, golden_path, read_floor_path,
                          read_noise_table_path)
 from tests._mnist import mnist_dir
+from _committed import assert_files_are
 
 KT2 = 2 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
 HW = HardwareModel(W_MAX_GOLDEN)
@@ -196,8 +197,7 @@ def test_the_committed_files_are_the_tables_files_and_a_bad_out_is_refused(tmp_p
 
     for module, name in ((rf, "read_floor"), (energy_levers, "energy_levers")):
         where = committed_path("docs", "results", name, f"{name}.json").parent
-        for file, text in module.files(json.loads((where / f"{name}.json").read_text())).items():
-            assert (where / file).read_text() == text, file
+        assert_files_are(where, module.files(json.loads((where / f"{name}.json").read_text())))
     not_a_dir = tmp_path / "file"
     not_a_dir.write_text("x")
     assert rf.main(["--out", str(not_a_dir / "sub")]) == 2

@@ -11,6 +11,7 @@ import pytest
 from circuits.device import PAPER
 from cosim.circuit_training import row_switches as rs
 from cosim.paths import golden_path, row_switches_path
+from _committed import assert_files_are
 
 
 def _committed():
@@ -52,8 +53,7 @@ def test_the_committed_table_and_the_conclusion_the_docs_draw():
     read that learned (4.0 pJ): row gating's read side costs at least their sum (docs/read_path.md)."""
     table = _committed()
     where = row_switches_path().parent
-    for name, text in rs.files(table).items():
-        assert (where / name).read_text() == text, name
+    assert_files_are(where, rs.files(table))
     stream = json.loads(golden_path().read_text())
     assert table["data"]["golden"]["toggles_per_sample"] == pytest.approx(
         rs.toggles_per_sample(np.asarray(stream["x_pixels"], float)), rel=1e-12)

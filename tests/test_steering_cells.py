@@ -15,7 +15,7 @@ from circuits.mosfet_lines import count_mosfets
 from circuits.registry import get_block
 from circuits.render import render_subckt
 from cosim.characterize import characterize
-from _committed import committed_study
+from _committed import assert_files_are, committed_study
 
 
 def test_steering_cells_meet_the_blocks_checks_and_its_stated_constants(shared_engine):
@@ -84,8 +84,7 @@ def test_the_committed_study_regenerates_its_files_and_its_node_energy():
     from cosim.circuit_training import steering_feedback as sf
 
     path, table = _committed()
-    for name, text in sf.files(table).items():
-        assert (path.parent / name).read_text() == text
+    assert_files_are(path.parent, sf.files(table))
     default = table["points"][0]
     assert (default["i_standby_A"], default["t_sample_s"]) == sf.STANDBY_POINTS[0] and default["i_standby_A"] == I_STANDBY_A
     assert default["tuned"]["k_steer"] == pytest.approx(K_STEER, rel=5e-3)
