@@ -20,6 +20,11 @@ T_STEP_S = 0.2e-9
 T_EDGE_S = 10e-12
 
 
+def analytic_dw(eta_lambda_half: float, y, Y):
+    """dw_n0 = (eta lambda/2)(Y - y)(1 - y^2) (eqs 11-12): what every feedback computes, y and Y in units."""
+    return eta_lambda_half * (Y - y) * (1 - np.asarray(y) ** 2)
+
+
 def write_per_unit_A(v) -> float:
     """|i_write| per unit (Y - y)(1 - y^2) (A): |i_write_per_dw_a| eta_lambda_half (eqs 11-14)."""
     return abs(v["i_write_per_dw_a"]) * v["eta_lambda_half"]

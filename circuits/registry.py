@@ -43,6 +43,24 @@ class Port:
 
 
 @dataclass(frozen=True)
+class StageProbe:
+    """A point along a block's signal path that a co-simulation can record (``--stage-budget``): the voltage
+    ``node_p`` - ``node_n`` (``node_n`` None: against ground). Nodes are the subcircuit's own (its internal nets, or its
+    port names: the harness maps those to the nets they are wired to)."""
+
+    name: str
+    node_p: str
+    node_n: str | None
+    description: str
+
+    def __post_init__(self) -> None:
+        spice_identifier(self.name, "stage probe name")
+        for node in (self.node_p, self.node_n):
+            if node is not None:
+                spice_identifier(node, f"stage probe {self.name}'s node")
+
+
+@dataclass(frozen=True)
 class Block:
     """A registered circuit block."""
 
@@ -81,6 +99,9 @@ class Block:
     # trims, in words for result lines (e.g. "each instance calibrated (12-bit trim DACs)"). None: its
     # trims, if any, are the parameter values as given.
     trim_wording: Callable[[Mapping[str, float]], str] | None = None
+    # The points along its signal path a co-simulation can record, in signal order: values -> StageProbes.
+    # None: the block offers none (a co-simulation asking for them is refused).
+    stage_probes: Callable[[Mapping[str, float]], Sequence[StageProbe]] | None = None
     schema: ParamSchema = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

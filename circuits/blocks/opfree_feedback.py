@@ -56,7 +56,7 @@ from circuits.feedback_contract import (MAX_INPUTS, T_STEP_S, TB_INPUTS, X_CONNE
 from circuits.hardware import block_write_scale_A
 from circuits.netlist import DC, Tran
 from circuits.params import Param
-from circuits.registry import Block, Port, register, supply_span_constraint
+from circuits.registry import Block, Port, StageProbe, register, supply_span_constraint
 
 NM, UM, K_OHM = 1e-9, 1e-6, 1e3
 
@@ -406,6 +406,26 @@ def steering_cells(v) -> list[dict]:
     return cells
 
 
+def stage_probes(v) -> list[StageProbe]:
+    """The signal path's stages in order, each where its output is a voltage: the y followers, the squarer, the dw
+    cell's two passive sums, dw, the bias write's transconductor output; then the input stage (steering: the dw line's
+    pre-amplifier and its followers' line; Gilbert: each input cell's output)."""
+    probes = [StageProbe("followers", "sfp", "sfn", "the y followers' outputs: y, buffered"),
+              StageProbe("squarer", "sqp", "sqn", "the squarer's output: y^2"),
+              StageProbe("target_sum", "ep", "en", "the dw cell's x pins: the passive sum Y - y"),
+              StageProbe("one_minus_y2_sum", "op", "on", "the dw cell's y pins: the passive sum 1 - y^2"),
+              StageProbe("dw", "dw", "dwn", "the dw cell's output: (Y - y)(1 - y^2)"),
+              StageProbe("bias_stage", "ob", None, "the bias write's transconductor output, before its divider")]
+    n = int(v["n_inputs"])
+    if v["input_stage"] and n + int(v["n_dw_loads"]) > 0:
+        probes += [StageProbe("preamp", "prep", "pren", "the dw line's pre-amplifier output (gain gm r_pre)"),
+                   StageProbe("dw_line", "dwb", "dwbn", "the dw line every steering cell's pair hangs on")]
+    elif not v["input_stage"]:
+        probes += [StageProbe(f"input_{k}_cell", f"gxp{k}", f"gxn{k}", f"input {k}'s Gilbert cell output: dw x_{k}")
+                   for k in range(1, n + 1)]
+    return probes
+
+
 def scales(v) -> dict[str, float]:
     return {"y_V": v["y_scale_v"], "Y_V": v["ytgt_scale_v"], "x_V": v["x_scale_v"],
             "i_write_per_dw_a": v["i_write_per_dw_a"]}
@@ -533,4 +553,5 @@ BLOCK = register(Block(
     derived=derived,
     testbench_overrides={"n_inputs": TB_INPUTS},
     trim_wording=trim_wording,
+    stage_probes=stage_probes,
 ))

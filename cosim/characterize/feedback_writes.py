@@ -13,13 +13,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from circuits.feedback_contract import T_EDGE_S, T_STEP_S, TB_X, write_full_scale_A
+from circuits.feedback_contract import T_EDGE_S, T_STEP_S, TB_X, analytic_dw, write_full_scale_A
 from cosim.characterize.measures import settling_time
-
-
-def analytic_dw(eta_lambda_half: float, y: np.ndarray, Y: float) -> np.ndarray:
-    """dw_n0 = (eta lambda/2)(Y - y)(1 - y^2) (eqs 11-12)."""
-    return eta_lambda_half * (Y - y) * (1 - y ** 2)
 
 
 def write_curves(v: Mapping[str, float], dc: Mapping, y: np.ndarray, n: int, xs: Sequence[float]) -> dict:

@@ -19,9 +19,9 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.feedback_contract import PEAK_PRODUCT
+from circuits.feedback_contract import PEAK_PRODUCT, analytic_dw
 from cosim.characterize import Characterization
-from cosim.characterize.feedback_writes import (analytic_dw, metric_units, offset_circuit, plot_transfer,
+from cosim.characterize.feedback_writes import (metric_units, offset_circuit, plot_transfer,
                                               run_write_testbench, write_checks, write_metrics)
 
 MAX_ERROR_PCT_FS = 5.0  # issue 4: i_write within 5 % of full scale at DC over the (y, Y, x) grid

@@ -209,7 +209,7 @@ def noise_only_write_nrmse(sigma_z: float, z, Y, lam: float = 1.0, draws: int = 
     noise alone gives on a stream: the bias write (Y - y)(1 - y^2), y = tanh(lam z / 2) (the reference's
     sigmoid), with every z read through N(0, sigma_z^2) and the circuits ideal; the mean of ``draws`` seeded
     draws. It says how small sigma_z must be for a write-fidelity target (docs/blocks/opfree_feedback.md)."""
-    from cosim.characterize.feedback_writes import analytic_dw
+    from circuits.feedback_contract import analytic_dw
     from cosim.cosimulation.waveform import compare
 
     check_real("sigma_z", sigma_z, 0.0, 1e6)

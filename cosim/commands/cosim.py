@@ -78,8 +78,9 @@ def _cmd_cosim(args) -> int:
         sample_fraction=args.sample_fraction,
         t_sample=None if args.t_sample is None else parse_number(args.t_sample, "--t-sample"),
         neuron_overrides=parse_assignments(args.set_neuron), feedback_overrides=parse_assignments(args.set_feedback),
-        read=_read_path(args),
+        read=_read_path(args), probe_stages=args.stage_budget is not None,
     )
+    settled = _settled_config(args, config)
     if args.require_nrmse is not None:
         check_real("require_nrmse", args.require_nrmse, 0.0, lo_open=True)
     if args.noise_seeds is None:
@@ -89,6 +90,9 @@ def _cmd_cosim(args) -> int:
     if config.read.noise and n > args.chunk:
         raise InputError(f"noise is simulated in one window of up to --chunk samples; {n} samples were asked "
                          "for: give a shorter --iterations or a larger --chunk", "noise")
+    if settled is not None and n > args.chunk:
+        raise InputError(f"the stage budget runs one window of up to --chunk samples; {n} were asked for",
+                         "stage_budget")
     if args.read_ladder and n > args.chunk:
         raise InputError(f"the read-path ladder runs one window of up to --chunk samples; {n} were asked for",
                          "read_ladder")
@@ -109,10 +113,21 @@ def _cmd_cosim(args) -> int:
             runs, spread = harness.run_seeds(config, engine, stream, args.noise_seeds, harness.print_progress,
                                              data_dir=Path(tmp))
             result = runs[0]
+        budget = None
+        if settled is not None:
+            from cosim.cosimulation.stage_budget import stage_budget
+
+            harness.print_progress(f"stage budget: the same co-simulation at {settled.t_sample_s * 1e9:g} ns per sample")
+            budget = stage_budget(result, harness.run(settled, engine, stream=stream, data_dir=Path(tmp)))
     result.source = source
     paths = harness.write_outputs(result, out, over_seeds=spread, decks=engine.summary(),
                                   conditions=conditions.describe())
     data = harness.results_dict(result, spread)
+    if budget is not None:
+        from cosim.cosimulation.stage_budget import write_files
+
+        paths += write_files(budget, out)
+        data["stage_budget"] = budget
     m = result.metrics
     nrmse = data["headline"]["i_write_nrmse"]
     if args.json:
@@ -135,9 +150,29 @@ def _cmd_cosim(args) -> int:
             print(f"  {summary_line(data['energy'])}; leaves out: {'; '.join(data['energy']['leaves_out'])}")
         if result.solver.get("retried"):
             print(f"  solver: {result.solver['note']} ({result.solver.get('first_run', '')})")
+        if budget is not None:
+            from cosim.cosimulation.stage_budget import budget_lines
+
+            print("\n".join("  " + line for line in budget_lines(budget)))
         print(f"  wall {result.wall_s:.2f} s (ngspice {result.ngspice_s:.2f} s); wrote " + ", ".join(map(str, paths))
               + f"; the {len(engine.decks)} simulated decks in {out / 'netlists'} (ngspice -b -r NAME.raw NAME.cir)")
     return _require(args, nrmse, config)
+
+
+def _settled_config(args, config):
+    """--stage-budget SECONDS: the same co-simulation at that (slower) sample time, or None. Refused with what it
+    cannot separate from lateness: read noise, the read-path ladder."""
+    import dataclasses
+
+    if args.stage_budget is None:
+        return None
+    for flag, given in (("read_ladder", args.read_ladder), ("noise", args.noise)):
+        if given:
+            raise InputError(f"not with --{flag.replace('_', '-')}: the stage budget compares one noiseless "
+                             "co-simulation at two sample times", "stage_budget")
+    t_settled = parse_number(args.stage_budget, "--stage-budget")
+    check_real("stage_budget", t_settled, config.t_sample_s, 1e-6, lo_open=True, unit="s")
+    return dataclasses.replace(config, t_sample=t_settled)
 
 
 def _require(args, nrmse: float, config=None) -> int:
@@ -275,6 +310,11 @@ def register(sub) -> None:
                         "(the honest Fig. 7); --v-source, --front-end, --neuron-gain and --c-cell set its loaded steps (--front-end-noise "
                         "its noise step); not with "
                         "--read, --parasitics or --noise")
+    p.add_argument("--stage-budget", default=None, metavar="SECONDS",
+                   help="also run the same co-simulation at this slower sample time (e.g. 5n), where every stage "
+                        "settles, and write stage_budget.json/.csv/.png: how late each stage of the feedback's "
+                        "signal path is at the sample points, and each write's NRMSE split into settling and static "
+                        "parts (feedbacks that declare their stages: current_opfree)")
     p.add_argument("--require-nrmse", type=float, default=None, metavar="X",
                    help="exit 1 when the i_write NRMSE (mean over noise seeds) is above X (for scripts and CI)")
     add_keep_raw_option(p)
@@ -286,5 +326,6 @@ def register(sub) -> None:
                                                  "c_cell_F": "--c-cell", "row_gating": "--row-gating",
                                                  "front_end_e_n": "--front-end-noise", "front_end_noise": "--front-end-noise",
                                                  "neuron_gain": "--neuron-gain",
+                                                 "probe_stages": "--stage-budget",
                                                  "neuron_overrides": "--set-neuron",
                                                  "feedback_overrides": "--set-feedback"})

@@ -74,6 +74,9 @@ class CosimConfig:
     neuron_overrides: Mapping[str, object] = field(default_factory=dict)
     feedback_overrides: Mapping[str, object] = field(default_factory=dict)
     read: ReadPath = field(default_factory=ReadPath)  # what feeds the neuron (cosim.cosimulation.read_path)
+    # record the neuron's output and every stage the feedback block declares (Block.stage_probes) at each sample
+    # point: samples get stage_<name>_V, the result its ``stages`` (cosim.cosimulation.stage_budget)
+    probe_stages: bool = False
 
     def __post_init__(self) -> None:
         check_choice("neuron", self.neuron, NEURONS)
@@ -89,6 +92,10 @@ class CosimConfig:
         check_real("edge_fraction", self.edge_fraction, 0.001, self.sample_fraction, hi_open=True)
         if self.t_sample is not None:
             check_real("t_sample", self.t_sample, 0.1e-9, 1e-6, unit="s")
+        if self.probe_stages and get_block(self.feedback_block).stage_probes is None:
+            raise InputError(f"the feedback of neuron {self.neuron!r} ({self.feedback_block}) declares no stages to "
+                             f"record; allowed with: {', '.join(n for n, f in FEEDBACKS.items() if get_block(f).stage_probes)}",
+                             "probe_stages")
 
     @classmethod
     def from_preset(cls, preset, **changes) -> "CosimConfig":
@@ -344,6 +351,25 @@ class _Built:
     sources: list  # cosim.cosimulation.energy.Source
     writes: list[str]  # the 0 V meters of the write currents
     read_node: str  # the column node (loaded) or the neuron's input (ideal)
+    stages: list = field(default_factory=list)  # (name, description, vector +, vector - or None), signal order
+
+
+#: The stage every probed co-simulation records first: the neuron's differential output (top-level nets).
+NEURON_STAGE = ("neuron", "the neuron's output y (V(yp) - V(yn))", "v(yp)", "v(yn)")
+
+
+def stage_vectors(block, values: Mapping[str, float], nets: Mapping[str, str], instance: str) -> list[tuple]:
+    """Each of ``block``'s stage probes as (name, description, vector +, vector - or None) in a deck where it is
+    instance ``x<instance>`` wired to ``nets``: a port is read on the net it is wired to, an internal node inside the
+    instance."""
+    ports = {p.name for p in block.port_list(values)}
+
+    def vector(node):
+        if node is None:
+            return None
+        return f"v({nets.get(node, node)})" if node in ports else f"v(x{instance}.{node})"
+
+    return [(p.name, p.description, vector(p.node_p), vector(p.node_n)) for p in block.stage_probes(values)]
 
 
 def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
@@ -400,6 +426,8 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
         lines.append(f"vm_{w} {w} {w}_hm 0")
         lines.append(f"rwrite_{w} {w}_hm 0 {spice_number(R_WRITE_OHM)}")
     saves = [f"v(yp) v(yn) v({read.input_node}) v(dw)"] + [f"i(vm_{w})" for w in writes]
+    stages = [NEURON_STAGE, *stage_vectors(feedback, fv, nets_f, "feedback")] if config.probe_stages else []
+    saves += [v for v in dict.fromkeys(vec for st in stages for vec in st[2:] if vec) if v not in saves[0].split()]
     read_node = read.column_node or read.input_node
     if energy:  # every supply's and stimulus source's current, and the column node's voltage
         extra = [v for src in sources for v in src.saves()] + [f"v({read_node})"]
@@ -408,7 +436,7 @@ def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
     n = len(stream["I_read_A"])
     # The filesource adds no breakpoints: bound the step so every edge (and noise point) is resolved.
     tran = Tran(step_s=T / 50, stop_s=n * T, start_s=0.0, max_step_s=min(edge, T / 50))
-    return "\n".join(lines) + "\n", [tran], read.notes, _Built(sources, [f"vm_{w}" for w in writes], read_node)
+    return "\n".join(lines) + "\n", [tran], read.notes, _Built(sources, [f"vm_{w}" for w in writes], read_node, stages)
 
 
 #: The transient's integration: ngspice's default (trapezoidal), and the retry after a run that
@@ -508,6 +536,7 @@ class CosimResult:
     read_path: dict = field(default_factory=dict)  # what the read path was built with (G_col, noise, ...)
     energy: dict = field(default_factory=dict)  # energy.summary (per-sample terms are in samples)
     solver: dict = field(default_factory=lambda: dict(SOLVER_DEFAULT))  # run_transient: how it integrated
+    stages: list = field(default_factory=list)  # probe_stages: [{name, description, column, nodes}] in signal order
 
     def to_dataframe(self):
         """samples.csv as a pandas DataFrame indexed by iteration (units: the column names' suffix,
@@ -568,6 +597,14 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
         for s, v in zip(samples, ia):
             s[f"i_write_input_{m}_analytic_A"] = float(v)
     waveforms = {"time_s": t, "y": y_wave, "i_write_A": i_wave}
+    stages = []
+    for name, description, plus, minus in built.stages:
+        column = f"stage_{name}_V"
+        values = sample(t, result[plus] - (result[minus] if minus else 0.0), at)
+        for s, v in zip(samples, values):
+            s[column] = float(v)
+        stages.append({"name": name, "description": description, "column": column,
+                       "nodes": [plus, minus or "ground"]})
     if calibration is not None:
         notes["calibration"] = calibration
     energy_data = {}
@@ -580,7 +617,7 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
     return CosimResult(config=config, source=source, stream=stream, samples=samples, metrics=metrics,
                        waveforms=waveforms, neuron_values=nv, feedback_values=fv,
                        wall_s=time.perf_counter() - start, ngspice_s=result.elapsed_s, read_path=notes,
-                       energy=energy_data, solver=solver)
+                       energy=energy_data, solver=solver, stages=stages)
 
 
 def _energy_blocks(config: CosimConfig) -> dict:
@@ -637,6 +674,7 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
                                  "stop": int(window["iteration"][-1]) + 1})
             res = run(sub, engine, stream=window, data_dir=data_dir)
             ngspice_s += res.ngspice_s
+            stages = res.stages
             if res.solver["retried"]:
                 retried.append({"window": [int(window["iteration"][0]), int(window["iteration"][-1]) + 1],
                                 "first_run": res.solver["first_run"]})
@@ -662,7 +700,7 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     return CosimResult(config=config, source="", stream=stream, samples=samples, metrics=metrics,
                        waveforms={"time_s": times, "y": y_c, "i_write_A": i_c},
                        neuron_values=nv, feedback_values=fv, wall_s=time.perf_counter() - t0,
-                       ngspice_s=ngspice_s, energy=energy,
+                       ngspice_s=ngspice_s, energy=energy, stages=stages,
                        solver={**solver_for(fv), "retried": bool(retried), "retried_windows": retried,
                                **({"note": f"{len(retried)} windows were integrated with "
                                            f"{SOLVER_RETRY_OPTIONS} after trapezoidal integration did not "
@@ -801,6 +839,8 @@ def results_dict(res: CosimResult, over_seeds: dict | None = None) -> dict:
         "metrics": res.metrics, "samples": res.samples, "wall_time_s": res.wall_s, "ngspice_time_s": res.ngspice_s,
         "solver": res.solver,
     }
+    if res.stages:
+        data["stages"] = res.stages
     if res.energy:
         data["energy"] = res.energy
     if over_seeds:

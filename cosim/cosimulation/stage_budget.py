@@ -1,0 +1,162 @@
+"""Where along the feedback's signal path a write's error is made: a stage budget of two co-simulations.
+
+The same co-simulation twice, with ``probe_stages``: at the sample time under study and at a slower one at which
+every stage settles. Each recorded stage (the neuron's output, then the feedback block's
+:attr:`circuits.registry.Block.stage_probes`, in signal order) gets the NRMSE of its value at the fast sample
+points against its value at the slow run's: how far it still is from where it is going, over its own settled range.
+Read along the path, the first stage whose figure jumps is the one that lags. The writes split the same way: the
+settling part (fast against slow circuit, over the analytic range) and the static part (the slow circuit against the
+analytic writes); and the bias write's share that the neuron's y alone makes (the analytic update on the circuit's
+y, eqs 11-12) at both sample times.
+
+A stage's figure is against the same circuit settled, not against its analytic function: it says how late the
+stage is, not how right. It is only as good as the slow run's settling: its unsettled samples are reported beside it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from circuits.errors import InputError
+from circuits.feedback_contract import analytic_dw
+from cosim.cosimulation.waveform import compare
+
+#: What a stage budget leaves out, said beside its figures.
+LEAVES_OUT = ("a stage's figure is its lateness against the same circuit at the slower sample time, not its error "
+              "against its analytic function; the slow run's own unsettled samples bound how far it can be trusted")
+
+#: Configuration fields two runs of one budget may differ in.
+_MAY_DIFFER = ("t_sample",)
+
+
+def check_pair(fast, settled) -> None:
+    """Refuse a pair that is not one co-simulation at two sample times, the second slower, both probed."""
+    if not fast.stages or not settled.stages:
+        raise InputError("both co-simulations must record their stages (probe_stages)", "probe_stages")
+    a, b = fast.config.__dict__, settled.config.__dict__
+    differ = sorted(k for k in a if k not in _MAY_DIFFER and a[k] != b[k])
+    if differ:
+        raise InputError(f"the settled run must be the same co-simulation at another sample time; it differs in "
+                         f"{', '.join(differ)}", "settled")
+    if not settled.config.t_sample_s > fast.config.t_sample_s:
+        raise InputError(f"must be slower than the run's {fast.config.t_sample_s:g} s per sample, got "
+                         f"{settled.config.t_sample_s:g} s", "settled_t_sample")
+    if fast.config.read.noise:
+        raise InputError("needs a noiseless read: the read noise of two runs at two sample times differs, and would "
+                         "count as lateness", "noise")
+    if not np.array_equal(fast.stream["I_read_A"], settled.stream["I_read_A"]):
+        raise InputError("the settled run must read the same stream", "settled")
+
+
+def _column(result, key: str) -> np.ndarray:
+    return np.array([s[key] for s in result.samples], float)
+
+
+def _lateness(fast: np.ndarray, settled: np.ndarray) -> float:
+    span = float(np.ptp(settled))
+    return float(np.sqrt(np.mean((fast - settled) ** 2)) / span) if span > 0 else float("nan")
+
+
+def y_share_nrmse(result) -> float:
+    """The bias write's NRMSE that the circuit's y alone gives: the analytic update (eqs 11-12) on the sampled y_circuit
+    and the stream's Y, at the feedback's write scale, against the analytic bias write."""
+    fv = result.feedback_values
+    Y = _column(result, "Y")
+    from_y = fv["i_write_per_dw_a"] * analytic_dw(fv["eta_lambda_half"], _column(result, "y_circuit"), Y)
+    return compare(from_y, _column(result, "i_write_analytic_A")).nrmse
+
+
+def stage_budget(fast, settled) -> dict:
+    """The stage budget of ``fast`` (a probed co-simulation) against ``settled`` (the same at a slower sample time):
+    each stage's range (settled, V) and lateness; each write's NRMSE, its settling and static parts; the y share."""
+    check_pair(fast, settled)
+    stages = []
+    for st in fast.stages:
+        s = _column(settled, st["column"])
+        stages.append({"name": st["name"], "description": st["description"], "nodes": st["nodes"],
+                       "settled_range_V": float(np.ptp(s)), "lateness": _lateness(_column(fast, st["column"]), s)})
+    writes = [("bias", "i_write_circuit_A", "i_write_analytic_A")]
+    writes += [(f"input_{m}", f"i_write_input_{m}_circuit_A", f"i_write_input_{m}_analytic_A")
+               for m in fast.config.inputs]
+    rows = []
+    for name, circuit, analytic in writes:
+        a, c_fast, c_slow = _column(fast, analytic), _column(fast, circuit), _column(settled, circuit)
+        span = float(np.ptp(a))
+        rms = (lambda d: float(np.sqrt(np.mean(d ** 2)) / span)) if span > 0 else (lambda d: float("nan"))
+        rows.append({"name": name, "analytic_range_A": span, "nrmse": rms(c_fast - a),
+                     "settling_nrmse": rms(c_fast - c_slow), "static_nrmse": rms(c_slow - a)})
+    return {"t_sample_s": fast.config.t_sample_s, "settled_t_sample_s": settled.config.t_sample_s,
+            "iterations": [fast.config.start, fast.config.stop],
+            "settled_unsettled_samples": settled.metrics["settling_margin_s"]["samples_unsettled"],
+            "stages": stages, "writes": rows,
+            "y_share_nrmse": y_share_nrmse(fast), "settled_y_share_nrmse": y_share_nrmse(settled),
+            "normalised": "a stage's lateness: RMS(fast - settled) over its settled range; a write's: over its "
+                          "analytic range (the co-simulation's NRMSE)",
+            "leaves_out": LEAVES_OUT}
+
+
+def budget_lines(budget: dict) -> list[str]:
+    """The budget as printable lines, stages in signal order, then the writes."""
+    t, ts = budget["t_sample_s"] * 1e9, budget["settled_t_sample_s"] * 1e9
+    out = [f"stage budget at {t:g} ns per sample against {ts:g} ns (settled run: "
+           f"{budget['settled_unsettled_samples']} unsettled samples); lateness = RMS(at {t:g} ns - at {ts:g} ns) "
+           "over the settled range:"]
+    out += [f"  {s['name']:<18} {s['lateness']:.3f}   (range {s['settled_range_V'] * 1e3:.3g} mV; {s['description']})"
+            for s in budget["stages"]]
+    out.append(f"  writes (over the analytic range): NRMSE = settling part (at {t:g} vs {ts:g} ns) with static part "
+               f"(at {ts:g} ns vs analytic)")
+    out += [f"  {w['name']:<18} {w['nrmse']:.3f}   settling {w['settling_nrmse']:.3f}, static {w['static_nrmse']:.3f}"
+            for w in budget["writes"]]
+    out.append(f"  the bias write the circuit's y alone gives: {budget['y_share_nrmse']:.3f} "
+               f"({budget['settled_y_share_nrmse']:.3f} at {ts:g} ns)")
+    out.append(f"  leaves out: {budget['leaves_out']}")
+    return out
+
+
+def budget_csv_rows(budget: dict) -> list[dict]:
+    """One row per stage and per write, for stage_budget.csv."""
+    rows = [{"kind": "stage", "name": s["name"], "lateness": s["lateness"], "settled_range": s["settled_range_V"],
+             "unit": "V", "nrmse": "", "settling_nrmse": "", "static_nrmse": ""} for s in budget["stages"]]
+    rows += [{"kind": "write", "name": w["name"], "lateness": "", "settled_range": w["analytic_range_A"], "unit": "A",
+              "nrmse": w["nrmse"], "settling_nrmse": w["settling_nrmse"], "static_nrmse": w["static_nrmse"]}
+             for w in budget["writes"]]
+    return rows
+
+
+def write_files(budget: dict, out) -> list:
+    """stage_budget.json, stage_budget.csv and stage_budget.png (each stage's lateness along the path, then the
+    writes' settling and static parts) under ``out``."""
+    import csv
+    import io
+    from pathlib import Path
+
+    from cosim.output.files import atomic_write_text, write_json
+    from cosim.output.plotting import new_figure, save_figure
+
+    out = Path(out)
+    paths = [out / "stage_budget.json", out / "stage_budget.csv"]
+    write_json(paths[0], budget)
+    rows = budget_csv_rows(budget)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(paths[1], buf.getvalue())
+    fig, (ax, ax2) = new_figure(1, 2, size=(10, 3.6))
+    names = [s["name"] for s in budget["stages"]]
+    ax.bar(range(len(names)), [s["lateness"] for s in budget["stages"]])
+    ax.set_xticks(range(len(names)), names, rotation=45, ha="right", fontsize=8)
+    ax.set_ylabel("lateness (RMS over settled range)")
+    t, ts = budget["t_sample_s"] * 1e9, budget["settled_t_sample_s"] * 1e9
+    ax.set_title(f"stages at {t:g} ns against {ts:g} ns per sample", fontsize=9)
+    writes = [w["name"] for w in budget["writes"]]
+    x = np.arange(len(writes))
+    ax2.bar(x - 0.2, [w["settling_nrmse"] for w in budget["writes"]], 0.4, label="settling part")
+    ax2.bar(x + 0.2, [w["static_nrmse"] for w in budget["writes"]], 0.4, label="static part")
+    ax2.plot(x, [w["nrmse"] for w in budget["writes"]], "k_", ms=20, label="NRMSE")
+    ax2.set_xticks(x, writes, fontsize=8)
+    ax2.set_ylabel("over the analytic range")
+    ax2.legend(fontsize=7)
+    ax2.set_title("writes", fontsize=9)
+    paths.append(save_figure(fig, out / "stage_budget.png"))
+    return paths
