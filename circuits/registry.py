@@ -46,18 +46,23 @@ class Port:
 class StageProbe:
     """A point along a block's signal path that a co-simulation can record (``--stage-budget``): the voltage
     ``node_p`` - ``node_n`` (``node_n`` None: against ground). Nodes are the subcircuit's own (its internal nets, or its
-    port names: the harness maps those to the nets they are wired to)."""
+    port names: the harness maps those to the nets they are wired to). ``inputs``: the signals that drive it, each an
+    earlier stage's name, "neuron" (the neuron's output) or "target" (Y); with them the budget separates the stage's
+    own lag from what it is given (cosim.cosimulation.stage_budget)."""
 
     name: str
     node_p: str
     node_n: str | None
     description: str
+    inputs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         spice_identifier(self.name, "stage probe name")
         for node in (self.node_p, self.node_n):
             if node is not None:
                 spice_identifier(node, f"stage probe {self.name}'s node")
+        for signal in self.inputs:
+            spice_identifier(signal, f"stage probe {self.name}'s input")
 
 
 @dataclass(frozen=True)

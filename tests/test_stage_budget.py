@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+import types
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ from circuits.registry import StageProbe, all_blocks, get_block
 from circuits.render import render_subckt
 from cosim.cli import main
 from cosim.cosimulation import harness
-from cosim.cosimulation.stage_budget import check_pair, stage_budget, y_share_nrmse
+from cosim.cosimulation.stage_budget import _lateness, check_pair, own_lateness, stage_budget, y_share_nrmse
 
 PROBED = [b.name for b in all_blocks() if b.stage_probes is not None]
 #: Configurations whose probes differ: the Gilbert input cells and the steering line.
@@ -57,6 +58,47 @@ def test_opfree_feedback_probes_follow_its_input_stage():
     assert gilbert[-2:] == ["input_1_cell", "input_2_cell"] and "dw_line" not in gilbert
     assert steering[:6] == gilbert[:6] == ["followers", "squarer", "target_sum", "one_minus_y2_sum", "dw",
                                            "bias_stage"]
+
+
+@pytest.mark.parametrize("overrides", PROBE_CASES)
+def test_opfree_feedback_stage_inputs_are_recorded_before_them(overrides):
+    block = get_block("opfree_feedback")
+    values = block.resolve(overrides)
+    stages = harness.stage_vectors(block, values, {"dw": "dw", "dwn": "dwn"}, "feedback")
+    assert [s[0] for s in stages] == [p.name for p in block.stage_probes(values)]
+    assert stages[0][4] == ("neuron",) and all(s[2].startswith("v(") for s in stages)
+    assert ("dw", "the dw cell's output: (Y - y)(1 - y^2)", "v(dw)", "v(dwn)",
+            ("target_sum", "one_minus_y2_sum")) in stages  # a port is read on its net, not inside the instance
+
+
+def test_stage_vectors_refuse_an_input_not_recorded_before():
+    wrong = [StageProbe("late", "sfp", "sfn", "", ("squarer",)), StageProbe("squarer", "sqp", "sqn", "")]
+    block = dataclasses.replace(get_block("opfree_feedback"), stage_probes=lambda v: wrong)
+    with pytest.raises(ValueError, match="late's inputs"):
+        harness.stage_vectors(block, block.resolve({}), {}, "feedback")
+
+
+def _fake(samples, t_sample):
+    stages = [{"name": "a", "column": "stage_a_V", "inputs": [], "description": "", "nodes": []},
+              {"name": "b", "column": "stage_b_V", "inputs": ["a"], "description": "", "nodes": []}]
+    return types.SimpleNamespace(samples=samples, stages=stages, config=types.SimpleNamespace(t_sample_s=t_sample))
+
+
+def test_own_lateness_separates_a_stage_s_lag_from_its_input_s():
+    u_settled = np.sin(np.arange(40.0))
+    u_fast = 0.8 * u_settled + 0.2 * np.roll(u_settled, 1)  # the input lags
+    f = lambda u: 1 + 3 * u ** 2  # noqa: E731  a memoryless stage: all its lateness is its input's
+    settled = _fake([{"stage_a_V": u, "stage_b_V": f(u)} for u in u_settled], 5e-9)
+    fast = _fake([{"stage_a_V": u, "stage_b_V": f(u)} for u in u_fast], 1e-9)
+    stage = fast.stages[1]
+    assert own_lateness(fast, settled, fast.stages[0]) is None  # no inputs recorded
+    memoryless = own_lateness(fast, settled, stage)
+    assert memoryless["own"] < 1e-9 and memoryless["fit_residual"] < 1e-9
+    assert _lateness(np.array([f(u) for u in u_fast]), f(u_settled)) > 0.05
+    # the same stage lagging on its own: its output mixes in the previous sample's
+    lagging = _fake([{"stage_a_V": u, "stage_b_V": 0.7 * f(u) + 0.3 * f(p)} for u, p in
+                     zip(u_fast, np.roll(u_fast, 1))], 1e-9)
+    assert own_lateness(lagging, settled, stage)["own"] > 0.05
 
 
 def test_stage_probe_refuses_a_bad_node():
@@ -109,6 +151,13 @@ def test_budget_splits_the_bias_write_into_settling_and_static(golden_pair):
     # the bias stage drives the write through a fixed divider: its lateness is the write's settling part
     assert stages["bias_stage"]["lateness"] == pytest.approx(bias["settling_nrmse"], rel=0.15)
     assert all(s["settled_range_V"] > 0 and 0 < s["lateness"] < 1 for s in budget["stages"])
+    # each stage but the neuron has its own figure, from a fit that describes it on the settled run
+    assert stages["neuron"]["own_lateness"] is None
+    for name, s in stages.items():
+        if name != "neuron":
+            assert s["fit_residual"] < 0.01 and 0 <= s["own_lateness"] < 1, name
+    # at 1 ns the squarer's lateness is mostly its input's, scaled by its slope (2 y): its own is less than half
+    assert stages["squarer"]["own_lateness"] < 0.5 * stages["squarer"]["lateness"]
 
 
 def test_y_share_is_zero_for_the_analytic_y_and_grows_with_an_error(golden_pair):

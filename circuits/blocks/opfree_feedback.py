@@ -410,17 +410,19 @@ def stage_probes(v) -> list[StageProbe]:
     """The signal path's stages in order, each where its output is a voltage: the y followers, the squarer, the dw
     cell's two passive sums, dw, the bias write's transconductor output; then the input stage (steering: the dw line's
     pre-amplifier and its followers' line; Gilbert: each input cell's output)."""
-    probes = [StageProbe("followers", "sfp", "sfn", "the y followers' outputs: y, buffered"),
-              StageProbe("squarer", "sqp", "sqn", "the squarer's output: y^2"),
-              StageProbe("target_sum", "ep", "en", "the dw cell's x pins: the passive sum Y - y"),
-              StageProbe("one_minus_y2_sum", "op", "on", "the dw cell's y pins: the passive sum 1 - y^2"),
-              StageProbe("dw", "dw", "dwn", "the dw cell's output: (Y - y)(1 - y^2)"),
-              StageProbe("bias_stage", "ob", None, "the bias write's transconductor output, before its divider")]
+    probes = [StageProbe("followers", "sfp", "sfn", "the y followers' outputs: y, buffered", ("neuron",)),
+              StageProbe("squarer", "sqp", "sqn", "the squarer's output: y^2", ("followers",)),
+              StageProbe("target_sum", "ep", "en", "the dw cell's x pins: the passive sum Y - y",
+                         ("followers", "target")),
+              StageProbe("one_minus_y2_sum", "op", "on", "the dw cell's y pins: the passive sum 1 - y^2", ("squarer",)),
+              StageProbe("dw", "dw", "dwn", "the dw cell's output: (Y - y)(1 - y^2)", ("target_sum", "one_minus_y2_sum")),
+              StageProbe("bias_stage", "ob", None, "the bias write's transconductor output, before its divider", ("dw",))]
     n = int(v["n_inputs"])
     if v["input_stage"] and n + int(v["n_dw_loads"]) > 0:
-        probes += [StageProbe("preamp", "prep", "pren", "the dw line's pre-amplifier output (gain gm r_pre)"),
-                   StageProbe("dw_line", "dwb", "dwbn", "the dw line every steering cell's pair hangs on")]
+        probes += [StageProbe("preamp", "prep", "pren", "the dw line's pre-amplifier output (gain gm r_pre)", ("dw",)),
+                   StageProbe("dw_line", "dwb", "dwbn", "the dw line every steering cell's pair hangs on", ("preamp",))]
     elif not v["input_stage"]:
+        # a cell's x is not a recorded signal: the budget gives these no own-lag figure
         probes += [StageProbe(f"input_{k}_cell", f"gxp{k}", f"gxn{k}", f"input {k}'s Gilbert cell output: dw x_{k}")
                    for k in range(1, n + 1)]
     return probes

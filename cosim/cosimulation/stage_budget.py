@@ -4,7 +4,10 @@ The same co-simulation twice, with ``probe_stages``: at the sample time under st
 every stage settles. Each recorded stage (the neuron's output, then the feedback block's
 :attr:`circuits.registry.Block.stage_probes`, in signal order) gets the NRMSE of its value at the fast sample
 points against its value at the slow run's: how far it still is from where it is going, over its own settled range.
-Read along the path, the first stage whose figure jumps is the one that lags. The writes split the same way: the
+That figure carries its inputs' lag, scaled by the stage's slope (a squarer doubles its input's near |y| = 1), so each
+stage also gets its own: its DC transfer, fitted on the settled run's samples (output against the inputs its
+StageProbe names), applied to its inputs at the fast points gives what a stage without lag of its own would output
+there; the RMS difference is the stage's own lag. Read along the path, the stage whose own figure is large lags. The writes split the same way: the
 settling part (fast against slow circuit, over the analytic range) and the static part (the slow circuit against the
 analytic writes); and the bias write's share that the neuron's y alone makes (the analytic update on the circuit's
 y, eqs 11-12) at both sample times.
@@ -66,6 +69,42 @@ def y_share_nrmse(result) -> float:
     return compare(from_y, _column(result, "i_write_analytic_A")).nrmse
 
 
+def _signal(result, name: str) -> np.ndarray:
+    """A stage's input at the sample points: an earlier stage's voltage, or "target" (the stream's Y)."""
+    return _column(result, "Y") if name == "target" else _column(result, f"stage_{name}_V")
+
+
+def _terms(inputs: list[np.ndarray], centre: list[tuple[float, float]]) -> np.ndarray:
+    """The terms of a stage's DC transfer: one input up to its cube; several, each up to its square and every
+    product of two (inputs centred and scaled by the settled run's mean and spread, for a well-posed fit)."""
+    z = [(u - m) / s for u, (m, s) in zip(inputs, centre)]
+    cols = [np.ones_like(z[0])]
+    cols += [u ** k for u in z for k in ((1, 2, 3) if len(z) == 1 else (1, 2))]
+    cols += [z[i] * z[j] for i in range(len(z)) for j in range(i + 1, len(z))]
+    return np.column_stack(cols)
+
+
+def own_lateness(fast, settled, stage: dict) -> dict | None:
+    """A stage's own lag, apart from what its inputs bring: its DC transfer is fitted on the settled run (output
+    against its inputs' settled values, :func:`_terms`), and applied to its inputs at the fast sample points: what a
+    stage without lag of its own would give there. ``own``: RMS(fast output - that) over the settled range;
+    ``fit_residual``: the same on the settled run itself (how well the fit describes the stage: the own figure's
+    floor). None for a stage whose inputs are not recorded."""
+    if not stage["inputs"]:
+        return None
+    out_s, out_f = _column(settled, stage["column"]), _column(fast, stage["column"])
+    ins_s = [_signal(settled, n) for n in stage["inputs"]]
+    ins_f = [_signal(fast, n) for n in stage["inputs"]]
+    centre = [(float(np.mean(u)), float(np.std(u)) or 1.0) for u in ins_s]
+    coef, *_ = np.linalg.lstsq(_terms(ins_s, centre), out_s, rcond=None)
+    span = float(np.ptp(out_s))
+
+    def rms(d):
+        return float(np.sqrt(np.mean(d ** 2)) / span) if span > 0 else float("nan")
+
+    return {"own": rms(out_f - _terms(ins_f, centre) @ coef), "fit_residual": rms(out_s - _terms(ins_s, centre) @ coef)}
+
+
 def stage_budget(fast, settled) -> dict:
     """The stage budget of ``fast`` (a probed co-simulation) against ``settled`` (the same at a slower sample time):
     each stage's range (settled, V) and lateness; each write's NRMSE, its settling and static parts; the y share."""
@@ -73,8 +112,12 @@ def stage_budget(fast, settled) -> dict:
     stages = []
     for st in fast.stages:
         s = _column(settled, st["column"])
+        own = own_lateness(fast, settled, st)
         stages.append({"name": st["name"], "description": st["description"], "nodes": st["nodes"],
-                       "settled_range_V": float(np.ptp(s)), "lateness": _lateness(_column(fast, st["column"]), s)})
+                       "inputs": st["inputs"], "settled_range_V": float(np.ptp(s)),
+                       "lateness": _lateness(_column(fast, st["column"]), s),
+                       "own_lateness": None if own is None else own["own"],
+                       "fit_residual": None if own is None else own["fit_residual"]})
     writes = [("bias", "i_write_circuit_A", "i_write_analytic_A")]
     writes += [(f"input_{m}", f"i_write_input_{m}_circuit_A", f"i_write_input_{m}_analytic_A")
                for m in fast.config.inputs]
@@ -90,8 +133,9 @@ def stage_budget(fast, settled) -> dict:
             "settled_unsettled_samples": settled.metrics["settling_margin_s"]["samples_unsettled"],
             "stages": stages, "writes": rows,
             "y_share_nrmse": y_share_nrmse(fast), "settled_y_share_nrmse": y_share_nrmse(settled),
-            "normalised": "a stage's lateness: RMS(fast - settled) over its settled range; a write's: over its "
-                          "analytic range (the co-simulation's NRMSE)",
+            "normalised": "a stage's lateness: RMS(fast - settled) over its settled range; its own lateness: RMS(fast - "
+                          "its settled DC transfer fitted on the settled run, applied to its inputs at the fast "
+                          "points) over the same range; a write's: over its analytic range (the co-simulation's NRMSE)",
             "leaves_out": LEAVES_OUT}
 
 
@@ -101,8 +145,9 @@ def budget_lines(budget: dict) -> list[str]:
     out = [f"stage budget at {t:g} ns per sample against {ts:g} ns (settled run: "
            f"{budget['settled_unsettled_samples']} unsettled samples); lateness = RMS(at {t:g} ns - at {ts:g} ns) "
            "over the settled range:"]
-    out += [f"  {s['name']:<18} {s['lateness']:.3f}   (range {s['settled_range_V'] * 1e3:.3g} mV; {s['description']})"
-            for s in budget["stages"]]
+    out[-1] += " own = what the stage adds to what its inputs bring (its DC transfer fitted on the settled run, +- the fit's residual):"
+    out += [f"  {s['name']:<18} {s['lateness']:.3f}   own {_own(s):<15} (range {s['settled_range_V'] * 1e3:.3g} mV; "
+            f"{s['description']}{'; from ' + ', '.join(s['inputs']) if s['inputs'] else ''})" for s in budget["stages"]]
     out.append(f"  writes (over the analytic range): NRMSE = settling part (at {t:g} vs {ts:g} ns) with static part "
                f"(at {ts:g} ns vs analytic)")
     out += [f"  {w['name']:<18} {w['nrmse']:.3f}   settling {w['settling_nrmse']:.3f}, static {w['static_nrmse']:.3f}"
@@ -113,11 +158,19 @@ def budget_lines(budget: dict) -> list[str]:
     return out
 
 
+def _own(stage: dict) -> str:
+    return "-" if stage["own_lateness"] is None else f"{stage['own_lateness']:.3f} +- {stage['fit_residual']:.3f}"
+
+
 def budget_csv_rows(budget: dict) -> list[dict]:
     """One row per stage and per write, for stage_budget.csv."""
-    rows = [{"kind": "stage", "name": s["name"], "lateness": s["lateness"], "settled_range": s["settled_range_V"],
-             "unit": "V", "nrmse": "", "settling_nrmse": "", "static_nrmse": ""} for s in budget["stages"]]
-    rows += [{"kind": "write", "name": w["name"], "lateness": "", "settled_range": w["analytic_range_A"], "unit": "A",
+    blank = {"lateness": "", "own_lateness": "", "fit_residual": "", "inputs": "", "nrmse": "", "settling_nrmse": "",
+             "static_nrmse": ""}
+    rows = [{"kind": "stage", "name": s["name"], **blank, "lateness": s["lateness"],
+             "own_lateness": "" if s["own_lateness"] is None else s["own_lateness"],
+             "fit_residual": "" if s["fit_residual"] is None else s["fit_residual"], "inputs": " ".join(s["inputs"]),
+             "settled_range": s["settled_range_V"], "unit": "V"} for s in budget["stages"]]
+    rows += [{"kind": "write", "name": w["name"], **blank, "settled_range": w["analytic_range_A"], "unit": "A",
               "nrmse": w["nrmse"], "settling_nrmse": w["settling_nrmse"], "static_nrmse": w["static_nrmse"]}
              for w in budget["writes"]]
     return rows
@@ -144,8 +197,12 @@ def write_files(budget: dict, out) -> list:
     atomic_write_text(paths[1], buf.getvalue())
     fig, (ax, ax2) = new_figure(1, 2, size=(10, 3.6))
     names = [s["name"] for s in budget["stages"]]
-    ax.bar(range(len(names)), [s["lateness"] for s in budget["stages"]])
-    ax.set_xticks(range(len(names)), names, rotation=45, ha="right", fontsize=8)
+    x = np.arange(len(names))
+    ax.bar(x - 0.2, [s["lateness"] for s in budget["stages"]], 0.4, label="lateness")
+    ax.bar(x + 0.2, [np.nan if s["own_lateness"] is None else s["own_lateness"] for s in budget["stages"]], 0.4,
+           label="its own (fit on the settled run)")
+    ax.legend(fontsize=7)
+    ax.set_xticks(x, names, rotation=45, ha="right", fontsize=8)
     ax.set_ylabel("lateness (RMS over settled range)")
     t, ts = budget["t_sample_s"] * 1e9, budget["settled_t_sample_s"] * 1e9
     ax.set_title(f"stages at {t:g} ns against {ts:g} ns per sample", fontsize=9)
