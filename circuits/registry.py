@@ -48,13 +48,15 @@ class StageProbe:
     ``node_p`` - ``node_n`` (``node_n`` None: against ground). Nodes are the subcircuit's own (its internal nets, or its
     port names: the harness maps those to the nets they are wired to). ``inputs``: the signals that drive it, each an
     earlier stage's name, "neuron" (the neuron's output) or "target" (Y); with them the budget separates the stage's
-    own lag from what it is given (cosim.cosimulation.stage_budget)."""
+    own lag from what it is given (cosim.cosimulation.stage_budget). ``feeds``: the writes it drives, "bias", "inputs"
+    (every input's) or "input_<k>" (the block's k-th input's): the budget separates each write's own lag the same way."""
 
     name: str
     node_p: str
     node_n: str | None
     description: str
     inputs: tuple[str, ...] = ()
+    feeds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         spice_identifier(self.name, "stage probe name")
@@ -63,6 +65,9 @@ class StageProbe:
                 spice_identifier(node, f"stage probe {self.name}'s node")
         for signal in self.inputs:
             spice_identifier(signal, f"stage probe {self.name}'s input")
+        for write in self.feeds:
+            if write not in ("bias", "inputs") and not (write.startswith("input_") and write[6:].isdigit()):
+                raise ValueError(f"stage probe {self.name}: feeds {write!r}; allowed: bias, inputs, input_<k>")
 
 
 @dataclass(frozen=True)

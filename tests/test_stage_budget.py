@@ -68,7 +68,7 @@ def test_opfree_feedback_stage_inputs_are_recorded_before_them(overrides):
     assert [s[0] for s in stages] == [p.name for p in block.stage_probes(values)]
     assert stages[0][4] == ("neuron",) and all(s[2].startswith("v(") for s in stages)
     assert ("dw", "the dw cell's output: (Y - y)(1 - y^2)", "v(dw)", "v(dwn)",
-            ("target_sum", "one_minus_y2_sum")) in stages  # a port is read on its net, not inside the instance
+            ("target_sum", "one_minus_y2_sum"), ()) in stages  # a port is read on its net, not inside the instance
 
 
 def test_stage_vectors_refuse_an_input_not_recorded_before():
@@ -156,6 +156,8 @@ def test_budget_splits_the_bias_write_into_settling_and_static(golden_pair):
     for name, s in stages.items():
         if name != "neuron":
             assert s["fit_residual"] < 0.01 and 0 <= s["own_lateness"] < 1, name
+    # the bias write is the bias stage through a resistive divider: nothing of its own to settle
+    assert bias["fed_by"] == ["bias_stage"] and bias["own_lateness"] < 0.005
     # at 1 ns the squarer's lateness is mostly its input's, scaled by its slope (2 y): its own is less than half
     assert stages["squarer"]["own_lateness"] < 0.5 * stages["squarer"]["lateness"]
 
@@ -190,6 +192,7 @@ def test_cli_stage_budget_files_and_steering_stages(tmp_path, capsys):
     budget = data["stage_budget"]
     assert [s["name"] for s in budget["stages"]][-2:] == ["preamp", "dw_line"]
     assert [w["name"] for w in budget["writes"]] == ["bias", "input_300"]
+    assert budget["writes"][1]["fed_by"] == ["dw_line", "x"] and 0 < budget["writes"][1]["own_lateness"] < 1
     assert budget["settled_t_sample_s"] == 5e-9 and budget["leaves_out"]
     assert json.loads((out / "stage_budget.json").read_text()) == budget
     assert (out / "stage_budget.csv").read_text().splitlines()[0].startswith("kind,name,lateness")
@@ -211,3 +214,15 @@ def test_cli_stage_budget_refusals(tmp_path, capsys, monkeypatch, args, words):
     assert main(["cosim", *neuron, *args, "--out", str(out)]) == 2
     assert words in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_gilbert_input_writes_are_fed_by_their_own_cells(shared_engine):
+    fast = harness.CosimConfig(neuron="current_opfree", pulse="0.5ns", t_sample=1e-9, inputs=(300,), stop=12,
+                               feedback_overrides={"input_stage": 0}, probe_stages=True)
+    stream, _ = harness.load_stream(fast, mnist_dir())
+    budget = stage_budget(harness.run(fast, shared_engine, stream=stream),
+                          harness.run(dataclasses.replace(fast, t_sample=5e-9), shared_engine, stream=stream))
+    cell = next(s for s in budget["stages"] if s["name"] == "input_1_cell")
+    assert cell["own_lateness"] is None  # its x is not recorded
+    write = budget["writes"][1]
+    assert write["fed_by"] == ["input_1_cell"] and write["own_lateness"] is not None

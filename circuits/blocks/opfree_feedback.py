@@ -416,14 +416,17 @@ def stage_probes(v) -> list[StageProbe]:
                          ("followers", "target")),
               StageProbe("one_minus_y2_sum", "op", "on", "the dw cell's y pins: the passive sum 1 - y^2", ("squarer",)),
               StageProbe("dw", "dw", "dwn", "the dw cell's output: (Y - y)(1 - y^2)", ("target_sum", "one_minus_y2_sum")),
-              StageProbe("bias_stage", "ob", None, "the bias write's transconductor output, before its divider", ("dw",))]
+              StageProbe("bias_stage", "ob", None, "the bias write's transconductor output, before its divider", ("dw",),
+                         ("bias",))]
     n = int(v["n_inputs"])
     if v["input_stage"] and n + int(v["n_dw_loads"]) > 0:
         probes += [StageProbe("preamp", "prep", "pren", "the dw line's pre-amplifier output (gain gm r_pre)", ("dw",)),
-                   StageProbe("dw_line", "dwb", "dwbn", "the dw line every steering cell's pair hangs on", ("preamp",))]
+                   StageProbe("dw_line", "dwb", "dwbn", "the dw line every steering cell's pair hangs on", ("preamp",),
+                              ("inputs",))]
     elif not v["input_stage"]:
-        # a cell's x is not a recorded signal: the budget gives these no own-lag figure
-        probes += [StageProbe(f"input_{k}_cell", f"gxp{k}", f"gxn{k}", f"input {k}'s Gilbert cell output: dw x_{k}")
+        # a cell's x is not a recorded signal: the cells get no own-lag figure (their writes do, from their outputs)
+        probes += [StageProbe(f"input_{k}_cell", f"gxp{k}", f"gxn{k}", f"input {k}'s Gilbert cell output: dw x_{k}",
+                               (), (f"input_{k}",))
                    for k in range(1, n + 1)]
     return probes
 

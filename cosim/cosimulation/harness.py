@@ -351,15 +351,15 @@ class _Built:
     sources: list  # cosim.cosimulation.energy.Source
     writes: list[str]  # the 0 V meters of the write currents
     read_node: str  # the column node (loaded) or the neuron's input (ideal)
-    stages: list = field(default_factory=list)  # (name, description, vector +, vector - or None, inputs), in order
+    stages: list = field(default_factory=list)  # (name, description, vector +, vector -, inputs, feeds), in order
 
 
 #: The stage every probed co-simulation records first: the neuron's differential output (top-level nets).
-NEURON_STAGE = ("neuron", "the neuron's output y (V(yp) - V(yn))", "v(yp)", "v(yn)", ())
+NEURON_STAGE = ("neuron", "the neuron's output y (V(yp) - V(yn))", "v(yp)", "v(yn)", (), ())
 
 
 def stage_vectors(block, values: Mapping[str, float], nets: Mapping[str, str], instance: str) -> list[tuple]:
-    """Each of ``block``'s stage probes as (name, description, vector +, vector - or None, inputs) in a deck where it is
+    """Each of ``block``'s stage probes as (name, description, vector +, vector - or None, inputs, feeds) in a deck where it is
     instance ``x<instance>`` wired to ``nets``: a port is read on the net it is wired to, an internal node inside the
     instance."""
     ports = {p.name for p in block.port_list(values)}
@@ -376,7 +376,7 @@ def stage_vectors(block, values: Mapping[str, float], nets: Mapping[str, str], i
             raise ValueError(f"{block.name}: stage {p.name}'s inputs {sorted(set(p.inputs) - known)} are not earlier "
                              "stages, 'neuron' or 'target'")
         known.add(p.name)
-    return [(p.name, p.description, vector(p.node_p), vector(p.node_n), p.inputs) for p in probes]
+    return [(p.name, p.description, vector(p.node_p), vector(p.node_n), p.inputs, p.feeds) for p in probes]
 
 
 def _build(config: CosimConfig, stream: Mapping, data_dir: Path | None, values,
@@ -605,13 +605,13 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
             s[f"i_write_input_{m}_analytic_A"] = float(v)
     waveforms = {"time_s": t, "y": y_wave, "i_write_A": i_wave}
     stages = []
-    for name, description, plus, minus, inputs in built.stages:
+    for name, description, plus, minus, inputs, feeds in built.stages:
         column = f"stage_{name}_V"
         values = sample(t, result[plus] - (result[minus] if minus else 0.0), at)
         for s, v in zip(samples, values):
             s[column] = float(v)
         stages.append({"name": name, "description": description, "column": column,
-                       "nodes": [plus, minus or "ground"], "inputs": list(inputs)})
+                       "nodes": [plus, minus or "ground"], "inputs": list(inputs), "feeds": list(feeds)})
     if calibration is not None:
         notes["calibration"] = calibration
     energy_data = {}

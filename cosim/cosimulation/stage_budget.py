@@ -84,6 +84,18 @@ def _terms(inputs: list[np.ndarray], centre: list[tuple[float, float]]) -> np.nd
     return np.column_stack(cols)
 
 
+def _own(out_f: np.ndarray, out_s: np.ndarray, ins_f: list, ins_s: list, span: float) -> dict:
+    """Fit the output's DC transfer on the settled samples (:func:`_terms` of its inputs) and apply it at the fast
+    ones: ``own`` RMS(fast output - the fit at the fast inputs) / span, ``fit_residual`` the same on the settled run."""
+    centre = [(float(np.mean(u)), float(np.std(u)) or 1.0) for u in ins_s]
+    coef, *_ = np.linalg.lstsq(_terms(ins_s, centre), out_s, rcond=None)
+
+    def rms(d):
+        return float(np.sqrt(np.mean(d ** 2)) / span) if span > 0 else float("nan")
+
+    return {"own": rms(out_f - _terms(ins_f, centre) @ coef), "fit_residual": rms(out_s - _terms(ins_s, centre) @ coef)}
+
+
 def own_lateness(fast, settled, stage: dict) -> dict | None:
     """A stage's own lag, apart from what its inputs bring: its DC transfer is fitted on the settled run (output
     against its inputs' settled values, :func:`_terms`), and applied to its inputs at the fast sample points: what a
@@ -92,17 +104,26 @@ def own_lateness(fast, settled, stage: dict) -> dict | None:
     floor). None for a stage whose inputs are not recorded."""
     if not stage["inputs"]:
         return None
-    out_s, out_f = _column(settled, stage["column"]), _column(fast, stage["column"])
-    ins_s = [_signal(settled, n) for n in stage["inputs"]]
-    ins_f = [_signal(fast, n) for n in stage["inputs"]]
-    centre = [(float(np.mean(u)), float(np.std(u)) or 1.0) for u in ins_s]
-    coef, *_ = np.linalg.lstsq(_terms(ins_s, centre), out_s, rcond=None)
-    span = float(np.ptp(out_s))
+    out_s = _column(settled, stage["column"])
+    return _own(_column(fast, stage["column"]), out_s, [_signal(fast, n) for n in stage["inputs"]],
+                [_signal(settled, n) for n in stage["inputs"]], float(np.ptp(out_s)))
 
-    def rms(d):
-        return float(np.sqrt(np.mean(d ** 2)) / span) if span > 0 else float("nan")
 
-    return {"own": rms(out_f - _terms(ins_f, centre) @ coef), "fit_residual": rms(out_s - _terms(ins_s, centre) @ coef)}
+def write_feeds(stages: list[dict], write: str, k: int | None) -> list[str]:
+    """The stages that drive a write: ``write`` "bias", or "input" with ``k`` its number among the run's inputs
+    (1-based): a stage feeding "inputs" (shared by every input) or "input_<k>"."""
+    wanted = {"bias"} if write == "bias" else {"inputs", f"input_{k}"}
+    return [st["name"] for st in stages if wanted & set(st.get("feeds", ()))]
+
+
+def write_own(fast, settled, feeds: list[str], circuit: str, span: float, x=None) -> dict | None:
+    """A write's own lag, as :func:`own_lateness` does it for a stage, from the stages that feed it (and, for an input
+    fed by a stage every input shares, its x from the stream: the cell multiplies the two); over ``span``."""
+    if not feeds:
+        return None
+    ins_f = [_signal(fast, n) for n in feeds] + ([] if x is None else [x])
+    ins_s = [_signal(settled, n) for n in feeds] + ([] if x is None else [x])
+    return _own(_column(fast, circuit), _column(settled, circuit), ins_f, ins_s, span)
 
 
 def stage_budget(fast, settled) -> dict:
@@ -122,12 +143,18 @@ def stage_budget(fast, settled) -> dict:
     writes += [(f"input_{m}", f"i_write_input_{m}_circuit_A", f"i_write_input_{m}_analytic_A")
                for m in fast.config.inputs]
     rows = []
-    for name, circuit, analytic in writes:
+    for k, (name, circuit, analytic) in enumerate(writes):
         a, c_fast, c_slow = _column(fast, analytic), _column(fast, circuit), _column(settled, circuit)
         span = float(np.ptp(a))
         rms = (lambda d: float(np.sqrt(np.mean(d ** 2)) / span)) if span > 0 else (lambda d: float("nan"))
+        feeds = write_feeds(fast.stages, "bias" if k == 0 else "input", k or None)
+        shared = k and not any(f"input_{k}" in st.get("feeds", ()) for st in fast.stages)
+        x = np.asarray(fast.stream["x_input"][name[len("input_"):]], float) if shared else None
+        own = write_own(fast, settled, feeds, circuit, span, x)
         rows.append({"name": name, "analytic_range_A": span, "nrmse": rms(c_fast - a),
-                     "settling_nrmse": rms(c_fast - c_slow), "static_nrmse": rms(c_slow - a)})
+                     "settling_nrmse": rms(c_fast - c_slow), "static_nrmse": rms(c_slow - a), "fed_by": feeds + (["x"] if x is not None else []),
+                     "own_lateness": None if own is None else own["own"],
+                     "fit_residual": None if own is None else own["fit_residual"]})
     return {"t_sample_s": fast.config.t_sample_s, "settled_t_sample_s": settled.config.t_sample_s,
             "iterations": [fast.config.start, fast.config.stop],
             "settled_unsettled_samples": settled.metrics["settling_margin_s"]["samples_unsettled"],
@@ -146,19 +173,20 @@ def budget_lines(budget: dict) -> list[str]:
            f"{budget['settled_unsettled_samples']} unsettled samples); lateness = RMS(at {t:g} ns - at {ts:g} ns) "
            "over the settled range:"]
     out[-1] += " own = what the stage adds to what its inputs bring (its DC transfer fitted on the settled run, +- the fit's residual):"
-    out += [f"  {s['name']:<18} {s['lateness']:.3f}   own {_own(s):<15} (range {s['settled_range_V'] * 1e3:.3g} mV; "
+    out += [f"  {s['name']:<18} {s['lateness']:.3f}   own {_own_text(s):<15} (range {s['settled_range_V'] * 1e3:.3g} mV; "
             f"{s['description']}{'; from ' + ', '.join(s['inputs']) if s['inputs'] else ''})" for s in budget["stages"]]
     out.append(f"  writes (over the analytic range): NRMSE = settling part (at {t:g} vs {ts:g} ns) with static part "
-               f"(at {ts:g} ns vs analytic)")
+               f"(at {ts:g} ns vs analytic); own = the settling the write's last stage adds to what feeds it")
     out += [f"  {w['name']:<18} {w['nrmse']:.3f}   settling {w['settling_nrmse']:.3f}, static {w['static_nrmse']:.3f}"
-            for w in budget["writes"]]
+            + (f"; own {_own_text(w)} (from {', '.join(w['fed_by'])})"
+               if w["fed_by"] else "") for w in budget["writes"]]
     out.append(f"  the bias write the circuit's y alone gives: {budget['y_share_nrmse']:.3f} "
                f"({budget['settled_y_share_nrmse']:.3f} at {ts:g} ns)")
     out.append(f"  leaves out: {budget['leaves_out']}")
     return out
 
 
-def _own(stage: dict) -> str:
+def _own_text(stage: dict) -> str:
     return "-" if stage["own_lateness"] is None else f"{stage['own_lateness']:.3f} +- {stage['fit_residual']:.3f}"
 
 
@@ -171,6 +199,8 @@ def budget_csv_rows(budget: dict) -> list[dict]:
              "fit_residual": "" if s["fit_residual"] is None else s["fit_residual"], "inputs": " ".join(s["inputs"]),
              "settled_range": s["settled_range_V"], "unit": "V"} for s in budget["stages"]]
     rows += [{"kind": "write", "name": w["name"], **blank, "settled_range": w["analytic_range_A"], "unit": "A",
+              "own_lateness": "" if w["own_lateness"] is None else w["own_lateness"],
+              "fit_residual": "" if w["fit_residual"] is None else w["fit_residual"], "inputs": " ".join(w["fed_by"]),
               "nrmse": w["nrmse"], "settling_nrmse": w["settling_nrmse"], "static_nrmse": w["static_nrmse"]}
              for w in budget["writes"]]
     return rows
@@ -208,8 +238,10 @@ def write_files(budget: dict, out) -> list:
     ax.set_title(f"stages at {t:g} ns against {ts:g} ns per sample", fontsize=9)
     writes = [w["name"] for w in budget["writes"]]
     x = np.arange(len(writes))
-    ax2.bar(x - 0.2, [w["settling_nrmse"] for w in budget["writes"]], 0.4, label="settling part")
-    ax2.bar(x + 0.2, [w["static_nrmse"] for w in budget["writes"]], 0.4, label="static part")
+    ax2.bar(x - 0.27, [w["settling_nrmse"] for w in budget["writes"]], 0.27, label="settling part")
+    ax2.bar(x, [np.nan if w["own_lateness"] is None else w["own_lateness"] for w in budget["writes"]], 0.27,
+            label="its own settling (from what feeds it)")
+    ax2.bar(x + 0.27, [w["static_nrmse"] for w in budget["writes"]], 0.27, label="static part")
     ax2.plot(x, [w["nrmse"] for w in budget["writes"]], "k_", ms=20, label="NRMSE")
     ax2.set_xticks(x, writes, fontsize=8)
     ax2.set_ylabel("over the analytic range")
