@@ -154,6 +154,12 @@ def input_nrmse_path() -> Path | None:
     return committed_path("docs", "results", "input_nrmse", "input_nrmse.json")
 
 
+def path_budget_path() -> Path | None:
+    """The committed path budget (``python -m cosim.circuit_training.path_budget``: stage budgets of the input-NRMSE
+    study's points) in this checkout, or None."""
+    return committed_path("docs", "results", "path_budget", "path_budget.json")
+
+
 def golden_path() -> Path:
     """Where the golden stream lives: ``tests/golden`` in a checkout, else ``cosim/_golden``."""
     root = repo_root()

@@ -493,6 +493,17 @@ def _committed_input_nrmse() -> str:
     return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
 
 
+def _committed_path_budget() -> str:
+    """The committed path budget (which stages make the steering writes' error), in one sentence."""
+    import json
+
+    from cosim.circuit_training.path_budget import summary_line
+    from cosim.paths import path_budget_path
+
+    path = path_budget_path()
+    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+
+
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
     import json
@@ -542,7 +553,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "once each instance is calibrated: the yield column, whose calibration has ideal sensing, ideal or "
         "12-bit trim sources and no drift after it), the node's other "
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
-        _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse()],
+        _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
+        _committed_path_budget()],
         tables=[(header, rows)]), measured
 
 
