@@ -162,7 +162,8 @@ def test_the_reports_row_of_the_levered_point_is_the_committed_study():
     assert f"{last['node_energy_J']['golden']['mean']:.3g} J" in row[4]
     assert row[5] == _complementary_steering_row()[5]
     assert row[6].startswith("extracted, 200 epochs: 87.75 % test; through the read noise sigma_z 31.5 (V_source "
-                             "0.05107 V, 1 ns): 86.32 %, read once through it 85.73 %; ideal 88.89 %")
+                             "0.05107 V, 1 ns): 86.32 %, read once through it 85.73 %; through the read noise "
+                             "sigma_z 28 (V_source 0.0575 V, 1 ns): 86.75 %, read once through it 86.31 %; ideal 88.89 %")
     assert "(w_st 1u, i_standby 1u, i_dw_buf 500u)" in row[7] and "yield 100 % of 100 samples" in row[7]
 
 

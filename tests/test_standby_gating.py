@@ -312,7 +312,8 @@ STEERING_TRAININGS = {("train.json",): {"input_stage": "1"}, ("gated", "train.js
                       ("gated_wide_read_noise", "train.json"): WIDE, ("complementary", "train.json"): COMPLEMENTARY,
                       ("complementary_read_noise", "train.json"): COMPLEMENTARY,
                       ("complementary_lean", "train.json"): LEAN, ("complementary_lean_read_noise", "train.json"): LEAN,
-                      ("fast", "train.json"): FAST, ("fast_read_noise", "train.json"): FAST}
+                      ("fast", "train.json"): FAST, ("fast_read_noise", "train.json"): FAST,
+                      ("fast_read_noise_57mV", "train.json"): FAST}
 #: The read the gated_read_noise run trains through: the node budget's learning point (sigma_z 31.5 at 0.5 ns).
 LEARNING_READ = ("--read-noise", "--front-end", "ideal_virtual_ground", "--front-end-noise", "0.6927n", "--v-source",
                  "0.06292", "--t-sample", "0.5n")
@@ -320,8 +321,11 @@ LEARNING_READ = ("--read-noise", "--front-end", "ideal_virtual_ground", "--front
 #: trains through.
 LEARNING_READ_1NS = ("--read-noise", "--front-end", "ideal_virtual_ground", "--front-end-noise", "0.7956n",
                      "--v-source", "0.05107", "--t-sample", "1n")
-#: Each noisy run's read.
-NOISY_READS = {"fast_read_noise": LEARNING_READ_1NS}
+#: The 1 ns point's read at 57.5 mV with the same e_n (sigma_z 28.0): the cells' read energy 1.27x.
+QUIETER_READ_1NS = (*LEARNING_READ_1NS[:6], "0.0575", *LEARNING_READ_1NS[7:])
+#: Each noisy run's read, and its sigma_z at zero weights where it is not the learning point's 31.5.
+NOISY_READS = {"fast_read_noise": LEARNING_READ_1NS, "fast_read_noise_57mV": QUIETER_READ_1NS}
+SIGMA_Z = {"fast_read_noise_57mV": 27.96}
 
 
 @pytest.mark.parametrize("where, overrides", STEERING_TRAININGS.items())
@@ -336,17 +340,19 @@ def test_the_committed_steering_training_learns_within_three_points(where, overr
     assert hw["feedback_overrides"] == overrides and hw["neuron"] == "current_opfree"
     assert len(s["test_accuracy"]) == 200 and (s["n_train"], s["n_test"]) == (5000, 10000)
     assert abs(s["test_accuracy"][-1] - hw["ideal_test_accuracy"][-1]) < 0.03
-    if where[0].endswith("read_noise"):  # the learning point's read (sigma_z 31.5)
+    if "read_noise" in where[0]:  # the learning point's read (sigma_z 31.5), or a quieter one
         noisy = hw["ideal_test_accuracy"][-1] - hw["read_noise"]["test_accuracy_noisy_read"]
-        assert hw["read_noise"]["sigma_z_at_zero_weights"] == pytest.approx(31.5, abs=0.1)
+        assert hw["read_noise"]["sigma_z_at_zero_weights"] == pytest.approx(SIGMA_Z.get(where[0], 31.5), abs=0.1)
         # read once through the noise: 1.39 points below the ideal with the default mirror, 3.05 with the wide one
         # (docs/results/steering_training/README.md: it misses the 3 points by 0.05 there), 2.73 with the
         # complementary tails, 1.90 with them at their least-energy lever (both within the 3), and 3.16 at the
-        # input-NRMSE study's 1 ns point through the 1 ns learning noise (it misses the 3 points by 0.16)
+        # input-NRMSE study's 1 ns point through the 1 ns learning noise (it misses the 3 points by 0.16), 2.58 at
+        # 57.5 mV (within)
         assert noisy == pytest.approx({"gated_read_noise": 0.0139, "gated_wide_read_noise": 0.0305,
                                        "complementary_read_noise": 0.0273,
                                        "complementary_lean_read_noise": 0.0190,
-                                       "fast_read_noise": 0.0316}[where[0]], abs=1e-4)
+                                       "fast_read_noise": 0.0316, "fast_read_noise_57mV": 0.0258}[where[0]],
+                                      abs=1e-4)
         read = NOISY_READS.get(where[0], LEARNING_READ)
         assert (hw["read_noise"]["v_source_V"], hw["read_noise"]["t_sample_s"]) == (float(read[6]),
                                                                                     parse_number(read[8], "t"))
@@ -373,7 +379,7 @@ def test_the_committed_steering_training_is_this_checkouts(tmp_path, capsys, whe
     committed = json.loads(committed_path("docs", "results", "steering_training", *where).read_text())
     out = tmp_path / "again"
     sets = [a for k, v in overrides.items() for a in ("--set-feedback", f"{k}={v}")]
-    sets += list(NOISY_READS.get(where[0], LEARNING_READ)) if where[0].endswith("read_noise") else []
+    sets += list(NOISY_READS.get(where[0], LEARNING_READ)) if "read_noise" in where[0] else []
     assert main(["train", "--hardware", "circuits", "--neuron", "current_opfree", *sets,
                  "--epochs", "2", "--w-max", f"{committed['w_max']!r}", "--no-table", "--mnist", str(mnist_dir()),
                  "--out", str(out)]) == 0

@@ -425,7 +425,7 @@ def _input_nrmse_row() -> list[str] | None:
                          f"pairs {fb['w_st'] * 1e6:g} um, line followers at {fb['i_dw_buf'] * 1e3:g} mA (the "
                          "input-NRMSE study's last step; committed, not rerun: docs/results/input_nrmse)",
                          at["cosim"], at["node_energy_J"], BUF_BIAS_RATIO, gated_values(fb, last["feedback_tuned"]),
-                         MC_VARIANT, ("fast", "fast_read_noise"),
+                         MC_VARIANT, ("fast", "fast_read_noise", "fast_read_noise_57mV"),
                          timing=f"0.5 ns pulse, 1 ns per sample; realistic read (norton, row gating, parasitics, "
                                 f"noiseless ideal virtual ground at neuron gain {last['neuron_gain']:g}); the neuron's "
                                 f"tail {nv['i_bias'] * 1e6:g} uA, loads {nv['r_load'] / 1e3:g} kOhm, pair "
@@ -434,7 +434,7 @@ def _input_nrmse_row() -> list[str] | None:
 
 
 def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: float, cells: dict, mc_variant: str,
-                  trainings: tuple[str, str], timing: str = "0.5 ns pulse, 0.5 ns per sample",
+                  trainings: tuple[str, ...], timing: str = "0.5 ns pulse, 0.5 ns per sample",
                   y_nrmse: str = "-") -> list[str] | None:
     """A fast-path table row of a committed steering-cell point (default at 0.5 ns per sample): its co-simulated
     NRMSE, its node's feedback energy, its transistors (counted from the rendered netlist), its trainings and its
@@ -462,23 +462,25 @@ def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: floa
             "committed, not rerun: " + mc_yield_line(json.loads(mc.read_text()))]
 
 
-def _steering_training_words(trainings: tuple[str, str]) -> str:
-    """The committed trainings of a row's point (steering_training/<plain>, <noisy>), without and with the learning
-    point's read noise, in words; or that there are none."""
+def _steering_training_words(trainings: tuple[str, ...]) -> str:
+    """The committed trainings of a row's point (steering_training/<plain>, then each <noisy> run), without and with
+    read noise, in words; or that there are none."""
     import json
 
     from cosim.paths import committed_path
 
-    plain, noisy = (committed_path("docs", "results", "steering_training", where, "train.json")
-                    for where in trainings)
-    if plain is None or noisy is None:
+    paths = [committed_path("docs", "results", "steering_training", where, "train.json") for where in trainings]
+    if any(p is None for p in paths):
         return "not trained with these cells"
-    s, n = json.loads(plain.read_text()), json.loads(noisy.read_text())
-    rn = n["hardware"]["read_noise"]
-    return (f"extracted, {len(s['test_accuracy'])} epochs: {100 * s['test_accuracy'][-1]:.2f} % test; through the "
-            f"read noise sigma_z {rn['sigma_z_at_zero_weights']:.3g} (V_source {rn['v_source_V']:g} V, "
-            f"{rn['t_sample_s'] * 1e9:g} ns): {100 * n['test_accuracy'][-1]:.2f} %, read once through it "
-            f"{100 * rn['test_accuracy_noisy_read']:.2f} %; ideal {100 * s['hardware']['ideal_test_accuracy'][-1]:.2f} % "
+    s, *noisy = (json.loads(p.read_text()) for p in paths)
+    words = []
+    for n in noisy:
+        rn = n["hardware"]["read_noise"]
+        words.append(f"through the read noise sigma_z {rn['sigma_z_at_zero_weights']:.3g} (V_source {rn['v_source_V']:g} "
+                     f"V, {rn['t_sample_s'] * 1e9:g} ns): {100 * n['test_accuracy'][-1]:.2f} %, read once through it "
+                     f"{100 * rn['test_accuracy_noisy_read']:.2f} %")
+    return (f"extracted, {len(s['test_accuracy'])} epochs: {100 * s['test_accuracy'][-1]:.2f} % test; "
+            + "; ".join(words) + f"; ideal {100 * s['hardware']['ideal_test_accuracy'][-1]:.2f} % "
             "(committed, not rerun: docs/results/steering_training)")
 
 
