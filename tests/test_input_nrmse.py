@@ -223,3 +223,20 @@ def test_the_node_budget_puts_in_the_levered_point():
         assert "input-NRMSE study's last step (pairs 1 um, followers 0.5 mA, neuron gain 16)" in p["input_nrmse_point"]
         if p["point"].startswith("learning noise"):
             assert p["with_input_nrmse_J"] == pytest.approx(at["node_total_J"], abs=1e-13)
+
+
+def test_the_energy_floor_without_cells_misses_the_target_at_1ns():
+    """The last step's node before any input cell (its feedback's shared part, static, and the read side): 5.90 pJ at
+    1 ns, over the 5 pJ target whatever the cells cost; 3.95 pJ at 0.5 ns. Each node total is above its floor by the
+    cells, the neuron and the branch."""
+    from cosim.circuit_training import input_nrmse as st
+
+    _, table = _committed()
+    last = table["steps"][-1]
+    floor = {t: st.energy_floor_J(last, t) for t in last["by_t"]}
+    for t, f in floor.items():
+        t_s = float(t.removesuffix("ns")) * 1e-9
+        assert f == pytest.approx(last["power"]["shared_W"] * t_s + last["by_t"][t]["read_side_J"], rel=1e-12)
+        assert f < last["by_t"][t]["node_total_J"]
+    assert floor["1ns"] > table["target_J"] > floor["0.5ns"]
+    assert "0.90 pJ over the target before any cell is biased" in st.energy_floor_words(table)

@@ -351,6 +351,29 @@ def _inputs(c: dict) -> str:
     return " / ".join(f"{c[f'cosim_i_write_nrmse_input_{k}']:.3f}" for k in (300, 400))
 
 
+def energy_floor_J(step: dict, t: str) -> float:
+    """What a step's node spends at sample time ``t`` ("1ns") before any input cell: the feedback's shared part
+    (static power times T) and the read side (J)."""
+    t_s = float(t.removesuffix("ns")) * 1e-9
+    return step["power"]["shared_W"] * t_s + step["by_t"][t]["read_side_J"]
+
+
+def energy_floor_words(table: dict) -> str:
+    """The last step's energy floor against the target, in words: the node's total less its 784 cells."""
+    last = table["steps"][-1]
+    parts = []
+    for t in last["by_t"]:
+        floor = energy_floor_J(last, t)
+        left = table["target_J"] - floor
+        parts.append(f"{floor * 1e12:.2f} pJ at {t.removesuffix('ns')} ns (shared part "
+                     f"{last['power']['shared_W'] * 1e3:.3f} mW x T, read side {last['by_t'][t]['read_side_J'] * 1e12:.2f}"
+                     " pJ): " + (f"{-left * 1e12:.2f} pJ over the target before any cell is biased" if left < 0 else
+                                 f"{left * 1e12:.2f} pJ left for the cells under the target"))
+    return (f"The target is {table['target_J'] * 1e12:g} pJ per node and sample. Without any of its 784 input cells "
+            "(and without the neuron and the virtual ground's branch), the last step's node would still spend "
+            + "; ".join(parts) + ".")
+
+
 def table_markdown(table: dict) -> str:
     from cosim.paths import feedback_mc_path
 
@@ -381,6 +404,7 @@ def table_markdown(table: dict) -> str:
               "one-transistor bound), the co-simulated neuron, and the virtual ground's output branch estimated: class A "
               f"at the stream's largest neuron current ({table['largest_neuron_current_per_gain_A'] * 1e9:.0f} nA "
               "times the neuron gain) across the neuron's supplies, not simulated.", "",
+              energy_floor_words(table), "",
               "The feedback points (bench: three cells alone, then with the node's line lumped; the 2.5 ns check is for "
               "5 ns samples):", "",
               "| step | k_steer | DC error bias / inputs (% FS) | write at x = 0 (% FS) | 1 % settling (ns), the "
