@@ -34,6 +34,9 @@ def test_the_committed_study_regenerates_its_files_and_has_every_case():
     assert [(c["label"], c["t_sample_s"], tuple(c["iterations"]), c["neuron_parasitics"]) for c in table["cases"]] == [
         (label, t, window, parasitics) for label, _, t, window, parasitics in pb.CASES]
     assert table["settled_t_sample_s"] == pb.SETTLED_T_SAMPLE_S
+    from cosim.cosimulation.stage_budget import LEAVES_OUT
+
+    assert all(c["budget"]["leaves_out"] == LEAVES_OUT for c in table["cases"])  # the budget code that wrote it
 
 
 def test_its_cases_are_the_input_nrmse_studys_co_simulations():

@@ -359,9 +359,9 @@ NEURON_STAGE = ("neuron", "the neuron's output y (V(yp) - V(yn))", "v(yp)", "v(y
 
 
 def stage_vectors(block, values: Mapping[str, float], nets: Mapping[str, str], instance: str) -> list[tuple]:
-    """Each of ``block``'s stage probes as (name, description, vector +, vector - or None, inputs, feeds) in a deck where it is
-    instance ``x<instance>`` wired to ``nets``: a port is read on the net it is wired to, an internal node inside the
-    instance."""
+    """Each of ``block``'s stage probes as (name, description, vector +, vector - or None, inputs, feeds) in a deck
+    where it is instance ``x<instance>`` wired to ``nets``: a port is read on the net it is wired to, an internal node
+    inside the instance."""
     ports = {p.name for p in block.port_list(values)}
 
     def vector(node):
@@ -543,7 +543,7 @@ class CosimResult:
     read_path: dict = field(default_factory=dict)  # what the read path was built with (G_col, noise, ...)
     energy: dict = field(default_factory=dict)  # energy.summary (per-sample terms are in samples)
     solver: dict = field(default_factory=lambda: dict(SOLVER_DEFAULT))  # run_transient: how it integrated
-    stages: list = field(default_factory=list)  # probe_stages: [{name, description, column, nodes}] in signal order
+    stages: list = field(default_factory=list)  # probe_stages: [{name, description, column, nodes, inputs, feeds}]
 
     def to_dataframe(self):
         """samples.csv as a pandas DataFrame indexed by iteration (units: the column names' suffix,
@@ -607,8 +607,8 @@ def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, pro
     stages = []
     for name, description, plus, minus, inputs, feeds in built.stages:
         column = f"stage_{name}_V"
-        values = sample(t, result[plus] - (result[minus] if minus else 0.0), at)
-        for s, v in zip(samples, values):
+        sampled = sample(t, result[plus] - (result[minus] if minus else 0.0), at)
+        for s, v in zip(samples, sampled):
             s[column] = float(v)
         stages.append({"name": name, "description": description, "column": column,
                        "nodes": [plus, minus or "ground"], "inputs": list(inputs), "feeds": list(feeds)})

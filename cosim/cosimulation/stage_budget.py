@@ -2,15 +2,17 @@
 
 The same co-simulation twice, with ``probe_stages``: at the sample time under study and at a slower one at which
 every stage settles. Each recorded stage (the neuron's output, then the feedback block's
-:attr:`circuits.registry.Block.stage_probes`, in signal order) gets the NRMSE of its value at the fast sample
-points against its value at the slow run's: how far it still is from where it is going, over its own settled range.
-That figure carries its inputs' lag, scaled by the stage's slope (a squarer doubles its input's near |y| = 1), so each
-stage also gets its own: its DC transfer, fitted on the settled run's samples (output against the inputs its
-StageProbe names), applied to its inputs at the fast points gives what a stage without lag of its own would output
-there; the RMS difference is the stage's own lag. Read along the path, the stage whose own figure is large lags. The writes split the same way: the
-settling part (fast against slow circuit, over the analytic range) and the static part (the slow circuit against the
-analytic writes); and the bias write's share that the neuron's y alone makes (the analytic update on the circuit's
-y, eqs 11-12) at both sample times.
+:attr:`circuits.registry.Block.stage_probes`, in signal order) gets its lateness: the RMS of its value at the fast
+sample points against its value at the slow run's, over its own settled range. That figure carries its inputs' lag,
+scaled by the stage's slope (a squarer doubles its input's near |y| = 1), so each stage also gets its own lag: its DC
+transfer, fitted on the settled run's samples (output against the inputs its StageProbe names), applied to its inputs
+at the fast points gives what a stage without lag of its own would output there; the RMS difference is its own lag.
+Read along the path, the stages whose own figure is large are the ones that lag.
+
+The writes split the same way: the settling part (fast against slow circuit, over the analytic range), the write's
+own settling from the stages that feed it (``StageProbe.feeds``), and the static part (the slow circuit against the
+analytic writes); and the bias write's share that the neuron's y alone makes (the analytic update on the circuit's y,
+eqs 11-12) at both sample times.
 
 A stage's figure is against the same circuit settled, not against its analytic function: it says how late the
 stage is, not how right. It is only as good as the slow run's settling: its unsettled samples are reported beside it.
@@ -26,7 +28,9 @@ from cosim.cosimulation.waveform import compare
 
 #: What a stage budget leaves out, said beside its figures.
 LEAVES_OUT = ("a stage's figure is its lateness against the same circuit at the slower sample time, not its error "
-              "against its analytic function; the slow run's own unsettled samples bound how far it can be trusted")
+              "against its analytic function; the slow run's own unsettled samples bound how far it can be trusted; "
+              "an own figure rests on a polynomial fit of the stage's DC transfer over the settled run's samples "
+              "(its residual is given)")
 
 #: Configuration fields two runs of one budget may differ in.
 _MAY_DIFFER = ("t_sample",)
@@ -148,11 +152,13 @@ def stage_budget(fast, settled) -> dict:
         span = float(np.ptp(a))
         rms = (lambda d: float(np.sqrt(np.mean(d ** 2)) / span)) if span > 0 else (lambda d: float("nan"))
         feeds = write_feeds(fast.stages, "bias" if k == 0 else "input", k or None)
-        shared = k and not any(f"input_{k}" in st.get("feeds", ()) for st in fast.stages)
+        # an input fed by a stage every input shares (the steering line) multiplies it by its own x
+        shared = k > 0 and not any(f"input_{k}" in st.get("feeds", ()) for st in fast.stages)
         x = np.asarray(fast.stream["x_input"][name[len("input_"):]], float) if shared else None
         own = write_own(fast, settled, feeds, circuit, span, x)
         rows.append({"name": name, "analytic_range_A": span, "nrmse": rms(c_fast - a),
-                     "settling_nrmse": rms(c_fast - c_slow), "static_nrmse": rms(c_slow - a), "fed_by": feeds + (["x"] if x is not None else []),
+                     "settling_nrmse": rms(c_fast - c_slow), "static_nrmse": rms(c_slow - a),
+                     "fed_by": feeds + (["x"] if shared else []),
                      "own_lateness": None if own is None else own["own"],
                      "fit_residual": None if own is None else own["fit_residual"]})
     return {"t_sample_s": fast.config.t_sample_s, "settled_t_sample_s": settled.config.t_sample_s,
