@@ -100,6 +100,13 @@ def test_the_findings_the_docs_quote():
     assert min(w["nrmse"] for w in late["writes"][1:]) > 5 * max(w["nrmse"] for w in one["writes"][1:])
     assert all(s["fit_residual"] is None or s["fit_residual"] < 0.01 for c in table["cases"]
                for s in c["budget"]["stages"])
+    # the paper's path at 1 ns (ideal read): its op-amp subtractor s_dw lags on its own ten times as much as any stage
+    # of the steering point at 1 ns, and its inputs are twice the steering point's
+    paper = table["paper"]["budget"]
+    dw = _stage(paper, "dw")
+    assert dw["own_lateness"] == max(s["own_lateness"] or 0 for s in paper["stages"])
+    assert dw["own_lateness"] > 10 * max(s["own_lateness"] or 0 for s in one["stages"])
+    assert min(w["nrmse"] for w in paper["writes"][1:]) > 2 * max(w["nrmse"] for w in one["writes"][1:])
 
 
 def test_the_report_sentence_names_the_stages():
@@ -109,4 +116,5 @@ def test_the_report_sentence_names_the_stages():
     line = summary_line(table)
     assert "at 1 ns the largest own lags are small (" in line and "dw_line" in line and "squarer" in line
     assert "the feedback's own stages, not the neuron's parasitics, make most of the 0.5 ns error" in line
+    assert "The paper's path at 1 ns on the ideal read lags in its op-amp subtractors: own lags up to dw 0.321" in line
     assert summary_line(None).startswith("no committed path budget")

@@ -25,7 +25,8 @@ from cosim.cosimulation.stage_budget import _lateness, check_pair, own_lateness,
 
 PROBED = [b.name for b in all_blocks() if b.stage_probes is not None]
 #: Configurations whose probes differ: the Gilbert input cells and the steering line.
-PROBE_CASES = [{"n_inputs": 2, "input_stage": 0}, {"n_inputs": 2, "input_stage": 1}, {"n_inputs": 0}]
+PROBE_CASES = [{"n_inputs": 2, "input_stage": 0}, {"n_inputs": 2, "input_stage": 1}, {"n_inputs": 0},
+               {"n_inputs": 1, "i_write_per_dw_a": 2e-6}]
 
 
 def _nodes_of(subckt: str) -> set[str]:
@@ -108,10 +109,23 @@ def test_stage_probe_refuses_a_bad_node():
         StageProbe("bad name", "a", None, "")
 
 
-def test_probe_stages_refused_for_a_feedback_without_probes():
+def test_probe_stages_refused_for_a_feedback_without_probes(monkeypatch):
+    blocks = {b.name: b for b in all_blocks()}
+    bare = dataclasses.replace(blocks["sgd_feedback"], stage_probes=None)
+    monkeypatch.setattr(harness, "get_block", lambda name: bare if name == "sgd_feedback" else blocks[name])
     with pytest.raises(InputError, match="declares no stages") as err:
         harness.CosimConfig(neuron="current", probe_stages=True)
-    assert err.value.field == "probe_stages" and "current_opfree" in str(err.value)
+    assert err.value.field == "probe_stages" and "allowed with: current_opfree" in str(err.value)
+    harness.CosimConfig(neuron="current_opfree", probe_stages=True)
+
+
+def test_sgd_feedback_probes_follow_its_sign_and_inputs():
+    block = get_block("sgd_feedback")
+    neg = block.stage_probes(block.resolve({"n_inputs": 1, "i_write_per_dw_a": -2e-6}))
+    pos = block.stage_probes(block.resolve({"n_inputs": 1, "i_write_per_dw_a": 2e-6}))
+    assert [p.name for p in neg if "bias" in p.feeds] == ["bias_inverter"]
+    assert [p.name for p in pos if "bias" in p.feeds] == ["dw"] and "bias_inverter" not in [p.name for p in pos]
+    assert [p.name for p in pos][-2:] == ["input_1_cell", "input_1_subtractor"]
 
 
 @pytest.fixture(scope="module")
@@ -203,7 +217,7 @@ def test_cli_stage_budget_files_and_steering_stages(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, words", [
     (["--t-sample", "1n", "--stage-budget", "0.5n"], "--stage-budget: must be a finite number in (1e-09"),
-    (["--neuron", "current", "--stage-budget", "5n"], "--stage-budget: the feedback of neuron 'current'"),
+    (["--iterations", "0:30", "--chunk", "20", "--stage-budget", "5n"], "the stage budget runs one window"),
     (["--t-sample", "1n", "--stage-budget", "5n", "--read", "norton", "--noise"], "not with --noise"),
     (["--stage-budget", "5n", "--read-ladder"], "not with --read-ladder"),
 ])
@@ -226,3 +240,19 @@ def test_gilbert_input_writes_are_fed_by_their_own_cells(shared_engine):
     assert cell["own_lateness"] is None  # its x is not recorded
     write = budget["writes"][1]
     assert write["fed_by"] == ["input_1_cell"] and write["own_lateness"] is not None
+
+
+def test_the_papers_feedback_at_1ns_lags_in_its_op_amp_subtractors(shared_engine):
+    """The paper's path (current neuron, sgd_feedback) at 1 ns per sample on the golden stream: the followers add
+    nothing of their own, the op-amp subtractors do (s_dw's gain makes it the slowest), and the bias write's error
+    is nearly all settling."""
+    fast = harness.CosimConfig(neuron="current", pulse="0.5ns", t_sample=1e-9, probe_stages=True)
+    budget = stage_budget(harness.run(fast, shared_engine),
+                          harness.run(dataclasses.replace(fast, t_sample=5e-9), shared_engine))
+    stages = {s["name"]: s for s in budget["stages"]}
+    assert stages["followers"]["own_lateness"] < 0.01
+    subtractors = ("y_subtractor", "one_minus_y2", "dw")
+    assert max(stages[n]["own_lateness"] for n in subtractors) > 0.1
+    assert stages["dw"]["own_lateness"] == max(s["own_lateness"] or 0 for s in budget["stages"])
+    bias = budget["writes"][0]
+    assert bias["fed_by"] == ["bias_inverter"] and bias["settling_nrmse"] > 5 * bias["static_nrmse"]

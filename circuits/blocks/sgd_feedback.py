@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from circuits.netlist import DC, Tran
 from circuits.params import Param
-from circuits.registry import Block, Port, register, supply_span_constraint
+from circuits.registry import Block, Port, StageProbe, register, supply_span_constraint
 from circuits.hardware import block_write_scale_A
 from circuits.feedback_contract import (MAX_INPUTS, PEAK_PRODUCT, T_STEP_S, TB_INPUTS, check_n_inputs, dc_printables,
                                         feedback_ports, input_ports, trims_as_given)
@@ -188,6 +188,30 @@ def testbench_analyses(v):
     )
 
 
+def stage_probes(v) -> list[StageProbe]:
+    """The signal path's stages in order (paper Fig. 5(a)): the y followers, the op-amp subtractors' outputs and the
+    Gilbert cells' around them, dw, the bias write's drive (the unity inverter when i_write_per_dw_a < 0), then each
+    input's cell and subtractor."""
+    neg = v["i_write_per_dw_a"] < 0
+    probes = [StageProbe("followers", "sfp", "sfn", "the y followers' outputs: y, buffered", ("neuron",)),
+              StageProbe("y_subtractor", "ys", None, "s_y: y single-ended", ("followers",)),
+              StageProbe("error_subtractor", "e", None, "s_e: Y - y", ("target", "y_subtractor")),
+              StageProbe("squarer", "sqp", "sqn", "the squarer's output: y^2", ("y_subtractor",)),
+              StageProbe("one_minus_y2", "one", None, "s_one: 1 - y^2", ("squarer",)),
+              StageProbe("dw_cell", "dwp", "dwn", "the dw cell's output: (Y - y)(1 - y^2)",
+                         ("error_subtractor", "one_minus_y2")),
+              StageProbe("dw", "dw", None, "s_dw: dw, scaled", ("dw_cell",), () if neg else ("bias",))]
+    if neg:
+        probes.append(StageProbe("bias_inverter", "wdrv_b", None, "s_inv: -dw, the bias write's drive", ("dw",),
+                                 ("bias",)))
+    for k in range(1, int(v["n_inputs"]) + 1):
+        # a cell's x is not a recorded signal: the cells get no own-lag figure (their subtractors do)
+        probes += [StageProbe(f"input_{k}_cell", f"mxp{k}", f"mxn{k}", f"input {k}'s Gilbert cell output: dw x_{k}"),
+                   StageProbe(f"input_{k}_subtractor", f"wdrv_{k}", None, f"s_x: input {k}'s write drive",
+                              (f"input_{k}_cell",), (f"input_{k}",))]
+    return probes
+
+
 BLOCK = register(Block(
     name="sgd_feedback",
     characterizer="cosim.characterize.sgd_feedback",
@@ -210,4 +234,5 @@ BLOCK = register(Block(
     derived=derived,
     testbench_overrides={"n_inputs": TB_INPUTS},
     trim_wording=lambda fixed: trims_as_given(fixed, PARAMS),
+    stage_probes=stage_probes,
 ))

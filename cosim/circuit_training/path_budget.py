@@ -8,11 +8,12 @@ Which stage makes that error? Each case here is one of its co-simulations run tw
 against its settled value, over its settled range), its own lateness (what it adds to what its inputs bring: its DC
 transfer fitted on the settled run, applied to its inputs at the fast points), and each write's settling, own and
 static parts. The cases: the complementary design point and the study's last step at 1 ns and 0.5 ns, the last step
-at 0.5 ns without the neuron's parasitics, and the last step at 1 ns on iterations 100-150.
+at 0.5 ns without the neuron's parasitics, and the last step at 1 ns on iterations 100-150; beside them the paper's
+path (current neuron, sgd_feedback's op-amp subtractors) at 1 ns on the ideal read.
 
     python -m cosim.circuit_training.path_budget --out docs/results/path_budget [--mnist DIR]
 
-writes path_budget.json and path_budget.md (about 30 s here). It needs MNIST (the inputs' streams) and the committed
+writes path_budget.json and path_budget.md (about 15 s here). It needs MNIST (the inputs' streams) and the committed
 input-NRMSE study (its tuned feedback points).
 """
 
@@ -32,6 +33,9 @@ CASES = (
     ("last step, 0.5 ns, no neuron parasitics", -1, 0.5e-9, (0, 50), False),
     ("last step, 1 ns, iterations 100-150", -1, 1e-9, (100, 150), True),
 )
+#: The paper's path beside them: the current neuron and sgd_feedback (op-amp subtractors) at 1 ns per sample on the
+#: ideal read (as the report's two-paths table runs it), the same inputs and window.
+PAPER_CASE = ("the paper's path (current neuron, sgd_feedback), 1 ns, ideal read", 1e-9, (0, 50))
 LEAVES_OUT = (
     "each case is one noiseless co-simulation of the input-NRMSE study (its realistic read: norton column, row "
     "gating, the neuron's parasitics unless the case says otherwise, the ideal virtual ground; nominal devices, 27 C; "
@@ -39,6 +43,8 @@ LEAVES_OUT = (
     "a stage's lateness is against the same circuit at 5 ns per sample, not against its analytic function; its own "
     "figure rests on a fit of its DC transfer over the settled run's 50 samples (its residual is given)",
     "the steering cells are not probed inside: their own figure is their write's, from the line and x",
+    "the paper's path runs on the ideal read (an ideal current source into the neuron: no column, parasitics or "
+    "noise), as the report's two-paths table runs it",
 )
 
 
@@ -66,6 +72,19 @@ def case_budget(engine, step: dict, t_sample_s: float, window: tuple[int, int], 
     return stage_budget(harness.run(config, engine, stream=stream), harness.run(settled, engine, stream=stream))
 
 
+def paper_budget(engine, t_sample_s: float, window: tuple[int, int], mnist) -> dict:
+    """The paper's path's stage budget (PAPER_CASE): current neuron, sgd_feedback, the ideal read, the same inputs."""
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.cosimulation import harness
+    from cosim.cosimulation.stage_budget import stage_budget
+
+    config = harness.CosimConfig(neuron="current", pulse="0.5ns", t_sample=t_sample_s, inputs=COSIM_INPUTS,
+                                 start=window[0], stop=window[1], probe_stages=True)
+    stream, _ = harness.load_stream(config, mnist)
+    settled = dataclasses.replace(config, t_sample=SETTLED_T_SAMPLE_S)
+    return stage_budget(harness.run(config, engine, stream=stream), harness.run(settled, engine, stream=stream))
+
+
 def path_budget(engine, mnist=None, log=None) -> dict:
     """Every case of CASES: a dict for path_budget.json."""
     from circuits.errors import InputError
@@ -84,7 +103,11 @@ def path_budget(engine, mnist=None, log=None) -> dict:
         cases.append({"label": label, "step": step["name"], "t_sample_s": t, "iterations": list(window),
                       "neuron_parasitics": parasitics,
                       "budget": case_budget(engine, step, t, window, parasitics, mnist)})
-    return {"cases": cases, "settled_t_sample_s": SETTLED_T_SAMPLE_S, "leaves_out": list(LEAVES_OUT),
+    label, t, window = PAPER_CASE
+    log(f"{label} ...")
+    paper = {"label": label, "t_sample_s": t, "iterations": list(window),
+             "budget": paper_budget(engine, t, window, mnist)}
+    return {"cases": cases, "paper": paper, "settled_t_sample_s": SETTLED_T_SAMPLE_S, "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.path_budget --out docs/results/path_budget "
                           "--mnist ../shared/data/mnist"}
 
@@ -119,6 +142,8 @@ def summary_line(table: dict | None) -> str:
             f"{_inputs(one)} at the inputs; at 0.5 ns the largest are {_largest_own(half)} (line "
             f"{line['last step, 0.5 ns']:.3f}), and without the neuron's parasitics the inputs are still "
             f"{_inputs(bare)} (with them {_inputs(half)}): " + _who_sets_it(bare, half)
+            + f". The paper's path at 1 ns on the ideal read lags in its op-amp subtractors: own lags up to "
+            + _largest_own(table["paper"]["budget"], 2) + "; its inputs " + _inputs(table["paper"]["budget"])
             + " (docs/results/path_budget). Leaves out: " + "; ".join(table["leaves_out"]) + ".")
 
 
@@ -171,6 +196,20 @@ def table_markdown(table: dict) -> str:
     out.append("| the bias write from the circuit's y alone | "
                + " | ".join(f"{c['budget']['y_share_nrmse']:.3f}" for c in cases) + " |")
     out.append("")
+    paper = table["paper"]
+    b = paper["budget"]
+    out += [f"The paper's path beside it: {paper['label']} (inputs and window as above, input_1 pixel 300 and "
+            "input_2 pixel 400; its stages are the op-amp subtractors and Gilbert cells of sgd_feedback):", "",
+            "| stage | lateness | own | stage | lateness | own |", "|---|---|---|---|---|---|"]
+    half = (len(b["stages"]) + 1) // 2
+    for left, right in zip(b["stages"][:half], b["stages"][half:] + [None]):
+        cells = [f"{left['name']} | {left['lateness']:.3f} | {_figure(left['own_lateness'])}"]
+        cells.append("| |" if right is None else
+                     f"{right['name']} | {right['lateness']:.3f} | {_figure(right['own_lateness'])}")
+        out.append("| " + " | ".join(cells) + " |")
+    out += ["", "Its writes: " + "; ".join(
+        f"{w['name']} {w['nrmse']:.3f} (settling {w['settling_nrmse']:.3f}, static {w['static_nrmse']:.3f})"
+        for w in b["writes"]) + f"; the bias write from the circuit's y alone {b['y_share_nrmse']:.3f}.", ""]
     out.append("Leaves out: " + "; ".join(table["leaves_out"]) + ".\n")
     out.append(f"Regenerate: `{table['regenerate']}`\n")
     return "\n".join(out)

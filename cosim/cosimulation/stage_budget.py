@@ -30,7 +30,8 @@ from cosim.cosimulation.waveform import compare
 LEAVES_OUT = ("a stage's figure is its lateness against the same circuit at the slower sample time, not its error "
               "against its analytic function; the slow run's own unsettled samples bound how far it can be trusted; "
               "an own figure rests on a polynomial fit of the stage's DC transfer over the settled run's samples "
-              "(its residual is given)")
+              "(its residual is given), extended along its tangent where a fast input goes beyond their range (those "
+              "samples are counted)")
 
 #: Configuration fields two runs of one budget may differ in.
 _MAY_DIFFER = ("t_sample",)
@@ -88,16 +89,36 @@ def _terms(inputs: list[np.ndarray], centre: list[tuple[float, float]]) -> np.nd
     return np.column_stack(cols)
 
 
+def _transfer(coef: np.ndarray, inputs: list[np.ndarray], centre: list, lo: list, hi: list) -> np.ndarray:
+    """The fitted transfer at ``inputs``: the polynomial inside the settled run's range of each input, extended along
+    its tangent beyond it (a polynomial fitted over a range is no guide outside it, where a fast run's inputs can
+    swing during a transient; the tangent keeps the stage's gain there)."""
+    clipped = [np.clip(u, a, b) for u, a, b in zip(inputs, lo, hi)]
+    value = _terms(clipped, centre) @ coef
+    for k, (u, c) in enumerate(zip(inputs, clipped)):
+        if np.any(u != c):
+            h = 1e-6 * (centre[k][1] or 1.0)
+            bumped = [c2 + h if j == k else c2 for j, c2 in enumerate(clipped)]
+            value = value + (_terms(bumped, centre) @ coef - _terms(clipped, centre) @ coef) / h * (u - c)
+    return value
+
+
 def _own(out_f: np.ndarray, out_s: np.ndarray, ins_f: list, ins_s: list, span: float) -> dict:
     """Fit the output's DC transfer on the settled samples (:func:`_terms` of its inputs) and apply it at the fast
-    ones: ``own`` RMS(fast output - the fit at the fast inputs) / span, ``fit_residual`` the same on the settled run."""
+    ones (:func:`_transfer`): ``own`` RMS(fast output - the fit at the fast inputs) / span, ``fit_residual`` the same
+    on the settled run, ``outside`` the fast samples with an input beyond the settled run's range."""
     centre = [(float(np.mean(u)), float(np.std(u)) or 1.0) for u in ins_s]
     coef, *_ = np.linalg.lstsq(_terms(ins_s, centre), out_s, rcond=None)
+    lo, hi = [float(np.min(u)) for u in ins_s], [float(np.max(u)) for u in ins_s]
 
     def rms(d):
         return float(np.sqrt(np.mean(d ** 2)) / span) if span > 0 else float("nan")
 
-    return {"own": rms(out_f - _terms(ins_f, centre) @ coef), "fit_residual": rms(out_s - _terms(ins_s, centre) @ coef)}
+    outside = np.zeros(len(out_f), bool)
+    for u, a, b in zip(ins_f, lo, hi):
+        outside |= (u < a) | (u > b)
+    return {"own": rms(out_f - _transfer(coef, ins_f, centre, lo, hi)),
+            "fit_residual": rms(out_s - _terms(ins_s, centre) @ coef), "outside": int(np.sum(outside))}
 
 
 def own_lateness(fast, settled, stage: dict) -> dict | None:
@@ -142,7 +163,8 @@ def stage_budget(fast, settled) -> dict:
                        "inputs": st["inputs"], "settled_range_V": float(np.ptp(s)),
                        "lateness": _lateness(_column(fast, st["column"]), s),
                        "own_lateness": None if own is None else own["own"],
-                       "fit_residual": None if own is None else own["fit_residual"]})
+                       "fit_residual": None if own is None else own["fit_residual"],
+                       "samples_outside_fit": None if own is None else own["outside"]})
     writes = [("bias", "i_write_circuit_A", "i_write_analytic_A")]
     writes += [(f"input_{m}", f"i_write_input_{m}_circuit_A", f"i_write_input_{m}_analytic_A")
                for m in fast.config.inputs]
@@ -160,7 +182,8 @@ def stage_budget(fast, settled) -> dict:
                      "settling_nrmse": rms(c_fast - c_slow), "static_nrmse": rms(c_slow - a),
                      "fed_by": feeds + (["x"] if shared else []),
                      "own_lateness": None if own is None else own["own"],
-                     "fit_residual": None if own is None else own["fit_residual"]})
+                     "fit_residual": None if own is None else own["fit_residual"],
+                     "samples_outside_fit": None if own is None else own["outside"]})
     return {"t_sample_s": fast.config.t_sample_s, "settled_t_sample_s": settled.config.t_sample_s,
             "iterations": [fast.config.start, fast.config.stop],
             "settled_unsettled_samples": settled.metrics["settling_margin_s"]["samples_unsettled"],
@@ -178,7 +201,8 @@ def budget_lines(budget: dict) -> list[str]:
     out = [f"stage budget at {t:g} ns per sample against {ts:g} ns (settled run: "
            f"{budget['settled_unsettled_samples']} unsettled samples); lateness = RMS(at {t:g} ns - at {ts:g} ns) "
            "over the settled range:"]
-    out[-1] += " own = what the stage adds to what its inputs bring (its DC transfer fitted on the settled run, +- the fit's residual):"
+    out[-1] += (" own = what the stage adds to what its inputs bring (its DC transfer fitted on the settled run, +- the "
+                "fit's residual; beyond the settled inputs' range the fit goes on along its tangent):")
     out += [f"  {s['name']:<18} {s['lateness']:.3f}   own {_own_text(s):<15} (range {s['settled_range_V'] * 1e3:.3g} mV; "
             f"{s['description']}{'; from ' + ', '.join(s['inputs']) if s['inputs'] else ''})" for s in budget["stages"]]
     out.append(f"  writes (over the analytic range): NRMSE = settling part (at {t:g} vs {ts:g} ns) with static part "
@@ -193,20 +217,27 @@ def budget_lines(budget: dict) -> list[str]:
 
 
 def _own_text(stage: dict) -> str:
-    return "-" if stage["own_lateness"] is None else f"{stage['own_lateness']:.3f} +- {stage['fit_residual']:.3f}"
+    if stage["own_lateness"] is None:
+        return "-"
+    beyond = f", {stage['samples_outside_fit']} beyond its range" if stage["samples_outside_fit"] else ""
+    return f"{stage['own_lateness']:.3f} +- {stage['fit_residual']:.3f}{beyond}"
 
 
 def budget_csv_rows(budget: dict) -> list[dict]:
     """One row per stage and per write, for stage_budget.csv."""
-    blank = {"lateness": "", "own_lateness": "", "fit_residual": "", "inputs": "", "nrmse": "", "settling_nrmse": "",
-             "static_nrmse": ""}
+    blank = {"lateness": "", "own_lateness": "", "fit_residual": "", "samples_outside_fit": "", "inputs": "",
+             "nrmse": "", "settling_nrmse": "", "static_nrmse": ""}
     rows = [{"kind": "stage", "name": s["name"], **blank, "lateness": s["lateness"],
              "own_lateness": "" if s["own_lateness"] is None else s["own_lateness"],
-             "fit_residual": "" if s["fit_residual"] is None else s["fit_residual"], "inputs": " ".join(s["inputs"]),
+             "fit_residual": "" if s["fit_residual"] is None else s["fit_residual"],
+             "samples_outside_fit": "" if s["samples_outside_fit"] is None else s["samples_outside_fit"],
+             "inputs": " ".join(s["inputs"]),
              "settled_range": s["settled_range_V"], "unit": "V"} for s in budget["stages"]]
     rows += [{"kind": "write", "name": w["name"], **blank, "settled_range": w["analytic_range_A"], "unit": "A",
               "own_lateness": "" if w["own_lateness"] is None else w["own_lateness"],
-              "fit_residual": "" if w["fit_residual"] is None else w["fit_residual"], "inputs": " ".join(w["fed_by"]),
+              "fit_residual": "" if w["fit_residual"] is None else w["fit_residual"],
+              "samples_outside_fit": "" if w["samples_outside_fit"] is None else w["samples_outside_fit"],
+              "inputs": " ".join(w["fed_by"]),
               "nrmse": w["nrmse"], "settling_nrmse": w["settling_nrmse"], "static_nrmse": w["static_nrmse"]}
              for w in budget["writes"]]
     return rows
