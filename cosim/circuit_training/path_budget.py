@@ -142,7 +142,7 @@ def summary_line(table: dict | None) -> str:
             f"{_inputs(one)} at the inputs; at 0.5 ns the largest are {_largest_own(half)} (line "
             f"{line['last step, 0.5 ns']:.3f}), and without the neuron's parasitics the inputs are still "
             f"{_inputs(bare)} (with them {_inputs(half)}): " + _who_sets_it(bare, half)
-            + f". The paper's path at 1 ns on the ideal read lags in its op-amp subtractors: own lags up to "
+            + ". The paper's path at 1 ns on the ideal read lags in its op-amp subtractors: own lags up to "
             + _largest_own(table["paper"]["budget"], 2) + "; its inputs " + _inputs(table["paper"]["budget"])
             + " (docs/results/path_budget). Leaves out: " + "; ".join(table["leaves_out"]) + ".")
 
