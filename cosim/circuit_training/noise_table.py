@@ -54,9 +54,10 @@ def grid(neuron: str, v_sources, t_samples, front_ends, row_gating: bool = False
 
 def read_noise_table(data, config, out, *, neuron: str, pulse: str, v_sources, t_samples, front_ends,
                      w_max: float | None = None, workers: int = 1, cache=None, log=None, command: str = "",
-                     row_gating: bool = False) -> dict:
+                     row_gating: bool = False, feedback_overrides: dict | None = None) -> dict:
     """Train every cell (``workers`` threads: the kernels release the GIL) and write read_noise_table.json,
-    .csv, .md and .png under ``out``. Returns the table."""
+    .csv, .md and .png under ``out``; ``feedback_overrides``: the extracted feedback's parameters (train
+    --set-feedback). Returns the table."""
     from cosim.circuit_training.loop import HardwareSpec, train_hardware
     from cosim.cosimulation.behavioural import ExtractionSpec, load_or_extract
     from cosim.devices.synapse import get_preset
@@ -70,7 +71,10 @@ def read_noise_table(data, config, out, *, neuron: str, pulse: str, v_sources, t
     w_max = float(ideal.w_max if w_max is None else w_max)
     ideal_test = float(ideal.test_accuracy[-1])
     log(f"ideal reference: test {100 * ideal_test:.2f} %, w_max {ideal.w_max:.6g}; device scale from w_max {w_max:.6g}")
-    model, cached = load_or_extract(ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse), cache=cache, progress=log)
+    overrides = dict(feedback_overrides or {})
+    model, cached = load_or_extract(ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse,
+                                                   feedback_overrides=tuple(sorted(overrides.items()))),
+                                    cache=cache, progress=log)
     inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
     paper = get_preset("paper")
 
@@ -104,7 +108,7 @@ def read_noise_table(data, config, out, *, neuron: str, pulse: str, v_sources, t
                       "ideal_test_accuracy": ideal_test, "ideal_train_accuracy": float(ideal.train_accuracy[-1]),
                       "target_points": TARGET_POINTS, "v_sources_V": list(map(float, v_sources)),
                       "t_samples_s": list(map(float, t_samples)), "front_ends": list(front_ends),
-                      "row_gating": bool(row_gating),
+                      "row_gating": bool(row_gating), **({"feedback_overrides": overrides} if overrides else {}),
                       "circuit_model": {"key": model.meta["key"], "cached": cached},
                       "leaves_out": {fe: sorted({s for c in cells if c.front_end == fe for s in c.idealisations()})
                                      for fe in front_ends},
@@ -145,7 +149,9 @@ def table_markdown(table: dict) -> str:
            f"the noise / of the stored weights read noiselessly, % (sigma_z, the noise in units of z). "
            f"**Bold**: the read-through accuracy within {m['target_points']:g} points of the ideal."
            + (" Row gating: each sample's undriven rows are off the column, so its noise is that of the rows it "
-              "drives (sigma_z: the rms over the training samples at zero weights)." if m.get("row_gating") else ""),
+              "drives (sigma_z: the rms over the training samples at zero weights)." if m.get("row_gating") else "")
+           + (" The feedback extracted with " + ", ".join(f"{k}={v}" for k, v in sorted(m["feedback_overrides"].items()))
+              + "." if m.get("feedback_overrides") else ""),
            ""]
     for fe in m["front_ends"]:
         out += [f"## Front end `{fe}`", "", "| T per sample | " + " | ".join(f"{v:g} V" for v in m["v_sources_V"]) + " |",

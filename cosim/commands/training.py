@@ -279,6 +279,7 @@ def _cmd_read_noise_table(args) -> int:
     grid(args.neuron, v_sources, t_samples, front_ends, args.row_gating)  # every cell checked before any work
     if args.w_max is not None:
         check_real("w_max", args.w_max, 0.0, lo_open=True)
+    overrides = _table_feedback_overrides(args)
     n_cells = len(v_sources) * len(t_samples) * len(front_ends) + 1
     workers = check_workers(args.workers, n_cells)
     data = _dataset(args)
@@ -286,11 +287,25 @@ def _cmd_read_noise_table(args) -> int:
                f"{config.epochs} epochs; {n_cells} runs on {workers} threads")
     table = read_noise_table(data, config, Path(args.out), neuron=args.neuron, pulse=args.pulse, v_sources=v_sources,
                              t_samples=t_samples, front_ends=front_ends, w_max=args.w_max, workers=workers,
-                             row_gating=args.row_gating, log=lambda m: _log(args, m), command=getattr(args, "command_line", ""))
+                             row_gating=args.row_gating, log=lambda m: _log(args, m), command=getattr(args, "command_line", ""),
+                             feedback_overrides=overrides)
     print((Path(args.out) / "read_noise_table.md").read_text())
     print(f"wrote read_noise_table.json, read_noise_table.csv, read_noise_table.md, read_noise_table.png in "
           f"{args.out} ({table['meta']['wall_s']:.0f} s)")
     return 0
+
+
+def _table_feedback_overrides(args) -> dict[str, str]:
+    """read-noise-table's ``--set-feedback``: the learning path's feedback block's parameters, checked against its
+    schema and constraints before any training (names, ranges)."""
+    from circuits.params import parse_assignments
+    from circuits.registry import get_block
+    from cosim.presets import FEEDBACKS
+
+    overrides = parse_assignments(args.set_feedback)
+    if overrides:
+        get_block(FEEDBACKS[args.neuron]).resolve(overrides)
+    return overrides
 
 
 def _feedback_overrides(args, hardware, chips: dict) -> dict[str, str]:
@@ -560,12 +575,16 @@ def register(subparsers) -> None:
                    help="device scale (default: the ideal run's w_max)")
     p.add_argument("--row-gating", action="store_true",
                    help="every cell with each sample's undriven rows off the column (train --row-gating)")
+    p.add_argument("--set-feedback", action="append", default=[], metavar="NAME=VALUE",
+                   help="a parameter of the extracted feedback (as train --hardware circuits --set-feedback); "
+                        "repeatable")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="threads, 1 .. 64 (default: cores); the results do not depend on it")
     p.add_argument("--out", default="dwcosim-out/read-noise-table", metavar="DIR",
                    help="output directory (default dwcosim-out/read-noise-table)")
     p.set_defaults(func=_cmd_read_noise_table, field_flags={"v_source": "--v-sources", "t_sample": "--t-samples",
-                                                            "front_end": "--front-ends"})
+                                                            "front_end": "--front-ends",
+                                                            "set_feedback": "--set-feedback"})
 
     p = subparsers.add_parser(
         "streams", help="analytic I_read, V_read, y, Y, dw and write currents of one node",
