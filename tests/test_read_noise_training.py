@@ -247,3 +247,53 @@ def test_training_takes_the_ideal_virtual_grounds_given_noise(tmp_path, capsys):
     assert main(["train", "--hardware", "circuits", "--front-end-noise", "1n", "--out", str(tmp_path / "a")]) == 2
     assert "--front-end-noise: sets the column's read noise in training: give --read-noise" in capsys.readouterr().err
     assert not (tmp_path / "a").exists()
+
+
+def test_read_noise_table_refuses_a_bad_feedback_parameter(tmp_path, capsys):
+    from cosim.cli import main
+
+    out = tmp_path / "t"
+    assert main(["read-noise-table", "--set-feedback", "bogus=1", "--out", str(out)]) == 2
+    assert "'bogus' is not a parameter of opfree_feedback" in capsys.readouterr().err and not out.exists()
+    assert main(["read-noise-table", "--set-feedback", "w_st=1", "--out", str(out)]) == 2
+    assert "w_st" in capsys.readouterr().err and not out.exists()
+
+
+def test_read_noise_table_set_feedback_reaches_the_extraction(tmp_path, capsys, monkeypatch):
+    """The overrides are the extraction's (the spec its cache key hashes), not only words in the table."""
+    from circuits.errors import InputError
+    from cosim.cli import main
+    from cosim.cosimulation import behavioural
+
+    seen = []
+
+    def capture(spec, **kwargs):
+        seen.append(spec)
+        raise InputError("captured", "set_feedback")
+
+    monkeypatch.setattr(behavioural, "load_or_extract", capture)
+    assert main(["read-noise-table", "--mnist", str(mnist_dir()), "--n-train", "200", "--n-test", "100", "--epochs",
+                 "1", "--set-feedback", "input_stage=1", "--set-feedback", "w_st=2u", "--v-sources", "0.3",
+                 "--t-samples", "1n", "--out", str(tmp_path / "t")]) == 2
+    assert seen and seen[0].feedback_overrides == (("input_stage", "1"), ("w_st", "2u"))
+    assert "captured" in capsys.readouterr().err
+
+
+def test_the_committed_table_of_the_1ns_steering_point():
+    """docs/results/read_noise_table/current_opfree_fast/: the grid for the input-NRMSE study's last step, extracted
+    with the feedback its committed training has; at 1 ns and 0.3 V the block's front end learns within 3 points."""
+    from cosim.circuit_training.noise_table import table_markdown
+    from cosim.paths import committed_path, read_noise_table_path
+
+    path = read_noise_table_path("current_opfree_fast")
+    assert path is not None
+    table = json.loads(path.read_text())
+    m = table["meta"]
+    trained = json.loads(committed_path("docs", "results", "steering_training", "fast", "train.json").read_text())
+    assert m["feedback_overrides"] == trained["hardware"]["feedback_overrides"] and m["neuron"] == "current_opfree"
+    assert len(table["cells"]) == len(m["front_ends"]) * len(m["v_sources_V"]) * len(m["t_samples_s"])
+    assert (path.parent / "read_noise_table.md").read_text() == table_markdown(table)
+    assert table["noiseless"]["test_accuracy"] == pytest.approx(trained["test_accuracy"][-1])
+    cell = {(c["front_end"], c["v_source_V"], c["t_sample_s"]): c for c in table["cells"]}
+    assert cell[("virtual_ground", 0.3, 1e-9)]["points_below_ideal_noisy_read"] < 3.0
+    assert cell[("virtual_ground", 0.3, 0.5e-9)]["points_below_ideal_noisy_read"] > 3.0
