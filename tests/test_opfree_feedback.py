@@ -279,3 +279,16 @@ def test_the_committed_calibrated_monte_carlo(variant, fixed, median_bias_pct, t
     assert entry["metrics"]["bias_max_error_pct_fs"]["p50"] == pytest.approx(median_bias_pct, rel=0.01)
     assert trims in mc_yield_line(doc)
     assert len((path.parent / "results.csv").read_text().splitlines()) == 101
+
+
+def test_the_transfer_plots_title_says_what_it_was_run_at():
+    """Not a fixed "27 C, nominal trims": the engine's conditions and the run's trims (calibrated or as set)."""
+    from circuits.conditions import NOMINAL, Conditions
+    from circuits.registry import get_block
+    from cosim.characterize.opfree_feedback import transfer_title
+
+    block = get_block("opfree_feedback")
+    hot = transfer_title(-1.6e-5, 44.3, Conditions(60.0, "SS"), block.trim_wording({"tb_calibrate": 1.0}))
+    assert hot.endswith("44.30 % FS (60 C, SS; each instance calibrated (ideal trims))")
+    plain = transfer_title(-1.6e-5, 1.46, NOMINAL, block.trim_wording({"v_trim_e": 1e-3}))
+    assert plain.endswith("(27 C, TT; trims as set: v_trim_e = 0.001 V)")

@@ -102,12 +102,22 @@ def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
     return gains
 
 
+def transfer_title(k_i: float, max_error_pct_fs: float, conditions, trims: str) -> str:
+    """The transfer plot's title: the write scale, the largest error, and what it was run at (the engine's conditions,
+    the block's trim wording)."""
+    return (f"opfree_feedback, i_write_per_dw = {k_i:.4g} A: max error {max_error_pct_fs:.2f} % FS "
+            f"({conditions.label()}; {trims})")
+
+
 def characterize(engine, overrides: Mapping[str, object] | None = None) -> Characterization:
     from circuits.blocks.opfree_feedback import ungated
     from circuits.registry import get_block
     from cosim.characterize.opfree_calibration import calibrate, trim_metric
 
+    from circuits.conditions import NOMINAL
+
     overrides = dict(overrides or {})
+    conditions = getattr(engine, "conditions", NOMINAL)  # the plot says what it was run at (AtConditions)
     block = get_block("opfree_feedback")
     v0 = block.resolve({**block.testbench_overrides, **overrides})
     nominal_solve, calibration = {}, {}
@@ -156,8 +166,8 @@ def characterize(engine, overrides: Mapping[str, object] | None = None) -> Chara
         fig, axes = new_figure(1, 3, size=(15.0, 4.5))
         ax, ax_e, ax_t = axes
         plot_transfer(ax, ax_e, curves, y, fs, MAX_ERROR_PCT_FS)
-        ax.set_title(f"opfree_feedback, i_write_per_dw = {k_i:.4g} A: max error "
-                     f"{metrics['max_error_pct_fs']:.2f} % FS (nominal, 27 C, offset trims at their defaults)", fontsize=8)
+        ax.set_title(transfer_title(k_i, metrics["max_error_pct_fs"], conditions,
+                                    block.trim_wording({k: v[k] for k in overrides})), fontsize=8)
         for tag, label in (("ty", "y step (Y = +1)"), ("tt", "Y step (y = 0)")):
             ax_t.plot(t * 1e9, np.asarray(tr[f"i(vm_b_{tag})"]) * 1e6, label=f"bias, {label}")
         ax_t.axvline((T_STEP_S + TARGET_SAMPLE_S) * 1e9, color="r", lw=0.8, ls=":")
