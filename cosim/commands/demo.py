@@ -321,15 +321,20 @@ def _committed_yield(block: str) -> str:
     return "committed, not rerun: " + " | ".join(mc_yield_line(json.loads(p.read_text())) for p in paths)
 
 
-def _committed_energy_levers() -> str:
-    """The committed energy-levers study of opfree_feedback, in one sentence (read, not rerun)."""
+def _committed_sentence(path, summary_line) -> str:
+    """A committed study's one sentence: ``summary_line`` of the JSON at ``path`` (a cosim.paths lookup; None: not
+    committed, which ``summary_line(None)`` says), marked as read, not rerun."""
     import json
 
+    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+
+
+def _committed_energy_levers() -> str:
+    """The committed energy-levers study of opfree_feedback, in one sentence (read, not rerun)."""
     from cosim.circuit_training.energy_levers import summary_line
     from cosim.paths import energy_levers_path
 
-    path = energy_levers_path()
-    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+    return _committed_sentence(energy_levers_path(), summary_line)
 
 
 def _committed_read_floor() -> str:
@@ -346,13 +351,10 @@ def _committed_read_floor() -> str:
 
 def _committed_front_end_floor() -> str:
     """The committed front-end floor (the least read-side energy at NRMSE <= 0.10), in one sentence (read, not rerun)."""
-    import json
-
     from cosim.circuit_training.front_end_floor import summary_line
     from cosim.paths import front_end_floor_path
 
-    path = front_end_floor_path()
-    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+    return _committed_sentence(front_end_floor_path(), summary_line)
 
 
 def _feedback_transistors(feedback, n_inputs: int, overrides: dict | None = None) -> int:
@@ -486,35 +488,26 @@ def _steering_training_words(trainings: tuple[str, ...]) -> str:
 
 def _committed_input_nrmse() -> str:
     """The committed input-NRMSE study (what the steering input writes need at 1 ns), in one sentence."""
-    import json
-
     from cosim.circuit_training.input_nrmse import summary_line
     from cosim.paths import input_nrmse_path
 
-    path = input_nrmse_path()
-    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+    return _committed_sentence(input_nrmse_path(), summary_line)
 
 
 def _committed_path_budget() -> str:
     """The committed path budget (which stages make the steering writes' error), in one sentence."""
-    import json
-
     from cosim.circuit_training.path_budget import summary_line
     from cosim.paths import path_budget_path
 
-    path = path_budget_path()
-    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+    return _committed_sentence(path_budget_path(), summary_line)
 
 
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
-    import json
-
     from cosim.circuit_training.node_budget import summary_line
     from cosim.paths import node_budget_path
 
-    path = node_budget_path()
-    return ("Committed, not rerun: " if path else "") + summary_line(json.loads(path.read_text()) if path else None)
+    return _committed_sentence(node_budget_path(), summary_line)
 
 
 def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
