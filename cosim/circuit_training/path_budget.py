@@ -61,28 +61,29 @@ def case_config(step: dict, t_sample_s: float, window: tuple[int, int], parasiti
                                start=window[0], stop=window[1], probe_stages=True)
 
 
-def case_budget(engine, step: dict, t_sample_s: float, window: tuple[int, int], parasitics: bool, mnist) -> dict:
-    """One case's stage budget: the co-simulation at ``t_sample_s`` and at SETTLED_T_SAMPLE_S on the same stream."""
+def budget_of(engine, config, mnist) -> dict:
+    """The stage budget of a probed ``config``: it and the same at SETTLED_T_SAMPLE_S, on one stream."""
     from cosim.cosimulation import harness
     from cosim.cosimulation.stage_budget import stage_budget
 
-    config = case_config(step, t_sample_s, window, parasitics)
     stream, _ = harness.load_stream(config, mnist)
     settled = dataclasses.replace(config, t_sample=SETTLED_T_SAMPLE_S)
     return stage_budget(harness.run(config, engine, stream=stream), harness.run(settled, engine, stream=stream))
+
+
+def case_budget(engine, step: dict, t_sample_s: float, window: tuple[int, int], parasitics: bool, mnist) -> dict:
+    """One case's stage budget: the co-simulation at ``t_sample_s`` and at SETTLED_T_SAMPLE_S on the same stream."""
+    return budget_of(engine, case_config(step, t_sample_s, window, parasitics), mnist)
 
 
 def paper_budget(engine, t_sample_s: float, window: tuple[int, int], mnist) -> dict:
     """The paper's path's stage budget (PAPER_CASE): current neuron, sgd_feedback, the ideal read, the same inputs."""
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
     from cosim.cosimulation import harness
-    from cosim.cosimulation.stage_budget import stage_budget
 
-    config = harness.CosimConfig(neuron="current", pulse="0.5ns", t_sample=t_sample_s, inputs=COSIM_INPUTS,
-                                 start=window[0], stop=window[1], probe_stages=True)
-    stream, _ = harness.load_stream(config, mnist)
-    settled = dataclasses.replace(config, t_sample=SETTLED_T_SAMPLE_S)
-    return stage_budget(harness.run(config, engine, stream=stream), harness.run(settled, engine, stream=stream))
+    return budget_of(engine, harness.CosimConfig(neuron="current", pulse="0.5ns", t_sample=t_sample_s,
+                                                 inputs=COSIM_INPUTS, start=window[0], stop=window[1],
+                                                 probe_stages=True), mnist)
 
 
 def path_budget(engine, mnist=None, log=None) -> dict:
@@ -163,7 +164,7 @@ def _figure(value) -> str:
 def table_markdown(table: dict) -> str:
     """path_budget.md: the stages' lateness and own figures, then the writes, one column per case."""
     cases = table["cases"]
-    head = "| | " + " | ".join(c["label"] for c in cases) + " |\n|---|" + "---|" * len(cases) + "\n"
+    columns = " | ".join(c["label"] for c in cases) + " |\n|---|" + "---|" * len(cases)
     names = list(dict.fromkeys(s["name"] for c in cases for s in c["budget"]["stages"]))
     out = ["# Where the steering writes' error is made: stage budgets (issue 19)\n",
            "Each case is a co-simulation of the input-NRMSE study (docs/results/input_nrmse: the complementary design "
@@ -177,8 +178,7 @@ def table_markdown(table: dict) -> str:
            f"{max(s['fit_residual'] or 0 for c in cases for s in c['budget']['stages']):.3f}. An own figure can exceed "
            "the lateness: the stage's output at the sample points is then not a function of its input there alone, "
            "and its departure from its static transfer partly undoes its input's lag.\n",
-           "| stage (lateness / own) | " + " | ".join(c["label"] for c in cases) + " |\n|---|"
-           + "---|" * len(cases)]
+           "| stage (lateness / own) | " + columns]
     for name in names:
         cells = []
         for c in cases:
@@ -187,7 +187,7 @@ def table_markdown(table: dict) -> str:
         out.append(f"| {name} | " + " | ".join(cells) + " |")
     out.append("\nThe writes, over their analytic range: NRMSE (settling part, the write's own settling from what "
                "feeds it, static part):\n")
-    out.append(head.rstrip("\n").replace("| |", "| write |", 1))
+    out.append("| write | " + columns)
     for k, w in enumerate(cases[0]["budget"]["writes"]):
         cells = [f"{c['budget']['writes'][k]['nrmse']:.3f} ({c['budget']['writes'][k]['settling_nrmse']:.3f}, "
                  f"{_figure(c['budget']['writes'][k]['own_lateness'])}, {c['budget']['writes'][k]['static_nrmse']:.3f})"

@@ -60,9 +60,13 @@ def _column(result, key: str) -> np.ndarray:
     return np.array([s[key] for s in result.samples], float)
 
 
+def _rms_over(difference: np.ndarray, span: float) -> float:
+    """RMS of ``difference`` over ``span`` (NaN for a zero span: nothing to normalise by)."""
+    return float(np.sqrt(np.mean(difference ** 2)) / span) if span > 0 else float("nan")
+
+
 def _lateness(fast: np.ndarray, settled: np.ndarray) -> float:
-    span = float(np.ptp(settled))
-    return float(np.sqrt(np.mean((fast - settled) ** 2)) / span) if span > 0 else float("nan")
+    return _rms_over(fast - settled, float(np.ptp(settled)))
 
 
 def y_share_nrmse(result) -> float:
@@ -110,15 +114,11 @@ def _own(out_f: np.ndarray, out_s: np.ndarray, ins_f: list, ins_s: list, span: f
     centre = [(float(np.mean(u)), float(np.std(u)) or 1.0) for u in ins_s]
     coef, *_ = np.linalg.lstsq(_terms(ins_s, centre), out_s, rcond=None)
     lo, hi = [float(np.min(u)) for u in ins_s], [float(np.max(u)) for u in ins_s]
-
-    def rms(d):
-        return float(np.sqrt(np.mean(d ** 2)) / span) if span > 0 else float("nan")
-
     outside = np.zeros(len(out_f), bool)
     for u, a, b in zip(ins_f, lo, hi):
         outside |= (u < a) | (u > b)
-    return {"own": rms(out_f - _transfer(coef, ins_f, centre, lo, hi)),
-            "fit_residual": rms(out_s - _terms(ins_s, centre) @ coef), "outside": int(np.sum(outside))}
+    return {"own": _rms_over(out_f - _transfer(coef, ins_f, centre, lo, hi), span),
+            "fit_residual": _rms_over(out_s - _terms(ins_s, centre) @ coef, span), "outside": int(np.sum(outside))}
 
 
 def own_lateness(fast, settled, stage: dict) -> dict | None:
@@ -151,6 +151,13 @@ def write_own(fast, settled, feeds: list[str], circuit: str, span: float, x=None
     return _own(_column(fast, circuit), _column(settled, circuit), ins_f, ins_s, span)
 
 
+def _own_fields(own: dict | None) -> dict:
+    """A budget row's own-lag fields (None each where there is no own figure)."""
+    return {"own_lateness": None if own is None else own["own"],
+            "fit_residual": None if own is None else own["fit_residual"],
+            "samples_outside_fit": None if own is None else own["outside"]}
+
+
 def stage_budget(fast, settled) -> dict:
     """The stage budget of ``fast`` (a probed co-simulation) against ``settled`` (the same at a slower sample time):
     each stage's range (settled, V) and lateness; each write's NRMSE, its settling and static parts; the y share."""
@@ -158,13 +165,10 @@ def stage_budget(fast, settled) -> dict:
     stages = []
     for st in fast.stages:
         s = _column(settled, st["column"])
-        own = own_lateness(fast, settled, st)
         stages.append({"name": st["name"], "description": st["description"], "nodes": st["nodes"],
                        "inputs": st["inputs"], "settled_range_V": float(np.ptp(s)),
                        "lateness": _lateness(_column(fast, st["column"]), s),
-                       "own_lateness": None if own is None else own["own"],
-                       "fit_residual": None if own is None else own["fit_residual"],
-                       "samples_outside_fit": None if own is None else own["outside"]})
+                       **_own_fields(own_lateness(fast, settled, st))})
     writes = [("bias", "i_write_circuit_A", "i_write_analytic_A")]
     writes += [(f"input_{m}", f"i_write_input_{m}_circuit_A", f"i_write_input_{m}_analytic_A")
                for m in fast.config.inputs]
@@ -172,18 +176,14 @@ def stage_budget(fast, settled) -> dict:
     for k, (name, circuit, analytic) in enumerate(writes):
         a, c_fast, c_slow = _column(fast, analytic), _column(fast, circuit), _column(settled, circuit)
         span = float(np.ptp(a))
-        rms = (lambda d: float(np.sqrt(np.mean(d ** 2)) / span)) if span > 0 else (lambda d: float("nan"))
         feeds = write_feeds(fast.stages, "bias" if k == 0 else "input", k or None)
         # an input fed by a stage every input shares (the steering line) multiplies it by its own x
         shared = k > 0 and not any(f"input_{k}" in st.get("feeds", ()) for st in fast.stages)
         x = np.asarray(fast.stream["x_input"][name[len("input_"):]], float) if shared else None
-        own = write_own(fast, settled, feeds, circuit, span, x)
-        rows.append({"name": name, "analytic_range_A": span, "nrmse": rms(c_fast - a),
-                     "settling_nrmse": rms(c_fast - c_slow), "static_nrmse": rms(c_slow - a),
+        rows.append({"name": name, "analytic_range_A": span, "nrmse": _rms_over(c_fast - a, span),
+                     "settling_nrmse": _rms_over(c_fast - c_slow, span), "static_nrmse": _rms_over(c_slow - a, span),
                      "fed_by": feeds + (["x"] if shared else []),
-                     "own_lateness": None if own is None else own["own"],
-                     "fit_residual": None if own is None else own["fit_residual"],
-                     "samples_outside_fit": None if own is None else own["outside"]})
+                     **_own_fields(write_own(fast, settled, feeds, circuit, span, x))})
     return {"t_sample_s": fast.config.t_sample_s, "settled_t_sample_s": settled.config.t_sample_s,
             "iterations": [fast.config.start, fast.config.stop],
             "settled_unsettled_samples": settled.metrics["settling_margin_s"]["samples_unsettled"],
@@ -225,20 +225,14 @@ def _own_text(stage: dict) -> str:
 
 def budget_csv_rows(budget: dict) -> list[dict]:
     """One row per stage and per write, for stage_budget.csv."""
-    blank = {"lateness": "", "own_lateness": "", "fit_residual": "", "samples_outside_fit": "", "inputs": "",
-             "nrmse": "", "settling_nrmse": "", "static_nrmse": ""}
-    rows = [{"kind": "stage", "name": s["name"], **blank, "lateness": s["lateness"],
-             "own_lateness": "" if s["own_lateness"] is None else s["own_lateness"],
-             "fit_residual": "" if s["fit_residual"] is None else s["fit_residual"],
-             "samples_outside_fit": "" if s["samples_outside_fit"] is None else s["samples_outside_fit"],
-             "inputs": " ".join(s["inputs"]),
-             "settled_range": s["settled_range_V"], "unit": "V"} for s in budget["stages"]]
-    rows += [{"kind": "write", "name": w["name"], **blank, "settled_range": w["analytic_range_A"], "unit": "A",
-              "own_lateness": "" if w["own_lateness"] is None else w["own_lateness"],
-              "fit_residual": "" if w["fit_residual"] is None else w["fit_residual"],
-              "samples_outside_fit": "" if w["samples_outside_fit"] is None else w["samples_outside_fit"],
-              "inputs": " ".join(w["fed_by"]),
-              "nrmse": w["nrmse"], "settling_nrmse": w["settling_nrmse"], "static_nrmse": w["static_nrmse"]}
+    def own(row):
+        return {k: "" if row[k] is None else row[k] for k in ("own_lateness", "fit_residual", "samples_outside_fit")}
+
+    blank = {"nrmse": "", "settling_nrmse": "", "static_nrmse": ""}
+    rows = [{"kind": "stage", "name": s["name"], "lateness": s["lateness"], **own(s), "inputs": " ".join(s["inputs"]),
+             **blank, "settled_range": s["settled_range_V"], "unit": "V"} for s in budget["stages"]]
+    rows += [{"kind": "write", "name": w["name"], "lateness": "", **own(w), "inputs": " ".join(w["fed_by"]),
+              **{k: w[k] for k in blank}, "settled_range": w["analytic_range_A"], "unit": "A"}
              for w in budget["writes"]]
     return rows
 
