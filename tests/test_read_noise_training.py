@@ -131,16 +131,20 @@ def test_train_refuses_what_its_read_noise_cannot_model(argv, flag, tmp_path, ca
     assert not out.exists()
 
 
-def test_read_noise_table_refuses_a_cell_before_any_work(tmp_path, capsys):
+@pytest.mark.parametrize("args, words", [
+    (["--v-sources", "0.3,0.05"], "--v-sources"),
+    (["--t-samples", "1n,x"], "--t-samples"),
+    (["--front-ends", "virtual_ground,virtual_ground"], "--front-ends"),
+    (["--set-feedback", "bogus=1"], "'bogus' is not a parameter of opfree_feedback"),
+    (["--set-feedback", "w_st=1"], "w_st"),
+])
+def test_read_noise_table_refuses_bad_input_before_any_work(tmp_path, capsys, args, words):
+    """A cell of the grid, or a feedback parameter, the table cannot run: exit 2, named, nothing written."""
     from cosim.cli import main
 
     out = tmp_path / "t"
-    assert main(["read-noise-table", "--v-sources", "0.3,0.05", "--out", str(out)]) == 2
-    assert "--v-sources" in capsys.readouterr().err and not out.exists()
-    assert main(["read-noise-table", "--t-samples", "1n,x", "--out", str(out)]) == 2
-    assert "--t-samples" in capsys.readouterr().err and not out.exists()
-    assert main(["read-noise-table", "--front-ends", "virtual_ground,virtual_ground", "--out", str(out)]) == 2
-    assert "--front-ends" in capsys.readouterr().err and not out.exists()
+    assert main(["read-noise-table", *args, "--out", str(out)]) == 2
+    assert words in capsys.readouterr().err and not out.exists()
 
 
 @pytest.mark.slow
@@ -247,16 +251,6 @@ def test_training_takes_the_ideal_virtual_grounds_given_noise(tmp_path, capsys):
     assert main(["train", "--hardware", "circuits", "--front-end-noise", "1n", "--out", str(tmp_path / "a")]) == 2
     assert "--front-end-noise: sets the column's read noise in training: give --read-noise" in capsys.readouterr().err
     assert not (tmp_path / "a").exists()
-
-
-def test_read_noise_table_refuses_a_bad_feedback_parameter(tmp_path, capsys):
-    from cosim.cli import main
-
-    out = tmp_path / "t"
-    assert main(["read-noise-table", "--set-feedback", "bogus=1", "--out", str(out)]) == 2
-    assert "'bogus' is not a parameter of opfree_feedback" in capsys.readouterr().err and not out.exists()
-    assert main(["read-noise-table", "--set-feedback", "w_st=1", "--out", str(out)]) == 2
-    assert "w_st" in capsys.readouterr().err and not out.exists()
 
 
 def test_read_noise_table_set_feedback_reaches_the_extraction(tmp_path, capsys, monkeypatch):
