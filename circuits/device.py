@@ -41,8 +41,15 @@ UA_OHM_TO_A_PER_S = 1e-6
 #: thermal noise densities 4kTG of the read path.
 BOLTZMANN_J_PER_K = 1.380649e-23
 SIMULATION_TEMPERATURE_K = 300.15
-#: 4kT at that temperature (J): the thermal noise density 4kTG of a conductance G, and 4kT gamma gm of a channel.
-FOUR_KT_J = 4 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K
+
+
+def four_kt_J(temp_K: float = SIMULATION_TEMPERATURE_K) -> float:
+    """4kT (J) at ``temp_K`` (K): the thermal noise density 4kTG of a conductance G, and 4kT gamma gm of a channel."""
+    return 4 * BOLTZMANN_J_PER_K * temp_K
+
+
+#: 4kT at 27 C (J), what the studies measured at that temperature use.
+FOUR_KT_J = four_kt_J()
 #: Elementary charge (C), exact in SI 2019.
 ELEMENTARY_CHARGE_C = 1.602176634e-19
 

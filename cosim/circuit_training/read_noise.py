@@ -35,8 +35,9 @@ import numpy as np
 from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from circuits.validate import check_choice, check_real
-from cosim.cosimulation.read_path import (FRONT_ENDS, SHOT_NOISE_CROSSOVER_V, V_SOURCE_RANGE_V, check_front_end_e_n,
-                                          front_end_e_n, noise_density_A2_per_Hz)
+from circuits.conditions import TEMP_DEFAULT_C, TEMP_RANGE_C, ZERO_C_K
+from cosim.cosimulation.read_path import (FRONT_ENDS, V_SOURCE_RANGE_V, check_front_end_e_n, front_end_e_n,
+                                          noise_density_A2_per_Hz, shot_noise_crossover_V)
 
 #: Times per sample training accepts (s): the co-simulation's range.
 T_SAMPLE_RANGE_S = (0.1e-9, 1e-6)
@@ -60,9 +61,12 @@ class TrainingReadNoise:
     # the ideal virtual ground given a white input voltage noise (V/sqrt(Hz)), as the co-simulation's
     # ReadPath.front_end_e_n_V_per_rtHz: what a front end of that noise lets the loop learn
     front_end_e_n_V_per_rtHz: float | None = None
+    # the temperature (C) of the column's thermal noise: the run's --temp, the one its circuits are extracted at
+    temp_C: float = TEMP_DEFAULT_C
 
     def __post_init__(self) -> None:
         check_real("v_source", self.v_source_V, *V_SOURCE_RANGE_V, unit="V")
+        check_real("temp_C", self.temp_C, *TEMP_RANGE_C, unit="C")
         check_real("t_sample", self.t_sample_s, *T_SAMPLE_RANGE_S, unit="s")
         check_choice("neuron", self.neuron, tuple(TRAINING_FRONT_ENDS))
         allowed = TRAINING_FRONT_ENDS[self.neuron]
@@ -98,7 +102,8 @@ class TrainingReadNoise:
 
     def density_A2_per_Hz(self, g_col_S):
         """The co-simulation's noise density (A^2/Hz) for a column conductance, or an array of them."""
-        return noise_density_A2_per_Hz(g_col_S, self.front_end, self.r_load_ohm, self.front_end_e_n_V_per_rtHz)
+        return noise_density_A2_per_Hz(g_col_S, self.front_end, self.r_load_ohm, self.front_end_e_n_V_per_rtHz,
+                                       self.temp_C + ZERO_C_K)
 
     def sigma_z(self, sum_w, w_max: float) -> np.ndarray:
         """Noise rms per sample in units of z for columns whose weights sum to ``sum_w`` (one per node)."""
@@ -141,8 +146,9 @@ class TrainingReadNoise:
             g0 = float(np.mean(hw.column_conductance_S(0.0, np.diff(inputs.indptr))))
         else:
             dens = self.density_A2_per_Hz(g0)
-        thermal = noise_density_A2_per_Hz(g0, "ideal_virtual_ground", None)
+        thermal = noise_density_A2_per_Hz(g0, "ideal_virtual_ground", None, temp_K=self.temp_C + ZERO_C_K)
         return {"v_source_V": self.v_source_V, "t_sample_s": self.t_sample_s, "front_end": self.front_end,
+                **({"temp_C": self.temp_C} if self.temp_C != TEMP_DEFAULT_C else {}),
                 "front_end_e_n_V_per_rtHz": self.e_n_V_per_rtHz,
                 "rows": CROSSBAR_ROWS, "row_gating": self.row_gating,
                 **({"driven_row_share": float(np.mean(np.diff(inputs.indptr))) / CROSSBAR_ROWS}
@@ -158,11 +164,16 @@ class TrainingReadNoise:
         """What the training's read noise leaves out, in words (printed beside the accuracies)."""
         left = ["the noise averaged over the whole sample, sqrt(S/(2T)) (a neuron wider than 1/(2T) sees more)",
                 "static circuit behaviour (no settling error at short samples)"]
-        if self.v_source_V > SHOT_NOISE_CROSSOVER_V:
-            left.append(f"no tunnel shot noise (above 2kT/q = {SHOT_NOISE_CROSSOVER_V * 1e3:.3g} mV it exceeds the "
+        crossover = shot_noise_crossover_V(self.temp_C + ZERO_C_K)
+        if self.v_source_V > crossover:
+            left.append(f"no tunnel shot noise (above 2kT/q = {crossover * 1e3:.3g} mV it exceeds the "
                         "cells' thermal noise: optimistic)")
         else:
             left.append("no tunnel shot noise")
+        if self.temp_C != TEMP_DEFAULT_C and (self.front_end != "ideal_virtual_ground"
+                                              or self.front_end_e_n_V_per_rtHz is not None):
+            left.append(f"the thermal noise at {self.temp_C:g} C, but the front end's e_n as measured or given for "
+                        "27 C")
         if self.front_end == "ideal_virtual_ground" and self.front_end_e_n_V_per_rtHz is not None:
             left.append(f"an ideal virtual-ground front end given a white input noise of "
                         f"{self.front_end_e_n_V_per_rtHz * 1e9:.4g} nV/rtHz (no 1/f noise, offset, gain error or power: "
@@ -230,7 +241,8 @@ def read_noise_lines(section: dict) -> list[str]:
     return [f"read noise: V_source {section['v_source_V']:g} V, {section['t_sample_s'] * 1e9:g} ns per sample, front "
             f"end {section['front_end']}: {section['rms_per_sample_A'] * 1e6:.4g} uA rms per sample against "
             f"{section['signal_per_unit_z_A'] * 1e6:.4g} uA per unit z, sigma_z {section['sigma_z_at_zero_weights']:.4g} "
-            f"(column thermal noise {100 * section['column_thermal_share']:.3g} % of the power)"
+            f"(column thermal noise {100 * section['column_thermal_share']:.3g} % of the power"
+            + (f", at {section['temp_C']:g} C)" if "temp_C" in section else ")")
             + (f"; row gating: {100 * section['driven_row_share']:.3g} % of rows driven on average (rms over the "
                "training samples)" if section.get("row_gating") else ""),
             "test accuracy read once through the noise: " + ("not evaluated" if acc is None else f"{100 * acc:.2f} %"),

@@ -178,7 +178,8 @@ def _read_noise_option(args):
         neuron=args.neuron or NEURON_FOR_PULSE[args.pulse], front_end=args.front_end,
         row_gating=getattr(args, "row_gating", False),
         front_end_e_n_V_per_rtHz=(None if getattr(args, "front_end_noise", None) is None
-                                  else parse_number(args.front_end_noise, "--front-end-noise")))
+                                  else parse_number(args.front_end_noise, "--front-end-noise")),
+        temp_C=conditions_from_args(args).temp_C)  # the column at the circuits' temperature
 
 
 def _cmd_train(args) -> int:

@@ -554,11 +554,33 @@ class CosimResult:
         return dataframe(self.samples, units, index="iteration")
 
 
+def at_engine_temperature(config: CosimConfig, engine) -> CosimConfig:
+    """``config`` with its read path at the temperature ``engine`` runs the circuits at (its ``conditions``:
+    :class:`cosim.engines.conditions.AtConditions`, a sweep's point engine; 27 C without), so that the column's
+    thermal noise is at the circuits' temperature. A read path set to another temperature is refused (InputError
+    naming temp_C): its noise would not be at the temperature the circuits ran at."""
+    import dataclasses
+
+    from circuits.conditions import NOMINAL, TEMP_DEFAULT_C, Conditions
+
+    conditions = getattr(engine, "conditions", NOMINAL)
+    temp_C = conditions.temp_C if isinstance(conditions, Conditions) else NOMINAL.temp_C
+    if config.read.temp_C == temp_C:
+        return config
+    if config.read.temp_C != TEMP_DEFAULT_C:
+        raise InputError(f"the read path's noise is set for {config.read.temp_C:g} C but the engine runs the circuits "
+                         f"at {temp_C:g} C; leave it at its default (the engine's temperature is taken) or run the "
+                         "engine at it (cosim.engines.conditions.AtConditions)", "temp_C")
+    return dataclasses.replace(config, read=dataclasses.replace(config.read, temp_C=temp_C))
+
+
 def run(config: CosimConfig, engine, mnist=None, stream: dict | None = None, progress=None,
         data_dir: Path | None = None, timeout_s: float = 3600.0, energy: bool = True) -> CosimResult:
     """Run one co-simulation and compare it with the analytic streams; ``energy``: also its energy
-    per sample and per block (:mod:`cosim.cosimulation.energy`)."""
+    per sample and per block (:mod:`cosim.cosimulation.energy`). The read path's noise is at the engine's
+    temperature (:func:`at_engine_temperature`)."""
     start = time.perf_counter()
+    config = at_engine_temperature(config, engine)
     source = "given stream"
     if stream is None:
         stream, source = load_stream(config, mnist)
@@ -662,6 +684,7 @@ def run_chunked(config: CosimConfig, engine, stream: dict, chunk: int, csv_path:
     """
     from cosim.training.streams import slice_stream  # streams imports numba: only when chunking
 
+    config = at_engine_temperature(config, engine)
     n = len(stream["iteration"])
     if chunk < 2:
         raise InputError(f"must be at least 2 samples, got {chunk}", "chunk")

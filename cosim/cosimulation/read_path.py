@@ -55,7 +55,8 @@ from typing import Mapping
 
 import numpy as np
 
-from circuits.device import BOLTZMANN_J_PER_K, ELEMENTARY_CHARGE_C, FOUR_KT_J, PAPER, SIMULATION_TEMPERATURE_K
+from circuits.conditions import TEMP_DEFAULT_C, TEMP_RANGE_C, ZERO_C_K
+from circuits.device import BOLTZMANN_J_PER_K, ELEMENTARY_CHARGE_C, PAPER, SIMULATION_TEMPERATURE_K, four_kt_J
 from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from circuits.blocks.vg_front_end import NEURON_GAIN_RANGE
@@ -67,9 +68,16 @@ READ_MODELS = ("ideal", "norton", "column")
 #: Front ends per neuron kind; the first is the default for a loaded column.
 FRONT_ENDS = {"voltage": ("recalibrated", "direct"), "current": ("direct", "virtual_ground", "ideal_virtual_ground")}
 FRONT_ENDS["current_opfree"] = FRONT_ENDS["current"]  # the same current neuron, another feedback
-#: The read voltage above which a biased tunnel junction's shot noise 2qGV exceeds its thermal
-#: noise 4kTG (V): 2kT/q, 51.7 mV at 27 C. The co-simulation's noise is the thermal part only.
-SHOT_NOISE_CROSSOVER_V = 2 * BOLTZMANN_J_PER_K * SIMULATION_TEMPERATURE_K / ELEMENTARY_CHARGE_C
+
+
+def shot_noise_crossover_V(temp_K: float = SIMULATION_TEMPERATURE_K) -> float:
+    """The read voltage above which a biased tunnel junction's shot noise 2qGV exceeds its thermal noise 4kTG (V):
+    2kT/q at ``temp_K``. The co-simulation's noise is the thermal part only."""
+    return 2 * BOLTZMANN_J_PER_K * temp_K / ELEMENTARY_CHARGE_C
+
+
+#: 2kT/q at 27 C: 51.7 mV.
+SHOT_NOISE_CROSSOVER_V = shot_noise_crossover_V()
 #: Rows of one column: the bias row and the 784 inputs.
 N_ROWS = CROSSBAR_ROWS
 #: Capacitance per cell on the column line (F): MgO junction 0.25-2.2 fF, column wire 0.1-0.4 fF,
@@ -134,9 +142,13 @@ class ReadPath:
     # the (ideal or vg_front_end) virtual ground delivers neuron_gain x eq. 7's current per unit z at 1 mV, and the
     # neuron's r_in is sized for it (r_in / neuron_gain): the same input swing, a neuron_gain times faster input pole
     neuron_gain: float = 1.0
+    # the temperature (C) of the column's thermal noise: the harness sets it to its engine's, the circuits' own
+    # (:func:`cosim.cosimulation.harness.run`); the cells' conductances do not depend on it
+    temp_C: float = TEMP_DEFAULT_C
 
     def __post_init__(self) -> None:
         check_choice("read", self.model, READ_MODELS)
+        check_real("temp_C", self.temp_C, *TEMP_RANGE_C, unit="C")
         check_real("v_source_V", self.v_source_V, *V_SOURCE_RANGE_V, unit="V")
         check_int("noise_seed", self.noise_seed, 0, 2 ** 32 - 1)
         if self.model == "ideal":
@@ -217,10 +229,15 @@ class ReadPath:
             if front_end in ("recalibrated", "virtual_ground"):
                 left.append("the front end's 1/f noise (below about 1 MHz) is not in the transient: optimistic")
             shot = "no tunnel shot noise"
-            if self.v_source_V > SHOT_NOISE_CROSSOVER_V:
+            crossover = shot_noise_crossover_V(self.temp_K)
+            if self.v_source_V > crossover:
                 shot += (f" (at V_source {self.v_source_V * 1e3:.3g} mV above 2kT/q = "
-                         f"{SHOT_NOISE_CROSSOVER_V * 1e3:.3g} mV it exceeds the cells' thermal noise: optimistic)")
+                         f"{crossover * 1e3:.3g} mV it exceeds the cells' thermal noise: optimistic)")
             left.append(shot)
+            measured_e_n = front_end in ("recalibrated", "virtual_ground") or self.front_end_e_n_V_per_rtHz is not None
+            if self.temp_C != TEMP_DEFAULT_C and measured_e_n:
+                left.append(f"the thermal noise at {self.temp_C:g} C, but the front end's e_n as measured or given "
+                            f"for 27 C")
         if front_end == "ideal_virtual_ground" and self.loaded:
             if self.front_end_e_n_V_per_rtHz is None:
                 left.append("an ideal virtual-ground front end (no offset, no noise, no delay: a bound)")
@@ -233,8 +250,13 @@ class ReadPath:
                         "gate energy, measured in docs/results/row_switches as more than the read they gate, and the "
                         "row drivers are not counted)")
         left.append("no read disturb of the domain walls by the read current")
-        left.append("no mismatch, nominal temperature 27 C, no wire resistance")
+        left.append("the cells without mismatch and as at 27 C (their conductances and TMR do not depend on the "
+                    "temperature here); no wire resistance")
         return left
+
+    @property
+    def temp_K(self) -> float:
+        return self.temp_C + ZERO_C_K
 
 
 @dataclass
@@ -275,12 +297,14 @@ def front_end_g_col_S(read: ReadPath, stream: Mapping) -> float | None:
     return float(np.mean(column_conductance_per_sample(stream, True))) if read.row_gating else None
 
 
-def noise_density_A2_per_Hz(g_col_S, front_end: str, r_load_ohm: float | None, e_n_V_per_rtHz: float | None = None):
+def noise_density_A2_per_Hz(g_col_S, front_end: str, r_load_ohm: float | None, e_n_V_per_rtHz: float | None = None,
+                            temp_K: float = SIMULATION_TEMPERATURE_K):
     """One-sided current noise density on the column node (A^2/Hz): the column's 4kT G_col, the
     front end's 4kT/R_load (R_load path), and its input voltage noise e_n times the conductance it
     sees (G_col, plus 1/R_load on the R_load path). ``g_col_S``: a conductance (S) or an array of them;
-    ``e_n_V_per_rtHz``: the front end's e_n when not its measured one (:attr:`ReadPath.front_end_e_n_V_per_rtHz`)."""
-    kt4 = FOUR_KT_J
+    ``e_n_V_per_rtHz``: the front end's e_n when not its measured one (:attr:`ReadPath.front_end_e_n_V_per_rtHz`);
+    ``temp_K``: the resistors' temperature (K; the e_n stays the one given or measured)."""
+    kt4 = four_kt_J(temp_K)
     g_load = 1.0 / r_load_ohm if r_load_ohm else 0.0
     e_n = front_end_e_n(front_end, e_n_V_per_rtHz)
     return kt4 * (g_col_S + g_load) + (e_n * (g_col_S + g_load)) ** 2
@@ -348,15 +372,15 @@ def build_read_path(read: ReadPath, neuron: str, stream: Mapping, t_sample_s: fl
         r_load = r_load_ohm if front_end == "recalibrated" else None
         e_n = read.e_n_V_per_rtHz(front_end)
         if read.row_gating:
-            per_sample = noise_density_A2_per_Hz(g_col, front_end, r_load, e_n)
+            per_sample = noise_density_A2_per_Hz(g_col, front_end, r_load, e_n, read.temp_K)
             density = float(np.mean(per_sample))
         else:
-            per_sample = density = noise_density_A2_per_Hz(float(g_col.mean()), front_end, r_load, e_n)
+            per_sample = density = noise_density_A2_per_Hz(float(g_col.mean()), front_end, r_load, e_n, read.temp_K)
         wave = noise_waveform(len(i_read), t_sample_s, per_sample, read.noise_seed)
         if data_dir is None:
             raise ValueError("noise needs a data_dir for its filesource")
         lines.append(wave.filesource_card("inoise", "0", "col", "i", Path(data_dir) / "inoise.txt"))
-        notes["noise_model"] = {"seed": read.noise_seed, "density_A2_per_Hz": density,
+        notes["noise_model"] = {"seed": read.noise_seed, "density_A2_per_Hz": density, "temp_C": read.temp_C,
                           "front_end_e_n_V_per_rtHz": e_n,
                           "rms_per_sample_A": math.sqrt(density / (2 * t_sample_s)),
                           "points_per_sample": NOISE_POINTS_PER_SAMPLE}
