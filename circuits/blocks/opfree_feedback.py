@@ -96,6 +96,16 @@ MAX_DW_LOADS = 252
 OPEN_ARM_OHM = 100e6
 #: input_stage values: the Gilbert cell and transconductor per input (as designed), or the steering cell.
 INPUT_STAGES = {0: "gilbert_transconductor", 1: "steering"}
+#: one_replica's 1 - y^2 sum (its Thevenin resistance, ohm) and the replica's weight over the squarer's: the least DC
+#: error at 27 C, TT on a grid of r_sum_one 27-29 kOhm x k_one 0.88-0.92 (1.30 / 0.92 % FS with the output offsets
+#: trimmed; vone's sum 0.96 / 1.17 %), at vone's write gain within 1.5 % (k_write_bias 1.287 against 1.268 uA). k_one
+#: is below 1 because the y followers also drive the (Y - y) sum and the replica's do not: at y = 1 the squarer sees
+#: 0.2068 V, the replica 0.2186 V (5.4 % more, so 11 % more of y^2). Measured with ngspice (the block's DC transfer).
+R_SUM_ONE_OHM = 28e3
+#: The parameters of each "1": set away from their defaults with the other, refused (the circuit would never see them).
+VONE_PARAMS = ("v_one", "a_one")
+REPLICA_PARAMS = ("r_sum_one", "k_one", "v_y_ref_cm")
+K_ONE = 0.9
 #: Steering cell's write current per unit (Y - y)(1 - y^2) per ampere of its tail at x = 1 (dimensionless),
 #: measured by ``cosim.characterize.opfree_feedback.stage_gains`` at the defaults. Re-measure after changing a size.
 K_STEER = 0.10587
@@ -135,6 +145,19 @@ PARAMS = (
     Param("v_one", "V", 0.232, 0.01, 0.5, "reference supply vone: the \"1\" of 1 - y^2 at the mult cell's y pins"),
     Param("a_one", "1", 0.2, 0.05, 0.95, "weight of vone in the \"1 - y^2\" sum (the squarer's is 1 - a_one)"),
     Param("w_y_tgt", "1", 0.455, 0.05, 0.95, "weight of ytgt in the (Y - y) sum (the follower's y is 1 - w_y_tgt)"),
+    Param("one_replica", "1", 0, 0, 1,
+          "the \"1\" of 1 - y^2: 0 = the reference supply vone (v_one, a_one: tuned at 27 C, TT); 1 = a replica of the "
+          "followers and the squarer at y = 1 (inputs at v_y_ref_cm +- y_scale_v / 2), summed with the squarer at weights "
+          "k_one : 1 (Thevenin resistance r_sum_one), so that the sum is K_sq (1 - y^2) at any temperature and corner"),
+    Param("r_sum_one", "ohm", R_SUM_ONE_OHM, 1 * K_OHM, 1e6,
+          "one_replica: Thevenin resistance of the 1 - y^2 sum at the dw cell's y pins (the default: vone's write gain "
+          "within 1.5 %, tuned with k_one at 27 C, TT)"),
+    Param("k_one", "1", K_ONE, 0.5, 2.0,
+          "one_replica: the replica's weight in the 1 - y^2 sum over the squarer's (the \"1\" is k_one K_sq at y = 1; "
+          "the default is tuned for the least DC error at 27 C, TT, as v_one is)"),
+    Param("v_y_ref_cm", "V", 0.475, 0.0, 0.6,
+          "one_replica: common mode of the replica's y = 1 references (an ideal reference; the current neuron's output "
+          "common mode at its defaults)"),
     Param("r_sum", "ohm", 49 * K_OHM, 1 * K_OHM, 1e6, "resistance scale of the passive sums (r_sum / weight)"),
     # signal scales (set by the harness / stated by this design)
     Param("y_scale_v", "V", 0.25, 0.05, 0.5, "V(yp) - V(yn) per unit y (the neuron's y_V); tuned for 0.25"),
@@ -355,7 +378,17 @@ def derived(v) -> dict:
             # the followers' bias diode at 1/buf_bias_ratio of their current and width: the same current density
             "w_buf_diode": v["w_buf_sink"] / v["buf_bias_ratio"], "i_buf_ref": v["i_dw_buf"] / v["buf_bias_ratio"],
             "r_e_tgt": v["r_sum"] / v["w_y_tgt"], "r_e_y": v["r_sum"] / (1 - v["w_y_tgt"]),
-            "r_one_ref": v["r_sum"] / v["a_one"], "r_one_sq": v["r_sum"] / (1 - v["a_one"])}
+            **one_sum(v)}
+
+
+def one_sum(v) -> dict:
+    """The 1 - y^2 sum's resistors (ohm), and with one_replica its y = 1 references (V)."""
+    if not v["one_replica"]:
+        return {"r_one_ref": v["r_sum"] / v["a_one"], "r_one_sq": v["r_sum"] / (1 - v["a_one"])}
+    half, k = v["y_scale_v"] / 2, v["k_one"]
+    # weights k / (1 + k) and 1 / (1 + k) with the Thevenin resistance r_sum_one
+    return {"r_one_ref": v["r_sum_one"] * (1 + k) / k, "r_one_sq": v["r_sum_one"] * (1 + k),
+            "v_ref_p": v["v_y_ref_cm"] + half, "v_ref_n": v["v_y_ref_cm"] - half}
 
 
 def steering_tail_A(v, gain_trim: float = 0.0) -> float:
@@ -460,6 +493,12 @@ def _checks(v):
         return f"dw_loads_off must be 0 or 1 and needs n_dw_loads >= 1 (the loads it switches off), got {v['dw_loads_off']:g}"
     if v["complementary_tails"] not in (0, 1):
         return f"complementary_tails must be 0 or 1, got {v['complementary_tails']:g}"
+    if v["one_replica"] not in (0, 1):
+        return f"one_replica must be 0 or 1, got {v['one_replica']:g}"
+    if given := [name for name in (VONE_PARAMS if v["one_replica"] else REPLICA_PARAMS)
+                 if not math.isclose(v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]:
+        return (f"{', '.join(given)}: set away from the default, but one_replica = {int(v['one_replica'])} takes the "
+                f"\"1\" of 1 - y^2 from {'the replica' if v['one_replica'] else 'vone'}; refused rather than ignored")
     if v["standby_gate"] not in (0, 1) or v["standby_lookahead"] != int(v["standby_lookahead"]):
         return (f"standby_gate must be 0 or 1 and standby_lookahead an integer, got {v['standby_gate']:g} and "
                 f"{v['standby_lookahead']:g}")

@@ -79,11 +79,12 @@ def plot_transfer(ax, ax_e, curves: Mapping, y: np.ndarray, fs: float, limit_pct
 
 
 def offset_circuit(block_name: str, v: Mapping[str, float], xs: tuple[float, ...] = (0.0,),
-                   waveforms: Mapping[int, tuple[tuple[float, float], ...]] | None = None) -> str:
+                   waveforms: Mapping[int, tuple[tuple[float, float], ...]] | None = None, y: float = 0.0) -> str:
     """The feedback alone (instance ``xfb``) at y = 0 (yp = yn at the testbench's common mode), Y = 0 and the
     inputs x1, x2, ... at ``xs`` (units of x; v's n_inputs of them), for operating points: the bias write metered
     by ``vmb``, input 1's by ``vm1``, the other inputs' writes into 100 Ohm. ``waveforms``: input k (from 1)
-    follows these (time s, x) points instead (a PWL source, for a transient; its first point is its level at t = 0)."""
+    follows these (time s, x) points instead (a PWL source, for a transient; its first point is its level at t = 0).
+    ``y``: the neuron's output at that level instead (units of y, about the same common mode)."""
     from circuits.params import spice_number as sn
     from circuits.registry import get_block
     from circuits.render import instance_card, model_include, render_subckt
@@ -91,11 +92,12 @@ def offset_circuit(block_name: str, v: Mapping[str, float], xs: tuple[float, ...
     block = get_block(block_name)
     if len(xs) != int(v["n_inputs"]):
         raise ValueError(f"offset_circuit: {len(xs)} input levels for n_inputs = {int(v['n_inputs'])}")
-    lines = [f"* {block_name} offset solve: y = 0, Y = 0, x = {', '.join(f'{x:g}' for x in xs)}",
+    lines = [f"* {block_name} offset solve: y = {y:g}, Y = 0, x = {', '.join(f'{x:g}' for x in xs)}",
              f".include {model_include()}",
              render_subckt(block, v, "fb")]
     lines += [f"v{p.name} {p.name} 0 dc {sn(v[p.bias_param])}" for p in block.port_list(v) if p.kind == "supply"]
-    lines += [f"vyp yp 0 dc {sn(v['tb_y_cm'])}", f"vyn yn 0 dc {sn(v['tb_y_cm'])}", "vytgt ytgt 0 dc 0",
+    half = y * v["y_scale_v"] / 2
+    lines += [f"vyp yp 0 dc {sn(v['tb_y_cm'] + half)}", f"vyn yn 0 dc {sn(v['tb_y_cm'] - half)}", "vytgt ytgt 0 dc 0",
               "vmb wbias wbh 0", "rwb wbh 0 100", "vm1 w1 w1h 0", "rw1 w1h 0 100"]
     waveforms = waveforms or {}
     if unknown := sorted(set(waveforms) - set(range(1, len(xs) + 1))):

@@ -81,6 +81,22 @@ def solve_steering_trims(engine, overrides: Mapping[str, object] | None = None) 
     return trims
 
 
+#: The shared offset trims the power-up offset calibration solves, per input stage (input_stage 0, 1).
+SHARED_OFFSET_TRIMS = {0: ("i_trim_bias", "i_trim_x"), 1: ("i_trim_bias", "i_trim_steer", "v_trim_steer")}
+
+
+def solve_shared_offset_trims(engine, overrides: Mapping[str, object] | None = None) -> dict[str, float]:
+    """The block's shared offset trims solved on the nominal circuit wherever ``engine`` runs it (at its temperature
+    and corner: :class:`cosim.engines.conditions.AtConditions`), as a chip's power-up offset calibration at its
+    operating conditions does: :data:`SHARED_OFFSET_TRIMS` of its input stage (solve_offset_trims or
+    solve_steering_trims). No gain is trimmed: the stage gains stay as given."""
+    from circuits.registry import get_block
+
+    if get_block("opfree_feedback").resolve(dict(overrides or {}))["input_stage"]:
+        return solve_steering_trims(engine, overrides)
+    return dict(zip(SHARED_OFFSET_TRIMS[0], solve_offset_trims(engine, overrides)))
+
+
 def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
     """Each transconductor's current per unit (Y - y)(1 - y^2) (x = 1 for an input), as the block's
     k_write_bias / k_write_x would have to be for the write scale to be exact: the DC slope of

@@ -204,6 +204,9 @@ def _cmd_train(args) -> int:
     if args.set_feedback:
         raise InputError("software training simulates no circuit; --set-feedback applies with --hardware circuits",
                          "set_feedback")
+    if args.offset_cal:
+        raise InputError("software training simulates no circuit; --offset-cal applies with --hardware circuits "
+                         "--neuron current_opfree", "offset_cal")
     data = _dataset(args)
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
@@ -327,6 +330,34 @@ def _feedback_overrides(args, hardware, chips: dict) -> dict[str, str]:
     return overrides
 
 
+def _offset_calibration(args, hardware, chips: dict, conditions, overrides: dict) -> tuple[dict, dict | None]:
+    """``--offset-cal``: the overrides with opfree_feedback's shared offset trims solved at the run's conditions (a
+    chip's power-up offset calibration where it operates), and what was solved; refused where it has no such block,
+    where --set-feedback gives those trims, and with --chips (their draws keep the nominal trims)."""
+    if not args.offset_cal:
+        return overrides, None
+    from circuits.registry import get_block
+    from cosim.characterize.opfree_feedback import SHARED_OFFSET_TRIMS, solve_shared_offset_trims
+    from cosim.engines import get_engine
+    from cosim.engines.conditions import AtConditions
+
+    if args.neuron != "current_opfree" or "circuits" not in hardware:
+        raise InputError("solves opfree_feedback's shared offset trims: give --hardware circuits --neuron "
+                         "current_opfree", "offset_cal")
+    if chips.get("chips") is not None:
+        raise InputError("the chips keep the nominal trims (each chip's own calibration is not modelled for "
+                         "current_opfree); give --offset-cal without --chips", "offset_cal")
+    stage = int(get_block("opfree_feedback").resolve(dict(overrides))["input_stage"])
+    if given := sorted(set(overrides) & set(SHARED_OFFSET_TRIMS[stage])):
+        raise InputError(f"solves {', '.join(SHARED_OFFSET_TRIMS[stage])} itself; --set-feedback gives "
+                         f"{', '.join(given)}: give one or the other", "offset_cal")
+    with get_engine("shared") as engine:
+        trims = solve_shared_offset_trims(AtConditions(engine, conditions), overrides)
+    _log(args, f"offset calibration at {conditions.label()}: " + ", ".join(f"{k} {v:.6g}" for k, v in trims.items()))
+    return {**overrides, **{k: repr(v) for k, v in trims.items()}}, {"conditions": conditions.describe(),
+                                                                     "trims": trims}
+
+
 def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
     from cosim.circuit_training.loop import hardware_train_and_write, parse_hardware
     from cosim.training.reference import console_progress
@@ -343,7 +374,8 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
     if args.y_buffer and "circuits" not in hardware and args.no_table:
         raise InputError("the y buffer is part of the circuits: give --hardware circuits or the hardware table",
                          "y_buffer")
-    feedback_overrides = _feedback_overrides(args, hardware, chips)
+    feedback_overrides, offset_cal = _offset_calibration(args, hardware, chips, conditions,
+                                                         _feedback_overrides(args, hardware, chips))
     data = _dataset(args)
     _log(args, f"train --hardware {','.join(hardware)}: {data.n_train} training / {data.n_test} test images "
                f"from {data.source}; {config.epochs} epochs; {args.pulse} pulses; device preset {preset}")
@@ -352,7 +384,7 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
         y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), read_noise=read_noise,
-        feedback_overrides=feedback_overrides, **chips)
+        feedback_overrides=feedback_overrides, offset_calibration=offset_cal, **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -490,6 +522,11 @@ def register(subparsers) -> None:
                    help="with --hardware circuits: override a parameter of the feedback the circuits are extracted "
                         "with (opfree_feedback's with --neuron current_opfree, e.g. input_stage=1 for steering input "
                         "cells, with standby_gate=1 gated; sgd_feedback's otherwise); not with --chips")
+    h.add_argument("--offset-cal", action="store_true",
+                   help="with --hardware circuits --neuron current_opfree: solve the feedback's shared offset trims "
+                        "(i_trim_bias with i_trim_steer and v_trim_steer, or i_trim_x) on the nominal circuit at "
+                        "--temp/--corner before the extraction, as a chip's power-up offset calibration where it "
+                        "operates (default: the trims as given, solved at 27 C, TT); not with --chips")
     n = p.add_argument_group("read noise in training (issue 19; docs/hardware_loop.md)")
     n.add_argument("--read-noise", action="store_true",
                    help="with --hardware: every z the circuits see carries the column's read noise, its rms per "
