@@ -160,6 +160,12 @@ def path_budget_path() -> Path | None:
     return committed_path("docs", "results", "path_budget", "path_budget.json")
 
 
+def conditions_learning_path() -> Path | None:
+    """The committed conditions study (``python -m cosim.circuit_training.conditions_learning``: how the 1 ns steering
+    point learns off 27 C, TT) in this checkout, or None."""
+    return committed_path("docs", "results", "conditions_learning", "conditions_learning.json")
+
+
 def golden_path() -> Path:
     """Where the golden stream lives: ``tests/golden`` in a checkout, else ``cosim/_golden``."""
     root = repo_root()

@@ -502,6 +502,14 @@ def _committed_path_budget() -> str:
     return _committed_sentence(path_budget_path(), summary_line)
 
 
+def _committed_conditions_learning() -> str:
+    """The committed conditions study's sentence (read, not rerun)."""
+    from cosim.circuit_training.conditions_learning import summary_line
+    from cosim.paths import conditions_learning_path
+
+    return _committed_sentence(conditions_learning_path(), summary_line)
+
+
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
     from cosim.circuit_training.node_budget import summary_line
@@ -549,7 +557,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "12-bit trim sources and no drift after it), the node's other "
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
-        _committed_path_budget()],
+        _committed_path_budget(), _committed_conditions_learning()],
         tables=[(header, rows)]), measured
 
 
