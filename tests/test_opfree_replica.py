@@ -1,4 +1,5 @@
-"""opfree_feedback's replica "1" (one_replica) and train's power-up offset calibration (--offset-cal).
+"""opfree_feedback's replica "1" (one_replica) and train's calibration at the run's conditions (--gain-cal,
+--offset-cal).
 
 Tolerances: the 1 - y^2 sum at the dw cell's y pins at y = 1 is within 5 % of its value at y = 0 with the replica at
 0, 27 and 60 C (exact would be 0; measured 2.5 % at 27 C), while vone's falls below -20 % at 0 C (measured -33 %: the
@@ -15,7 +16,8 @@ from circuits.errors import ParameterError
 from circuits.netlist import Op
 from circuits.registry import get_block
 from cosim.characterize.feedback_writes import offset_circuit
-from cosim.characterize.opfree_feedback import SHARED_OFFSET_TRIMS, solve_shared_offset_trims
+from cosim.characterize.opfree_feedback import (SHARED_GAINS, SHARED_OFFSET_TRIMS, solve_shared_gains,
+                                                solve_shared_offset_trims)
 from cosim.engines.conditions import AtConditions
 from _mnist import mnist_dir
 
@@ -94,31 +96,73 @@ def _train(tmp_path, *extra):
     return code, out
 
 
+OPFREE = ["--hardware", "circuits", "--neuron", "current_opfree"]
+
+
+@pytest.mark.parametrize("flag", ["--offset-cal", "--gain-cal"])
 @pytest.mark.parametrize("extra, words", [
-    (["--offset-cal"], "software training simulates no circuit; --offset-cal"),
-    (["--hardware", "circuits", "--offset-cal"], "give --hardware circuits --neuron current_opfree"),
-    (["--hardware", "devices", "--neuron", "current_opfree", "--offset-cal"], "give --hardware circuits"),
-    (["--hardware", "circuits", "--neuron", "current_opfree", "--chips", "2", "--offset-cal"], "without --chips"),
-    (["--hardware", "circuits", "--neuron", "current_opfree", "--set-feedback", "i_trim_bias=1u", "--offset-cal"],
-     "give one or the other"),
+    ([], "software training simulates no circuit"),
+    (["--hardware", "circuits"], "give --hardware circuits --neuron current_opfree"),
+    (["--hardware", "devices", "--neuron", "current_opfree"], "give --hardware circuits"),
+    ([*OPFREE, "--chips", "2"], "without --chips"),
 ])
-def test_train_refuses_an_offset_calibration_it_would_not_model(tmp_path, capsys, extra, words):
-    code, out = _train(tmp_path, *extra)
+def test_train_refuses_a_calibration_it_would_not_model(tmp_path, capsys, flag, extra, words):
+    code, out = _train(tmp_path, *extra, flag)
     err = capsys.readouterr().err
-    assert code == 2 and words in err and "--offset-cal" in err and not out.exists()
+    assert code == 2 and words in err and flag in err and not out.exists()
 
 
-def test_train_offset_cal_solves_the_trims_at_its_temperature_and_extracts_with_them(tmp_path, capsys, shared_engine,
-                                                                                    monkeypatch):
+@pytest.mark.parametrize("flag, given", [("--offset-cal", "i_trim_bias=1u"), ("--gain-cal", "k_write_bias=1u"),
+                                         ("--gain-cal", "k_steer=0.1")])
+def test_train_refuses_a_calibration_of_what_set_feedback_gives(tmp_path, capsys, flag, given):
+    code, out = _train(tmp_path, *OPFREE, "--set-feedback", "input_stage=1", "--set-feedback", given, flag)
+    err = capsys.readouterr().err
+    assert code == 2 and "give one or the other" in err and given.split("=")[0] in err and not out.exists()
+
+
+def test_a_gain_beyond_the_dividers_reach_is_clamped_and_named(shared_engine):
+    """At 85 C the replica design's bias write stage gives 0.12x its 27 C gain (docs/results/conditions_learning):
+    more than the divider makes up, so k_write_bias is set where r_ser is just above 0, and named."""
+    from circuits.blocks.opfree_feedback import divider
+
+    steering = {"input_stage": 1, "complementary_tails": 1, "one_replica": 1}
+    gains, clamped = solve_shared_gains(AtConditions(shared_engine, Conditions(85.0)), steering)
+    assert set(gains) == set(SHARED_GAINS[1]) and clamped == ["k_write_bias"]
+    v = get_block(BLOCK).resolve({**steering, **gains})  # accepted: the divider reaches it
+    assert 0 <= divider(v, gains["k_write_bias"])["r_ser"] < 100.0
+    cool, none = solve_shared_gains(shared_engine, steering)
+    assert none == [] and gains["k_steer"] < 0.5 * cool["k_steer"]
+
+
+@pytest.mark.parametrize("flags", [("--offset-cal",), ("--gain-cal", "--offset-cal")])
+def test_train_calibrates_at_its_temperature_and_extracts_with_it(tmp_path, capsys, shared_engine, monkeypatch,
+                                                                  flags):
     monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
-    code, out = _train(tmp_path, "--hardware", "circuits", "--neuron", "current_opfree", "--set-feedback",
-                       "input_stage=1", "--set-feedback", "one_replica=1", "--temp", "60", "--offset-cal")
+    code, out = _train(tmp_path, *OPFREE, "--set-feedback", "input_stage=1", "--set-feedback", "one_replica=1",
+                       "--temp", "60", *flags)
     assert code == 0
-    assert "offset calibration at 60 C, TT" in capsys.readouterr().err
+    assert "calibration at 60 C, TT" in capsys.readouterr().err
     hw = json.loads((out / "train.json").read_text())["hardware"]
-    expected = solve_shared_offset_trims(AtConditions(shared_engine, Conditions(60.0)),
-                                         {"input_stage": 1, "one_replica": 1})
-    assert hw["offset_calibration"]["trims"] == pytest.approx(expected, rel=1e-9)
-    assert hw["offset_calibration"]["conditions"]["temp_C"] == 60.0 and hw["conditions"]["temp_C"] == 60.0
-    for name, value in expected.items():  # what the extraction was given
+    record = hw["calibration_at_conditions"]
+    at = AtConditions(shared_engine, Conditions(60.0))
+    design = {"input_stage": 1, "one_replica": 1}
+    gains = solve_shared_gains(at, design)[0] if "--gain-cal" in flags else None
+    offsets = solve_shared_offset_trims(at, {**design, **(gains or {})})
+    assert record["offsets"] == pytest.approx(offsets, rel=1e-9)
+    assert record["gains"] == (None if gains is None else pytest.approx(gains, rel=1e-9))
+    assert record["conditions"]["temp_C"] == 60.0 and hw["conditions"]["temp_C"] == 60.0
+    for name, value in {**offsets, **(gains or {})}.items():  # what the extraction was given
         assert float(hw["feedback_overrides"][name]) == pytest.approx(value, rel=1e-12)
+
+
+def test_a_calibration_the_blocks_ranges_cannot_give_is_refused_naming_it(tmp_path, capsys, monkeypatch):
+    """At 85 C the 1 ns point's write gains fall so far that its steering DACs' tails, scaled up by --gain-cal, need
+    an output offset trim beyond i_trim_steer's +-50 uA (docs/results/conditions_learning): refused, not clamped."""
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    fast = ["input_stage=1", "complementary_tails=1", "i_standby=1u", "standby_gate=1", "w_st=1u", "i_dw_buf=500u",
+            "one_replica=1"]
+    code, out = _train(tmp_path, *OPFREE, *(a for v in fast for a in ("--set-feedback", v)), "--temp", "85",
+                       "--gain-cal", "--offset-cal")
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists()
+    assert "--gain-cal: at 85 C, TT the calibration needs what the block cannot give" in err and "i_trim_steer" in err

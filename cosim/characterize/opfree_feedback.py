@@ -97,6 +97,43 @@ def solve_shared_offset_trims(engine, overrides: Mapping[str, object] | None = N
     return dict(zip(SHARED_OFFSET_TRIMS[0], solve_offset_trims(engine, overrides)))
 
 
+#: The write stages' gains a gain calibration measures, per input stage, and the characterization's metric of each.
+SHARED_GAINS = {0: ("k_write_bias", "k_write_x"), 1: ("k_write_bias", "k_steer")}
+GAIN_METRICS = {"k_write_bias": "k_write_bias_measured_A", "k_write_x": "k_write_x_measured_A",
+                "k_steer": "k_steer_measured"}
+#: Measurements per gain calibration: each pass measures through the dividers the last one set (two agree to < 0.05 %).
+GAIN_CAL_PASSES = 2
+#: How far inside the divider's reach a clamped gain is set (its r_ser then a little above 0).
+DIVIDER_MARGIN = 1e-3
+
+
+def solve_shared_gains(engine, overrides: Mapping[str, object] | None = None) -> tuple[dict[str, float], list[str]]:
+    """The write stages' gains measured wherever ``engine`` runs the block (at its temperature and corner), as a chip's
+    gain calibration where it operates: :data:`SHARED_GAINS` of its input stage, from which the block sets its
+    dividers' r_ser (a resistor bank) and the steering DACs' full scale. A transconductor gain too low for its divider
+    (the write would need more than the divider passes at r_ser = 0) is set to the least it can make up, and named:
+    its write then stays short by that much. Returns (gains, the names clamped)."""
+    from circuits.blocks.opfree_feedback import divider
+    from circuits.feedback_contract import write_per_unit_A
+    from circuits.registry import get_block
+    from cosim.characterize import characterize
+
+    block = get_block("opfree_feedback")
+    values = dict(overrides or {})
+    names = SHARED_GAINS[int(block.resolve(values)["input_stage"])]
+    for _ in range(GAIN_CAL_PASSES):
+        clamped: list[str] = []  # the last pass's
+        current = block.resolve(values)
+        metrics = characterize("opfree_feedback", engine, values).metrics
+        for name in names:
+            k = float(metrics[GAIN_METRICS[name]])
+            if name != "k_steer" and divider(current, k)["r_ser"] < 0:
+                k = write_per_unit_A(current) / (divider(current, k)["max_fraction"] * (1 - DIVIDER_MARGIN))
+                clamped.append(name)
+            values[name] = k
+    return {name: float(values[name]) for name in names}, clamped
+
+
 def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
     """Each transconductor's current per unit (Y - y)(1 - y^2) (x = 1 for an input), as the block's
     k_write_bias / k_write_x would have to be for the write scale to be exact: the DC slope of

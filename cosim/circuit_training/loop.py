@@ -460,7 +460,7 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                              x_trim_bits: int | None = None, command: str = "",
                              chip_workers: int = 1, read_noise=None,
                              feedback_overrides: dict | None = None,
-                             offset_calibration: dict | None = None) -> tuple[dict, list[str]]:
+                             calibration: dict | None = None) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
     (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
@@ -474,8 +474,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     chips' offset trims; ``chip_workers``: chips at a time (threads). ``read_noise``
     (cosim.circuit_training.read_noise.TrainingReadNoise, for this neuron kind): the requested run (and
     the chips) read every z through the column's noise; the table's other rows stay noiseless and the
-    run is added to it as its own row. ``offset_calibration``: what ``train --offset-cal`` solved (its trims are in
-    ``feedback_overrides``), recorded in train.json."""
+    run is added to it as its own row. ``calibration``: what ``train --gain-cal`` / ``--offset-cal`` solved at the conditions (its
+    values are in ``feedback_overrides``), recorded in train.json."""
     if chips is not None:
         from cosim.circuit_training.chips import check_chips, mismatch_coefficients
 
@@ -581,8 +581,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                                 "conditions": None if model is None else (conditions or NOMINAL).describe()})
     if chips_section is not None:
         summary["hardware"]["chips"] = chips_section
-    if offset_calibration is not None:
-        summary["hardware"]["offset_calibration"] = offset_calibration
+    if calibration is not None:
+        summary["hardware"]["calibration_at_conditions"] = calibration
     if read_noise is not None:
         summary["hardware"]["read_noise"] = {
             **read_noise.describe(w_max, inputs[0]), "sigma_z_per_epoch": main.sigma_z_per_epoch.tolist(),

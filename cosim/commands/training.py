@@ -204,9 +204,10 @@ def _cmd_train(args) -> int:
     if args.set_feedback:
         raise InputError("software training simulates no circuit; --set-feedback applies with --hardware circuits",
                          "set_feedback")
-    if args.offset_cal:
-        raise InputError("software training simulates no circuit; --offset-cal applies with --hardware circuits "
-                         "--neuron current_opfree", "offset_cal")
+    for flag in ("gain_cal", "offset_cal"):
+        if getattr(args, flag):
+            raise InputError(f"software training simulates no circuit; --{flag.replace('_', '-')} applies with "
+                             "--hardware circuits --neuron current_opfree", flag)
     data = _dataset(args)
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
@@ -330,32 +331,52 @@ def _feedback_overrides(args, hardware, chips: dict) -> dict[str, str]:
     return overrides
 
 
-def _offset_calibration(args, hardware, chips: dict, conditions, overrides: dict) -> tuple[dict, dict | None]:
-    """``--offset-cal``: the overrides with opfree_feedback's shared offset trims solved at the run's conditions (a
-    chip's power-up offset calibration where it operates), and what was solved; refused where it has no such block,
-    where --set-feedback gives those trims, and with --chips (their draws keep the nominal trims)."""
-    if not args.offset_cal:
+def _calibration_at_conditions(args, hardware, chips: dict, conditions, overrides: dict) -> tuple[dict, dict | None]:
+    """``--gain-cal`` / ``--offset-cal``: the overrides with opfree_feedback's write-stage gains, then its shared offset
+    trims, solved at the run's conditions (a chip's power-up calibration where it operates), and what was solved;
+    refused where there is no such block, where --set-feedback gives what it would solve, and with --chips (their
+    draws keep the nominal trims)."""
+    asked = [flag for flag, on in (("gain_cal", args.gain_cal), ("offset_cal", args.offset_cal)) if on]
+    if not asked:
         return overrides, None
     from circuits.registry import get_block
-    from cosim.characterize.opfree_feedback import SHARED_OFFSET_TRIMS, solve_shared_offset_trims
+    from cosim.characterize.opfree_feedback import (SHARED_GAINS, SHARED_OFFSET_TRIMS, solve_shared_gains,
+                                                    solve_shared_offset_trims)
     from cosim.engines import get_engine
     from cosim.engines.conditions import AtConditions
 
     if args.neuron != "current_opfree" or "circuits" not in hardware:
-        raise InputError("solves opfree_feedback's shared offset trims: give --hardware circuits --neuron "
-                         "current_opfree", "offset_cal")
+        raise InputError("calibrates opfree_feedback at the run's conditions: give --hardware circuits --neuron "
+                         "current_opfree", asked[0])
     if chips.get("chips") is not None:
         raise InputError("the chips keep the nominal trims (each chip's own calibration is not modelled for "
-                         "current_opfree); give --offset-cal without --chips", "offset_cal")
+                         "current_opfree); give it without --chips", asked[0])
     stage = int(get_block("opfree_feedback").resolve(dict(overrides))["input_stage"])
-    if given := sorted(set(overrides) & set(SHARED_OFFSET_TRIMS[stage])):
-        raise InputError(f"solves {', '.join(SHARED_OFFSET_TRIMS[stage])} itself; --set-feedback gives "
-                         f"{', '.join(given)}: give one or the other", "offset_cal")
-    with get_engine("shared") as engine:
-        trims = solve_shared_offset_trims(AtConditions(engine, conditions), overrides)
-    _log(args, f"offset calibration at {conditions.label()}: " + ", ".join(f"{k} {v:.6g}" for k, v in trims.items()))
-    return {**overrides, **{k: repr(v) for k, v in trims.items()}}, {"conditions": conditions.describe(),
-                                                                     "trims": trims}
+    for flag, names in (("gain_cal", SHARED_GAINS[stage]), ("offset_cal", SHARED_OFFSET_TRIMS[stage])):
+        if flag in asked and (given := sorted(set(overrides) & set(names))):
+            raise InputError(f"solves {', '.join(names)} itself; --set-feedback gives {', '.join(given)}: give one "
+                             "or the other", flag)
+    record = {"conditions": conditions.describe(), "gains": None, "gains_clamped": [], "offsets": None}
+    values = dict(overrides)
+    # the block's own ranges hold: a trim or gain the calibration needs beyond them is refused, not clamped
+    try:
+        with get_engine("shared") as engine:
+            at = AtConditions(engine, conditions)
+            if args.gain_cal:  # first: the offset trims are solved through the dividers the gains set
+                record["gains"], record["gains_clamped"] = solve_shared_gains(at, values)
+                values.update({k: repr(v) for k, v in record["gains"].items()})
+            if args.offset_cal:
+                record["offsets"] = solve_shared_offset_trims(at, values)
+                values.update({k: repr(v) for k, v in record["offsets"].items()})
+        get_block("opfree_feedback").resolve(values)
+    except InputError as exc:
+        raise InputError(f"at {conditions.label()} the calibration needs what the block cannot give: {exc}",
+                         asked[0]) from None
+    solved = {**(record["gains"] or {}), **(record["offsets"] or {})}
+    _log(args, f"calibration at {conditions.label()}: " + ", ".join(f"{k} {v:.6g}" for k, v in solved.items())
+         + (f" ({', '.join(record['gains_clamped'])} beyond the divider's reach: set to the least it makes up)"
+            if record["gains_clamped"] else ""))
+    return values, record
 
 
 def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
@@ -374,8 +395,8 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
     if args.y_buffer and "circuits" not in hardware and args.no_table:
         raise InputError("the y buffer is part of the circuits: give --hardware circuits or the hardware table",
                          "y_buffer")
-    feedback_overrides, offset_cal = _offset_calibration(args, hardware, chips, conditions,
-                                                         _feedback_overrides(args, hardware, chips))
+    feedback_overrides, calibration = _calibration_at_conditions(args, hardware, chips, conditions,
+                                                                 _feedback_overrides(args, hardware, chips))
     data = _dataset(args)
     _log(args, f"train --hardware {','.join(hardware)}: {data.n_train} training / {data.n_test} test images "
                f"from {data.source}; {config.epochs} epochs; {args.pulse} pulses; device preset {preset}")
@@ -384,7 +405,7 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
         y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), read_noise=read_noise,
-        feedback_overrides=feedback_overrides, offset_calibration=offset_cal, **chips)
+        feedback_overrides=feedback_overrides, calibration=calibration, **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -527,6 +548,12 @@ def register(subparsers) -> None:
                         "(i_trim_bias with i_trim_steer and v_trim_steer, or i_trim_x) on the nominal circuit at "
                         "--temp/--corner before the extraction, as a chip's power-up offset calibration where it "
                         "operates (default: the trims as given, solved at 27 C, TT); not with --chips")
+    h.add_argument("--gain-cal", action="store_true",
+                   help="with --hardware circuits --neuron current_opfree: measure the feedback's write-stage gains "
+                        "(k_write_bias with k_steer, or k_write_x) at --temp/--corner before the extraction, so that "
+                        "its dividers and the steering DACs' full scale restore the write scale there (a gain beyond "
+                        "a divider's reach is set to the least it makes up, and said); before --offset-cal's trims; "
+                        "not with --chips")
     n = p.add_argument_group("read noise in training (issue 19; docs/hardware_loop.md)")
     n.add_argument("--read-noise", action="store_true",
                    help="with --hardware: every z the circuits see carries the column's read noise, its rms per "
