@@ -73,7 +73,9 @@ FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_
                         "steering_complementary_lean_gated_calibrated":
                             "_steering_complementary_lean_gated_calibrated",
                         "steering_complementary_fast_gated_calibrated":
-                            "_steering_complementary_fast_gated_calibrated"}
+                            "_steering_complementary_fast_gated_calibrated",
+                        "steering_complementary_fast_replica_gated_calibrated":
+                            "_steering_complementary_fast_replica_gated_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:

@@ -551,13 +551,15 @@ def children(v):
 
 def trim_wording(fixed) -> str:
     """The trims a run with these fixed values has, in words: nominal, or each instance calibrated first (with
-    steering input cells, said so, gated or not, with their mirror width and standby where set)."""
+    steering input cells, said so, gated or not, with their mirror width and standby where set; with the replica "1",
+    said so)."""
     from circuits.params import spice_number
 
     sized = ", ".join(f"{name} {spice_number(fixed[name])}" for name in STEERING_SIZES_WORDED if name in fixed)
     cells = ((("gated " if fixed.get("standby_gate") else "") + "steering input cells"
               + (" with complementary tails" if fixed.get("complementary_tails") else "")
               + (f" ({sized})" if sized else "") + ", ") if fixed.get("input_stage") else "")
+    cells = ("the \"1\" of 1 - y^2 from a replica, " if fixed.get("one_replica") else "") + cells
     if not fixed.get("tb_calibrate"):
         return cells + trims_as_given(fixed, PARAMS)
     bits = int(fixed.get("tb_trim_bits", 0))

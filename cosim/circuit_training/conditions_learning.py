@@ -7,8 +7,13 @@ trained (the paper setup, 200 epochs, its extracted DC behaviour), in two design
 - designs: ``vone``, the step as committed (the "1" of 1 - y^2 is the reference supply v_one); ``replica``, the same
   with ``one_replica`` = 1 (the "1" from a replica of the y followers and the squarer at y = 1), its gains and trims
   tuned at 27 C, TT as the step's were;
-- trims: as tuned at 27 C, TT; or the feedback's shared offset trims solved again at the condition (``train
-  --offset-cal``: a chip's power-up offset calibration where it operates; no gain is trimmed).
+- trims: as tuned at 27 C, TT; the feedback's shared offset trims solved again at the condition (``train
+  --offset-cal``: a chip's power-up offset calibration where it operates); or its write-stage gains measured there
+  too (``--gain-cal``: the dividers and the steering DACs' full scale set from them), then the offsets.
+
+The replica design's two calibrations are also trained through the 1 ns learning read noise of the committed
+docs/results/steering_training/fast_read_noise_57mV (V_source 57.5 mV, the front end's e_n 0.7956 nV/rtHz; the
+column's thermal noise at the condition), its accuracy read once through that noise.
 
 Beside each condition, the DC facts that explain it (ngspice operating points of the feedback alone, one input at
 x = 0): the squarer's gain K_sq at y = 1 against 27 C; the 1 - y^2 sum at the dw cell's pins at y = 1 over its value
@@ -19,12 +24,13 @@ input-NRMSE study's realistic read at 1 ns (the inputs' NRMSE and the feedback's
 
     python -m cosim.circuit_training.conditions_learning --out docs/results/conditions_learning [--mnist DIR]
 
-writes conditions_learning.json, .md and .csv (about 12 minutes here: 38 trainings). It needs MNIST and the
-committed input-NRMSE study.
+writes conditions_learning.json, .md and .csv (about 30 minutes here: 75 trainings). It needs MNIST, the committed
+input-NRMSE study and the committed noisy training it takes its read from.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 #: (temperature C, corner): nominal first, then temperatures at TT, then the corners at 27 C.
@@ -33,8 +39,10 @@ CONDITIONS = ((27.0, "TT"), (0.0, "TT"), (10.0, "TT"), (45.0, "TT"), (60.0, "TT"
 DESIGNS = ("vone", "replica")
 DESIGN_WORDS = {"vone": "the \"1\" from vone (the input-NRMSE study's last step)",
                 "replica": "the \"1\" from a replica at y = 1 (one_replica = 1, tuned at 27 C, TT)"}
-#: The two kinds of trims: as tuned at 27 C, TT, or the shared offset trims solved at the condition.
-TRIMS = ("27 C, TT", "offsets at the condition")
+#: The kinds of trims: as tuned at 27 C, TT; the shared offset trims solved at the condition; its gains, then offsets.
+TRIMS = ("27 C, TT", "offsets at the condition", "gains and offsets at the condition")
+#: The committed noisy training whose read the replica design's calibrations are also trained through.
+NOISY_RUN = ("docs", "results", "steering_training", "fast_read_noise_57mV", "train.json")
 #: Gain re-measurements of the replica design's bias write stage (k_write_bias follows the circuit's slope; two passes
 #: agree to < 0.05 %).
 GAIN_PASSES = 2
@@ -44,7 +52,10 @@ LEAVES_OUT = (
     "nominal devices (no mismatch) at each condition; the corners are assumed shifts (circuits/conditions.py)",
     "the ideal references of both designs (v_one; the replica's y = 1 levels, the cascode biases) do not move with "
     "temperature, and the ideal tails of the steering cells' x-coded DACs neither",
-    "the offset calibration at the condition is ideal (exact trims, no sensing error) and trims no gain",
+    "the calibration at the condition is ideal (exact trims and gains, no sensing error); a gain beyond a "
+    "divider's reach is clamped and named (gains_clamped)",
+    "through the noise: the read noise's front end e_n as given for 27 C (the column's thermal noise at the "
+    "condition), the noise averaged over the sample, static circuits",
     "the neuron, the crossbar's cells and the read path are at the condition only as far as their models follow it "
     "(the cells' conductances do not: docs/conditions.md)",
 )
@@ -98,11 +109,45 @@ def dc_facts(engine, values: dict, temp_C: float, corner: str, nominal: dict | N
     return facts
 
 
-def conditions_learning(engine, mnist=None, log=None) -> dict:
-    """Every design x condition x trims: a dict for conditions_learning.json."""
+def noisy_read(temp_C: float):
+    """The committed noisy training's read (TrainingReadNoise) with the column's thermal noise at ``temp_C``."""
     from circuits.errors import InputError
+    from cosim.circuit_training.read_noise import TrainingReadNoise
+    from cosim.paths import committed_path
+    import json
+
+    path = committed_path(*NOISY_RUN)
+    if path is None:
+        raise InputError("needs the committed noisy training " + "/".join(NOISY_RUN), "noisy_run")
+    rn = json.loads(path.read_text())["hardware"]["read_noise"]
+    return TrainingReadNoise(rn["v_source_V"], rn["t_sample_s"], "current_opfree", rn["front_end"],
+                             rn["row_gating"], rn["front_end_e_n_V_per_rtHz"], temp_C)
+
+
+def calibrated(engine, values: dict, temp_C: float, corner: str, trims: str) -> tuple[dict, dict]:
+    """``values`` with what ``trims`` (a TRIMS entry) solves at the condition, and that record (gains, the gains
+    clamped, offsets), as train --gain-cal / --offset-cal do."""
+    from cosim.characterize.opfree_feedback import solve_shared_gains, solve_shared_offset_trims
+    from cosim.engines.conditions import AtConditions
+
+    record = {"gains": None, "gains_clamped": [], "offsets": None}
+    if trims == TRIMS[0]:
+        return dict(values), record
+    at = AtConditions(engine, _conditions(temp_C, corner))
+    out = dict(values)
+    if trims == TRIMS[2]:
+        record["gains"], record["gains_clamped"] = solve_shared_gains(at, out)
+        out.update(record["gains"])
+    record["offsets"] = solve_shared_offset_trims(at, out)
+    out.update(record["offsets"])
+    return out, record
+
+
+def conditions_learning(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
+    """Every design x condition x trims: a dict for conditions_learning.json; ``epochs``: fewer than the paper's
+    200 for a quick look (the committed study has the 200)."""
+    from circuits.errors import InputError, ParameterError
     from circuits.registry import get_block
-    from cosim.characterize.opfree_feedback import solve_shared_offset_trims
     from cosim.circuit_training.complementary_tails import gated_values
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
     from cosim.circuit_training.input_nrmse import T_SAMPLES_S, cosimulated
@@ -114,7 +159,6 @@ def conditions_learning(engine, mnist=None, log=None) -> dict:
     from cosim.cosimulation import harness
     from cosim.cosimulation.behavioural import ExtractionSpec, load_or_extract
     from cosim.devices.synapse import get_preset
-    from cosim.engines.conditions import AtConditions
     from cosim.paths import input_nrmse_path
     from cosim.training.mnist import load_dataset, locate_if_any
     from cosim.training.reference import SparseInputs, TrainConfig, train
@@ -128,15 +172,19 @@ def conditions_learning(engine, mnist=None, log=None) -> dict:
     designs = {"vone": base, "replica": replica_values(engine, base)}
     schema = get_block("opfree_feedback").schema
     data, config = load_dataset(mnist), TrainConfig()
-    ideal = train(data.x_train, data.y_train, data.x_test, data.y_test, config)
+    ideal = train(data.x_train, data.y_train, data.x_test, data.y_test, config)  # the paper's: w_max and the target
+    if epochs is not None:
+        config = dataclasses.replace(config, epochs=int(epochs))
     ideal_test, w_max = float(ideal.test_accuracy[-1]), float(ideal.w_max)
     log(f"ideal reference: test {100 * ideal_test:.2f} %, w_max {w_max:.6g}")
     inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
     stream, _ = harness.load_stream(harness.CosimConfig(
         neuron="current_opfree", pulse="0.5ns", t_sample=T_SAMPLES_S[0], inputs=COSIM_INPUTS,
         start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1]), mnist)
+    noisy_read(27.0)  # the committed read is there before any training
     nominal_cosim, facts, rows = {}, [], []
-    n_runs, k = len(DESIGNS) * (2 * len(CONDITIONS) - 1), 0
+    # noiseless: every design x condition x trims (one at 27 C, TT); through the noise: the replica's calibrations
+    n_runs, k = len(DESIGNS) * (1 + (len(CONDITIONS) - 1) * len(TRIMS)) + 1 + (len(CONDITIONS) - 1) * 2, 0
     for design in DESIGNS:
         values = designs[design]
         cosim_values = {**values, "c_dw_line": node_line_F(step["c_line_per_cell_F"])}
@@ -147,30 +195,48 @@ def conditions_learning(engine, mnist=None, log=None) -> dict:
             fact = dc_facts(engine, values, temp_C, corner, nominal)
             nominal = nominal or fact
             facts.append({"design": design, "temp_C": temp_C, "corner": corner, **fact})
-            at = AtConditions(engine, _conditions(temp_C, corner))
-            for trims in TRIMS[:1] if (temp_C, corner) == CONDITIONS[0] else TRIMS:
-                solved = solve_shared_offset_trims(at, values) if trims == TRIMS[1] else {}
-                run_values = {**values, **solved}
-                model, _ = load_or_extract(ExtractionSpec(
-                    w_max=w_max, neuron="current_opfree", pulse="0.5ns", temp_C=temp_C, corner=corner,
-                    feedback_overrides=tuple(sorted(run_values.items()))), engine=engine)
-                res = train_hardware(data.x_train, data.y_train, data.x_test, data.y_test, config,
-                                     HardwareSpec(f"{design}, {temp_C:g} C, {corner}, {trims}", model,
-                                                  get_preset("paper"), "0.5ns"), w_max, inputs=inputs)
-                k += 1
-                test = float(res.test_accuracy[-1])
-                rows.append({"design": design, "temp_C": temp_C, "corner": corner, "trims": trims,
-                             "offset_trims": solved or {name: run_values.get(name, schema[name].default)
-                                                        for name in ("i_trim_bias", "i_trim_steer", "v_trim_steer")},
-                             "test_accuracy": test, "train_accuracy": float(res.train_accuracy[-1]),
-                             "test_accuracy_per_epoch": [float(a) for a in res.test_accuracy],
-                             "points_below_ideal": 100 * (ideal_test - test)})
-                log(f"[{k}/{n_runs}] {design}, {temp_C:g} C, {corner}, trims {trims}: test {100 * test:.2f} %")
+            nominal_condition = (temp_C, corner) == CONDITIONS[0]
+            for trims in TRIMS[:1] if nominal_condition else TRIMS:
+                noises = [None] + ([noisy_read(temp_C)] if design == "replica" and (nominal_condition or trims != TRIMS[0])
+                                   else [])
+                try:
+                    run_values, record = calibrated(engine, values, temp_C, corner, trims)
+                    model, _ = load_or_extract(ExtractionSpec(
+                        w_max=w_max, neuron="current_opfree", pulse="0.5ns", temp_C=temp_C, corner=corner,
+                        feedback_overrides=tuple(sorted(run_values.items()))), engine=engine)
+                except ParameterError as exc:  # the calibration needs a trim or gain beyond the block's range
+                    for noise in noises:
+                        k += 1
+                        rows.append({"design": design, "temp_C": temp_C, "corner": corner, "trims": trims,
+                                     "read_noise": noise is not None, "refused": str(exc), "test_accuracy": None,
+                                     "test_accuracy_noisy_read": None, "points_below_ideal": None})
+                        log(f"[{k}/{n_runs}] {design}, {temp_C:g} C, {corner}, trims {trims}: refused ({exc})")
+                    continue
+                for noise in noises:
+                    res = train_hardware(data.x_train, data.y_train, data.x_test, data.y_test, config,
+                                         HardwareSpec(f"{design}, {temp_C:g} C, {corner}, {trims}", model,
+                                                      get_preset("paper"), "0.5ns", noise), w_max, inputs=inputs)
+                    k += 1
+                    test = float(res.test_accuracy[-1])
+                    seen = test if noise is None else float(res.test_accuracy_noisy_read)
+                    rows.append({"design": design, "temp_C": temp_C, "corner": corner, "trims": trims,
+                                 "read_noise": noise is not None, **record,
+                                 "offset_trims": {name: run_values.get(name, schema[name].default)
+                                                  for name in ("i_trim_bias", "i_trim_steer", "v_trim_steer")},
+                                 "write_gains": {name: run_values.get(name, schema[name].default)
+                                                 for name in ("k_write_bias", "k_steer")},
+                                 "test_accuracy": test, "train_accuracy": float(res.train_accuracy[-1]),
+                                 "test_accuracy_noisy_read": None if noise is None else seen,
+                                 "test_accuracy_per_epoch": [float(a) for a in res.test_accuracy],
+                                 "points_below_ideal": 100 * (ideal_test - seen)})
+                    log(f"[{k}/{n_runs}] {design}, {temp_C:g} C, {corner}, trims {trims}"
+                        f"{', through the read noise' if noise else ''}: test {100 * seen:.2f} %")
     return {"designs": {d: {"words": DESIGN_WORDS[d], "values": designs[d], "nominal_cosim": nominal_cosim[d]}
                         for d in DESIGNS},
             "conditions": [list(c) for c in CONDITIONS], "trims": list(TRIMS), "dc_facts": facts, "rows": rows,
             "ideal_test_accuracy": ideal_test, "w_max": w_max, "target_points": TARGET_POINTS,
             "epochs": config.epochs, "n_train": data.n_train, "n_test": data.n_test,
+            "read_noise": {**noisy_read(27.0).describe(w_max), "source": "/".join(NOISY_RUN)},
             "cosim": {"t_sample_s": T_SAMPLES_S[0], "inputs": list(COSIM_INPUTS), "iterations": list(COSIM_ITERATIONS)},
             "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.conditions_learning --out docs/results/conditions_learning "
@@ -181,58 +247,82 @@ def _label(temp_C: float, corner: str) -> str:
     return f"{temp_C:g} C, {corner}"
 
 
-def row_of(table: dict, design: str, temp_C: float, corner: str, trims: str) -> dict:
-    """The training row of a design at a condition with those trims (at 27 C, TT the one run serves both)."""
+def row_of(table: dict, design: str, temp_C: float, corner: str, trims: str, noisy: bool = False) -> dict:
+    """The training row of a design at a condition with those trims, noiseless or through the read noise (at 27 C,
+    TT the one run serves every kind of trims)."""
     if (temp_C, corner) == tuple(table["conditions"][0]):
         trims = table["trims"][0]
-    return next(r for r in table["rows"] if (r["design"], r["temp_C"], r["corner"], r["trims"])
-                == (design, temp_C, corner, trims))
+    return next(r for r in table["rows"] if (r["design"], r["temp_C"], r["corner"], r["trims"], r["read_noise"])
+                == (design, temp_C, corner, trims, noisy))
+
+
+def _within(table: dict, row: dict) -> bool:
+    return row["points_below_ideal"] is not None and row["points_below_ideal"] <= table["target_points"]
 
 
 def _accuracy(table: dict, row: dict) -> str:
-    text = f"{100 * row['test_accuracy']:.2f} %"
-    return f"**{text}**" if row["points_below_ideal"] <= table["target_points"] else text
+    if row.get("refused"):
+        return "refused: " + row["refused"].split(": ", 1)[0] + " out of range"
+    seen = row["test_accuracy"] if not row["read_noise"] else row["test_accuracy_noisy_read"]
+    text = f"{100 * seen:.2f} %" + (" (clamped)" if row.get("gains_clamped") else "")
+    return f"**{text}**" if _within(table, row) else text
 
 
-def within_target(table: dict, design: str, trims: str) -> list[str]:
+def within_target(table: dict, design: str, trims: str, noisy: bool = False) -> list[str]:
     """The conditions where a design with those trims learns within the target points of the ideal."""
     return [_label(t, c) for t, c in table["conditions"]
-            if row_of(table, design, t, c, trims)["points_below_ideal"] <= table["target_points"]]
+            if _within(table, row_of(table, design, t, c, trims, noisy))]
+
+
+def _missed(table: dict, design: str, trims: str, noisy: bool = False) -> str:
+    rows = [row_of(table, design, t, c, trims, noisy) for t, c in table["conditions"]]
+    key = "test_accuracy_noisy_read" if noisy else "test_accuracy"
+    return ", ".join(f"{_label(r['temp_C'], r['corner'])} ("
+                     + ("refused: a trim out of range" if r.get("refused") else f"{100 * r[key]:.2f} %") + ")"
+                     for r in rows if not _within(table, r)) or "none"
 
 
 def summary_line(table: dict | None) -> str:
     """One sentence for the report."""
     if table is None:
         return "no committed conditions study (python -m cosim.circuit_training.conditions_learning)"
-    n = len(table["conditions"])
-    calibrated = table["trims"][1]
-    rep = within_target(table, "replica", calibrated)
-    vone = within_target(table, "vone", calibrated)
-    worst = min((row_of(table, "replica", t, c, calibrated) for t, c in table["conditions"]),
-                key=lambda r: r["test_accuracy"])
-    cold = [r for r in table["rows"] if r["design"] == "vone" and r["trims"] == calibrated
-            and r["points_below_ideal"] > table["target_points"]]
-    return (f"Off 27 C, TT (docs/results/conditions_learning): with its offsets calibrated at the condition the 1 ns "
-            f"point with the replica \"1\" learns within {table['target_points']:g} points at {len(rep)} of {n} "
-            f"conditions (0-85 C, four corners; the worst {100 * worst['test_accuracy']:.2f} % at "
-            f"{_label(worst['temp_C'], worst['corner'])}); with vone's \"1\" at {len(vone)} of {n}, failing at "
-            + ", ".join(f"{_label(r['temp_C'], r['corner'])} ({100 * r['test_accuracy']:.2f} %)" for r in cold) + ".")
+    n, target = len(table["conditions"]), table["target_points"]
+    offsets, both = table["trims"][1], table["trims"][2]
+    counts = {key: len(within_target(table, *key)) for key in
+              (("vone", offsets), ("replica", offsets), ("replica", both), ("replica", offsets, True),
+               ("replica", both, True))}
+    return (f"Off 27 C, TT (docs/results/conditions_learning; 0-85 C and four corners, the circuits extracted at "
+            f"each): the 1 ns point with vone's \"1\" of 1 - y^2 learns within {target:g} points at "
+            f"{counts[('vone', offsets)]} of {n} conditions with its offsets calibrated there (it collapses cold and "
+            f"at FF / FS); with the replica \"1\" at {counts[('replica', offsets)]} of {n} (missed: "
+            f"{_missed(table, 'replica', offsets)}), and at {counts[('replica', both)]} of {n} with its gains "
+            f"calibrated too; through the 1 ns learning read noise at {counts[('replica', offsets, True)]} of {n} with "
+            f"the offsets calibrated and {counts[('replica', both, True)]} of {n} with gains and offsets (missed: "
+            f"{_missed(table, 'replica', both, True)}).")
 
 
 def table_markdown(table: dict) -> str:
     ideal = 100 * table["ideal_test_accuracy"]
+    rn = table["read_noise"]
     lines = ["# How the 1 ns steering point learns off 27 C, TT (issue 19)", "",
              f"The input-NRMSE study's last step, extracted at each condition and trained ({table['n_train']:,} / "
              f"{table['n_test']:,} images, {table['epochs']} epochs, 0.5 ns pulses, w_max {table['w_max']:.4g}; ideal "
              f"reference {ideal:.2f} % test). Two designs: {DESIGN_WORDS['vone']}; {DESIGN_WORDS['replica']}. "
-             f"Two kinds of trims: as tuned at 27 C, TT; or the shared offset trims (i_trim_bias, i_trim_steer, "
-             f"v_trim_steer) solved at the condition (`train --offset-cal`). Bold: within "
-             f"{table['target_points']:g} points of the ideal.", "",
+             "Three kinds of trims: as tuned at 27 C, TT; the shared offset trims (i_trim_bias, i_trim_steer, "
+             "v_trim_steer) solved at the condition (`train --offset-cal`); the write-stage gains (k_write_bias, "
+             "k_steer) measured there too, then the offsets (`--gain-cal --offset-cal`). Through the noise: the same "
+             f"trained through the 1 ns learning read of {rn['source']} (V_source {1e3 * rn['v_source_V']:g} mV, e_n "
+             f"{1e9 * rn['front_end_e_n_V_per_rtHz']:.4g} nV/rtHz, {1e9 * rn['t_sample_s']:g} ns; sigma_z "
+             f"{rn['sigma_z_at_zero_weights']:.3g} at zero weights, 27 C), read once through it. Bold: within "
+             f"{table['target_points']:g} points of the ideal; clamped: a gain beyond its divider's reach, set to the "
+             "least it makes up.", "",
              summary_line(table), "",
-             "| condition | vone, 27 C trims | vone, offsets at the condition | replica, 27 C trims | replica, offsets at "
-             "the condition |", "|---|---|---|---|---|"]
+             "| condition | vone, 27 C trims | vone, offsets | vone, gains and offsets | replica, 27 C trims | "
+             "replica, offsets | replica, gains and offsets | replica through the noise, offsets | replica through "
+             "the noise, gains and offsets |", "|---|---|---|---|---|---|---|---|---|"]
     for t, c in table["conditions"]:
         cells = [_accuracy(table, row_of(table, d, t, c, trims)) for d in DESIGNS for trims in table["trims"]]
+        cells += [_accuracy(table, row_of(table, "replica", t, c, trims, True)) for trims in table["trims"][1:]]
         lines.append(f"| {_label(t, c)} | " + " | ".join(cells) + " |")
     lines += ["", "What moves (ngspice operating points of the feedback alone, one input at x = 0; K_sq the squarer's "
               "output at y = 1 over y = 0; '1 - y^2 at y = 1' the sum at the dw cell's y pins at y = 1 over its value "
@@ -266,13 +356,19 @@ def table_csv(table: dict) -> str:
 
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["design", "temp_C", "corner", "trims", "test_accuracy", "points_below_ideal", "i_trim_bias_A",
-                     "i_trim_steer_A", "v_trim_steer_V"])
+    trims, gains = ("i_trim_bias", "i_trim_steer", "v_trim_steer"), ("k_write_bias", "k_steer")
+    writer.writerow(["design", "temp_C", "corner", "trims", "read_noise", "test_accuracy", "test_accuracy_noisy_read",
+                     "points_below_ideal", "gains_clamped", *trims, *gains, "refused"])
     for r in table["rows"]:
-        t = r["offset_trims"]
-        writer.writerow([r["design"], r["temp_C"], r["corner"], r["trims"], f"{r['test_accuracy']:.4f}",
-                         f"{r['points_below_ideal']:.2f}", *(repr(t[name]) for name in
-                                                              ("i_trim_bias", "i_trim_steer", "v_trim_steer"))])
+        def number(key: str, fmt: str) -> str:
+            return "" if r.get(key) is None else format(r[key], fmt)
+
+        writer.writerow([r["design"], r["temp_C"], r["corner"], r["trims"], int(r["read_noise"]),
+                         number("test_accuracy", ".4f"), number("test_accuracy_noisy_read", ".4f"),
+                         number("points_below_ideal", ".2f"), " ".join(r.get("gains_clamped", [])),
+                         *(repr(r["offset_trims"][n]) if "offset_trims" in r else "" for n in trims),
+                         *(repr(r["write_gains"][n]) if "write_gains" in r else "" for n in gains),
+                         r.get("refused", "")])
     return buf.getvalue()
 
 
