@@ -134,6 +134,22 @@ def solve_shared_gains(engine, overrides: Mapping[str, object] | None = None) ->
     return {name: float(values[name]) for name in names}, clamped
 
 
+def calibrate_at_conditions(engine, overrides: Mapping[str, object], gains: bool, offsets: bool) -> tuple[dict, dict]:
+    """A chip's power-up calibration wherever ``engine`` runs the block: its write-stage gains first (``gains``:
+    :func:`solve_shared_gains`), then its shared offset trims through the dividers they set (``offsets``:
+    :func:`solve_shared_offset_trims`). Returns ``overrides`` with what was solved, and the record (gains, the gains
+    clamped, offsets; None where not asked)."""
+    values = dict(overrides)
+    record: dict = {"gains": None, "gains_clamped": [], "offsets": None}
+    if gains:
+        record["gains"], record["gains_clamped"] = solve_shared_gains(engine, values)
+        values.update(record["gains"])
+    if offsets:
+        record["offsets"] = solve_shared_offset_trims(engine, values)
+        values.update(record["offsets"])
+    return values, record
+
+
 def stage_gains(v: Mapping[str, float], curves: Mapping) -> dict[str, float]:
     """Each transconductor's current per unit (Y - y)(1 - y^2) (x = 1 for an input), as the block's
     k_write_bias / k_write_x would have to be for the write scale to be exact: the DC slope of

@@ -127,20 +127,12 @@ def noisy_read(temp_C: float):
 def calibrated(engine, values: dict, temp_C: float, corner: str, trims: str) -> tuple[dict, dict]:
     """``values`` with what ``trims`` (a TRIMS entry) solves at the condition, and that record (gains, the gains
     clamped, offsets), as train --gain-cal / --offset-cal do."""
-    from cosim.characterize.opfree_feedback import solve_shared_gains, solve_shared_offset_trims
+    from cosim.characterize.opfree_feedback import calibrate_at_conditions
     from cosim.engines.conditions import AtConditions
 
-    record = {"gains": None, "gains_clamped": [], "offsets": None}
     if trims == TRIMS[0]:
-        return dict(values), record
-    at = AtConditions(engine, _conditions(temp_C, corner))
-    out = dict(values)
-    if trims == TRIMS[2]:
-        record["gains"], record["gains_clamped"] = solve_shared_gains(at, out)
-        out.update(record["gains"])
-    record["offsets"] = solve_shared_offset_trims(at, out)
-    out.update(record["offsets"])
-    return out, record
+        return dict(values), {"gains": None, "gains_clamped": [], "offsets": None}
+    return calibrate_at_conditions(AtConditions(engine, _conditions(temp_C, corner)), values, trims == TRIMS[2], True)
 
 
 def conditions_learning(engine, mnist=None, log=None, epochs: int | None = None) -> dict:

@@ -340,8 +340,7 @@ def _calibration_at_conditions(args, hardware, chips: dict, conditions, override
     if not asked:
         return overrides, None
     from circuits.registry import get_block
-    from cosim.characterize.opfree_feedback import (SHARED_GAINS, SHARED_OFFSET_TRIMS, solve_shared_gains,
-                                                    solve_shared_offset_trims)
+    from cosim.characterize.opfree_feedback import SHARED_GAINS, SHARED_OFFSET_TRIMS, calibrate_at_conditions
     from cosim.engines import get_engine
     from cosim.engines.conditions import AtConditions
 
@@ -356,23 +355,18 @@ def _calibration_at_conditions(args, hardware, chips: dict, conditions, override
         if flag in asked and (given := sorted(set(overrides) & set(names))):
             raise InputError(f"solves {', '.join(names)} itself; --set-feedback gives {', '.join(given)}: give one "
                              "or the other", flag)
-    record = {"conditions": conditions.describe(), "gains": None, "gains_clamped": [], "offsets": None}
-    values = dict(overrides)
     # the block's own ranges hold: a trim or gain the calibration needs beyond them is refused, not clamped
     try:
         with get_engine("shared") as engine:
-            at = AtConditions(engine, conditions)
-            if args.gain_cal:  # first: the offset trims are solved through the dividers the gains set
-                record["gains"], record["gains_clamped"] = solve_shared_gains(at, values)
-                values.update({k: repr(v) for k, v in record["gains"].items()})
-            if args.offset_cal:
-                record["offsets"] = solve_shared_offset_trims(at, values)
-                values.update({k: repr(v) for k, v in record["offsets"].items()})
+            values, record = calibrate_at_conditions(AtConditions(engine, conditions), overrides, args.gain_cal,
+                                                     args.offset_cal)
         get_block("opfree_feedback").resolve(values)
     except InputError as exc:
         raise InputError(f"at {conditions.label()} the calibration needs what the block cannot give: {exc}",
                          asked[0]) from None
+    record = {"conditions": conditions.describe(), **record}
     solved = {**(record["gains"] or {}), **(record["offsets"] or {})}
+    values = {**overrides, **{k: repr(v) for k, v in solved.items()}}  # as --set-feedback gives them
     _log(args, f"calibration at {conditions.label()}: " + ", ".join(f"{k} {v:.6g}" for k, v in solved.items())
          + (f" ({', '.join(record['gains_clamped'])} beyond the divider's reach: set to the least it makes up)"
             if record["gains_clamped"] else ""))
