@@ -339,6 +339,13 @@ def ungated(v) -> dict:
     return {**v, "standby_gate": 0, **{name: schema[name] for name in GATING_PARAMS}}
 
 
+def set_away(v, names) -> list[str]:
+    """Those of ``names`` that ``v`` sets away from their defaults (a default as printed, "60n", may parse to a float
+    a rounding away from the Python default, 60 * 1e-9: not counted)."""
+    schema = {p.name: p.default for p in PARAMS}
+    return [name for name in names if not math.isclose(v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]
+
+
 def stage_gain(v, stage) -> tuple[float, float]:
     """(k_write, gain trim) of write stage ``stage``: "bias" or an input's number."""
     if stage == "bias":
@@ -488,27 +495,22 @@ def _checks(v):
     if v["input_stage"] != int(v["input_stage"]):
         stages = ", ".join(f"{k} = {name}" for k, name in INPUT_STAGES.items())
         return f"input_stage must be 0 or 1 ({stages}), got {v['input_stage']:g}"
-    schema = {p.name: p.default for p in PARAMS}
     if v["dw_loads_off"] and (v["dw_loads_off"] != 1 or v["n_dw_loads"] < 1):
         return f"dw_loads_off must be 0 or 1 and needs n_dw_loads >= 1 (the loads it switches off), got {v['dw_loads_off']:g}"
     if v["complementary_tails"] not in (0, 1):
         return f"complementary_tails must be 0 or 1, got {v['complementary_tails']:g}"
     if v["one_replica"] not in (0, 1):
         return f"one_replica must be 0 or 1, got {v['one_replica']:g}"
-    if given := [name for name in (VONE_PARAMS if v["one_replica"] else REPLICA_PARAMS)
-                 if not math.isclose(v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]:
+    if given := set_away(v, VONE_PARAMS if v["one_replica"] else REPLICA_PARAMS):
         return (f"{', '.join(given)}: set away from the default, but one_replica = {int(v['one_replica'])} takes the "
                 f"\"1\" of 1 - y^2 from {'the replica' if v['one_replica'] else 'vone'}; refused rather than ignored")
     if v["standby_gate"] not in (0, 1) or v["standby_lookahead"] != int(v["standby_lookahead"]):
         return (f"standby_gate must be 0 or 1 and standby_lookahead an integer, got {v['standby_gate']:g} and "
                 f"{v['standby_lookahead']:g}")
-    if not v["standby_gate"] and (given := [name for name in GATING_PARAMS if not math.isclose(
-            v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]):
+    if not v["standby_gate"] and (given := set_away(v, GATING_PARAMS)):
         return (f"{', '.join(given)}: set away from the default, but standby_gate = 0 has no gating; refused rather "
                 "than ignored")
-    unused = STEERING_INPUT_PARAMS if not v["input_stage"] else GILBERT_INPUT_PARAMS
-    # a default as printed ("60n") may parse to a float a rounding away from the Python default (60 * 1e-9)
-    if given := [name for name in unused if not math.isclose(v[name], schema[name], rel_tol=1e-9, abs_tol=1e-30)]:
+    if given := set_away(v, STEERING_INPUT_PARAMS if not v["input_stage"] else GILBERT_INPUT_PARAMS):
         return (f"{', '.join(given)}: set away from the default, but input_stage = {int(v['input_stage'])} "
                 f"({INPUT_STAGES[int(v['input_stage'])]}) has no such part; refused rather than ignored")
     for stage in ("bias", *range(1, 0 if v["input_stage"] else int(v["n_inputs"]) + 1)):

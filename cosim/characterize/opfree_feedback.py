@@ -127,8 +127,9 @@ def solve_shared_gains(engine, overrides: Mapping[str, object] | None = None) ->
         metrics = characterize("opfree_feedback", engine, values).metrics
         for name in names:
             k = float(metrics[GAIN_METRICS[name]])
-            if name != "k_steer" and divider(current, k)["r_ser"] < 0:
-                k = write_per_unit_A(current) / (divider(current, k)["max_fraction"] * (1 - DIVIDER_MARGIN))
+            reach = divider(current, k) if name != "k_steer" else None
+            if reach is not None and reach["r_ser"] < 0:
+                k = write_per_unit_A(current) / (reach["max_fraction"] * (1 - DIVIDER_MARGIN))
                 clamped.append(name)
             values[name] = k
     return {name: float(values[name]) for name in names}, clamped

@@ -36,8 +36,8 @@ from circuits.errors import InputError
 from circuits.hardware import CROSSBAR_ROWS, HardwareModel
 from circuits.validate import check_choice, check_real
 from circuits.conditions import TEMP_DEFAULT_C, TEMP_RANGE_C, ZERO_C_K
-from cosim.cosimulation.read_path import (FRONT_ENDS, V_SOURCE_RANGE_V, check_front_end_e_n, front_end_e_n,
-                                          noise_density_A2_per_Hz, shot_noise_crossover_V)
+from cosim.cosimulation.read_path import (FRONT_ENDS, V_SOURCE_RANGE_V, check_front_end_e_n, e_n_temperature_note,
+                                          front_end_e_n, noise_density_A2_per_Hz, shot_noise_crossover_V)
 
 #: Times per sample training accepts (s): the co-simulation's range.
 T_SAMPLE_RANGE_S = (0.1e-9, 1e-6)
@@ -93,6 +93,10 @@ class TrainingReadNoise:
         return front_end_e_n(self.front_end, self.front_end_e_n_V_per_rtHz)
 
     @property
+    def temp_K(self) -> float:
+        return self.temp_C + ZERO_C_K
+
+    @property
     def r_load_ohm(self) -> float | None:
         if self.front_end != "recalibrated":
             return None
@@ -103,7 +107,7 @@ class TrainingReadNoise:
     def density_A2_per_Hz(self, g_col_S):
         """The co-simulation's noise density (A^2/Hz) for a column conductance, or an array of them."""
         return noise_density_A2_per_Hz(g_col_S, self.front_end, self.r_load_ohm, self.front_end_e_n_V_per_rtHz,
-                                       self.temp_C + ZERO_C_K)
+                                       self.temp_K)
 
     def sigma_z(self, sum_w, w_max: float) -> np.ndarray:
         """Noise rms per sample in units of z for columns whose weights sum to ``sum_w`` (one per node)."""
@@ -146,7 +150,7 @@ class TrainingReadNoise:
             g0 = float(np.mean(hw.column_conductance_S(0.0, np.diff(inputs.indptr))))
         else:
             dens = self.density_A2_per_Hz(g0)
-        thermal = noise_density_A2_per_Hz(g0, "ideal_virtual_ground", None, temp_K=self.temp_C + ZERO_C_K)
+        thermal = noise_density_A2_per_Hz(g0, "ideal_virtual_ground", None, temp_K=self.temp_K)
         return {"v_source_V": self.v_source_V, "t_sample_s": self.t_sample_s, "front_end": self.front_end,
                 **({"temp_C": self.temp_C} if self.temp_C != TEMP_DEFAULT_C else {}),
                 "front_end_e_n_V_per_rtHz": self.e_n_V_per_rtHz,
@@ -164,16 +168,14 @@ class TrainingReadNoise:
         """What the training's read noise leaves out, in words (printed beside the accuracies)."""
         left = ["the noise averaged over the whole sample, sqrt(S/(2T)) (a neuron wider than 1/(2T) sees more)",
                 "static circuit behaviour (no settling error at short samples)"]
-        crossover = shot_noise_crossover_V(self.temp_C + ZERO_C_K)
+        crossover = shot_noise_crossover_V(self.temp_K)
         if self.v_source_V > crossover:
             left.append(f"no tunnel shot noise (above 2kT/q = {crossover * 1e3:.3g} mV it exceeds the "
                         "cells' thermal noise: optimistic)")
         else:
             left.append("no tunnel shot noise")
-        if self.temp_C != TEMP_DEFAULT_C and (self.front_end != "ideal_virtual_ground"
-                                              or self.front_end_e_n_V_per_rtHz is not None):
-            left.append(f"the thermal noise at {self.temp_C:g} C, but the front end's e_n as measured or given for "
-                        "27 C")
+        if note := e_n_temperature_note(self.temp_C, self.front_end, self.front_end_e_n_V_per_rtHz):
+            left.append(note)
         if self.front_end == "ideal_virtual_ground" and self.front_end_e_n_V_per_rtHz is not None:
             left.append(f"an ideal virtual-ground front end given a white input noise of "
                         f"{self.front_end_e_n_V_per_rtHz * 1e9:.4g} nV/rtHz (no 1/f noise, offset, gain error or power: "

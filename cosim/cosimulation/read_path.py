@@ -234,10 +234,8 @@ class ReadPath:
                 shot += (f" (at V_source {self.v_source_V * 1e3:.3g} mV above 2kT/q = "
                          f"{crossover * 1e3:.3g} mV it exceeds the cells' thermal noise: optimistic)")
             left.append(shot)
-            measured_e_n = front_end in ("recalibrated", "virtual_ground") or self.front_end_e_n_V_per_rtHz is not None
-            if self.temp_C != TEMP_DEFAULT_C and measured_e_n:
-                left.append(f"the thermal noise at {self.temp_C:g} C, but the front end's e_n as measured or given "
-                            f"for 27 C")
+            if note := e_n_temperature_note(self.temp_C, front_end, self.front_end_e_n_V_per_rtHz):
+                left.append(note)
         if front_end == "ideal_virtual_ground" and self.loaded:
             if self.front_end_e_n_V_per_rtHz is None:
                 left.append("an ideal virtual-ground front end (no offset, no noise, no delay: a bound)")
@@ -257,6 +255,14 @@ class ReadPath:
     @property
     def temp_K(self) -> float:
         return self.temp_C + ZERO_C_K
+
+
+def e_n_temperature_note(temp_C: float, front_end: str, e_n_given_V_per_rtHz: float | None) -> str | None:
+    """Off 27 C, where the noise has a front end's e_n (measured, or given to the ideal virtual ground), the words
+    that it stays the 27 C one while the thermal noise is at ``temp_C``; else None."""
+    if temp_C == TEMP_DEFAULT_C or (front_end not in ("recalibrated", "virtual_ground") and e_n_given_V_per_rtHz is None):
+        return None
+    return f"the thermal noise at {temp_C:g} C, but the front end's e_n as measured or given for 27 C"
 
 
 @dataclass
