@@ -399,3 +399,49 @@ def calibration_summary(reports: list[dict]) -> dict:
     return {"trims_out_of_range": int(sum(len(r["out_of_range"]) for r in reports)),
             "neuron_residual_y_max": worst("neuron"), "ys_residual_V_max": worst("ys"), "one_residual_V_max": worst("one"),
             "dw_residual_V_max": worst("dw"), "x_residual_V_max": worst("x")}
+
+
+#: Points of the label-level sweep over each level's LABEL_LEVEL_RANGE (a linear stage: interpolated between them).
+LABEL_SWEEP_POINTS = 101
+
+
+def solve_label_levels(spec, engine, saturate_z: float = SATURATE_Z) -> dict:
+    """The label driver's levels that null the write of a saturated neuron, on ``spec``'s own circuits where
+    ``engine`` runs them (at the spec's conditions).
+
+    The neuron's output does not saturate at exactly y = -+1 (the current neuron's at about -0.98 / +1.00, and where
+    it does depends on the temperature and corner), so with the labels at -+1 the feedback keeps writing a correctly
+    saturated output further out: (Y - y)(1 - y^2) does not vanish there. A chip nulls it at power-up: the neuron is
+    driven ``saturate_z`` units of z beyond 0 (its input trim source), and the label level of that sign is set where
+    the bias synapse's write crosses 0. Returns {"levels": (Y = -1 level, Y = +1 level) in units of Y, "y_saturated":
+    the neuron's y there, "saturate_z"}; refused (InputError naming label_levels) when a level's range
+    (behavioural.LABEL_LEVEL_RANGE) holds no null: at saturation 1 - y^2 is small, so the write's sensitivity to the
+    label is, and the labels cancel only what is left of the write's offset after its own trims."""
+    from dataclasses import replace
+
+    from circuits.hardware import HardwareModel
+    from circuits.netlist import DC
+    from cosim.cosimulation.behavioural import LABEL_LEVEL_RANGE, build_netlist
+    from cosim.engines.conditions import AtConditions
+
+    run_engine = AtConditions(engine, spec.conditions)
+    i_per_z = float(HardwareModel(float(spec.w_max)).read_current_A(1.0))
+    levels, y_sat = [], []
+    for t, (sign, (lo, hi)) in enumerate(zip((-1.0, 1.0), LABEL_LEVEL_RANGE)):
+        at = replace(spec, neuron_trim_A=spec.neuron_trim_A + sign * saturate_z * i_per_z, label_levels=None)
+        text, _, _, fv, _ = build_netlist(at)
+        scale = float(fv["ytgt_scale_v"])
+        step = (hi - lo) * scale / (LABEL_SWEEP_POINTS - 1)
+        vec = run_engine.run(text, [DC(f"vytgt_{t}", lo * scale, hi * scale + 0.25 * step, step)],
+                             timeout_s=600).plot("dc").vectors
+        v = np.asarray(vec["sweep"], float)
+        write = np.asarray(vec[f"i(vm_wb_{t}_0)"], float)[: v.size]
+        level, found = sampled_root(v / scale, write)
+        if not found:
+            raise InputError(f"the bias write of a saturated neuron (z = {sign * saturate_z:+g}) does not cross 0 for "
+                             f"a label level in [{lo:g}, {hi:g}] (units of Y) at {spec.conditions.label()}: at saturation 1 - y^2 is "
+                             "small, so the labels cancel only a small write offset (trim the offsets at the "
+                             "conditions first: train --offset-cal)", "label_levels")
+        levels.append(level)
+        y_sat.append(float(np.mean(np.asarray(vec["v(yp)"]) - np.asarray(vec["v(yn)"])) / fv["y_scale_v"]))
+    return {"levels": tuple(levels), "y_saturated": tuple(y_sat), "saturate_z": float(saturate_z)}

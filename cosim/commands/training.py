@@ -208,6 +208,9 @@ def _cmd_train(args) -> int:
         if getattr(args, flag):
             raise InputError(f"software training simulates no circuit; --{flag.replace('_', '-')} applies with "
                              "--hardware circuits --neuron current_opfree", flag)
+    if args.label_cal:
+        raise InputError("software training simulates no circuit; --label-cal applies with --hardware circuits",
+                         "label_cal")
     data = _dataset(args)
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
@@ -399,7 +402,7 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
         y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), read_noise=read_noise,
-        feedback_overrides=feedback_overrides, calibration=calibration, **chips)
+        feedback_overrides=feedback_overrides, calibration=calibration, label_cal=args.label_cal, **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -548,6 +551,11 @@ def register(subparsers) -> None:
                         "its dividers and the steering DACs' full scale restore the write scale there (a gain beyond "
                         "a divider's reach is set to the least it makes up, and said); before --offset-cal's trims; "
                         "not with --chips")
+    h.add_argument("--label-cal", action="store_true",
+                   help="with --hardware circuits: set the label driver's two levels (Y = -1, +1) where the write of "
+                        "a saturated neuron vanishes, on the extracted circuits at --temp/--corner (the neuron does "
+                        "not saturate at exactly y = -+1, and with the labels there the feedback keeps writing "
+                        "correctly saturated outputs further out); after --gain-cal/--offset-cal; not with --chips")
     n = p.add_argument_group("read noise in training (issue 19; docs/hardware_loop.md)")
     n.add_argument("--read-noise", action="store_true",
                    help="with --hardware: every z the circuits see carries the column's read noise, its rms per "

@@ -79,6 +79,8 @@ Y_BUFFER_SUBCKT = "ybuf"
 NEURON_TRIM_MAX_A = 50e-3
 #: Largest ExtractionSpec.vone_V (V): the feedback's vdd.
 VONE_MAX_V = 0.6
+#: Allowed range of each ExtractionSpec.label_levels entry (units of Y): within half a unit of its nominal -1 / +1.
+LABEL_LEVEL_RANGE = ((-1.5, -0.5), (0.5, 1.5))
 #: The feedback's port of the "1" reference (its source is ``v<port>_f``) and the sense node of 1 - y^2.
 VONE_PORT = "vone"
 
@@ -109,6 +111,9 @@ class ExtractionSpec:
     # The feedback's "1" reference (the vone supply, V) as a chip's calibration set it; None = the block's
     # v_one. Only the source moves: the subtractors' resistors stay those sized for v_one.
     vone_V: float | None = None
+    # The label driver's two levels (Y = -1, Y = +1 in units of Y, times the feedback's ytgt_scale_v) as a chip's
+    # calibration set them (cosim.circuit_training.calibration.solve_label_levels); None = the nominal -1, +1.
+    label_levels: tuple | None = None
 
     @property
     def conditions(self):
@@ -138,6 +143,17 @@ class ExtractionSpec:
         check_real("neuron_trim_A", self.neuron_trim_A, -NEURON_TRIM_MAX_A, NEURON_TRIM_MAX_A)
         if self.vone_V is not None:
             check_real("vone_V", self.vone_V, 0.0, VONE_MAX_V)
+        if self.label_levels is not None:
+            if not isinstance(self.label_levels, tuple) or len(self.label_levels) != 2:
+                raise InputError(f"must be a pair (Y = -1 level, Y = +1 level), got {self.label_levels!r}",
+                                 "label_levels")
+            for level, (lo, hi) in zip(self.label_levels, LABEL_LEVEL_RANGE):
+                check_real("label_levels", level, lo, hi)
+
+    @property
+    def targets(self) -> tuple[float, float]:
+        """The label driver's levels (units of Y) of the Y = -1 and Y = +1 copies."""
+        return (-1.0, 1.0) if self.label_levels is None else tuple(float(v) for v in self.label_levels)
 
     @property
     def mismatch_model(self):
@@ -369,7 +385,7 @@ def build_netlist(spec: ExtractionSpec, calibration: bool = False) -> tuple[str,
             x = 0.0 if calibration else X_LEVELS[j * INPUTS_PER_COPY + k]
             lines.append(f"vx_{j}_{k + 1} x_{j}_{k + 1} 0 dc {spice_number(x * fv['x_scale_v'])}")
     loads = []
-    for t, Y in ((0, 0.0),) if calibration else ((0, -1.0), (1, 1.0)):
+    for t, Y in ((0, 0.0),) if calibration else enumerate(spec.targets):
         lines.append(f"vytgt_{t} ytgt_{t} 0 dc {spice_number(Y * fv['ytgt_scale_v'])}")
         for j in range(n_copies):
             rename = {**y_nets, "ytgt": f"ytgt_{t}", "dw": f"dw_{t}_{j}", "dwn": f"dwn_{t}_{j}",
@@ -432,6 +448,8 @@ def cache_key(spec: ExtractionSpec) -> str:
         fields.pop("neuron_trim_A")
     if spec.vone_V is None:
         fields.pop("vone_V")
+    if spec.label_levels is None:  # and those made before label levels existed
+        fields.pop("label_levels")
     if not spec.y_buffer:  # and those made before the y buffer existed
         fields.pop("y_buffer")
     else:
