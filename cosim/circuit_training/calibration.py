@@ -445,3 +445,101 @@ def solve_label_levels(spec, engine, saturate_z: float = SATURATE_Z) -> dict:
         levels.append(level)
         y_sat.append(float(np.mean(np.asarray(vec["v(yp)"]) - np.asarray(vec["v(yn)"])) / fv["y_scale_v"]))
     return {"levels": tuple(levels), "y_saturated": tuple(y_sat), "saturate_z": float(saturate_z)}
+
+
+#: Grid of the "1" weight's search (opfree_feedback's k_one range) before the root is refined.
+ONE_WEIGHT_GRID = 7
+
+
+def solve_one(spec, engine, saturate_z: float = SATURATE_Z) -> dict:
+    """opfree_feedback's replica "1" of 1 - y^2 (its weight ``k_one``) set where the write of a wrongly saturated neuron
+    vanishes, on ``spec``'s own circuits where ``engine`` runs them (at the spec's conditions).
+
+    With the neuron at y near +1 and the label at Y = -1 the analytic write is about 0, with the sign that pulls y
+    back. Where 1 - y^2 (the "1" minus the squarer's y^2) turns negative before y saturates (cold, and at the fast
+    NMOS corners: docs/results/label_calibration), the circuit writes the other sign there and pushes a wrong output
+    further into saturation. A chip sets its "1" at power-up with the neuron driven ``saturate_z`` units of z above 0:
+    where the bias synapse's write of the Y = -1 copy crosses 0 (``k_one``'s range searched on a grid, then the root
+    refined). Returns {"name": "k_one", "value", "default", "dw_at_default_pct_fs": that write with the "1" as given,
+    % of full scale with the sign of the dw it writes (above 0: the wrong sign), "saturate_z"}; refused (InputError naming one_cal) without the replica
+    "1" (``one_replica`` 1), and where the range holds no null."""
+    from dataclasses import replace
+
+    from scipy.optimize import brentq
+
+    from circuits.feedback_contract import write_full_scale_A
+    from circuits.hardware import HardwareModel
+    from circuits.netlist import Op
+    from circuits.registry import get_block
+    from cosim.cosimulation.behavioural import build_netlist
+    from cosim.engines.conditions import AtConditions
+
+    fv = spec.block_values()[1]
+    if spec.cosim_config().feedback_block != "opfree_feedback" or int(fv["one_replica"]) != 1:
+        raise InputError("sets the weight k_one of opfree_feedback's replica \"1\": give --neuron current_opfree "
+                         "--set-feedback one_replica=1", "one_cal")
+    run_engine = AtConditions(engine, spec.conditions)
+    i_per_z = float(HardwareModel(float(spec.w_max)).read_current_A(1.0))
+    at = replace(spec, neuron_trim_A=spec.neuron_trim_A + saturate_z * i_per_z)
+    param = get_block("opfree_feedback").schema["k_one"]
+    default = float(fv["k_one"])
+
+    def write(k: float) -> float:
+        fb = {**dict(at.feedback_overrides), "k_one": float(k)}
+        text = build_netlist(replace(at, feedback_overrides=tuple(sorted(fb.items()))))[0]
+        return float(run_engine.run(text, [Op()])["i(vm_wb_0_0)"][0])
+
+    grid = np.linspace(float(param.min), float(param.max), ONE_WEIGHT_GRID)
+    f = np.array([write(k) for k in grid])
+    idx = zero_crossings(f)
+    if idx.size == 0:
+        raise InputError(f"the write of a wrongly saturated neuron (z = +{saturate_z:g}, Y = -1) does not cross 0 "
+                         f"for k_one in [{param.min:g}, {param.max:g}] at {spec.conditions.label()} (trim the offsets "
+                         "at the conditions first: train --offset-cal)", "one_cal")
+    i = int(idx[np.argmin(np.abs(grid[idx] - default))])  # the null nearest the "1" as designed
+    value = float(brentq(write, grid[i], grid[i + 1], xtol=1e-7))
+    dw_sign = float(np.sign(fv["i_write_per_dw_a"]))  # the write current per unit dw is negative here
+    return {"name": "k_one", "value": value, "default": default,
+            "dw_at_default_pct_fs": 100 * dw_sign * write(default) / write_full_scale_A(fv),
+            "saturate_z": float(saturate_z)}
+
+
+def calibrate_at_saturation(spec, engine, one: bool, labels: bool, at_conditions: dict | None = None,
+                            log=None) -> tuple[object, dict]:
+    """The power-up calibrations with the neuron in saturation, in their order, on ``spec``'s circuits at its
+    conditions: the replica "1" (``one``: :func:`solve_one`), then, where ``at_conditions`` (the record of train
+    --gain-cal / --offset-cal, cosim.characterize.opfree_feedback.calibrate_at_conditions) solved gains or offsets,
+    those again with the new "1" (the "1" moves the write gain: 2 % at FS), then the label levels (``labels``:
+    :func:`solve_label_levels`). Returns (the spec with them set, {"one", "at_conditions", "label_levels"}: what each
+    solved, None where not asked)."""
+    from dataclasses import replace
+
+    log = log or (lambda msg: None)
+    record: dict = {"one": None, "at_conditions": at_conditions, "label_levels": None}
+    if one:
+        record["one"] = solve_one(spec, engine)
+        fb = {**dict(spec.feedback_overrides), "k_one": repr(record["one"]["value"])}
+        log(f"the \"1\" at {spec.conditions.label()}: k_one {record['one']['value']:.6g} (as given "
+            f"{record['one']['default']:.6g}, whose write of a wrongly saturated output is "
+            f"{record['one']['dw_at_default_pct_fs']:+.2f} % FS of dw)")
+        if at_conditions is not None and (at_conditions["gains"] or at_conditions["offsets"]):
+            from cosim.characterize.opfree_feedback import calibrate_at_conditions
+            from cosim.engines.conditions import AtConditions
+
+            solved = {**(at_conditions["gains"] or {}), **(at_conditions["offsets"] or {})}
+            values, again = calibrate_at_conditions(
+                AtConditions(engine, spec.conditions), {k: v for k, v in fb.items() if k not in solved},
+                at_conditions["gains"] is not None, at_conditions["offsets"] is not None)
+            record["at_conditions"] = {**at_conditions, **again}
+            fb.update({k: repr(v) for k, v in {**(again["gains"] or {}), **(again["offsets"] or {})}.items()})
+            log("gains and offsets again with it: " + ", ".join(
+                f"{k} {float(fb[k]):.6g}" for k in sorted(set(solved))))
+        spec = replace(spec, feedback_overrides=tuple(sorted(fb.items())))
+    if labels:
+        record["label_levels"] = {**solve_label_levels(spec, engine), "conditions": spec.conditions.describe()}
+        low, high = record["label_levels"]["levels"]
+        y_low, y_high = record["label_levels"]["y_saturated"]
+        log(f"label levels at {spec.conditions.label()}: Y = -1 at {low:.4f}, Y = +1 at {high:.4f} (the neuron "
+            f"saturates at y = {y_low:.4f} / {y_high:.4f})")
+        spec = replace(spec, label_levels=record["label_levels"]["levels"])
+    return spec, record

@@ -450,6 +450,17 @@ def hardware_summary(result: HardwareResult, ideal_summary: dict, device: Device
     }
 
 
+def check_saturation_cal(hardware: tuple[str, ...], chips: int | None, one_cal: bool, label_cal: bool) -> None:
+    """``--one-cal`` / ``--label-cal`` calibrate the extracted circuits of the nominal node: refused without them and
+    with simulated chips (each chip's own calibration would be needed)."""
+    for flag, on in (("one_cal", one_cal), ("label_cal", label_cal)):
+        if on and chips is not None:
+            raise InputError("the chips' calibration does not set it (each chip's own would be needed); give it "
+                             "without --chips", flag)
+        if on and "circuits" not in hardware:
+            raise InputError("calibrates the extracted circuits: give --hardware circuits", flag)
+
+
 def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str, ...], preset_name: str,
                              pulse: str = "0.5ns", neuron: str | None = None, w_max: float | None = None,
                              table: bool = True, progress=None, log=None, device_seed: int = 0,
@@ -460,7 +471,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                              x_trim_bits: int | None = None, command: str = "",
                              chip_workers: int = 1, read_noise=None,
                              feedback_overrides: dict | None = None,
-                             calibration: dict | None = None, label_cal: bool = False) -> tuple[dict, list[str]]:
+                             calibration: dict | None = None, one_cal: bool = False,
+                             label_cal: bool = False) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
     (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
@@ -475,14 +487,12 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     (cosim.circuit_training.read_noise.TrainingReadNoise, for this neuron kind): the requested run (and
     the chips) read every z through the column's noise; the table's other rows stay noiseless and the
     run is added to it as its own row. ``calibration``: what ``train --gain-cal`` / ``--offset-cal`` solved at the conditions (its
-    values are in ``feedback_overrides``), recorded in train.json. ``label_cal`` (``train --label-cal``): the label
-    driver's two levels set where the write of a saturated neuron vanishes, on the extraction's own circuits at its
-    conditions (cosim.circuit_training.calibration.solve_label_levels), recorded in train.json."""
-    if label_cal and chips is not None:
-        raise InputError("the chips' calibration does not set the label levels (each chip's own would be needed); "
-                         "give it without --chips", "label_cal")
-    if label_cal and "circuits" not in hardware:
-        raise InputError("sets the label levels of the extracted circuits: give --hardware circuits", "label_cal")
+    values are in ``feedback_overrides``), recorded in train.json. ``one_cal`` (``train --one-cal``): the replica "1"
+    set where the write of a wrongly saturated neuron vanishes, then the gains and offsets ``calibration`` solved
+    again with it; ``label_cal`` (``train --label-cal``): the label driver's two levels set where the write of a
+    correctly saturated neuron vanishes; both on the extraction's own circuits at its conditions, before anything is
+    written (cosim.circuit_training.calibration.calibrate_at_saturation), recorded in train.json."""
+    check_saturation_cal(hardware, chips, one_cal, label_cal)
     if chips is not None:
         from cosim.circuit_training.chips import check_chips, mismatch_coefficients
 
@@ -514,29 +524,26 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     t0 = time.perf_counter()
     ideal = train(data.x_train, data.y_train, data.x_test, data.y_test, config)
     ideal_wall = time.perf_counter() - t0
-    ideal_summary, _ = train_and_write(data, config, out / "ideal", result=ideal)
     if w_max is None:
-        w_max = float(ideal_summary["w_max"])
-    log(f"ideal reference: train {100 * ideal_summary['train_accuracy'][-1]:.2f} %, test "
-        f"{100 * ideal_summary['test_accuracy'][-1]:.2f} %, w_max {ideal_summary['w_max']:.6g}; device scale "
-        f"from w_max {w_max:.6g}")
-    model, cached, labels = None, None, None
+        w_max = float(ideal.w_max)
+    spec, saturation = None, None
     if "circuits" in hardware or table:
         at = {} if conditions is None else conditions.as_dict()  # the extraction's temperature and corner
         spec = ExtractionSpec(w_max=w_max, neuron=neuron, pulse=pulse, y_buffer=y_buffer,
                               feedback_overrides=tuple(sorted((feedback_overrides or {}).items())), **at)
-        if label_cal:
-            from dataclasses import replace
-
-            from cosim.circuit_training.calibration import solve_label_levels
+        if one_cal or label_cal:  # refused before anything is written
+            from cosim.circuit_training.calibration import calibrate_at_saturation
             from cosim.engines import get_engine
 
             with get_engine("shared") as engine:
-                labels = solve_label_levels(spec, engine)
-            spec = replace(spec, label_levels=labels["levels"])
-            log(f"label levels at {spec.conditions.label()}: Y = -1 at {labels['levels'][0]:.4f}, Y = +1 at "
-                f"{labels['levels'][1]:.4f} (the neuron saturates at y = {labels['y_saturated'][0]:.4f} / "
-                f"{labels['y_saturated'][1]:.4f})")
+                spec, saturation = calibrate_at_saturation(spec, engine, one_cal, label_cal, calibration, log)
+            feedback_overrides, calibration = dict(spec.feedback_overrides), saturation["at_conditions"]
+    ideal_summary, _ = train_and_write(data, config, out / "ideal", result=ideal)
+    log(f"ideal reference: train {100 * ideal_summary['train_accuracy'][-1]:.2f} %, test "
+        f"{100 * ideal_summary['test_accuracy'][-1]:.2f} %, w_max {ideal_summary['w_max']:.6g}; device scale "
+        f"from w_max {w_max:.6g}")
+    model, cached = None, None
+    if spec is not None:
         model, cached = load_or_extract(spec, cache=cache, progress=log)
         log(f"behavioural model ({'cached' if cached else 'extracted'}): extraction "
             f"{model.meta['extraction_wall_s']:.1f} s; quadratic-in-x fit residual "
@@ -602,8 +609,10 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
         summary["hardware"]["chips"] = chips_section
     if calibration is not None:
         summary["hardware"]["calibration_at_conditions"] = calibration
-    if labels is not None:
-        summary["hardware"]["label_levels"] = {**labels, "conditions": spec.conditions.describe()}
+    if saturation is not None:
+        for key in ("one", "label_levels"):
+            if saturation[key] is not None:
+                summary["hardware"]["one_calibration" if key == "one" else key] = saturation[key]
     if read_noise is not None:
         summary["hardware"]["read_noise"] = {
             **read_noise.describe(w_max, inputs[0]), "sigma_z_per_epoch": main.sigma_z_per_epoch.tolist(),

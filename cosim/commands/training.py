@@ -211,6 +211,9 @@ def _cmd_train(args) -> int:
     if args.label_cal:
         raise InputError("software training simulates no circuit; --label-cal applies with --hardware circuits",
                          "label_cal")
+    if args.one_cal:
+        raise InputError("software training simulates no circuit; --one-cal applies with --hardware circuits "
+                         "--neuron current_opfree", "one_cal")
     data = _dataset(args)
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
@@ -376,8 +379,25 @@ def _calibration_at_conditions(args, hardware, chips: dict, conditions, override
     return values, record
 
 
+def _check_one_cal(args, hardware, overrides: dict) -> None:
+    """``--one-cal`` sets k_one, the weight of opfree_feedback's replica "1": refused where there is none, and where
+    --set-feedback gives k_one."""
+    if not args.one_cal:
+        return
+    from circuits.registry import get_block
+
+    if args.neuron != "current_opfree" or "circuits" not in hardware:
+        raise InputError("sets the weight of opfree_feedback's replica \"1\": give --hardware circuits --neuron "
+                         "current_opfree", "one_cal")
+    if int(get_block("opfree_feedback").resolve(dict(overrides))["one_replica"]) != 1:
+        raise InputError("sets the weight k_one of the replica \"1\": give --set-feedback one_replica=1 (with vone "
+                         "the \"1\" is a fixed reference)", "one_cal")
+    if "k_one" in overrides:
+        raise InputError("solves k_one itself; --set-feedback gives k_one: give one or the other", "one_cal")
+
+
 def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
-    from cosim.circuit_training.loop import hardware_train_and_write, parse_hardware
+    from cosim.circuit_training.loop import check_saturation_cal, hardware_train_and_write, parse_hardware
     from cosim.training.reference import console_progress
     from cosim.devices.synapse import get_preset
 
@@ -392,8 +412,11 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
     if args.y_buffer and "circuits" not in hardware and args.no_table:
         raise InputError("the y buffer is part of the circuits: give --hardware circuits or the hardware table",
                          "y_buffer")
-    feedback_overrides, calibration = _calibration_at_conditions(args, hardware, chips, conditions,
-                                                                 _feedback_overrides(args, hardware, chips))
+    # before --set-feedback's own refusal with --chips, so that the flag is named
+    check_saturation_cal(hardware, chips.get("chips"), args.one_cal, args.label_cal)
+    given = _feedback_overrides(args, hardware, chips)
+    _check_one_cal(args, hardware, given)
+    feedback_overrides, calibration = _calibration_at_conditions(args, hardware, chips, conditions, given)
     data = _dataset(args)
     _log(args, f"train --hardware {','.join(hardware)}: {data.n_train} training / {data.n_test} test images "
                f"from {data.source}; {config.epochs} epochs; {args.pulse} pulses; device preset {preset}")
@@ -402,7 +425,8 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
         data, config, out, hardware, preset, pulse=args.pulse, neuron=args.neuron, w_max=args.w_max,
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
         y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), read_noise=read_noise,
-        feedback_overrides=feedback_overrides, calibration=calibration, label_cal=args.label_cal, **chips)
+        feedback_overrides=feedback_overrides, calibration=calibration, one_cal=args.one_cal, label_cal=args.label_cal,
+        **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -551,6 +575,12 @@ def register(subparsers) -> None:
                         "its dividers and the steering DACs' full scale restore the write scale there (a gain beyond "
                         "a divider's reach is set to the least it makes up, and said); before --offset-cal's trims; "
                         "not with --chips")
+    h.add_argument("--one-cal", action="store_true",
+                   help="with --hardware circuits --neuron current_opfree --set-feedback one_replica=1: set the "
+                        "replica \"1\" of 1 - y^2 (k_one) where the write of a wrongly saturated neuron (y near +1, "
+                        "Y = -1) vanishes, on the extracted circuits at --temp/--corner (cold and at the fast NMOS "
+                        "corners 1 - y^2 turns negative before y saturates, and the write pushes a wrong output "
+                        "further out); --gain-cal/--offset-cal are solved again with it; not with --chips")
     h.add_argument("--label-cal", action="store_true",
                    help="with --hardware circuits: set the label driver's two levels (Y = -1, +1) where the write of "
                         "a saturated neuron vanishes, on the extracted circuits at --temp/--corner (the neuron does "
