@@ -189,28 +189,43 @@ def bound_rows(floor: dict, measured: dict, vg_power_W: float, targets: dict, ne
     """Per read-floor data set x architecture x cell resistance factor x sample time x target sigma_z (``targets``,
     from :func:`targets_sigma_z`): the bound, and vg_front_end as it is (its e_n, its supply power for the whole
     sample) beside it. ``neuron_gains``: {T: the neuron gain the realistic target was measured with}."""
-    e_1 = floor["meta"]["front_end_e_n_V_per_rtHz"]["virtual_ground"]
-    v_span = measured["vdd_V"] - measured["vss_V"]
+    rows = []
+    for (data, arch, k), fe in _read_energies(floor).items():
+        for t in T_SAMPLES_S:
+            for target, sigma in targets[t].items():
+                bound, point = bound_at(floor, measured, data, arch, k, sigma, t)
+                rows.append({"data": data, "architecture": arch, "resistance_factor": k, "target": target,
+                             "sigma_z": sigma, "t_sample_s": t,
+                             "neuron_gain": neuron_gains[t] if target == REALISTIC else 1.0, **bound,
+                             "v_source_in_range": None if bound["v_source_V"] is None
+                             else bool(bound["v_source_V"] <= V_SOURCE_RANGE_V[1]),
+                             "bias_point": {"l_m": point["l_m"], "v_gs_V": point["v_gs_V"]},
+                             "e_vg_front_end_J": fe["virtual_ground"] * 1e-12 / sigma ** 2 + vg_power_W * t})
+    return rows
+
+
+def _read_energies(floor: dict) -> dict:
+    """{(data, architecture, resistance factor): {front end: the read floor's E x sigma_z^2 (pJ)}}."""
     by = {}
     for r in floor["rows"]:
         by.setdefault((r["data"], r["architecture"], r["resistance_factor"]), {})[r["front_end"]] = r["e_sigma2_pJ"]
-    rows = []
-    for (data, arch, k), fe in by.items():
-        a0, a1 = fe["ideal_virtual_ground"] * 1e-12, fe["virtual_ground"] * 1e-12
-        g_read = floor["data"][data]["read_conductance_S"] / k
-        for t in T_SAMPLES_S:
-            for target, sigma in targets[t].items():
-                point = best_point(measured["points"], t)
-                bound = least_energy(a0, a1 - a0, e_1, sigma, t, point, v_span)
-                # the read voltage that read energy asks of current summation (resistance summation reads with a current)
-                v_source = math.sqrt(bound["e_read_J"] / (t * g_read)) if arch != "resistance_sum" else None
-                rows.append({"data": data, "architecture": arch, "resistance_factor": k, "target": target,
-                             "sigma_z": sigma, "t_sample_s": t,
-                             "neuron_gain": neuron_gains[t] if target == REALISTIC else 1.0, **bound, "v_source_V": v_source,
-                             "v_source_in_range": None if v_source is None else bool(v_source <= V_SOURCE_RANGE_V[1]),
-                             "bias_point": {"l_m": point["l_m"], "v_gs_V": point["v_gs_V"]},
-                             "e_vg_front_end_J": a1 / sigma ** 2 + vg_power_W * t})
-    return rows
+    return by
+
+
+def bound_at(floor: dict, measured: dict, data: str, architecture: str, resistance_factor: float, sigma_z: float,
+             t_sample_s: float) -> tuple[dict, dict]:
+    """The read side's least energy (:func:`least_energy`, the one-transistor front end at the best bias point for
+    ``t_sample_s``) at read noise ``sigma_z`` on one of the read floor's data sets and architectures, with the read
+    voltage it asks of current summation (None for resistance summation, which reads with a current); and the point."""
+    fe = _read_energies(floor)[(data, architecture, resistance_factor)]
+    a0, a1 = fe["ideal_virtual_ground"] * 1e-12, fe["virtual_ground"] * 1e-12
+    point = best_point(measured["points"], t_sample_s)
+    bound = least_energy(a0, a1 - a0, floor["meta"]["front_end_e_n_V_per_rtHz"]["virtual_ground"], sigma_z,
+                         t_sample_s, point, measured["vdd_V"] - measured["vss_V"])
+    g_read = floor["data"][data]["read_conductance_S"] / resistance_factor
+    bound["v_source_V"] = (math.sqrt(bound["e_read_J"] / (t_sample_s * g_read)) if architecture != "resistance_sum"
+                           else None)
+    return bound, point
 
 
 def _cosim_config(t_sample_s: float, read):
