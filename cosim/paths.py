@@ -162,6 +162,12 @@ def path_budget_path() -> Path | None:
     return committed_path("docs", "results", "path_budget", "path_budget.json")
 
 
+def label_calibration_path() -> Path | None:
+    """The committed label-calibration study (``python -m cosim.circuit_training.label_calibration``: what the 1 ns
+    steering point loses off 27 C, why, and the label levels that give it back) in this checkout, or None."""
+    return committed_path("docs", "results", "label_calibration", "label_calibration.json")
+
+
 def conditions_learning_path() -> Path | None:
     """The committed conditions study (``python -m cosim.circuit_training.conditions_learning``: how the 1 ns steering
     point learns off 27 C, TT) in this checkout, or None."""

@@ -510,6 +510,15 @@ def _committed_conditions_learning() -> str:
     return _committed_sentence(conditions_learning_path(), summary_line)
 
 
+def _committed_label_calibration() -> str:
+    """The committed label-calibration study's sentence beside the conditions study's rows it improves (read, not
+    rerun)."""
+    from cosim.circuit_training.label_calibration import committed_without, summary_line
+    from cosim.paths import label_calibration_path
+
+    return _committed_sentence(label_calibration_path(), lambda table: summary_line(table, committed_without()))
+
+
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
     from cosim.circuit_training.node_budget import summary_line
@@ -557,7 +566,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "12-bit trim sources and no drift after it), the node's other "
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
-        _committed_path_budget(), _committed_conditions_learning()],
+        _committed_path_budget(), _committed_conditions_learning(),
+        _committed_label_calibration()],
         tables=[(header, rows)]), measured
 
 
