@@ -164,7 +164,8 @@ def path_budget_path() -> Path | None:
 
 def label_calibration_path() -> Path | None:
     """The committed label-calibration study (``python -m cosim.circuit_training.label_calibration``: what the 1 ns
-    steering point loses off 27 C, why, and the label levels that give it back) in this checkout, or None."""
+    steering point loses off 27 C, why, and the calibrations at saturation that give it back) in this checkout, or
+    None."""
     return committed_path("docs", "results", "label_calibration", "label_calibration.json")
 
 

@@ -94,7 +94,8 @@ def test_a_level_with_no_null_in_its_range_is_refused(shared_engine):
 
     with pytest.raises(InputError) as exc:
         solve_label_levels(_spec(corner="SS"), shared_engine)
-    assert exc.value.field == "label_levels" and "does not cross 0" in str(exc.value) and "--offset-cal" in str(exc.value)
+    assert exc.value.field == "label_levels"
+    assert "does not cross 0" in str(exc.value) and "--offset-cal" in str(exc.value)
 
 
 def _train(tmp_path, *extra):
@@ -107,6 +108,14 @@ def _train(tmp_path, *extra):
 
 
 OPFREE = ["--hardware", "circuits", "--neuron", "current_opfree"]
+
+
+def _set_feedback_but_offsets(values: dict) -> list[str]:
+    """--set-feedback of a design's values but the shared offset trims (which --offset-cal solves)."""
+    from cosim.characterize.opfree_feedback import SHARED_OFFSET_TRIMS
+
+    given = {k: v for k, v in values.items() if k not in SHARED_OFFSET_TRIMS[1]}
+    return [a for k, v in sorted(given.items()) for a in ("--set-feedback", f"{k}={v!r}")]
 
 
 @pytest.mark.parametrize("extra, words", [
@@ -123,13 +132,11 @@ def test_train_refuses_label_cal_where_it_would_not_model_it(tmp_path, capsys, e
 def test_train_sets_the_label_levels_at_its_corner_and_extracts_with_them(tmp_path, capsys, shared_engine,
                                                                         monkeypatch, ss_design):
     """After --offset-cal: the CLI solves the same offsets and levels as the fixture and the study."""
-    from cosim.characterize.opfree_feedback import SHARED_OFFSET_TRIMS
     from cosim.circuit_training.calibration import solve_label_levels
 
     monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
-    given = {k: v for k, v in ss_design.items() if k not in SHARED_OFFSET_TRIMS[1]}
-    code, out = _train(tmp_path, *OPFREE, *(a for k, v in sorted(given.items()) for a in ("--set-feedback", f"{k}={v!r}")),
-                       "--corner", "SS", "--offset-cal", "--label-cal")
+    code, out = _train(tmp_path, *OPFREE, *_set_feedback_but_offsets(ss_design), "--corner", "SS", "--offset-cal",
+                       "--label-cal")
     assert code == 0
     assert "label levels at 27 C, SS" in capsys.readouterr().err
     hw = json.loads((out / "train.json").read_text())["hardware"]
@@ -230,14 +237,12 @@ def test_train_refuses_one_cal_where_it_would_not_model_it(tmp_path, capsys, ext
 
 
 def test_train_sets_the_one_then_the_labels_and_records_both(tmp_path, capsys, shared_engine, monkeypatch, fs_design):
-    from cosim.characterize.opfree_feedback import SHARED_OFFSET_TRIMS
     from cosim.circuit_training.calibration import calibrate_at_saturation
 
     monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
     values, record = fs_design
-    given = {k: v for k, v in values.items() if k not in SHARED_OFFSET_TRIMS[1]}
-    code, out = _train(tmp_path, *OPFREE, *(a for k, v in sorted(given.items()) for a in ("--set-feedback", f"{k}={v!r}")),
-                       "--corner", "FS", "--offset-cal", "--one-cal", "--label-cal")
+    code, out = _train(tmp_path, *OPFREE, *_set_feedback_but_offsets(values), "--corner", "FS", "--offset-cal",
+                       "--one-cal", "--label-cal")
     assert code == 0
     err = capsys.readouterr().err
     assert "the \"1\" at 27 C, FS: k_one" in err and "gains and offsets again with it" in err

@@ -439,9 +439,9 @@ def solve_label_levels(spec, engine, saturate_z: float = SATURATE_Z) -> dict:
         level, found = sampled_root(v / scale, write)
         if not found:
             raise InputError(f"the bias write of a saturated neuron (z = {sign * saturate_z:+g}) does not cross 0 for "
-                             f"a label level in [{lo:g}, {hi:g}] (units of Y) at {spec.conditions.label()}: at saturation 1 - y^2 is "
-                             "small, so the labels cancel only a small write offset (trim the offsets at the "
-                             "conditions first: train --offset-cal)", "label_levels")
+                             f"a label level in [{lo:g}, {hi:g}] (units of Y) at {spec.conditions.label()}: at "
+                             "saturation 1 - y^2 is small, so the labels cancel only a small write offset (trim the "
+                             "offsets at the conditions first: train --offset-cal)", "label_levels")
         levels.append(level)
         y_sat.append(float(np.mean(np.asarray(vec["v(yp)"]) - np.asarray(vec["v(yn)"])) / fv["y_scale_v"]))
     return {"levels": tuple(levels), "y_saturated": tuple(y_sat), "saturate_z": float(saturate_z)}
@@ -461,8 +461,8 @@ def solve_one(spec, engine, saturate_z: float = SATURATE_Z) -> dict:
     further into saturation. A chip sets its "1" at power-up with the neuron driven ``saturate_z`` units of z above 0:
     where the bias synapse's write of the Y = -1 copy crosses 0 (``k_one``'s range searched on a grid, then the root
     refined). Returns {"name": "k_one", "value", "default", "dw_at_default_pct_fs": that write with the "1" as given,
-    % of full scale with the sign of the dw it writes (above 0: the wrong sign), "saturate_z"}; refused (InputError naming one_cal) without the replica
-    "1" (``one_replica`` 1), and where the range holds no null."""
+    % of full scale with the sign of the dw it writes (above 0: the wrong sign), "saturate_z"}; refused (InputError
+    naming one_cal) without the replica "1" (``one_replica`` 1), and where the range holds no null."""
     from dataclasses import replace
 
     from scipy.optimize import brentq

@@ -256,7 +256,8 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
                 "through the read noise")
     reads = [read_side(dataclasses.replace(noisy_read(27.0), v_source_V=v), w_max)
              for v in (noisy_read(27.0).v_source_V, *V_SWEEP_V)]
-    return {"ablation": ablation, "drift": drift, "rows": rows, "v_sweep": sweep, "reads": reads, "drift_z": DRIFT_Z, "saturated_z": SATURATED_Z,
+    return {"ablation": ablation, "drift": drift, "rows": rows, "v_sweep": sweep, "reads": reads, "drift_z": DRIFT_Z,
+            "saturated_z": SATURATED_Z,
             "conditions": [list(c) for c in (conditions or CONDITIONS)], "trims": list(TRIMS),
             "calibrations": list(CALIBRATIONS), "ideal_test_accuracy": ideal, "w_max": w_max,
             "target_points": TARGET_POINTS, "epochs": config.epochs, "n_train": data.n_train, "n_test": data.n_test,
@@ -483,7 +484,8 @@ def table_csv(table: dict) -> str:
 
         levels = r.get("levels") or ["", ""]
         writer.writerow([r["temp_C"], r["corner"], r["trims"], r["calibration"], int(r["read_noise"]), *levels,
-                         number("k_one", ".6f"), number("test_accuracy", ".4f"), number("test_accuracy_noisy_read", ".4f"),
+                         number("k_one", ".6f"), number("test_accuracy", ".4f"),
+                         number("test_accuracy_noisy_read", ".4f"),
                          number("points_below_ideal", ".2f"), r.get("clipped_last_epoch", ""), r.get("refused", "")])
     return buf.getvalue()
 
