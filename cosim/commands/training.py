@@ -585,7 +585,9 @@ def register(subparsers) -> None:
                    help="with --hardware circuits: set the label driver's two levels (Y = -1, +1) where the write of "
                         "a saturated neuron vanishes, on the extracted circuits at --temp/--corner (the neuron does "
                         "not saturate at exactly y = -+1, and with the labels there the feedback keeps writing "
-                        "correctly saturated outputs further out); after --gain-cal/--offset-cal; not with --chips")
+                        "correctly saturated outputs further out); after --gain-cal/--offset-cal; studied on the "
+                        "op-amp-free path (docs/results/label_calibration), not on sgd_feedback's (docs/hardware_loop.md);"
+                        " not with --chips")
     n = p.add_argument_group("read noise in training (issue 19; docs/hardware_loop.md)")
     n.add_argument("--read-noise", action="store_true",
                    help="with --hardware: every z the circuits see carries the column's read noise, its rms per "
