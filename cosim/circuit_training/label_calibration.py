@@ -27,8 +27,8 @@ cause. This study finds two and removes them:
 
     python -m cosim.circuit_training.label_calibration --out docs/results/label_calibration [--mnist DIR]
 
-writes label_calibration.json, .md and .csv (about 40 minutes here: 72 trainings). It needs MNIST, the committed
-conditions study and the noisy training whose read that study takes.
+writes label_calibration.json, .md and .csv (about 16 minutes here: 81 trainings and an ablation of 22). It needs
+MNIST, the committed conditions study and the noisy training whose read that study takes.
 """
 
 from __future__ import annotations
