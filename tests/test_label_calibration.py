@@ -90,7 +90,11 @@ def test_a_hybrid_replaces_only_the_part_it_names():
 @pytest.fixture(scope="module")
 def fs_spec(table, shared_engine):
     """FS, gains and offsets calibrated there, then the "1" and the label levels, as the study sets them."""
-    return lc.calibrated_spec(shared_engine, table["design"], table["w_max"], 27.0, "FS", TRIMS[2], "one and labels")
+    from cosim.circuit_training.calibration import calibrate_at_saturation
+    from cosim.circuit_training.conditions_learning import calibrated_spec
+
+    spec, record = calibrated_spec(shared_engine, table["design"], table["w_max"], 27.0, "FS", TRIMS[2])
+    return calibrate_at_saturation(spec, shared_engine, *lc.CALIBRATIONS["one and labels"], record)
 
 
 def test_the_one_and_the_label_levels_at_FS_are_what_ngspice_gives(table, fs_spec):

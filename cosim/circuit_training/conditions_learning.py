@@ -135,6 +135,16 @@ def calibrated(engine, values: dict, temp_C: float, corner: str, trims: str) -> 
     return calibrate_at_conditions(AtConditions(engine, _conditions(temp_C, corner)), values, trims == TRIMS[2], True)
 
 
+def calibrated_spec(engine, values: dict, w_max: float, temp_C: float, corner: str, trims: str) -> tuple[object, dict]:
+    """The extraction of ``values`` at a condition with what ``trims`` solves there (:func:`calibrated`): (the
+    ExtractionSpec of the current_opfree neuron at 0.5 ns pulses, the calibration's record)."""
+    from cosim.cosimulation.behavioural import ExtractionSpec
+
+    run_values, record = calibrated(engine, values, temp_C, corner, trims)
+    return ExtractionSpec(w_max=w_max, neuron="current_opfree", pulse="0.5ns", temp_C=temp_C, corner=corner,
+                          feedback_overrides=tuple(sorted(run_values.items()))), record
+
+
 def conditions_learning(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
     """Every design x condition x trims: a dict for conditions_learning.json; ``epochs``: fewer than the paper's
     200 for a quick look (the committed study has the 200)."""
@@ -149,7 +159,7 @@ def conditions_learning(engine, mnist=None, log=None, epochs: int | None = None)
     from cosim.circuit_training.standby_gating import power_split
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS, node_line_F
     from cosim.cosimulation import harness
-    from cosim.cosimulation.behavioural import ExtractionSpec, load_or_extract
+    from cosim.cosimulation.behavioural import load_or_extract
     from cosim.devices.synapse import get_preset
     from cosim.paths import input_nrmse_path
     from cosim.training.mnist import load_dataset, locate_if_any
@@ -192,10 +202,9 @@ def conditions_learning(engine, mnist=None, log=None, epochs: int | None = None)
                 noises = [None] + ([noisy_read(temp_C)] if design == "replica" and (nominal_condition or trims != TRIMS[0])
                                    else [])
                 try:
-                    run_values, record = calibrated(engine, values, temp_C, corner, trims)
-                    model, _ = load_or_extract(ExtractionSpec(
-                        w_max=w_max, neuron="current_opfree", pulse="0.5ns", temp_C=temp_C, corner=corner,
-                        feedback_overrides=tuple(sorted(run_values.items()))), engine=engine)
+                    spec, record = calibrated_spec(engine, values, w_max, temp_C, corner, trims)
+                    model, _ = load_or_extract(spec, engine=engine)
+                    run_values = dict(spec.feedback_overrides)
                 except ParameterError as exc:  # the calibration needs a trim or gain beyond the block's range
                     for noise in noises:
                         k += 1
@@ -235,7 +244,8 @@ def conditions_learning(engine, mnist=None, log=None, epochs: int | None = None)
                           "--mnist ../shared/data/mnist"}
 
 
-def _label(temp_C: float, corner: str) -> str:
+def condition_label(temp_C: float, corner: str) -> str:
+    """A condition in words: "60 C, TT"."""
     return f"{temp_C:g} C, {corner}"
 
 
@@ -248,7 +258,8 @@ def row_of(table: dict, design: str, temp_C: float, corner: str, trims: str, noi
                 == (design, temp_C, corner, trims, noisy))
 
 
-def _within(table: dict, row: dict) -> bool:
+def row_within(table: dict, row: dict) -> bool:
+    """Whether a row is within the table's target points of the ideal (a refused row, with none, is not)."""
     return row["points_below_ideal"] is not None and row["points_below_ideal"] <= table["target_points"]
 
 
@@ -257,21 +268,21 @@ def _accuracy(table: dict, row: dict) -> str:
         return "refused: " + row["refused"].split(": ", 1)[0] + " out of range"
     seen = row["test_accuracy"] if not row["read_noise"] else row["test_accuracy_noisy_read"]
     text = f"{100 * seen:.2f} %" + (" (clamped)" if row.get("gains_clamped") else "")
-    return f"**{text}**" if _within(table, row) else text
+    return f"**{text}**" if row_within(table, row) else text
 
 
 def within_target(table: dict, design: str, trims: str, noisy: bool = False) -> list[str]:
     """The conditions where a design with those trims learns within the target points of the ideal."""
-    return [_label(t, c) for t, c in table["conditions"]
-            if _within(table, row_of(table, design, t, c, trims, noisy))]
+    return [condition_label(t, c) for t, c in table["conditions"]
+            if row_within(table, row_of(table, design, t, c, trims, noisy))]
 
 
 def _missed(table: dict, design: str, trims: str, noisy: bool = False) -> str:
     rows = [row_of(table, design, t, c, trims, noisy) for t, c in table["conditions"]]
     key = "test_accuracy_noisy_read" if noisy else "test_accuracy"
-    return ", ".join(f"{_label(r['temp_C'], r['corner'])} ("
+    return ", ".join(f"{condition_label(r['temp_C'], r['corner'])} ("
                      + ("refused: a trim out of range" if r.get("refused") else f"{100 * r[key]:.2f} %") + ")"
-                     for r in rows if not _within(table, r)) or "none"
+                     for r in rows if not row_within(table, r)) or "none"
 
 
 def summary_line(table: dict | None) -> str:
@@ -315,7 +326,7 @@ def table_markdown(table: dict) -> str:
     for t, c in table["conditions"]:
         cells = [_accuracy(table, row_of(table, d, t, c, trims)) for d in DESIGNS for trims in table["trims"]]
         cells += [_accuracy(table, row_of(table, "replica", t, c, trims, True)) for trims in table["trims"][1:]]
-        lines.append(f"| {_label(t, c)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {condition_label(t, c)} | " + " | ".join(cells) + " |")
     lines += ["", "What moves (ngspice operating points of the feedback alone, one input at x = 0; K_sq the squarer's "
               "output at y = 1 over y = 0; '1 - y^2 at y = 1' the sum at the dw cell's y pins at y = 1 over its value "
               "at y = 0, 0 when exact, below 0 a write of the wrong sign near saturation; the bias write at y = 0, "
@@ -324,7 +335,7 @@ def table_markdown(table: dict) -> str:
               "| condition | design | K_sq (mV, vs 27 C) | 1 - y^2 at y = 1 | bias write at y = 0 (% FS) | "
               "write gain vs 27 C |", "|---|---|---|---|---|---|"]
     for f in table["dc_facts"]:
-        lines.append(f"| {_label(f['temp_C'], f['corner'])} | {f['design']} | {1e3 * f['k_sq_V']:.1f} "
+        lines.append(f"| {condition_label(f['temp_C'], f['corner'])} | {f['design']} | {1e3 * f['k_sq_V']:.1f} "
                      f"({f.get('k_sq_vs_27C', 1.0):.2f}) | {f['one_minus_y2_at_y1_over_y0']:+.3f} | "
                      f"{f['bias_write_at_y0_pct_fs']:+.1f} | {f.get('k_write_bias_vs_27C', 1.0):.2f} |")
     co = table["cosim"]

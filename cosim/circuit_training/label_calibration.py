@@ -38,6 +38,8 @@ import sys
 
 import numpy as np
 
+from cosim.circuit_training.conditions_learning import condition_label, row_within
+
 #: The conditions of the ablation and the trims their models carry (the conditions study's).
 ABLATION_CONDITIONS = ((27.0, "SS"), (27.0, "SF"))
 ABLATION_TRIMS = "gains and offsets at the condition"
@@ -127,23 +129,6 @@ def _train_many(data, config, inputs, w_max, models: dict, noise=None) -> dict:
             for s, r in zip(specs, results)}
 
 
-def calibrated_spec(engine, design: dict, w_max: float, temp_C: float, corner: str, trims: str,
-                    calibration: str | None):
-    """The conditions study's calibration of ``design`` at a condition (``trims``), then this study's
-    (``calibration``, a CALIBRATIONS key, or None): (ExtractionSpec, the calibrate_at_saturation record or None)."""
-    from cosim.circuit_training.calibration import calibrate_at_saturation
-    from cosim.circuit_training.conditions_learning import calibrated
-    from cosim.cosimulation.behavioural import ExtractionSpec
-
-    values, record = calibrated(engine, design, temp_C, corner, trims)
-    spec = ExtractionSpec(w_max=w_max, neuron="current_opfree", pulse="0.5ns", temp_C=temp_C, corner=corner,
-                          feedback_overrides=tuple(sorted(values.items())))
-    if calibration is None:
-        return spec, None
-    one, labels = CALIBRATIONS[calibration]
-    return calibrate_at_saturation(spec, engine, one, labels, record)
-
-
 def read_side(noise, w_max: float) -> dict:
     """A training read's sigma_z at zero weights and the read side's least energy per node and sample at that noise
     (the committed front-end floor's one-transistor bound on the golden stream, current summation, no gating: the
@@ -168,7 +153,8 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
     import json
 
     from circuits.errors import InputError
-    from cosim.circuit_training.conditions_learning import CONDITIONS, TRIMS, noisy_read
+    from cosim.circuit_training.calibration import calibrate_at_saturation
+    from cosim.circuit_training.conditions_learning import CONDITIONS, TRIMS, calibrated_spec, noisy_read
     from cosim.circuit_training.noise_table import TARGET_POINTS
     from cosim.cosimulation.behavioural import load_or_extract
     from cosim.paths import conditions_learning_path
@@ -192,10 +178,15 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
     def model_of(spec):
         return load_or_extract(spec, engine=engine)[0]
 
-    nominal = model_of(calibrated_spec(engine, design, w_max, 27.0, "TT", TRIMS[0], None)[0])
+    def at_saturation(spec, record, calibration: str):
+        """``spec`` (the conditions study's calibration, ``record``) calibrated at saturation as well."""
+        return calibrate_at_saturation(spec, engine, *CALIBRATIONS[calibration], record)
+
+    nominal_spec, nominal_record = calibrated_spec(engine, design, w_max, 27.0, "TT", TRIMS[0])
+    nominal = model_of(nominal_spec)
     ablation = []
     for temp_C, corner in ABLATION_CONDITIONS:
-        model = model_of(calibrated_spec(engine, design, w_max, temp_C, corner, ABLATION_TRIMS, None)[0])
+        model = model_of(calibrated_spec(engine, design, w_max, temp_C, corner, ABLATION_TRIMS)[0])
         hybrids = {name: hybrid(model, nominal, rows, tables, where) for name, rows, tables, where in ABLATIONS}
         log(f"ablation at {temp_C:g} C, {corner}: {len(hybrids)} noiseless trainings side by side ...")
         for name, res in _train_many(data, config, inputs, w_max, hybrids).items():
@@ -206,16 +197,17 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
         for trims in TRIMS[:1] if (temp_C, corner) == CONDITIONS[0] else TRIMS[1:]:
             key = {"temp_C": temp_C, "corner": corner, "trims": trims}
             try:
-                specs = {c: calibrated_spec(engine, design, w_max, temp_C, corner, trims, c)
-                         for c in (None, *CALIBRATIONS)}
+                base_spec, base_record = calibrated_spec(engine, design, w_max, temp_C, corner, trims)
+                specs = {c: at_saturation(base_spec, base_record, c) for c in CALIBRATIONS}
             except InputError as exc:  # a trim beyond its range (as in the conditions study), or no null
                 runs += [{**key, "calibration": c, "refused": str(exc)} for c in CALIBRATIONS]
                 log(f"{temp_C:g} C, {corner}, {trims}: refused ({exc})")
                 continue
-            facts = {**key, "as_calibrated": saturated_writes(model_of(specs[None][0]))}
+            facts = {**key, "as_calibrated": saturated_writes(model_of(base_spec))}
             for c in CALIBRATIONS:
                 spec, record = specs[c]
-                facts[c] = saturated_writes(model_of(spec))
+                model = model_of(spec)
+                facts[c] = saturated_writes(model)
                 runs.append({**key, "calibration": c, "levels": list(record["label_levels"]["levels"]),
                              "y_saturated": list(record["label_levels"]["y_saturated"]),
                              "k_one": None if record["one"] is None else record["one"]["value"],
@@ -224,7 +216,7 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
                              "write_gains": {k: float(dict(spec.feedback_overrides)[k])
                                              for k in ("k_write_bias", "k_steer")
                                              if k in dict(spec.feedback_overrides)},
-                             "model": model_of(spec)})
+                             "model": model})
             drift.append(facts)
     trained = [r for r in runs if "model" in r]
     log(f"{len(trained)} noiseless trainings side by side ...")
@@ -244,8 +236,8 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
         seen = row.get("test_accuracy_noisy_read") if row["read_noise"] else row.get("test_accuracy")
         row["points_below_ideal"] = None if seen is None else 100 * (ideal - seen)
     sweep = []
-    nominal_models = {c: model_of(calibrated_spec(engine, design, w_max, 27.0, "TT", TRIMS[0],
-                                                  None if c == "none" else c)[0]) for c in ("none", *CALIBRATIONS)}
+    nominal_models = {"none": nominal, **{c: model_of(at_saturation(nominal_spec, nominal_record, c)[0])
+                                          for c in CALIBRATIONS}}
     for v_source in V_SWEEP_V:
         noise = dataclasses.replace(noisy_read(27.0), v_source_V=v_source)
         for c, model in nominal_models.items():
@@ -266,10 +258,6 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
                           "--mnist ../shared/data/mnist"}
 
 
-def _label(temp_C: float, corner: str) -> str:
-    return f"{temp_C:g} C, {corner}"
-
-
 def row_at(table: dict, temp_C: float, corner: str, trims: str, calibration: str, noisy: bool) -> dict:
     """This study's run at a condition (at 27 C, TT the one run serves every kind of trims)."""
     if (temp_C, corner) == tuple(table["conditions"][0]):
@@ -284,16 +272,12 @@ def _without_row(without: dict, temp_C: float, corner: str, trims: str, noisy: b
     return row_of(without, "replica", temp_C, corner, trims, noisy)
 
 
-def _within(table: dict, row: dict) -> bool:
-    return row.get("points_below_ideal") is not None and row["points_below_ideal"] <= table["target_points"]
-
-
 def _cell(table: dict, row: dict) -> str:
     if row.get("refused"):
         return "refused: " + row["refused"].split(": ", 1)[0] + " out of range"
     seen = row["test_accuracy_noisy_read"] if row["read_noise"] else row["test_accuracy"]
     text = f"{100 * seen:.2f} %"
-    return f"**{text}**" if _within(table, row) else text
+    return f"**{text}**" if row_within(table, row) else text
 
 
 def counts(table: dict, without: dict | None) -> dict:
@@ -303,18 +287,18 @@ def counts(table: dict, without: dict | None) -> dict:
     conds = [tuple(c) for c in table["conditions"]]
     for trims in table["trims"][1:]:
         for noisy in (False, True):
-            out[(trims, noisy)] = {c: sum(_within(table, row_at(table, t, k, trims, c, noisy)) for t, k in conds)
+            out[(trims, noisy)] = {c: sum(row_within(table, row_at(table, t, k, trims, c, noisy)) for t, k in conds)
                                    for c in table["calibrations"]}
             out[(trims, noisy)]["without"] = None if without is None else sum(
-                _within(without, _without_row(without, t, k, trims, noisy)) for t, k in conds)
+                row_within(without, _without_row(without, t, k, trims, noisy)) for t, k in conds)
     return out
 
 
 def _missed(table: dict, trims: str, calibration: str, noisy: bool) -> str:
     rows = [row_at(table, t, c, trims, calibration, noisy) for t, c in table["conditions"]]
-    return ", ".join(f"{_label(r['temp_C'], r['corner'])} (" + ("refused" if r.get("refused") else
+    return ", ".join(f"{condition_label(r['temp_C'], r['corner'])} (" + ("refused" if r.get("refused") else
                                                                 f"{r['points_below_ideal']:.2f} below") + ")"
-                     for r in rows if not _within(table, r)) or "none"
+                     for r in rows if not row_within(table, r)) or "none"
 
 
 def _at_27C(table: dict, without: dict | None, v_source: float, calibration: str) -> dict | None:
@@ -383,7 +367,7 @@ def table_markdown(table: dict, without: dict | None = None) -> str:
              "clipped at the weights' bounds.", "", "| condition | tables | test accuracy | clipped pulses, last "
              "epoch |", "|---|---|---|---|"]
     for a in table["ablation"]:
-        lines.append(f"| {_label(a['temp_C'], a['corner'])} | {a['hybrid']} | {100 * a['test_accuracy']:.2f} % | "
+        lines.append(f"| {condition_label(a['temp_C'], a['corner'])} | {a['hybrid']} | {100 * a['test_accuracy']:.2f} % | "
                      f"{a['clipped_last_epoch']:,} |")
     lines += ["", "## The causes: saturated outputs keep being written", "",
               f"The writes with Y = -1 in % of full scale with the sign of dw: at z = -{z:g} (a correctly classified "
@@ -399,14 +383,14 @@ def table_markdown(table: dict, without: dict | None = None) -> str:
         def three(name):
             return " / ".join(f"{v[name]:+.3f}" for v in (a, *(d[c] for c in cals)))
 
-        lines.append(f"| {_label(d['temp_C'], d['corner'])} | {d['trims']} | {a['y_min']:.4f} / {a['y_max']:.4f} | "
+        lines.append(f"| {condition_label(d['temp_C'], d['corner'])} | {d['trims']} | {a['y_min']:.4f} / {a['y_max']:.4f} | "
                      f"{three('bias_pct_fs')} | {three('input_x1_pct_fs')} | {three('wrong_side_bias_pct_fs')} |")
     lines += ["", "What each calibration solved (the label levels in units of Y; the replica's weight k_one, "
               "designed 0.9, and the wrong side's write with it as designed, % FS of dw):", "",
               "| condition | trims | label levels | k_one | wrong side's write at k_one 0.9 |", "|---|---|---|---|---|"]
     for r in table["rows"]:
         if r["calibration"] == cals[-1] and not r["read_noise"] and not r.get("refused"):
-            lines.append(f"| {_label(r['temp_C'], r['corner'])} | {r['trims']} | {r['levels'][0]:.4f} / "
+            lines.append(f"| {condition_label(r['temp_C'], r['corner'])} | {r['trims']} | {r['levels'][0]:.4f} / "
                          f"{r['levels'][1]:.4f} | {r['k_one']:.4f} | {r['k_one_dw_at_default_pct_fs']:+.2f} |")
     for noisy in (False, True):
         title = ("## Learning through the 1 ns learning read noise" if noisy else "## Learning without read noise")
@@ -430,7 +414,7 @@ def table_markdown(table: dict, without: dict | None = None) -> str:
                     cells.append("refused" if r.get("refused") else
                                  f"{100 * (r['test_accuracy_noisy_read'] if noisy else r['test_accuracy']):.2f} %")
                 cells += [_cell(table, row_at(table, t, c, trims, cal, noisy)) for cal in cals]
-            lines.append(f"| {_label(t, c)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {condition_label(t, c)} | " + " | ".join(cells) + " |")
     reads = {r["v_source_V"]: r for r in table["reads"]}
     lines += ["", "## How much read noise each calibration learns through (27 C, TT)", "",
               "The same read at lower V_source (the test images read once through it), its sigma_z at zero weights, "
@@ -462,7 +446,7 @@ def table_markdown(table: dict, without: dict | None = None) -> str:
         if r["read_noise"] and not r.get("refused"):
             per = r["test_accuracy_per_epoch"]
             best = int(np.argmax(per))
-            lines.append(f"| {_label(r['temp_C'], r['corner'])} | {r['trims']} | {CALIBRATION_WORDS[r['calibration']]}"
+            lines.append(f"| {condition_label(r['temp_C'], r['corner'])} | {r['trims']} | {CALIBRATION_WORDS[r['calibration']]}"
                          f" | {_cell(table, r)} | {100 * r['test_accuracy']:.2f} % ({100 * per[best]:.2f} %, "
                          f"{best + 1}) | {r['sigma_z_last_epoch']:.3g} |")
     lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]
