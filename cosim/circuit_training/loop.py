@@ -609,10 +609,9 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
         summary["hardware"]["chips"] = chips_section
     if calibration is not None:
         summary["hardware"]["calibration_at_conditions"] = calibration
-    if saturation is not None:
-        for key in ("one", "label_levels"):
-            if saturation[key] is not None:
-                summary["hardware"]["one_calibration" if key == "one" else key] = saturation[key]
+    for key, name in (("one", "one_calibration"), ("label_levels", "label_levels")):
+        if saturation is not None and saturation[key] is not None:
+            summary["hardware"][name] = saturation[key]
     if read_noise is not None:
         summary["hardware"]["read_noise"] = {
             **read_noise.describe(w_max, inputs[0]), "sigma_z_per_epoch": main.sigma_z_per_epoch.tolist(),

@@ -204,16 +204,12 @@ def _cmd_train(args) -> int:
     if args.set_feedback:
         raise InputError("software training simulates no circuit; --set-feedback applies with --hardware circuits",
                          "set_feedback")
-    for flag in ("gain_cal", "offset_cal"):
+    opfree = "--hardware circuits --neuron current_opfree"
+    for flag, applies in (("gain_cal", opfree), ("offset_cal", opfree), ("label_cal", "--hardware circuits"),
+                          ("one_cal", opfree)):
         if getattr(args, flag):
             raise InputError(f"software training simulates no circuit; --{flag.replace('_', '-')} applies with "
-                             "--hardware circuits --neuron current_opfree", flag)
-    if args.label_cal:
-        raise InputError("software training simulates no circuit; --label-cal applies with --hardware circuits",
-                         "label_cal")
-    if args.one_cal:
-        raise InputError("software training simulates no circuit; --one-cal applies with --hardware circuits "
-                         "--neuron current_opfree", "one_cal")
+                             f"{applies}", flag)
     data = _dataset(args)
     _log(args, f"train: {data.n_train} training / {data.n_test} test images from {data.source}; "
                f"{config.epochs} epochs")
@@ -337,6 +333,12 @@ def _feedback_overrides(args, hardware, chips: dict) -> dict[str, str]:
     return overrides
 
 
+def _require_opfree_circuits(args, hardware, does: str, flag: str) -> None:
+    """A calibration of opfree_feedback's extracted circuits: refused (naming ``flag``) without them."""
+    if args.neuron != "current_opfree" or "circuits" not in hardware:
+        raise InputError(f"{does}: give --hardware circuits --neuron current_opfree", flag)
+
+
 def _calibration_at_conditions(args, hardware, chips: dict, conditions, overrides: dict) -> tuple[dict, dict | None]:
     """``--gain-cal`` / ``--offset-cal``: the overrides with opfree_feedback's write-stage gains, then its shared offset
     trims, solved at the run's conditions (a chip's power-up calibration where it operates), and what was solved;
@@ -350,9 +352,7 @@ def _calibration_at_conditions(args, hardware, chips: dict, conditions, override
     from cosim.engines import get_engine
     from cosim.engines.conditions import AtConditions
 
-    if args.neuron != "current_opfree" or "circuits" not in hardware:
-        raise InputError("calibrates opfree_feedback at the run's conditions: give --hardware circuits --neuron "
-                         "current_opfree", asked[0])
+    _require_opfree_circuits(args, hardware, "calibrates opfree_feedback at the run's conditions", asked[0])
     if chips.get("chips") is not None:
         raise InputError("the chips keep the nominal trims (each chip's own calibration is not modelled for "
                          "current_opfree); give it without --chips", asked[0])
@@ -386,9 +386,7 @@ def _check_one_cal(args, hardware, overrides: dict) -> None:
         return
     from circuits.registry import get_block
 
-    if args.neuron != "current_opfree" or "circuits" not in hardware:
-        raise InputError("sets the weight of opfree_feedback's replica \"1\": give --hardware circuits --neuron "
-                         "current_opfree", "one_cal")
+    _require_opfree_circuits(args, hardware, "sets the weight of opfree_feedback's replica \"1\"", "one_cal")
     if int(get_block("opfree_feedback").resolve(dict(overrides))["one_replica"]) != 1:
         raise InputError("sets the weight k_one of the replica \"1\": give --set-feedback one_replica=1 (with vone "
                          "the \"1\" is a fixed reference)", "one_cal")
