@@ -67,6 +67,19 @@ def test_overdriven_inputs_fail_the_tolerance(shared_engine):
     assert m["max_error_pct_fs"] > 3.0
 
 
+def test_bias_ratio_saves_the_diodes_current_and_keeps_the_product(default_characterization, shared_engine):
+    """The tail's bias diode at 1/8 of its width and current: the supply draws 7/8 of i_bias less, the product's gain
+    within 0.5 % and its error within 0.05 % FS of the paper's 1:1 mirror (the same current density)."""
+    from circuits.registry import get_block
+
+    nominal = default_characterization("gilbert_multiplier").metrics
+    lean = characterize("gilbert_multiplier", shared_engine, {"bias_ratio": 8}).metrics
+    i_bias = get_block("gilbert_multiplier").schema["i_bias"].default
+    assert nominal["supply_current_A"] - lean["supply_current_A"] == pytest.approx(i_bias * 7 / 8, rel=0.02)
+    assert lean["K_per_V"] == pytest.approx(nominal["K_per_V"], rel=0.005)
+    assert lean["max_error_pct_fs"] == pytest.approx(nominal["max_error_pct_fs"], abs=0.05)
+
+
 def test_supply_span_is_enforced():
     with pytest.raises(ParameterError, match="exceeds"):
         get_block("gilbert_multiplier").resolve({"vdd": "0.7", "vss": "-0.6"})

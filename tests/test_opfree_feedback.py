@@ -292,3 +292,20 @@ def test_the_transfer_plots_title_says_what_it_was_run_at():
     assert hot.endswith("44.30 % FS (60 C, SS; each instance calibrated (ideal trims))")
     plain = transfer_title(-1.6e-5, 1.46, NOMINAL, block.trim_wording({"v_trim_e": 1e-3}))
     assert plain.endswith("(27 C, TT; trims as set: v_trim_e = 0.001 V)")
+
+
+def test_gilbert_bias_ratio_saves_the_diodes_current_and_keeps_the_writes(shared_engine):
+    """The three Gilbert cells' bias diodes at 1/8: the supplies draw 7/8 of their 68 uA less each, the DC writes
+    within 0.05 % FS of the 1:1 mirrors' (the same tail currents)."""
+    from cosim.circuit_training.steering_feedback import _power_W
+    from cosim.paths import conditions_learning_path
+
+    values = json.loads(conditions_learning_path().read_text())["designs"]["replica"]["values"]
+    lean = {**values, "gilbert_bias_ratio": 8.0}
+    i_tail = get_block("gilbert_multiplier").schema["i_bias"].default
+    span = values.get("vdd", 0.6) - values.get("vss", -0.6)
+    saved = _power_W(shared_engine, values, (0.0,)) - _power_W(shared_engine, lean, (0.0,))
+    assert saved == pytest.approx(3 * i_tail * (1 - 1 / 8) * span, rel=0.02)
+    a, b = (characterize("opfree_feedback", shared_engine, v).metrics for v in (values, lean))
+    for key in ("bias_max_error_pct_fs", "inputs_max_error_pct_fs"):
+        assert b[key] == pytest.approx(a[key], abs=0.05)

@@ -32,7 +32,10 @@ PARAMS = (
     Param("l_y", "m", 105 * NM, 60 * NM, 2 * UM, "lower pair (y port) length, m5/m6"),
     Param("w_tail", "m", 4 * UM, 120 * NM, 50 * UM, "tail and bias mirror width"),
     Param("l_tail", "m", 400 * NM, 60 * NM, 5 * UM, "tail and bias mirror length"),
-    Param("i_bias", "A", 68 * UM, 1 * UM, 300 * UM, "tail reference current (1:1 mirror)"),
+    Param("i_bias", "A", 68 * UM, 1 * UM, 300 * UM, "tail current (a mirror of its bias diode's reference)"),
+    Param("bias_ratio", "1", 1.0, 1.0, 32.0,
+          "the tail's bias diode carries i_bias / bias_ratio at w_tail / bias_ratio (the same current density, so "
+          "the same tail current; 1 = the paper's 1:1 mirror), and the rest of its current is saved"),
     Param("r_load", "ohm", 13.3 * K_OHM, 100.0, 1e6, "load resistor of each output, to vdd"),
     Param("r_x_in", "ohm", 50 * K_OHM, 1 * K_OHM, 10e6, "x input network: series arm from the pin"),
     Param("r_x_up", "ohm", 33.1 * K_OHM, 1 * K_OHM, 100e6, "x input network: arm to vdd"),
@@ -65,6 +68,11 @@ def testbench_analyses(values):
     )
 
 
+def derived(v) -> dict:
+    """The tail's bias diode and its reference at 1/bias_ratio of the tail's width and current."""
+    return {"w_bias": v["w_tail"] / v["bias_ratio"], "i_bias_ref": v["i_bias"] / v["bias_ratio"]}
+
+
 BLOCK = register(Block(
     name="gilbert_multiplier",
     characterizer="cosim.characterize.gilbert_multiplier",
@@ -86,6 +94,7 @@ BLOCK = register(Block(
     testbench="gilbert_multiplier_tb.cir.j2",
     testbench_analyses=testbench_analyses,
     constraints=(supply_span_constraint("vdd", "vss"),),
+    derived=derived,
     signal_scaling="inputs V_x = V(xp)-V(xn), V_y = V(yp)-V(yn) in volts, full scale +-tb_v_fs "
                    "(0.25 V per unit by default, i.e. x, y in [-1, 1]); output V(outp)-V(outn) = K V_x V_y "
                    "(K about 1.60 /V at defaults: 0.100 V per unit x times unit y)",

@@ -234,6 +234,9 @@ PARAMS = (
           "resistance scale of each dw x_k cell's x_k pin network (its gilbert_multiplier r_y_in, r_y_up, r_y_dn): "
           "k times the resistance draws 1/k of the network's 57 uA from the supplies at the same gate levels, "
           "and slows the pin"),
+    Param("gilbert_bias_ratio", "1", 1.0, 1.0, 32.0,
+          "the squarer's, the replica's and the dw cell's tail bias diodes at 1/gilbert_bias_ratio of their tails' "
+          "width and current (gilbert_multiplier bias_ratio): the same tail currents, the rest of the diodes' saved"),
     # transconductors
     Param("w_gm", "m", 2 * UM, 120 * NM, 20 * UM, "transconductor input pair width"),
     Param("l_gm", "m", 60 * NM, 60 * NM, 2 * UM, "transconductor input pair length"),
@@ -536,8 +539,9 @@ def children(v):
     cell = get_block("gilbert_multiplier").schema
     scale = (v["r_sum"] + SUM_CELL_R_IN_OHM) / cell["r_x_in"].default
     arms = {name: cell[name].default * scale for name in GILBERT_ARMS}
-    kids = {"sq": ("gilbert_multiplier", supplies),
-            "mult": ("gilbert_multiplier", {**supplies, **arms, "r_x_in": SUM_CELL_R_IN_OHM,
+    lean = {"bias_ratio": v["gilbert_bias_ratio"]}
+    kids = {"sq": ("gilbert_multiplier", {**supplies, **lean}),
+            "mult": ("gilbert_multiplier", {**supplies, **arms, **lean, "r_x_in": SUM_CELL_R_IN_OHM,
                                             "r_y_in": SUM_CELL_R_IN_OHM, "r_load": v["r_load_dw"],
                                             "v_trim_quad": v["v_trim_quad_dw"]})}
     if not v["input_stage"] and (v["n_inputs"] >= 1 or v["n_dw_loads"] >= 1):
