@@ -454,15 +454,12 @@ def table_markdown(table: dict) -> str:
               "times over."]
     mc = feedback_mc_path("opfree_feedback", MC_VARIANT)
     if mc is not None:
+        from cosim.circuit_training.studies import mc_yield_words
+
         run = json.loads(mc.read_text())["montecarlo"][0]
-        m = run["metrics"]
         lines += ["", f"Calibrated Monte-Carlo of the last step's feedback ({last['name']}; 100 draws at 1 x Pelgrom, "
                   "n_inputs 3, ideal trims, each instance calibrated first; docs/results/feedback_mc/, its command in "
-                  f"its mc_summary.json): yield **{100 * run['yield']['overall']:.0f} %**; the inputs' largest error "
-                  f"median {m['inputs_max_error_pct_fs']['p50']:.2f} / max {m['inputs_max_error_pct_fs']['max']:.2f} % "
-                  f"FS, the bias write's {m['bias_max_error_pct_fs']['p50']:.2f} / "
-                  f"{m['bias_max_error_pct_fs']['max']:.2f} % FS, 1 % settling at most "
-                  f"{m['settling_1pct_fs_s']['max'] * ns:.2f} ns."]
+                  f"its mc_summary.json): {mc_yield_words(run)}."]
     lines += ["", "The last step at 1 ns from the command line (the same co-simulation):", "",
               f"    dwcosim {' '.join(cli_args(last))} --mnist DIR --out OUT"]
     lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]

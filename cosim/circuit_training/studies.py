@@ -1,5 +1,6 @@
 """The command line of the studies that simulate before they write committed results (energy_levers,
-row_switches): :func:`cosim.output.files.study_main` with one shared ngspice engine for the computation."""
+row_switches): :func:`cosim.output.files.study_main` with one shared ngspice engine for the computation; and the
+words of a committed calibrated Monte-Carlo that several studies' files quote."""
 
 from __future__ import annotations
 
@@ -18,3 +19,13 @@ def engine_study_main(argv, module: str, doc: str, outputs: str, compute, files,
             return compute(engine, mnist, log=log)
 
     return study_main(argv, f"python -m {module}", doc.split("\n\n")[0], outputs, mnist_help, with_engine, files)
+
+
+def mc_yield_words(run: dict) -> str:
+    """A committed calibrated Monte-Carlo run's yield and worst writes, in words (a mc_summary.json "montecarlo"
+    entry): the yield, the inputs' and the bias write's largest error (median / max) and the worst 1 % settling."""
+    m = run["metrics"]
+    return (f"yield **{100 * run['yield']['overall']:.0f} %**; the inputs' largest error median "
+            f"{m['inputs_max_error_pct_fs']['p50']:.2f} / max {m['inputs_max_error_pct_fs']['max']:.2f} % FS, the bias "
+            f"write's {m['bias_max_error_pct_fs']['p50']:.2f} / {m['bias_max_error_pct_fs']['max']:.2f} % FS, 1 % "
+            f"settling at most {m['settling_1pct_fs_s']['max'] * 1e9:.2f} ns")
