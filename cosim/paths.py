@@ -75,7 +75,11 @@ FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_
                         "steering_complementary_fast_gated_calibrated":
                             "_steering_complementary_fast_gated_calibrated",
                         "steering_complementary_fast_replica_gated_calibrated":
-                            "_steering_complementary_fast_replica_gated_calibrated"}
+                            "_steering_complementary_fast_replica_gated_calibrated",
+                        "steering_complementary_levered_replica_gated_calibrated":
+                            "_steering_complementary_levered_replica_gated_calibrated",
+                        "steering_complementary_levered_yield_replica_gated_calibrated":
+                            "_steering_complementary_levered_yield_replica_gated_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
@@ -204,3 +208,9 @@ def git_commit() -> str | None:
     except (OSError, subprocess.TimeoutExpired):
         return None
     return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def node_levers_path() -> Path | None:
+    """The committed node-levers study (``python -m cosim.circuit_training.node_levers``: where the 1 ns point's node
+    spends, and the sizing levers that cut it) in this checkout, or None."""
+    return committed_path("docs", "results", "node_levers", "node_levers.json")

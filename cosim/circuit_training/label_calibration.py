@@ -109,7 +109,7 @@ def saturated_writes(model, z: float = DRIFT_Z) -> dict:
             "wrong_side_bias_pct_fs": at(z, T[:, 0, 0]), "y_min": float(model.y[0]), "y_max": float(model.y[-1])}
 
 
-def _train_many(data, config, inputs, w_max, models: dict, noise=None) -> dict:
+def train_many(data, config, inputs, w_max, models: dict, noise=None) -> dict:
     """{name: (test accuracy, accuracy read through the noise or None, pulses clipped in the last epoch, ...)}."""
     from cosim.circuit_training.loop import HardwareSpec, train_hardware, train_hardware_batch
     from cosim.devices.synapse import get_preset
@@ -189,7 +189,7 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
         model = model_of(calibrated_spec(engine, design, w_max, temp_C, corner, ABLATION_TRIMS)[0])
         hybrids = {name: hybrid(model, nominal, rows, tables, where) for name, rows, tables, where in ABLATIONS}
         log(f"ablation at {temp_C:g} C, {corner}: {len(hybrids)} noiseless trainings side by side ...")
-        for name, res in _train_many(data, config, inputs, w_max, hybrids).items():
+        for name, res in train_many(data, config, inputs, w_max, hybrids).items():
             ablation.append({"temp_C": temp_C, "corner": corner, "trims": ABLATION_TRIMS, "hybrid": name,
                              **{k: v for k, v in res.items() if k != "test_accuracy_per_epoch"}})
     runs, drift = [], []
@@ -220,14 +220,14 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
             drift.append(facts)
     trained = [r for r in runs if "model" in r]
     log(f"{len(trained)} noiseless trainings side by side ...")
-    quiet = _train_many(data, config, inputs, w_max, {str(i): r["model"] for i, r in enumerate(trained)})
+    quiet = train_many(data, config, inputs, w_max, {str(i): r["model"] for i, r in enumerate(trained)})
     rows = []
     for i, r in enumerate(trained):
         rows.append({**{k: v for k, v in r.items() if k != "model"}, "read_noise": False, **quiet[str(i)]})
         log(f"{r['temp_C']:g} C, {r['corner']}, {r['trims']}, {r['calibration']}: test "
             f"{100 * quiet[str(i)]['test_accuracy']:.2f} %")
     for k, r in enumerate(trained):
-        res = _train_many(data, config, inputs, w_max, {"run": r["model"]}, noisy_read(r["temp_C"]))["run"]
+        res = train_many(data, config, inputs, w_max, {"run": r["model"]}, noisy_read(r["temp_C"]))["run"]
         rows.append({**{k2: v for k2, v in r.items() if k2 != "model"}, "read_noise": True, **res})
         log(f"[{k + 1}/{len(trained)}] {r['temp_C']:g} C, {r['corner']}, {r['trims']}, {r['calibration']}, through "
             f"the read noise: {100 * res['test_accuracy_noisy_read']:.2f} %")
@@ -241,7 +241,7 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
     for v_source in V_SWEEP_V:
         noise = dataclasses.replace(noisy_read(27.0), v_source_V=v_source)
         for c, model in nominal_models.items():
-            res = _train_many(data, config, inputs, w_max, {"run": model}, noise)["run"]
+            res = train_many(data, config, inputs, w_max, {"run": model}, noise)["run"]
             sweep.append({"v_source_V": v_source, "calibration": c, **res,
                           "points_below_ideal": 100 * (ideal - res["test_accuracy_noisy_read"])})
             log(f"27 C, TT, {c}, V_source {1e3 * v_source:g} mV: {100 * res['test_accuracy_noisy_read']:.2f} % "

@@ -435,12 +435,41 @@ def _input_nrmse_row() -> list[str] | None:
                          y_nrmse=f"{at['cosim']['cosim_y_nrmse']:.3f}")
 
 
+def _node_levers_row() -> list[str] | None:
+    """The same for the node-levers study's yield point at 1 ns (the 1 ns point with the sizing levers that keep its
+    calibrated yield), read from the committed study and Monte-Carlo; None without them."""
+    import json
+
+    from cosim.circuit_training.node_levers import MC_VARIANTS, NEURON_GAIN, training_of
+    from cosim.circuit_training.standby_gating import BUF_BIAS_RATIO
+    from cosim.paths import node_levers_path
+
+    path = node_levers_path()
+    if path is None:
+        return None
+    table = json.loads(path.read_text())
+    point = table["yield_point"]
+    t = training_of(table, point)
+    words = (f"extracted, {table['epochs']} epochs, the \"1\" and label levels calibrated, through the read noise "
+             f"(V_source {1e3 * table['learning_v_source_V']:g} mV, sigma_z "
+             f"{table['read_side']['sigma_z_at_zero_weights']:.3g}): {100 * t['test_accuracy_noisy_read']:.2f} % read "
+             f"through it; ideal {100 * table['ideal_test_accuracy']:.2f} % (committed, not rerun: "
+             "docs/results/node_levers)")
+    return _steering_row(f"the 1 ns point with the node-levers study's levers ({point['name']}; committed, not rerun: "
+                         "docs/results/node_levers)",
+                         point["cosim"], {"golden": {"mean": point["node_feedback_J"]}}, BUF_BIAS_RATIO,
+                         point["values"], MC_VARIANTS["yield point"], (), training_words=words,
+                         timing=f"0.5 ns pulse, 1 ns per sample; realistic read (norton, row gating, parasitics, "
+                                f"noiseless ideal virtual ground at neuron gain {NEURON_GAIN:g}); no wire on the dw line",
+                         y_nrmse=f"{point['cosim']['cosim_y_nrmse']:.3f}")
+
+
 def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: float, cells: dict, mc_variant: str,
                   trainings: tuple[str, ...], timing: str = "0.5 ns pulse, 0.5 ns per sample",
-                  y_nrmse: str = "-") -> list[str] | None:
+                  y_nrmse: str = "-", training_words: str | None = None) -> list[str] | None:
     """A fast-path table row of a committed steering-cell point (default at 0.5 ns per sample): its co-simulated
-    NRMSE, its node's feedback energy, its transistors (counted from the rendered netlist), its trainings and its
-    yield."""
+    NRMSE, its node's feedback energy, its transistors (counted from the rendered netlist), its trainings (the
+    committed steering_training runs named, or ``training_words``) and its yield."""
     import json
 
     from circuits.registry import get_block
@@ -460,7 +489,7 @@ def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: floa
             f"the node's whole feedback, {node_energy_J['golden']['mean']:.3g} J for its 784 inputs (the "
             f"golden stream's mean; followers' bias diode at 1/{bias_ratio:g})",
             f"{_feedback_transistors(feedback, 1, cells) - per_input} + {per_input} per input",
-            _steering_training_words(trainings),
+            training_words if training_words is not None else _steering_training_words(trainings),
             "committed, not rerun: " + mc_yield_line(json.loads(mc.read_text()))]
 
 
@@ -519,6 +548,14 @@ def _committed_label_calibration() -> str:
     return _committed_sentence(label_calibration_path(), lambda table: summary_line(table, committed_without()))
 
 
+def _committed_node_levers() -> str:
+    """The committed node-levers study (where the 1 ns point's node spends, and the sizing levers), in one sentence."""
+    from cosim.circuit_training.node_levers import summary_line
+    from cosim.paths import node_levers_path
+
+    return _committed_sentence(node_levers_path(), summary_line)
+
+
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
     from cosim.circuit_training.node_budget import summary_line
@@ -551,8 +588,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      f"{bare} + {_feedback_transistors(feedback, 1) - bare} per input",
                      _committed_accuracy(kind),
                      _committed_yield(config.feedback_block)])
-    rows += [row for row in (_gated_steering_row(), _complementary_steering_row(), _input_nrmse_row())
-             if row is not None]
+    rows += [row for row in (_gated_steering_row(), _complementary_steering_row(), _input_nrmse_row(),
+                             _node_levers_row()) if row is not None]
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
     return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[
@@ -567,7 +604,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
         _committed_path_budget(), _committed_conditions_learning(),
-        _committed_label_calibration()],
+        _committed_label_calibration(), _committed_node_levers()],
         tables=[(header, rows)]), measured
 
 
