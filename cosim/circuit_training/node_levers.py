@@ -259,7 +259,7 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     from circuits.errors import InputError
     from cosim.circuit_training.conditions_learning import replica_values
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
-    from cosim.circuit_training.input_nrmse import cumulative_steps, largest_neuron_current_A
+    from cosim.circuit_training.input_nrmse import NRMSE_TARGET, cumulative_steps, largest_neuron_current_A
     from cosim.circuit_training.node_budget import TARGET_J, committed_study
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS, NODE_CELLS, node_line_F
     from cosim.cosimulation import harness
@@ -298,8 +298,9 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
             log(f"{tag} {name}: tuning (k_steer, trims, the bias write's gain) ...")
             values = replica_values(engine, values)
         log(f"{tag} {name}: bench, power, node energy, co-simulation at 1 ns ...")
+        line = node_line_F(c_cell)
         row = {"name": name, "overrides": overrides, "values": values, "c_line_per_cell_F": c_cell,
-               "c_dw_line_F": node_line_F(c_cell), **measure(engine, values, node_line_F(c_cell), counts, stream, point)}
+               "c_dw_line_F": line, **measure(engine, values, line, counts, stream, point)}
         row["node"] = node_total(row, read["read_side_J"], neuron_A)
         log(f"  inputs {row['cosim']['cosim_i_write_nrmse_input_300']:.3f} / "
             f"{row['cosim']['cosim_i_write_nrmse_input_400']:.3f}, node {row['node']['total_J'] * 1e12:.2f} pJ")
@@ -337,9 +338,9 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
         res["points_below_ideal"] = 100 * (ideal - res["test_accuracy_noisy_read"])
         trainings.append({"step": row["name"], **res})
         log(f"  {100 * res['test_accuracy_noisy_read']:.2f} % through the read noise")
-    return {"steps": steps, "yield_point": yield_point, "branches": branches, "wires": wires, "trainings": trainings, "read_side": read,
-            "largest_neuron_current_A": neuron_A, "t_sample_s": T_SAMPLE_S, "target_J": TARGET_J,
-            "nrmse_target": 0.10, "ideal_test_accuracy": ideal, "w_max": w_max, "epochs": config.epochs,
+    return {"steps": steps, "yield_point": yield_point, "branches": branches, "wires": wires, "trainings": trainings,
+            "read_side": read, "largest_neuron_current_A": neuron_A, "t_sample_s": T_SAMPLE_S, "target_J": TARGET_J,
+            "nrmse_target": NRMSE_TARGET, "ideal_test_accuracy": ideal, "w_max": w_max, "epochs": config.epochs,
             "learning_v_source_V": LEARNING_V_SOURCE_V, "wire_F_per_um": WIRE_F_PER_UM,
             "counts": {k: counts[k] for k in ("1", "2")}, "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.node_levers --out docs/results/node_levers "
@@ -353,8 +354,11 @@ def _follower_defaults() -> dict:
     return {name: schema[name].default for name in FOLLOWER_PARAMS}
 
 
-def meets(row: dict, target: float = 0.10) -> bool:
-    """Both inputs' co-simulated writes within the NRMSE target."""
+def meets(row: dict, target: float | None = None) -> bool:
+    """Both inputs' co-simulated writes within the NRMSE target (default the input-NRMSE study's, issue 19's)."""
+    from cosim.circuit_training.input_nrmse import NRMSE_TARGET
+
+    target = NRMSE_TARGET if target is None else target
     return all(row["cosim"][f"cosim_i_write_nrmse_input_{k}"] <= target for k in (300, 400))
 
 
