@@ -1,8 +1,7 @@
-"""The node-levers study (docs/results/node_levers) and the block parameter it added: its files regenerate from its
-JSON; its first step is the committed 1 ns point (the conditions study's co-simulation, the label-calibration study's
-training, exactly); the last step's branches and power, and the yield point's bench, co-simulation and first epochs
-come out of ngspice and the loop again; the branches sum to the supplies; and the two Monte-Carlo runs say what the
-study claims of them."""
+"""The node-levers study (docs/results/node_levers): its files regenerate from its JSON; its first step is the
+committed 1 ns point (the conditions study's co-simulation, the label-calibration study's training, exactly); the last
+step's branches and power, and the yield point's bench, co-simulation and first epochs come out of ngspice and the
+loop again; the branches sum to the supplies; and the two Monte-Carlo runs say what the study claims of them."""
 
 import json
 from dataclasses import replace
