@@ -303,7 +303,8 @@ def test_gilbert_bias_ratio_saves_the_diodes_current_and_keeps_the_writes(shared
     values = json.loads(conditions_learning_path().read_text())["designs"]["replica"]["values"]
     lean = {**values, "gilbert_bias_ratio": 8.0}
     i_tail = get_block("gilbert_multiplier").schema["i_bias"].default
-    span = values.get("vdd", 0.6) - values.get("vss", -0.6)
+    resolved = get_block("opfree_feedback").resolve(values)
+    span = resolved["vdd"] - resolved["vss"]
     saved = _power_W(shared_engine, values, (0.0,)) - _power_W(shared_engine, lean, (0.0,))
     assert saved == pytest.approx(3 * i_tail * (1 - 1 / 8) * span, rel=0.02)
     a, b = (characterize("opfree_feedback", shared_engine, v).metrics for v in (values, lean))

@@ -136,11 +136,11 @@ def metered_circuit(text: str, subckt: str) -> tuple[str, list[str]]:
         elif inside and tokens and tokens[0][0].isalpha() and not tokens[0].startswith("."):
             hit = [i for i in _terminals(tokens) if tokens[i] in ("vdd", "vss")]
             if hit:
-                name = tokens[0]
+                name, rails = tokens[0], sorted({tokens[i] for i in hit})
                 for i in hit:
                     tokens[i] = f"{tokens[i]}_{name}"
                 out.append(" ".join(tokens))
-                for rail in sorted({line.split()[i] for i in hit}):
+                for rail in rails:
                     # the source reads the current from the rail into the element (vdd) or from it into the rail
                     out.append(f"v_am_{rail}_{name} vdd vdd_{name} 0" if rail == "vdd"
                                else f"v_am_{rail}_{name} vss_{name} vss 0")
