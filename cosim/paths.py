@@ -214,3 +214,9 @@ def node_levers_path() -> Path | None:
     """The committed node-levers study (``python -m cosim.circuit_training.node_levers``: where the 1 ns point's node
     spends, and the sizing levers that cut it) in this checkout, or None."""
     return committed_path("docs", "results", "node_levers", "node_levers.json")
+
+
+def learning_read_path() -> Path | None:
+    """The committed learning-read study (``python -m cosim.circuit_training.learning_read``: learn through a cheap
+    read, classify through a quiet one) in this checkout, or None."""
+    return committed_path("docs", "results", "learning_read", "learning_read.json")

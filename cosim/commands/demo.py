@@ -556,6 +556,15 @@ def _committed_node_levers() -> str:
     return _committed_sentence(node_levers_path(), summary_line)
 
 
+def _committed_learning_read() -> str:
+    """The committed learning-read study (learn through a cheap read, classify through a quiet one), in one
+    sentence."""
+    from cosim.circuit_training.learning_read import summary_line
+    from cosim.paths import learning_read_path
+
+    return _committed_sentence(learning_read_path(), summary_line)
+
+
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
     from cosim.circuit_training.node_budget import summary_line
@@ -604,7 +613,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
         _committed_path_budget(), _committed_conditions_learning(),
-        _committed_label_calibration(), _committed_node_levers()],
+        _committed_label_calibration(), _committed_node_levers(), _committed_learning_read()],
         tables=[(header, rows)]), measured
 
 

@@ -1,0 +1,156 @@
+"""The learning-read study (docs/results/learning_read): its files regenerate from its JSON; its 40 mV seed-0 run is
+the node-levers study's yield-point training exactly; its energies are the node-levers terms with the read side
+re-bounded; the design point follows its rule; and the design point's network and a condition's run come out of
+ngspice and the loop again, inference reads included."""
+
+import json
+from dataclasses import replace
+
+import pytest
+
+from _mnist import mnist_dir
+from cosim.circuit_training import learning_read as lr
+from cosim.paths import learning_read_path, node_levers_path
+
+
+@pytest.fixture(scope="module")
+def table():
+    path = learning_read_path()
+    assert path is not None, "the learning-read study is committed (docs/results/learning_read)"
+    return json.loads(path.read_text())
+
+
+@pytest.fixture(scope="module")
+def levers():
+    return json.loads(node_levers_path().read_text())
+
+
+def test_the_committed_files_are_what_the_json_gives(table):
+    directory = learning_read_path().parent
+    for name, text in lr.files(table).items():
+        assert (directory / name).read_text() == text, f"{name} is stale: regenerate ({table['regenerate']})"
+    assert [r["v_source_V"] for r in table["learning"]] == list(lr.LEARNING_V_SOURCES_V)
+    assert [r["v_source_V"] for r in table["inference_reads"]] == list(lr.INFERENCE_V_SOURCES_V)
+    assert all([s["seed"] for s in r["seeds"]] == list(range(lr.TRAIN_SEEDS)) for r in table["learning"])
+    assert table["leaves_out"] == list(lr.LEAVES_OUT) and table["epochs"] == 200
+    from cosim.circuit_training.conditions_learning import CONDITIONS
+
+    assert [(r["temp_C"], r["corner"]) for r in table["conditions"]] == [tuple(c) for c in CONDITIONS]
+
+
+def test_the_40mV_seed_0_run_is_the_node_levers_yield_point_training(table, levers):
+    from cosim.circuit_training.node_levers import LEARNING_V_SOURCE_V, training_of
+
+    committed = training_of(levers, levers["yield_point"])
+    row = next(r for r in table["learning"] if r["v_source_V"] == LEARNING_V_SOURCE_V)
+    run = row["seeds"][0]
+    for key in ("test_accuracy", "test_accuracy_noisy_read", "sigma_z_last_epoch"):
+        assert run[key] == committed[key], key
+    assert row["read_side"] == levers["read_side"]
+    assert row["node"]["total_J"] == pytest.approx(levers["yield_point"]["node"]["total_J"], rel=1e-12)
+    assert run["test_accuracy_per_epoch"] == committed["test_accuracy_per_epoch"]
+    assert table["wire"] == lr.wire_J(levers) and len(table["wire"]) == 2
+
+
+def test_the_energies_are_the_yield_points_terms_with_the_read_side_rebounded(table, levers):
+    from cosim.circuit_training.conditions_learning import noisy_read
+    from cosim.circuit_training.label_calibration import read_side
+
+    terms = levers["yield_point"]["node"]["terms"]
+    for row in table["learning"] + table["inference_reads"]:
+        read = replace(noisy_read(27.0), v_source_V=row["v_source_V"])
+        assert row["read_side"] == pytest.approx(read_side(read, table["w_max"]), rel=1e-12)
+        node = row["node"]
+        assert node["terms"]["read_side_J"] == row["read_side"]["read_side_J"]
+        assert node["total_J"] == pytest.approx(sum(node["terms"].values()), rel=1e-12)
+        assert node["terms"]["neuron_J"] == terms["neuron_J"]
+    for row in table["learning"]:
+        assert row["node"]["terms"]["feedback_J"] == terms["feedback_J"]
+    for row in table["inference_reads"]:
+        assert "feedback_J" not in row["node"]["terms"]  # classifying writes nothing (LEAVES_OUT says what if left on)
+    # a quieter read costs more: sigma_z goes as 1 / V_source, the bound falls with sigma_z
+    rows = sorted(table["learning"], key=lambda r: r["v_source_V"])
+    assert all(a["node"]["total_J"] < b["node"]["total_J"] for a, b in zip(rows, rows[1:]))
+    assert all(a["read_side"]["sigma_z_at_zero_weights"] * a["v_source_V"] == pytest.approx(
+        b["read_side"]["sigma_z_at_zero_weights"] * b["v_source_V"], rel=1e-9) for a, b in zip(rows, rows[1:]))
+
+
+def _synthetic(accuracies: dict) -> dict:
+    """A table with learning reads {v: [per seed {inference key: accuracy}]} and inference reads 40 / 100 mV."""
+    return {"ideal_test_accuracy": 0.9, "target_points": 3.0,
+            "inference_reads": [{"key": lr.v_key(v), "v_source_V": v} for v in (0.1, 0.04)],
+            "learning": [{"key": lr.v_key(v), "v_source_V": v,
+                          "seeds": [{"inference": {k: {"accuracy": a} for k, a in s.items()}} for s in seeds]}
+                         for v, seeds in accuracies.items()]}
+
+
+def test_the_design_point_is_the_cheapest_learning_read_every_seed_serves():
+    ok, near, off = 0.88, 0.871, 0.86  # 2, 2.9 and 4 points below 0.9
+    t = _synthetic({0.04: [{"40 mV": ok, "100 mV": ok}] * 2,
+                    0.02: [{"40 mV": off, "100 mV": near}, {"40 mV": ok, "100 mV": ok}],
+                    0.01: [{"40 mV": off, "100 mV": ok}, {"40 mV": ok, "100 mV": off}]})
+    # 10 mV: no one inference read serves both seeds; 20 mV: 100 mV serves both, 40 mV does not
+    assert lr.design_point(t) == {"learning": "20 mV", "inference": "100 mV"}
+    t = _synthetic({0.04: [{"40 mV": off, "100 mV": off}]})
+    assert lr.design_point(t) is None
+    t["design_point"], t["nodes_learning_v_source_V"] = None, 0.04
+    assert lr.summary_line(t).startswith("No learning read")
+    assert lr.summary_line(None).startswith("no committed learning-read study")
+
+
+def test_the_design_point_meets_what_the_summary_says(table):
+    design = lr.design_point(table)
+    assert table["design_point"] == design and design is not None
+    row = next(r for r in table["learning"] if r["key"] == design["learning"])
+    for s in row["seeds"]:
+        assert lr.within(s["inference"][design["inference"]]["accuracy"], table["ideal_test_accuracy"], 3.0)
+    line = lr.summary_line(table)
+    assert line in (learning_read_path().parent / "learning_read.md").read_text()
+    assert f"{row['node']['total_J'] * 1e12:.2f} pJ per node and learning sample" in line
+    assert "wire" in line and "one-transistor bound" in line
+    from cosim.commands.demo import _committed_learning_read
+
+    assert _committed_learning_read() == "Committed, not rerun: " + line
+
+
+def test_the_conditions_count_refusals_as_missed():
+    t = {"ideal_test_accuracy": 0.9, "target_points": 3.0,
+         "conditions": [{"runs": {"20 mV": {"test_accuracy_noisy_read": 0.88, "inference": {"40 mV": {"accuracy": 0.85}}}}},
+                        {"refused": "i_trim_steer out of range"},
+                        {"runs": {"20 mV": {"test_accuracy_noisy_read": 0.80, "inference": {"40 mV": {"accuracy": 0.88}}}}}]}
+    assert lr.conditions_within(t, "20 mV", None) == (1, 3)
+    assert lr.conditions_within(t, "20 mV", "40 mV") == (1, 3)
+
+
+def test_the_design_points_network_and_a_condition_come_again(table, levers, shared_engine, tmp_path, monkeypatch):
+    """The design point's seed-0 network trained again from a fresh calibration and extraction (200 epochs, about
+    12 s), its inference reads included, exactly; and the worst condition's first epochs."""
+    from cosim.circuit_training.calibration import calibrate_at_saturation
+    from cosim.circuit_training.conditions_learning import TRIMS, calibrated_spec, noisy_read
+    from cosim.cosimulation.behavioural import load_or_extract
+    from cosim.training.mnist import load_dataset
+    from cosim.training.reference import SparseInputs, TrainConfig
+
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    point, w_max = levers["yield_point"], table["w_max"]
+    data = load_dataset(mnist_dir())
+    inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+
+    def model_at(temp_C, corner, trims):
+        spec, record = calibrated_spec(shared_engine, point["values"], w_max, temp_C, corner, trims)
+        spec, _ = calibrate_at_saturation(spec, shared_engine, True, True, record)
+        return load_or_extract(spec, engine=shared_engine)[0]
+
+    design = table["design_point"]
+    row = next(r for r in table["learning"] if r["key"] == design["learning"])
+    read, _ = lr.read_at(noisy_read(27.0), row["v_source_V"], w_max)
+    inference = {r["key"]: lr.read_at(noisy_read(27.0), r["v_source_V"], w_max)[0] for r in table["inference_reads"]}
+    again = lr.trained(model_at(27.0, "TT", TRIMS[0]), data, inputs, TrainConfig(), read, w_max, inference)
+    assert again == row["seeds"][0]
+
+    runs = [(c, k, r) for c in table["conditions"] for k, r in c.get("runs", {}).items()]
+    cond, key, run = min(runs, key=lambda t: t[2]["test_accuracy"])
+    cond_read, _ = lr.read_at(noisy_read(cond["temp_C"]), run["v_source_V"], w_max)
+    short = lr.trained(model_at(cond["temp_C"], cond["corner"], lr.CONDITION_TRIMS), data, inputs,
+                       replace(TrainConfig(), epochs=2), cond_read, w_max, {})
+    assert short["test_accuracy_per_epoch"] == run["test_accuracy_per_epoch"][:2]
