@@ -121,6 +121,13 @@ def test_noisy_read_accuracy_reads_each_image_once_through_the_noise():
     (["--hardware", "circuits", "--neuron", "voltage", "--read-noise", "--front-end", "virtual_ground"],
      "--front-end"),
     (["--hardware", "circuits", "--read-noise", "--t-sample", "5"], "--t-sample"),
+    (["--hardware", "devices", "--inference-v-source", "0.2"], "--inference-v-source"),
+    (["--hardware", "devices", "--neuron", "current_opfree", "--read-noise", "--inference-v-source", "0.9"],
+     "--inference-v-source"),
+    (["--hardware", "devices", "--neuron", "current_opfree", "--read-noise", "--inference-v-source", "x"],
+     "--inference-v-source"),
+    (["--hardware", "circuits", "--neuron", "current_opfree", "--read-noise", "--chips", "2",
+      "--inference-v-source", "0.1"], "--inference-v-source"),
 ])
 def test_train_refuses_what_its_read_noise_cannot_model(argv, flag, tmp_path, capsys):
     from cosim.cli import main
@@ -291,3 +298,49 @@ def test_the_committed_table_of_the_1ns_steering_point():
     cell = {(c["front_end"], c["v_source_V"], c["t_sample_s"]): c for c in table["cells"]}
     assert cell[("virtual_ground", 0.3, 1e-9)]["points_below_ideal_noisy_read"] < 3.0
     assert cell[("virtual_ground", 0.3, 0.5e-9)]["points_below_ideal_noisy_read"] > 3.0
+
+
+def test_inference_accuracy_is_the_mean_of_its_draws():
+    from cosim.circuit_training.read_noise import inference_accuracy, inference_read
+
+    x, y, xt, yt = _data(n_train=20, n_test=300)
+    inputs = SparseInputs.from_dense(xt)
+    w = np.zeros((10, 785))
+    w[:, 1:] = np.random.default_rng(2).normal(size=(10, 784))
+    labels = np.argmax(np.asarray(np.c_[np.ones(len(xt)), xt] @ w.T), axis=1)
+    noise = TrainingReadNoise(0.3, 1e-9, "current_opfree", "ideal_virtual_ground")
+    quiet = inference_read(noise, 0.01)
+    sigma = quiet.sigma_z_per_sample(w.T, inputs, W_MAX_GOLDEN)[0]
+    got = inference_accuracy(w, inputs, labels, quiet, W_MAX_GOLDEN, 4, draws=3)
+    each = [noisy_read_accuracy(w, inputs, labels, sigma, 4 + k) for k in range(3)]
+    assert got == {"accuracy": pytest.approx(np.mean(each), abs=1e-15), "spread": pytest.approx(np.std(each))}
+    assert quiet.v_source_V == 0.01 and (quiet.front_end, quiet.t_sample_s) == (noise.front_end, noise.t_sample_s)
+    with pytest.raises(InputError, match="inference_v_source"):
+        inference_read(noise, 0.0)
+
+
+def test_train_classifies_through_the_inference_read_it_is_given(tmp_path, capsys):
+    """train --read-noise --inference-v-source: the learned weights classified through the same read at the other
+    V_source. At the learning read's own V_source it agrees with the loop's one draw; through a 20x quieter read it
+    is near the stored weights' noiseless accuracy and above the noisy one."""
+    from cosim.circuit_training.read_noise import INFERENCE_DRAWS
+    from cosim.cli import main
+
+    base = ["train", "--mnist", str(mnist_dir()), "--n-train", "500", "--n-test", "1000", "--epochs", "3",
+            "--w-max", "21.5415", "--hardware", "devices", "--device-preset", "paper", "--neuron", "current_opfree",
+            "--read-noise", "--front-end", "ideal_virtual_ground", "--v-source", "0.02", "--no-table"]
+    runs = {}
+    for v in ("0.02", "0.4"):
+        out = tmp_path / v
+        assert main([*base, "--inference-v-source", v, "--out", str(out)]) == 0
+        runs[v] = json.loads((out / "train.json").read_text())
+        assert "classified through the same read at V_source" in capsys.readouterr().out
+    same, quiet = runs["0.02"]["hardware"]["read_noise"], runs["0.4"]["hardware"]["read_noise"]
+    assert same["sigma_z_per_epoch"] == quiet["sigma_z_per_epoch"]  # the learning read is the same run
+    assert same["inference_read"]["sigma_z_at_zero_weights"] == pytest.approx(same["sigma_z_at_zero_weights"])
+    assert quiet["inference_read"]["sigma_z_at_zero_weights"] == pytest.approx(same["sigma_z_at_zero_weights"] / 20)
+    assert same["inference_read"]["draws"] == INFERENCE_DRAWS and same["inference_read"]["v_source_V"] == 0.02
+    assert abs(same["inference_read"]["accuracy"] - same["test_accuracy_noisy_read"]) < 0.03
+    noiseless = runs["0.4"]["test_accuracy"][-1]
+    assert quiet["inference_read"]["accuracy"] > same["inference_read"]["accuracy"] + 0.02
+    assert abs(quiet["inference_read"]["accuracy"] - noiseless) < 0.02

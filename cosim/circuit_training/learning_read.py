@@ -14,7 +14,7 @@ set by what learns, not by what classifies. This study measures that split at th
    calibrated loop's read (the committed noisy training's front end and e_n) at that V_source, at
    :data:`TRAIN_SEEDS` seeds (the seed draws the read noise; the paper's file order and zero start do not change);
 3. each network's test images classified through each inference read of :data:`INFERENCE_V_SOURCES_V` (the same
-   read at that V_source), :data:`INFERENCE_DRAWS` draws each, and read without noise;
+   read at that V_source), :data:`~cosim.circuit_training.read_noise.INFERENCE_DRAWS` draws each, and read without noise;
 4. the energy: per learning sample, the yield point's node terms (docs/results/node_levers) with its read side
    replaced by the front-end floor's bound at the learning read's sigma_z; per classified sample, the bound at the
    inference read's sigma_z, the co-simulated neuron and the virtual ground's output branch, without the feedback
@@ -39,7 +39,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-import numpy as np
+from cosim.circuit_training.read_noise import INFERENCE_DRAWS, inference_accuracy, inference_read
 
 #: The learning reads' V_source (V): the calibrated loop's 40 mV (the node-levers study's) and below.
 LEARNING_V_SOURCES_V = (0.040, 0.030, 0.025, 0.0225, 0.020, 0.0175, 0.015)
@@ -47,8 +47,6 @@ LEARNING_V_SOURCES_V = (0.040, 0.030, 0.025, 0.0225, 0.020, 0.0175, 0.015)
 INFERENCE_V_SOURCES_V = (0.040, 0.060, 0.100, 0.200)
 #: Training seeds (TrainConfig.seed: the read noise's draws) per learning read; seed 0 is the node-levers study's.
 TRAIN_SEEDS = 3
-#: Draws of the test set's read noise per inference read (the accuracy is their mean).
-INFERENCE_DRAWS = 5
 #: The trims the conditions are calibrated with (the label-calibration study's headline).
 CONDITION_TRIMS = "gains and offsets at the condition"
 LEAVES_OUT = (
@@ -72,19 +70,8 @@ def read_at(noise, v_source_V: float, w_max: float) -> tuple[object, dict]:
     zero weights and the front-end floor's bound there)."""
     from cosim.circuit_training.label_calibration import read_side
 
-    read = dataclasses.replace(noise, v_source_V=float(v_source_V))
+    read = inference_read(noise, v_source_V)
     return read, read_side(read, w_max)
-
-
-def classified(weights: np.ndarray, test_inputs, labels: np.ndarray, noise, w_max: float, seed: int,
-               draws: int = INFERENCE_DRAWS) -> dict:
-    """The test accuracy of ``weights`` (10, 785) with every test image read once through ``noise``, the mean of
-    ``draws`` draws (seeds ``seed`` on), and their spread (standard deviation)."""
-    from cosim.circuit_training.read_noise import noisy_read_accuracy
-
-    sigma = noise.sigma_z_per_sample(np.asarray(weights).T, test_inputs, w_max)[0]
-    accs = [noisy_read_accuracy(weights, test_inputs, labels, sigma, seed + k) for k in range(draws)]
-    return {"accuracy": float(np.mean(accs)), "spread": float(np.std(accs))}
 
 
 def trained(model, data, inputs, config, noise, w_max: float, inference: dict) -> dict:
@@ -101,7 +88,7 @@ def trained(model, data, inputs, config, noise, w_max: float, inference: dict) -
             "test_accuracy_noisy_read": float(res.test_accuracy_noisy_read),
             "sigma_z_last_epoch": float(res.sigma_z_per_epoch[-1]),
             "test_accuracy_per_epoch": [float(a) for a in res.test_accuracy],
-            "inference": {key: classified(res.weights, inputs[1], data.y_test, read, w_max, config.seed)
+            "inference": {key: inference_accuracy(res.weights, inputs[1], data.y_test, read, w_max, config.seed)
                           for key, read in inference.items()}}
 
 

@@ -461,6 +461,22 @@ def check_saturation_cal(hardware: tuple[str, ...], chips: int | None, one_cal: 
             raise InputError("calibrates the extracted circuits: give --hardware circuits", flag)
 
 
+def check_inference_read(read_noise, inference_v_source_V: float | None, chips: int | None = None):
+    """``train --inference-v-source``: the learning read ``read_noise`` at that V_source (a TrainingReadNoise), or
+    None; refused without a learning read or with chips (theirs is not evaluated), before any work."""
+    if inference_v_source_V is None:
+        return None
+    if read_noise is None:
+        raise InputError("classifies the test images through the learning read at another V_source: give "
+                         "--read-noise", "inference_v_source")
+    if chips is not None:
+        raise InputError("the simulated chips are not classified through an inference read: give it without "
+                         "--chips", "inference_v_source")
+    from cosim.circuit_training.read_noise import inference_read
+
+    return inference_read(read_noise, inference_v_source_V)
+
+
 def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str, ...], preset_name: str,
                              pulse: str = "0.5ns", neuron: str | None = None, w_max: float | None = None,
                              table: bool = True, progress=None, log=None, device_seed: int = 0,
@@ -472,7 +488,8 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
                              chip_workers: int = 1, read_noise=None,
                              feedback_overrides: dict | None = None,
                              calibration: dict | None = None, one_cal: bool = False,
-                             label_cal: bool = False) -> tuple[dict, list[str]]:
+                             label_cal: bool = False,
+                             inference_v_source_V: float | None = None) -> tuple[dict, list[str]]:
     """The ``train --hardware`` command: ideal reference (in ``out/ideal``), the requested
     hardware run (train.json, PNGs, npz under ``out``) and the table of all rows. ``conditions``
     (circuits.conditions.Conditions): the temperature and corner the circuits are extracted at.
@@ -491,8 +508,12 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
     set where the write of a wrongly saturated neuron vanishes, then the gains and offsets ``calibration`` solved
     again with it; ``label_cal`` (``train --label-cal``): the label driver's two levels set where the write of a
     correctly saturated neuron vanishes; both on the extraction's own circuits at its conditions, before anything is
-    written (cosim.circuit_training.calibration.calibrate_at_saturation), recorded in train.json."""
+    written (cosim.circuit_training.calibration.calibrate_at_saturation), recorded in train.json.
+    ``inference_v_source_V`` (``train --inference-v-source``): the run's test images also classified through the
+    learning read at that V_source (cosim.circuit_training.read_noise.inference_read, the mean of INFERENCE_DRAWS
+    draws), in train.json's ``hardware.read_noise.inference_read``."""
     check_saturation_cal(hardware, chips, one_cal, label_cal)
+    inference = check_inference_read(read_noise, inference_v_source_V, chips)
     if chips is not None:
         from cosim.circuit_training.chips import check_chips, mismatch_coefficients
 
@@ -616,6 +637,14 @@ def hardware_train_and_write(data, config: TrainConfig, out, hardware: tuple[str
         summary["hardware"]["read_noise"] = {
             **read_noise.describe(w_max, inputs[0]), "sigma_z_per_epoch": main.sigma_z_per_epoch.tolist(),
             "test_accuracy_noisy_read": main.test_accuracy_noisy_read}
+    if inference is not None:
+        from cosim.circuit_training.read_noise import INFERENCE_DRAWS, inference_accuracy
+
+        summary["hardware"]["read_noise"]["inference_read"] = {
+            "v_source_V": inference.v_source_V,
+            "sigma_z_at_zero_weights": inference.describe(w_max, inputs[0])["sigma_z_at_zero_weights"],
+            **inference_accuracy(main.weights, inputs[1], data.y_test, inference, w_max, config.seed),
+            "draws": INFERENCE_DRAWS}
     files = {"train.json": (to_json(summary) + "\n").encode(), "epochs.csv": epochs_csv(summary).encode()}
     if chips_section is not None:
         files["chips.csv"] = chips_csv(chips_section).encode()

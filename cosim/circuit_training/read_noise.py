@@ -217,6 +217,28 @@ def noisy_read_accuracy(weights: np.ndarray, inputs, labels: np.ndarray, sigma_z
     return float(np.mean(np.argmax(z, axis=1) == np.asarray(labels)))
 
 
+#: Draws of the test set's read noise whose mean is an inference read's accuracy.
+INFERENCE_DRAWS = 5
+
+
+def inference_read(noise: TrainingReadNoise, v_source_V: float) -> TrainingReadNoise:
+    """The learning read ``noise`` at another V_source, to classify through (``train --inference-v-source``): the same
+    front end, e_n, bandwidth and temperature, ``v_source_V`` checked (and named) first."""
+    import dataclasses
+
+    check_real("inference_v_source", v_source_V, *V_SOURCE_RANGE_V, unit="V")
+    return dataclasses.replace(noise, v_source_V=float(v_source_V))
+
+
+def inference_accuracy(weights: np.ndarray, test_inputs, labels: np.ndarray, noise: TrainingReadNoise, w_max: float,
+                       seed: int, draws: int = INFERENCE_DRAWS) -> dict:
+    """The test accuracy of ``weights`` (10, 785) with every test image read once through ``noise``: the mean of
+    ``draws`` draws (:func:`noisy_read_accuracy`, seeds ``seed`` on) and their spread (standard deviation)."""
+    sigma = noise.sigma_z_per_sample(np.asarray(weights).T, test_inputs, w_max)[0]
+    accs = [noisy_read_accuracy(weights, test_inputs, labels, sigma, seed + k) for k in range(draws)]
+    return {"accuracy": float(np.mean(accs)), "spread": float(np.std(accs))}
+
+
 def noise_only_write_nrmse(sigma_z: float, z, Y, lam: float = 1.0, draws: int = 400, seed: int = 0) -> float:
     """The co-simulation's i_write NRMSE (``waveform.compare``: rms error over the analytic span) that the read
     noise alone gives on a stream: the bias write (Y - y)(1 - y^2), y = tanh(lam z / 2) (the reference's
@@ -237,6 +259,14 @@ def noise_only_write_nrmse(sigma_z: float, z, Y, lam: float = 1.0, draws: int = 
                           for _ in range(draws)]))
 
 
+def _inference_lines(inference: dict | None) -> list[str]:
+    if inference is None:
+        return []
+    return [f"classified through the same read at V_source {inference['v_source_V']:g} V (sigma_z "
+            f"{inference['sigma_z_at_zero_weights']:.4g}): test accuracy {100 * inference['accuracy']:.2f} % (mean of "
+            f"{inference['draws']} draws, spread {100 * inference['spread']:.2f})"]
+
+
 def read_noise_lines(section: dict) -> list[str]:
     """Console lines of train.json's ``hardware.read_noise`` section."""
     acc = section.get("test_accuracy_noisy_read")
@@ -248,4 +278,5 @@ def read_noise_lines(section: dict) -> list[str]:
             + (f"; row gating: {100 * section['driven_row_share']:.3g} % of rows driven on average (rms over the "
                "training samples)" if section.get("row_gating") else ""),
             "test accuracy read once through the noise: " + ("not evaluated" if acc is None else f"{100 * acc:.2f} %"),
+            *_inference_lines(section.get("inference_read")),
             "leaves out: " + "; ".join(section["leaves_out"])]

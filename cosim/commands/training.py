@@ -193,6 +193,12 @@ def _cmd_train(args) -> int:
     config = _config(args)
     chips = _chips_options(args)
     read_noise = _read_noise_option(args)
+    if getattr(args, "inference_v_source", None) is not None:
+        from circuits.params import parse_number
+        from cosim.circuit_training.loop import check_inference_read
+
+        args.inference_v_source = parse_number(args.inference_v_source, "--inference-v-source")
+        check_inference_read(read_noise, args.inference_v_source, chips.get("chips"))
     if getattr(args, "hardware", None):
         return _cmd_train_hardware(args, config, chips, read_noise)
     if args.temp_C is not None or args.corner is not None:
@@ -424,7 +430,7 @@ def _cmd_train_hardware(args, config, chips: dict, read_noise=None) -> int:
         table=not args.no_table, progress=console_progress(), log=lambda m: _log(args, m), conditions=conditions,
         y_buffer=args.y_buffer, command=getattr(args, "command_line", ""), read_noise=read_noise,
         feedback_overrides=feedback_overrides, calibration=calibration, one_cal=args.one_cal, label_cal=args.label_cal,
-        **chips)
+        inference_v_source_V=getattr(args, "inference_v_source", None), **chips)
     if args.json:
         print(to_json(summary))
     else:
@@ -601,6 +607,10 @@ def register(subparsers) -> None:
                         "or ideal_virtual_ground (the column's thermal noise only: a bound) for the current "
                         "neurons; recalibrated for the voltage neuron")
     add_front_end_noise_option(n, "--read-noise and --front-end ideal_virtual_ground")
+    n.add_argument("--inference-v-source", default=None, metavar="VOLTS",
+                   help="with --read-noise: also classify the test images through the same read at this V_source, "
+                        "0.0001 .. 0.5 V (the mean of 5 draws; the learning read stays --v-source): learn through a "
+                        "cheap read, classify through a quiet one (docs/results/learning_read); not with --chips")
     n.add_argument("--row-gating", action="store_true",
                    help="with --read-noise: each sample's undriven rows (x = 0) are off the column, so G_col, and "
                         "the noise, are those of the rows it drives (cosim --row-gating; docs/results/read_floor)")
