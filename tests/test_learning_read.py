@@ -36,6 +36,10 @@ def test_the_committed_files_are_what_the_json_gives(table):
     from cosim.circuit_training.conditions_learning import CONDITIONS
 
     assert [(r["temp_C"], r["corner"]) for r in table["conditions"]] == [tuple(c) for c in CONDITIONS]
+    assert table["condition_inference"] == lr.condition_inference(table)
+    for row in table["conditions"]:
+        for run in row.get("runs", {}).values():
+            assert list(run["inference"]) == table["condition_inference"]
 
 
 def test_the_40mV_seed_0_run_is_the_node_levers_yield_point_training(table, levers):
@@ -111,6 +115,14 @@ def test_the_design_point_meets_what_the_summary_says(table):
     from cosim.commands.demo import _committed_learning_read
 
     assert _committed_learning_read() == "Committed, not rerun: " + line
+
+
+def test_the_conditions_are_classified_through_the_design_read_and_the_next_quieter():
+    t = {"design_point": {"inference": "40 mV"},
+         "inference_reads": [{"key": lr.v_key(v), "v_source_V": v} for v in (0.2, 0.04, 0.1, 0.06)]}
+    assert lr.condition_inference(t) == ["40 mV", "60 mV"]
+    t["design_point"]["inference"] = "200 mV"
+    assert lr.condition_inference(t) == ["200 mV"]
 
 
 def test_the_conditions_count_refusals_as_missed():

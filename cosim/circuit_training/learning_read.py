@@ -46,7 +46,7 @@ LEARNING_V_SOURCES_V = (0.040, 0.030, 0.025, 0.0225, 0.020, 0.0175, 0.015)
 #: The inference reads' V_source (V): the 40 mV learning read's and quieter.
 INFERENCE_V_SOURCES_V = (0.040, 0.060, 0.100, 0.200)
 #: Training seeds (TrainConfig.seed: the read noise's draws) per learning read; seed 0 is the node-levers study's.
-TRAIN_SEEDS = 3
+TRAIN_SEEDS = 5
 #: The trims the conditions are calibrated with (the label-calibration study's headline).
 CONDITION_TRIMS = "gains and offsets at the condition"
 LEAVES_OUT = (
@@ -57,7 +57,8 @@ LEAVES_OUT = (
     "the extraction is DC (no settling): the 1 ns settling is in the co-simulated NRMSE of docs/results/node_levers "
     "(0.3 V, noiseless), not in the learning",
     "switching V_source between learning and inference (the row drivers' supply), and the feedback's quiescent during "
-    "inference (not designed to power down: its 3.23 pJ if left on)",
+    "inference (not designed to power down: left on, its energy per sample, quoted beside the figures, comes on "
+    "top)",
     "the wire of the dw line in the learning samples' figures (the node-levers study's assumed wire on its last step, "
     "quoted beside them), nominal devices in the trainings (the calibrated Monte-Carlo of the yield point is committed "
     "apart)",
@@ -125,6 +126,13 @@ def _wire_words(table: dict) -> str:
     return (" / ".join(f"{w['extra_J'] * pj:.2f}" for w in table["wire"]) + " pJ more at an assumed "
             + " / ".join(f"{w['wire_F_per_cell'] * 1e15:g}" for w in table["wire"])
             + " fF of wire per cell, the node-levers study's last step")
+
+
+def condition_inference(table: dict) -> list[str]:
+    """The inference reads the conditions are classified through: the design point's and the next quieter one."""
+    keys = [r["key"] for r in sorted(table["inference_reads"], key=lambda r: r["v_source_V"])]
+    i = keys.index(table["design_point"]["inference"])
+    return keys[i:i + 2]
 
 
 def within(accuracy: float, ideal: float, points: float) -> bool:
@@ -204,7 +212,8 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     rows = []
     if design is not None:
         v_learn = next(r["v_source_V"] for r in learning if r["key"] == design["learning"])
-        v_infer = next(r["v_source_V"] for r in table["inference_reads"] if r["key"] == design["inference"])
+        table["condition_inference"] = condition_inference(table)
+        v_infer = [r["v_source_V"] for r in table["inference_reads"] if r["key"] in table["condition_inference"]]
         for temp_C, corner in (conditions or CONDITIONS):
             row = {"temp_C": temp_C, "corner": corner}
             log(f"{temp_C:g} C, {corner}: calibrated ({CONDITION_TRIMS}, the \"1\" and the label levels), extracted ...")
@@ -216,7 +225,7 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
                 log(f"  refused: {exc}")
                 continue
             learn_reads = reads(temp_C, (LEARNING_V_SOURCE_V, v_learn))
-            infer = {design["inference"]: reads(temp_C, (v_infer,))[design["inference"]][0]}
+            infer = {key: read for key, (read, _) in reads(temp_C, v_infer).items()}
             row["runs"] = {}
             for key, (read, side) in learn_reads.items():
                 log(f"  learning read {key} ...")
@@ -268,13 +277,15 @@ def summary_line(table: dict | None) -> str:
     inf = next(r for r in table["inference_reads"] if r["key"] == design["inference"])
     accs = [s["inference"][design["inference"]]["accuracy"] for s in row["seeds"]]
     hits, n = conditions_within(table, design["learning"], design["inference"])
+    quieter = [k for k in table.get("condition_inference", []) if k != design["inference"]]
+    more = "".join(f" ({conditions_within(table, design['learning'], k)[0]} classified through {k})" for k in quieter)
     return (f"Learning through a {design['learning']} read (sigma_z {row['read_side']['sigma_z_at_zero_weights']:.0f}) "
             f"and classifying through a {design['inference']} one (docs/results/learning_read), the yield point costs "
             f"{row['node']['total_J'] * pj:.2f} pJ per node and learning sample (target {table['target_J'] * pj:g}; "
             f"{base['node']['total_J'] * pj:.2f} pJ through the {base['key']} read it was trained through) and "
             f"{inf['node']['total_J'] * pj:.2f} pJ per classified sample without the feedback, and classifies "
             f"{_pct(min(accs))}-{_pct(max(accs))} over {len(accs)} seeds (ideal {_pct(table['ideal_test_accuracy'])}); "
-            f"{hits} of {n} conditions within {table['target_points']:g} points so; without the dw line's wire "
+            f"{hits} of {n} conditions within {table['target_points']:g} points so{more}; without the dw line's wire "
             f"({_wire_words(table)}), with the front end at its one-transistor bound")
 
 
@@ -346,12 +357,14 @@ def table_markdown(table: dict) -> str:
                   f"{design['learning']}, classify through {design['inference']}.", ""]
     if table["conditions"]:
         keys = list(next(r for r in table["conditions"] if "runs" in r)["runs"])
-        inf_key = design["inference"]
+        infs = table["condition_inference"]
+        through = " / ".join(f"through {k}" for k in infs)
         lines += ["## At each condition", "",
                   f"Each condition calibrated there ({table['condition_trims']}, then the \"1\" and the label levels), "
                   "trained through each learning read at the condition's temperature (seed 0), classified through the "
-                  f"read it learned through and through the design point's inference read ({inf_key}).", "",
-                  "| condition | " + " | ".join(f"learned through {k}: without noise / through it / through {inf_key}"
+                  f"read it learned through and through the design point's inference read and the next quieter "
+                  f"({', '.join(infs)}).", "",
+                  "| condition | " + " | ".join(f"learned through {k}: without noise / through it / {through}"
                                                 for k in keys) + " |",
                   "|---|" + "---|" * len(keys)]
         for row in table["conditions"]:
@@ -362,13 +375,17 @@ def table_markdown(table: dict) -> str:
             cells = []
             for k in keys:
                 run = row["runs"][k]
-                acc = [run["test_accuracy"], run["test_accuracy_noisy_read"], run["inference"][inf_key]["accuracy"]]
+                acc = [run["test_accuracy"], run["test_accuracy_noisy_read"],
+                       *(run["inference"][i]["accuracy"] for i in infs)]
                 cells.append(" / ".join(_bold(_pct(a), within(a, ideal, points)) for a in acc))
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
-        counts = [(k, conditions_within(table, k, None), conditions_within(table, k, inf_key)) for k in keys]
-        lines += ["", "Within the target: " + "; ".join(
-            f"learned through {k}, {own[0]} of {own[1]} through it and {inf[0]} of {inf[1]} through {inf_key}"
-            for k, own, inf in counts) + " (a refused condition counts as missed).", ""]
+        counts = []
+        for k in keys:
+            own = conditions_within(table, k, None)
+            words = [f"{own[0]} of {own[1]} through it"]
+            words += [f"{conditions_within(table, k, i)[0]} through {i}" for i in infs]
+            counts.append(f"learned through {k}, " + ", ".join(words))
+        lines += ["", "Within the target: " + "; ".join(counts) + " (a refused condition counts as missed).", ""]
     lines += ["Leaves out: " + "; ".join(table["leaves_out"]) + ".", "", f"Regenerate: `{table['regenerate']}`", ""]
     return "\n".join(lines)
 
