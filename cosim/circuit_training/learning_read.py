@@ -309,7 +309,7 @@ def table_markdown(table: dict) -> str:
              "sample: that read side, the neuron and the virtual ground's output branch, without the feedback (left "
              "on, its "
              f"{table['yield_point']['node']['terms']['feedback_J'] * pj:.2f} pJ come on top). No wire on the dw line: "
-             f"a learning sample costs {_wire_words(table)}.",
+             f"a learning sample costs {_wire_words(table)}. Bold: within the {table['target_J'] * pj:g} pJ target.",
              "",
              "| read | V_source | sigma_z at zero weights | read side pJ | node per learning sample pJ | x target | "
              "node per classified sample pJ |",
