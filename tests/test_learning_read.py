@@ -79,6 +79,27 @@ def test_the_energies_are_the_yield_points_terms_with_the_read_side_rebounded(ta
         b["read_side"]["sigma_z_at_zero_weights"] * b["v_source_V"], rel=1e-9) for a, b in zip(rows, rows[1:]))
 
 
+def test_the_conditions_node_is_their_feedback_with_the_design_points_read(table, levers):
+    """At each condition the node per learning sample is the feedback as calibrated and simulated there with the
+    design point's learning read there; at 27 C, TT it is the node-levers yield point's (the gain calibration there
+    re-solves what the tuning solved)."""
+    design = table["design_point"]
+    for row in (r for r in table["conditions"] if "runs" in r):
+        terms = row["node"]["terms"]
+        assert terms["feedback_J"] == row["feedback_J"]
+        assert row["node"]["total_J"] == pytest.approx(sum(terms.values()), rel=1e-12)
+        assert terms["neuron_J"] == levers["yield_point"]["node"]["terms"]["neuron_J"]
+        base, learn = row["runs"][lr.v_key(table["nodes_learning_v_source_V"])], row["runs"][design["learning"]]
+        # the same read at the condition, at the design point's V_source
+        assert learn["sigma_z_at_zero_weights"] * learn["v_source_V"] == pytest.approx(
+            base["sigma_z_at_zero_weights"] * base["v_source_V"], rel=1e-9)
+    nominal = next(r for r in table["conditions"] if (r["temp_C"], r["corner"]) == (27.0, "TT"))
+    assert nominal["feedback_J"] == pytest.approx(levers["yield_point"]["node_feedback_J"], rel=1e-3)
+    assert nominal["k_steer"] == pytest.approx(levers["yield_point"]["values"]["k_steer"], rel=1e-3)
+    design_row = next(r for r in table["learning"] if r["key"] == design["learning"])
+    assert nominal["node"]["total_J"] == pytest.approx(design_row["node"]["total_J"], rel=1e-3)
+
+
 def _synthetic(accuracies: dict) -> dict:
     """A table with learning reads {v: [per seed {inference key: accuracy}]} and inference reads 40 / 100 mV."""
     return {"ideal_test_accuracy": 0.9, "target_points": 3.0,
@@ -151,18 +172,26 @@ def test_the_design_points_network_and_a_condition_come_again(table, levers, sha
     def model_at(temp_C, corner, trims):
         spec, record = calibrated_spec(shared_engine, point["values"], w_max, temp_C, corner, trims)
         spec, _ = calibrate_at_saturation(spec, shared_engine, True, True, record)
-        return load_or_extract(spec, engine=shared_engine)[0]
+        return load_or_extract(spec, engine=shared_engine)[0], dict(spec.feedback_overrides)
 
     design = table["design_point"]
     row = next(r for r in table["learning"] if r["key"] == design["learning"])
     read, _ = lr.read_at(noisy_read(27.0), row["v_source_V"], w_max)
     inference = {r["key"]: lr.read_at(noisy_read(27.0), r["v_source_V"], w_max)[0] for r in table["inference_reads"]}
-    again = lr.trained(model_at(27.0, "TT", TRIMS[0]), data, inputs, TrainConfig(), read, w_max, inference)
+    again = lr.trained(model_at(27.0, "TT", TRIMS[0])[0], data, inputs, TrainConfig(), read, w_max, inference)
     assert again == row["seeds"][0]
 
     runs = [(c, k, r) for c in table["conditions"] for k, r in c.get("runs", {}).items()]
     cond, key, run = min(runs, key=lambda t: t[2]["test_accuracy"])
     cond_read, _ = lr.read_at(noisy_read(cond["temp_C"]), run["v_source_V"], w_max)
-    short = lr.trained(model_at(cond["temp_C"], cond["corner"], lr.CONDITION_TRIMS), data, inputs,
-                       replace(TrainConfig(), epochs=2), cond_read, w_max, {})
+    model, values = model_at(cond["temp_C"], cond["corner"], lr.CONDITION_TRIMS)
+    short = lr.trained(model, data, inputs, replace(TrainConfig(), epochs=2), cond_read, w_max, {})
     assert short["test_accuracy_per_epoch"] == run["test_accuracy_per_epoch"][:2]
+    # its feedback as calibrated there, simulated there
+    from cosim.circuit_training.node_budget import committed_study
+    from cosim.paths import standby_gating_path
+
+    counts = committed_study(standby_gating_path, "standby-gating study")["counts"]["golden"]
+    assert float(values["k_steer"]) == pytest.approx(cond["k_steer"], rel=1e-9)  # overrides are SPICE strings
+    assert lr.feedback_at(shared_engine, values, cond["temp_C"], cond["corner"], counts) == pytest.approx(
+        cond["feedback_J"], rel=1e-6)

@@ -24,8 +24,10 @@ set by what learns, not by what classifies. This study measures that split at th
 6. the conditions of the conditions study (:data:`~cosim.circuit_training.conditions_learning.CONDITIONS`), each
    calibrated there (gains and offsets, then the "1" and the label levels, as the label-calibration study's
    headline) and trained through the 40 mV read and through the design point's learning read, both at the
-   condition's temperature, classified through the read it learned through and through the design point's
-   inference read.
+   condition's temperature, classified through the read it learned through, through the design point's
+   inference read and through the next quieter one; and the node per learning sample there (:func:`feedback_at`:
+   the feedback as calibrated at the condition, its power simulated there; the gain calibration re-solves k_steer,
+   and the cells' tails go as its inverse).
 
     python -m cosim.circuit_training.learning_read --out docs/results/learning_read [--mnist DIR]
 
@@ -98,11 +100,29 @@ def v_key(v_source_V: float) -> str:
     return f"{1e3 * v_source_V:g} mV"
 
 
-def learning_J(levers: dict, read_side_J: float) -> dict:
+def learning_J(levers: dict, read_side_J: float, feedback_J: float | None = None) -> dict:
     """A learning sample's node energy (J): the yield point's terms (docs/results/node_levers) with the read side at
-    ``read_side_J``."""
+    ``read_side_J`` (and the feedback at ``feedback_J``, if given: at a condition)."""
     terms = {**levers["yield_point"]["node"]["terms"], "read_side_J": float(read_side_J)}
+    if feedback_J is not None:
+        terms["feedback_J"] = float(feedback_J)
     return {"terms": terms, "total_J": float(sum(terms.values()))}
+
+
+def feedback_at(engine, values: dict, temp_C: float, corner: str, counts: dict) -> float:
+    """The node's feedback per learning sample (J) with ``values`` (as calibrated at the condition) at that
+    condition: the gating study's power split and toggle energy simulated there, on its golden counts at the
+    values' look-ahead (standby_gating.node_energy_J, at the node-levers study's 1 ns)."""
+    from circuits.conditions import Conditions
+    from circuits.registry import get_block
+    from cosim.circuit_training import standby_gating as sg
+    from cosim.circuit_training.node_levers import T_SAMPLE_S
+    from cosim.engines.conditions import AtConditions
+
+    at = AtConditions(engine, Conditions(temp_C, corner))
+    lookahead = int(get_block("opfree_feedback").resolve(values)["standby_lookahead"])
+    toggle = sg.toggle_energy_J(sg.switch_gate_capacitance_F(at, values), values)
+    return float(sg.node_energy_J(sg.power_split(at, values), counts[f"{lookahead}"], T_SAMPLE_S, toggle))
 
 
 def inference_J(levers: dict, read_side_J: float) -> dict:
@@ -162,7 +182,7 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     from cosim.circuit_training.node_levers import LEARNING_V_SOURCE_V
     from cosim.circuit_training.noise_table import TARGET_POINTS
     from cosim.cosimulation.behavioural import load_or_extract
-    from cosim.paths import node_levers_path
+    from cosim.paths import node_levers_path, standby_gating_path
     from cosim.training.mnist import load_dataset, locate_if_any
     from cosim.training.reference import SparseInputs, TrainConfig
 
@@ -170,6 +190,7 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     if locate_if_any(mnist) is None:
         raise InputError("the study trains on MNIST: give --mnist DIR (or set MNIST_DIR)", "mnist")
     levers = committed_study(node_levers_path, "node-levers study")
+    counts = committed_study(standby_gating_path, "standby-gating study")["counts"]["golden"]
     point, w_max, ideal = levers["yield_point"], float(levers["w_max"]), float(levers["ideal_test_accuracy"])
     data, config = load_dataset(mnist), TrainConfig()
     if epochs is not None:
@@ -179,14 +200,14 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     def model_at(temp_C: float, corner: str, trims: str):
         spec, record = calibrated_spec(engine, point["values"], w_max, temp_C, corner, trims)
         spec, record = calibrate_at_saturation(spec, engine, True, True, record)
-        return load_or_extract(spec, engine=engine)[0]
+        return load_or_extract(spec, engine=engine)[0], dict(spec.feedback_overrides)
 
     def reads(temp_C: float, v_sources) -> dict:
         base = noisy_read(temp_C)
         return {v_key(v): read_at(base, v, w_max) for v in v_sources}
 
     log("the yield point: calibrated at 27 C, TT and extracted ...")
-    model = model_at(27.0, "TT", TRIMS[0])
+    model = model_at(27.0, "TT", TRIMS[0])[0]
     learning_reads, inference_reads = reads(27.0, LEARNING_V_SOURCES_V), reads(27.0, INFERENCE_V_SOURCES_V)
     inference = {key: read for key, (read, _) in inference_reads.items()}
     learning = []
@@ -218,13 +239,17 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
             row = {"temp_C": temp_C, "corner": corner}
             log(f"{temp_C:g} C, {corner}: calibrated ({CONDITION_TRIMS}, the \"1\" and the label levels), extracted ...")
             try:
-                cond_model = model_at(temp_C, corner, CONDITION_TRIMS)
+                cond_model, cond_values = model_at(temp_C, corner, CONDITION_TRIMS)
             except (InputError, ParameterError) as exc:
                 row["refused"] = str(exc)
                 rows.append(row)
                 log(f"  refused: {exc}")
                 continue
             learn_reads = reads(temp_C, (LEARNING_V_SOURCE_V, v_learn))
+            log("  the calibrated feedback's power there ...")
+            row["k_steer"] = float(cond_values["k_steer"])
+            row["feedback_J"] = feedback_at(engine, cond_values, temp_C, corner, counts)
+            row["node"] = learning_J(levers, learn_reads[design["learning"]][1]["read_side_J"], row["feedback_J"])
             infer = {key: read for key, (read, _) in reads(temp_C, v_infer).items()}
             row["runs"] = {}
             for key, (read, side) in learn_reads.items():
@@ -279,13 +304,16 @@ def summary_line(table: dict | None) -> str:
     hits, n = conditions_within(table, design["learning"], design["inference"])
     quieter = [k for k in table.get("condition_inference", []) if k != design["inference"]]
     more = "".join(f" ({conditions_within(table, design['learning'], k)[0]} classified through {k})" for k in quieter)
+    nodes = [r["node"]["total_J"] for r in table["conditions"] if "node" in r]
+    spread = ("" if not nodes else f"; as calibrated at the conditions the node is {min(nodes) * pj:.2f}-"
+              f"{max(nodes) * pj:.2f} pJ per learning sample")
     return (f"Learning through a {design['learning']} read (sigma_z {row['read_side']['sigma_z_at_zero_weights']:.0f}) "
             f"and classifying through a {design['inference']} one (docs/results/learning_read), the yield point costs "
             f"{row['node']['total_J'] * pj:.2f} pJ per node and learning sample (target {table['target_J'] * pj:g}; "
             f"{base['node']['total_J'] * pj:.2f} pJ through the {base['key']} read it was trained through) and "
             f"{inf['node']['total_J'] * pj:.2f} pJ per classified sample without the feedback, and classifies "
             f"{_pct(min(accs))}-{_pct(max(accs))} over {len(accs)} seeds (ideal {_pct(table['ideal_test_accuracy'])}); "
-            f"{hits} of {n} conditions within {table['target_points']:g} points so{more}; without the dw line's wire "
+            f"{hits} of {n} conditions within {table['target_points']:g} points so{more}{spread}; without the dw line's wire "
             f"({_wire_words(table)}), with the front end at its one-transistor bound")
 
 
@@ -363,14 +391,18 @@ def table_markdown(table: dict) -> str:
                   f"Each condition calibrated there ({table['condition_trims']}, then the \"1\" and the label levels), "
                   "trained through each learning read at the condition's temperature (seed 0), classified through the "
                   f"read it learned through and through the design point's inference read and the next quieter "
-                  f"({', '.join(infs)}).", "",
-                  "| condition | " + " | ".join(f"learned through {k}: without noise / through it / {through}"
-                                                for k in keys) + " |",
-                  "|---|" + "---|" * len(keys)]
+                  f"({', '.join(infs)}). The node per learning sample at the design point's learning read "
+                  f"({design['learning']}): the feedback as calibrated there, its power and toggles simulated at the "
+                  "condition (k_steer: the cells' steered fraction the gain calibration solved; their tails go as its "
+                  "inverse), the read side at that read's sigma_z there, the neuron and the virtual ground's branch "
+                  "as at 27 C, TT.", "",
+                  "| condition | k_steer | node per learning sample pJ | "
+                  + " | ".join(f"learned through {k}: without noise / through it / {through}" for k in keys) + " |",
+                  "|---|---|---|" + "---|" * len(keys)]
         for row in table["conditions"]:
             name = f"{row['temp_C']:g} C, {row['corner']}"
             if "refused" in row:
-                lines.append(f"| {name} | " + " | ".join(f"refused: {row['refused']}" for _ in keys) + " |")
+                lines.append(f"| {name} | - | - | " + " | ".join(f"refused: {row['refused']}" for _ in keys) + " |")
                 continue
             cells = []
             for k in keys:
@@ -378,7 +410,9 @@ def table_markdown(table: dict) -> str:
                 acc = [run["test_accuracy"], run["test_accuracy_noisy_read"],
                        *(run["inference"][i]["accuracy"] for i in infs)]
                 cells.append(" / ".join(_bold(_pct(a), within(a, ideal, points)) for a in acc))
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+            total = row["node"]["total_J"]
+            lines.append(f"| {name} | {row['k_steer']:.4f} | {_bold(f'{total * pj:.2f}', total <= table['target_J'])} | "
+                         + " | ".join(cells) + " |")
         counts = []
         for k in keys:
             own = conditions_within(table, k, None)
