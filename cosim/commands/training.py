@@ -609,7 +609,7 @@ def register(subparsers) -> None:
     add_front_end_noise_option(n, "--read-noise and --front-end ideal_virtual_ground")
     n.add_argument("--inference-v-source", default=None, metavar="VOLTS",
                    help="with --read-noise: also classify the test images through the same read at this V_source, "
-                        "0.0001 .. 0.5 V (the mean of 5 draws; the learning read stays --v-source): learn through a "
+                        "0.0001 .. 0.5 V (the mean of several draws, train.json says how many; the learning read stays --v-source): learn through a "
                         "cheap read, classify through a quiet one (docs/results/learning_read); not with --chips")
     n.add_argument("--row-gating", action="store_true",
                    help="with --read-noise: each sample's undriven rows (x = 0) are off the column, so G_col, and "
