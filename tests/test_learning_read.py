@@ -195,3 +195,40 @@ def test_the_design_points_network_and_a_condition_come_again(table, levers, sha
     assert float(values["k_steer"]) == pytest.approx(cond["k_steer"], rel=1e-9)  # overrides are SPICE strings
     assert lr.feedback_at(shared_engine, values, cond["temp_C"], cond["corner"], counts) == pytest.approx(
         cond["feedback_J"], rel=1e-6)
+
+
+def test_the_hot_steering_loss_is_in_the_gilbert_stages_not_the_line(levers, shared_engine):
+    """What the docs say of k_steer off 27 C: with the yield point's values (27 C trims), from 0 to 85 C the dw cell's
+    output per unit dw falls about 6x, because its "1 - y^2" port (from the squarer) and its own gain each fall about
+    2.4x, while the pre-amplifier's gain (12 % less), the line's followers and a cell's current per line volt (19 % less)
+    change far less."""
+    from circuits.conditions import Conditions
+    from circuits.netlist import Op
+    from circuits.registry import get_block
+    from cosim.characterize.feedback_writes import offset_circuit
+    from cosim.engines.conditions import AtConditions
+
+    v = get_block("opfree_feedback").resolve({**levers["yield_point"]["values"], "n_inputs": 1})
+    nodes = ("xfb.ept", "xfb.en", "xfb.opt", "xfb.on", "dw", "dwn", "xfb.prep", "xfb.pren", "xfb.dwb", "xfb.dwbn")
+
+    def at(temp_C):
+        engine = AtConditions(shared_engine, Conditions(temp_C, "TT"))
+        ops = {}
+        for y in (-0.4, 0.4):  # Y = 0: dw = -y (1 - y^2), the same o port, opposite e
+            op = engine.run(offset_circuit("opfree_feedback", v, (1.0,), y=y) + ".save all\n", [Op()])
+            ops[y] = {n: float(op[f"v({n})"][0]) for n in nodes} | {"iw": float(op["i(vm1)"][0])}
+
+        def diff(p, n):
+            return (ops[0.4][p] - ops[0.4][n]) - (ops[-0.4][p] - ops[-0.4][n])
+
+        e, dw = diff("xfb.ept", "xfb.en"), diff("dw", "dwn")
+        o = ops[0.4]["xfb.opt"] - ops[0.4]["xfb.on"]
+        pre, line = diff("xfb.prep", "xfb.pren"), diff("xfb.dwb", "xfb.dwbn")
+        iw = ops[0.4]["iw"] - ops[-0.4]["iw"]
+        return {"dw": dw, "o": o, "cell_gain": dw / (e * o), "pre": pre / dw, "line": line / pre, "g_cell": iw / line}
+
+    cold, hot = at(0.0), at(85.0)
+    assert 4.5 < cold["dw"] / hot["dw"] < 8.0
+    assert 1.8 < cold["o"] / hot["o"] < 3.0 and 1.8 < cold["cell_gain"] / hot["cell_gain"] < 3.0
+    for key in ("pre", "line", "g_cell"):
+        assert 0.9 < cold[key] / hot[key] < 1.35, key
