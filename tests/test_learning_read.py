@@ -1,7 +1,8 @@
 """The learning-read study (docs/results/learning_read): its files regenerate from its JSON; its 40 mV seed-0 run is
 the node-levers study's yield-point training exactly; its energies are the node-levers terms with the read side
-re-bounded; the design point follows its rule; and the design point's network and a condition's run come out of
-ngspice and the loop again, inference reads included."""
+re-bounded, and at the conditions the feedback as calibrated and simulated there; the design point follows its rule;
+the design point's network and a condition's run and feedback come out of ngspice and the loop again, inference reads
+included; and the hot steering loss is where the docs say (the Gilbert stages, not the line)."""
 
 import json
 from dataclasses import replace
