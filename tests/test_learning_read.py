@@ -159,9 +159,9 @@ def test_the_conditions_count_refusals_as_missed():
 def test_the_design_points_network_and_a_condition_come_again(table, levers, shared_engine, tmp_path, monkeypatch):
     """The design point's seed-0 network trained again from a fresh calibration and extraction (200 epochs, about
     12 s), its inference reads included, exactly; and the worst condition's first epochs."""
-    from cosim.circuit_training.calibration import calibrate_at_saturation
-    from cosim.circuit_training.conditions_learning import TRIMS, calibrated_spec, noisy_read
-    from cosim.cosimulation.behavioural import load_or_extract
+    from cosim.circuit_training.conditions_learning import TRIMS, noisy_read
+    from cosim.circuit_training.label_calibration import read_at
+    from cosim.circuit_training.node_levers import calibrated_model
     from cosim.training.mnist import load_dataset
     from cosim.training.reference import SparseInputs, TrainConfig
 
@@ -171,20 +171,19 @@ def test_the_design_points_network_and_a_condition_come_again(table, levers, sha
     inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
 
     def model_at(temp_C, corner, trims):
-        spec, record = calibrated_spec(shared_engine, point["values"], w_max, temp_C, corner, trims)
-        spec, _ = calibrate_at_saturation(spec, shared_engine, True, True, record)
-        return load_or_extract(spec, engine=shared_engine)[0], dict(spec.feedback_overrides)
+        model, spec, _ = calibrated_model(shared_engine, point["values"], w_max, temp_C, corner, trims)
+        return model, dict(spec.feedback_overrides)
 
     design = table["design_point"]
     row = next(r for r in table["learning"] if r["key"] == design["learning"])
-    read, _ = lr.read_at(noisy_read(27.0), row["v_source_V"], w_max)
-    inference = {r["key"]: lr.read_at(noisy_read(27.0), r["v_source_V"], w_max)[0] for r in table["inference_reads"]}
+    read, _ = read_at(noisy_read(27.0), row["v_source_V"], w_max)
+    inference = {r["key"]: read_at(noisy_read(27.0), r["v_source_V"], w_max)[0] for r in table["inference_reads"]}
     again = lr.trained(model_at(27.0, "TT", TRIMS[0])[0], data, inputs, TrainConfig(), read, w_max, inference)
     assert again == row["seeds"][0]
 
     runs = [(c, k, r) for c in table["conditions"] for k, r in c.get("runs", {}).items()]
     cond, key, run = min(runs, key=lambda t: t[2]["test_accuracy"])
-    cond_read, _ = lr.read_at(noisy_read(cond["temp_C"]), run["v_source_V"], w_max)
+    cond_read, _ = read_at(noisy_read(cond["temp_C"]), run["v_source_V"], w_max)
     model, values = model_at(cond["temp_C"], cond["corner"], lr.CONDITION_TRIMS)
     short = lr.trained(model, data, inputs, replace(TrainConfig(), epochs=2), cond_read, w_max, {})
     assert short["test_accuracy_per_epoch"] == run["test_accuracy_per_epoch"][:2]

@@ -145,10 +145,7 @@ def test_the_yield_points_bench_and_cosimulation_come_again(table, shared_engine
 
 
 def test_the_yield_points_training_reproduces_its_first_epochs(table, shared_engine, tmp_path, monkeypatch):
-    from cosim.circuit_training.calibration import calibrate_at_saturation
-    from cosim.circuit_training.conditions_learning import TRIMS, calibrated_spec
     from cosim.circuit_training.loop import HardwareSpec, train_hardware
-    from cosim.cosimulation.behavioural import load_or_extract
     from cosim.devices.synapse import get_preset
     from cosim.training.mnist import load_dataset
     from cosim.training.reference import TrainConfig
@@ -156,13 +153,12 @@ def test_the_yield_points_training_reproduces_its_first_epochs(table, shared_eng
     monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
     point = table["yield_point"]
     trained = nl.training_of(table, point)
-    spec, record = calibrated_spec(shared_engine, point["values"], table["w_max"], 27.0, "TT", TRIMS[0])
-    spec, record = calibrate_at_saturation(spec, shared_engine, True, True, record)
+    model, _, record = nl.calibrated_model(shared_engine, point["values"], table["w_max"])
     assert record["one"]["value"] == pytest.approx(trained["k_one"], rel=1e-6)
     noise, _ = nl.learning_read(table["w_max"])
     data = load_dataset(mnist_dir())
     res = train_hardware(data.x_train, data.y_train, data.x_test, data.y_test, replace(TrainConfig(), epochs=2),
-                         HardwareSpec("again", load_or_extract(spec)[0], get_preset("paper"), "0.5ns", noise),
+                         HardwareSpec("again", model, get_preset("paper"), "0.5ns", noise),
                          table["w_max"])
     assert [float(a) for a in res.test_accuracy] == trained["test_accuracy_per_epoch"][:2]
 

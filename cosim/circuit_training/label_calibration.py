@@ -145,6 +145,12 @@ def read_side(noise, w_max: float) -> dict:
             "read_J": bound["e_read_J"], "front_end_J": bound["e_front_end_J"]}
 
 
+def read_at(noise, v_source_V: float, w_max: float) -> tuple[object, dict]:
+    """``noise`` (a TrainingReadNoise) at ``v_source_V``, and its :func:`read_side`."""
+    read = dataclasses.replace(noise, v_source_V=float(v_source_V))
+    return read, read_side(read, w_max)
+
+
 def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
                       conditions: tuple | None = None) -> dict:
     """The ablation, the saturated writes and the trainings with this study's calibrations: a dict for

@@ -41,6 +41,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 
+from cosim.circuit_training.label_calibration import read_at
 from cosim.circuit_training.read_noise import INFERENCE_DRAWS, inference_accuracy, inference_read
 
 #: The learning reads' V_source (V): the calibrated loop's 40 mV (the node-levers study's) and below.
@@ -66,15 +67,6 @@ LEAVES_OUT = (
     "apart)",
     "everything the node-levers, conditions and label-calibration studies leave out",
 )
-
-
-def read_at(noise, v_source_V: float, w_max: float) -> tuple[object, dict]:
-    """``noise`` (a TrainingReadNoise) at ``v_source_V``, and its read side (label_calibration.read_side: sigma_z at
-    zero weights and the front-end floor's bound there)."""
-    from cosim.circuit_training.label_calibration import read_side
-
-    read = inference_read(noise, v_source_V)
-    return read, read_side(read, w_max)
 
 
 def trained(model, data, inputs, config, noise, w_max: float, inference: dict) -> dict:
@@ -176,12 +168,10 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     ``epochs`` / ``conditions``: fewer, for a quick look (the committed study has the paper's 200 epochs and every
     condition of the conditions study)."""
     from circuits.errors import InputError, ParameterError
-    from cosim.circuit_training.calibration import calibrate_at_saturation
-    from cosim.circuit_training.conditions_learning import CONDITIONS, TRIMS, calibrated_spec, noisy_read
+    from cosim.circuit_training.conditions_learning import CONDITIONS, TRIMS, noisy_read
     from cosim.circuit_training.node_budget import TARGET_J, committed_study
-    from cosim.circuit_training.node_levers import LEARNING_V_SOURCE_V
+    from cosim.circuit_training.node_levers import LEARNING_V_SOURCE_V, calibrated_model
     from cosim.circuit_training.noise_table import TARGET_POINTS
-    from cosim.cosimulation.behavioural import load_or_extract
     from cosim.paths import node_levers_path, standby_gating_path
     from cosim.training.mnist import load_dataset, locate_if_any
     from cosim.training.reference import SparseInputs, TrainConfig
@@ -198,9 +188,8 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
 
     def model_at(temp_C: float, corner: str, trims: str):
-        spec, record = calibrated_spec(engine, point["values"], w_max, temp_C, corner, trims)
-        spec, record = calibrate_at_saturation(spec, engine, True, True, record)
-        return load_or_extract(spec, engine=engine)[0], dict(spec.feedback_overrides)
+        model, spec, _ = calibrated_model(engine, point["values"], w_max, temp_C, corner, trims)
+        return model, dict(spec.feedback_overrides)
 
     def reads(temp_C: float, v_sources) -> dict:
         base = noisy_read(temp_C)
@@ -250,7 +239,7 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
             row["k_steer"] = float(cond_values["k_steer"])
             row["feedback_J"] = feedback_at(engine, cond_values, temp_C, corner, counts)
             row["node"] = learning_J(levers, learn_reads[design["learning"]][1]["read_side_J"], row["feedback_J"])
-            infer = {key: read for key, (read, _) in reads(temp_C, v_infer).items()}
+            infer = {v_key(v): inference_read(noisy_read(temp_C), v) for v in v_infer}
             row["runs"] = {}
             for key, (read, side) in learn_reads.items():
                 log(f"  learning read {key} ...")

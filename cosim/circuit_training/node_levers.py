@@ -232,23 +232,31 @@ def node_total(row: dict, read_side_J: float, neuron_current_A: float) -> dict:
 def learning_read(w_max: float):
     """The calibrated loop's learning read (TrainingReadNoise at LEARNING_V_SOURCE_V, 27 C) and its read side."""
     from cosim.circuit_training.conditions_learning import noisy_read
-    from cosim.circuit_training.label_calibration import read_side
+    from cosim.circuit_training.label_calibration import read_at
 
-    noise = dataclasses.replace(noisy_read(27.0), v_source_V=LEARNING_V_SOURCE_V)
-    return noise, read_side(noise, w_max)
+    return read_at(noisy_read(27.0), LEARNING_V_SOURCE_V, w_max)
+
+
+def calibrated_model(engine, values: dict, w_max: float, temp_C: float = 27.0, corner: str = "TT",
+                     trims: str | None = None) -> tuple[object, object, dict]:
+    """``values`` calibrated at a condition with ``trims`` (default the trims as tuned at 27 C, TT), then the "1"
+    and the label levels at saturation, and extracted: (the circuit model, its ExtractionSpec, the calibration's
+    record)."""
+    from cosim.circuit_training.calibration import calibrate_at_saturation
+    from cosim.circuit_training.conditions_learning import TRIMS, calibrated_spec
+    from cosim.cosimulation.behavioural import load_or_extract
+
+    spec, record = calibrated_spec(engine, values, w_max, temp_C, corner, TRIMS[0] if trims is None else trims)
+    spec, record = calibrate_at_saturation(spec, engine, True, True, record)
+    return load_or_extract(spec, engine=engine)[0], spec, record
 
 
 def trained(engine, values: dict, w_max: float, data, config, inputs, noise) -> dict:
     """``values`` calibrated at 27 C, TT as the label-calibration study's nominal point (its trims as tuned, then the
     "1" and the label levels), extracted and trained through ``noise``."""
-    from cosim.circuit_training.calibration import calibrate_at_saturation
-    from cosim.circuit_training.conditions_learning import TRIMS, calibrated_spec
     from cosim.circuit_training.label_calibration import train_many
-    from cosim.cosimulation.behavioural import load_or_extract
 
-    spec, record = calibrated_spec(engine, values, w_max, 27.0, "TT", TRIMS[0])
-    spec, record = calibrate_at_saturation(spec, engine, True, True, record)
-    model = load_or_extract(spec, engine=engine)[0]
+    model, _, record = calibrated_model(engine, values, w_max)
     res = train_many(data, config, inputs, w_max, {"run": model}, noise)["run"]
     return {**res, "levels": list(record["label_levels"]["levels"]), "k_one": record["one"]["value"]}
 
