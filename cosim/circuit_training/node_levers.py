@@ -261,17 +261,92 @@ def trained(engine, values: dict, w_max: float, data, config, inputs, noise) -> 
     return {**res, "levels": list(record["label_levels"]["levels"]), "k_one": record["one"]["value"]}
 
 
+@dataclasses.dataclass
+class StepBench:
+    """What measuring a step needs (the committed studies' counts, the co-simulation's stream and neuron point, the
+    read side and the first step's followers, the line they were sized for), built by :func:`step_bench`."""
+
+    engine: object
+    counts: dict
+    stream: dict
+    point: dict
+    read: dict
+    neuron_A: float
+    first: dict
+    c_first: float
+    first_followers: dict
+    line_first: float
+    log: object
+
+    def tuned_step(self, values: dict, c_cell: float, overrides: dict, name: str, tag: str) -> tuple[dict, float]:
+        """``overrides`` on ``values``: the line's load per cell re-measured where the cells' devices change, the
+        followers scaled with the line, tuned (k_steer, trims, the bias write's gain): (values, load per cell F)."""
+        from cosim.circuit_training.conditions_learning import replica_values
+        from cosim.circuit_training.steering_feedback import node_line_F
+
+        values = {**values, **overrides}
+        if any(k in CELL_DEVICE_PARAMS for k in overrides):
+            self.log(f"{tag} {name}: the line's load per cell ...")
+            c_cell = line_c_per_cell_F(self.engine, values, self.log)
+        values = {**values, **scaled_followers(self.first_followers, node_line_F(c_cell), self.line_first)}
+        self.log(f"{tag} {name}: tuning (k_steer, trims, the bias write's gain) ...")
+        return replica_values(self.engine, values), c_cell
+
+    def measured(self, values: dict, line_F: float) -> dict:
+        """``values`` measured on a line of ``line_F`` (measure) with its node total (node_total)."""
+        row = measure(self.engine, values, line_F, self.counts, self.stream, self.point)
+        row["node"] = node_total(row, self.read["read_side_J"], self.neuron_A)
+        return row
+
+    def take(self, values: dict, c_cell: float, name: str, overrides: dict, tag: str) -> dict:
+        """One step: ``overrides`` on ``values`` (tuned_step, where there are any), then measured on the node's
+        line."""
+        from cosim.circuit_training.steering_feedback import node_line_F
+
+        if overrides:
+            values, c_cell = self.tuned_step(values, c_cell, overrides, name, tag)
+        self.log(f"{tag} {name}: bench, power, node energy, co-simulation at 1 ns ...")
+        line = node_line_F(c_cell)
+        row = {"name": name, "overrides": overrides, "values": values, "c_line_per_cell_F": c_cell,
+               "c_dw_line_F": line, **self.measured(values, line)}
+        self.log(f"  inputs {row['cosim']['cosim_i_write_nrmse_input_300']:.3f} / "
+                 f"{row['cosim']['cosim_i_write_nrmse_input_400']:.3f}, node {row['node']['total_J'] * 1e12:.2f} pJ")
+        return row
+
+
+def step_bench(engine, mnist, log, w_max: float) -> StepBench:
+    """The StepBench of the node-levers study: the committed studies' counts and first step, the golden stream at
+    T_SAMPLE_S, the input-NRMSE study's last neuron point, the learning read's read side."""
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
+    from cosim.circuit_training.input_nrmse import cumulative_steps, largest_neuron_current_A
+    from cosim.circuit_training.node_budget import committed_study
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS, node_line_F
+    from cosim.cosimulation import harness
+    from cosim.paths import conditions_learning_path, input_nrmse_path, standby_gating_path
+
+    last_nrmse_step = committed_study(input_nrmse_path, "input-NRMSE study")["steps"][-1]
+    counts = committed_study(standby_gating_path, "standby-gating study")["counts"]["golden"]
+    _, read = learning_read(w_max)
+    point = cumulative_steps()[-1]  # the read's neuron (gain 16, the fast neuron) of the input-NRMSE study
+    stream, _ = harness.load_stream(harness.CosimConfig(
+        neuron="current_opfree", pulse="0.5ns", t_sample=T_SAMPLE_S, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
+        stop=COSIM_ITERATIONS[1]), mnist)
+    first = dict(committed_study(conditions_learning_path, "conditions study")["designs"]["replica"]["values"])
+    c_first = float(last_nrmse_step["c_line_per_cell_F"])
+    schema_defaults = _follower_defaults()
+    return StepBench(engine, counts, stream, point, read, largest_neuron_current_A(stream, NEURON_GAIN), first,
+                     c_first, {name: first.get(name, schema_defaults[name]) for name in FOLLOWER_PARAMS},
+                     node_line_F(c_first), log)
+
+
 def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
     """The branches, every step of STEPS, the yield point, the wire rows and the three trainings: a dict for
     node_levers.json; ``epochs``: fewer than the paper's 200 for a quick look (the committed study has the 200)."""
     from circuits.errors import InputError
-    from cosim.circuit_training.conditions_learning import replica_values
-    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
-    from cosim.circuit_training.input_nrmse import NRMSE_TARGET, cumulative_steps, largest_neuron_current_A
+    from cosim.circuit_training.input_nrmse import NRMSE_TARGET
     from cosim.circuit_training.node_budget import TARGET_J, committed_study
-    from cosim.circuit_training.steering_feedback import COSIM_INPUTS, NODE_CELLS, node_line_F
-    from cosim.cosimulation import harness
-    from cosim.paths import conditions_learning_path, input_nrmse_path, standby_gating_path
+    from cosim.circuit_training.steering_feedback import NODE_CELLS
+    from cosim.paths import conditions_learning_path
     from cosim.training.mnist import load_dataset, locate_if_any
     from cosim.training.reference import SparseInputs, TrainConfig
 
@@ -279,47 +354,15 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     if locate_if_any(mnist) is None:
         raise InputError("the study co-simulates and trains on MNIST: give --mnist DIR (or set MNIST_DIR)", "mnist")
     conditions = committed_study(conditions_learning_path, "conditions study")
-    last_nrmse_step = committed_study(input_nrmse_path, "input-NRMSE study")["steps"][-1]
-    counts = committed_study(standby_gating_path, "standby-gating study")["counts"]["golden"]
     w_max, ideal = float(conditions["w_max"]), float(conditions["ideal_test_accuracy"])
-    noise, read = learning_read(w_max)
-    point = cumulative_steps()[-1]  # the read's neuron (gain 16, the fast neuron) of the input-NRMSE study
-    stream, _ = harness.load_stream(harness.CosimConfig(
-        neuron="current_opfree", pulse="0.5ns", t_sample=T_SAMPLE_S, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
-        stop=COSIM_ITERATIONS[1]), mnist)
-    neuron_A = largest_neuron_current_A(stream, NEURON_GAIN)
-    first = dict(conditions["designs"]["replica"]["values"])
-    c_first = float(last_nrmse_step["c_line_per_cell_F"])
-    line_first = node_line_F(c_first)
-    schema_defaults = _follower_defaults()
-    first_followers = {name: first.get(name, schema_defaults[name]) for name in FOLLOWER_PARAMS}
-
-    def take(values: dict, c_cell: float, name: str, overrides: dict, tag: str) -> dict:
-        """One step: ``overrides`` on ``values`` (the line re-measured where the cells' devices change, the followers
-        scaled with it, tuned), then measured."""
-        if overrides:
-            values = {**values, **overrides}
-            if any(k in CELL_DEVICE_PARAMS for k in overrides):
-                log(f"{tag} {name}: the line's load per cell ...")
-                c_cell = line_c_per_cell_F(engine, values, log)
-            values = {**values, **scaled_followers(first_followers, node_line_F(c_cell), line_first)}
-            log(f"{tag} {name}: tuning (k_steer, trims, the bias write's gain) ...")
-            values = replica_values(engine, values)
-        log(f"{tag} {name}: bench, power, node energy, co-simulation at 1 ns ...")
-        line = node_line_F(c_cell)
-        row = {"name": name, "overrides": overrides, "values": values, "c_line_per_cell_F": c_cell,
-               "c_dw_line_F": line, **measure(engine, values, line, counts, stream, point)}
-        row["node"] = node_total(row, read["read_side_J"], neuron_A)
-        log(f"  inputs {row['cosim']['cosim_i_write_nrmse_input_300']:.3f} / "
-            f"{row['cosim']['cosim_i_write_nrmse_input_400']:.3f}, node {row['node']['total_J'] * 1e12:.2f} pJ")
-        return row
-
+    noise, _ = learning_read(w_max)
+    bench = step_bench(engine, mnist, log, w_max)
     steps = []
     for i, (name, overrides) in enumerate(STEPS, 1):
-        before = steps[-1] if steps else {"values": first, "c_line_per_cell_F": c_first}
-        steps.append(take(before["values"], before["c_line_per_cell_F"], name, overrides, f"[{i}/{len(STEPS)}]"))
+        before = steps[-1] if steps else {"values": dict(bench.first), "c_line_per_cell_F": bench.c_first}
+        steps.append(bench.take(before["values"], before["c_line_per_cell_F"], name, overrides, f"[{i}/{len(STEPS)}]"))
     last = steps[-1]
-    yield_point = take(last["values"], last["c_line_per_cell_F"], *YIELD_POINT, "[the yield point]")
+    yield_point = bench.take(last["values"], last["c_line_per_cell_F"], *YIELD_POINT, "[the yield point]")
     log("the shared part's branches (the first and the last step, the yield point) ...")
     branches = {key: branch_power(engine, row["values"])
                 for key, row in (("first", steps[0]), ("last", last), ("yield point", yield_point))}
@@ -328,11 +371,9 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
         for pitch, c_wire in zip(CELL_PITCHES_UM, WIRE_F_PER_CELL):
             log(f"{row['name']} with {c_wire * 1e15:g} fF of wire per cell ({pitch:g} um pitch) ...")
             line = row["c_dw_line_F"] + NODE_CELLS * c_wire
-            wired = {**row["values"], **scaled_followers(first_followers, line, line_first)}
+            wired = {**row["values"], **scaled_followers(bench.first_followers, line, bench.line_first)}
             w = {"step": row["name"], "pitch_um": pitch, "wire_F_per_cell": c_wire, "c_dw_line_F": line,
-                 "followers": {k: wired[k] for k in FOLLOWER_PARAMS},
-                 **measure(engine, wired, line, counts, stream, point)}
-            w["node"] = node_total(w, read["read_side_J"], neuron_A)
+                 "followers": {k: wired[k] for k in FOLLOWER_PARAMS}, **bench.measured(wired, line)}
             wires.append(w)
     data, config = load_dataset(mnist), TrainConfig()
     if epochs is not None:
@@ -347,10 +388,10 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
         trainings.append({"step": row["name"], **res})
         log(f"  {100 * res['test_accuracy_noisy_read']:.2f} % through the read noise")
     return {"steps": steps, "yield_point": yield_point, "branches": branches, "wires": wires, "trainings": trainings,
-            "read_side": read, "largest_neuron_current_A": neuron_A, "t_sample_s": T_SAMPLE_S, "target_J": TARGET_J,
-            "nrmse_target": NRMSE_TARGET, "ideal_test_accuracy": ideal, "w_max": w_max, "epochs": config.epochs,
-            "learning_v_source_V": LEARNING_V_SOURCE_V, "wire_F_per_um": WIRE_F_PER_UM,
-            "counts": {k: counts[k] for k in ("1", "2")}, "leaves_out": list(LEAVES_OUT),
+            "read_side": bench.read, "largest_neuron_current_A": bench.neuron_A, "t_sample_s": T_SAMPLE_S,
+            "target_J": TARGET_J, "nrmse_target": NRMSE_TARGET, "ideal_test_accuracy": ideal, "w_max": w_max,
+            "epochs": config.epochs, "learning_v_source_V": LEARNING_V_SOURCE_V, "wire_F_per_um": WIRE_F_PER_UM,
+            "counts": {k: bench.counts[k] for k in ("1", "2")}, "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.node_levers --out docs/results/node_levers "
                           "--mnist ../shared/data/mnist"}
 
