@@ -79,7 +79,11 @@ FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_
                         "steering_complementary_levered_replica_gated_calibrated":
                             "_steering_complementary_levered_replica_gated_calibrated",
                         "steering_complementary_levered_yield_replica_gated_calibrated":
-                            "_steering_complementary_levered_yield_replica_gated_calibrated"}
+                            "_steering_complementary_levered_yield_replica_gated_calibrated",
+                        "steering_complementary_preamp_replica_gated_calibrated":
+                            "_steering_complementary_preamp_replica_gated_calibrated",
+                        "steering_complementary_preamp_mirrors_replica_gated_calibrated":
+                            "_steering_complementary_preamp_mirrors_replica_gated_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
@@ -220,3 +224,9 @@ def learning_read_path() -> Path | None:
     """The committed learning-read study (``python -m cosim.circuit_training.learning_read``: learn through a cheap
     read, classify through a quiet one) in this checkout, or None."""
     return committed_path("docs", "results", "learning_read", "learning_read.json")
+
+
+def preamp_gain_path() -> Path | None:
+    """The committed pre-amplifier-gain study (``python -m cosim.circuit_training.preamp_gain``: smaller cell tails,
+    and the dw line's wire) in this checkout, or None."""
+    return committed_path("docs", "results", "preamp_gain", "preamp_gain.json")

@@ -464,6 +464,35 @@ def _node_levers_row() -> list[str] | None:
                          y_nrmse=f"{point['cosim']['cosim_y_nrmse']:.3f}")
 
 
+def _preamp_gain_row() -> list[str] | None:
+    """The same for the pre-amplifier-gain study's last step at 1 ns (the yield point with the pre-amplifier's gain
+    and the cells' mirrors), read from the committed study and Monte-Carlo; None without them."""
+    import json
+
+    from cosim.circuit_training.node_levers import NEURON_GAIN
+    from cosim.circuit_training.preamp_gain import MC_VARIANT
+    from cosim.circuit_training.standby_gating import BUF_BIAS_RATIO
+    from cosim.paths import preamp_gain_path
+
+    path = preamp_gain_path()
+    if path is None:
+        return None
+    table = json.loads(path.read_text())
+    last, tr = table["steps"][table["design_step"]], table["training"]
+    accs = [s["inference"]["40 mV"]["accuracy"] for s in tr["seeds"]]
+    words = (f"extracted, {table['epochs']} epochs, the \"1\" and label levels calibrated, learned through the read "
+             f"noise at {tr['learning']} (sigma_z {tr['read_side']['sigma_z_at_zero_weights']:.3g}) and classified "
+             f"through 40 mV: {100 * min(accs):.2f}-{100 * max(accs):.2f} % over {len(accs)} seeds; ideal "
+             f"{100 * table['ideal_test_accuracy']:.2f} % (committed, not rerun: docs/results/preamp_gain)")
+    return _steering_row(f"the node-levers yield point with the pre-amplifier's gain ({last['name']}; committed, not "
+                         "rerun: docs/results/preamp_gain)",
+                         last["cosim"], {"golden": {"mean": last["node_feedback_J"]}}, BUF_BIAS_RATIO,
+                         last["values"], MC_VARIANT, (), training_words=words,
+                         timing=f"0.5 ns pulse, 1 ns per sample; realistic read (norton, row gating, parasitics, "
+                                f"noiseless ideal virtual ground at neuron gain {NEURON_GAIN:g}); no wire on the dw line",
+                         y_nrmse=f"{last['cosim']['cosim_y_nrmse']:.3f}")
+
+
 def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: float, cells: dict, mc_variant: str,
                   trainings: tuple[str, ...], timing: str = "0.5 ns pulse, 0.5 ns per sample",
                   y_nrmse: str = "-", training_words: str | None = None) -> list[str] | None:
@@ -565,6 +594,14 @@ def _committed_learning_read() -> str:
     return _committed_sentence(learning_read_path(), summary_line)
 
 
+def _committed_preamp_gain() -> str:
+    """The committed pre-amplifier-gain study (smaller cell tails, and the dw line's wire), in one sentence."""
+    from cosim.circuit_training.preamp_gain import summary_line
+    from cosim.paths import preamp_gain_path
+
+    return _committed_sentence(preamp_gain_path(), summary_line)
+
+
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
     from cosim.circuit_training.node_budget import summary_line
@@ -598,7 +635,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      _committed_accuracy(kind),
                      _committed_yield(config.feedback_block)])
     rows += [row for row in (_gated_steering_row(), _complementary_steering_row(), _input_nrmse_row(),
-                             _node_levers_row()) if row is not None]
+                             _node_levers_row(), _preamp_gain_row()) if row is not None]
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
     return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[
@@ -613,7 +650,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         "input stages (0.29 mW each for opfree_feedback, 0.77 mW for sgd_feedback).", _committed_energy_levers(),
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
         _committed_path_budget(), _committed_conditions_learning(),
-        _committed_label_calibration(), _committed_node_levers(), _committed_learning_read()],
+        _committed_label_calibration(), _committed_node_levers(), _committed_learning_read(),
+        _committed_preamp_gain()],
         tables=[(header, rows)]), measured
 
 
