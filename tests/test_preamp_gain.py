@@ -147,6 +147,11 @@ def test_the_monte_carlo_runs_are_of_the_design_and_the_last_step(table):
         assert summary["spec"]["montecarlo"]["samples"] == 100 and summary["montecarlo"][0]["failed"] == 0
         assert len((path.parent / "results.csv").read_text().splitlines()) == 101
     assert f"calibrated yield {100 * pg.mc_run()['yield']['overall']:.0f} %" in pg.summary_line(table)
+    # what the study's table claims: the yield falls as k_steer rises, however it is raised
+    rows = pg.yield_against_k_steer(table)
+    assert [r[2] for r in rows] == sorted(r[2] for r in rows) and len(rows) == 4
+    assert [r[3] for r in rows] == sorted((r[3] for r in rows), reverse=True)
+    assert rows[0][3] >= 0.9 > rows[-1][3]
 
 
 def test_the_summary_sentence_is_in_the_files_and_the_report(table):

@@ -327,6 +327,29 @@ def summary_line(table: dict | None) -> str:
             "not a design point")
 
 
+def yield_against_k_steer(table: dict) -> list[tuple[str, str, float, float | None]]:
+    """(point, how its k_steer is set, k_steer, calibrated yield or None) for the node-levers study's yield point and
+    last step (committed) and this study's design and last step, in order of k_steer."""
+    from cosim.circuit_training import node_levers as nl
+    from cosim.circuit_training.node_budget import committed_study
+    from cosim.paths import node_levers_path
+
+    levers = committed_study(node_levers_path, "node-levers study")
+
+    def overall(run):
+        return None if run is None else run["yield"]["overall"]
+
+    rows = [(f"node levers: {levers['yield_point']['name']}", "dw cell loads 12 kOhm",
+             levers["yield_point"]["values"]["k_steer"], overall(nl.mc_run("yield point"))),
+            (f"node levers: {levers['steps'][-1]['name']}", "dw cell loads 16 kOhm",
+             levers["steps"][-1]["values"]["k_steer"], overall(nl.mc_run("last step"))),
+            (table["steps"][table["design_step"]]["name"], "pre-amplifier pair 120 nm",
+             table["steps"][table["design_step"]]["values"]["k_steer"], overall(mc_run(MC_VARIANT))),
+            (table["steps"][-1]["name"], "pre-amplifier pair 120 nm, mirrors 0.6 um",
+             table["steps"][-1]["values"]["k_steer"], overall(mc_run(MIRRORS_MC_VARIANT)))]
+    return sorted(rows, key=lambda r: r[2])
+
+
 def table_markdown(table: dict) -> str:
     from cosim.circuit_training.node_levers import meets
 
@@ -430,6 +453,11 @@ def table_markdown(table: dict) -> str:
                      f"the bias write's {m['bias_max_error_pct_fs']['p50']:.2f} / "
                      f"{m['bias_max_error_pct_fs']['max']:.2f} % FS, 1 % settling at most "
                      f"{m['settling_1pct_fs_s']['max'] * 1e9:.2f} ns.")
+    lines += ["", "Beside them the node-levers study's two runs (its yield point and its last step, which differ in the dw "
+              "cell's loads only). However k_steer is raised, the yield falls with it:", "",
+              "| point | how k_steer is set | k_steer | calibrated yield |", "|---|---|---|---|"]
+    for point, how, k, y in yield_against_k_steer(table):
+        lines.append(f"| {point} | {how} | {k:.4f} | {'-' if y is None else f'{100 * y:.0f} %'} |")
     lines += ["", "Leaves out: " + "; ".join(table["leaves_out"]) + ".", "",
               f"Regenerate: `{table['regenerate']}`", ""]
     return "\n".join(lines)
