@@ -1,4 +1,4 @@
-"""The pre-amplifier's gain: smaller tails in the cells, and the dw line's wire inside 5 pJ (issue 19).
+"""The pre-amplifier's gain: smaller tails in the cells, the dw line's wire, and what it costs in yield (issue 19).
 
 The learning-read study (docs/results/learning_read) puts the yield point at 4.77 pJ per node and learning sample
 (learn through 20 mV, classify through 40 mV), but without the dw line's wire. At an assumed 1 / 2 fF of wire per cell
@@ -10,9 +10,9 @@ pre-amplifier sets (gain about gm r_pre).
 Measured by hand (the tuned point's k_steer): with its 60 nm pair the pre-amplifier's gain barely follows r_pre. At its
 output common mode (r_pre's drop held by a PMOS bleed), r_pre 10 / 20 / 40 kOhm gives k_steer 0.145 / 0.182 / 0.206.
 The short pair's own output resistance is in parallel with r_pre, and that caps the gain. The same pair at 120 nm
-(narrower, so that the dw node it loads is not slower) gives k_steer 0.224 at r_pre 10 kOhm, at the same output
-level. The cells' tails then shrink by 35 %, and with them the cells' mirrors' currents: so their mirrors and
-cascodes shrink with them, to the same current density and speed.
+(narrower, so that the dw node it loads is not slower) gives k_steer 0.227 at r_pre 10 kOhm and the same output
+level, without a bleed. The cells' tails then shrink by about a third. The last step also shrinks the cells' mirrors
+and cascodes with their tails (the same current density): measured, not taken (DESIGN_STEP is the one before).
 
 This study measures that, on top of the yield point, at 1 ns per sample (the node-levers study's bench:
 :class:`~cosim.circuit_training.node_levers.StepBench`):
@@ -28,12 +28,15 @@ This study measures that, on top of the yield point, at 1 ns per sample (the nod
 4. the design calibrated and extracted as the learning-read study's design point is, trained through the 20 mV
    learning read at :data:`~cosim.circuit_training.learning_read.TRAIN_SEEDS` seeds, and classified through the
    40 and 60 mV inference reads;
-5. its calibrated Monte-Carlo (100 draws, 1 x Pelgrom: committed apart, in docs/results/feedback_mc; its command is
-   :func:`mc_command`).
+5. the design at each condition of the conditions study, calibrated there: its energy, not its learning
+   (:func:`condition_energy`);
+6. the calibrated Monte-Carlo runs of the design and of the last step (100 draws, 1 x Pelgrom: committed apart, in
+   docs/results/feedback_mc; their commands are :func:`mc_command`'s), beside the node-levers study's two
+   (:func:`yield_against_k_steer`).
 
     python -m cosim.circuit_training.preamp_gain --out docs/results/preamp_gain [--mnist DIR]
 
-writes preamp_gain.json and preamp_gain.md (about 15 minutes here). It needs MNIST and the committed node-levers,
+writes preamp_gain.json and preamp_gain.md (about 20 minutes here alone; 32 beside a Monte-Carlo run). It needs MNIST and the committed node-levers,
 learning-read, conditions, input-NRMSE, gating and front-end floor studies.
 """
 

@@ -465,8 +465,9 @@ def _node_levers_row() -> list[str] | None:
 
 
 def _preamp_gain_row() -> list[str] | None:
-    """The same for the pre-amplifier-gain study's last step at 1 ns (the yield point with the pre-amplifier's gain
-    and the cells' mirrors), read from the committed study and Monte-Carlo; None without them."""
+    """The same for the pre-amplifier-gain study's design at 1 ns (the node-levers yield point with the 120 nm
+    pre-amplifier pair: not a design point, its yield is below issue 19's), read from the committed study and
+    Monte-Carlo; None without them."""
     import json
 
     from cosim.circuit_training.node_levers import NEURON_GAIN
@@ -478,19 +479,19 @@ def _preamp_gain_row() -> list[str] | None:
     if path is None:
         return None
     table = json.loads(path.read_text())
-    last, tr = table["steps"][table["design_step"]], table["training"]
+    design, tr = table["steps"][table["design_step"]], table["training"]
     accs = [s["inference"]["40 mV"]["accuracy"] for s in tr["seeds"]]
     words = (f"extracted, {table['epochs']} epochs, the \"1\" and label levels calibrated, learned through the read "
              f"noise at {tr['learning']} (sigma_z {tr['read_side']['sigma_z_at_zero_weights']:.3g}) and classified "
              f"through 40 mV: {100 * min(accs):.2f}-{100 * max(accs):.2f} % over {len(accs)} seeds; ideal "
              f"{100 * table['ideal_test_accuracy']:.2f} % (committed, not rerun: docs/results/preamp_gain)")
-    return _steering_row(f"the node-levers yield point with the pre-amplifier's gain ({last['name']}; committed, not "
-                         "rerun: docs/results/preamp_gain)",
-                         last["cosim"], {"golden": {"mean": last["node_feedback_J"]}}, BUF_BIAS_RATIO,
-                         last["values"], MC_VARIANT, (), training_words=words,
+    return _steering_row(f"the node-levers yield point with the pre-amplifier's gain ({design['name']}; committed, "
+                         "not rerun: docs/results/preamp_gain)",
+                         design["cosim"], {"golden": {"mean": design["node_feedback_J"]}}, BUF_BIAS_RATIO,
+                         design["values"], MC_VARIANT, (), training_words=words,
                          timing=f"0.5 ns pulse, 1 ns per sample; realistic read (norton, row gating, parasitics, "
                                 f"noiseless ideal virtual ground at neuron gain {NEURON_GAIN:g}); no wire on the dw line",
-                         y_nrmse=f"{last['cosim']['cosim_y_nrmse']:.3f}")
+                         y_nrmse=f"{design['cosim']['cosim_y_nrmse']:.3f}")
 
 
 def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: float, cells: dict, mc_variant: str,
