@@ -177,3 +177,30 @@ def test_the_reports_row_of_the_last_step_is_the_committed_study(table):
     assert row[5].endswith("+ 12 per input")
     worst = min(s["inference"]["40 mV"]["accuracy"] for s in tr["seeds"])
     assert f"{100 * worst:.2f}" in row[6] and "yield" in row[7]
+
+
+def test_the_conditions_energy_is_the_design_calibrated_there_and_the_hottest_comes_again(table, shared_engine):
+    """Each condition's node is its calibrated feedback, the learning read there and the yield point's other terms;
+    at 27 C, TT the calibration re-solves what the tuning solved; the hottest condition, calibrated and simulated
+    again, gives the same k_steer and feedback energy."""
+    from cosim.circuit_training.node_budget import committed_study
+    from cosim.paths import standby_gating_path
+
+    design, point = table["steps"][pg.DESIGN_STEP], table["steps"][0]
+    for row in table["conditions"]:
+        assert "refused" not in row
+        terms = row["node"]["terms"]
+        assert terms["feedback_J"] == row["feedback_J"] and terms["read_side_J"] == row["read_side_J"]
+        assert terms["neuron_J"] == point["node"]["terms"]["neuron_J"]
+        assert row["node"]["total_J"] == pytest.approx(sum(terms.values()), rel=1e-12)
+    nominal = next(r for r in table["conditions"] if (r["temp_C"], r["corner"]) == (27.0, "TT"))
+    assert nominal["k_steer"] == pytest.approx(design["values"]["k_steer"], rel=1e-2)
+    assert nominal["feedback_J"] == pytest.approx(design["node_feedback_J"], rel=1e-2)
+    hot = max(table["conditions"], key=lambda r: r["temp_C"])
+    counts = committed_study(standby_gating_path, "standby-gating study")["counts"]["golden"]
+    again = pg.condition_energy(shared_engine, design["values"], table["w_max"], counts,
+                                table["training"]["read_side"]["v_source_V"], lambda msg: None,
+                                conditions=((hot["temp_C"], hot["corner"]),))[0]
+    assert again["k_steer"] == pytest.approx(hot["k_steer"], rel=1e-6)
+    assert again["feedback_J"] == pytest.approx(hot["feedback_J"], rel=1e-6)
+    assert again["read_side_J"] == pytest.approx(hot["read_side_J"], rel=1e-9)

@@ -155,8 +155,10 @@ def mc_run(variant: str = MC_VARIANT) -> dict | None:
     return None if path is None else json.loads(path.read_text())["montecarlo"][0]
 
 
-def condition_energy(engine, values: dict, w_max: float, counts: dict, v_learning_V: float, log) -> list[dict]:
-    """The node per learning sample of ``values`` at each condition of the conditions study, as the learning-read
+def condition_energy(engine, values: dict, w_max: float, counts: dict, v_learning_V: float, log,
+                     conditions: tuple | None = None) -> list[dict]:
+    """The node per learning sample of ``values`` at each condition of the conditions study (or of ``conditions``:
+    (temperature C, corner) pairs), as the learning-read
     study counts it there: calibrated at the condition (CONDITION_TRIMS, then the "1" and the label levels), the
     calibrated feedback's power and toggles simulated there (learning_read.feedback_at), the read side at the
     learning read there; the yield point's neuron and virtual-ground terms. Not trained there."""
@@ -167,7 +169,7 @@ def condition_energy(engine, values: dict, w_max: float, counts: dict, v_learnin
     from cosim.circuit_training.learning_read import CONDITION_TRIMS, feedback_at
 
     rows = []
-    for temp_C, corner in CONDITIONS:
+    for temp_C, corner in conditions or CONDITIONS:
         log(f"{temp_C:g} C, {corner}: calibrated ({CONDITION_TRIMS}, the \"1\" and the label levels), its power ...")
         row = {"temp_C": temp_C, "corner": corner}
         try:
