@@ -264,12 +264,14 @@ def trained(engine, values: dict, w_max: float, data, config, inputs, noise) -> 
 @dataclasses.dataclass
 class StepBench:
     """What measuring a step needs (the committed studies' counts, the co-simulation's stream and neuron point, the
-    read side and the first step's followers, the line they were sized for), built by :func:`step_bench`."""
+    learning read and its read side, and the first step's followers, the line they were sized for), built by
+    :func:`step_bench`."""
 
     engine: object
     counts: dict
     stream: dict
     point: dict
+    noise: object
     read: dict
     neuron_A: float
     first: dict
@@ -326,7 +328,7 @@ def step_bench(engine, mnist, log, w_max: float) -> StepBench:
 
     last_nrmse_step = committed_study(input_nrmse_path, "input-NRMSE study")["steps"][-1]
     counts = committed_study(standby_gating_path, "standby-gating study")["counts"]["golden"]
-    _, read = learning_read(w_max)
+    noise, read = learning_read(w_max)
     point = cumulative_steps()[-1]  # the read's neuron (gain 16, the fast neuron) of the input-NRMSE study
     stream, _ = harness.load_stream(harness.CosimConfig(
         neuron="current_opfree", pulse="0.5ns", t_sample=T_SAMPLE_S, inputs=COSIM_INPUTS, start=COSIM_ITERATIONS[0],
@@ -334,7 +336,7 @@ def step_bench(engine, mnist, log, w_max: float) -> StepBench:
     first = dict(committed_study(conditions_learning_path, "conditions study")["designs"]["replica"]["values"])
     c_first = float(last_nrmse_step["c_line_per_cell_F"])
     schema_defaults = _follower_defaults()
-    return StepBench(engine, counts, stream, point, read, largest_neuron_current_A(stream, NEURON_GAIN), first,
+    return StepBench(engine, counts, stream, point, noise, read, largest_neuron_current_A(stream, NEURON_GAIN), first,
                      c_first, {name: first.get(name, schema_defaults[name]) for name in FOLLOWER_PARAMS},
                      node_line_F(c_first), log)
 
@@ -355,7 +357,6 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
         raise InputError("the study co-simulates and trains on MNIST: give --mnist DIR (or set MNIST_DIR)", "mnist")
     conditions = committed_study(conditions_learning_path, "conditions study")
     w_max, ideal = float(conditions["w_max"]), float(conditions["ideal_test_accuracy"])
-    noise, _ = learning_read(w_max)
     bench = step_bench(engine, mnist, log, w_max)
     steps = []
     for i, (name, overrides) in enumerate(STEPS, 1):
@@ -383,7 +384,7 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     for row in (steps[0], last, yield_point):
         log(f"{row['name']}: calibrated at saturation, extracted and trained through the {1e3 * LEARNING_V_SOURCE_V:g} "
             "mV read ...")
-        res = trained(engine, row["values"], w_max, data, config, inputs, noise)
+        res = trained(engine, row["values"], w_max, data, config, inputs, bench.noise)
         res["points_below_ideal"] = 100 * (ideal - res["test_accuracy_noisy_read"])
         trainings.append({"step": row["name"], **res})
         log(f"  {100 * res['test_accuracy_noisy_read']:.2f} % through the read noise")

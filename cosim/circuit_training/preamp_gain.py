@@ -104,13 +104,12 @@ def sized_for(bench, step: dict, wire_F_per_cell: float, tag: str) -> dict:
     line = step["c_dw_line_F"] + NODE_CELLS * wire_F_per_cell
     tries = []
     for current, width in FOLLOWER_LADDER:
-        followers = follower_values(bench, line, current, width)
         if not wire_F_per_cell and (current, width) == (1.0, 1.0):
             values, row = step["values"], {k: step[k] for k in ("bench", "bench_node_line", "power", "e_toggle_J",
                                                                   "node_feedback_J", "cosim", "node", "lookahead")}
         else:
             bench.log(f"{tag}: followers x{current:g} current, x{width:g} width ...")
-            values = replica_values(bench.engine, {**step["values"], **followers})
+            values = replica_values(bench.engine, {**step["values"], **follower_values(bench, line, current, width)})
             row = bench.measured(values, line)
         ok = meets(row) and row["bench_node_line"]["checks_pass"]
         tries.append({"current": current, "width": width, "followers": {k: values[k] for k in FOLLOWER_PARAMS},
@@ -132,9 +131,9 @@ def node_at(row: dict, read_side_J: float) -> dict:
     return {"terms": terms, "total_J": float(sum(terms.values()))}
 
 
-def learning_side(learning: dict) -> dict:
-    """The learning-read study's read side at its design point's learning read (LEARNING_KEY)."""
-    return next(r for r in learning["learning"] if r["key"] == LEARNING_KEY)["read_side"]
+def learning_row(learning: dict) -> dict:
+    """The learning-read study's row of its design point's learning read (LEARNING_KEY): its V_source, read side."""
+    return next(r for r in learning["learning"] if r["key"] == LEARNING_KEY)
 
 
 def mc_command(values: dict) -> str:
@@ -206,6 +205,7 @@ def preamp_gain(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     from cosim.circuit_training.label_calibration import read_at
     from cosim.circuit_training.node_budget import TARGET_J, committed_study
     from cosim.circuit_training.node_levers import WIRE_F_PER_CELL, calibrated_model, step_bench
+    from cosim.circuit_training.read_noise import inference_read
     from cosim.paths import learning_read_path, node_levers_path
     from cosim.training.mnist import load_dataset, locate_if_any
     from cosim.training.reference import SparseInputs, TrainConfig
@@ -217,7 +217,8 @@ def preamp_gain(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     learning = committed_study(learning_read_path, "learning-read study")
     w_max, ideal = float(levers["w_max"]), float(levers["ideal_test_accuracy"])
     bench = step_bench(engine, mnist, log, w_max)
-    side = learning_side(learning)
+    learn = learning_row(learning)
+    side = learn["read_side"]
     steps = steps_measured(bench, levers)
     wires = []
     for i in WIRED_STEPS:
@@ -236,20 +237,16 @@ def preamp_gain(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     log(f"{last['name']}: calibrated at 27 C, TT (its trims as tuned, the \"1\" and the label levels), extracted ...")
     model = calibrated_model(engine, last["values"], w_max)[0]
     base = noisy_read(27.0)
-    v_learning = next(r["v_source_V"] for r in learning["learning"] if r["key"] == LEARNING_KEY)
-    read, read_side = read_at(base, v_learning, w_max)
-    inference = {lr.v_key(v): read_at(base, v, w_max)[0] for v in INFERENCE_V_SOURCES_V}
+    read, read_side = read_at(base, learn["v_source_V"], w_max)
+    inference = {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V}
     seeds = []
     for seed in range(lr.TRAIN_SEEDS):
         log(f"  trained through the {LEARNING_KEY} learning read, seed {seed} ...")
         seeds.append(lr.trained(model, data, inputs, dataclasses.replace(config, seed=seed), read, w_max, inference))
-    conditions = condition_energy(engine, last["values"], w_max, bench.counts, v_learning, log)
-    t = steps[0]["node"]["terms"]
+    conditions = condition_energy(engine, last["values"], w_max, bench.counts, learn["v_source_V"], log)
     for row in conditions:
         if "refused" not in row:
-            terms = {"feedback_J": row["feedback_J"], "read_side_J": row["read_side_J"], "neuron_J": t["neuron_J"],
-                     "vg_output_branch_J": t["vg_output_branch_J"]}
-            row["node"] = {"terms": terms, "total_J": float(sum(terms.values()))}
+            row["node"] = lr.learning_J(levers, row["read_side_J"], row["feedback_J"])
     beside = [{"temp_C": r["temp_C"], "corner": r["corner"], "k_steer": r.get("k_steer"),
                "node_J": r["node"]["total_J"] if "node" in r else None} for r in learning["conditions"]]
     return {"steps": steps, "wires": wires, "conditions": conditions, "yield_point_conditions": beside,
@@ -281,10 +278,6 @@ def _pct(a: float) -> str:
 def _nrmse(row: dict) -> str:
     c = row["cosim"]
     return f"{c['cosim_i_write_nrmse_input_300']:.3f} / {c['cosim_i_write_nrmse_input_400']:.3f}"
-
-
-def _within(table: dict, accuracy: float) -> bool:
-    return 100 * (table["ideal_test_accuracy"] - accuracy) <= table["target_points"]
 
 
 def _bold_pj(total_J: float, target_pJ: float) -> str:
@@ -356,6 +349,7 @@ def yield_against_k_steer(table: dict) -> list[tuple[str, str, float, float | No
 
 
 def table_markdown(table: dict) -> str:
+    from cosim.circuit_training.learning_read import within
     from cosim.circuit_training.node_levers import meets
 
     pj, target = 1e12, table["target_J"] * 1e12
@@ -422,7 +416,7 @@ def table_markdown(table: dict) -> str:
     for s in tr["seeds"]:
         def cell(a, spread=None):
             text = _pct(a) + ("" if spread is None else f" +- {100 * spread:.2f}")
-            return f"**{text}**" if _within(table, a) else text
+            return f"**{text}**" if within(a, table["ideal_test_accuracy"], table["target_points"]) else text
         lines.append(f"| {s['seed']} | {cell(s['test_accuracy'])} ({_pct(s['best_test_accuracy'])}) | "
                      f"{cell(s['test_accuracy_noisy_read'])} | "
                      + " | ".join(cell(r["accuracy"], r["spread"]) for r in s["inference"].values()) + " |")
