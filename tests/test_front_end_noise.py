@@ -6,8 +6,10 @@ e_n a front end may have) and a current gain into the neuron with r_in sized for
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
+
 import pytest
 
 from circuits.errors import InputError
@@ -117,9 +119,12 @@ def test_neuron_gain_needs_a_virtual_ground_and_a_range():
         with pytest.raises(InputError, match="virtual_ground") as err:
             ReadPath("norton", v_source_V=0.3, front_end=front_end, neuron_gain=2.0)
         assert err.value.field == "neuron_gain"
-    with pytest.raises(InputError) as err:
-        ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", neuron_gain=32.0)
-    assert err.value.field == "neuron_gain"
+    # the ideal virtual ground serves up to 32, the designed one (vg_front_end) up to 16; each refusal names its range
+    for front_end, gain, allowed in (("ideal_virtual_ground", 33.0, "[1, 32]"), ("virtual_ground", 17.0, "[1, 16]")):
+        with pytest.raises(InputError, match=re.escape(allowed)) as err:
+            ReadPath("norton", v_source_V=0.3, front_end=front_end, neuron_gain=gain)
+        assert err.value.field == "neuron_gain"
+    assert ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", neuron_gain=32.0).neuron_gain == 32.0
     read = ReadPath("norton", v_source_V=0.3, front_end="ideal_virtual_ground", neuron_gain=4.0)
     assert read.front_end_current_gain("current") == pytest.approx(4.0 * 1e-3 / 0.3, rel=1e-12)
 

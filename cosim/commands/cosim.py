@@ -289,7 +289,8 @@ def register(sub) -> None:
     r.add_argument("--neuron-gain", default=None, metavar="K",
                    help="the virtual ground (virtual_ground or ideal_virtual_ground) delivers K x eq. 7's current per "
                         "unit z at 1 mV and the current neuron's r_in is sized for it (r_in / K): the same input swing, "
-                        "a K times faster input pole; 1 .. 16 (default 1)")
+                        "a K times faster input pole; 1 .. 32 with ideal_virtual_ground, 1 .. 16 with virtual_ground "
+                        "(default 1)")
     r.add_argument("--c-cell", default=None, metavar="FARADS",
                    help="capacitance per cell on the column line, 0 .. 20f (default 1.25f, an assumption)")
     r.add_argument("--row-gating", action="store_true",

@@ -120,6 +120,10 @@ def check_front_end_e_n(given: float, front_end: str | None, field: str) -> None
 #: Read voltages per unit input the read path accepts (V): a tenth of the paper's 1 mV to 0.5 V, below
 #: the 0.6 V supply; which part of it a neuron can be sized for: harness.v_source_range.
 V_SOURCE_RANGE_V = (1e-4, 0.5)
+#: The ideal virtual ground's current gains into the neuron (times eq. 7's current per unit z at 1 mV): beyond
+#: vg_front_end's NEURON_GAIN_RANGE (what its designed output side serves) up to 32, where the current neuron, sized
+#: for w_max / neuron_gain, stays within its w_max range (>= 0.5) at the paper's w_max of 21.54 (to a gain of 43).
+IDEAL_NEURON_GAIN_RANGE = (1.0, 32.0)
 #: Capacitances per column cell the read path accepts (F).
 C_CELL_RANGE_F = (0.0, 20e-15)
 
@@ -164,7 +168,8 @@ class ReadPath:
                                  "no rows to switch off)", "row_gating")
         if self.c_cell_F is not None:
             check_real("c_cell_F", self.c_cell_F, *C_CELL_RANGE_F, unit="F")
-        check_real("neuron_gain", self.neuron_gain, *NEURON_GAIN_RANGE)
+        check_real("neuron_gain", self.neuron_gain,
+                   *(IDEAL_NEURON_GAIN_RANGE if self.front_end == "ideal_virtual_ground" else NEURON_GAIN_RANGE))
         if self.neuron_gain != 1.0 and self.front_end not in ("virtual_ground", "ideal_virtual_ground"):
             raise InputError("applies only with front_end = virtual_ground or ideal_virtual_ground (a front end that "
                              "scales the column's current into the neuron)", "neuron_gain")

@@ -46,7 +46,8 @@ from circuits.params import Param, parse_number, spice_number
 from circuits.errors import InputError
 from cosim.cosimulation.energy import TERMS
 from circuits.blocks.vg_front_end import NEURON_GAIN_RANGE
-from cosim.cosimulation.read_path import C_CELL_F, C_CELL_RANGE_F, FRONT_END_E_N_RANGE_V_PER_RTHZ, V_SOURCE_RANGE_V
+from cosim.cosimulation.read_path import (C_CELL_F, C_CELL_RANGE_F, FRONT_END_E_N_RANGE_V_PER_RTHZ, IDEAL_NEURON_GAIN_RANGE,
+                                         V_SOURCE_RANGE_V)
 
 PREFIXES = {"neuron": "neuron__", "feedback": "feedback__", "read": "read__", "run": "run__"}
 _OPTIONS = {"pulse", "iterations", "t_sample", "sample_fraction", "mnist", "read", "front_end", "parasitics",
@@ -60,9 +61,10 @@ READ_PARAMS = {"v_source": Param("v_source", "V", PAPER.V_source_V, *V_SOURCE_RA
                "front_end_noise": Param("front_end_noise", "V/rtHz", 0.0, *FRONT_END_E_N_RANGE_V_PER_RTHZ,
                                         "white input noise of the ideal virtual ground (front_end = "
                                         "ideal_virtual_ground, noise = true)"),
-               "neuron_gain": Param("neuron_gain", "1", 1.0, *NEURON_GAIN_RANGE,
+               "neuron_gain": Param("neuron_gain", "1", 1.0, *IDEAL_NEURON_GAIN_RANGE,
                                     "current gain of the virtual ground into the neuron, r_in sized for it "
-                                    "(front_end = virtual_ground or ideal_virtual_ground)")}
+                                    f"(front_end = ideal_virtual_ground; virtual_ground up to "
+                                    f"{NEURON_GAIN_RANGE[1]:g})")}
 RUN_PARAMS = {"t_sample": Param("t_sample", "s", 5e-9, 0.1e-9, 1e-6, "time each sample is held")}
 #: The energy metrics: the total and every term of cosim.cosimulation.energy, per sample (J).
 ENERGY_TERMS = ("total", *TERMS)
