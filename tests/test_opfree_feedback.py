@@ -99,6 +99,46 @@ def test_n_dw_loads_hangs_input_cells_without_write_stages_on_dw():
         block.resolve({"n_dw_loads": 253})
 
 
+def test_sq_net_scale_scales_both_squarers_input_networks_only():
+    """At 1 the squarers are gilbert_multiplier at its defaults (the same netlist as before the parameter); at 0.5
+    every resistor of their input networks is halved, their loads, devices and tail are not, and the dw cell is
+    untouched. The y^2 squarer and the replica's share the one subcircuit, so the "1" still tracks it."""
+    from circuits.blocks.opfree_feedback import SQUARER_NETS
+
+    block = get_block("opfree_feedback")
+    cell = get_block("gilbert_multiplier").schema
+
+    def subckts(overrides):
+        text = render_subckt(block, block.resolve({"one_replica": 1, **overrides}), "fb")
+        out, name = {}, None
+        for line in text.splitlines():
+            if line.startswith(".subckt"):
+                name = line.split()[1]
+                out[name] = []
+            elif line.startswith(".ends"):
+                name = None
+            elif name is not None and line and not line.startswith("*"):
+                out[name].append(line.split())
+        return text, out
+
+    text, base = subckts({})
+    assert subckts({"sq_net_scale": 1.0})[0] == text
+    assert "x_m_sqr rfp rfn rfp rfn rqp rqn vdd vss fb__sq" in text and "fb__sq" in text.split("x_m_sq ")[1]
+    _, half = subckts({"sq_net_scale": 0.5})
+    assert half["fb__mult"] == base["fb__mult"]
+    nets = {f"r{arm[2]}_{arm[4:]}_{side}" for arm in SQUARER_NETS for side in "pn"}  # rx_in_p, ry_dn_n, ...
+    changed = 0
+    for a, b in zip(base["fb__sq"], half["fb__sq"]):
+        if a[0] in nets:
+            assert float(b[-1].rstrip("k")) == pytest.approx(float(a[-1].rstrip("k")) / 2, rel=1e-3)
+            changed += 1
+        else:
+            assert a == b
+    assert changed == 12 and float(base["fb__sq"][0][-1].rstrip("k")) * 1e3 == cell["r_x_in"].default
+    with pytest.raises(ParameterError, match="sq_net_scale"):
+        block.resolve({"sq_net_scale": 0.2})
+
+
 @pytest.mark.parametrize("override, name", [({"y_scale_v": 0.3}, "y_scale_v"), ({"x_scale_v": 0.2}, "x_scale_v")])
 def test_untuned_signal_scales_are_refused(override, name):
     with pytest.raises(ParameterError, match=name):

@@ -88,6 +88,8 @@ I_WRITE_PER_DW_0P5NS_A = block_write_scale_A("0.5ns")
 SUM_CELL_R_IN_OHM = 1e3
 #: gilbert_multiplier's input-network arms to the supplies, scaled with r_sum (their defaults are the cell's).
 GILBERT_ARMS = ("r_x_up", "r_x_dn", "r_y_up", "r_y_dn")
+#: The squarers' input networks (gilbert_multiplier's), scaled by sq_net_scale.
+SQUARER_NETS = ("r_x_in", "r_x_up", "r_x_dn", "r_y_in", "r_y_up", "r_y_dn")
 #: The dw x_k cells' network at their x_k pins (gilbert_multiplier's y input), scaled by x_pin_net_scale.
 X_PIN_NET = ("r_y_in", "r_y_up", "r_y_dn")
 #: Most extra input cells the dw node may drive (n_dw_loads): a fan-out of 256 with n_inputs 4.
@@ -225,7 +227,7 @@ PARAMS = (
     Param("w_sf_sink", "m", 4 * UM, 120 * NM, 50 * UM, "follower sinks and bias diode width (1:1 mirror)"),
     Param("l_sf_sink", "m", 400 * NM, 60 * NM, 5 * UM, "follower sinks and bias diode length"),
     Param("i_sf", "A", 20 * UM, 2 * UM, 300 * UM, "follower bias reference current"),
-    # the Gilbert cells (the squarer is gilbert_multiplier at its defaults)
+    # the Gilbert cells (the squarer is gilbert_multiplier at its defaults, its input networks scaled by sq_net_scale)
     Param("r_load_dw", "ohm", 8 * K_OHM, 1 * K_OHM, 100 * K_OHM,
           "load resistors of the dw cell: its output common mode (vdd - r_load_dw 34 uA) is the input cells' gate level"),
     Param("r_load_x", "ohm", 26.6 * K_OHM, 1 * K_OHM, 200 * K_OHM, "load resistors of the dw x_k Gilbert cells"),
@@ -237,6 +239,10 @@ PARAMS = (
     Param("gilbert_bias_ratio", "1", 1.0, 1.0, 32.0,
           "the squarer's, the replica's and the dw cell's tail bias diodes at 1/gilbert_bias_ratio of their tails' "
           "width and current (gilbert_multiplier bias_ratio): the same tail currents, the rest of the diodes' saved"),
+    Param("sq_net_scale", "1", 1.0, 0.25, 4.0,
+          "resistance scale of the two squarers' (y^2 and the replica's) input networks (gilbert_multiplier r_x_in, "
+          "r_x_up, r_x_dn, r_y_in, r_y_up, r_y_dn): k times the resistance, the same gate levels, k times their RC "
+          "with the gates; below 1 they draw more of the y followers' current (i_sf must carry it)"),
     # transconductors
     Param("w_gm", "m", 2 * UM, 120 * NM, 20 * UM, "transconductor input pair width"),
     Param("l_gm", "m", 60 * NM, 60 * NM, 2 * UM, "transconductor input pair length"),
@@ -540,7 +546,9 @@ def children(v):
     scale = (v["r_sum"] + SUM_CELL_R_IN_OHM) / cell["r_x_in"].default
     arms = {name: cell[name].default * scale for name in GILBERT_ARMS}
     lean = {"bias_ratio": v["gilbert_bias_ratio"]}
-    kids = {"sq": ("gilbert_multiplier", {**supplies, **lean}),
+    # sq_net_scale != 1: the squarers' input networks scaled (at 1, gilbert_multiplier's own: the same netlist)
+    nets = {} if v["sq_net_scale"] == 1.0 else {name: cell[name].default * v["sq_net_scale"] for name in SQUARER_NETS}
+    kids = {"sq": ("gilbert_multiplier", {**supplies, **lean, **nets}),
             "mult": ("gilbert_multiplier", {**supplies, **arms, **lean, "r_x_in": SUM_CELL_R_IN_OHM,
                                             "r_y_in": SUM_CELL_R_IN_OHM, "r_load": v["r_load_dw"],
                                             "v_trim_quad": v["v_trim_quad_dw"]})}
