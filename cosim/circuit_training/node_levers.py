@@ -201,9 +201,10 @@ def line_c_per_cell_F(engine, values: dict, log) -> float:
     return equivalent_line_c_per_cell_F(engine, cell, log)["c_per_cell_F"]
 
 
-def measure(engine, values: dict, line_F: float, counts: dict, stream: dict, point: dict) -> dict:
+def measure(engine, values: dict, line_F: float, counts: dict, stream: dict, point: dict,
+            t_sample_s: float = T_SAMPLE_S) -> dict:
     """One step's bench (alone and with the node's line), power, toggle, node feedback (golden counts at its
-    look-ahead) and co-simulation at T_SAMPLE_S."""
+    look-ahead) and co-simulation at ``t_sample_s`` (default T_SAMPLE_S)."""
     from circuits.registry import get_block
     from cosim.circuit_training import standby_gating as sg
     from cosim.circuit_training.input_nrmse import cosimulated
@@ -214,18 +215,18 @@ def measure(engine, values: dict, line_F: float, counts: dict, stream: dict, poi
     loaded = {**values, "c_dw_line": line_F}
     return {"lookahead": lookahead, "bench": sg._bench(engine, values), "bench_node_line": sg._bench(engine, loaded),
             "power": power, "e_toggle_J": e_toggle,
-            "node_feedback_J": sg.node_energy_J(power, counts[f"{lookahead}"], T_SAMPLE_S, e_toggle),
-            "cosim": cosimulated(engine, point, loaded, stream, T_SAMPLE_S)}
+            "node_feedback_J": sg.node_energy_J(power, counts[f"{lookahead}"], t_sample_s, e_toggle),
+            "cosim": cosimulated(engine, point, loaded, stream, t_sample_s)}
 
 
-def node_total(row: dict, read_side_J: float, neuron_current_A: float) -> dict:
+def node_total(row: dict, read_side_J: float, neuron_current_A: float, t_sample_s: float = T_SAMPLE_S) -> dict:
     """A step's node total per sample (J) and its terms: its feedback, the read side, the co-simulated neuron and the
     virtual ground's output branch, estimated as the input-NRMSE study does (class A at the stream's largest neuron
-    current ``neuron_current_A`` across the neuron's supplies)."""
+    current ``neuron_current_A`` across the neuron's supplies, for ``t_sample_s``)."""
     c = row["cosim"]
     terms = {"feedback_J": row["node_feedback_J"], "read_side_J": read_side_J,
              "neuron_J": c["cosim_neuron_energy_per_sample_J"],
-             "vg_output_branch_J": neuron_current_A * c["neuron_supply_span_V"] * T_SAMPLE_S}
+             "vg_output_branch_J": neuron_current_A * c["neuron_supply_span_V"] * t_sample_s}
     return {"terms": terms, "total_J": float(sum(terms.values()))}
 
 
