@@ -226,6 +226,12 @@ def learning_read_path() -> Path | None:
     return committed_path("docs", "results", "learning_read", "learning_read.json")
 
 
+def stretch_path() -> Path | None:
+    """The committed stretch study (``python -m cosim.circuit_training.stretch``: the yield point at 0.5 ns per sample,
+    stage by stage) in this checkout, or None."""
+    return committed_path("docs", "results", "stretch", "stretch.json")
+
+
 def preamp_gain_path() -> Path | None:
     """The committed pre-amplifier-gain study (``python -m cosim.circuit_training.preamp_gain``: smaller cell tails,
     and the dw line's wire) in this checkout, or None."""

@@ -494,20 +494,54 @@ def _preamp_gain_row() -> list[str] | None:
                          y_nrmse=f"{design['cosim']['cosim_y_nrmse']:.3f}")
 
 
-def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: float, cells: dict, mc_variant: str,
-                  trainings: tuple[str, ...], timing: str = "0.5 ns pulse, 0.5 ns per sample",
-                  y_nrmse: str = "-", training_words: str | None = None) -> list[str] | None:
+def _stretch_row() -> list[str] | None:
+    """The same for the stretch study's best step at 0.5 ns per sample (the yield point with the block's speed levers:
+    no Monte-Carlo, it misses the NRMSE target), read from the committed study; None without it."""
+    import json
+
+    from cosim.circuit_training.standby_gating import BUF_BIAS_RATIO
+    from cosim.circuit_training.stretch import learned_words, worst_nrmse
+    from cosim.paths import stretch_path
+
+    path = stretch_path()
+    if path is None:
+        return None
+    table = json.loads(path.read_text())
+    best, tr = table["steps"][table["best_step"]], table["training"]
+    words = (f"extracted, {table['epochs']} epochs, the \"1\" and label levels calibrated, learned through the 0.5 ns "
+             f"read at {tr['learning_v_source_V'] * 1e3:.3g} mV (sigma_z "
+             f"{table['read_side']['sigma_z_at_zero_weights']:.3g}; the 1 ns {tr['learning']} read's): "
+             f"{learned_words(table)}; ideal {100 * table['ideal_test_accuracy']:.2f} % (committed, not rerun: "
+             "docs/results/stretch)")
+    met = worst_nrmse(best) <= table["nrmse_target"]
+    return _steering_row(f"the node-levers yield point at 0.5 ns per sample with the block's speed levers "
+                         f"({best['name']}; committed, not rerun: docs/results/stretch)",
+                         best["cosim"], {"golden": {"mean": best["node_feedback_J"]}}, BUF_BIAS_RATIO,
+                         best["values"], None, (), training_words=words,
+                         timing=f"0.5 ns pulse, 0.5 ns per sample; realistic read (norton, row gating, parasitics, "
+                                f"noiseless ideal virtual ground at neuron gain {best['neuron_gain']:g}); no wire on "
+                                "the dw line",
+                         y_nrmse=f"{best['cosim']['cosim_y_nrmse']:.3f}",
+                         yield_words=("not run" if met else
+                                      f"not run: it misses NRMSE {table['nrmse_target']:g}, so it is not a design point"))
+
+
+def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: float, cells: dict,
+                  mc_variant: str | None, trainings: tuple[str, ...], timing: str = "0.5 ns pulse, 0.5 ns per sample",
+                  y_nrmse: str = "-", training_words: str | None = None,
+                  yield_words: str | None = None) -> list[str] | None:
     """A fast-path table row of a committed steering-cell point (default at 0.5 ns per sample): its co-simulated
     NRMSE, its node's feedback energy, its transistors (counted from the rendered netlist), its trainings (the
-    committed steering_training runs named, or ``training_words``) and its yield."""
+    committed steering_training runs named, or ``training_words``) and its yield (its committed Monte-Carlo's, or
+    ``yield_words`` where ``mc_variant`` is None: a point without one)."""
     import json
 
     from circuits.registry import get_block
     from cosim.paths import feedback_mc_path
     from cosim.sweep.analysis import mc_yield_line
 
-    mc = feedback_mc_path("opfree_feedback", mc_variant)
-    if mc is None:
+    mc = None if mc_variant is None else feedback_mc_path("opfree_feedback", mc_variant)
+    if mc is None and yield_words is None:
         return None
     feedback = get_block("opfree_feedback")
     cells = {"input_stage": 1, **cells}
@@ -520,7 +554,7 @@ def _steering_row(label: str, cosim: dict, node_energy_J: dict, bias_ratio: floa
             f"golden stream's mean; followers' bias diode at 1/{bias_ratio:g})",
             f"{_feedback_transistors(feedback, 1, cells) - per_input} + {per_input} per input",
             training_words if training_words is not None else _steering_training_words(trainings),
-            "committed, not rerun: " + mc_yield_line(json.loads(mc.read_text()))]
+            yield_words if mc is None else "committed, not rerun: " + mc_yield_line(json.loads(mc.read_text()))]
 
 
 def _steering_training_words(trainings: tuple[str, ...]) -> str:
@@ -603,6 +637,14 @@ def _committed_preamp_gain() -> str:
     return _committed_sentence(preamp_gain_path(), summary_line)
 
 
+def _committed_stretch() -> str:
+    """The committed stretch study (the yield point at 0.5 ns per sample, stage by stage), in one sentence."""
+    from cosim.circuit_training.stretch import summary_line
+    from cosim.paths import stretch_path
+
+    return _committed_sentence(stretch_path(), summary_line)
+
+
 def _committed_node_budget() -> str:
     """The committed node energy budget (every term at issue 19's operating points), in one sentence."""
     from cosim.circuit_training.node_budget import summary_line
@@ -636,7 +678,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      _committed_accuracy(kind),
                      _committed_yield(config.feedback_block)])
     rows += [row for row in (_gated_steering_row(), _complementary_steering_row(), _input_nrmse_row(),
-                             _node_levers_row(), _preamp_gain_row()) if row is not None]
+                             _node_levers_row(), _preamp_gain_row(), _stretch_row()) if row is not None]
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
     return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[
@@ -652,7 +694,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
         _committed_path_budget(), _committed_conditions_learning(),
         _committed_label_calibration(), _committed_node_levers(), _committed_learning_read(),
-        _committed_preamp_gain()],
+        _committed_preamp_gain(), _committed_stretch()],
         tables=[(header, rows)]), measured
 
 
