@@ -244,6 +244,9 @@ def test_spec_loader_gives_a_clean_error_or_valid_points(quick_stream):
 @FAST
 @given(specs())
 @example({"target": "cosim", "name": "current", "target_options": {"sample_fraction": "abc"}})
+# an unknown key with a line break: named quoted, on one line (hypothesis found it in CI)
+@example({"target": "cosim", "name": "current", "method": "grid", "params": {}, "fixed": {}, "\n": []})
+@example({"block": "diffpair_neuron", "params": {"w_in": ["60n"]}, "montecarlo": {"samples": 2, " \t": 1}})
 @example({"target": "cosim", "name": "current", "target_options": {"pulse": {"": ""}}})
 @example({"block": "diffpair_neuron", "params": {"w_in": ["60n"]},
           "montecarlo": {"samples": 2, "yield": {"output_offset_V": {"max": math.nan}}}})

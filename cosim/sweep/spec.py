@@ -325,10 +325,20 @@ def _conditions(data: dict, where: str) -> dict:
                          (where if where.endswith(exc.field) else f"{where}.{exc.field}")) from None
 
 
+def keys_text(keys) -> str:
+    """Keys for an error message, sorted, on one line: a key that is not a plain printable word (blank, with
+    whitespace or control characters, not a string) is shown quoted (repr), so the message names it visibly."""
+    def shown(key) -> str:
+        plain = isinstance(key, str) and key.isprintable() and key.strip() == key and key != ""
+        return key if plain else repr(key)
+
+    return ", ".join(sorted((shown(k) for k in keys)))
+
+
 def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpec:
     unknown = set(data) - TOP_KEYS
     if unknown:
-        raise InputError(f"{source}: unknown key(s) {', '.join(sorted(unknown))}; allowed: "
+        raise InputError(f"{source}: unknown key(s) {keys_text(unknown)}; allowed: "
                          f"{', '.join(sorted(TOP_KEYS))}")
     if "block" in data:
         if "target" in data and data["target"] != "block":
@@ -383,7 +393,7 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "spec") -> SweepSpe
             raise InputError(f"{source}: [montecarlo] must be a table")
         bad = set(raw) - MC_KEYS
         if bad:
-            raise InputError(f"montecarlo: unknown key(s) {', '.join(sorted(bad))}; allowed: "
+            raise InputError(f"montecarlo: unknown key(s) {keys_text(bad)}; allowed: "
                              f"{', '.join(sorted(MC_KEYS))}")
         model = MismatchModel.from_mapping({k: v for k, v in raw.items() if k in MISMATCH_SCHEMA})
         mc = MonteCarlo(samples=_int(raw.get("samples", 100), "montecarlo.samples", 1),
