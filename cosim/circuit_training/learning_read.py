@@ -87,6 +87,29 @@ def trained(model, data, inputs, config, noise, w_max: float, inference: dict) -
                           for key, read in inference.items()}}
 
 
+def training_inputs(mnist, epochs: int | None = None) -> tuple:
+    """MNIST, the paper's TrainConfig (``epochs`` fewer than its 200 for a quick look) and the sparse train and test
+    inputs: what :func:`trained_seeds` takes."""
+    from cosim.training.mnist import load_dataset
+    from cosim.training.reference import SparseInputs, TrainConfig
+
+    data, config = load_dataset(mnist), TrainConfig()
+    if epochs is not None:
+        config = dataclasses.replace(config, epochs=int(epochs))
+    return data, config, (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+
+
+def trained_seeds(model, training: tuple, noise, w_max: float, inference: dict, log, read_words: str) -> list[dict]:
+    """``model`` trained (:func:`trained`) at TRAIN_SEEDS seeds on ``training`` (:func:`training_inputs`) through
+    ``noise``, classified through each read of ``inference``; ``read_words`` names the read in the progress."""
+    data, config, inputs = training
+    seeds = []
+    for seed in range(TRAIN_SEEDS):
+        log(f"  trained through {read_words}, seed {seed} ...")
+        seeds.append(trained(model, data, inputs, dataclasses.replace(config, seed=seed), noise, w_max, inference))
+    return seeds
+
+
 def v_key(v_source_V: float) -> str:
     """A read's key in the JSON: its V_source in mV."""
     return f"{1e3 * v_source_V:g} mV"

@@ -342,6 +342,21 @@ def step_bench(engine, mnist, log, w_max: float) -> StepBench:
                      node_line_F(c_first), log)
 
 
+def committed_start(engine, mnist, log) -> tuple[dict, dict, StepBench]:
+    """What the studies built on the yield point start from: the committed node-levers and learning-read studies and
+    the StepBench (refused without MNIST, which they co-simulate and train on)."""
+    from circuits.errors import InputError
+    from cosim.circuit_training.node_budget import committed_study
+    from cosim.paths import learning_read_path, node_levers_path
+    from cosim.training.mnist import locate_if_any
+
+    if locate_if_any(mnist) is None:
+        raise InputError("the study co-simulates and trains on MNIST: give --mnist DIR (or set MNIST_DIR)", "mnist")
+    levers = committed_study(node_levers_path, "node-levers study")
+    learning = committed_study(learning_read_path, "learning-read study")
+    return levers, learning, step_bench(engine, mnist, log, float(levers["w_max"]))
+
+
 def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
     """The branches, every step of STEPS, the yield point, the wire rows and the three trainings: a dict for
     node_levers.json; ``epochs``: fewer than the paper's 200 for a quick look (the committed study has the 200)."""

@@ -42,7 +42,6 @@ learning-read, conditions, input-NRMSE, gating and front-end floor studies.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 
@@ -198,25 +197,17 @@ def steps_measured(bench, levers: dict) -> list[dict]:
 def preamp_gain(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
     """The steps, the wire rows, the trainings and the Monte-Carlo: a dict for preamp_gain.json. ``epochs``: fewer
     than the paper's 200 for a quick look (the committed study has the 200)."""
-    from circuits.errors import InputError
     from cosim.circuit_training import learning_read as lr
     from cosim.circuit_training.conditions_learning import noisy_read
     from cosim.circuit_training.input_nrmse import NRMSE_TARGET
     from cosim.circuit_training.label_calibration import read_at
-    from cosim.circuit_training.node_budget import TARGET_J, committed_study
-    from cosim.circuit_training.node_levers import WIRE_F_PER_CELL, calibrated_model, step_bench
+    from cosim.circuit_training.node_budget import TARGET_J
+    from cosim.circuit_training.node_levers import WIRE_F_PER_CELL, calibrated_model, committed_start
     from cosim.circuit_training.read_noise import inference_read
-    from cosim.paths import learning_read_path, node_levers_path
-    from cosim.training.mnist import load_dataset, locate_if_any
-    from cosim.training.reference import SparseInputs, TrainConfig
 
     log = log or (lambda msg: None)
-    if locate_if_any(mnist) is None:
-        raise InputError("the study co-simulates and trains on MNIST: give --mnist DIR (or set MNIST_DIR)", "mnist")
-    levers = committed_study(node_levers_path, "node-levers study")
-    learning = committed_study(learning_read_path, "learning-read study")
+    levers, learning, bench = committed_start(engine, mnist, log)
     w_max, ideal = float(levers["w_max"]), float(levers["ideal_test_accuracy"])
-    bench = step_bench(engine, mnist, log, w_max)
     learn = learning_row(learning)
     side = learn["read_side"]
     steps = steps_measured(bench, levers)
@@ -230,19 +221,13 @@ def preamp_gain(engine, mnist=None, log=None, epochs: int | None = None) -> dict
                 t["node_learning"] = node_at(t, side["read_side_J"])
             wires.append(row)
     last = steps[DESIGN_STEP]
-    data, config = load_dataset(mnist), TrainConfig()
-    if epochs is not None:
-        config = dataclasses.replace(config, epochs=int(epochs))
-    inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+    training = lr.training_inputs(mnist, epochs)
     log(f"{last['name']}: calibrated at 27 C, TT (its trims as tuned, the \"1\" and the label levels), extracted ...")
     model = calibrated_model(engine, last["values"], w_max)[0]
     base = noisy_read(27.0)
     read, read_side = read_at(base, learn["v_source_V"], w_max)
     inference = {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V}
-    seeds = []
-    for seed in range(lr.TRAIN_SEEDS):
-        log(f"  trained through the {LEARNING_KEY} learning read, seed {seed} ...")
-        seeds.append(lr.trained(model, data, inputs, dataclasses.replace(config, seed=seed), read, w_max, inference))
+    seeds = lr.trained_seeds(model, training, read, w_max, inference, log, f"the {LEARNING_KEY} learning read")
     conditions = condition_energy(engine, last["values"], w_max, bench.counts, learn["v_source_V"], log)
     for row in conditions:
         if "refused" not in row:
@@ -253,7 +238,7 @@ def preamp_gain(engine, mnist=None, log=None, epochs: int | None = None) -> dict
             "training": {"step": last["name"], "learning": LEARNING_KEY, "read_side": read_side, "seeds": seeds},
             "learning_read_side": side, "read_side": bench.read, "t_sample_s": levers["t_sample_s"],
             "target_J": TARGET_J, "nrmse_target": NRMSE_TARGET, "ideal_test_accuracy": ideal,
-            "target_points": learning["target_points"], "w_max": w_max, "epochs": config.epochs,
+            "target_points": learning["target_points"], "w_max": w_max, "epochs": training[1].epochs,
             "train_seeds": lr.TRAIN_SEEDS, "inference_draws": lr.INFERENCE_DRAWS,
             "design_step": DESIGN_STEP, "follower_ladder": [list(f) for f in FOLLOWER_LADDER],
             "mc_commands": {"design": mc_command(last["values"]), "mirrors": mc_command(steps[-1]["values"])},

@@ -163,24 +163,16 @@ def best_step(table: dict) -> int:
 def stretch(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
     """Every step of STEPS at 0.5 ns, and the best step trained: a dict for stretch.json. ``epochs``: fewer than the
     paper's 200 for a quick look (the committed study has the 200)."""
-    from circuits.errors import InputError
     from cosim.circuit_training import learning_read as lr
     from cosim.circuit_training.conditions_learning import noisy_read
     from cosim.circuit_training.input_nrmse import NRMSE_TARGET
     from cosim.circuit_training.label_calibration import read_side
-    from cosim.circuit_training.node_budget import TARGET_J, committed_study
-    from cosim.circuit_training.node_levers import calibrated_model, step_bench
-    from cosim.paths import learning_read_path, node_levers_path
-    from cosim.training.mnist import load_dataset, locate_if_any
-    from cosim.training.reference import SparseInputs, TrainConfig
+    from cosim.circuit_training.node_budget import TARGET_J
+    from cosim.circuit_training.node_levers import calibrated_model, committed_start
 
     log = log or (lambda msg: None)
-    if locate_if_any(mnist) is None:
-        raise InputError("the study co-simulates and trains on MNIST: give --mnist DIR (or set MNIST_DIR)", "mnist")
-    levers = committed_study(node_levers_path, "node-levers study")
-    learning = committed_study(learning_read_path, "learning-read study")
+    levers, learning, bench = committed_start(engine, mnist, log)
     w_max, ideal = float(levers["w_max"]), float(levers["ideal_test_accuracy"])
-    bench = step_bench(engine, mnist, log, w_max)
     yield_point = levers["yield_point"]
     line = float(yield_point["c_dw_line_F"])
     learn = next(r for r in learning["learning"] if r["key"] == LEARNING_KEY)
@@ -205,17 +197,12 @@ def stretch(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
         steps.append(row)
     table = {"steps": steps}
     best = steps[best_step(table)]
-    data, config = load_dataset(mnist), TrainConfig()
-    if epochs is not None:
-        config = dataclasses.replace(config, epochs=int(epochs))
-    inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+    training = lr.training_inputs(mnist, epochs)
     log(f"{best['name']}: calibrated at 27 C, TT (its trims as tuned, the \"1\" and the label levels), extracted ...")
     model = calibrated_model(engine, best["values"], w_max)[0]
     inference = {lr.v_key(v): equivalent_read(base, v) for v in INFERENCE_V_SOURCES_V}
-    seeds = []
-    for seed in range(lr.TRAIN_SEEDS):
-        log(f"  trained through the equivalent of the {LEARNING_KEY} learning read, seed {seed} ...")
-        seeds.append(lr.trained(model, data, inputs, dataclasses.replace(config, seed=seed), read, w_max, inference))
+    seeds = lr.trained_seeds(model, training, read, w_max, inference, log,
+                             f"the equivalent of the {LEARNING_KEY} learning read")
     return {"steps": steps, "best_step": best_step(table),
             "training": {"step": best["name"], "learning": LEARNING_KEY, "seeds": seeds,
                          "learning_v_source_V": read.v_source_V,
@@ -225,7 +212,7 @@ def stretch(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
                                          for v in INFERENCE_V_SOURCES_V},
             "c_dw_line_F": line, "t_sample_s": T_SAMPLE_S, "base_t_sample_s": BASE_T_SAMPLE_S, "target_J": TARGET_J,
             "nrmse_target": NRMSE_TARGET, "ideal_test_accuracy": ideal, "target_points": learning["target_points"],
-            "w_max": w_max, "epochs": config.epochs, "train_seeds": lr.TRAIN_SEEDS,
+            "w_max": w_max, "epochs": training[1].epochs, "train_seeds": lr.TRAIN_SEEDS,
             "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.stretch --out docs/results/stretch "
                           "--mnist ../shared/data/mnist"}
