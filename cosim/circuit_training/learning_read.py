@@ -110,6 +110,18 @@ def trained_seeds(model, training: tuple, noise, w_max: float, inference: dict, 
     return seeds
 
 
+def seeds_words(seeds: list[dict], reads: dict, ideal: float, points: float) -> str:
+    """Trained seeds' accuracies through each inference read of ``reads`` ({key: how the read is named}), their range
+    and how many are within ``points`` of ``ideal``, in words."""
+    parts = []
+    for key, named in reads.items():
+        accs = [s["inference"][key]["accuracy"] for s in seeds]
+        ok = sum(within(a, ideal, points) for a in accs)
+        parts.append(f"{100 * min(accs):.2f} %-{100 * max(accs):.2f} % {named} ({ok} of {len(accs)} seeds within "
+                     f"{points:g} points)")
+    return "; ".join(parts)
+
+
 def v_key(v_source_V: float) -> str:
     """A read's key in the JSON: its V_source in mV."""
     return f"{1e3 * v_source_V:g} mV"

@@ -261,15 +261,10 @@ def accuracies(table: dict, key: str) -> list[float]:
 
 def learned_words(table: dict) -> str:
     """The trained seeds through each inference read, with how many are within the target points, in words."""
-    from cosim.circuit_training.learning_read import v_key, within
+    from cosim.circuit_training.learning_read import seeds_words, v_key
 
-    parts = []
-    for v in INFERENCE_V_SOURCES_V:
-        accs = accuracies(table, v_key(v))
-        ok = sum(within(a, table["ideal_test_accuracy"], table["target_points"]) for a in accs)
-        parts.append(f"{_pct(min(accs))}-{_pct(max(accs))} classified through the equivalent of {v_key(v)} ({ok} of "
-                     f"{len(accs)} seeds within {table['target_points']:g} points)")
-    return "; ".join(parts)
+    reads = {v_key(v): f"classified through the equivalent of {v_key(v)}" for v in INFERENCE_V_SOURCES_V}
+    return seeds_words(table["training"]["seeds"], reads, table["ideal_test_accuracy"], table["target_points"])
 
 
 def table_markdown(table: dict) -> str:
