@@ -83,7 +83,9 @@ FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_
                         "steering_complementary_preamp_replica_gated_calibrated":
                             "_steering_complementary_preamp_replica_gated_calibrated",
                         "steering_complementary_preamp_mirrors_replica_gated_calibrated":
-                            "_steering_complementary_preamp_mirrors_replica_gated_calibrated"}
+                            "_steering_complementary_preamp_mirrors_replica_gated_calibrated",
+                        "steering_complementary_levered_yield_wire1ff_replica_gated_calibrated":
+                            "_steering_complementary_levered_yield_wire1ff_replica_gated_calibrated"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
@@ -224,6 +226,12 @@ def learning_read_path() -> Path | None:
     """The committed learning-read study (``python -m cosim.circuit_training.learning_read``: learn through a cheap
     read, classify through a quiet one) in this checkout, or None."""
     return committed_path("docs", "results", "learning_read", "learning_read.json")
+
+
+def wire_neuron_path() -> Path | None:
+    """The committed wire-and-neuron study (``python -m cosim.circuit_training.wire_neuron``: the dw line's wire at
+    1 ns behind a faster neuron) in this checkout, or None."""
+    return committed_path("docs", "results", "wire_neuron", "wire_neuron.json")
 
 
 def stretch_path() -> Path | None:

@@ -494,6 +494,42 @@ def _preamp_gain_row() -> list[str] | None:
                          y_nrmse=f"{design['cosim']['cosim_y_nrmse']:.3f}")
 
 
+def _wire_neuron_row() -> list[str] | None:
+    """The same for the wire-and-neuron study's chosen 1 fF try at 1 ns (the yield point's feedback with its dw line
+    followers below the current scaled with 1 fF of wire per cell, behind a faster neuron), read from the committed
+    study and Monte-Carlo; None without them."""
+    import json
+
+    from cosim.circuit_training.standby_gating import BUF_BIAS_RATIO
+    from cosim.circuit_training.wire_neuron import MC_VARIANT, MC_WIRE_F_PER_CELL, chosen, learned_words, wire_row
+    from cosim.paths import wire_neuron_path
+
+    path = wire_neuron_path()
+    if path is None:
+        return None
+    table = json.loads(path.read_text())
+    row = wire_row(table, MC_WIRE_F_PER_CELL)
+    pick = chosen(row)
+    training = next((t for t in table["trainings"] if t["wire_F_per_cell"] == MC_WIRE_F_PER_CELL), None)
+    if pick is None or training is None:
+        return None
+    words = (f"extracted, {table['epochs']} epochs, the \"1\" and label levels calibrated, learned through the read "
+             f"noise at {table['learning']} (sigma_z {table['read_side']['sigma_z_at_zero_weights']:.3g}): "
+             f"{learned_words(table, training)}; ideal {100 * table['ideal_test_accuracy']:.2f} % (committed, not rerun: "
+             "docs/results/wire_neuron)")
+    return _steering_row(f"the node-levers yield point with {MC_WIRE_F_PER_CELL * 1e15:g} fF of wire per cell on the dw "
+                         f"line, its followers x{pick['factor']:g} of those scaled with it, behind a faster neuron "
+                         "(committed, not rerun: docs/results/wire_neuron)",
+                         pick["cosim"], {"golden": {"mean": pick["node_feedback_J"]}}, BUF_BIAS_RATIO, pick["values"],
+                         MC_VARIANT, (), training_words=words,
+                         timing=f"0.5 ns pulse, 1 ns per sample; realistic read (norton, row gating, parasitics, "
+                                f"noiseless ideal virtual ground at neuron gain {table['neuron_gain']:g}); the neuron's "
+                                f"tail {table['neuron']['i_bias'] * 1e6:g} uA, loads {table['neuron']['r_load'] / 1e3:g} "
+                                f"kOhm, pair {table['neuron']['w_in'] * 1e6:g} um; {MC_WIRE_F_PER_CELL * 1e15:g} fF of "
+                                "wire per cell (assumed)",
+                         y_nrmse=f"{pick['cosim']['cosim_y_nrmse']:.3f}")
+
+
 def _stretch_row() -> list[str] | None:
     """The same for the stretch study's best step at 0.5 ns per sample (the yield point with the block's speed levers:
     no Monte-Carlo, it misses the NRMSE target), read from the committed study; None without it."""
@@ -637,6 +673,14 @@ def _committed_preamp_gain() -> str:
     return _committed_sentence(preamp_gain_path(), summary_line)
 
 
+def _committed_wire_neuron() -> str:
+    """The committed wire-and-neuron study (the dw line's wire at 1 ns behind a faster neuron), in one sentence."""
+    from cosim.circuit_training.wire_neuron import summary_line
+    from cosim.paths import wire_neuron_path
+
+    return _committed_sentence(wire_neuron_path(), summary_line)
+
+
 def _committed_stretch() -> str:
     """The committed stretch study (the yield point at 0.5 ns per sample, stage by stage), in one sentence."""
     from cosim.circuit_training.stretch import summary_line
@@ -678,7 +722,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
                      _committed_accuracy(kind),
                      _committed_yield(config.feedback_block)])
     rows += [row for row in (_gated_steering_row(), _complementary_steering_row(), _input_nrmse_row(),
-                             _node_levers_row(), _preamp_gain_row(), _stretch_row()) if row is not None]
+                             _node_levers_row(), _preamp_gain_row(), _wire_neuron_row(), _stretch_row())
+                 if row is not None]
     header = ["path", "timing", "i_write NRMSE (bias)", "y NRMSE", "energy per sample (neuron + feedback, no inputs)",
               "feedback transistors", "200-epoch accuracy", "yield"]
     return Section("Two learning paths at nanosecond samples (issue 19)", paragraphs=[
@@ -694,7 +739,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
         _committed_path_budget(), _committed_conditions_learning(),
         _committed_label_calibration(), _committed_node_levers(), _committed_learning_read(),
-        _committed_preamp_gain(), _committed_stretch()],
+        _committed_preamp_gain(), _committed_wire_neuron(), _committed_stretch()],
         tables=[(header, rows)]), measured
 
 
