@@ -25,7 +25,7 @@ With that margin, the line's followers can run below the current scaled with the
 
     python -m cosim.circuit_training.wire_neuron --out docs/results/wire_neuron [--mnist DIR]
 
-writes wire_neuron.json and wire_neuron.md. It needs MNIST and the committed node-levers, pre-amplifier-gain,
+writes wire_neuron.json and wire_neuron.md (12.5 minutes here alone). It needs MNIST and the committed node-levers, pre-amplifier-gain,
 learning-read, input-NRMSE, gating, conditions and front-end floor studies.
 """
 
