@@ -122,7 +122,8 @@ def check_front_end_e_n(given: float, front_end: str | None, field: str) -> None
 V_SOURCE_RANGE_V = (1e-4, 0.5)
 #: The ideal virtual ground's current gains into the neuron (times eq. 7's current per unit z at 1 mV): beyond
 #: vg_front_end's NEURON_GAIN_RANGE (what its designed output side serves) up to 32, where the current neuron, sized
-#: for w_max / neuron_gain, stays within its w_max range (>= 0.5) at the paper's w_max of 21.54 (to a gain of 43).
+#: for w_max / neuron_gain, stays within its w_max range (>= 0.5) at the golden stream's w_max of 21.54 (up to a gain
+#: of 43; the paper gives no w_max).
 IDEAL_NEURON_GAIN_RANGE = (1.0, 32.0)
 #: Capacitances per column cell the read path accepts (F).
 C_CELL_RANGE_F = (0.0, 20e-15)
