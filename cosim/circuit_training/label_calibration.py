@@ -151,6 +151,18 @@ def read_at(noise, v_source_V: float, w_max: float) -> tuple[object, dict]:
     return read, read_side(read, w_max)
 
 
+def training_inputs(mnist, epochs: int | None = None) -> tuple:
+    """MNIST, the paper's TrainConfig (``epochs`` fewer than its 200 for a quick look) and the sparse train and test
+    inputs: what the studies' trainings take (learning_read.trained_seeds)."""
+    from cosim.training.mnist import load_dataset
+    from cosim.training.reference import SparseInputs, TrainConfig
+
+    data, config = load_dataset(mnist), TrainConfig()
+    if epochs is not None:
+        config = dataclasses.replace(config, epochs=int(epochs))
+    return data, config, (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+
+
 def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
                       conditions: tuple | None = None) -> dict:
     """The ablation, the saturated writes and the trainings with this study's calibrations: a dict for
@@ -164,8 +176,7 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
     from cosim.circuit_training.noise_table import TARGET_POINTS
     from cosim.cosimulation.behavioural import load_or_extract
     from cosim.paths import conditions_learning_path
-    from cosim.training.mnist import load_dataset, locate_if_any
-    from cosim.training.reference import SparseInputs, TrainConfig
+    from cosim.training.mnist import locate_if_any
 
     log = log or (lambda msg: None)
     if locate_if_any(mnist) is None:
@@ -175,10 +186,7 @@ def label_calibration(engine, mnist=None, log=None, epochs: int | None = None,
         raise InputError("needs the committed conditions study docs/results/conditions_learning", "conditions")
     base = json.loads(path.read_text())
     design, w_max, ideal = base["designs"]["replica"]["values"], float(base["w_max"]), base["ideal_test_accuracy"]
-    data, config = load_dataset(mnist), TrainConfig()
-    if epochs is not None:
-        config = dataclasses.replace(config, epochs=int(epochs))
-    inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+    data, config, inputs = training_inputs(mnist, epochs)
     noisy_read(27.0)  # the committed read is there before any work
 
     def model_of(spec):

@@ -41,7 +41,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-from cosim.circuit_training.label_calibration import read_at
+from cosim.circuit_training.label_calibration import read_at, training_inputs
 from cosim.circuit_training.read_noise import INFERENCE_DRAWS, inference_accuracy, inference_read
 
 #: The learning reads' V_source (V): the calibrated loop's 40 mV (the node-levers study's) and below.
@@ -87,21 +87,9 @@ def trained(model, data, inputs, config, noise, w_max: float, inference: dict) -
                           for key, read in inference.items()}}
 
 
-def training_inputs(mnist, epochs: int | None = None) -> tuple:
-    """MNIST, the paper's TrainConfig (``epochs`` fewer than its 200 for a quick look) and the sparse train and test
-    inputs: what :func:`trained_seeds` takes."""
-    from cosim.training.mnist import load_dataset
-    from cosim.training.reference import SparseInputs, TrainConfig
-
-    data, config = load_dataset(mnist), TrainConfig()
-    if epochs is not None:
-        config = dataclasses.replace(config, epochs=int(epochs))
-    return data, config, (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
-
-
 def trained_seeds(model, training: tuple, noise, w_max: float, inference: dict, log, read_words: str) -> list[dict]:
-    """``model`` trained (:func:`trained`) at TRAIN_SEEDS seeds on ``training`` (:func:`training_inputs`) through
-    ``noise``, classified through each read of ``inference``; ``read_words`` names the read in the progress."""
+    """``model`` trained (:func:`trained`) at TRAIN_SEEDS seeds on ``training`` (label_calibration.training_inputs)
+    through ``noise``, classified through each read of ``inference``; ``read_words`` names the read in the progress."""
     data, config, inputs = training
     seeds = []
     for seed in range(TRAIN_SEEDS):
@@ -208,8 +196,7 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     from cosim.circuit_training.node_levers import LEARNING_V_SOURCE_V, calibrated_model
     from cosim.circuit_training.noise_table import TARGET_POINTS
     from cosim.paths import node_levers_path, standby_gating_path
-    from cosim.training.mnist import load_dataset, locate_if_any
-    from cosim.training.reference import SparseInputs, TrainConfig
+    from cosim.training.mnist import locate_if_any
 
     log = log or (lambda msg: None)
     if locate_if_any(mnist) is None:
@@ -217,10 +204,7 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     levers = committed_study(node_levers_path, "node-levers study")
     counts = committed_study(standby_gating_path, "standby-gating study")["counts"]["golden"]
     point, w_max, ideal = levers["yield_point"], float(levers["w_max"]), float(levers["ideal_test_accuracy"])
-    data, config = load_dataset(mnist), TrainConfig()
-    if epochs is not None:
-        config = dataclasses.replace(config, epochs=int(epochs))
-    inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+    data, config, inputs = training_inputs(mnist, epochs)
 
     def model_at(temp_C: float, corner: str, trims: str):
         model, spec, _ = calibrated_model(engine, point["values"], w_max, temp_C, corner, trims)

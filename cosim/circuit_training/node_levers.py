@@ -364,9 +364,9 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     from cosim.circuit_training.input_nrmse import NRMSE_TARGET
     from cosim.circuit_training.node_budget import TARGET_J, committed_study
     from cosim.circuit_training.steering_feedback import NODE_CELLS
+    from cosim.circuit_training.label_calibration import training_inputs
     from cosim.paths import conditions_learning_path
-    from cosim.training.mnist import load_dataset, locate_if_any
-    from cosim.training.reference import SparseInputs, TrainConfig
+    from cosim.training.mnist import locate_if_any
 
     log = log or (lambda msg: None)
     if locate_if_any(mnist) is None:
@@ -392,10 +392,7 @@ def node_levers(engine, mnist=None, log=None, epochs: int | None = None) -> dict
             w = {"step": row["name"], "pitch_um": pitch, "wire_F_per_cell": c_wire, "c_dw_line_F": line,
                  "followers": {k: wired[k] for k in FOLLOWER_PARAMS}, **bench.measured(wired, line)}
             wires.append(w)
-    data, config = load_dataset(mnist), TrainConfig()
-    if epochs is not None:
-        config = dataclasses.replace(config, epochs=int(epochs))
-    inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+    data, config, inputs = training_inputs(mnist, epochs)
     trainings = []
     for row in (steps[0], last, yield_point):
         log(f"{row['name']}: calibrated at saturation, extracted and trained through the {1e3 * LEARNING_V_SOURCE_V:g} "

@@ -200,7 +200,7 @@ def preamp_gain(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     from cosim.circuit_training import learning_read as lr
     from cosim.circuit_training.conditions_learning import noisy_read
     from cosim.circuit_training.input_nrmse import NRMSE_TARGET
-    from cosim.circuit_training.label_calibration import read_at
+    from cosim.circuit_training.label_calibration import read_at, training_inputs
     from cosim.circuit_training.node_budget import TARGET_J
     from cosim.circuit_training.node_levers import WIRE_F_PER_CELL, calibrated_model, committed_start
     from cosim.circuit_training.read_noise import inference_read
@@ -221,7 +221,7 @@ def preamp_gain(engine, mnist=None, log=None, epochs: int | None = None) -> dict
                 t["node_learning"] = node_at(t, side["read_side_J"])
             wires.append(row)
     last = steps[DESIGN_STEP]
-    training = lr.training_inputs(mnist, epochs)
+    training = training_inputs(mnist, epochs)
     log(f"{last['name']}: calibrated at 27 C, TT (its trims as tuned, the \"1\" and the label levels), extracted ...")
     model = calibrated_model(engine, last["values"], w_max)[0]
     base = noisy_read(27.0)

@@ -130,7 +130,7 @@ def step_points(bench, yield_point: dict) -> list[dict]:
     return out
 
 
-def measured_step(engine, bench, point: dict, values: dict, line_F: float, read_side_J: float, mnist) -> dict:
+def measured_step(bench, point: dict, values: dict, line_F: float, read_side_J: float, mnist) -> dict:
     """One step at T_SAMPLE_S: node_levers.measure (bench, power, toggles, node feedback, co-simulation) with the
     step's neuron, its node per learning sample, and its stage budget against the settled 5 ns."""
     from cosim.circuit_training.energy_levers import cosim_config
@@ -140,12 +140,12 @@ def measured_step(engine, bench, point: dict, values: dict, line_F: float, read_
     from cosim.circuit_training.path_budget import budget_of
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
 
-    row = measure(engine, values, line_F, bench.counts, bench.stream, point, T_SAMPLE_S)
+    row = measure(bench.engine, values, line_F, bench.counts, bench.stream, point, T_SAMPLE_S)
     neuron_A = largest_neuron_current_A(bench.stream, point["neuron_gain"])
     row["node"] = node_total(row, read_side_J, neuron_A, T_SAMPLE_S)
     config = dataclasses.replace(cosim_config({**values, "c_dw_line": line_F}, COSIM_INPUTS, T_SAMPLE_S,
                                               realistic_read(point["neuron_gain"]), point["neuron"]), probe_stages=True)
-    row["stage_budget"] = budget_of(engine, config, mnist)
+    row["stage_budget"] = budget_of(bench.engine, config, mnist)
     row["largest_neuron_current_A"] = neuron_A
     return row
 
@@ -166,7 +166,7 @@ def stretch(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
     from cosim.circuit_training import learning_read as lr
     from cosim.circuit_training.conditions_learning import noisy_read
     from cosim.circuit_training.input_nrmse import NRMSE_TARGET
-    from cosim.circuit_training.label_calibration import read_side
+    from cosim.circuit_training.label_calibration import read_side, training_inputs
     from cosim.circuit_training.node_budget import TARGET_J
     from cosim.circuit_training.node_levers import calibrated_model, committed_start
 
@@ -190,14 +190,14 @@ def stretch(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
             values, calibration = tuned_at_nominal(engine, {**values, **point["feedback"]})
         log(f"{tag}: bench, power, co-simulation and stage budget at {T_SAMPLE_S * 1e9:g} ns ...")
         row = {**point, "values": values, "calibration": calibration,
-               **measured_step(engine, bench, point, values, line, side["read_side_J"], mnist)}
+               **measured_step(bench, point, values, line, side["read_side_J"], mnist)}
         c = row["cosim"]
         log(f"  bias {c['cosim_i_write_nrmse_bias']:.3f}, inputs {c['cosim_i_write_nrmse_input_300']:.3f} / "
             f"{c['cosim_i_write_nrmse_input_400']:.3f}, node {row['node']['total_J'] * 1e12:.2f} pJ")
         steps.append(row)
     table = {"steps": steps}
     best = steps[best_step(table)]
-    training = lr.training_inputs(mnist, epochs)
+    training = training_inputs(mnist, epochs)
     log(f"{best['name']}: calibrated at 27 C, TT (its trims as tuned, the \"1\" and the label levels), extracted ...")
     model = calibrated_model(engine, best["values"], w_max)[0]
     inference = {lr.v_key(v): equivalent_read(base, v) for v in INFERENCE_V_SOURCES_V}

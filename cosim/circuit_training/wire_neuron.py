@@ -70,7 +70,7 @@ def neuron_point() -> dict:
     return {"neuron_gain": NEURON_GAIN, "neuron": dict(NEURON)}
 
 
-def descent(engine, bench, values: dict, line_F: float, read_side_J: float, neuron_A: float, tag: str) -> list[dict]:
+def descent(bench, values: dict, line_F: float, read_side_J: float, neuron_A: float, tag: str) -> list[dict]:
     """``values`` on a line of ``line_F`` with the followers down FOLLOWER_DESCENT, each tuned and measured at 1 ns
     behind the fast neuron, until the first that misses (kept, as the evidence)."""
     from cosim.circuit_training.conditions_learning import replica_values
@@ -80,8 +80,8 @@ def descent(engine, bench, values: dict, line_F: float, read_side_J: float, neur
     tries = []
     for factor in FOLLOWER_DESCENT:
         bench.log(f"{tag}: followers x{factor:g} of those scaled with the line ...")
-        tuned = replica_values(engine, {**values, **follower_values(bench, line_F, factor, factor)})
-        row = measure(engine, tuned, line_F, bench.counts, bench.stream, neuron_point())
+        tuned = replica_values(bench.engine, {**values, **follower_values(bench, line_F, factor, factor)})
+        row = measure(bench.engine, tuned, line_F, bench.counts, bench.stream, neuron_point())
         row["node"] = node_total(row, read_side_J, neuron_A)
         ok = meets(row) and row["bench_node_line"]["checks_pass"]
         tries.append({"factor": factor, "followers": {k: tuned[k] for k in FOLLOWER_PARAMS}, "values": tuned,
@@ -106,7 +106,7 @@ def wire_neuron(engine, mnist=None, log=None, epochs: int | None = None) -> dict
     from cosim.circuit_training import learning_read as lr
     from cosim.circuit_training.conditions_learning import noisy_read
     from cosim.circuit_training.input_nrmse import NRMSE_TARGET, largest_neuron_current_A
-    from cosim.circuit_training.label_calibration import read_at
+    from cosim.circuit_training.label_calibration import read_at, training_inputs
     from cosim.circuit_training.node_budget import TARGET_J, committed_study
     from cosim.circuit_training.node_levers import calibrated_model, committed_start
     from cosim.circuit_training.read_noise import inference_read
@@ -126,9 +126,9 @@ def wire_neuron(engine, mnist=None, log=None, epochs: int | None = None) -> dict
         line = point["c_dw_line_F"] + NODE_CELLS * c_wire
         tag = f"{c_wire * 1e15:g} fF of wire per cell"
         wires.append({"wire_F_per_cell": c_wire, "c_dw_line_F": line,
-                      "tries": descent(engine, bench, point["values"], line, side["read_side_J"], neuron_A, tag)})
+                      "tries": descent(bench, point["values"], line, side["read_side_J"], neuron_A, tag)})
         wires[-1]["chosen"] = None if chosen(wires[-1]) is None else wires[-1]["tries"].index(chosen(wires[-1]))
-    training = lr.training_inputs(mnist, epochs)
+    training = training_inputs(mnist, epochs)
     base = noisy_read(27.0)
     read, _ = read_at(base, learn["v_source_V"], w_max)
     inference = {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V}
