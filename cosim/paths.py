@@ -234,6 +234,12 @@ def wire_neuron_path() -> Path | None:
     return committed_path("docs", "results", "wire_neuron", "wire_neuron.json")
 
 
+def condition_trims_path() -> Path | None:
+    """The committed condition-trims study (``python -m cosim.circuit_training.condition_trims``: the 1 fF point at
+    every condition, and the trims that win back what heat and slow corners take) in this checkout, or None."""
+    return committed_path("docs", "results", "condition_trims", "condition_trims.json")
+
+
 def stretch_path() -> Path | None:
     """The committed stretch study (``python -m cosim.circuit_training.stretch``: the yield point at 0.5 ns per sample,
     stage by stage) in this checkout, or None."""

@@ -681,6 +681,15 @@ def _committed_wire_neuron() -> str:
     return _committed_sentence(wire_neuron_path(), summary_line)
 
 
+def _committed_condition_trims() -> str:
+    """The committed condition-trims study (the 1 fF point at every condition, and the trims that win back what heat
+    and slow corners take), in one sentence."""
+    from cosim.circuit_training.condition_trims import summary_line
+    from cosim.paths import condition_trims_path
+
+    return _committed_sentence(condition_trims_path(), summary_line)
+
+
 def _committed_stretch() -> str:
     """The committed stretch study (the yield point at 0.5 ns per sample, stage by stage), in one sentence."""
     from cosim.circuit_training.stretch import summary_line
@@ -739,7 +748,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
         _committed_path_budget(), _committed_conditions_learning(),
         _committed_label_calibration(), _committed_node_levers(), _committed_learning_read(),
-        _committed_preamp_gain(), _committed_wire_neuron(), _committed_stretch()],
+        _committed_preamp_gain(), _committed_wire_neuron(), _committed_condition_trims(), _committed_stretch()],
         tables=[(header, rows)]), measured
 
 

@@ -1,0 +1,403 @@
+"""The 1 fF point at every condition, and the trims that win back what heat and the slow corners take (issue 19).
+
+The wire-and-neuron study's chosen 1 fF try (docs/results/wire_neuron: 4.79 pJ per learning sample, NRMSE 0.0999 at
+27 C, TT) is tuned at 27 C, TT. Off it, its dw swing changes: heat and the slow corners shrink it (the Gilbert cells'
+gain falls with the mobility), so the gain calibration sets the steering cells' full scale from a smaller k_steer and
+their tails, which go as 1 / k_steer, draw more. This study measures that point where it operates and what two kinds
+of trims win back:
+
+1. at each of CONDITIONS (conditions_learning's) the point as chosen, calibrated there (its write gains and shared
+   offsets solved at the condition: learning_read.CONDITION_TRIMS), measured there (node_levers.measure on an
+   AtConditions engine: bench alone and on the line, power, toggles, the co-simulated NRMSE at 1 ns behind the fast
+   neuron, which runs at the condition too) and counted there (the read side at the 20 mV learning read with the
+   column's thermal noise at its temperature);
+2. where it misses (an input's NRMSE over 0.10, the block's checks on the line, or the node over 5 pJ), a search over
+   the trims a chip can set where it operates: the dw line followers' bias (:data:`SEARCH_FACTORS`, the wire study's
+   tries at those factors, each tuned at 27 C, TT) and a swing trim (:data:`SWING_CODES`: a bank of the dw cell's
+   load resistors and the pre-amplifier's tail DAC, scales on the try's values). Every candidate is calibrated at
+   the condition and its node counted (the feedback's power simulated there, the neuron's terms the point's there);
+   a candidate whose gain calibration clamps a write stage (its write stays short) is out. The others are
+   co-simulated cheapest first; each that meets the NRMSE and the checks is trained there (as in 3.), until one
+   learns within 3 points through the 40 mV read: the pick (:func:`band_pick`), the cheapest that meets and learns,
+   whatever its energy. A chip picks its band's codes by an on-die temperature sensor (heat) or at test
+   (a slow lot), a table made at design time as this one;
+3. seed 0 of the point as chosen (and of the candidates above) trained at its condition (calibrated there, the "1" and the label
+   levels, extracted there; 200 epochs through the 20 mV read at its temperature), classified through 40 and 60 mV.
+
+    python -m cosim.circuit_training.condition_trims --out docs/results/condition_trims [--mnist DIR]
+
+writes condition_trims.json and condition_trims.md. It needs MNIST and the committed wire-and-neuron, node-levers,
+learning-read, input-NRMSE, gating, conditions and front-end floor studies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+
+#: The wire per cell of the point (F): the wire-and-neuron study's 1 fF row, its chosen try.
+WIRE_F_PER_CELL = 1e-15
+#: The dw line followers tried in the search: the wire study's tries at these factors (of the followers scaled with
+#: the line), each tuned at 27 C, TT there; the chosen try is the first.
+SEARCH_FACTORS = (0.5, 0.6, 0.7, 0.8)
+#: The swing trim's codes: (r_load_dw, i_pre) as scales on the try's values, in the order of the swing they give at
+#: 45 C (measured by hand: k_steer 0.088 / 0.115 / 0.139 / 0.146; 27 C, TT: 0.145 at the first).
+SWING_CODES = ((1.0, 1.0), (1.0, 2.0), (1.2, 2.0), (1.4, 1.5))
+#: The learning read the node is counted at and the networks learn through; the inference reads (V).
+LEARNING_V_SOURCE_V = 0.020
+INFERENCE_V_SOURCES_V = (0.040, 0.060)
+#: Seeds trained at each condition (the learning-read study's conditions: seed 0).
+CONDITION_SEEDS = (0,)
+LEAVES_OUT = (
+    "the NRMSE is against the golden stream's analytic writes: off 27 C, TT the neuron's own transfer (not trimmed "
+    "there) is in it, as the loop would see it",
+    "one seed per condition and pick; the calibrated Monte-Carlo is at 27 C, TT only (docs/results/feedback_mc)",
+    "the trims' own circuits (the sensor, the resistor bank's switches, the DAC) are ideal: their codes are exact "
+    "scales, their power not counted but the pre-amplifier's tail it sets",
+    "the search's candidates are counted with the point's neuron terms at the condition before co-simulation; the "
+    "pick's node is its own co-simulated total",
+    "everything the wire-and-neuron study leaves out (the dw line's wire an assumption, the ideal virtual ground at "
+    "gain 32, the read side the front-end floor's one-transistor bound, the trainings' DC extraction)",
+)
+
+
+def condition_label(temp_C: float, corner: str) -> str:
+    return f"{temp_C:g} C, {corner}"
+
+
+def swung(values: dict, code: tuple[float, float]) -> dict:
+    """``values`` with the swing trim's code: the dw cell's loads and the pre-amplifier's tail times its scales."""
+    from circuits.registry import get_block
+
+    v = get_block("opfree_feedback").resolve(values)
+    r_scale, i_scale = code
+    return {**values, "r_load_dw": float(v["r_load_dw"]) * r_scale, "i_pre": float(v["i_pre"]) * i_scale}
+
+
+def calibrated_at(engine, values: dict, w_max: float, temp_C: float, corner: str) -> tuple[dict, list[str]]:
+    """``values`` with the write gains and shared offsets solved at the condition, and the gains it clamped."""
+    from cosim.circuit_training.conditions_learning import calibrated_spec
+    from cosim.circuit_training.learning_read import CONDITION_TRIMS
+
+    spec, record = calibrated_spec(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)
+    return dict(spec.feedback_overrides), list(record["gains_clamped"])
+
+
+def meets_all(row: dict, target_J: float) -> dict:
+    """What a measured row meets: the inputs' NRMSE, the block's checks on the line, the node's energy."""
+    from cosim.circuit_training.node_levers import meets
+
+    nrmse, checks = meets(row), bool(row["bench_node_line"]["checks_pass"])
+    return {"nrmse": nrmse, "checks": checks, "energy": row["node"]["total_J"] <= target_J,
+            "all": nrmse and checks and row["node"]["total_J"] <= target_J}
+
+
+def measured_at(engine, bench, values: dict, line_F: float, temp_C: float, corner: str, side_J: float,
+                neuron_A: float) -> dict:
+    """``values`` (calibrated at the condition) measured there: node_levers.measure on the condition's engine, its
+    node total with the read side ``side_J``; the circuits it ran without a temperature model named."""
+    from circuits.conditions import Conditions
+    from cosim.circuit_training.node_levers import measure, node_total
+    from cosim.circuit_training.wire_neuron import neuron_point
+    from cosim.engines.conditions import AtConditions
+
+    at = AtConditions(engine, Conditions(temp_C=temp_C, corner=corner), mosfet_free_as_is=True)
+    row = measure(at, values, line_F, bench.counts, bench.stream, neuron_point())
+    row["node"] = node_total(row, side_J, neuron_A)
+    row["ran_as_is"] = list(at.ran_as_is)
+    return row
+
+
+def read_side_at(temp_C: float, w_max: float) -> dict:
+    """The learning read's side (label_calibration.read_side) with the column's thermal noise at ``temp_C``."""
+    from cosim.circuit_training.conditions_learning import noisy_read
+    from cosim.circuit_training.label_calibration import read_at
+
+    return read_at(noisy_read(temp_C), LEARNING_V_SOURCE_V, w_max)[1]
+
+
+def candidates_at(engine, bench, tries: dict, w_max: float, temp_C: float, corner: str, side_J: float,
+                  neuron_terms: dict, log) -> list[dict]:
+    """Every (followers, swing code) of the search calibrated at the condition and counted: its k_steer, the gains
+    clamped, its feedback there and the node estimate (the point's neuron terms there), cheapest first."""
+    from cosim.circuit_training.learning_read import feedback_at
+
+    rows = []
+    for factor in SEARCH_FACTORS:
+        for code in SWING_CODES:
+            log(f"  followers x{factor:g}, swing code r_load_dw x{code[0]:g}, i_pre x{code[1]:g}: calibrated, power ...")
+            values, clamped = calibrated_at(engine, swung(tries[factor], code), w_max, temp_C, corner)
+            feedback = feedback_at(engine, values, temp_C, corner, bench.counts)
+            rows.append({"factor": factor, "code": list(code), "values": values, "gains_clamped": clamped,
+                         "k_steer": float(values["k_steer"]), "feedback_J": feedback,
+                         "node_estimate_J": feedback + side_J + sum(neuron_terms.values())})
+    return sorted(rows, key=lambda r: r["node_estimate_J"])
+
+
+def learns(training: dict, ideal: float, points: float) -> bool:
+    """A training classifies within ``points`` of ``ideal`` through the first inference read (the design point's)."""
+    from cosim.circuit_training.learning_read import v_key, within
+
+    return within(training["inference"][v_key(INFERENCE_V_SOURCES_V[0])]["accuracy"], ideal, points)
+
+
+def band_pick(candidates: list[dict]) -> int | None:
+    """The index of the first candidate (cheapest first) co-simulated that meets the NRMSE and the checks and whose
+    training learns within the target points, or None."""
+    for i, c in enumerate(candidates):
+        if c.get("measured") and c["meets"]["nrmse"] and c["meets"]["checks"] and c.get("learns"):
+            return i
+    return None
+
+
+def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
+    """The point at every condition, the search where it misses, the trainings: a dict for condition_trims.json.
+    ``epochs``: fewer than the paper's 200 for a quick look (the committed study has the 200)."""
+    from circuits.errors import InputError, ParameterError
+    from cosim.circuit_training import learning_read as lr
+    from cosim.circuit_training import wire_neuron as wn
+    from cosim.circuit_training.conditions_learning import CONDITIONS, noisy_read
+    from cosim.circuit_training.learning_read import CONDITION_TRIMS
+    from cosim.circuit_training.input_nrmse import NRMSE_TARGET, largest_neuron_current_A
+    from cosim.circuit_training.label_calibration import read_at, training_inputs
+    from cosim.circuit_training.node_budget import TARGET_J, committed_study
+    from cosim.circuit_training.node_levers import calibrated_model, committed_start
+    from cosim.circuit_training.read_noise import inference_read
+    from cosim.paths import wire_neuron_path
+
+    log = log or (lambda msg: None)
+    levers, learning, bench = committed_start(engine, mnist, log)
+    wire = committed_study(wire_neuron_path, "wire-and-neuron study")
+    row = wn.wire_row(wire, WIRE_F_PER_CELL)
+    pick = wn.chosen(row)
+    if pick is None:
+        raise InputError("the wire-and-neuron study's 1 fF row has no chosen try", "wire_neuron")
+    tries = {t["factor"]: t["values"] for t in row["tries"]}
+    missing = [f for f in SEARCH_FACTORS if f not in tries]
+    if missing or SEARCH_FACTORS[0] != pick["factor"]:
+        raise InputError(f"the wire study's 1 fF row has no tries at {missing} or its chosen is not x"
+                         f"{SEARCH_FACTORS[0]:g}", "wire_neuron")
+    w_max, ideal = float(levers["w_max"]), float(levers["ideal_test_accuracy"])
+    line = float(row["c_dw_line_F"])
+    neuron_A = largest_neuron_current_A(bench.stream, wn.NEURON_GAIN)
+    training = training_inputs(mnist, epochs)
+    data, config, inputs = training
+
+    def trained_at(values: dict, temp_C: float, corner: str) -> list[dict]:
+        model = calibrated_model(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)[0]
+        base = noisy_read(temp_C)
+        read, _ = read_at(base, LEARNING_V_SOURCE_V, w_max)
+        infer = {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V}
+        out = []
+        for seed in CONDITION_SEEDS:
+            log(f"  trained through {lr.v_key(LEARNING_V_SOURCE_V)}, seed {seed} ...")
+            out.append(lr.trained(model, data, inputs, dataclasses.replace(config, seed=seed), read,
+                                  w_max, infer))
+        return out
+
+    rows = []
+    for i, (temp_C, corner) in enumerate(CONDITIONS, 1):
+        label = condition_label(temp_C, corner)
+        log(f"[{i}/{len(CONDITIONS)}] {label}: the point as chosen, calibrated and measured there ...")
+        out = {"temp_C": temp_C, "corner": corner}
+        side = read_side_at(temp_C, w_max)
+        out["read_side"] = side
+        try:
+            values, clamped = calibrated_at(engine, pick["values"], w_max, temp_C, corner)
+        except (InputError, ParameterError) as exc:
+            rows.append({**out, "refused": str(exc)})
+            log(f"  refused: {exc}")
+            continue
+        chosen = measured_at(engine, bench, values, line, temp_C, corner, side["read_side_J"], neuron_A)
+        chosen.update({"values": values, "gains_clamped": clamped, "k_steer": float(values["k_steer"])})
+        chosen["meets"] = meets_all(chosen, TARGET_J)
+        c = chosen["cosim"]
+        log(f"  k_steer {chosen['k_steer']:.4f}, inputs {c['cosim_i_write_nrmse_input_300']:.4f} / "
+            f"{c['cosim_i_write_nrmse_input_400']:.4f}, node {chosen['node']['total_J'] * 1e12:.2f} pJ")
+        out["as_chosen"] = chosen
+        out["as_chosen"]["trainings"] = trained_at(pick["values"], temp_C, corner)
+        if not chosen["meets"]["all"] or clamped:
+            log(f"  {label}: misses; the search ...")
+            terms = {k: v for k, v in chosen["node"]["terms"].items() if k in ("neuron_J", "vg_output_branch_J")}
+            cands = candidates_at(engine, bench, tries, w_max, temp_C, corner, side["read_side_J"], terms, log)
+            for cand in cands:
+                if cand["gains_clamped"]:
+                    continue
+                log(f"  co-simulating followers x{cand['factor']:g}, code {cand['code']} "
+                    f"(node about {cand['node_estimate_J'] * 1e12:.2f} pJ) ...")
+                m = measured_at(engine, bench, cand["values"], line, temp_C, corner, side["read_side_J"], neuron_A)
+                cand.update({"measured": True, "meets": meets_all(m, TARGET_J),
+                             **{k: m[k] for k in ("bench", "bench_node_line", "power", "cosim", "node", "ran_as_is",
+                                                  "node_feedback_J")}})
+                if cand["meets"]["nrmse"] and cand["meets"]["checks"]:
+                    log("  it meets NRMSE and the checks: trained there ...")
+                    cand["trainings"] = trained_at(swung(tries[cand["factor"]], tuple(cand["code"])), temp_C, corner)
+                    cand["learns"] = learns(cand["trainings"][0], ideal, float(learning["target_points"]))
+                    if cand["learns"]:
+                        break
+            out["candidates"] = cands
+            out["pick"] = band_pick(cands)
+            if out["pick"] is not None:
+                p = cands[out["pick"]]
+                log(f"  pick: followers x{p['factor']:g}, code {p['code']}: node {p['node']['total_J'] * 1e12:.2f} pJ")
+        rows.append(out)
+    return {"conditions": rows, "wire_F_per_cell": WIRE_F_PER_CELL, "c_dw_line_F": line,
+            "chosen_factor": pick["factor"], "search_factors": list(SEARCH_FACTORS),
+            "swing_codes": [list(c) for c in SWING_CODES], "neuron_gain": wn.NEURON_GAIN, "neuron": dict(wn.NEURON),
+            "largest_neuron_current_A": neuron_A, "learning_v_source_V": LEARNING_V_SOURCE_V,
+            "inference_v_sources_V": list(INFERENCE_V_SOURCES_V), "seeds": list(CONDITION_SEEDS),
+            "t_sample_s": levers["t_sample_s"], "target_J": TARGET_J, "nrmse_target": NRMSE_TARGET,
+            "ideal_test_accuracy": ideal, "target_points": learning["target_points"], "w_max": w_max,
+            "epochs": config.epochs, "leaves_out": list(LEAVES_OUT),
+            "regenerate": "python -m cosim.circuit_training.condition_trims --out docs/results/condition_trims "
+                          "--mnist ../shared/data/mnist"}
+
+
+def _pct(a: float) -> str:
+    return f"{100 * a:.2f} %"
+
+
+def _pj(J: float) -> str:
+    return f"{J * 1e12:.2f}"
+
+
+def picked(row: dict) -> dict | None:
+    """A condition's pick, or None (no search, or none met)."""
+    return None if row.get("pick") is None else row["candidates"][row["pick"]]
+
+
+def best(row: dict) -> tuple[str, dict] | None:
+    """A condition's operating point: ("as chosen", its row) where it meets everything without a search, else
+    ("pick", the pick) where one met the NRMSE, else None."""
+    if "refused" in row:
+        return None
+    if "candidates" not in row:
+        return "as chosen", row["as_chosen"]
+    p = picked(row)
+    return None if p is None else ("pick", p)
+
+
+def _learned(table: dict, run: dict | None) -> str:
+    from cosim.circuit_training.learning_read import v_key, within
+
+    if not run or not run.get("trainings"):
+        return "-"
+    s = run["trainings"][0]
+    cells = []
+    for v in table["inference_v_sources_V"]:
+        a = s["inference"][v_key(v)]["accuracy"]
+        cells.append(f"**{_pct(a)}**" if within(a, table["ideal_test_accuracy"], table["target_points"]) else _pct(a))
+    return " / ".join(cells)
+
+
+def _learned_40(table: dict, run: dict) -> str:
+    """Seed 0's accuracy through the first inference read, and whether it is within the target points."""
+    from cosim.circuit_training.learning_read import v_key, within
+
+    key = v_key(table["inference_v_sources_V"][0])
+    a = run["trainings"][0]["inference"][key]["accuracy"]
+    ok = within(a, table["ideal_test_accuracy"], table["target_points"])
+    return f"seed 0 learns {_pct(a)} through {key} ({'within' if ok else 'not within'} {table['target_points']:g} points)"
+
+
+def summary_line(table: dict | None) -> str:
+    """One sentence for the report and the README."""
+    if table is None:
+        return "no committed condition-trims study (python -m cosim.circuit_training.condition_trims)"
+    rows = [r for r in table["conditions"] if "refused" not in r]
+    met = [condition_label(r["temp_C"], r["corner"]) for r in rows if r["as_chosen"]["meets"]["all"]]
+    parts = []
+    for r in rows:
+        if "candidates" not in r:
+            continue
+        p, a = picked(r), r["as_chosen"]
+        first = (f"{condition_label(r['temp_C'], r['corner'])}: {_pj(a['node']['total_J'])} pJ at NRMSE "
+                 f"{a['cosim']['cosim_i_write_nrmse_input_300']:.3f}, {_learned_40(table, a)}")
+        parts.append(first + (", and no candidate meets NRMSE and learns" + (
+            " (every one clamps the bias write's gain)" if all(c["gains_clamped"] for c in r["candidates"]) else "")
+            if p is None else
+            f"; trimmed (followers x{p['factor']:g}, swing code {p['code'][0]:g} / {p['code'][1]:g}) "
+            f"{_pj(p['node']['total_J'])} pJ at {p['cosim']['cosim_i_write_nrmse_input_300']:.3f}, "
+            f"{_learned_40(table, p)}"))
+    return (f"The 1 fF point (docs/results/condition_trims) meets NRMSE 0.10 and {table['target_J'] * 1e12:g} pJ per "
+            f"learning sample as chosen at {' / '.join(met) or 'no condition'}; elsewhere, as chosen and with the "
+            f"cheapest trims that meet NRMSE and learn: {'; '.join(parts) or 'none'}")
+
+
+def table_markdown(table: dict) -> str:
+    from cosim.circuit_training.learning_read import v_key
+
+    keys = " / ".join(f"through {v_key(v)}" for v in table["inference_v_sources_V"])
+    lines = ["# The 1 fF point at every condition, and the trims that win back what heat and slow corners take", "",
+             summary_line(table) + ".", "",
+             f"The wire-and-neuron study's chosen 1 fF try (docs/results/wire_neuron; followers x"
+             f"{table['chosen_factor']:g}) at {table['t_sample_s'] * 1e9:g} ns per sample behind the neuron at gain "
+             f"{table['neuron_gain']:g}, calibrated at each condition (its write gains and shared offsets solved "
+             "there), measured there (bench on the line, power, the co-simulated NRMSE on the realistic read, noiseless, "
+             "inputs 300 and 400), its node per learning sample counted at the "
+             f"{v_key(table['learning_v_source_V'])} learning read with the column's noise at the temperature. Learned: "
+             f"seed 0, {table['epochs']} epochs at the condition, classified {keys} (bold: within "
+             f"{table['target_points']:g} points of the ideal {_pct(table['ideal_test_accuracy'])}).", "",
+             "## As chosen", "",
+             "| condition | k_steer | gains clamped | NRMSE bias / in 300 / in 400 | bench on the line | feedback | node "
+             "per learning sample | meets | learned |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in table["conditions"]:
+        label = condition_label(r["temp_C"], r["corner"])
+        if "refused" in r:
+            lines.append(f"| {label} | refused: {r['refused']} | | | | | | | |")
+            continue
+        a, c = r["as_chosen"], r["as_chosen"]["cosim"]
+        m = a["meets"]
+        lines.append(f"| {label} | {a['k_steer']:.4f} | {', '.join(a['gains_clamped']) or '-'} | "
+                     f"{c['cosim_i_write_nrmse_bias']:.4f} / {c['cosim_i_write_nrmse_input_300']:.4f} / "
+                     f"{c['cosim_i_write_nrmse_input_400']:.4f} | "
+                     f"{'passes' if m['checks'] else 'fails'} ({a['bench_node_line']['settling_1pct_fs_s'] * 1e9:.2f} ns)"
+                     f" | {_pj(a['node_feedback_J'])} pJ | {_pj(a['node']['total_J'])} pJ | "
+                     f"{'all' if m['all'] else ', '.join(k for k in ('nrmse', 'checks', 'energy') if not m[k]) + ' missed'}"
+                     f" | {_learned(table, a)} |")
+    lines += ["", "## The search where it misses", "",
+              "Each candidate (followers x of those scaled with the line, tuned at 27 C, TT; swing code: r_load_dw x, "
+              "i_pre x) calibrated at the condition and counted (node estimate: its feedback there, the read side, the "
+              "point's neuron terms there), cheapest first; co-simulated in that order, each that meets the NRMSE and the "
+              "checks trained there (seed 0), until one learns within the target points through "
+              f"{v_key(table['inference_v_sources_V'][0])} (the pick, bold). A candidate whose gain calibration clamps "
+              "a write stage is out.", "",
+              "| condition | followers | swing code | k_steer | node estimate | NRMSE in 300 / in 400 | node | learned |",
+              "|---|---|---|---|---|---|---|---|"]
+    for r in table["conditions"]:
+        if "candidates" not in r:
+            continue
+        label = condition_label(r["temp_C"], r["corner"])
+        for i, cand in enumerate(r["candidates"]):
+            b = "**" if i == r["pick"] else ""
+            if cand["gains_clamped"]:
+                nrmse, node = f"out: {', '.join(cand['gains_clamped'])} clamped", "-"
+            elif cand.get("measured"):
+                cc = cand["cosim"]
+                nrmse = (f"{cc['cosim_i_write_nrmse_input_300']:.4f} / {cc['cosim_i_write_nrmse_input_400']:.4f}"
+                         + ("" if cand["meets"]["checks"] else " (checks fail)"))
+                node = f"{b}{_pj(cand['node']['total_J'])} pJ{b}"
+            else:
+                nrmse, node = "not co-simulated", "-"
+            lines.append(f"| {label} | {b}x{cand['factor']:g}{b} | {cand['code'][0]:g} / {cand['code'][1]:g} | "
+                         f"{cand['k_steer']:.4f} | {_pj(cand['node_estimate_J'])} pJ | {nrmse} | {node} | "
+                         f"{_learned(table, cand)} |")
+    lines += ["", "Leaves out:"] + [f"- {item}" for item in table["leaves_out"]]
+    lines += ["", f"Regenerate: `{table['regenerate']}`", ""]
+    return "\n".join(lines)
+
+
+def files(table: dict) -> dict:
+    return {"condition_trims.json": json.dumps(table, indent=1, sort_keys=True) + "\n",
+            "condition_trims.md": table_markdown(table)}
+
+
+def main(argv=None) -> int:
+    from cosim.circuit_training.studies import engine_study_main
+
+    return engine_study_main(argv, __name__, __doc__, "condition_trims.json and .md", condition_trims, files)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,216 @@
+"""The condition-trims study (docs/results/condition_trims): its files regenerate from its JSON; the point at 27 C, TT
+is the wire-and-neuron study's chosen 1 fF try; the search runs exactly where the point misses, over every candidate,
+co-simulated cheapest first, each that meets trained, up to the first that learns, which is the pick; each node is its terms; one pick's bench,
+co-simulation and training's first epochs come out of ngspice and the loop again at its condition."""
+
+import dataclasses
+import json
+
+import pytest
+
+from _mnist import mnist_dir
+from cosim.circuit_training import condition_trims as ct
+from cosim.paths import condition_trims_path, wire_neuron_path
+
+WRITES = ("cosim_i_write_nrmse_bias", "cosim_i_write_nrmse_input_300", "cosim_i_write_nrmse_input_400")
+
+
+@pytest.fixture(scope="module")
+def table():
+    path = condition_trims_path()
+    assert path is not None, "the condition-trims study is committed (docs/results/condition_trims)"
+    return json.loads(path.read_text())
+
+
+def _searched(table):
+    return [r for r in table["conditions"] if "candidates" in r]
+
+
+def test_the_committed_files_are_what_the_json_gives(table):
+    from cosim.circuit_training.conditions_learning import CONDITIONS
+
+    directory = condition_trims_path().parent
+    for name, text in ct.files(table).items():
+        assert (directory / name).read_text() == text, f"{name} is stale: regenerate ({table['regenerate']})"
+    assert table["leaves_out"] == list(ct.LEAVES_OUT) and table["epochs"] == 200
+    assert [(r["temp_C"], r["corner"]) for r in table["conditions"]] == [tuple(c) for c in CONDITIONS]
+    assert table["search_factors"] == list(ct.SEARCH_FACTORS)
+    assert table["swing_codes"] == [list(c) for c in ct.SWING_CODES]
+    assert table["seeds"] == list(ct.CONDITION_SEEDS)
+
+
+def test_the_swing_code_scales_the_dw_loads_and_the_preamplifiers_tail():
+    from circuits.registry import get_block
+
+    schema = get_block("opfree_feedback").schema
+    v = ct.swung({"input_stage": 1, "r_load_dw": 12e3}, (1.4, 1.5))
+    assert v["r_load_dw"] == pytest.approx(16.8e3, rel=1e-12)
+    assert v["i_pre"] == pytest.approx(1.5 * schema["i_pre"].default, rel=1e-12)
+    same = {"input_stage": 1, "r_load_dw": 12e3, "i_pre": 40e-6}
+    assert ct.swung(same, (1.0, 1.0)) == same
+
+
+def test_the_pick_is_the_first_measured_candidate_that_meets_and_learns():
+    def cand(measured, nrmse=True, checks=True, learns=None):
+        c = {"measured": measured, "meets": {"nrmse": nrmse, "checks": checks}}
+        return c if learns is None else {**c, "learns": learns}
+
+    assert ct.band_pick([cand(False), cand(True, nrmse=False), cand(True, learns=False), cand(True, learns=True)]) == 3
+    assert ct.band_pick([cand(True, checks=False, learns=True), cand(True, learns=True)]) == 1
+    assert ct.band_pick([cand(True, learns=False), cand(False)]) is None
+    ideal, points = 0.8889, 3.0
+    trained = {"inference": {"40 mV": {"accuracy": 0.8590}}}
+    assert ct.learns(trained, ideal, points) and not ct.learns({"inference": {"40 mV": {"accuracy": 0.8588}}},
+                                                               ideal, points)
+
+
+def test_at_27_c_tt_the_point_is_the_wire_studys_chosen_try(table):
+    from cosim.circuit_training.wire_neuron import chosen, wire_row
+
+    wire = json.loads(wire_neuron_path().read_text())
+    row = wire_row(wire, ct.WIRE_F_PER_CELL)
+    pick = chosen(row)
+    assert table["chosen_factor"] == pick["factor"] == ct.SEARCH_FACTORS[0]
+    assert table["c_dw_line_F"] == row["c_dw_line_F"]
+    nominal = table["conditions"][0]["as_chosen"]
+    assert (table["conditions"][0]["temp_C"], table["conditions"][0]["corner"]) == (27.0, "TT")
+    # calibrated again at 27 C, TT: the gains and offsets it was tuned with, so the same circuit
+    assert nominal["k_steer"] == pytest.approx(pick["values"]["k_steer"], rel=1e-6)
+    for key in WRITES:
+        assert nominal["cosim"][key] == pytest.approx(pick["cosim"][key], rel=1e-4)
+    assert nominal["node"]["total_J"] == pytest.approx(pick["node"]["total_J"], rel=1e-4)
+
+
+def test_each_node_and_what_it_meets_follow_from_its_numbers(table):
+    from cosim.circuit_training.node_levers import meets
+
+    for r in table["conditions"]:
+        if "refused" in r:
+            continue
+        runs = [r["as_chosen"]] + [c for c in r.get("candidates", []) if c.get("measured")]
+        for run in runs:
+            terms = run["node"]["terms"]
+            assert terms["read_side_J"] == r["read_side"]["read_side_J"]
+            assert terms["feedback_J"] == run["node_feedback_J"]
+            assert terms["vg_output_branch_J"] == pytest.approx(
+                table["largest_neuron_current_A"] * run["cosim"]["neuron_supply_span_V"] * table["t_sample_s"],
+                rel=1e-12)
+            assert run["node"]["total_J"] == pytest.approx(sum(terms.values()), rel=1e-12)
+            m = run["meets"]
+            assert m["nrmse"] == meets(run) and m["checks"] == run["bench_node_line"]["checks_pass"]
+            assert m["energy"] == (run["node"]["total_J"] <= table["target_J"])
+            assert m["all"] == (m["nrmse"] and m["checks"] and m["energy"])
+
+
+def test_the_search_runs_where_the_point_misses_and_picks_the_first_that_meets(table):
+    assert _searched(table), "some condition misses: the search ran"
+    for r in table["conditions"]:
+        if "refused" in r:
+            continue
+        a = r["as_chosen"]
+        assert ("candidates" in r) == (not a["meets"]["all"] or bool(a["gains_clamped"]))
+        if "candidates" not in r:
+            continue
+        cands = r["candidates"]
+        assert sorted((c["factor"], tuple(c["code"])) for c in cands) == sorted(
+            (f, c) for f in ct.SEARCH_FACTORS for c in ct.SWING_CODES)
+        estimates = [c["node_estimate_J"] for c in cands]
+        assert estimates == sorted(estimates)
+        neuron = a["node"]["terms"]["neuron_J"] + a["node"]["terms"]["vg_output_branch_J"]
+        for c in cands:
+            assert c["node_estimate_J"] == pytest.approx(c["feedback_J"] + r["read_side"]["read_side_J"] + neuron,
+                                                         rel=1e-12)
+            assert c["k_steer"] == c["values"]["k_steer"]
+            if c["gains_clamped"]:
+                assert not c.get("measured")
+        assert r["pick"] == ct.band_pick(cands)
+        measured = [i for i, c in enumerate(cands) if c.get("measured")]
+        eligible = [i for i, c in enumerate(cands) if not c["gains_clamped"]]
+        # co-simulated in order, each eligible one until the pick (all of them when none serves)
+        assert measured == (eligible if r["pick"] is None else [i for i in eligible if i <= r["pick"]])
+        for i in measured:
+            c = cands[i]
+            # trained exactly where it meets the NRMSE and the checks; "learns" is its seed 0 through 40 mV
+            assert ("trainings" in c) == (c["meets"]["nrmse"] and c["meets"]["checks"])
+            if "trainings" in c:
+                assert c["learns"] == ct.learns(c["trainings"][0], table["ideal_test_accuracy"],
+                                                table["target_points"])
+        if r["pick"] is not None:
+            assert cands[r["pick"]]["learns"]
+
+
+def test_the_candidates_are_the_wire_studys_tries_with_the_swing_codes(table):
+    from circuits.registry import get_block
+    from cosim.circuit_training.wire_neuron import wire_row
+
+    tries = {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
+                                                        ct.WIRE_F_PER_CELL)["tries"]}
+    block = get_block("opfree_feedback")
+    for r in _searched(table):
+        for c in r["candidates"]:
+            base = block.resolve(tries[c["factor"]])
+            assert c["values"]["r_load_dw"] == pytest.approx(base["r_load_dw"] * c["code"][0], rel=1e-12)
+            assert c["values"]["i_pre"] == pytest.approx(base["i_pre"] * c["code"][1], rel=1e-12)
+            for name in ("i_dw_buf", "w_buf", "w_buf_sink"):
+                assert c["values"][name] == pytest.approx(tries[c["factor"]][name], rel=1e-12)
+
+
+def _a_pick(table):
+    rows = [r for r in _searched(table) if r["pick"] is not None]
+    assert rows, "some condition has a pick"
+    return rows[0], ct.picked(rows[0])
+
+
+def test_a_pick_comes_again_at_its_condition(table, shared_engine):
+    from circuits.conditions import Conditions
+    from cosim.circuit_training import standby_gating as sg
+    from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
+    from cosim.circuit_training.input_nrmse import cosimulated
+    from cosim.circuit_training.steering_feedback import COSIM_INPUTS
+    from cosim.circuit_training.wire_neuron import neuron_point
+    from cosim.cosimulation import harness
+    from cosim.engines.conditions import AtConditions
+
+    row, pick = _a_pick(table)
+    at = AtConditions(shared_engine, Conditions(temp_C=row["temp_C"], corner=row["corner"]), mosfet_free_as_is=True)
+    loaded = {**pick["values"], "c_dw_line": table["c_dw_line_F"]}
+    assert sg._bench(at, loaded) == pytest.approx(pick["bench_node_line"], rel=1e-6)
+    stream, _ = harness.load_stream(harness.CosimConfig(
+        neuron="current_opfree", pulse="0.5ns", t_sample=table["t_sample_s"], inputs=COSIM_INPUTS,
+        start=COSIM_ITERATIONS[0], stop=COSIM_ITERATIONS[1]), mnist_dir())
+    c = cosimulated(at, neuron_point(), loaded, stream, table["t_sample_s"])
+    for key in WRITES:
+        assert c[key] == pytest.approx(pick["cosim"][key], rel=1e-6)
+
+
+def test_a_picks_training_reproduces_its_first_epochs(table, shared_engine, tmp_path, monkeypatch):
+    from cosim.circuit_training import learning_read as lr
+    from cosim.circuit_training.conditions_learning import noisy_read
+    from cosim.circuit_training.label_calibration import read_at
+    from cosim.circuit_training.learning_read import CONDITION_TRIMS
+    from cosim.circuit_training.node_levers import calibrated_model
+    from cosim.circuit_training.wire_neuron import wire_row
+    from cosim.training.mnist import load_dataset
+    from cosim.training.reference import SparseInputs, TrainConfig
+
+    monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
+    row, pick = _a_pick(table)
+    tries = {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
+                                                        ct.WIRE_F_PER_CELL)["tries"]}
+    values = ct.swung(tries[pick["factor"]], tuple(pick["code"]))
+    model = calibrated_model(shared_engine, values, table["w_max"], row["temp_C"], row["corner"], CONDITION_TRIMS)[0]
+    read, _ = read_at(noisy_read(row["temp_C"]), table["learning_v_source_V"], table["w_max"])
+    data = load_dataset(mnist_dir())
+    inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
+    res = lr.trained(model, data, inputs, dataclasses.replace(TrainConfig(), epochs=2), read, table["w_max"], {})
+    assert res["test_accuracy_per_epoch"] == pick["trainings"][0]["test_accuracy_per_epoch"][:2]
+
+
+def test_the_summary_sentence_is_in_the_files_and_the_report(table):
+    line = ct.summary_line(table)
+    assert line in (condition_trims_path().parent / "condition_trims.md").read_text()
+    assert "27 C, TT" in line and "pJ" in line
+    assert ct.summary_line(None).startswith("no committed condition-trims study")
+    from cosim.commands.demo import _committed_condition_trims
+
+    assert _committed_condition_trims() == "Committed, not rerun: " + line
