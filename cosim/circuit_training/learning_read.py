@@ -43,6 +43,7 @@ import sys
 
 from cosim.circuit_training.label_calibration import read_at, training_inputs
 from cosim.circuit_training.read_noise import INFERENCE_DRAWS, inference_accuracy, inference_read
+from cosim.circuit_training.studies import pct as _pct
 
 #: The learning reads' V_source (V): the calibrated loop's 40 mV (the node-levers study's) and below.
 LEARNING_V_SOURCES_V = (0.040, 0.030, 0.025, 0.0225, 0.020, 0.0175, 0.015)
@@ -271,10 +272,6 @@ def learning_read(engine, mnist=None, log=None, epochs: int | None = None, condi
     table["regenerate"] = ("python -m cosim.circuit_training.learning_read --out docs/results/learning_read "
                            "--mnist ../shared/data/mnist")
     return table
-
-
-def _pct(a: float) -> str:
-    return f"{100 * a:.2f} %"
 
 
 def _bold(text: str, ok: bool) -> str:

@@ -45,6 +45,8 @@ from __future__ import annotations
 import json
 import sys
 
+from cosim.circuit_training.studies import pct as _pct
+
 #: The levers, each on top of the last from the yield point: (name, opfree_feedback overrides).
 STEPS = (
     ("the yield point", {}),
@@ -254,10 +256,6 @@ def chosen(row: dict) -> dict | None:
 
 def wire_row(table: dict, step: str, wire_F_per_cell: float) -> dict:
     return next(w for w in table["wires"] if w["step"] == step and w["wire_F_per_cell"] == wire_F_per_cell)
-
-
-def _pct(a: float) -> str:
-    return f"{100 * a:.2f} %"
 
 
 def _nrmse(row: dict) -> str:

@@ -36,6 +36,8 @@ import json
 import math
 import sys
 
+from cosim.circuit_training.studies import pct as _pct, pj as _pj
+
 #: The stretch's sample time (s).
 T_SAMPLE_S = 0.5e-9
 #: The sample time the learning read is defined at (s): the node-levers study's.
@@ -216,14 +218,6 @@ def stretch(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
             "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.stretch --out docs/results/stretch "
                           "--mnist ../shared/data/mnist"}
-
-
-def _pj(J: float) -> str:
-    return f"{J * 1e12:.2f}"
-
-
-def _pct(a: float) -> str:
-    return f"{100 * a:.2f} %"
 
 
 def _nrmse(row: dict) -> str:

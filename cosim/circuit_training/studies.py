@@ -21,6 +21,16 @@ def engine_study_main(argv, module: str, doc: str, outputs: str, compute, files,
     return study_main(argv, f"python -m {module}", doc.split("\n\n")[0], outputs, mnist_help, with_engine, files)
 
 
+def pct(fraction: float) -> str:
+    """A fraction (an accuracy) as a percentage with two decimals, as every study's tables print it."""
+    return f"{100 * fraction:.2f} %"
+
+
+def pj(energy_J: float) -> str:
+    """An energy (J) in pJ with two decimals (no unit: the tables and sentences add it)."""
+    return f"{energy_J * 1e12:.2f}"
+
+
 def mc_yield_words(run: dict) -> str:
     """A committed calibrated Monte-Carlo run's yield and worst writes, in words (a mc_summary.json "montecarlo"
     entry): the yield, the inputs' and the bias write's largest error (median / max) and the worst 1 % settling."""

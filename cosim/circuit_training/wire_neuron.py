@@ -34,6 +34,8 @@ from __future__ import annotations
 import json
 import sys
 
+from cosim.circuit_training.studies import pct as _pct, pj as _pj
+
 #: The neuron's levers: the read's current gain into it (the ideal virtual ground; vg_front_end serves up to 16) and
 #: the current neuron at 20 uA, 12.5 kOhm, 4 um (the yield point's is 10 uA, 25 kOhm, 2 um: the same current density,
 #: so the same gm/I_D and the same tail current x load; half the output pole with the same loads on it).
@@ -173,14 +175,6 @@ def mc_run() -> dict | None:
 
 def wire_row(table: dict, wire_F_per_cell: float) -> dict:
     return next(w for w in table["wires"] if w["wire_F_per_cell"] == wire_F_per_cell)
-
-
-def _pct(a: float) -> str:
-    return f"{100 * a:.2f} %"
-
-
-def _pj(J: float) -> str:
-    return f"{J * 1e12:.2f}"
 
 
 def learned_words(table: dict, training: dict) -> str:
