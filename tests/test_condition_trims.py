@@ -1,6 +1,6 @@
 """The condition-trims study (docs/results/condition_trims): its files regenerate from its JSON; the point at 27 C, TT
 is the wire-and-neuron study's chosen 1 fF try; the search runs exactly where the point misses, over every candidate,
-co-simulated cheapest first, each that meets trained, up to the first that learns, which is the pick; each node is its terms; one pick's bench,
+co-simulated cheapest first up to the first that meets, which is the pick (trained at three seeds); each node is its terms; one pick's bench,
 co-simulation and training's first epochs come out of ngspice and the loop again at its condition."""
 
 import dataclasses
@@ -36,7 +36,10 @@ def test_the_committed_files_are_what_the_json_gives(table):
     assert [(r["temp_C"], r["corner"]) for r in table["conditions"]] == [tuple(c) for c in CONDITIONS]
     assert table["search_factors"] == list(ct.SEARCH_FACTORS)
     assert table["swing_codes"] == [list(c) for c in ct.SWING_CODES]
-    assert table["seeds"] == list(ct.CONDITION_SEEDS)
+    assert table["seeds"] == list(ct.CONDITION_SEEDS) and table["pick_seeds"] == list(ct.PICK_SEEDS)
+    for r in table["conditions"]:
+        if "as_chosen" in r:
+            assert [s["seed"] for s in r["as_chosen"]["trainings"]] == list(ct.CONDITION_SEEDS)
 
 
 def test_the_swing_code_scales_the_dw_loads_and_the_preamplifiers_tail():
@@ -50,18 +53,15 @@ def test_the_swing_code_scales_the_dw_loads_and_the_preamplifiers_tail():
     assert ct.swung(same, (1.0, 1.0)) == same
 
 
-def test_the_pick_is_the_first_measured_candidate_that_meets_and_learns():
-    def cand(measured, nrmse=True, checks=True, learns=None):
-        c = {"measured": measured, "meets": {"nrmse": nrmse, "checks": checks}}
-        return c if learns is None else {**c, "learns": learns}
+def test_the_pick_is_the_first_measured_candidate_that_meets():
+    def cand(measured, nrmse=True, checks=True):
+        return {"measured": measured, "meets": {"nrmse": nrmse, "checks": checks}}
 
-    assert ct.band_pick([cand(False), cand(True, nrmse=False), cand(True, learns=False), cand(True, learns=True)]) == 3
-    assert ct.band_pick([cand(True, checks=False, learns=True), cand(True, learns=True)]) == 1
-    assert ct.band_pick([cand(True, learns=False), cand(False)]) is None
+    assert ct.band_pick([cand(False), cand(True, nrmse=False), cand(True, checks=False), cand(True), cand(True)]) == 3
+    assert ct.band_pick([cand(True, nrmse=False), cand(False)]) is None
     ideal, points = 0.8889, 3.0
-    trained = {"inference": {"40 mV": {"accuracy": 0.8590}}}
-    assert ct.learns(trained, ideal, points) and not ct.learns({"inference": {"40 mV": {"accuracy": 0.8588}}},
-                                                               ideal, points)
+    assert ct.learns({"inference": {"40 mV": {"accuracy": 0.8590}}}, ideal, points)
+    assert not ct.learns({"inference": {"40 mV": {"accuracy": 0.8588}}}, ideal, points)
 
 
 def test_at_27_c_tt_the_point_is_the_wire_studys_chosen_try(table):
@@ -128,15 +128,10 @@ def test_the_search_runs_where_the_point_misses_and_picks_the_first_that_meets(t
         eligible = [i for i, c in enumerate(cands) if not c["gains_clamped"]]
         # co-simulated in order, each eligible one until the pick (all of them when none serves)
         assert measured == (eligible if r["pick"] is None else [i for i in eligible if i <= r["pick"]])
-        for i in measured:
-            c = cands[i]
-            # trained exactly where it meets the NRMSE and the checks; "learns" is its seed 0 through 40 mV
-            assert ("trainings" in c) == (c["meets"]["nrmse"] and c["meets"]["checks"])
-            if "trainings" in c:
-                assert c["learns"] == ct.learns(c["trainings"][0], table["ideal_test_accuracy"],
-                                                table["target_points"])
+        # only the pick is trained, at the pick seeds
+        assert [i for i, c in enumerate(cands) if "trainings" in c] == ([] if r["pick"] is None else [r["pick"]])
         if r["pick"] is not None:
-            assert cands[r["pick"]]["learns"]
+            assert [s["seed"] for s in cands[r["pick"]]["trainings"]] == list(ct.PICK_SEEDS)
 
 
 def test_the_candidates_are_the_wire_studys_tries_with_the_swing_codes(table):

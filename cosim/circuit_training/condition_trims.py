@@ -17,11 +17,11 @@ of trims win back:
    load resistors and the pre-amplifier's tail DAC, scales on the try's values). Every candidate is calibrated at
    the condition and its node counted (the feedback's power simulated there, the neuron's terms the point's there);
    a candidate whose gain calibration clamps a write stage (its write stays short) is out. The others are
-   co-simulated cheapest first; each that meets the NRMSE and the checks is trained there (as in 3.), until one
-   learns within 3 points through the 40 mV read: the pick (:func:`band_pick`), the cheapest that meets and learns,
-   whatever its energy. A chip picks its band's codes by an on-die temperature sensor (heat) or at test
+   co-simulated cheapest first until one meets the NRMSE and the checks: the pick (:func:`band_pick`), the cheapest
+   that meets, whatever its energy. The pick is made on the circuit's numbers, not on a training: at 60 C one seed's
+   accuracy moves by about a point from seed to seed, more than between candidates; A chip picks its band's codes by an on-die temperature sensor (heat) or at test
    (a slow lot), a table made at design time as this one;
-3. seed 0 of the point as chosen (and of the candidates above) trained at its condition (calibrated there, the "1" and the label
+3. the point as chosen (seed 0) and each pick (seeds :data:`PICK_SEEDS`) trained at its condition (calibrated there, the "1" and the label
    levels, extracted there; 200 epochs through the 20 mV read at its temperature), classified through 40 and 60 mV.
 
     python -m cosim.circuit_training.condition_trims --out docs/results/condition_trims [--mnist DIR]
@@ -36,6 +36,8 @@ import dataclasses
 import json
 import sys
 
+from cosim.circuit_training.studies import pct, pj
+
 #: The wire per cell of the point (F): the wire-and-neuron study's 1 fF row, its chosen try.
 WIRE_F_PER_CELL = 1e-15
 #: The dw line followers tried in the search: the wire study's tries at these factors (of the followers scaled with
@@ -47,12 +49,15 @@ SWING_CODES = ((1.0, 1.0), (1.0, 2.0), (1.2, 2.0), (1.4, 1.5))
 #: The learning read the node is counted at and the networks learn through; the inference reads (V).
 LEARNING_V_SOURCE_V = 0.020
 INFERENCE_V_SOURCES_V = (0.040, 0.060)
-#: Seeds trained at each condition (the learning-read study's conditions: seed 0).
+#: Seeds trained at each condition for the point as chosen (the learning-read study's conditions: seed 0), and for
+#: each pick (at 60 C one seed's accuracy moves by about a point from seed to seed, so a pick is trained at three).
 CONDITION_SEEDS = (0,)
+PICK_SEEDS = (0, 1, 2)
 LEAVES_OUT = (
     "the NRMSE is against the golden stream's analytic writes: off 27 C, TT the neuron's own transfer (not trimmed "
     "there) is in it, as the loop would see it",
-    "one seed per condition and pick; the calibrated Monte-Carlo is at 27 C, TT only (docs/results/feedback_mc)",
+    "one seed per condition as chosen, three per pick; the calibrated Monte-Carlo is at 27 C, TT only "
+    "(docs/results/feedback_mc)",
     "the trims' own circuits (the sensor, the resistor bank's switches, the DAC) are ideal: their codes are exact "
     "scales, their power not counted but the pre-amplifier's tail it sets",
     "the search's candidates are counted with the point's neuron terms at the condition before co-simulation; the "
@@ -143,10 +148,9 @@ def learns(training: dict, ideal: float, points: float) -> bool:
 
 
 def band_pick(candidates: list[dict]) -> int | None:
-    """The index of the first candidate (cheapest first) co-simulated that meets the NRMSE and the checks and whose
-    training learns within the target points, or None."""
+    """The index of the first candidate (cheapest first) co-simulated that meets the NRMSE and the checks, or None."""
     for i, c in enumerate(candidates):
-        if c.get("measured") and c["meets"]["nrmse"] and c["meets"]["checks"] and c.get("learns"):
+        if c.get("measured") and c["meets"]["nrmse"] and c["meets"]["checks"]:
             return i
     return None
 
@@ -184,13 +188,13 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
     training = training_inputs(mnist, epochs)
     data, config, inputs = training
 
-    def trained_at(values: dict, temp_C: float, corner: str) -> list[dict]:
+    def trained_at(values: dict, temp_C: float, corner: str, seeds: tuple[int, ...]) -> list[dict]:
         model = calibrated_model(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)[0]
         base = noisy_read(temp_C)
         read, _ = read_at(base, LEARNING_V_SOURCE_V, w_max)
         infer = {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V}
         out = []
-        for seed in CONDITION_SEEDS:
+        for seed in seeds:
             log(f"  trained through {lr.v_key(LEARNING_V_SOURCE_V)}, seed {seed} ...")
             out.append(lr.trained(model, data, inputs, dataclasses.replace(config, seed=seed), read,
                                   w_max, infer))
@@ -216,7 +220,7 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
         log(f"  k_steer {chosen['k_steer']:.4f}, inputs {c['cosim_i_write_nrmse_input_300']:.4f} / "
             f"{c['cosim_i_write_nrmse_input_400']:.4f}, node {chosen['node']['total_J'] * 1e12:.2f} pJ")
         out["as_chosen"] = chosen
-        out["as_chosen"]["trainings"] = trained_at(pick["values"], temp_C, corner)
+        out["as_chosen"]["trainings"] = trained_at(pick["values"], temp_C, corner, CONDITION_SEEDS)
         if not chosen["meets"]["all"] or clamped:
             log(f"  {label}: misses; the search ...")
             terms = {k: v for k, v in chosen["node"]["terms"].items() if k in ("neuron_J", "vg_output_branch_J")}
@@ -231,22 +235,20 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
                              **{k: m[k] for k in ("bench", "bench_node_line", "power", "cosim", "node", "ran_as_is",
                                                   "node_feedback_J")}})
                 if cand["meets"]["nrmse"] and cand["meets"]["checks"]:
-                    log("  it meets NRMSE and the checks: trained there ...")
-                    cand["trainings"] = trained_at(swung(tries[cand["factor"]], tuple(cand["code"])), temp_C, corner)
-                    cand["learns"] = learns(cand["trainings"][0], ideal, float(learning["target_points"]))
-                    if cand["learns"]:
-                        break
+                    break
             out["candidates"] = cands
             out["pick"] = band_pick(cands)
             if out["pick"] is not None:
                 p = cands[out["pick"]]
-                log(f"  pick: followers x{p['factor']:g}, code {p['code']}: node {p['node']['total_J'] * 1e12:.2f} pJ")
+                log(f"  pick: followers x{p['factor']:g}, code {p['code']}: node {p['node']['total_J'] * 1e12:.2f} pJ; "
+                    "trained there ...")
+                p["trainings"] = trained_at(swung(tries[p["factor"]], tuple(p["code"])), temp_C, corner, PICK_SEEDS)
         rows.append(out)
     return {"conditions": rows, "wire_F_per_cell": WIRE_F_PER_CELL, "c_dw_line_F": line,
             "chosen_factor": pick["factor"], "search_factors": list(SEARCH_FACTORS),
             "swing_codes": [list(c) for c in SWING_CODES], "neuron_gain": wn.NEURON_GAIN, "neuron": dict(wn.NEURON),
             "largest_neuron_current_A": neuron_A, "learning_v_source_V": LEARNING_V_SOURCE_V,
-            "inference_v_sources_V": list(INFERENCE_V_SOURCES_V), "seeds": list(CONDITION_SEEDS),
+            "inference_v_sources_V": list(INFERENCE_V_SOURCES_V), "seeds": list(CONDITION_SEEDS), "pick_seeds": list(PICK_SEEDS),
             "t_sample_s": levers["t_sample_s"], "target_J": TARGET_J, "nrmse_target": NRMSE_TARGET,
             "ideal_test_accuracy": ideal, "target_points": learning["target_points"], "w_max": w_max,
             "epochs": config.epochs, "leaves_out": list(LEAVES_OUT),
@@ -254,12 +256,6 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
                           "--mnist ../shared/data/mnist"}
 
 
-def _pct(a: float) -> str:
-    return f"{100 * a:.2f} %"
-
-
-def _pj(J: float) -> str:
-    return f"{J * 1e12:.2f}"
 
 
 def picked(row: dict) -> dict | None:
@@ -279,26 +275,34 @@ def best(row: dict) -> tuple[str, dict] | None:
 
 
 def _learned(table: dict, run: dict | None) -> str:
+    """A run's trained seeds through each inference read (", " between seeds, " / " between reads; bold: within)."""
     from cosim.circuit_training.learning_read import v_key, within
 
     if not run or not run.get("trainings"):
         return "-"
-    s = run["trainings"][0]
-    cells = []
+    reads = []
     for v in table["inference_v_sources_V"]:
-        a = s["inference"][v_key(v)]["accuracy"]
-        cells.append(f"**{_pct(a)}**" if within(a, table["ideal_test_accuracy"], table["target_points"]) else _pct(a))
-    return " / ".join(cells)
+        cells = []
+        for s in run["trainings"]:
+            a = s["inference"][v_key(v)]["accuracy"]
+            cells.append(f"**{pct(a)}**" if within(a, table["ideal_test_accuracy"], table["target_points"])
+                         else pct(a))
+        reads.append(", ".join(cells))
+    return " / ".join(reads)
 
 
 def _learned_40(table: dict, run: dict) -> str:
-    """Seed 0's accuracy through the first inference read, and whether it is within the target points."""
-    from cosim.circuit_training.learning_read import v_key, within
+    """A run's seeds through the first inference read, and how many are within the target points, in words."""
+    from cosim.circuit_training.learning_read import v_key
 
     key = v_key(table["inference_v_sources_V"][0])
-    a = run["trainings"][0]["inference"][key]["accuracy"]
-    ok = within(a, table["ideal_test_accuracy"], table["target_points"])
-    return f"seed 0 learns {_pct(a)} through {key} ({'within' if ok else 'not within'} {table['target_points']:g} points)"
+    accs = [s["inference"][key]["accuracy"] for s in run["trainings"]]
+    ok = sum(learns(s, table["ideal_test_accuracy"], table["target_points"]) for s in run["trainings"])
+    if len(accs) == 1:
+        return (f"seed {run['trainings'][0]['seed']} learns {pct(accs[0])} through {key} "
+                f"({'within' if ok else 'not within'} {table['target_points']:g} points)")
+    return (f"{len(accs)} seeds learn {pct(min(accs))}-{pct(max(accs))} through {key} ({ok} of {len(accs)} within "
+            f"{table['target_points']:g} points)")
 
 
 def summary_line(table: dict | None) -> str:
@@ -312,17 +316,17 @@ def summary_line(table: dict | None) -> str:
         if "candidates" not in r:
             continue
         p, a = picked(r), r["as_chosen"]
-        first = (f"{condition_label(r['temp_C'], r['corner'])}: {_pj(a['node']['total_J'])} pJ at NRMSE "
+        first = (f"{condition_label(r['temp_C'], r['corner'])}: {pj(a['node']['total_J'])} pJ at NRMSE "
                  f"{a['cosim']['cosim_i_write_nrmse_input_300']:.3f}, {_learned_40(table, a)}")
-        parts.append(first + (", and no candidate meets NRMSE and learns" + (
+        parts.append(first + (", and no candidate meets NRMSE" + (
             " (every one clamps the bias write's gain)" if all(c["gains_clamped"] for c in r["candidates"]) else "")
             if p is None else
             f"; trimmed (followers x{p['factor']:g}, swing code {p['code'][0]:g} / {p['code'][1]:g}) "
-            f"{_pj(p['node']['total_J'])} pJ at {p['cosim']['cosim_i_write_nrmse_input_300']:.3f}, "
+            f"{pj(p['node']['total_J'])} pJ at {p['cosim']['cosim_i_write_nrmse_input_300']:.3f}, "
             f"{_learned_40(table, p)}"))
     return (f"The 1 fF point (docs/results/condition_trims) meets NRMSE 0.10 and {table['target_J'] * 1e12:g} pJ per "
             f"learning sample as chosen at {' / '.join(met) or 'no condition'}; elsewhere, as chosen and with the "
-            f"cheapest trims that meet NRMSE and learn: {'; '.join(parts) or 'none'}")
+            f"cheapest trims that meet NRMSE: {'; '.join(parts) or 'none'}")
 
 
 def table_markdown(table: dict) -> str:
@@ -337,8 +341,8 @@ def table_markdown(table: dict) -> str:
              "there), measured there (bench on the line, power, the co-simulated NRMSE on the realistic read, noiseless, "
              "inputs 300 and 400), its node per learning sample counted at the "
              f"{v_key(table['learning_v_source_V'])} learning read with the column's noise at the temperature. Learned: "
-             f"seed 0, {table['epochs']} epochs at the condition, classified {keys} (bold: within "
-             f"{table['target_points']:g} points of the ideal {_pct(table['ideal_test_accuracy'])}).", "",
+             f"{table['epochs']} epochs at the condition (as chosen seed 0), classified {keys} (bold: within "
+             f"{table['target_points']:g} points of the ideal {pct(table['ideal_test_accuracy'])}).", "",
              "## As chosen", "",
              "| condition | k_steer | gains clamped | NRMSE bias / in 300 / in 400 | bench on the line | feedback | node "
              "per learning sample | meets | learned |", "|---|---|---|---|---|---|---|---|---|"]
@@ -353,16 +357,15 @@ def table_markdown(table: dict) -> str:
                      f"{c['cosim_i_write_nrmse_bias']:.4f} / {c['cosim_i_write_nrmse_input_300']:.4f} / "
                      f"{c['cosim_i_write_nrmse_input_400']:.4f} | "
                      f"{'passes' if m['checks'] else 'fails'} ({a['bench_node_line']['settling_1pct_fs_s'] * 1e9:.2f} ns)"
-                     f" | {_pj(a['node_feedback_J'])} pJ | {_pj(a['node']['total_J'])} pJ | "
+                     f" | {pj(a['node_feedback_J'])} pJ | {pj(a['node']['total_J'])} pJ | "
                      f"{'all' if m['all'] else ', '.join(k for k in ('nrmse', 'checks', 'energy') if not m[k]) + ' missed'}"
                      f" | {_learned(table, a)} |")
     lines += ["", "## The search where it misses", "",
               "Each candidate (followers x of those scaled with the line, tuned at 27 C, TT; swing code: r_load_dw x, "
               "i_pre x) calibrated at the condition and counted (node estimate: its feedback there, the read side, the "
-              "point's neuron terms there), cheapest first; co-simulated in that order, each that meets the NRMSE and the "
-              "checks trained there (seed 0), until one learns within the target points through "
-              f"{v_key(table['inference_v_sources_V'][0])} (the pick, bold). A candidate whose gain calibration clamps "
-              "a write stage is out.", "",
+              "point's neuron terms there), cheapest first; co-simulated in that order until one meets the NRMSE and "
+              f"the checks (the pick, bold; trained at seeds {', '.join(str(x) for x in table['pick_seeds'])}). A "
+              "candidate whose gain calibration clamps a write stage is out.", "",
               "| condition | followers | swing code | k_steer | node estimate | NRMSE in 300 / in 400 | node | learned |",
               "|---|---|---|---|---|---|---|---|"]
     for r in table["conditions"]:
@@ -377,11 +380,11 @@ def table_markdown(table: dict) -> str:
                 cc = cand["cosim"]
                 nrmse = (f"{cc['cosim_i_write_nrmse_input_300']:.4f} / {cc['cosim_i_write_nrmse_input_400']:.4f}"
                          + ("" if cand["meets"]["checks"] else " (checks fail)"))
-                node = f"{b}{_pj(cand['node']['total_J'])} pJ{b}"
+                node = f"{b}{pj(cand['node']['total_J'])} pJ{b}"
             else:
                 nrmse, node = "not co-simulated", "-"
             lines.append(f"| {label} | {b}x{cand['factor']:g}{b} | {cand['code'][0]:g} / {cand['code'][1]:g} | "
-                         f"{cand['k_steer']:.4f} | {_pj(cand['node_estimate_J'])} pJ | {nrmse} | {node} | "
+                         f"{cand['k_steer']:.4f} | {pj(cand['node_estimate_J'])} pJ | {nrmse} | {node} | "
                          f"{_learned(table, cand)} |")
     lines += ["", "Leaves out:"] + [f"- {item}" for item in table["leaves_out"]]
     lines += ["", f"Regenerate: `{table['regenerate']}`", ""]
