@@ -19,14 +19,15 @@ of trims win back:
    a candidate whose gain calibration clamps a write stage (its write stays short) is out. The others are
    co-simulated cheapest first until one meets the NRMSE and the checks: the pick (:func:`band_pick`), the cheapest
    that meets, whatever its energy. The pick is made on the circuit's numbers, not on a training: at 60 C one seed's
-   accuracy moves by about a point from seed to seed, more than between candidates; A chip picks its band's codes by an on-die temperature sensor (heat) or at test
-   (a slow lot), a table made at design time as this one;
-3. the point as chosen (seed 0) and each pick (seeds :data:`PICK_SEEDS`) trained at its condition (calibrated there, the "1" and the label
-   levels, extracted there; 200 epochs through the 20 mV read at its temperature), classified through 40 and 60 mV.
+   accuracy moves by about a point from seed to seed, more than between candidates. A chip picks its band's codes by
+   an on-die temperature sensor (heat) or at test (a slow lot), from a table made at design time as this one;
+3. the point as chosen (seed 0) and each pick (seeds :data:`PICK_SEEDS`) trained at its condition (calibrated there,
+   the "1" and the label levels, extracted there; 200 epochs through the 20 mV read at its temperature), classified
+   through 40 and 60 mV.
 
     python -m cosim.circuit_training.condition_trims --out docs/results/condition_trims [--mnist DIR]
 
-writes condition_trims.json and condition_trims.md. It needs MNIST and the committed wire-and-neuron, node-levers,
+writes condition_trims.json and condition_trims.md (29 minutes here). It needs MNIST and the committed wire-and-neuron, node-levers,
 learning-read, input-NRMSE, gating, conditions and front-end floor studies.
 """
 
@@ -185,8 +186,7 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
     w_max, ideal = float(levers["w_max"]), float(levers["ideal_test_accuracy"])
     line = float(row["c_dw_line_F"])
     neuron_A = largest_neuron_current_A(bench.stream, wn.NEURON_GAIN)
-    training = training_inputs(mnist, epochs)
-    data, config, inputs = training
+    data, config, inputs = training_inputs(mnist, epochs)
 
     def trained_at(values: dict, temp_C: float, corner: str, seeds: tuple[int, ...]) -> list[dict]:
         model = calibrated_model(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)[0]
@@ -248,7 +248,8 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
             "chosen_factor": pick["factor"], "search_factors": list(SEARCH_FACTORS),
             "swing_codes": [list(c) for c in SWING_CODES], "neuron_gain": wn.NEURON_GAIN, "neuron": dict(wn.NEURON),
             "largest_neuron_current_A": neuron_A, "learning_v_source_V": LEARNING_V_SOURCE_V,
-            "inference_v_sources_V": list(INFERENCE_V_SOURCES_V), "seeds": list(CONDITION_SEEDS), "pick_seeds": list(PICK_SEEDS),
+            "inference_v_sources_V": list(INFERENCE_V_SOURCES_V), "seeds": list(CONDITION_SEEDS),
+            "pick_seeds": list(PICK_SEEDS),
             "t_sample_s": levers["t_sample_s"], "target_J": TARGET_J, "nrmse_target": NRMSE_TARGET,
             "ideal_test_accuracy": ideal, "target_points": learning["target_points"], "w_max": w_max,
             "epochs": config.epochs, "leaves_out": list(LEAVES_OUT),
@@ -256,22 +257,9 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
                           "--mnist ../shared/data/mnist"}
 
 
-
-
 def picked(row: dict) -> dict | None:
     """A condition's pick, or None (no search, or none met)."""
     return None if row.get("pick") is None else row["candidates"][row["pick"]]
-
-
-def best(row: dict) -> tuple[str, dict] | None:
-    """A condition's operating point: ("as chosen", its row) where it meets everything without a search, else
-    ("pick", the pick) where one met the NRMSE, else None."""
-    if "refused" in row:
-        return None
-    if "candidates" not in row:
-        return "as chosen", row["as_chosen"]
-    p = picked(row)
-    return None if p is None else ("pick", p)
 
 
 def _learned(table: dict, run: dict | None) -> str:
