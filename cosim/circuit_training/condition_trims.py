@@ -33,7 +33,6 @@ learning-read, input-NRMSE, gating, conditions and front-end floor studies.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 
@@ -115,14 +114,6 @@ def measured_at(engine, bench, values: dict, line_F: float, temp_C: float, corne
     return row
 
 
-def read_side_at(temp_C: float, w_max: float) -> dict:
-    """The learning read's side (label_calibration.read_side) with the column's thermal noise at ``temp_C``."""
-    from cosim.circuit_training.conditions_learning import noisy_read
-    from cosim.circuit_training.label_calibration import read_at
-
-    return read_at(noisy_read(temp_C), LEARNING_V_SOURCE_V, w_max)[1]
-
-
 def candidates_at(engine, bench, tries: dict, w_max: float, temp_C: float, corner: str, side_J: float,
                   neuron_terms: dict, log) -> list[dict]:
     """Every (followers, swing code) of the search calibrated at the condition and counted: its k_steer, the gains
@@ -186,26 +177,24 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
     w_max, ideal = float(levers["w_max"]), float(levers["ideal_test_accuracy"])
     line = float(row["c_dw_line_F"])
     neuron_A = largest_neuron_current_A(bench.stream, wn.NEURON_GAIN)
-    data, config, inputs = training_inputs(mnist, epochs)
+    training = training_inputs(mnist, epochs)
 
-    def trained_at(values: dict, temp_C: float, corner: str, seeds: tuple[int, ...]) -> list[dict]:
+    def trained_at(values: dict, temp_C: float, corner: str, reads: tuple, seeds: tuple[int, ...]) -> list[dict]:
+        """``values`` calibrated and extracted at the condition, trained through its learning read of ``reads``
+        (the read, the inference reads)."""
         model = calibrated_model(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)[0]
-        base = noisy_read(temp_C)
-        read, _ = read_at(base, LEARNING_V_SOURCE_V, w_max)
-        infer = {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V}
-        out = []
-        for seed in seeds:
-            log(f"  trained through {lr.v_key(LEARNING_V_SOURCE_V)}, seed {seed} ...")
-            out.append(lr.trained(model, data, inputs, dataclasses.replace(config, seed=seed), read,
-                                  w_max, infer))
-        return out
+        return lr.trained_seeds(model, training, reads[0], w_max, reads[1], log, lr.v_key(LEARNING_V_SOURCE_V),
+                                seeds)
 
     rows = []
     for i, (temp_C, corner) in enumerate(CONDITIONS, 1):
         label = condition_label(temp_C, corner)
         log(f"[{i}/{len(CONDITIONS)}] {label}: the point as chosen, calibrated and measured there ...")
         out = {"temp_C": temp_C, "corner": corner}
-        side = read_side_at(temp_C, w_max)
+        # the column's thermal noise at the temperature: the learning read (and its side) and the inference reads
+        base = noisy_read(temp_C)
+        read, side = read_at(base, LEARNING_V_SOURCE_V, w_max)
+        reads = (read, {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V})
         out["read_side"] = side
         try:
             values, clamped = calibrated_at(engine, pick["values"], w_max, temp_C, corner)
@@ -220,7 +209,7 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
         log(f"  k_steer {chosen['k_steer']:.4f}, inputs {c['cosim_i_write_nrmse_input_300']:.4f} / "
             f"{c['cosim_i_write_nrmse_input_400']:.4f}, node {chosen['node']['total_J'] * 1e12:.2f} pJ")
         out["as_chosen"] = chosen
-        out["as_chosen"]["trainings"] = trained_at(pick["values"], temp_C, corner, CONDITION_SEEDS)
+        out["as_chosen"]["trainings"] = trained_at(pick["values"], temp_C, corner, reads, CONDITION_SEEDS)
         if not chosen["meets"]["all"] or clamped:
             log(f"  {label}: misses; the search ...")
             terms = {k: v for k, v in chosen["node"]["terms"].items() if k in ("neuron_J", "vg_output_branch_J")}
@@ -242,7 +231,8 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
                 p = cands[out["pick"]]
                 log(f"  pick: followers x{p['factor']:g}, code {p['code']}: node {p['node']['total_J'] * 1e12:.2f} pJ; "
                     "trained there ...")
-                p["trainings"] = trained_at(swung(tries[p["factor"]], tuple(p["code"])), temp_C, corner, PICK_SEEDS)
+                p["trainings"] = trained_at(swung(tries[p["factor"]], tuple(p["code"])), temp_C, corner, reads,
+                                          PICK_SEEDS)
         rows.append(out)
     return {"conditions": rows, "wire_F_per_cell": WIRE_F_PER_CELL, "c_dw_line_F": line,
             "chosen_factor": pick["factor"], "search_factors": list(SEARCH_FACTORS),
@@ -252,7 +242,7 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
             "pick_seeds": list(PICK_SEEDS),
             "t_sample_s": levers["t_sample_s"], "target_J": TARGET_J, "nrmse_target": NRMSE_TARGET,
             "ideal_test_accuracy": ideal, "target_points": learning["target_points"], "w_max": w_max,
-            "epochs": config.epochs, "leaves_out": list(LEAVES_OUT),
+            "epochs": training[1].epochs, "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.condition_trims --out docs/results/condition_trims "
                           "--mnist ../shared/data/mnist"}
 

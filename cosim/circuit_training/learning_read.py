@@ -88,15 +88,17 @@ def trained(model, data, inputs, config, noise, w_max: float, inference: dict) -
                           for key, read in inference.items()}}
 
 
-def trained_seeds(model, training: tuple, noise, w_max: float, inference: dict, log, read_words: str) -> list[dict]:
-    """``model`` trained (:func:`trained`) at TRAIN_SEEDS seeds on ``training`` (label_calibration.training_inputs)
-    through ``noise``, classified through each read of ``inference``; ``read_words`` names the read in the progress."""
+def trained_seeds(model, training: tuple, noise, w_max: float, inference: dict, log, read_words: str,
+                  seeds=None) -> list[dict]:
+    """``model`` trained (:func:`trained`) at ``seeds`` (default the TRAIN_SEEDS seeds 0, 1, ...) on ``training``
+    (label_calibration.training_inputs) through ``noise``, classified through each read of ``inference``;
+    ``read_words`` names the read in the progress."""
     data, config, inputs = training
-    seeds = []
-    for seed in range(TRAIN_SEEDS):
+    runs = []
+    for seed in range(TRAIN_SEEDS) if seeds is None else seeds:
         log(f"  trained through {read_words}, seed {seed} ...")
-        seeds.append(trained(model, data, inputs, dataclasses.replace(config, seed=seed), noise, w_max, inference))
-    return seeds
+        runs.append(trained(model, data, inputs, dataclasses.replace(config, seed=seed), noise, w_max, inference))
+    return runs
 
 
 def seeds_words(seeds: list[dict], reads: dict, ideal: float, points: float) -> str:
