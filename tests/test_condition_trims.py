@@ -1,7 +1,9 @@
 """The condition-trims study (docs/results/condition_trims): its files regenerate from its JSON; the point at 27 C, TT
-is the wire-and-neuron study's chosen 1 fF try; the search runs exactly where the point misses, over every candidate,
-co-simulated cheapest first up to the first that meets, which is the pick (trained at three seeds); each node is its terms; one pick's bench,
-co-simulation and training's first epochs come out of ngspice and the loop again at its condition."""
+is the wire-and-neuron study's chosen 1 fF try, powered up (the "1" solved and the gains again with it); the search
+runs exactly where the point misses, over every candidate of each bias tail code it reaches, co-simulated cheapest
+first up to the first that meets, which is the pick (trained at three seeds); each node is its terms; one pick's
+calibration, bench, co-simulation and training's first epochs come out of ngspice and the loop again at its
+condition."""
 
 import dataclasses
 import json
@@ -36,6 +38,7 @@ def test_the_committed_files_are_what_the_json_gives(table):
     assert [(r["temp_C"], r["corner"]) for r in table["conditions"]] == [tuple(c) for c in CONDITIONS]
     assert table["search_factors"] == list(ct.SEARCH_FACTORS)
     assert table["swing_codes"] == [list(c) for c in ct.SWING_CODES]
+    assert table["bias_tail_codes"] == list(ct.BIAS_TAIL_CODES) and ct.BIAS_TAIL_CODES[0] == 1.0
     assert table["seeds"] == list(ct.CONDITION_SEEDS) and table["pick_seeds"] == list(ct.PICK_SEEDS)
     for r in table["conditions"]:
         if "as_chosen" in r:
@@ -51,6 +54,8 @@ def test_the_swing_code_scales_the_dw_loads_and_the_preamplifiers_tail():
     assert v["i_pre"] == pytest.approx(1.5 * schema["i_pre"].default, rel=1e-12)
     same = {"input_stage": 1, "r_load_dw": 12e3, "i_pre": 40e-6}
     assert ct.swung(same, (1.0, 1.0)) == same
+    tail = ct.swung(same, (1.0, 1.0), 2.5)
+    assert tail == {**same, "i_gm_bias": pytest.approx(2.5 * schema["i_gm_bias"].default, rel=1e-12)}
 
 
 def test_the_pick_is_the_first_measured_candidate_that_meets():
@@ -64,7 +69,9 @@ def test_the_pick_is_the_first_measured_candidate_that_meets():
     assert not ct.learns({"inference": {"40 mV": {"accuracy": 0.8588}}}, ideal, points)
 
 
-def test_at_27_c_tt_the_point_is_the_wire_studys_chosen_try(table):
+def test_at_27_c_tt_the_point_is_the_wire_studys_chosen_try_powered_up(table, shared_engine):
+    from cosim.circuit_training.conditions_learning import calibrated_spec
+    from cosim.circuit_training.learning_read import CONDITION_TRIMS
     from cosim.circuit_training.wire_neuron import chosen, wire_row
 
     wire = json.loads(wire_neuron_path().read_text())
@@ -74,11 +81,20 @@ def test_at_27_c_tt_the_point_is_the_wire_studys_chosen_try(table):
     assert table["c_dw_line_F"] == row["c_dw_line_F"]
     nominal = table["conditions"][0]["as_chosen"]
     assert (table["conditions"][0]["temp_C"], table["conditions"][0]["corner"]) == (27.0, "TT")
-    # calibrated again at 27 C, TT: the gains and offsets it was tuned with, so the same circuit
-    assert nominal["k_steer"] == pytest.approx(pick["values"]["k_steer"], rel=1e-6)
-    for key in WRITES:
-        assert nominal["cosim"][key] == pytest.approx(pick["cosim"][key], rel=1e-4)
-    assert nominal["node"]["total_J"] == pytest.approx(pick["node"]["total_J"], rel=1e-4)
+    # before the "1": the gains and offsets solved at 27 C, TT are those it was tuned with, so the same circuit
+    spec, record = calibrated_spec(shared_engine, pick["values"], table["w_max"], 27.0, "TT", CONDITION_TRIMS)
+    before = dict(spec.feedback_overrides)
+    assert float(before["k_steer"]) == pytest.approx(pick["values"]["k_steer"], rel=1e-6)
+    # powered up: the "1" is solved and the gains again with it, which is what the committed point is
+    values, clamped, _ = ct.calibrated_at(shared_engine, pick["values"], table["w_max"], 27.0, "TT")
+    assert clamped == nominal["gains_clamped"] and "k_one" in values
+    assert values == pytest.approx(nominal["values"], rel=1e-9)
+    # the rest of the circuit is the chosen try's: all but what the calibrations solve (the gains, the offsets, the "1")
+    solved = {*(record["gains"] or {}), *(record["offsets"] or {}), "k_one"}
+    assert {"k_steer", "i_trim_steer"} <= solved
+    for key, value in pick["values"].items():
+        if key not in solved:
+            assert nominal["values"][key] == pytest.approx(value, rel=1e-12), key
 
 
 def test_each_node_and_what_it_meets_follow_from_its_numbers(table):
@@ -112,10 +128,21 @@ def test_the_search_runs_where_the_point_misses_and_picks_the_first_that_meets(t
         if "candidates" not in r:
             continue
         cands = r["candidates"]
-        assert sorted((c["factor"], tuple(c["code"])) for c in cands) == sorted(
-            (f, c) for f in ct.SEARCH_FACTORS for c in ct.SWING_CODES)
-        estimates = [c["node_estimate_J"] for c in cands]
-        assert estimates == sorted(estimates)
+        # the bias tail codes in order, each with every candidate, cheapest first; the next only where none before
+        # meets
+        tails = sorted({c["bias_tail"] for c in cands})
+        assert tails == list(ct.BIAS_TAIL_CODES[:len(tails)])
+        for tail in tails:
+            tier = [c for c in cands if c["bias_tail"] == tail]
+            assert sorted((c["factor"], tuple(c["code"])) for c in tier) == sorted(
+                (f, c) for f in ct.SEARCH_FACTORS for c in ct.SWING_CODES)
+            estimates = [c["node_estimate_J"] for c in tier]
+            assert estimates == sorted(estimates)
+        assert [c["bias_tail"] for c in cands] == sorted(c["bias_tail"] for c in cands)
+        if r["pick"] is not None:
+            assert cands[r["pick"]]["bias_tail"] == tails[-1]
+        else:
+            assert tails == list(ct.BIAS_TAIL_CODES)
         neuron = a["node"]["terms"]["neuron_J"] + a["node"]["terms"]["vg_output_branch_J"]
         for c in cands:
             assert c["node_estimate_J"] == pytest.approx(c["feedback_J"] + r["read_side"]["read_side_J"] + neuron,
@@ -146,6 +173,8 @@ def test_the_candidates_are_the_wire_studys_tries_with_the_swing_codes(table):
             base = block.resolve(tries[c["factor"]])
             assert c["values"]["r_load_dw"] == pytest.approx(base["r_load_dw"] * c["code"][0], rel=1e-12)
             assert c["values"]["i_pre"] == pytest.approx(base["i_pre"] * c["code"][1], rel=1e-12)
+            assert block.resolve(c["values"])["i_gm_bias"] == pytest.approx(base["i_gm_bias"] * c["bias_tail"],
+                                                                            rel=1e-12)
             for name in ("i_dw_buf", "w_buf", "w_buf_sink"):
                 assert c["values"][name] == pytest.approx(tries[c["factor"]][name], rel=1e-12)
 
@@ -162,11 +191,17 @@ def test_a_pick_comes_again_at_its_condition(table, shared_engine):
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
     from cosim.circuit_training.input_nrmse import cosimulated
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
-    from cosim.circuit_training.wire_neuron import neuron_point
+    from cosim.circuit_training.wire_neuron import neuron_point, wire_row
     from cosim.cosimulation import harness
     from cosim.engines.conditions import AtConditions
 
     row, pick = _a_pick(table)
+    tries = {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
+                                                        ct.WIRE_F_PER_CELL)["tries"]}
+    values, clamped, _ = ct.calibrated_at(shared_engine, ct.swung(tries[pick["factor"]], tuple(pick["code"]),
+                                                                  pick["bias_tail"]),
+                                          table["w_max"], row["temp_C"], row["corner"])
+    assert clamped == pick["gains_clamped"] == [] and values == pytest.approx(pick["values"], rel=1e-9)
     at = AtConditions(shared_engine, Conditions(temp_C=row["temp_C"], corner=row["corner"]), mosfet_free_as_is=True)
     loaded = {**pick["values"], "c_dw_line": table["c_dw_line_F"]}
     assert sg._bench(at, loaded) == pytest.approx(pick["bench_node_line"], rel=1e-6)
@@ -192,7 +227,8 @@ def test_a_picks_training_reproduces_its_first_epochs(table, shared_engine, tmp_
     row, pick = _a_pick(table)
     tries = {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
                                                         ct.WIRE_F_PER_CELL)["tries"]}
-    values = ct.swung(tries[pick["factor"]], tuple(pick["code"]))
+    # node_levers' power-up path, not the study's own (calibrated_at, then labelled_model): the two agree
+    values = ct.swung(tries[pick["factor"]], tuple(pick["code"]), pick["bias_tail"])
     model = calibrated_model(shared_engine, values, table["w_max"], row["temp_C"], row["corner"], CONDITION_TRIMS)[0]
     read, _ = read_at(noisy_read(row["temp_C"]), table["learning_v_source_V"], table["w_max"])
     data = load_dataset(mnist_dir())

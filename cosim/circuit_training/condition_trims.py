@@ -6,28 +6,33 @@ gain falls with the mobility), so the gain calibration sets the steering cells' 
 their tails, which go as 1 / k_steer, draw more. This study measures that point where it operates and what two kinds
 of trims win back:
 
-1. at each of CONDITIONS (conditions_learning's) the point as chosen, calibrated there (its write gains and shared
-   offsets solved at the condition: learning_read.CONDITION_TRIMS), measured there (node_levers.measure on an
+1. at each of CONDITIONS (conditions_learning's) the point as chosen, calibrated there as the chip powers up
+   (:func:`calibrated_at`: its write gains and shared offsets solved at the condition, learning_read.CONDITION_TRIMS,
+   then the "1" at saturation and those gains again with it), measured there (node_levers.measure on an
    AtConditions engine: bench alone and on the line, power, toggles, the co-simulated NRMSE at 1 ns behind the fast
    neuron, which runs at the condition too) and counted there (the read side at the 20 mV learning read with the
    column's thermal noise at its temperature);
 2. where it misses (an input's NRMSE over 0.10, the block's checks on the line, or the node over 5 pJ), a search over
    the trims a chip can set where it operates: the dw line followers' bias (:data:`SEARCH_FACTORS`, the wire study's
    tries at those factors, each tuned at 27 C, TT) and a swing trim (:data:`SWING_CODES`: a bank of the dw cell's
-   load resistors and the pre-amplifier's tail DAC, scales on the try's values). Every candidate is calibrated at
+   load resistors and the pre-amplifier's tail DAC, scales on the try's values), and, tier by tier where no candidate
+   before meets, the bias transconductor's tail (:data:`BIAS_TAIL_CODES`). Every candidate is calibrated at
    the condition and its node counted (the feedback's power simulated there, the neuron's terms the point's there);
    a candidate whose gain calibration clamps a write stage (its write stays short) is out. The others are
    co-simulated cheapest first until one meets the NRMSE and the checks: the pick (:func:`band_pick`), the cheapest
    that meets, whatever its energy. The pick is made on the circuit's numbers, not on a training: at 60 C one seed's
    accuracy moves by about a point from seed to seed, more than between candidates. A chip picks its band's codes by
    an on-die temperature sensor (heat) or at test (a slow lot), from a table made at design time as this one;
-3. the point as chosen (seed 0) and each pick (seeds :data:`PICK_SEEDS`) trained at its condition (calibrated there,
-   the "1" and the label levels, extracted there; 200 epochs through the 20 mV read at its temperature), classified
-   through 40 and 60 mV.
+3. the point as chosen (seed 0) and each pick (seeds :data:`PICK_SEEDS`) trained at its condition (that same
+   calibration, the label levels solved on it, extracted there; 200 epochs through the 20 mV read at its
+   temperature), classified through 40 and 60 mV.
+
+The studies before this one (the node levers, the wire study) co-simulate their points with the "1" as given and
+train them powered up; here the co-simulation, the power and the training all see the powered-up circuit.
 
     python -m cosim.circuit_training.condition_trims --out docs/results/condition_trims [--mnist DIR]
 
-writes condition_trims.json and condition_trims.md (29 minutes here). It needs MNIST and the committed wire-and-neuron, node-levers,
+writes condition_trims.json and condition_trims.md (85 minutes here). It needs MNIST and the committed wire-and-neuron, node-levers,
 learning-read, input-NRMSE, gating, conditions and front-end floor studies.
 """
 
@@ -46,6 +51,12 @@ SEARCH_FACTORS = (0.5, 0.6, 0.7, 0.8)
 #: The swing trim's codes: (r_load_dw, i_pre) as scales on the try's values, in the order of the swing they give at
 #: 45 C (measured by hand: k_steer 0.088 / 0.115 / 0.139 / 0.146; 27 C, TT: 0.145 at the first).
 SWING_CODES = ((1.0, 1.0), (1.0, 2.0), (1.2, 2.0), (1.4, 1.5))
+#: The bias transconductor's tail trim (``i_gm_bias`` as a scale on the try's), tier by tier: the search goes to the
+#: next only when no candidate at the tiers before meets the NRMSE and the checks. At 85 C every candidate at the
+#: first clamps the bias write (its transconductor's gain is too low for its divider even at r_ser = 0); by hand,
+#: x2 unclamps it at followers x0.8, code 1.4 / 1.5 while x1.5, x2.5 and x3 clamp it there again, so the tiers are
+#: a sweep, not the one code known to work.
+BIAS_TAIL_CODES = (1.0, 1.5, 2.0, 2.5, 3.0)
 #: The learning read the node is counted at and the networks learn through; the inference reads (V).
 LEARNING_V_SOURCE_V = 0.020
 INFERENCE_V_SOURCES_V = (0.040, 0.060)
@@ -71,22 +82,42 @@ def condition_label(temp_C: float, corner: str) -> str:
     return f"{temp_C:g} C, {corner}"
 
 
-def swung(values: dict, code: tuple[float, float]) -> dict:
-    """``values`` with the swing trim's code: the dw cell's loads and the pre-amplifier's tail times its scales."""
+def swung(values: dict, code: tuple[float, float], bias_tail: float = 1.0) -> dict:
+    """``values`` with the swing trim's code (the dw cell's loads and the pre-amplifier's tail times its scales) and
+    the bias tail trim (the bias transconductor's tail times ``bias_tail``; 1: as it is, the key left alone)."""
     from circuits.registry import get_block
 
     v = get_block("opfree_feedback").resolve(values)
     r_scale, i_scale = code
-    return {**values, "r_load_dw": float(v["r_load_dw"]) * r_scale, "i_pre": float(v["i_pre"]) * i_scale}
+    out = {**values, "r_load_dw": float(v["r_load_dw"]) * r_scale, "i_pre": float(v["i_pre"]) * i_scale}
+    return out if bias_tail == 1.0 else {**out, "i_gm_bias": float(v["i_gm_bias"]) * bias_tail}
 
 
-def calibrated_at(engine, values: dict, w_max: float, temp_C: float, corner: str) -> tuple[dict, list[str]]:
-    """``values`` with the write gains and shared offsets solved at the condition, and the gains it clamped."""
-    from cosim.circuit_training.conditions_learning import calibrated_spec
+def _number(value):
+    """A calibration's value as a number (calibrate_at_saturation sets the ones it solves as repr strings)."""
+    return float(value) if isinstance(value, str) else value
+
+
+def calibrated_at(engine, values: dict, w_max: float, temp_C: float, corner: str) -> tuple[dict, list[str], object]:
+    """``values`` through the chip's power-up calibration at the condition (node_levers.powered_up with
+    CONDITION_TRIMS: the write gains and shared offsets solved there, then the "1" at saturation, which solves the
+    gains again with it; the label levels are the training's, :func:`labelled_model`): (the values, the gains it
+    clamped, its ExtractionSpec)."""
     from cosim.circuit_training.learning_read import CONDITION_TRIMS
+    from cosim.circuit_training.node_levers import powered_up
 
-    spec, record = calibrated_spec(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)
-    return dict(spec.feedback_overrides), list(record["gains_clamped"])
+    spec, record = powered_up(engine, values, w_max, temp_C, corner, CONDITION_TRIMS, labels=False)
+    values = {k: _number(v) for k, v in spec.feedback_overrides}
+    return values, list(record["at_conditions"]["gains_clamped"]), spec
+
+
+def labelled_model(engine, spec):
+    """The circuit model a training runs: ``spec`` (:func:`calibrated_at`'s) with the label levels solved on it, as
+    node_levers.calibrated_model's power-up ends, and extracted."""
+    from cosim.circuit_training.calibration import calibrate_at_saturation
+    from cosim.cosimulation.behavioural import load_or_extract
+
+    return load_or_extract(calibrate_at_saturation(spec, engine, False, True)[0], engine=engine)[0]
 
 
 def meets_all(row: dict, target_J: float) -> dict:
@@ -115,21 +146,25 @@ def measured_at(engine, bench, values: dict, line_F: float, temp_C: float, corne
 
 
 def candidates_at(engine, bench, tries: dict, w_max: float, temp_C: float, corner: str, side_J: float,
-                  neuron_terms: dict, log) -> list[dict]:
-    """Every (followers, swing code) of the search calibrated at the condition and counted: its k_steer, the gains
-    clamped, its feedback there and the node estimate (the point's neuron terms there), cheapest first."""
+                  neuron_terms: dict, log, bias_tail: float = 1.0) -> tuple[list[dict], dict]:
+    """Every (followers, swing code) of the search at one bias tail code, calibrated at the condition and counted:
+    its k_steer, the gains clamped, its feedback there and the node estimate (the point's neuron terms there),
+    cheapest first; and each one's ExtractionSpec by its index there (for the training, not in the JSON)."""
     from cosim.circuit_training.learning_read import feedback_at
 
     rows = []
     for factor in SEARCH_FACTORS:
         for code in SWING_CODES:
-            log(f"  followers x{factor:g}, swing code r_load_dw x{code[0]:g}, i_pre x{code[1]:g}: calibrated, power ...")
-            values, clamped = calibrated_at(engine, swung(tries[factor], code), w_max, temp_C, corner)
+            log(f"  followers x{factor:g}, swing code r_load_dw x{code[0]:g}, i_pre x{code[1]:g}, bias tail "
+                f"x{bias_tail:g}: calibrated, power ...")
+            values, clamped, spec = calibrated_at(engine, swung(tries[factor], code, bias_tail), w_max, temp_C,
+                                                  corner)
             feedback = feedback_at(engine, values, temp_C, corner, bench.counts)
-            rows.append({"factor": factor, "code": list(code), "values": values, "gains_clamped": clamped,
-                         "k_steer": float(values["k_steer"]), "feedback_J": feedback,
-                         "node_estimate_J": feedback + side_J + sum(neuron_terms.values())})
-    return sorted(rows, key=lambda r: r["node_estimate_J"])
+            rows.append(({"factor": factor, "code": list(code), "bias_tail": bias_tail, "values": values,
+                          "gains_clamped": clamped, "k_steer": float(values["k_steer"]), "feedback_J": feedback,
+                          "node_estimate_J": feedback + side_J + sum(neuron_terms.values())}, spec))
+    rows.sort(key=lambda r: r[0]["node_estimate_J"])
+    return [r[0] for r in rows], {i: r[1] for i, r in enumerate(rows)}
 
 
 def learns(training: dict, ideal: float, points: float) -> bool:
@@ -154,11 +189,10 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
     from cosim.circuit_training import learning_read as lr
     from cosim.circuit_training import wire_neuron as wn
     from cosim.circuit_training.conditions_learning import CONDITIONS, noisy_read
-    from cosim.circuit_training.learning_read import CONDITION_TRIMS
     from cosim.circuit_training.input_nrmse import NRMSE_TARGET, largest_neuron_current_A
     from cosim.circuit_training.label_calibration import read_at, training_inputs
     from cosim.circuit_training.node_budget import TARGET_J, committed_study
-    from cosim.circuit_training.node_levers import calibrated_model, committed_start
+    from cosim.circuit_training.node_levers import committed_start
     from cosim.circuit_training.read_noise import inference_read
     from cosim.paths import wire_neuron_path
 
@@ -179,12 +213,11 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
     neuron_A = largest_neuron_current_A(bench.stream, wn.NEURON_GAIN)
     training = training_inputs(mnist, epochs)
 
-    def trained_at(values: dict, temp_C: float, corner: str, reads: tuple, seeds: tuple[int, ...]) -> list[dict]:
-        """``values`` calibrated and extracted at the condition, trained through its learning read of ``reads``
-        (the read, the inference reads)."""
-        model = calibrated_model(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)[0]
-        return lr.trained_seeds(model, training, reads[0], w_max, reads[1], log, lr.v_key(LEARNING_V_SOURCE_V),
-                                seeds)
+    def trained_at(spec, reads: tuple, seeds: tuple[int, ...]) -> list[dict]:
+        """``spec`` (calibrated at its condition: :func:`calibrated_at`) with its label levels, extracted, trained
+        through its learning read of ``reads`` (the read, the inference reads)."""
+        return lr.trained_seeds(labelled_model(engine, spec), training, reads[0], w_max, reads[1], log,
+                                lr.v_key(LEARNING_V_SOURCE_V), seeds)
 
     rows = []
     for i, (temp_C, corner) in enumerate(CONDITIONS, 1):
@@ -197,7 +230,7 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
         reads = (read, {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V})
         out["read_side"] = side
         try:
-            values, clamped = calibrated_at(engine, pick["values"], w_max, temp_C, corner)
+            values, clamped, spec = calibrated_at(engine, pick["values"], w_max, temp_C, corner)
         except (InputError, ParameterError) as exc:
             rows.append({**out, "refused": str(exc)})
             log(f"  refused: {exc}")
@@ -209,34 +242,41 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
         log(f"  k_steer {chosen['k_steer']:.4f}, inputs {c['cosim_i_write_nrmse_input_300']:.4f} / "
             f"{c['cosim_i_write_nrmse_input_400']:.4f}, node {chosen['node']['total_J'] * 1e12:.2f} pJ")
         out["as_chosen"] = chosen
-        out["as_chosen"]["trainings"] = trained_at(pick["values"], temp_C, corner, reads, CONDITION_SEEDS)
+        out["as_chosen"]["trainings"] = trained_at(spec, reads, CONDITION_SEEDS)
         if not chosen["meets"]["all"] or clamped:
             log(f"  {label}: misses; the search ...")
             terms = {k: v for k, v in chosen["node"]["terms"].items() if k in ("neuron_J", "vg_output_branch_J")}
-            cands = candidates_at(engine, bench, tries, w_max, temp_C, corner, side["read_side_J"], terms, log)
-            for cand in cands:
-                if cand["gains_clamped"]:
-                    continue
-                log(f"  co-simulating followers x{cand['factor']:g}, code {cand['code']} "
-                    f"(node about {cand['node_estimate_J'] * 1e12:.2f} pJ) ...")
-                m = measured_at(engine, bench, cand["values"], line, temp_C, corner, side["read_side_J"], neuron_A)
-                cand.update({"measured": True, "meets": meets_all(m, TARGET_J),
-                             **{k: m[k] for k in ("bench", "bench_node_line", "power", "cosim", "node", "ran_as_is",
-                                                  "node_feedback_J")}})
-                if cand["meets"]["nrmse"] and cand["meets"]["checks"]:
+            cands, specs = [], {}
+            for bias_tail in BIAS_TAIL_CODES:
+                tier, tier_specs = candidates_at(engine, bench, tries, w_max, temp_C, corner, side["read_side_J"],
+                                                 terms, log, bias_tail)
+                specs.update({len(cands) + i: s for i, s in tier_specs.items()})
+                cands += tier
+                for cand in tier:
+                    if cand["gains_clamped"]:
+                        continue
+                    log(f"  co-simulating followers x{cand['factor']:g}, code {cand['code']}, bias tail "
+                        f"x{bias_tail:g} (node about {cand['node_estimate_J'] * 1e12:.2f} pJ) ...")
+                    m = measured_at(engine, bench, cand["values"], line, temp_C, corner, side["read_side_J"], neuron_A)
+                    cand.update({"measured": True, "meets": meets_all(m, TARGET_J),
+                                 **{k: m[k] for k in ("bench", "bench_node_line", "power", "cosim", "node",
+                                                      "ran_as_is", "node_feedback_J")}})
+                    if cand["meets"]["nrmse"] and cand["meets"]["checks"]:
+                        break
+                if band_pick(cands) is not None:
                     break
             out["candidates"] = cands
             out["pick"] = band_pick(cands)
             if out["pick"] is not None:
                 p = cands[out["pick"]]
-                log(f"  pick: followers x{p['factor']:g}, code {p['code']}: node {p['node']['total_J'] * 1e12:.2f} pJ; "
-                    "trained there ...")
-                p["trainings"] = trained_at(swung(tries[p["factor"]], tuple(p["code"])), temp_C, corner, reads,
-                                          PICK_SEEDS)
+                log(f"  pick: followers x{p['factor']:g}, code {p['code']}, bias tail x{p['bias_tail']:g}: node "
+                    f"{p['node']['total_J'] * 1e12:.2f} pJ; trained there ...")
+                p["trainings"] = trained_at(specs[out["pick"]], reads, PICK_SEEDS)
         rows.append(out)
     return {"conditions": rows, "wire_F_per_cell": WIRE_F_PER_CELL, "c_dw_line_F": line,
             "chosen_factor": pick["factor"], "search_factors": list(SEARCH_FACTORS),
-            "swing_codes": [list(c) for c in SWING_CODES], "neuron_gain": wn.NEURON_GAIN, "neuron": dict(wn.NEURON),
+            "swing_codes": [list(c) for c in SWING_CODES], "bias_tail_codes": list(BIAS_TAIL_CODES),
+            "neuron_gain": wn.NEURON_GAIN, "neuron": dict(wn.NEURON),
             "largest_neuron_current_A": neuron_A, "learning_v_source_V": LEARNING_V_SOURCE_V,
             "inference_v_sources_V": list(INFERENCE_V_SOURCES_V), "seeds": list(CONDITION_SEEDS),
             "pick_seeds": list(PICK_SEEDS),
@@ -283,6 +323,19 @@ def _learned_40(table: dict, run: dict) -> str:
             f"{table['target_points']:g} points)")
 
 
+def _none_served(candidates: list[dict]) -> str:
+    """Why no candidate of a search serves, in words: how many clamp a write's gain, the best NRMSE of the rest."""
+    clamped = sum(bool(c["gains_clamped"]) for c in candidates)
+    measured = [c for c in candidates if c.get("measured")]
+    if not measured:
+        return f" (every one of the {len(candidates)} clamps a write's gain)"
+    best = min(measured, key=lambda c: c["cosim"]["cosim_i_write_nrmse_input_300"])
+    return (f" ({clamped} of {len(candidates)} clamp a write's gain; the best of the rest, followers x"
+            f"{best['factor']:g}, swing code {best['code'][0]:g} / {best['code'][1]:g}, bias tail x"
+            f"{best['bias_tail']:g}, reaches {best['cosim']['cosim_i_write_nrmse_input_300']:.3f} at "
+            f"{pj(best['node']['total_J'])} pJ)")
+
+
 def summary_line(table: dict | None) -> str:
     """One sentence for the report and the README."""
     if table is None:
@@ -296,10 +349,9 @@ def summary_line(table: dict | None) -> str:
         p, a = picked(r), r["as_chosen"]
         first = (f"{condition_label(r['temp_C'], r['corner'])}: {pj(a['node']['total_J'])} pJ at NRMSE "
                  f"{a['cosim']['cosim_i_write_nrmse_input_300']:.3f}, {_learned_40(table, a)}")
-        parts.append(first + (", and no candidate meets NRMSE" + (
-            " (every one clamps the bias write's gain)" if all(c["gains_clamped"] for c in r["candidates"]) else "")
-            if p is None else
-            f"; trimmed (followers x{p['factor']:g}, swing code {p['code'][0]:g} / {p['code'][1]:g}) "
+        parts.append(first + (", and no candidate meets NRMSE" + _none_served(r["candidates"]) if p is None else
+            f"; trimmed (followers x{p['factor']:g}, swing code {p['code'][0]:g} / {p['code'][1]:g}"
+            + (f", bias tail x{p['bias_tail']:g}" if p["bias_tail"] != 1.0 else "") + ") "
             f"{pj(p['node']['total_J'])} pJ at {p['cosim']['cosim_i_write_nrmse_input_300']:.3f}, "
             f"{_learned_40(table, p)}"))
     return (f"The 1 fF point (docs/results/condition_trims) meets NRMSE 0.10 and {table['target_J'] * 1e12:g} pJ per "
@@ -315,10 +367,10 @@ def table_markdown(table: dict) -> str:
              summary_line(table) + ".", "",
              f"The wire-and-neuron study's chosen 1 fF try (docs/results/wire_neuron; followers x"
              f"{table['chosen_factor']:g}) at {table['t_sample_s'] * 1e9:g} ns per sample behind the neuron at gain "
-             f"{table['neuron_gain']:g}, calibrated at each condition (its write gains and shared offsets solved "
-             "there), measured there (bench on the line, power, the co-simulated NRMSE on the realistic read, noiseless, "
-             "inputs 300 and 400), its node per learning sample counted at the "
-             f"{v_key(table['learning_v_source_V'])} learning read with the column's noise at the temperature. Learned: "
+             f"{table['neuron_gain']:g}, calibrated at each condition as the chip powers up (its write gains and "
+             "shared offsets solved there, then the \"1\" and those gains again with it), measured there (bench on "
+             "the line, power, the co-simulated NRMSE on the realistic read, noiseless, inputs 300 and 400), its "
+             f"node per learning sample counted at the {v_key(table['learning_v_source_V'])} learning read with the column's noise at the temperature. Learned: "
              f"{table['epochs']} epochs at the condition (as chosen seed 0), classified {keys} (bold: within "
              f"{table['target_points']:g} points of the ideal {pct(table['ideal_test_accuracy'])}).", "",
              "## As chosen", "",
@@ -340,12 +392,15 @@ def table_markdown(table: dict) -> str:
                      f" | {_learned(table, a)} |")
     lines += ["", "## The search where it misses", "",
               "Each candidate (followers x of those scaled with the line, tuned at 27 C, TT; swing code: r_load_dw x, "
-              "i_pre x) calibrated at the condition and counted (node estimate: its feedback there, the read side, the "
-              "point's neuron terms there), cheapest first; co-simulated in that order until one meets the NRMSE and "
-              f"the checks (the pick, bold; trained at seeds {', '.join(str(x) for x in table['pick_seeds'])}). A "
+              "i_pre x; bias tail: i_gm_bias x) calibrated at the condition and counted (node estimate: its feedback "
+              "there, the read side, the point's neuron terms there), cheapest first within a bias tail code; "
+              "co-simulated in that order until one meets the NRMSE and the checks (the pick, bold; trained at seeds "
+              f"{', '.join(str(x) for x in table['pick_seeds'])}); the next bias tail code "
+              f"(of {', '.join(f'x{b:g}' for b in table['bias_tail_codes'])}) only where none before meets. A "
               "candidate whose gain calibration clamps a write stage is out.", "",
-              "| condition | followers | swing code | k_steer | node estimate | NRMSE in 300 / in 400 | node | learned |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| condition | followers | swing code | bias tail | k_steer | node estimate | NRMSE in 300 / in 400 | node "
+              "| learned |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for r in table["conditions"]:
         if "candidates" not in r:
             continue
@@ -362,7 +417,7 @@ def table_markdown(table: dict) -> str:
             else:
                 nrmse, node = "not co-simulated", "-"
             lines.append(f"| {label} | {b}x{cand['factor']:g}{b} | {cand['code'][0]:g} / {cand['code'][1]:g} | "
-                         f"{cand['k_steer']:.4f} | {pj(cand['node_estimate_J'])} pJ | {nrmse} | {node} | "
+                         f"x{cand['bias_tail']:g} | {cand['k_steer']:.4f} | {pj(cand['node_estimate_J'])} pJ | {nrmse} | {node} | "
                          f"{_learned(table, cand)} |")
     lines += ["", "Leaves out:"] + [f"- {item}" for item in table["leaves_out"]]
     lines += ["", f"Regenerate: `{table['regenerate']}`", ""]

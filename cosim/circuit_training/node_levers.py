@@ -238,17 +238,26 @@ def learning_read(w_max: float):
     return read_at(noisy_read(27.0), LEARNING_V_SOURCE_V, w_max)
 
 
-def calibrated_model(engine, values: dict, w_max: float, temp_C: float = 27.0, corner: str = "TT",
-                     trims: str | None = None) -> tuple[object, object, dict]:
-    """``values`` calibrated at a condition with ``trims`` (default the trims as tuned at 27 C, TT), then the "1"
-    and the label levels at saturation, and extracted: (the circuit model, its ExtractionSpec, the calibration's
-    record)."""
+def powered_up(engine, values: dict, w_max: float, temp_C: float = 27.0, corner: str = "TT",
+               trims: str | None = None, labels: bool = True) -> tuple[object, dict]:
+    """The chip's power-up calibration of ``values`` at a condition, in its order: ``trims`` (default the trims as
+    tuned at 27 C, TT) solved there, then the "1" at saturation (which solves those gains again with it) and, with
+    ``labels``, the label levels. Returns (its ExtractionSpec, the calibration's record: calibrate_at_saturation's,
+    whose "at_conditions" has the gains clamped)."""
     from cosim.circuit_training.calibration import calibrate_at_saturation
     from cosim.circuit_training.conditions_learning import TRIMS, calibrated_spec
-    from cosim.cosimulation.behavioural import load_or_extract
 
     spec, record = calibrated_spec(engine, values, w_max, temp_C, corner, TRIMS[0] if trims is None else trims)
-    spec, record = calibrate_at_saturation(spec, engine, True, True, record)
+    return calibrate_at_saturation(spec, engine, True, labels, record)
+
+
+def calibrated_model(engine, values: dict, w_max: float, temp_C: float = 27.0, corner: str = "TT",
+                     trims: str | None = None) -> tuple[object, object, dict]:
+    """``values`` powered up at a condition (:func:`powered_up`, the label levels too) and extracted: (the circuit
+    model, its ExtractionSpec, the calibration's record)."""
+    from cosim.cosimulation.behavioural import load_or_extract
+
+    spec, record = powered_up(engine, values, w_max, temp_C, corner, trims)
     return load_or_extract(spec, engine=engine)[0], spec, record
 
 

@@ -163,18 +163,17 @@ def condition_energy(engine, values: dict, w_max: float, counts: dict, v_learnin
     calibrated feedback's power and toggles simulated there (learning_read.feedback_at), the read side at the
     learning read there; the yield point's neuron and virtual-ground terms. Not trained there."""
     from circuits.errors import InputError, ParameterError
-    from cosim.circuit_training.calibration import calibrate_at_saturation
-    from cosim.circuit_training.conditions_learning import CONDITIONS, calibrated_spec, noisy_read
+    from cosim.circuit_training.conditions_learning import CONDITIONS, noisy_read
     from cosim.circuit_training.label_calibration import read_at
     from cosim.circuit_training.learning_read import CONDITION_TRIMS, feedback_at
+    from cosim.circuit_training.node_levers import powered_up
 
     rows = []
     for temp_C, corner in conditions or CONDITIONS:
         log(f"{temp_C:g} C, {corner}: calibrated ({CONDITION_TRIMS}, the \"1\" and the label levels), its power ...")
         row = {"temp_C": temp_C, "corner": corner}
         try:
-            spec, record = calibrated_spec(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)
-            spec, _ = calibrate_at_saturation(spec, engine, True, True, record)
+            spec, _ = powered_up(engine, values, w_max, temp_C, corner, CONDITION_TRIMS)
         except (InputError, ParameterError) as exc:
             rows.append({**row, "refused": str(exc)})
             continue
