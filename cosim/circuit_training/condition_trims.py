@@ -32,8 +32,8 @@ train them powered up; here the co-simulation, the power and the training all se
 
     python -m cosim.circuit_training.condition_trims --out docs/results/condition_trims [--mnist DIR]
 
-writes condition_trims.json and condition_trims.md (85 minutes here). It needs MNIST and the committed wire-and-neuron, node-levers,
-learning-read, input-NRMSE, gating, conditions and front-end floor studies.
+writes condition_trims.json and condition_trims.md (85 minutes here). It needs MNIST and the committed
+wire-and-neuron, node-levers, learning-read, input-NRMSE, gating, conditions and front-end floor studies.
 """
 
 from __future__ import annotations
@@ -370,7 +370,8 @@ def table_markdown(table: dict) -> str:
              f"{table['neuron_gain']:g}, calibrated at each condition as the chip powers up (its write gains and "
              "shared offsets solved there, then the \"1\" and those gains again with it), measured there (bench on "
              "the line, power, the co-simulated NRMSE on the realistic read, noiseless, inputs 300 and 400), its "
-             f"node per learning sample counted at the {v_key(table['learning_v_source_V'])} learning read with the column's noise at the temperature. Learned: "
+             f"node per learning sample counted at the {v_key(table['learning_v_source_V'])} learning read with the "
+             "column's noise at the temperature. Learned: "
              f"{table['epochs']} epochs at the condition (as chosen seed 0), classified {keys} (bold: within "
              f"{table['target_points']:g} points of the ideal {pct(table['ideal_test_accuracy'])}).", "",
              "## As chosen", "",
@@ -417,7 +418,8 @@ def table_markdown(table: dict) -> str:
             else:
                 nrmse, node = "not co-simulated", "-"
             lines.append(f"| {label} | {b}x{cand['factor']:g}{b} | {cand['code'][0]:g} / {cand['code'][1]:g} | "
-                         f"x{cand['bias_tail']:g} | {cand['k_steer']:.4f} | {pj(cand['node_estimate_J'])} pJ | {nrmse} | {node} | "
+                         f"x{cand['bias_tail']:g} | {cand['k_steer']:.4f} | {pj(cand['node_estimate_J'])} pJ | "
+                         f"{nrmse} | {node} | "
                          f"{_learned(table, cand)} |")
     lines += ["", "Leaves out:"] + [f"- {item}" for item in table["leaves_out"]]
     lines += ["", f"Regenerate: `{table['regenerate']}`", ""]
