@@ -241,9 +241,9 @@ def learning_read(w_max: float):
 def powered_up(engine, values: dict, w_max: float, temp_C: float = 27.0, corner: str = "TT",
                trims: str | None = None, labels: bool = True) -> tuple[object, dict]:
     """The chip's power-up calibration of ``values`` at a condition, in its order: ``trims`` (default the trims as
-    tuned at 27 C, TT) solved there, then the "1" at saturation (which solves those gains again with it) and, with
-    ``labels``, the label levels. Returns (its ExtractionSpec, the calibration's record: calibrate_at_saturation's,
-    whose "at_conditions" has the gains clamped)."""
+    tuned at 27 C, TT) solved there, then the "1" at saturation (which solves those gains and offsets again with it)
+    and, with ``labels``, the label levels. Returns (its ExtractionSpec, the calibration's record:
+    calibrate_at_saturation's, whose "at_conditions" has the gains clamped)."""
     from cosim.circuit_training.calibration import calibrate_at_saturation
     from cosim.circuit_training.conditions_learning import TRIMS, calibrated_spec
 
