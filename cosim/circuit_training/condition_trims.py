@@ -100,9 +100,9 @@ def _number(value):
 
 def calibrated_at(engine, values: dict, w_max: float, temp_C: float, corner: str) -> tuple[dict, list[str], object]:
     """``values`` through the chip's power-up calibration at the condition (node_levers.powered_up with
-    CONDITION_TRIMS: the write gains and shared offsets solved there, then the "1" at saturation, which solves the
-    gains again with it; the label levels are the training's, :func:`labelled_model`): (the values, the gains it
-    clamped, its ExtractionSpec)."""
+    CONDITION_TRIMS: the write gains and shared offsets solved there, then the "1" at saturation, which solves them
+    again with it; the label levels are the training's, :func:`labelled_model`): (the values, the gains it clamped,
+    its ExtractionSpec)."""
     from cosim.circuit_training.learning_read import CONDITION_TRIMS
     from cosim.circuit_training.node_levers import powered_up
 
@@ -146,10 +146,10 @@ def measured_at(engine, bench, values: dict, line_F: float, temp_C: float, corne
 
 
 def candidates_at(engine, bench, tries: dict, w_max: float, temp_C: float, corner: str, side_J: float,
-                  neuron_terms: dict, log, bias_tail: float = 1.0) -> tuple[list[dict], dict]:
+                  neuron_terms: dict, log, bias_tail: float = 1.0) -> tuple[list[dict], list]:
     """Every (followers, swing code) of the search at one bias tail code, calibrated at the condition and counted:
     its k_steer, the gains clamped, its feedback there and the node estimate (the point's neuron terms there),
-    cheapest first; and each one's ExtractionSpec by its index there (for the training, not in the JSON)."""
+    cheapest first; and their ExtractionSpecs in the same order (for the training, not in the JSON)."""
     from cosim.circuit_training.learning_read import feedback_at
 
     rows = []
@@ -164,7 +164,7 @@ def candidates_at(engine, bench, tries: dict, w_max: float, temp_C: float, corne
                           "gains_clamped": clamped, "k_steer": float(values["k_steer"]), "feedback_J": feedback,
                           "node_estimate_J": feedback + side_J + sum(neuron_terms.values())}, spec))
     rows.sort(key=lambda r: r[0]["node_estimate_J"])
-    return [r[0] for r in rows], {i: r[1] for i, r in enumerate(rows)}
+    return [r[0] for r in rows], [r[1] for r in rows]
 
 
 def learns(training: dict, ideal: float, points: float) -> bool:
@@ -246,12 +246,12 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
         if not chosen["meets"]["all"] or clamped:
             log(f"  {label}: misses; the search ...")
             terms = {k: v for k, v in chosen["node"]["terms"].items() if k in ("neuron_J", "vg_output_branch_J")}
-            cands, specs = [], {}
+            cands, specs = [], []
             for bias_tail in BIAS_TAIL_CODES:
                 tier, tier_specs = candidates_at(engine, bench, tries, w_max, temp_C, corner, side["read_side_J"],
                                                  terms, log, bias_tail)
-                specs.update({len(cands) + i: s for i, s in tier_specs.items()})
                 cands += tier
+                specs += tier_specs
                 for cand in tier:
                     if cand["gains_clamped"]:
                         continue
