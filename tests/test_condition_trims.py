@@ -24,6 +24,14 @@ def table():
     return json.loads(path.read_text())
 
 
+def _tries():
+    """The wire study's 1 fF tries' values by follower factor: what the study's candidates are built from."""
+    from cosim.circuit_training.wire_neuron import wire_row
+
+    return {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
+                                                       ct.WIRE_F_PER_CELL)["tries"]}
+
+
 def _searched(table):
     return [r for r in table["conditions"] if "candidates" in r]
 
@@ -163,10 +171,8 @@ def test_the_search_runs_where_the_point_misses_and_picks_the_first_that_meets(t
 
 def test_the_candidates_are_the_wire_studys_tries_with_the_swing_codes(table):
     from circuits.registry import get_block
-    from cosim.circuit_training.wire_neuron import wire_row
 
-    tries = {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
-                                                        ct.WIRE_F_PER_CELL)["tries"]}
+    tries = _tries()
     block = get_block("opfree_feedback")
     for r in _searched(table):
         for c in r["candidates"]:
@@ -191,13 +197,12 @@ def test_a_pick_comes_again_at_its_condition(table, shared_engine):
     from cosim.circuit_training.energy_levers import COSIM_ITERATIONS
     from cosim.circuit_training.input_nrmse import cosimulated
     from cosim.circuit_training.steering_feedback import COSIM_INPUTS
-    from cosim.circuit_training.wire_neuron import neuron_point, wire_row
+    from cosim.circuit_training.wire_neuron import neuron_point
     from cosim.cosimulation import harness
     from cosim.engines.conditions import AtConditions
 
     row, pick = _a_pick(table)
-    tries = {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
-                                                        ct.WIRE_F_PER_CELL)["tries"]}
+    tries = _tries()
     values, clamped, _ = ct.calibrated_at(shared_engine, ct.swung(tries[pick["factor"]], tuple(pick["code"]),
                                                                   pick["bias_tail"]),
                                           table["w_max"], row["temp_C"], row["corner"])
@@ -219,14 +224,12 @@ def test_a_picks_training_reproduces_its_first_epochs(table, shared_engine, tmp_
     from cosim.circuit_training.label_calibration import read_at
     from cosim.circuit_training.learning_read import CONDITION_TRIMS
     from cosim.circuit_training.node_levers import calibrated_model
-    from cosim.circuit_training.wire_neuron import wire_row
     from cosim.training.mnist import load_dataset
     from cosim.training.reference import SparseInputs, TrainConfig
 
     monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
     row, pick = _a_pick(table)
-    tries = {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
-                                                        ct.WIRE_F_PER_CELL)["tries"]}
+    tries = _tries()
     # node_levers' power-up path, not the study's own (calibrated_at, then labelled_model): the two agree
     values = ct.swung(tries[pick["factor"]], tuple(pick["code"]), pick["bias_tail"])
     model = calibrated_model(shared_engine, values, table["w_max"], row["temp_C"], row["corner"], CONDITION_TRIMS)[0]
