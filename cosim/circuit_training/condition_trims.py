@@ -67,8 +67,8 @@ PICK_SEEDS = (0, 1, 2)
 LEAVES_OUT = (
     "the NRMSE is against the golden stream's analytic writes: off 27 C, TT the neuron's own transfer (not trimmed "
     "there) is in it, as the loop would see it",
-    "one seed per condition as chosen, three per pick; the calibrated Monte-Carlo is at 27 C, TT only "
-    "(docs/results/feedback_mc)",
+    "one seed per condition as chosen, three per pick; no Monte-Carlo here: the trim-yield study runs the calibrated "
+    "Monte-Carlo of each served point at its condition (docs/results/trim_yield)",
     "the trims' own circuits (the sensor, the resistor bank's switches, the DAC) are ideal: their codes are exact "
     "scales, their power not counted but the pre-amplifier's tail it sets",
     "the search's candidates are counted with the point's neuron terms at the condition before co-simulation; the "

@@ -127,10 +127,12 @@ def write_result_files(out, files: dict) -> list[Path]:
     return paths
 
 
-def study_main(argv, prog: str, description: str, outputs: str, mnist_help: str | None, compute, files) -> int:
+def study_main(argv, prog: str, description: str, outputs: str, mnist_help: str | None, compute, files,
+               arguments=None) -> int:
     """The command line of a ``python -m`` study that writes committed results: ``--out`` (checked before any
     work) and ``--mnist`` (none when ``mnist_help`` is None: the study reads no MNIST, and compute gets None);
-    ``compute(mnist, log)`` makes the table, ``files(table)`` its ``{name: text}``.
+    ``compute(mnist, log)`` makes the table, ``files(table)`` its ``{name: text}``. ``arguments(parser)``: adds the
+    study's own options; then ``compute(mnist, log, args)`` gets them parsed.
     Bad input: the error on stderr and exit 2, nothing written. Prints the paths written."""
     import argparse
     import sys
@@ -139,10 +141,13 @@ def study_main(argv, prog: str, description: str, outputs: str, mnist_help: str 
     parser.add_argument("--out", required=True, help=f"directory for {outputs}")
     if mnist_help is not None:
         parser.add_argument("--mnist", help=mnist_help)
+    if arguments is not None:
+        arguments(parser)
     args = parser.parse_args(argv)
     try:
         out = check_output_dir(args.out, "out")
-        table = compute(getattr(args, "mnist", None), lambda m: print(m, file=sys.stderr, flush=True))
+        given = (getattr(args, "mnist", None), lambda m: print(m, file=sys.stderr, flush=True))
+        table = compute(*given) if arguments is None else compute(*given, args)
     except InputError as exc:
         print(f"{prog.rsplit('.', 1)[-1]}: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,173 @@
+"""The trim-yield study (docs/results/trim_yield): its files regenerate from its JSON; it runs the Monte-Carlo of
+exactly what the condition-trims study serves (each point's committed values, at its condition, the committed
+Monte-Carlo's draws, inputs, per-instance calibration and the block's own checks as the yield); each yield and each
+failing draw follows from the draws written beside it; one draw comes out of ngspice again at its condition; bad
+input is refused before anything runs."""
+
+import csv
+import io
+import json
+
+import pytest
+
+from cosim.circuit_training import trim_yield as ty
+from cosim.paths import condition_trims_path
+
+
+@pytest.fixture(scope="module")
+def study():
+    return json.loads(condition_trims_path().read_text())
+
+
+@pytest.fixture(scope="module")
+def table():
+    path = ty.trim_yield_path()
+    assert path is not None, "the trim-yield study is committed (docs/results/trim_yield)"
+    data = json.loads(path.read_text())
+    data["csv"] = {ty.condition_tag(e["temp_C"], e["corner"]):
+                   (path.parent / f"trim_yield_{ty.condition_tag(e['temp_C'], e['corner'])}.csv").read_text()
+                   for e in data["conditions"]}
+    return data
+
+
+def _rows(text: str) -> list[dict]:
+    """A sweep results.csv's rows, keyed by column name without its unit ("bias_max_error_pct_fs [%]")."""
+    reader = csv.reader(io.StringIO(text))
+    names = [h.split(" [")[0] for h in next(reader)]
+    return [dict(zip(names, row)) for row in reader]
+
+
+def test_the_committed_files_are_what_the_json_gives(table):
+    directory = ty.trim_yield_path().parent
+    for name, text in ty.files(table).items():
+        assert (directory / name).read_text() == text, f"{name} is stale: regenerate ({table['regenerate']})"
+    assert table["leaves_out"] == list(ty.LEAVES_OUT)
+    assert (table["samples"], table["mc_seed"], table["n_inputs"]) == (ty.MC_SAMPLES, ty.MC_SEED, ty.MC_N_INPUTS)
+    assert table["yield_limits"] == ty.block_checks()
+    from cosim.circuit_training.node_levers import YIELD_TARGET
+
+    assert table["yield_target"] == YIELD_TARGET
+
+
+def test_what_is_served_is_the_pick_or_the_point_as_chosen_where_it_meets(study):
+    kinds = {}
+    for r in study["conditions"]:
+        s = ty.served(r)
+        kinds[(r["temp_C"], r["corner"])] = None if s is None else s[0]
+        if s is None:
+            assert r.get("pick") is None and not r["as_chosen"]["meets"]["all"]
+        elif s[0] == "trimmed":
+            assert s[1] is r["candidates"][r["pick"]] and s[1]["meets"]["nrmse"] and s[1]["meets"]["checks"]
+        else:
+            assert r.get("pick") is None and s[1] is r["as_chosen"] and s[1]["meets"]["all"]
+    assert kinds[(85.0, "TT")] is None
+    assert kinds[(10.0, "TT")] == kinds[(27.0, "FF")] == "as chosen"
+    assert kinds[(27.0, "TT")] == kinds[(0.0, "TT")] == kinds[(27.0, "SS")] == "trimmed"
+
+
+def test_the_yield_is_the_committed_monte_carlos_own():
+    """The same draws, mismatch, inputs and checks as the wire study's committed calibrated Monte-Carlo."""
+    from cosim.circuit_training.wire_neuron import MC_VARIANT
+    from cosim.paths import feedback_mc_path
+
+    committed = json.loads(feedback_mc_path("opfree_feedback", MC_VARIANT).read_text())["spec"]
+    spec = ty.mc_spec({"input_stage": 1}, 27.0, "TT").describe()
+    assert spec["montecarlo"] == committed["montecarlo"]
+    assert spec["fixed"]["n_inputs"] == committed["fixed"]["n_inputs"] == ty.MC_N_INPUTS
+    assert spec["fixed"]["tb_calibrate"] == committed["fixed"]["tb_calibrate"] == 1
+    assert spec["timeout_s"] == committed["timeout_s"]
+
+
+def test_each_run_is_of_the_served_point_at_its_condition(table, study):
+    rows = {(r["temp_C"], r["corner"]): r for r in study["conditions"]}
+    for e in table["conditions"]:
+        kind, point = ty.served(rows[(e["temp_C"], e["corner"])])
+        assert e["served"] == kind and e["values"] == point["values"]
+        assert e["node_J"] == point["node"]["total_J"] and e["k_steer"] == point["k_steer"]
+        assert e["meets"] == point["meets"] and e["seeds"] == [t["seed"] for t in point.get("trainings", [])]
+        from cosim.circuit_training.condition_trims import learns
+
+        assert e["seeds_within"] == sum(learns(t, study["ideal_test_accuracy"], study["target_points"])
+                                        for t in point.get("trainings", []))
+        assert ty.every_target(e, table) == (point["meets"]["all"] and e["seeds_within"] == len(e["seeds"]) > 0
+                                             and e["montecarlo"]["yield"]["overall"] >= table["yield_target"])
+        assert ("yield" in ty.missed_targets(e, table)) == (e["montecarlo"]["yield"]["overall"] < 0.90)
+        fixed = e["spec"]["fixed"]
+        assert (fixed["temp_C"], fixed["corner"]) == (e["temp_C"], e["corner"])
+        for key, value in point["values"].items():
+            assert fixed[key] == pytest.approx(float(value), rel=0, abs=0), key
+        assert e["spec"]["montecarlo"] == ty.mc_spec(point["values"], e["temp_C"], e["corner"]).describe()["montecarlo"]
+        assert e["summary"]["complete"] and e["summary"]["points"] == table["samples"]
+    ran = [(e["temp_C"], e["corner"]) for e in table["conditions"]]
+    left = [(e["temp_C"], e["corner"]) for e in table["not_run"]]
+    assert sorted(ran + left) == sorted(ty.parse_conditions(None, study)) and not set(ran) & set(left)
+    assert [(e["temp_C"], e["corner"]) for e in table["unserved"]] == [
+        k for k, r in rows.items() if ty.served(r) is None]
+
+
+def test_each_yield_and_each_failing_draw_follow_from_the_draws(table):
+    limits = ty.block_checks()
+    for e in table["conditions"]:
+        draws = _rows(table["csv"][ty.condition_tag(e["temp_C"], e["corner"])])
+        assert len(draws) == table["samples"]
+        failing = []
+        for d in draws:
+            misses = [m for m, lim in limits.items() if not d[m] or float(d[m]) > lim["max"]]
+            if misses or d["status"] != "ok":
+                failing.append((int(d["sample"]), misses if d["status"] == "ok" else [d["status"]]))
+        assert [(m["sample"], m["misses"]) for m in e["misses"]] == failing
+        mc = e["montecarlo"]
+        assert mc["yield"]["overall"] == pytest.approx(1 - len(failing) / table["samples"], abs=1e-12)
+        for metric, spec in mc["yield"]["per_metric"].items():
+            ok = sum(1 for d in draws if d[metric] and float(d[metric]) <= limits[metric]["max"])
+            assert spec["yield"] == pytest.approx(ok / table["samples"], abs=1e-12), metric
+
+
+def test_draw_misses_names_each_failing_check_or_the_status():
+    ok = {"bias_max_error_pct_fs": 1.0, "inputs_max_error_pct_fs": 2.0, "settling_1pct_fs_s": 1e-9}
+    points = [{"sample": 0, "seed": 1, "status": "ok", "all_metrics": ok},
+              {"sample": 1, "seed": 2, "status": "ok", "all_metrics": {**ok, "inputs_max_error_pct_fs": 5.01}},
+              {"sample": 2, "seed": 3, "status": "ok", "all_metrics": {**ok, "settling_1pct_fs_s": None}},
+              {"sample": 3, "seed": 4, "status": "timeout", "all_metrics": {}},
+              {"sample": 4, "seed": 5, "status": "ok", "all_metrics": {**ok, "bias_max_error_pct_fs": 5.0}}]
+    misses = ty.draw_misses(points)
+    assert [(m["sample"], m["misses"]) for m in misses] == [
+        (1, ["inputs_max_error_pct_fs"]), (2, ["settling_1pct_fs_s"]), (3, ["timeout"])]
+
+
+def test_conditions_are_refused_unless_the_study_serves_a_point_there(study):
+    assert ty.parse_conditions("27:tt, 0:TT,27:TT", study) == [(27.0, "TT"), (0.0, "TT")]
+    from circuits.errors import InputError
+
+    for bad, words in (("85:TT", "serves no point there"), ("27:XX", "not a condition"), ("27", "not a condition"),
+                       ("hot:TT", "not a condition"), ("", "not a condition")):
+        with pytest.raises(InputError, match=words) as info:
+            ty.parse_conditions(bad, study)
+        assert info.value.field == "conditions" and "allowed: 27:TT" in str(info.value)
+
+
+@pytest.mark.parametrize("argv, words", [(["--conditions", "85:TT"], "conditions"),
+                                         (["--workers", "0"], "workers")])
+def test_the_command_refuses_bad_input_and_writes_nothing(tmp_path, capsys, argv, words):
+    out = tmp_path / "out"
+    assert ty.main(["--out", str(out), *argv]) == 2
+    assert words in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_one_draw_comes_out_of_ngspice_again_at_its_condition(table, tmp_path):
+    """The first draw of the first run off 27 C, TT (or of the first run), re-simulated: every check's metric and
+    the calibration's residual equal the committed row."""
+    from cosim.sweep.runner import run_sweep
+
+    entry = next((e for e in table["conditions"] if (e["temp_C"], e["corner"]) != (27.0, "TT")),
+                 table["conditions"][0])
+    spec = ty.mc_spec(entry["values"], entry["temp_C"], entry["corner"], samples=1)
+    with run_sweep(spec, tmp_path / "out", workers=1, cache_dir=tmp_path / "cache", write=False, plots=False,
+                   progress=False) as run:
+        record = run.records[0]
+    assert record["status"] == "ok"
+    row = _rows(table["csv"][ty.condition_tag(entry["temp_C"], entry["corner"])])[0]
+    assert int(row["sample"]) == 0 and int(row["seed"]) == ty.MC_SEED
+    for metric in (*ty.block_checks(), "calibration_residual_max_pct_fs", "k_steer_measured"):
+        assert record["metrics"][metric] == pytest.approx(float(row[metric]), rel=1e-6), metric
