@@ -85,7 +85,11 @@ FEEDBACK_MC_VARIANTS = {"nominal": "", "calibrated": "_calibrated", "calibrated_
                         "steering_complementary_preamp_mirrors_replica_gated_calibrated":
                             "_steering_complementary_preamp_mirrors_replica_gated_calibrated",
                         "steering_complementary_levered_yield_wire1ff_replica_gated_calibrated":
-                            "_steering_complementary_levered_yield_wire1ff_replica_gated_calibrated"}
+                            "_steering_complementary_levered_yield_wire1ff_replica_gated_calibrated",
+                        # the 1 fF point with its swing held near the yield-tested k_steer (by hand; trim_yield's
+                        # docs): at 0, 10 and 27 C, TT
+                        "swing_hold_0C": "_swing_hold_0C", "swing_hold_10C": "_swing_hold_10C",
+                        "swing_hold_27C": "_swing_hold_27C"}
 
 
 def feedback_mc_path(block: str, variant: str = "nominal") -> Path | None:
@@ -238,6 +242,12 @@ def condition_trims_path() -> Path | None:
     """The committed condition-trims study (``python -m cosim.circuit_training.condition_trims``: the 1 fF point at
     every condition, and the trims that win back what heat and slow corners take) in this checkout, or None."""
     return committed_path("docs", "results", "condition_trims", "condition_trims.json")
+
+
+def trim_yield_path() -> Path | None:
+    """The committed trim-yield study (``python -m cosim.circuit_training.trim_yield``: the calibrated Monte-Carlo of
+    each point the condition trims serve, at its condition) in this checkout, or None."""
+    return committed_path("docs", "results", "trim_yield", "trim_yield.json")
 
 
 def stretch_path() -> Path | None:

@@ -11,7 +11,7 @@ import json
 import pytest
 
 from cosim.circuit_training import trim_yield as ty
-from cosim.paths import condition_trims_path
+from cosim.paths import condition_trims_path, trim_yield_path
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,7 @@ def study():
 
 @pytest.fixture(scope="module")
 def table():
-    path = ty.trim_yield_path()
+    path = trim_yield_path()
     assert path is not None, "the trim-yield study is committed (docs/results/trim_yield)"
     data = json.loads(path.read_text())
     data["csv"] = {ty.condition_tag(e["temp_C"], e["corner"]):
@@ -38,7 +38,7 @@ def _rows(text: str) -> list[dict]:
 
 
 def test_the_committed_files_are_what_the_json_gives(table):
-    directory = ty.trim_yield_path().parent
+    directory = trim_yield_path().parent
     for name, text in ty.files(table).items():
         assert (directory / name).read_text() == text, f"{name} is stale: regenerate ({table['regenerate']})"
     assert table["leaves_out"] == list(ty.LEAVES_OUT)
@@ -171,3 +171,57 @@ def test_one_draw_comes_out_of_ngspice_again_at_its_condition(table, tmp_path):
     assert int(row["sample"]) == 0 and int(row["seed"]) == ty.MC_SEED
     for metric in (*ty.block_checks(), "calibration_residual_max_pct_fs", "k_steer_measured"):
         assert record["metrics"][metric] == pytest.approx(float(row[metric]), rel=1e-6), metric
+
+
+#: The swing-hold runs (by hand, docs/blocks/opfree_feedback.md): variant -> (temperature C, r_load_dw scale).
+SWING_HOLDS = {"swing_hold_0C": (0.0, 0.5), "swing_hold_10C": (10.0, 0.65), "swing_hold_27C": (27.0, 0.95)}
+
+
+def _try_x05():
+    """The wire study's chosen 1 fF try (followers x0.5): what the swing-hold points scale."""
+    from cosim.circuit_training import condition_trims as ct
+    from cosim.circuit_training.wire_neuron import wire_row
+    from cosim.paths import wire_neuron_path
+
+    row = wire_row(json.loads(wire_neuron_path().read_text()), ct.WIRE_F_PER_CELL)
+    return next(t["values"] for t in row["tries"] if t["factor"] == 0.5)
+
+
+def test_the_swing_hold_runs_are_the_x05_try_with_its_dw_loads_scaled_down():
+    from circuits.registry import get_block
+    from cosim.paths import feedback_mc_path
+
+    base = _try_x05()
+    for variant, (temp_C, r_scale) in SWING_HOLDS.items():
+        path = feedback_mc_path("opfree_feedback", variant)
+        assert path is not None and (path.parent / "results.csv").is_file(), variant
+        doc = json.loads(path.read_text())
+        fixed = doc["spec"]["fixed"]
+        assert (fixed["temp_C"], fixed["corner"], fixed["n_inputs"], fixed["tb_calibrate"]) == (temp_C, "TT", 3, 1)
+        assert fixed["r_load_dw"] == pytest.approx(r_scale * base["r_load_dw"], rel=1e-12), variant
+        assert fixed["i_pre"] == pytest.approx(get_block("opfree_feedback").resolve(base)["i_pre"], rel=1e-12)
+        assert doc["spec"]["montecarlo"] == ty.mc_spec({"input_stage": 1}, temp_C, "TT").describe()["montecarlo"]
+        assert doc["summary"]["complete"] and doc["montecarlo"][0]["samples"] == ty.MC_SAMPLES
+        assert f"--temp {temp_C:g} --corner TT" in doc["regenerate"] and f"r_load_dw x{r_scale:g}" in doc["regenerate"]
+
+
+def test_the_0_c_swing_hold_values_are_that_codes_power_up_there(study, shared_engine):
+    """The committed 0 C run's values are condition_trims.calibrated_at of the x0.5 try at r_load_dw x0.5, 0 C."""
+    from cosim.circuit_training import condition_trims as ct
+    from cosim.paths import feedback_mc_path
+
+    values, clamped, _ = ct.calibrated_at(shared_engine, ct.swung(_try_x05(), (0.5, 1.0)), study["w_max"], 0.0, "TT")
+    fixed = json.loads(feedback_mc_path("opfree_feedback", "swing_hold_0C").read_text())["spec"]["fixed"]
+    assert clamped == []
+    assert {k: fixed[k] for k in values} == pytest.approx(values, rel=1e-9)
+    assert set(fixed) - set(values) == {"n_inputs", "tb_calibrate", "temp_C", "corner"}
+
+
+def test_the_summary_sentence_is_in_the_files_and_the_report(table):
+    from cosim.commands.demo import _committed_trim_yield
+
+    line = ty.summary_line(table)
+    assert line in (trim_yield_path().parent / "trim_yield.md").read_text()
+    assert "27 C, TT" in line and "%" in line
+    assert ty.summary_line(None).startswith("no committed trim-yield study")
+    assert _committed_trim_yield() == "Committed, not rerun: " + line

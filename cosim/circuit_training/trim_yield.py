@@ -17,7 +17,8 @@ calibrated Monte-Carlo does).
     python -m cosim.circuit_training.trim_yield --out docs/results/trim_yield [--conditions 27:TT,0:TT] [--workers N]
 
 writes trim_yield.json, trim_yield.md and one results.csv per condition (trim_yield_<condition>.csv: every draw's
-metrics). About 20 minutes per condition on 2 cores; the sweep cache (``--cache``) lets a killed run resume.
+metrics). 13-28 minutes per condition here (2 cores); the sweep cache (``--cache``) lets a killed run resume, and
+a rerun from the same cache and checkout reads its draws back.
 """
 
 from __future__ import annotations
@@ -44,14 +45,6 @@ LEAVES_OUT = (
     "condition-trims study",
     "the NRMSE, the energy and the learning are the condition-trims study's, at nominal devices",
 )
-
-
-def trim_yield_path() -> Path | None:
-    """The committed trim-yield study in this checkout, or None. (Here, not in cosim.paths: that module is in every
-    block sweep's code fingerprint, so an edit there would orphan the cached draws of a run under way.)"""
-    from cosim.paths import committed_path
-
-    return committed_path("docs", "results", "trim_yield", "trim_yield.json")
 
 
 def block_checks() -> dict:

@@ -690,6 +690,15 @@ def _committed_condition_trims() -> str:
     return _committed_sentence(condition_trims_path(), summary_line)
 
 
+def _committed_trim_yield() -> str:
+    """The committed trim-yield study (the calibrated Monte-Carlo of each point the condition trims serve, at its
+    condition), in one sentence."""
+    from cosim.circuit_training.trim_yield import summary_line
+    from cosim.paths import trim_yield_path
+
+    return _committed_sentence(trim_yield_path(), summary_line)
+
+
 def _committed_stretch() -> str:
     """The committed stretch study (the yield point at 0.5 ns per sample, stage by stage), in one sentence."""
     from cosim.circuit_training.stretch import summary_line
@@ -748,7 +757,8 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         _committed_read_floor(), _committed_front_end_floor(), _committed_node_budget(), _committed_input_nrmse(),
         _committed_path_budget(), _committed_conditions_learning(),
         _committed_label_calibration(), _committed_node_levers(), _committed_learning_read(),
-        _committed_preamp_gain(), _committed_wire_neuron(), _committed_condition_trims(), _committed_stretch()],
+        _committed_preamp_gain(), _committed_wire_neuron(), _committed_condition_trims(), _committed_trim_yield(),
+        _committed_stretch()],
         tables=[(header, rows)]), measured
 
 
