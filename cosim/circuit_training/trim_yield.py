@@ -2,10 +2,11 @@
 
 The condition-trims study (docs/results/condition_trims) serves a point at each condition where one meets NRMSE 0.10
 and the block's checks: its pick (the cheapest trimmed candidate that meets them, whatever its energy: at 45 and 60 C
-it is over 5 pJ), or the point as chosen where that meets every target as it is (10 C and FF). It trains them, but it runs no Monte-Carlo: the only committed calibrated Monte-Carlo
-of this design is the wire study's chosen 1 fF try at 27 C, TT (97 %). The trims change what mismatch does: the swing
-trim steers a larger fraction of each cell's tail per dw (k_steer 0.225 against 0.145 at 27 C, TT), and the node
-levers found that a larger steered fraction costs the cells' accuracy under mismatch.
+it is over 5 pJ), or the point as chosen where that meets every target as it is (10 C and FF). It trains them but
+runs no Monte-Carlo; before this study the point's only calibrated Monte-Carlo was the wire study's chosen 1 fF try
+at 27 C, TT (97 %). The trims change what mismatch does: the swing trim steers a larger fraction of each cell's tail
+per dw (k_steer 0.225 against 0.145 at 27 C, TT), and the committed 27 C runs lose yield as that fraction grows
+(docs/blocks/opfree_feedback.md, the pre-amplifier section).
 
 This study runs, for each served point, the calibrated Monte-Carlo the committed ones run (:data:`MC_SAMPLES` draws
 at 1 x Pelgrom from seed :data:`MC_SEED`, 3 inputs, every instance calibrated by the block's own per-instance
@@ -170,11 +171,10 @@ def trim_yield(conditions: str | None = None, work_dir: Path | None = None, cach
     import tempfile
 
     from circuits.errors import InputError
+    from circuits.validate import check_int
     from cosim.circuit_training.node_levers import YIELD_TARGET
     from cosim.circuit_training.wire_neuron import MC_VARIANT
     from cosim.paths import condition_trims_path, feedback_mc_path
-
-    from circuits.validate import check_int
 
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     if workers is not None:
