@@ -10,20 +10,19 @@ import json
 
 import pytest
 
+from _committed import assert_files_are, committed_study, wire_tries
 from cosim.circuit_training import trim_yield as ty
 from cosim.paths import condition_trims_path, trim_yield_path
 
 
 @pytest.fixture(scope="module")
 def study():
-    return json.loads(condition_trims_path().read_text())
+    return committed_study(condition_trims_path, "the condition-trims study")[1]
 
 
 @pytest.fixture(scope="module")
 def table():
-    path = trim_yield_path()
-    assert path is not None, "the trim-yield study is committed (docs/results/trim_yield)"
-    data = json.loads(path.read_text())
+    path, data = committed_study(trim_yield_path, "the trim-yield study (docs/results/trim_yield)")
     data["csv"] = {ty.condition_tag(e["temp_C"], e["corner"]):
                    (path.parent / f"trim_yield_{ty.condition_tag(e['temp_C'], e['corner'])}.csv").read_text()
                    for e in data["conditions"]}
@@ -38,9 +37,7 @@ def _rows(text: str) -> list[dict]:
 
 
 def test_the_committed_files_are_what_the_json_gives(table):
-    directory = trim_yield_path().parent
-    for name, text in ty.files(table).items():
-        assert (directory / name).read_text() == text, f"{name} is stale: regenerate ({table['regenerate']})"
+    assert_files_are(trim_yield_path().parent, ty.files(table))
     assert table["leaves_out"] == list(ty.LEAVES_OUT)
     assert (table["samples"], table["mc_seed"], table["n_inputs"]) == (ty.MC_SAMPLES, ty.MC_SEED, ty.MC_N_INPUTS)
     assert table["yield_limits"] == ty.block_checks()
@@ -130,7 +127,7 @@ def test_draw_misses_names_each_failing_check_or_the_status():
               {"sample": 2, "seed": 3, "status": "ok", "all_metrics": {**ok, "settling_1pct_fs_s": None}},
               {"sample": 3, "seed": 4, "status": "timeout", "all_metrics": {}},
               {"sample": 4, "seed": 5, "status": "ok", "all_metrics": {**ok, "bias_max_error_pct_fs": 5.0}}]
-    misses = ty.draw_misses(points)
+    misses = ty.draw_misses(points, ty.mc_spec({"input_stage": 1}, 27.0, "TT").montecarlo.yields)
     assert [(m["sample"], m["misses"]) for m in misses] == [
         (1, ["inputs_max_error_pct_fs"]), (2, ["settling_1pct_fs_s"]), (3, ["timeout"])]
 
@@ -177,21 +174,11 @@ def test_one_draw_comes_out_of_ngspice_again_at_its_condition(table, tmp_path):
 SWING_HOLDS = {"swing_hold_0C": (0.0, 0.5), "swing_hold_10C": (10.0, 0.65), "swing_hold_27C": (27.0, 0.95)}
 
 
-def _try_x05():
-    """The wire study's chosen 1 fF try (followers x0.5): what the swing-hold points scale."""
-    from cosim.circuit_training import condition_trims as ct
-    from cosim.circuit_training.wire_neuron import wire_row
-    from cosim.paths import wire_neuron_path
-
-    row = wire_row(json.loads(wire_neuron_path().read_text()), ct.WIRE_F_PER_CELL)
-    return next(t["values"] for t in row["tries"] if t["factor"] == 0.5)
-
-
 def test_the_swing_hold_runs_are_the_x05_try_with_its_dw_loads_scaled_down():
     from circuits.registry import get_block
     from cosim.paths import feedback_mc_path
 
-    base = _try_x05()
+    base = wire_tries()[0.5]
     for variant, (temp_C, r_scale) in SWING_HOLDS.items():
         path = feedback_mc_path("opfree_feedback", variant)
         assert path is not None and (path.parent / "results.csv").is_file(), variant
@@ -210,7 +197,7 @@ def test_the_0_c_swing_hold_values_are_that_codes_power_up_there(study, shared_e
     from cosim.circuit_training import condition_trims as ct
     from cosim.paths import feedback_mc_path
 
-    values, clamped, _ = ct.calibrated_at(shared_engine, ct.swung(_try_x05(), (0.5, 1.0)), study["w_max"], 0.0, "TT")
+    values, clamped, _ = ct.calibrated_at(shared_engine, ct.swung(wire_tries()[0.5], (0.5, 1.0)), study["w_max"], 0.0, "TT")
     fixed = json.loads(feedback_mc_path("opfree_feedback", "swing_hold_0C").read_text())["spec"]["fixed"]
     assert clamped == []
     assert {k: fixed[k] for k in values} == pytest.approx(values, rel=1e-9)

@@ -140,10 +140,14 @@ def learning_row(learning: dict) -> dict:
 def mc_command(values: dict) -> str:
     """The calibrated Monte-Carlo's command for ``values`` (as the node-levers study's runs: 3 inputs, each instance
     calibrated, 100 draws at 1 x Pelgrom, seed 1, the block's checks as the yield)."""
+    from circuits.params import spice_number
+    from cosim.circuit_training.studies import MC_N_INPUTS, MC_SAMPLES, MC_SEED, block_checks
+
     sets = " ".join(f"--set {k}={v!r}" if isinstance(v, float) else f"--set {k}={v}"
-                    for k, v in {"n_inputs": 3, "tb_calibrate": 1, **values}.items())
-    return (f"dwcosim sweep --block opfree_feedback {sets} --mc 100 --mc-seed 1 --yield 'bias_max_error_pct_fs<=5' "
-            "--yield 'inputs_max_error_pct_fs<=5' --yield 'settling_1pct_fs_s<=2.5n' --workers 2 --no-plots --out DIR")
+                    for k, v in {"n_inputs": MC_N_INPUTS, "tb_calibrate": 1, **values}.items())
+    yields = " ".join(f"--yield '{m}<={spice_number(lim['max'])}'" for m, lim in block_checks().items())
+    return (f"dwcosim sweep --block opfree_feedback {sets} --mc {MC_SAMPLES} --mc-seed {MC_SEED} {yields} --workers 2 "
+            "--no-plots --out DIR")
 
 
 def mc_run(variant: str = MC_VARIANT) -> dict | None:

@@ -21,6 +21,21 @@ def engine_study_main(argv, module: str, doc: str, outputs: str, compute, files,
     return study_main(argv, f"python -m {module}", doc.split("\n\n")[0], outputs, mnist_help, with_engine, files)
 
 
+#: The calibrated Monte-Carlo every opfree_feedback study runs: draws, first seed (1 x Pelgrom: the sweep's default
+#: coefficients) and inputs, each instance calibrated (``tb_calibrate``), the block's checks as the yield.
+MC_SAMPLES = 100
+MC_SEED = 1
+MC_N_INPUTS = 3
+
+
+def block_checks() -> dict:
+    """opfree_feedback's checks as Monte-Carlo yield limits ({metric: {"max": limit}}): the characterizer's own."""
+    from cosim.characterize.opfree_feedback import MAX_ERROR_PCT_FS, MAX_SETTLING_S
+
+    return {"bias_max_error_pct_fs": {"max": MAX_ERROR_PCT_FS}, "inputs_max_error_pct_fs": {"max": MAX_ERROR_PCT_FS},
+            "settling_1pct_fs_s": {"max": MAX_SETTLING_S}}
+
+
 def pct(fraction: float) -> str:
     """A fraction (an accuracy) as a percentage with two decimals, as every study's tables print it."""
     return f"{100 * fraction:.2f} %"

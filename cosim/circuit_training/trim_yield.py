@@ -28,13 +28,8 @@ import json
 import sys
 from pathlib import Path
 
-from cosim.circuit_training.studies import pj
+from cosim.circuit_training.studies import MC_N_INPUTS, MC_SAMPLES, MC_SEED, block_checks, pj
 
-#: The committed Monte-Carlo runs' draws, first seed, mismatch (1 x Pelgrom: the sweep's default coefficients) and
-#: inputs (the node-levers and wire studies' calibrated Monte-Carlo: preamp_gain.mc_command).
-MC_SAMPLES = 100
-MC_SEED = 1
-MC_N_INPUTS = 3
 LEAVES_OUT = (
     "the bench has no dw line, as in every committed Monte-Carlo (its settling is the bench's alone; the study's "
     "checks on the line are at nominal devices)",
@@ -46,14 +41,6 @@ LEAVES_OUT = (
     "condition-trims study",
     "the NRMSE, the energy and the learning are the condition-trims study's, at nominal devices",
 )
-
-
-def block_checks() -> dict:
-    """The block's checks as Monte-Carlo yield limits ({metric: {"max": limit}}): the characterizer's own."""
-    from cosim.characterize.opfree_feedback import MAX_ERROR_PCT_FS, MAX_SETTLING_S
-
-    return {"bias_max_error_pct_fs": {"max": MAX_ERROR_PCT_FS}, "inputs_max_error_pct_fs": {"max": MAX_ERROR_PCT_FS},
-            "settling_1pct_fs_s": {"max": MAX_SETTLING_S}}
 
 
 def condition_tag(temp_C: float, corner: str) -> str:
@@ -116,17 +103,16 @@ def mc_spec(values: dict, temp_C: float, corner: str, samples: int = MC_SAMPLES)
                              source="trim_yield")
 
 
-def draw_misses(points: list[dict]) -> list[dict]:
-    """Each draw that fails a check or its simulation: its sample, seed and what it misses (the failing checks' names,
-    or its status), from a sweep's results document's points."""
-    limits = block_checks()
+def draw_misses(points: list[dict], yields) -> list[dict]:
+    """Each draw that fails a yield spec or its simulation: its sample, seed and what it misses (the failing specs'
+    metrics, or its status), from a sweep's results document's points; ``yields``: the run's YieldSpecs (the sweep
+    judges the yield by the same ``ok``)."""
     out = []
     for p in points:
         if p["status"] != "ok":
             out.append({"sample": p["sample"], "seed": p["seed"], "misses": [p["status"]]})
             continue
-        misses = [m for m, lim in limits.items()
-                  if p["all_metrics"].get(m) is None or p["all_metrics"][m] > lim["max"]]
+        misses = [y.metric for y in yields if not y.ok(p["all_metrics"].get(y.metric))]
         if misses:
             out.append({"sample": p["sample"], "seed": p["seed"], "misses": misses,
                         "values": {m: p["all_metrics"].get(m) for m in misses}})
@@ -157,14 +143,14 @@ def run_condition(row: dict, ideal: float, points: float, out_dir: Path, cache_d
              "nrmse_input_300": point["cosim"]["cosim_i_write_nrmse_input_300"],
              "seeds": [t["seed"] for t in trainings],
              "seeds_within": sum(learns(t, ideal, points) for t in trainings),
-             "montecarlo": doc["montecarlo"][0], "misses": draw_misses(doc["points"]),
+             "montecarlo": doc["montecarlo"][0], "misses": draw_misses(doc["points"], spec.montecarlo.yields),
              "spec": doc["spec"], "summary": doc["summary"], "units": doc["units"]}
     log(f"{condition_label(temp_C, corner)}: yield {100 * entry['montecarlo']['yield']['overall']:.0f} %")
     return entry, csv
 
 
-def trim_yield(conditions: str | None = None, work_dir: Path | None = None, cache_dir: Path | None = None,
-               workers: int | None = None, samples: int = MC_SAMPLES, log=None) -> dict:
+def trim_yield(conditions: str | None = None, cache_dir: Path | None = None, workers: int | None = None,
+               samples: int = MC_SAMPLES, log=None) -> dict:
     """The table: each served point's calibrated Monte-Carlo at its condition (``conditions``: a subset, as
     :func:`parse_conditions`), with the committed 27 C, TT Monte-Carlo of the wire study's try beside them. Each
     run's results.csv text is in the table's "csv" (written apart by :func:`files`)."""
@@ -189,7 +175,7 @@ def trim_yield(conditions: str | None = None, work_dir: Path | None = None, cach
     rows = {(float(r["temp_C"]), r["corner"]): r for r in study["conditions"]}
     entries, csvs = [], {}
     with tempfile.TemporaryDirectory(prefix="trim_yield_") as tmp:
-        base = Path(work_dir or tmp)
+        base = Path(tmp)
         for temp_C, corner in keys:
             tag = condition_tag(temp_C, corner)
             entry, csv = run_condition(rows[(temp_C, corner)], study["ideal_test_accuracy"],
