@@ -18,3 +18,14 @@ def assert_files_are(where: Path, files: dict[str, str]) -> None:
     """Each committed file in ``where`` is exactly the text a study's ``files(table)`` writes for its table."""
     for name, text in files.items():
         assert (where / name).read_text() == text, name
+
+
+def wire_tries() -> dict[float, dict]:
+    """The committed wire-and-neuron study's 1 fF tries' values by follower factor: what the condition trims'
+    candidates and the swing-hold points are built from."""
+    from cosim.circuit_training.condition_trims import WIRE_F_PER_CELL
+    from cosim.circuit_training.wire_neuron import wire_row
+    from cosim.paths import wire_neuron_path
+
+    _, wire = committed_study(wire_neuron_path, "the wire-and-neuron study")
+    return {t["factor"]: t["values"] for t in wire_row(wire, WIRE_F_PER_CELL)["tries"]}

@@ -10,6 +10,7 @@ import json
 
 import pytest
 
+from _committed import wire_tries
 from _mnist import mnist_dir
 from cosim.circuit_training import condition_trims as ct
 from cosim.paths import condition_trims_path, wire_neuron_path
@@ -22,14 +23,6 @@ def table():
     path = condition_trims_path()
     assert path is not None, "the condition-trims study is committed (docs/results/condition_trims)"
     return json.loads(path.read_text())
-
-
-def _tries():
-    """The wire study's 1 fF tries' values by follower factor: what the study's candidates are built from."""
-    from cosim.circuit_training.wire_neuron import wire_row
-
-    return {t["factor"]: t["values"] for t in wire_row(json.loads(wire_neuron_path().read_text()),
-                                                       ct.WIRE_F_PER_CELL)["tries"]}
 
 
 def _searched(table):
@@ -172,7 +165,7 @@ def test_the_search_runs_where_the_point_misses_and_picks_the_first_that_meets(t
 def test_the_candidates_are_the_wire_studys_tries_with_the_swing_codes(table):
     from circuits.registry import get_block
 
-    tries = _tries()
+    tries = wire_tries()
     block = get_block("opfree_feedback")
     for r in _searched(table):
         for c in r["candidates"]:
@@ -202,7 +195,7 @@ def test_a_pick_comes_again_at_its_condition(table, shared_engine):
     from cosim.engines.conditions import AtConditions
 
     row, pick = _a_pick(table)
-    tries = _tries()
+    tries = wire_tries()
     values, clamped, _ = ct.calibrated_at(shared_engine, ct.swung(tries[pick["factor"]], tuple(pick["code"]),
                                                                   pick["bias_tail"]),
                                           table["w_max"], row["temp_C"], row["corner"])
@@ -229,7 +222,7 @@ def test_a_picks_training_reproduces_its_first_epochs(table, shared_engine, tmp_
 
     monkeypatch.setenv("DWCOSIM_CACHE", str(tmp_path / "cache"))
     row, pick = _a_pick(table)
-    tries = _tries()
+    tries = wire_tries()
     # node_levers' power-up path, not the study's own (calibrated_at, then labelled_model): the two agree
     values = ct.swung(tries[pick["factor"]], tuple(pick["code"]), pick["bias_tail"])
     model = calibrated_model(shared_engine, values, table["w_max"], row["temp_C"], row["corner"], CONDITION_TRIMS)[0]
