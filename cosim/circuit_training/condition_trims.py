@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
 
 from cosim.circuit_training.studies import pct, pj
 
@@ -120,6 +121,29 @@ def labelled_model(engine, spec):
     return load_or_extract(calibrate_at_saturation(spec, engine, False, True)[0], engine=engine)[0]
 
 
+def reads_at(temp_C: float, w_max: float) -> tuple[tuple, dict]:
+    """The reads at a temperature, with the column's thermal noise there: ((the learning read, {v_key: each inference
+    read}), the learning read's side: label_calibration.read_at's)."""
+    from cosim.circuit_training.conditions_learning import noisy_read
+    from cosim.circuit_training.label_calibration import read_at
+    from cosim.circuit_training.learning_read import v_key
+    from cosim.circuit_training.read_noise import inference_read
+
+    base = noisy_read(temp_C)
+    read, side = read_at(base, LEARNING_V_SOURCE_V, w_max)
+    return (read, {v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V}), side
+
+
+def trained_there(engine, spec, training: tuple, reads: tuple, w_max: float, log, seeds: tuple[int, ...]) -> list:
+    """``spec`` (calibrated at its condition: :func:`calibrated_at`) with its label levels, extracted, trained on
+    ``training`` (label_calibration.training_inputs) through the learning read of ``reads`` (:func:`reads_at`) at
+    ``seeds``, classified through its inference reads."""
+    from cosim.circuit_training.learning_read import trained_seeds, v_key
+
+    return trained_seeds(labelled_model(engine, spec), training, reads[0], w_max, reads[1], log,
+                         v_key(LEARNING_V_SOURCE_V), seeds)
+
+
 def meets_all(row: dict, target_J: float) -> dict:
     """What a measured row meets: the inputs' NRMSE, the block's checks on the line, the node's energy."""
     from cosim.circuit_training.node_levers import meets
@@ -182,24 +206,35 @@ def band_pick(candidates: list[dict]) -> int | None:
     return None
 
 
-def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
-    """The point at every condition, the search where it misses, the trainings: a dict for condition_trims.json.
-    ``epochs``: fewer than the paper's 200 for a quick look (the committed study has the 200)."""
-    from circuits.errors import InputError, ParameterError
-    from cosim.circuit_training import learning_read as lr
+@dataclass(frozen=True)
+class PointStart:
+    """What the studies of the 1 fF point at conditions start from: the committed node-levers and learning-read
+    studies, the StepBench, the wire study's chosen 1 fF try and its tries by follower factor, w_max, the ideal
+    accuracy, the dw line (F) and the stream's largest neuron current (A)."""
+
+    levers: dict
+    learning: dict
+    bench: object
+    pick: dict
+    tries: dict
+    w_max: float
+    ideal: float
+    line_F: float
+    neuron_A: float
+
+
+def point_start(engine, mnist, log) -> PointStart:
+    """The :class:`PointStart` of the committed studies (refused without MNIST or without the wire study's chosen
+    1 fF try and its SEARCH_FACTORS tries)."""
+    from circuits.errors import InputError
     from cosim.circuit_training import wire_neuron as wn
-    from cosim.circuit_training.conditions_learning import CONDITIONS, noisy_read
-    from cosim.circuit_training.input_nrmse import NRMSE_TARGET, largest_neuron_current_A
-    from cosim.circuit_training.label_calibration import read_at, training_inputs
-    from cosim.circuit_training.node_budget import TARGET_J, committed_study
+    from cosim.circuit_training.input_nrmse import largest_neuron_current_A
+    from cosim.circuit_training.node_budget import committed_study
     from cosim.circuit_training.node_levers import committed_start
-    from cosim.circuit_training.read_noise import inference_read
     from cosim.paths import wire_neuron_path
 
-    log = log or (lambda msg: None)
     levers, learning, bench = committed_start(engine, mnist, log)
-    wire = committed_study(wire_neuron_path, "wire-and-neuron study")
-    row = wn.wire_row(wire, WIRE_F_PER_CELL)
+    row = wn.wire_row(committed_study(wire_neuron_path, "wire-and-neuron study"), WIRE_F_PER_CELL)
     pick = wn.chosen(row)
     if pick is None:
         raise InputError("the wire-and-neuron study's 1 fF row has no chosen try", "wire_neuron")
@@ -208,26 +243,36 @@ def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> 
     if missing or SEARCH_FACTORS[0] != pick["factor"]:
         raise InputError(f"the wire study's 1 fF row has no tries at {missing} or its chosen is not x"
                          f"{SEARCH_FACTORS[0]:g}", "wire_neuron")
-    w_max, ideal = float(levers["w_max"]), float(levers["ideal_test_accuracy"])
-    line = float(row["c_dw_line_F"])
-    neuron_A = largest_neuron_current_A(bench.stream, wn.NEURON_GAIN)
+    return PointStart(levers, learning, bench, pick, tries, float(levers["w_max"]),
+                      float(levers["ideal_test_accuracy"]), float(row["c_dw_line_F"]),
+                      largest_neuron_current_A(bench.stream, wn.NEURON_GAIN))
+
+
+def condition_trims(engine, mnist=None, log=None, epochs: int | None = None) -> dict:
+    """The point at every condition, the search where it misses, the trainings: a dict for condition_trims.json.
+    ``epochs``: fewer than the paper's 200 for a quick look (the committed study has the 200)."""
+    from circuits.errors import InputError, ParameterError
+    from cosim.circuit_training import wire_neuron as wn
+    from cosim.circuit_training.conditions_learning import CONDITIONS
+    from cosim.circuit_training.input_nrmse import NRMSE_TARGET
+    from cosim.circuit_training.label_calibration import training_inputs
+    from cosim.circuit_training.node_budget import TARGET_J
+
+    log = log or (lambda msg: None)
+    start = point_start(engine, mnist, log)
+    levers, learning, bench, pick, tries = start.levers, start.learning, start.bench, start.pick, start.tries
+    w_max, ideal, line, neuron_A = start.w_max, start.ideal, start.line_F, start.neuron_A
     training = training_inputs(mnist, epochs)
 
     def trained_at(spec, reads: tuple, seeds: tuple[int, ...]) -> list[dict]:
-        """``spec`` (calibrated at its condition: :func:`calibrated_at`) with its label levels, extracted, trained
-        through its learning read of ``reads`` (the read, the inference reads)."""
-        return lr.trained_seeds(labelled_model(engine, spec), training, reads[0], w_max, reads[1], log,
-                                lr.v_key(LEARNING_V_SOURCE_V), seeds)
+        return trained_there(engine, spec, training, reads, w_max, log, seeds)
 
     rows = []
     for i, (temp_C, corner) in enumerate(CONDITIONS, 1):
         label = condition_label(temp_C, corner)
         log(f"[{i}/{len(CONDITIONS)}] {label}: the point as chosen, calibrated and measured there ...")
         out = {"temp_C": temp_C, "corner": corner}
-        # the column's thermal noise at the temperature: the learning read (and its side) and the inference reads
-        base = noisy_read(temp_C)
-        read, side = read_at(base, LEARNING_V_SOURCE_V, w_max)
-        reads = (read, {lr.v_key(v): inference_read(base, v) for v in INFERENCE_V_SOURCES_V})
+        reads, side = reads_at(temp_C, w_max)
         out["read_side"] = side
         try:
             values, clamped, spec = calibrated_at(engine, pick["values"], w_max, temp_C, corner)

@@ -119,22 +119,32 @@ def draw_misses(points: list[dict], yields) -> list[dict]:
     return out
 
 
+def montecarlo_at(values: dict, temp_C: float, corner: str, out_dir: Path, cache_dir: Path | None,
+                  workers: int | None, samples: int) -> tuple[dict, str]:
+    """The calibrated Monte-Carlo of ``values`` (as powered up at the condition) at the condition: ({"montecarlo",
+    "misses", "spec", "summary", "units"}, its results.csv text)."""
+    from cosim.sweep.analysis import csv_text, results_document, rows, selected_metrics, column_units
+    from cosim.sweep.runner import run_sweep
+
+    spec = mc_spec(values, temp_C, corner, samples)
+    with run_sweep(spec, out_dir, workers=workers, cache_dir=cache_dir, write=False, plots=False) as run:
+        metrics = selected_metrics(run)
+        doc = results_document(run, metrics)
+        csv = csv_text(rows(run, metrics), column_units(run, metrics))
+    return {"montecarlo": doc["montecarlo"][0], "misses": draw_misses(doc["points"], spec.montecarlo.yields),
+            "spec": doc["spec"], "summary": doc["summary"], "units": doc["units"]}, csv
+
+
 def run_condition(row: dict, ideal: float, points: float, out_dir: Path, cache_dir: Path | None,
                   workers: int | None, samples: int, log) -> tuple[dict, str]:
     """One served point's calibrated Monte-Carlo at its condition: (its entry, its results.csv text); ``ideal``,
     ``points``: the ideal accuracy and the points within it the condition-trims study's trainings are held to."""
     from cosim.circuit_training.condition_trims import condition_label, learns
-    from cosim.sweep.analysis import csv_text, results_document, rows, selected_metrics, column_units
-    from cosim.sweep.runner import run_sweep
 
     kind, point = served(row)
     temp_C, corner = float(row["temp_C"]), row["corner"]
     log(f"{condition_label(temp_C, corner)}: {kind}, {samples} draws ...")
-    spec = mc_spec(point["values"], temp_C, corner, samples)
-    with run_sweep(spec, out_dir, workers=workers, cache_dir=cache_dir, write=False, plots=False) as run:
-        metrics = selected_metrics(run)
-        doc = results_document(run, metrics)
-        csv = csv_text(rows(run, metrics), column_units(run, metrics))
+    mc, csv = montecarlo_at(point["values"], temp_C, corner, out_dir, cache_dir, workers, samples)
     trainings = point.get("trainings", [])
     entry = {"temp_C": temp_C, "corner": corner, "served": kind,
              "point": {k: point[k] for k in ("factor", "code", "bias_tail") if k in point},
@@ -142,9 +152,7 @@ def run_condition(row: dict, ideal: float, points: float, out_dir: Path, cache_d
              "meets": point["meets"],
              "nrmse_input_300": point["cosim"]["cosim_i_write_nrmse_input_300"],
              "seeds": [t["seed"] for t in trainings],
-             "seeds_within": sum(learns(t, ideal, points) for t in trainings),
-             "montecarlo": doc["montecarlo"][0], "misses": draw_misses(doc["points"], spec.montecarlo.yields),
-             "spec": doc["spec"], "summary": doc["summary"], "units": doc["units"]}
+             "seeds_within": sum(learns(t, ideal, points) for t in trainings), **mc}
     log(f"{condition_label(temp_C, corner)}: yield {100 * entry['montecarlo']['yield']['overall']:.0f} %")
     return entry, csv
 
