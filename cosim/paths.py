@@ -250,6 +250,12 @@ def trim_yield_path() -> Path | None:
     return committed_path("docs", "results", "trim_yield", "trim_yield.json")
 
 
+def swing_hold_path() -> Path | None:
+    """The committed swing-hold study (``python -m cosim.circuit_training.swing_hold``: the dw cell's loads trimmed at
+    each condition to hold k_steer within the yield-tested bound) in this checkout, or None."""
+    return committed_path("docs", "results", "swing_hold", "swing_hold.json")
+
+
 def stretch_path() -> Path | None:
     """The committed stretch study (``python -m cosim.circuit_training.stretch``: the yield point at 0.5 ns per sample,
     stage by stage) in this checkout, or None."""

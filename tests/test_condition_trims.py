@@ -213,8 +213,6 @@ def test_a_pick_comes_again_at_its_condition(table, shared_engine):
 
 def test_a_picks_training_reproduces_its_first_epochs(table, shared_engine, tmp_path, monkeypatch):
     from cosim.circuit_training import learning_read as lr
-    from cosim.circuit_training.conditions_learning import noisy_read
-    from cosim.circuit_training.label_calibration import read_at
     from cosim.circuit_training.learning_read import CONDITION_TRIMS
     from cosim.circuit_training.node_levers import calibrated_model
     from cosim.training.mnist import load_dataset
@@ -226,7 +224,8 @@ def test_a_picks_training_reproduces_its_first_epochs(table, shared_engine, tmp_
     # node_levers' power-up path, not the study's own (calibrated_at, then labelled_model): the two agree
     values = ct.swung(tries[pick["factor"]], tuple(pick["code"]), pick["bias_tail"])
     model = calibrated_model(shared_engine, values, table["w_max"], row["temp_C"], row["corner"], CONDITION_TRIMS)[0]
-    read, _ = read_at(noisy_read(row["temp_C"]), table["learning_v_source_V"], table["w_max"])
+    assert table["learning_v_source_V"] == ct.LEARNING_V_SOURCE_V
+    (read, _), _ = ct.reads_at(row["temp_C"], table["w_max"])  # the study's reads at the pick's temperature
     data = load_dataset(mnist_dir())
     inputs = (SparseInputs.from_dense(data.x_train), SparseInputs.from_dense(data.x_test))
     res = lr.trained(model, data, inputs, dataclasses.replace(TrainConfig(), epochs=2), read, table["w_max"], {})

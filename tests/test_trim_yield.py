@@ -4,13 +4,11 @@ Monte-Carlo's draws, inputs, per-instance calibration and the block's own checks
 failing draw follows from the draws written beside it; one draw comes out of ngspice again at its condition; bad
 input is refused before anything runs."""
 
-import csv
-import io
 import json
 
 import pytest
 
-from _committed import assert_files_are, committed_study, wire_tries
+from _committed import assert_files_are, assert_yield_follows_from_draws, committed_study, csv_rows, wire_tries
 from cosim.circuit_training import trim_yield as ty
 from cosim.paths import condition_trims_path, trim_yield_path
 
@@ -27,13 +25,6 @@ def table():
                    (path.parent / f"trim_yield_{ty.condition_tag(e['temp_C'], e['corner'])}.csv").read_text()
                    for e in data["conditions"]}
     return data
-
-
-def _rows(text: str) -> list[dict]:
-    """A sweep results.csv's rows, keyed by column name without its unit ("bias_max_error_pct_fs [%]")."""
-    reader = csv.reader(io.StringIO(text))
-    names = [h.split(" [")[0] for h in next(reader)]
-    return [dict(zip(names, row)) for row in reader]
 
 
 def test_the_committed_files_are_what_the_json_gives(table):
@@ -103,21 +94,9 @@ def test_each_run_is_of_the_served_point_at_its_condition(table, study):
 
 
 def test_each_yield_and_each_failing_draw_follow_from_the_draws(table):
-    limits = ty.block_checks()
     for e in table["conditions"]:
-        draws = _rows(table["csv"][ty.condition_tag(e["temp_C"], e["corner"])])
-        assert len(draws) == table["samples"]
-        failing = []
-        for d in draws:
-            misses = [m for m, lim in limits.items() if not d[m] or float(d[m]) > lim["max"]]
-            if misses or d["status"] != "ok":
-                failing.append((int(d["sample"]), misses if d["status"] == "ok" else [d["status"]]))
-        assert [(m["sample"], m["misses"]) for m in e["misses"]] == failing
-        mc = e["montecarlo"]
-        assert mc["yield"]["overall"] == pytest.approx(1 - len(failing) / table["samples"], abs=1e-12)
-        for metric, spec in mc["yield"]["per_metric"].items():
-            ok = sum(1 for d in draws if d[metric] and float(d[metric]) <= limits[metric]["max"])
-            assert spec["yield"] == pytest.approx(ok / table["samples"], abs=1e-12), metric
+        assert_yield_follows_from_draws(e["montecarlo"], e["misses"],
+                                        table["csv"][ty.condition_tag(e["temp_C"], e["corner"])], table["samples"])
 
 
 def test_draw_misses_names_each_failing_check_or_the_status():
@@ -164,7 +143,7 @@ def test_one_draw_comes_out_of_ngspice_again_at_its_condition(table, tmp_path):
                    progress=False) as run:
         record = run.records[0]
     assert record["status"] == "ok"
-    row = _rows(table["csv"][ty.condition_tag(entry["temp_C"], entry["corner"])])[0]
+    row = csv_rows(table["csv"][ty.condition_tag(entry["temp_C"], entry["corner"])])[0]
     assert int(row["sample"]) == 0 and int(row["seed"]) == ty.MC_SEED
     for metric in (*ty.block_checks(), "calibration_residual_max_pct_fs", "k_steer_measured"):
         assert record["metrics"][metric] == pytest.approx(float(row[metric]), rel=1e-6), metric

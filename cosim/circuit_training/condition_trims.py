@@ -337,7 +337,7 @@ def picked(row: dict) -> dict | None:
     return None if row.get("pick") is None else row["candidates"][row["pick"]]
 
 
-def _learned(table: dict, run: dict | None) -> str:
+def learned_markdown(table: dict, run: dict | None) -> str:
     """A run's trained seeds through each inference read (", " between seeds, " / " between reads; bold: within)."""
     from cosim.circuit_training.learning_read import v_key, within
 
@@ -435,7 +435,7 @@ def table_markdown(table: dict) -> str:
                      f"{'passes' if m['checks'] else 'fails'} ({a['bench_node_line']['settling_1pct_fs_s'] * 1e9:.2f} ns)"
                      f" | {pj(a['node_feedback_J'])} pJ | {pj(a['node']['total_J'])} pJ | "
                      f"{'all' if m['all'] else ', '.join(k for k in ('nrmse', 'checks', 'energy') if not m[k]) + ' missed'}"
-                     f" | {_learned(table, a)} |")
+                     f" | {learned_markdown(table, a)} |")
     lines += ["", "## The search where it misses", "",
               "Each candidate (followers x of those scaled with the line, tuned at 27 C, TT; swing code: r_load_dw x, "
               "i_pre x; bias tail: i_gm_bias x) calibrated at the condition and counted (node estimate: its feedback "
@@ -465,7 +465,7 @@ def table_markdown(table: dict) -> str:
             lines.append(f"| {label} | {b}x{cand['factor']:g}{b} | {cand['code'][0]:g} / {cand['code'][1]:g} | "
                          f"x{cand['bias_tail']:g} | {cand['k_steer']:.4f} | {pj(cand['node_estimate_J'])} pJ | "
                          f"{nrmse} | {node} | "
-                         f"{_learned(table, cand)} |")
+                         f"{learned_markdown(table, cand)} |")
     lines += ["", "Leaves out:"] + [f"- {item}" for item in table["leaves_out"]]
     lines += ["", f"Regenerate: `{table['regenerate']}`", ""]
     return "\n".join(lines)

@@ -21,6 +21,38 @@ def engine_study_main(argv, module: str, doc: str, outputs: str, compute, files,
     return study_main(argv, f"python -m {module}", doc.split("\n\n")[0], outputs, mnist_help, with_engine, files)
 
 
+def condition_keys(text: str, known, allowed, where: str) -> list[tuple[float, str]]:
+    """``--conditions`` text (``T:CORNER`` comma-separated, e.g. ``27:TT,0:tt``) as (temp_C, corner) keys in the order
+    given, without repeats, each one of ``known``; InputError naming the parameter and ``allowed`` otherwise
+    (``where``: the study whose conditions they are, in the message)."""
+    from circuits.errors import InputError
+
+    words = ", ".join(f"{t:g}:{c}" for t, c in allowed)
+    chosen = []
+    for part in text.split(","):
+        temp, sep, corner = part.strip().partition(":")
+        try:
+            key = (float(temp), corner.strip().upper())
+        except ValueError:
+            key = None
+        if not sep or key not in known:
+            raise InputError(f"{part.strip()!r} is not a condition of {where}; allowed: {words}", "conditions")
+        if key not in chosen:
+            chosen.append(key)
+    return chosen
+
+
+def files_with_draws(stem: str, table: dict, markdown: str) -> dict:
+    """A Monte-Carlo study's files: ``<stem>.json`` (the table without its "csv"), ``<stem>.md`` and one
+    ``<stem>_<tag>.csv`` per entry of the table's "csv" ({tag: a sweep's results.csv text})."""
+    import json
+
+    body = {k: v for k, v in table.items() if k != "csv"}
+    out = {f"{stem}.json": json.dumps(body, indent=1, sort_keys=True) + "\n", f"{stem}.md": markdown}
+    out.update({f"{stem}_{tag}.csv": text for tag, text in table["csv"].items()})
+    return out
+
+
 #: The calibrated Monte-Carlo every opfree_feedback study runs: draws, first seed (1 x Pelgrom: the sweep's default
 #: coefficients) and inputs, each instance calibrated (``tb_calibrate``), the block's checks as the yield.
 MC_SAMPLES = 100

@@ -34,8 +34,8 @@ re-simulated).
     python -m cosim.circuit_training.swing_hold --out docs/results/swing_hold [--conditions 0:TT,...] [--mnist DIR]
         [--workers N] [--cache DIR]
 
-writes swing_hold.json, swing_hold.md and one CSV of the Monte-Carlo's draws per condition held. About 30-45
-minutes per condition here (2 cores), most of it the Monte-Carlo. ``--conditions`` runs those; the entries of the
+writes swing_hold.json, swing_hold.md and one CSV of the Monte-Carlo's draws per condition held. 13-16 minutes per
+condition held here (2 cores), most of it the Monte-Carlo; a few where nothing holds. ``--conditions`` runs those; the entries of the
 other conditions already in ``--out``'s swing_hold.json are kept (each entry says when it was run and at which
 commit), so the study can be completed a few conditions at a time.
 """
@@ -102,25 +102,11 @@ def start_code(k_one: float, bound: float = K_STEER_BOUND) -> float:
 def parse_conditions(text: str | None) -> list[tuple[float, str]]:
     """``--conditions`` (``T:CORNER`` comma-separated; None: every condition of conditions_learning.CONDITIONS);
     InputError naming the parameter otherwise."""
-    from circuits.errors import InputError
     from cosim.circuit_training.conditions_learning import CONDITIONS
+    from cosim.circuit_training.studies import condition_keys
 
     known = [(float(t), c) for t, c in CONDITIONS]
-    if text is None:
-        return known
-    allowed = ", ".join(f"{t:g}:{c}" for t, c in known)
-    chosen = []
-    for part in text.split(","):
-        temp, sep, corner = part.strip().partition(":")
-        try:
-            key = (float(temp), corner.strip().upper())
-        except ValueError:
-            key = None
-        if not sep or key not in known:
-            raise InputError(f"{part.strip()!r} is not a condition of the study; allowed: {allowed}", "conditions")
-        if key not in chosen:
-            chosen.append(key)
-    return chosen
+    return known if text is None else condition_keys(text, known, known, "the study")
 
 
 def search(engine, start, row: dict, side_J: float, log) -> tuple[list[dict], int | None, object]:
@@ -231,8 +217,7 @@ def swing_hold(engine, mnist=None, conditions: str | None = None, kept: dict | N
     from circuits.validate import check_int
     from cosim.circuit_training.condition_trims import point_start
     from cosim.circuit_training.label_calibration import training_inputs
-    from cosim.circuit_training.node_budget import TARGET_J, committed_study
-    from cosim.circuit_training.node_levers import YIELD_TARGET
+    from cosim.circuit_training.node_budget import committed_study
     from cosim.circuit_training.studies import MC_SAMPLES
     from cosim.circuit_training.trim_yield import condition_tag
     from cosim.paths import condition_trims_path, git_commit
@@ -267,7 +252,15 @@ def swing_hold(engine, mnist=None, conditions: str | None = None, kept: dict | N
                 csvs.pop(condition_tag(*key), None)
             else:
                 csvs[condition_tag(*key)] = csv
-    order = list(rows)
+    return assembled(list(rows), entries, csvs, trims, samples)
+
+
+def assembled(order: list[tuple[float, str]], entries: dict, csvs: dict, trims: dict, samples: int) -> dict:
+    """The table from each condition's entry (``entries``: {(temp_C, corner): entry}, this run's and those kept) and
+    the held ones' results.csv texts (``csvs``: {tag: text}), in the condition-trims study's ``order``."""
+    from cosim.circuit_training.node_budget import TARGET_J
+    from cosim.circuit_training.node_levers import YIELD_TARGET
+
     return {"conditions": [entries[k] for k in order if k in entries],
             "not_run": [{"temp_C": t, "corner": c} for t, c in order if (t, c) not in entries],
             "k_steer_bound": K_STEER_BOUND, "r_load_codes": list(R_LOAD_CODES), "search_factors": list(SEARCH_FACTORS),
@@ -338,22 +331,8 @@ def summary_line(table: dict | None) -> str:
     return words
 
 
-def _learned(table: dict, run: dict) -> str:
-    """A run's seeds through each inference read (", " between seeds, " / " between reads; bold: within)."""
-    from cosim.circuit_training.learning_read import v_key, within
-
-    reads = []
-    for v in table["inference_v_sources_V"]:
-        cells = []
-        for s in run["trainings"]:
-            a = s["inference"][v_key(v)]["accuracy"]
-            cells.append(f"**{pct(a)}**" if within(a, table["ideal_test_accuracy"], table["target_points"])
-                         else pct(a))
-        reads.append(", ".join(cells))
-    return " / ".join(reads)
-
-
 def table_markdown(table: dict) -> str:
+    from cosim.circuit_training.condition_trims import learned_markdown
     from cosim.circuit_training.learning_read import v_key
     from cosim.circuit_training.trim_yield import _mc_cells, _misses_words
 
@@ -390,7 +369,7 @@ def table_markdown(table: dict) -> str:
                      f"{h['k_steer']:.4f} | {c['cosim_i_write_nrmse_bias']:.4f} / "
                      f"{c['cosim_i_write_nrmse_input_300']:.4f} / {c['cosim_i_write_nrmse_input_400']:.4f} | "
                      f"{h['bench_node_line']['settling_1pct_fs_s'] * 1e9:.2f} ns | {pj(h['node']['total_J'])} pJ "
-                     f"({pj(e['node_chosen_J'])}) | {_learned(table, h)} | {_mc_cells(e['montecarlo'])} | "
+                     f"({pj(e['node_chosen_J'])}) | {learned_markdown(table, h)} | {_mc_cells(e['montecarlo'])} | "
                      f"{_misses_words(e)} | {'**all**' if not missed else 'misses ' + ', '.join(missed)} |")
     for e in table["not_run"]:
         lines.append(f"| {condition_label(e['temp_C'], e['corner'])} | not run |" + " |" * 13)
@@ -428,10 +407,9 @@ def table_markdown(table: dict) -> str:
 
 
 def files(table: dict) -> dict:
-    body = {k: v for k, v in table.items() if k != "csv"}
-    out = {"swing_hold.json": json.dumps(body, indent=1, sort_keys=True) + "\n", "swing_hold.md": table_markdown(table)}
-    out.update({f"swing_hold_{tag}.csv": text for tag, text in table["csv"].items()})
-    return out
+    from cosim.circuit_training.studies import files_with_draws
+
+    return files_with_draws("swing_hold", table, table_markdown(table))
 
 
 def kept_table(out_dir: Path) -> dict | None:
@@ -463,8 +441,12 @@ def main(argv=None) -> int:
         parser.add_argument("--cache", help="sweep result cache directory (default: a temporary one)")
 
     def compute(mnist, log, args):
+        from circuits.validate import check_int
+
         cache = check_output_dir(args.cache, "cache") if args.cache else None
         parse_conditions(args.conditions)  # refused before the engine starts
+        if args.workers is not None:
+            check_int("workers", args.workers, 1)
         with SharedEngine() as engine:
             return swing_hold(engine, mnist, args.conditions, kept_table(Path(args.out)), cache_dir=cache,
                               workers=args.workers, log=log)

@@ -68,27 +68,17 @@ def parse_conditions(text: str | None, study: dict) -> list[tuple[float, str]]:
     """``--conditions`` (``T:CORNER`` comma-separated, e.g. ``27:TT,0:TT``; None: every condition the study serves),
     each one the study serves; InputError naming the parameter otherwise."""
     from circuits.errors import InputError
+    from cosim.circuit_training.studies import condition_keys
 
     rows = {(float(r["temp_C"]), r["corner"]): r for r in study["conditions"]}
     servable = [key for key, r in rows.items() if served(r) is not None]
     if text is None:
         return servable
-    allowed = ", ".join(f"{t:g}:{c}" for t, c in servable)
-    chosen = []
-    for part in text.split(","):
-        temp, sep, corner = part.strip().partition(":")
-        try:
-            key = (float(temp), corner.strip().upper())
-        except ValueError:
-            key = None
-        if not sep or key not in rows:
-            raise InputError(f"{part.strip()!r} is not a condition of the condition-trims study; allowed: {allowed}",
-                             "conditions")
-        if key not in servable:
-            raise InputError(f"{part.strip()}: the condition-trims study serves no point there; allowed: {allowed}",
-                             "conditions")
-        if key not in chosen:
-            chosen.append(key)
+    chosen = condition_keys(text, rows, servable, "the condition-trims study")
+    for t, c in chosen:
+        if (t, c) not in servable:
+            raise InputError(f"{t:g}:{c}: the condition-trims study serves no point there; allowed: "
+                             + ", ".join(f"{tt:g}:{cc}" for tt, cc in servable), "conditions")
     return chosen
 
 
@@ -320,10 +310,9 @@ def table_markdown(table: dict) -> str:
 
 
 def files(table: dict) -> dict:
-    body = {k: v for k, v in table.items() if k != "csv"}
-    out = {"trim_yield.json": json.dumps(body, indent=1, sort_keys=True) + "\n", "trim_yield.md": table_markdown(table)}
-    out.update({f"trim_yield_{tag}.csv": text for tag, text in table["csv"].items()})
-    return out
+    from cosim.circuit_training.studies import files_with_draws
+
+    return files_with_draws("trim_yield", table, table_markdown(table))
 
 
 def main(argv=None) -> int:

@@ -690,6 +690,15 @@ def _committed_condition_trims() -> str:
     return _committed_sentence(condition_trims_path(), summary_line)
 
 
+def _committed_swing_hold() -> str:
+    """The committed swing-hold study (the dw cell's loads trimmed at each condition to hold k_steer within the
+    yield-tested bound, with each hold's Monte-Carlo and trainings), in one sentence."""
+    from cosim.circuit_training.swing_hold import summary_line
+    from cosim.paths import swing_hold_path
+
+    return _committed_sentence(swing_hold_path(), summary_line)
+
+
 def _committed_trim_yield() -> str:
     """The committed trim-yield study (the calibrated Monte-Carlo of each point the condition trims serve, at its
     condition), in one sentence."""
@@ -758,7 +767,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         _committed_path_budget(), _committed_conditions_learning(),
         _committed_label_calibration(), _committed_node_levers(), _committed_learning_read(),
         _committed_preamp_gain(), _committed_wire_neuron(), _committed_condition_trims(), _committed_trim_yield(),
-        _committed_stretch()],
+        _committed_swing_hold(), _committed_stretch()],
         tables=[(header, rows)]), measured
 
 
