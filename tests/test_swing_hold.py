@@ -116,6 +116,13 @@ def test_a_clamped_gain_ends_the_followers_and_code_one_is_the_point_as_chosen(m
     assert ("calibrated", 0.6, 1.0) in calls  # no condition-trims candidate at x0.6: calibrated for the prediction
     assert tried[hold]["factor"] == 0.6
 
+    # the prediction's calibration of code 1 serves when the walk reaches code 1 (calibrated once)
+    calls = _fake_chip(monkeypatch, {0.5: 0.145, 0.6: 0.16}, nrmse=lambda f, c: 0.09 if c < 1 else 0.11,
+                       clamped=(0.5,))
+    tried, hold, _ = sh.search(None, _start(), _row(0.145), 0.0, lambda m: None)
+    assert [t["r_load_code"] for t in tried if t["factor"] == 0.6][:2] == [1.0, 0.95]
+    assert calls.count(("calibrated", 0.6, 1.0)) == 1 and tried[hold]["r_load_code"] == 0.95
+
     calls = _fake_chip(monkeypatch, {0.5: 0.145}, nrmse=lambda f, c: 0.09 if c < 1 else 0.11)
     tried, hold, _ = sh.search(None, _start(), _row(0.145), 0.0, lambda m: None)
     assert _codes(tried) == [(0.5, 1.1), (0.5, 1.05), (0.5, 1.0), (0.5, 0.95)] and hold == 3

@@ -21,6 +21,21 @@ def engine_study_main(argv, module: str, doc: str, outputs: str, compute, files,
     return study_main(argv, f"python -m {module}", doc.split("\n\n")[0], outputs, mnist_help, with_engine, files)
 
 
+def add_montecarlo_options(parser, conditions_help: str) -> None:
+    """The options of a study that runs calibrated Monte-Carlo sweeps: ``--conditions``, ``--workers``, ``--cache``
+    (read back by :func:`cache_option`)."""
+    parser.add_argument("--conditions", help=conditions_help)
+    parser.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
+    parser.add_argument("--cache", help="sweep result cache directory (default: a temporary one)")
+
+
+def cache_option(args):
+    """``--cache`` checked as an output directory (InputError naming it), or None where not given."""
+    from cosim.output.files import check_output_dir
+
+    return check_output_dir(args.cache, "cache") if args.cache else None
+
+
 def condition_keys(text: str, known, allowed, where: str) -> list[tuple[float, str]]:
     """``--conditions`` text (``T:CORNER`` comma-separated, e.g. ``27:TT,0:tt``) as (temp_C, corner) keys in the order
     given, without repeats, each one of ``known``; InputError naming the parameter and ``allowed`` otherwise

@@ -120,11 +120,11 @@ def search(engine, start, row: dict, side_J: float, log) -> tuple[list[dict], in
     chosen_factor = float(start.pick["factor"])
     tried: list[dict] = []
     for factor in SEARCH_FACTORS:
-        k_one = k_at_code_one(row, factor, chosen_factor)
+        k_one, code_one = k_at_code_one(row, factor, chosen_factor), None
         if k_one is None:
             log(f"  followers x{factor:g}: code 1 calibrated for the prediction ...")
-            k_one = float(calibrated_at(engine, held(start.tries[factor], 1.0), start.w_max, temp_C, corner)[0]
-                          ["k_steer"])
+            code_one = calibrated_at(engine, held(start.tries[factor], 1.0), start.w_max, temp_C, corner)
+            k_one = float(code_one[0]["k_steer"])
         first = start_code(k_one)
         measured, ended = 0, None
         for code in R_LOAD_CODES[R_LOAD_CODES.index(first):]:
@@ -138,8 +138,10 @@ def search(engine, start, row: dict, side_J: float, log) -> tuple[list[dict], in
                 log(f"  followers x{factor:g}, r_load_dw x{code:g}: calibrated at {condition_label(temp_C, corner)}"
                     " ...")
                 try:
-                    values, clamped, spec = calibrated_at(engine, held(start.tries[factor], code), start.w_max,
-                                                          temp_C, corner)
+                    # code 1 is calibrated once: the prediction's calibration where it was made
+                    values, clamped, spec = (code_one if code == 1.0 and code_one is not None else
+                                             calibrated_at(engine, held(start.tries[factor], code), start.w_max,
+                                                           temp_C, corner))
                 except (InputError, ParameterError) as exc:
                     entry.update({"refused": str(exc)})
                     tried.append(entry)
@@ -334,7 +336,7 @@ def summary_line(table: dict | None) -> str:
 def table_markdown(table: dict) -> str:
     from cosim.circuit_training.condition_trims import learned_markdown
     from cosim.circuit_training.learning_read import v_key
-    from cosim.circuit_training.trim_yield import _mc_cells, _misses_words
+    from cosim.circuit_training.trim_yield import mc_cells, misses_words
 
     keys = " / ".join(f"through {v_key(v)}" for v in table["inference_v_sources_V"])
     lines = ["# The swing hold: the dw cell's loads trimmed at each condition to hold k_steer", "",
@@ -369,8 +371,8 @@ def table_markdown(table: dict) -> str:
                      f"{h['k_steer']:.4f} | {c['cosim_i_write_nrmse_bias']:.4f} / "
                      f"{c['cosim_i_write_nrmse_input_300']:.4f} / {c['cosim_i_write_nrmse_input_400']:.4f} | "
                      f"{h['bench_node_line']['settling_1pct_fs_s'] * 1e9:.2f} ns | {pj(h['node']['total_J'])} pJ "
-                     f"({pj(e['node_chosen_J'])}) | {learned_markdown(table, h)} | {_mc_cells(e['montecarlo'])} | "
-                     f"{_misses_words(e)} | {'**all**' if not missed else 'misses ' + ', '.join(missed)} |")
+                     f"({pj(e['node_chosen_J'])}) | {learned_markdown(table, h)} | {mc_cells(e['montecarlo'])} | "
+                     f"{misses_words(e)} | {'**all**' if not missed else 'misses ' + ', '.join(missed)} |")
     for e in table["not_run"]:
         lines.append(f"| {condition_label(e['temp_C'], e['corner'])} | not run |" + " |" * 13)
     lines += ["", "## Every code tried", "",
@@ -414,12 +416,12 @@ def files(table: dict) -> dict:
 
 def kept_table(out_dir: Path) -> dict | None:
     """An earlier run's table in ``out_dir`` (its JSON and CSVs), whose other conditions a run keeps; None if none."""
+    from cosim.circuit_training.trim_yield import condition_tag
+
     path = Path(out_dir) / "swing_hold.json"
     if not path.is_file():
         return None
     table = json.loads(path.read_text())
-    from cosim.circuit_training.trim_yield import condition_tag
-
     table["csv"] = {}
     for e in table["conditions"]:
         tag = condition_tag(e["temp_C"], e["corner"])
@@ -430,24 +432,17 @@ def kept_table(out_dir: Path) -> dict | None:
 
 
 def main(argv=None) -> int:
+    from cosim.circuit_training.studies import MNIST_HELP, add_montecarlo_options, cache_option
     from cosim.engines import SharedEngine
-    from cosim.output.files import check_output_dir, study_main
-    from cosim.circuit_training.studies import MNIST_HELP
+    from cosim.output.files import study_main
 
     def arguments(parser):
-        parser.add_argument("--conditions", help="T:CORNER,... (e.g. 0:TT,27:FF); default every condition; the other "
-                                                 "conditions' entries already in --out are kept")
-        parser.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
-        parser.add_argument("--cache", help="sweep result cache directory (default: a temporary one)")
+        add_montecarlo_options(parser, "T:CORNER,... (e.g. 0:TT,27:FF); default every condition; the other "
+                                       "conditions' entries already in --out are kept")
 
     def compute(mnist, log, args):
-        from circuits.validate import check_int
-
-        cache = check_output_dir(args.cache, "cache") if args.cache else None
-        parse_conditions(args.conditions)  # refused before the engine starts
-        if args.workers is not None:
-            check_int("workers", args.workers, 1)
-        with SharedEngine() as engine:
+        cache = cache_option(args)
+        with SharedEngine() as engine:  # swing_hold refuses bad --conditions / --workers before it simulates
             return swing_hold(engine, mnist, args.conditions, kept_table(Path(args.out)), cache_dir=cache,
                               workers=args.workers, log=log)
 

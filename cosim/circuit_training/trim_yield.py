@@ -207,7 +207,7 @@ def _served_words(entry: dict) -> str:
             + (f", bias tail x{p['bias_tail']:g}" if p.get("bias_tail", 1.0) != 1.0 else ""))
 
 
-def _misses_words(entry: dict) -> str:
+def misses_words(entry: dict) -> str:
     """Which checks the failing draws miss, counted: "3: inputs_max_error_pct_fs"."""
     counts: dict[str, int] = {}
     for d in entry["misses"]:
@@ -216,7 +216,7 @@ def _misses_words(entry: dict) -> str:
     return ", ".join(f"{n}: {m}" for m, n in sorted(counts.items())) or "none"
 
 
-def _mc_cells(mc: dict) -> str:
+def mc_cells(mc: dict) -> str:
     m = mc["metrics"]
     return (f"**{100 * mc['yield']['overall']:.0f} %** | {m['inputs_max_error_pct_fs']['p50']:.2f} / "
             f"{m['inputs_max_error_pct_fs']['max']:.2f} | {m['bias_max_error_pct_fs']['p50']:.2f} / "
@@ -292,12 +292,12 @@ def table_markdown(table: dict) -> str:
     for e in table["conditions"]:
         lines.append(f"| {condition_label(e['temp_C'], e['corner'])} | {_served_words(e)} | {e['k_steer']:.4f} | "
                      f"{pj(e['node_J'])} pJ | {e['seeds_within']} of {len(e['seeds'])} | "
-                     f"{_mc_cells(e['montecarlo'])} | {_misses_words(e)} | "
+                     f"{mc_cells(e['montecarlo'])} | {misses_words(e)} | "
                      f"{'**all**' if every_target(e, table) else 'misses ' + ', '.join(missed_targets(e, table))} |")
     ref = table["reference"]
     if ref is not None:
         lines.append(f"| 27 C, TT (committed: the wire study's chosen 1 fF try, the \"1\" as given) | as tuned | "
-                     f"{ref['k_steer']:.4f} | - | - | {_mc_cells(ref['montecarlo'])} | - | - |")
+                     f"{ref['k_steer']:.4f} | - | - | {mc_cells(ref['montecarlo'])} | - | - |")
     for e in table["not_run"]:
         lines.append(f"| {condition_label(e['temp_C'], e['corner'])} | {e['served']} | not run | | | | | | | | | |")
     for e in table["unserved"]:
@@ -316,16 +316,14 @@ def files(table: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    from cosim.output.files import check_output_dir, study_main
+    from cosim.circuit_training.studies import add_montecarlo_options, cache_option
+    from cosim.output.files import study_main
 
     def arguments(parser):
-        parser.add_argument("--conditions", help="T:CORNER,... (e.g. 27:TT,0:TT); default every condition served")
-        parser.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
-        parser.add_argument("--cache", help="sweep result cache directory (default: a temporary one)")
+        add_montecarlo_options(parser, "T:CORNER,... (e.g. 27:TT,0:TT); default every condition served")
 
     def compute(_mnist, log, args):
-        cache = check_output_dir(args.cache, "cache") if args.cache else None
-        return trim_yield(args.conditions, cache_dir=cache, workers=args.workers, log=log)
+        return trim_yield(args.conditions, cache_dir=cache_option(args), workers=args.workers, log=log)
 
     return study_main(argv, "python -m cosim.circuit_training.trim_yield", __doc__.split("\n\n")[0],
                       "trim_yield.json, .md and the per-condition CSVs", None, compute, files, arguments)
