@@ -256,6 +256,12 @@ def swing_hold_path() -> Path | None:
     return committed_path("docs", "results", "swing_hold", "swing_hold.json")
 
 
+def hold_learning_path() -> Path | None:
+    """The committed hold-learning study (``python -m cosim.circuit_training.hold_learning``: the swing holds trained
+    over ten seeds, and the tables that lower the fast-NMOS corners' learning) in this checkout, or None."""
+    return committed_path("docs", "results", "hold_learning", "hold_learning.json")
+
+
 def stretch_path() -> Path | None:
     """The committed stretch study (``python -m cosim.circuit_training.stretch``: the yield point at 0.5 ns per sample,
     stage by stage) in this checkout, or None."""

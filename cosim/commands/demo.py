@@ -699,6 +699,15 @@ def _committed_swing_hold() -> str:
     return _committed_sentence(swing_hold_path(), summary_line)
 
 
+def _committed_hold_learning() -> str:
+    """The committed hold-learning study (the swing holds trained over ten seeds, and which table lowers the
+    fast-NMOS corners' learning), in one sentence."""
+    from cosim.circuit_training.hold_learning import summary_line
+    from cosim.paths import hold_learning_path
+
+    return _committed_sentence(hold_learning_path(), summary_line)
+
+
 def _committed_trim_yield() -> str:
     """The committed trim-yield study (the calibrated Monte-Carlo of each point the condition trims serve, at its
     condition), in one sentence."""
@@ -767,7 +776,7 @@ def _fast_path_section(out: Path, engine, mnist) -> tuple[Section, list[dict]]:
         _committed_path_budget(), _committed_conditions_learning(),
         _committed_label_calibration(), _committed_node_levers(), _committed_learning_read(),
         _committed_preamp_gain(), _committed_wire_neuron(), _committed_condition_trims(), _committed_trim_yield(),
-        _committed_swing_hold(), _committed_stretch()],
+        _committed_swing_hold(), _committed_hold_learning(), _committed_stretch()],
         tables=[(header, rows)]), measured
 
 
