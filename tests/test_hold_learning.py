@@ -26,7 +26,7 @@ def swing():
 
 
 def _model(scale: float, n_z: int = 61) -> CircuitModel:
-    z = np.linspace(-6.0, 6.0, n_z)
+    z = np.linspace(-12.0, 12.0, n_z)
     rng = np.random.default_rng(int(scale * 100))
     i_in = scale * (1.0 + rng.random((2, n_z, 12)))
     return CircuitModel(z=z, y=np.tanh(z / 2), i_bias_A=scale * (1.0 + rng.random((2, n_z))),
@@ -42,8 +42,8 @@ def test_a_swap_takes_exactly_its_part_from_the_reference(part):
     out = hl.swapped(own, ref, part)
     table, y_index, span = hl.SWAPS[part][:3]
     z = own.z
-    mask = {"all": np.ones(z.shape, bool), "high": z > hl.Z_TAIL, "active": np.abs(z) <= hl.Z_TAIL,
-            "low": z < -hl.Z_TAIL}[span]
+    mask = {"all": np.ones(z.shape, bool), "high": z > hl.Z_TAIL, "near": (z > hl.Z_TAIL) & (z <= hl.Z_FAR),
+            "far": z > hl.Z_FAR, "active": np.abs(z) <= hl.Z_TAIL, "low": z < -hl.Z_TAIL}[span]
     assert mask.any() and (not mask.all() or span == "all")
     for j in (0, 1):
         taken = mask if y_index in (None, j) else np.zeros(z.shape, bool)
@@ -69,10 +69,29 @@ def test_the_direct_comparison_is_what_the_tables_give():
     assert set(same) == set(hl.COMPARED)
     for row in same.values():
         assert row["bias_max_diff_pct_fs"] == 0 and row["bias_ratio"] == 1 and row["input_x1_ratio"] == 1
+        assert row["input_x1_mean_pct_fs"] == row["reference_input_x1_mean_pct_fs"]
     twice = hl.write_differences(_scaled(ref, 2.0), ref)
     for row in twice.values():
         assert row["bias_ratio"] == pytest.approx(2.0) and row["input_x1_ratio"] == pytest.approx(2.0)
         assert row["bias_max_diff_pct_fs"] > 0
+        assert row["input_x1_mean_pct_fs"] == pytest.approx(2 * row["reference_input_x1_mean_pct_fs"])
+    # the mean is in the analytic write's sign: a table that writes with it is above 0, its negative below
+    along = _along_analytic(ref)
+    for name, row in hl.write_differences(along, along).items():
+        assert row["input_x1_mean_pct_fs"] > 0, name
+    for name, row in hl.write_differences(_scaled(along, -1.0), along).items():
+        assert row["input_x1_mean_pct_fs"] < 0 < row["reference_input_x1_mean_pct_fs"], name
+
+
+def _along_analytic(model):
+    """``model`` with writes that are the analytic ones (bias, and every input's coefficient set to x's)."""
+    import dataclasses
+
+    k = model.i_write_per_dw_A
+    bias = np.stack([k * model.analytic_dw(model.z, Y) for Y in (-1.0, 1.0)])
+    coef = np.zeros_like(model.coef_A)
+    coef[..., 1] = bias
+    return dataclasses.replace(model, i_bias_A=bias, coef_A=coef)
 
 
 def _scaled(model, k):
@@ -93,7 +112,8 @@ def test_the_spread_counts_the_seeds_within_the_line():
 def test_the_committed_files_are_what_the_json_gives(table):
     assert_files_are(hold_learning_path().parent, hl.files(table))
     assert table["leaves_out"] == list(hl.LEAVES_OUT) and table["seeds"] == hl.SEEDS
-    assert table["swaps"] == {k: v[3] for k, v in hl.SWAPS.items()} and table["z_tail"] == hl.Z_TAIL
+    assert table["swaps"] == {k: v[3] for k, v in hl.SWAPS.items()}
+    assert (table["z_tail"], table["z_far"]) == (hl.Z_TAIL, hl.Z_FAR)
     assert (table["reference"]["temp_C"], table["reference"]["corner"]) == hl.REFERENCE
 
 
@@ -121,7 +141,7 @@ def test_swaps_are_run_exactly_where_a_seed_misses(table):
         assert ("swaps" in e) == misses and ("write_differences" in e) == misses
         if misses:
             swapped += 1
-            assert list(e["swaps"]) == list(hl.SWAPS) and set(e["write_differences"]) == set(hl.COMPARED)
+            assert set(e["swaps"]) == set(hl.SWAPS) and set(e["write_differences"]) == set(hl.COMPARED)
             for runs in e["swaps"].values():
                 assert [t["seed"] for t in runs] == list(range(table["seeds"]))
     ref = next(e for e in table["conditions"] if (e["temp_C"], e["corner"]) == hl.REFERENCE)

@@ -11,8 +11,9 @@ hold's own), through the same 20 mV learning read at the temperature, classified
 Where a hold's seeds do not all learn within the line, the study finds which of the model's tables does it: the
 hold's model with one part of its tables taken from the reference hold's (:data:`REFERENCE`, 27 C, TT, whose seeds
 all learn), trained at the same seeds. The parts (:data:`SWAPS`): the bias write; the input writes at Y = -1 and at
-Y = +1; and the input writes at Y = -1 on three ranges of z: the wrong side's tail (z > 3: an output that is on
-while its label says off), the active range (abs(z) <= 3) and the right side's tail (z < -3). The neuron's own y(z)
+Y = +1; and the input writes at Y = -1 on ranges of z: the wrong side's tail (z > 3: an output that is on while its
+label says off), its near and far parts (3 < z <= 9, z > 9: the power-up's one-cal nulls the replica "1"'s write
+at z = +10), the active range (abs(z) <= 3) and the right side's tail (z < -3). The neuron's own y(z)
 table is not a part: the training's writes are the tables' functions of z, and y(z) enters nothing it runs. The
 tables are also compared directly (:func:`write_differences`).
 
@@ -42,22 +43,26 @@ SEEDS = 10
 REFERENCE = (27.0, "TT")
 #: z beyond which an output is saturated (tanh(3 / 2) = 0.905): the ranges of the region swaps.
 Z_TAIL = 3.0
+#: z beyond which the replica "1" (nulled at z = +10 by the power-up's one-cal) leaves the wrong side's write of the
+#: wrong sign at some conditions: the far part of the wrong side's tail.
+Z_FAR = 9.0
 #: The parts of the model a swap takes from the reference: {key: (table, Y index or None for both, z range, words)}.
-#: The z range is "all", "high" (z > Z_TAIL: at Y = -1, an output on while labelled off), "active" (abs(z) <=
-#: Z_TAIL) or "low" (z < -Z_TAIL: at Y = -1, off and labelled off).
+#: The z range is "all", "high" (z > Z_TAIL: at Y = -1, an output on while labelled off), "near" (Z_TAIL < z <=
+#: Z_FAR), "far" (z > Z_FAR), "active" (abs(z) <= Z_TAIL) or "low" (z < -Z_TAIL: at Y = -1, off and labelled off).
 SWAPS = {
     "bias": ("bias", None, "all", "the bias write"),
     "inputs_y_minus": ("inputs", 0, "all", "the input writes at Y = -1"),
     "inputs_y_plus": ("inputs", 1, "all", "the input writes at Y = +1"),
     "inputs_y_minus_high": ("inputs", 0, "high", "the input writes at Y = -1, z > 3 (on while labelled off)"),
+    "inputs_y_minus_near": ("inputs", 0, "near", "the input writes at Y = -1, 3 < z <= 9"),
+    "inputs_y_minus_far": ("inputs", 0, "far", "the input writes at Y = -1, z > 9"),
     "inputs_y_minus_active": ("inputs", 0, "active", "the input writes at Y = -1, abs(z) <= 3"),
     "inputs_y_minus_low": ("inputs", 0, "low", "the input writes at Y = -1, z < -3 (off and labelled off)"),
 }
-#: Where the tables are compared directly: {name: (Y index, z range)}, within abs(z) <= Z_COMPARED.
-COMPARED = {"Y = -1, z > 3": (0, "high"), "Y = -1, abs(z) <= 3": (0, "active"), "Y = -1, z < -3": (0, "low"),
-            "Y = +1, z > 3": (1, "high"), "Y = +1, abs(z) <= 3": (1, "active"), "Y = +1, z < -3": (1, "low")}
-#: The training's z lives within this (docs/hardware_loop.md): the direct comparison's limit.
-Z_COMPARED = 12.0
+#: Where the tables are compared directly: {name: (Y index, z range)}, over the extraction's whole z grid.
+COMPARED = {"Y = -1, 3 < z <= 9": (0, "near"), "Y = -1, z > 9": (0, "far"), "Y = -1, abs(z) <= 3": (0, "active"),
+            "Y = -1, z < -3": (0, "low"), "Y = +1, z > 3": (1, "high"), "Y = +1, abs(z) <= 3": (1, "active"),
+            "Y = +1, z < -3": (1, "low")}
 #: A training's keys kept in the JSON (its per-epoch accuracies are the swing hold's to keep, not this study's).
 TRAINING_KEYS = ("seed", "test_accuracy", "best_test_accuracy", "test_accuracy_noisy_read", "sigma_z_last_epoch",
                  "inference")
@@ -71,8 +76,8 @@ LEAVES_OUT = (
 
 
 def _range_mask(z: np.ndarray, span: str) -> np.ndarray:
-    return {"all": np.ones(z.shape, bool), "high": z > Z_TAIL, "active": np.abs(z) <= Z_TAIL,
-            "low": z < -Z_TAIL}[span]
+    return {"all": np.ones(z.shape, bool), "high": z > Z_TAIL, "near": (z > Z_TAIL) & (z <= Z_FAR), "far": z > Z_FAR,
+            "active": np.abs(z) <= Z_TAIL, "low": z < -Z_TAIL}[span]
 
 
 def swapped(model, reference, key: str):
@@ -98,17 +103,22 @@ def swapped(model, reference, key: str):
 
 def write_differences(model, reference) -> dict:
     """The hold's writes against the reference's over each z range of :data:`COMPARED`: the bias write's and the
-    x = 1 input write's largest difference (% of the reference's full scale) and the ratio of their summed
-    magnitudes (the hold's / the reference's: above 1, the hold writes more there)."""
+    x = 1 input write's largest difference (% of the reference's full scale), the ratio of their summed magnitudes
+    (the hold's / the reference's: above 1, the hold writes more there), and the x = 1 input write's mean in the sign
+    of the dw the analytic write has there (% FS; below 0, the write pushes the output the wrong way), the hold's and
+    the reference's."""
     fs, z = reference.full_scale_A, reference.z
     out = {}
     for name, (j, span) in COMPARED.items():
-        mask = _range_mask(z, span) & (np.abs(z) <= Z_COMPARED)
+        mask = _range_mask(z, span)
+        sign = np.sign(np.sum(reference.i_write_per_dw_A * reference.analytic_dw(z[mask], 2 * j - 1)))
         row = {}
         for part, ours, theirs in (("bias", model.i_bias_A[j], reference.i_bias_A[j]),
                                    ("input_x1", model.coef_A[j].sum(axis=1), reference.coef_A[j].sum(axis=1))):
             row[f"{part}_max_diff_pct_fs"] = float(100 * np.max(np.abs(ours[mask] - theirs[mask])) / fs)
             row[f"{part}_ratio"] = float(np.sum(np.abs(ours[mask])) / np.sum(np.abs(theirs[mask])))
+        row["input_x1_mean_pct_fs"] = float(100 * sign * np.mean(model.coef_A[j].sum(axis=1)[mask]) / fs)
+        row["reference_input_x1_mean_pct_fs"] = float(100 * sign * np.mean(reference.coef_A[j].sum(axis=1)[mask]) / fs)
         out[name] = row
     return out
 
@@ -191,8 +201,8 @@ def hold_model(engine, start, entry: dict, log):
     temp_C, corner = float(entry["temp_C"]), entry["corner"]
     log(f"  followers x{h['factor']:g}, r_load_dw x{h['r_load_code']:g}: calibrated at "
         f"{condition_label(temp_C, corner)}, label levels solved, extracted ...")
-    spec = hold_spec(engine, start, h, temp_C, corner)
-    return h, {k: v for k, v in spec.feedback_overrides}, labelled_model(engine, spec)
+    values, spec = hold_spec(engine, start, h, temp_C, corner)
+    return h, values, labelled_model(engine, spec)
 
 
 def held_entries(swing: dict) -> dict:
@@ -273,6 +283,7 @@ def hold_learning(engine, mnist=None, conditions: str | None = None, seeds: int 
     return {"conditions": [entries[k] for k in order if k in entries],
             "not_run": [{"temp_C": t, "corner": c} for t, c in order if (t, c) not in entries],
             "seeds": n_seeds, "reference": {"temp_C": REFERENCE[0], "corner": REFERENCE[1]}, "z_tail": Z_TAIL,
+            "z_far": Z_FAR,
             "swaps": {k: v[3] for k, v in SWAPS.items()}, "ideal_test_accuracy": ideal, "target_points": points,
             "inference_v_sources_V": swing["inference_v_sources_V"], "learning_v_source_V": 0.020,
             "epochs": swing["epochs"], "leaves_out": list(LEAVES_OUT),
@@ -293,6 +304,11 @@ def _spread_cells(table: dict, trainings: list[dict], key: str) -> str:
             f"/ {pct(s['mean'])} / {pct(s['max'])}")
 
 
+def _in_order(found: dict, order: dict) -> list[tuple]:
+    """``found``'s items in ``order``'s key order (the JSON keeps its keys sorted)."""
+    return [(k, found[k]) for k in order if k in found]
+
+
 def summary_line(table: dict | None) -> str:
     """One sentence for the report and the README."""
     if table is None:
@@ -308,7 +324,7 @@ def summary_line(table: dict | None) -> str:
              + "; ".join(parts))
     fixes = []
     for e in table["conditions"]:
-        for part, runs in e.get("swaps", {}).items():
+        for part, runs in _in_order(e.get("swaps", {}), SWAPS):
             s = spread(runs, key, table["ideal_test_accuracy"], table["target_points"])
             if s["within"] == s["seeds"]:
                 fixes.append((condition_label(e["temp_C"], e["corner"]), part))
@@ -356,20 +372,23 @@ def table_markdown(table: dict) -> str:
             label = condition_label(e["temp_C"], e["corner"])
             own = float(np.mean(_accuracies(e["trainings"], key)))
             lines.append(f"| {label} | none (the hold as it is) | {_spread_cells(table, e['trainings'], key)} | |")
-            for part, runs in e["swaps"].items():
+            for part, runs in _in_order(e["swaps"], SWAPS):
                 delta = 100 * (float(np.mean(_accuracies(runs, key))) - own)
                 lines.append(f"| {label} | {table['swaps'][part]} | {_spread_cells(table, runs, key)} | "
                              f"{delta:+.2f} points |")
         lines += ["", f"## The tables against the {ref} hold's", "",
-                  "The bias write and the input write at x = 1 over each range of z: the largest difference (% of "
-                  f"the {ref} hold's full scale) and the ratio of the summed magnitudes (the hold's / {ref}'s).", "",
+                  "The bias write and the input write at x = 1 over each range of z (the extraction's grid, to z = "
+                  f"+-30): the largest difference (% of the {ref} hold's full scale), the ratio of the summed "
+                  f"magnitudes (the hold's / {ref}'s), and the input write's mean in the sign the analytic write has "
+                  "there (% FS: below 0, it pushes the output the wrong way).", "",
                   "| condition | range | bias: largest difference, ratio | input at x = 1: largest difference, "
-                  "ratio |", "|---|---|---|---|"]
+                  f"ratio | input at x = 1: mean, the hold's ({ref}'s) |", "|---|---|---|---|---|"]
         for e in swapped_entries:
-            for name, d in e["write_differences"].items():
+            for name, d in _in_order(e["write_differences"], COMPARED):
                 lines.append(f"| {condition_label(e['temp_C'], e['corner'])} | {name} | "
                              f"{d['bias_max_diff_pct_fs']:.2f} % FS, {d['bias_ratio']:.3f} | "
-                             f"{d['input_x1_max_diff_pct_fs']:.2f} % FS, {d['input_x1_ratio']:.3f} |")
+                             f"{d['input_x1_max_diff_pct_fs']:.2f} % FS, {d['input_x1_ratio']:.3f} | "
+                             f"{d['input_x1_mean_pct_fs']:+.3f} % FS ({d['reference_input_x1_mean_pct_fs']:+.3f}) |")
     lines += ["", "Run: " + "; ".join(f"{condition_label(e['temp_C'], e['corner'])} on {e['run_on']} at "
                                       f"{e['commit'] or 'no git checkout'}" for e in table["conditions"]) + ".", "",
               "Leaves out:"] + [f"- {item}" for item in table["leaves_out"]]

@@ -180,12 +180,14 @@ def search(engine, start, row: dict, side_J: float, log) -> tuple[list[dict], in
 
 
 def hold_spec(engine, start, code: dict, temp_C: float, corner: str):
-    """The ExtractionSpec a code tried (an entry of "tried") is trained with: the code calibrated at the condition as
-    the search calibrates it; the as-chosen row's values calibrated there (the search has no spec of its own for it)."""
+    """(The values, the ExtractionSpec) a code tried (an entry of "tried") is trained with: the code calibrated at the
+    condition as the search calibrates it; the as-chosen row's values calibrated there (the search has no spec of its
+    own for it)."""
     from cosim.circuit_training.condition_trims import calibrated_at
 
     values = code["values"] if code.get("as_chosen") else held(start.tries[code["factor"]], code["r_load_code"])
-    return calibrated_at(engine, values, start.w_max, temp_C, corner)[2]
+    values, _, spec = calibrated_at(engine, values, start.w_max, temp_C, corner)
+    return values, spec
 
 
 def hold_at(engine, start, row: dict, training, out_dir: Path, cache_dir: Path | None, workers: int | None,
@@ -207,7 +209,7 @@ def hold_at(engine, start, row: dict, training, out_dir: Path, cache_dir: Path |
         return out, None
     h = tried[hold]
     if spec is None:  # the as-chosen row: its ExtractionSpec for the training
-        spec = hold_spec(engine, start, h, temp_C, corner)
+        spec = hold_spec(engine, start, h, temp_C, corner)[1]
     log(f"  hold: followers x{h['factor']:g}, r_load_dw x{h['r_load_code']:g}; trained there ...")
     h["trainings"] = trained_there(engine, spec, training, reads, start.w_max, log, PICK_SEEDS)
     log(f"  the calibrated Monte-Carlo ({samples} draws) ...")
