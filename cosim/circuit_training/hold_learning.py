@@ -20,8 +20,9 @@ tables are also compared directly (:func:`write_differences`).
     python -m cosim.circuit_training.hold_learning --out docs/results/hold_learning [--conditions 27:FF,...]
         [--seeds N] [--workers N] [--mnist DIR]
 
-writes hold_learning.json and hold_learning.md. About 12-20 s a training here, 20-40 s a hold's calibration and
-extraction; 25 minutes for the committed run (70 trainings of the holds, 120 of the swaps at FF and FS). It needs
+writes hold_learning.json and hold_learning.md. About 13 s a training here (two at a time with 2 workers), 20-40 s a
+hold's calibration and extraction; about 37 minutes for the committed run (70 trainings of the holds, 160 of the
+swaps at FF and FS). It needs
 MNIST and the committed swing-hold study. ``--conditions`` runs those holds and keeps the other entries already in
 ``--out`` (each entry says when it was run and at which commit).
 """
