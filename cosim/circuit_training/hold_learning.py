@@ -225,12 +225,11 @@ def hold_learning(engine, mnist=None, conditions: str | None = None, seeds: int 
     """The table: each held condition of ``conditions`` trained at ``seeds`` seeds (``workers`` trainings at a time;
     default the cores), swapped where a seed misses, with ``kept`` (an earlier table's) entries of the other
     conditions."""
+    import datetime
     import os
 
-    import datetime
-
     from circuits.validate import check_int
-    from cosim.circuit_training.condition_trims import point_start, reads_at
+    from cosim.circuit_training.condition_trims import LEARNING_V_SOURCE_V, point_start, reads_at
     from cosim.circuit_training.learning_read import v_key
     from cosim.circuit_training.node_budget import committed_study
     from cosim.paths import git_commit, swing_hold_path
@@ -246,7 +245,7 @@ def hold_learning(engine, mnist=None, conditions: str | None = None, seeds: int 
 
         raise InputError(f"the swing-hold study has no hold at {condition_label(*REFERENCE)}", "swing_hold")
     ideal, points = float(swing["ideal_test_accuracy"]), float(swing["target_points"])
-    learn_key, first_key = v_key(0.020), v_key(swing["inference_v_sources_V"][0])
+    learn_key, first_key = v_key(LEARNING_V_SOURCE_V), v_key(swing["inference_v_sources_V"][0])
     start = point_start(engine, mnist, log)
     seed_list = tuple(range(n_seeds))
     stamp = {"run_on": datetime.date.today().isoformat(), "commit": git_commit()}
@@ -286,7 +285,7 @@ def hold_learning(engine, mnist=None, conditions: str | None = None, seeds: int 
             "seeds": n_seeds, "reference": {"temp_C": REFERENCE[0], "corner": REFERENCE[1]}, "z_tail": Z_TAIL,
             "z_far": Z_FAR,
             "swaps": {k: v[3] for k, v in SWAPS.items()}, "ideal_test_accuracy": ideal, "target_points": points,
-            "inference_v_sources_V": swing["inference_v_sources_V"], "learning_v_source_V": 0.020,
+            "inference_v_sources_V": swing["inference_v_sources_V"], "learning_v_source_V": LEARNING_V_SOURCE_V,
             "epochs": swing["epochs"], "leaves_out": list(LEAVES_OUT),
             "regenerate": "python -m cosim.circuit_training.hold_learning --out docs/results/hold_learning --mnist "
                           "../shared/data/mnist [--conditions T:CORNER,...]"}
