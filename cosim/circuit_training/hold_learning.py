@@ -113,13 +113,14 @@ def write_differences(model, reference) -> dict:
     for name, (j, span) in COMPARED.items():
         mask = _range_mask(z, span)
         sign = np.sign(np.sum(reference.i_write_per_dw_A * reference.analytic_dw(z[mask], 2 * j - 1)))
+        ours_x1, theirs_x1 = model.coef_A[j].sum(axis=1), reference.coef_A[j].sum(axis=1)  # c0 + c1 + c2
         row = {}
         for part, ours, theirs in (("bias", model.i_bias_A[j], reference.i_bias_A[j]),
-                                   ("input_x1", model.coef_A[j].sum(axis=1), reference.coef_A[j].sum(axis=1))):
+                                   ("input_x1", ours_x1, theirs_x1)):
             row[f"{part}_max_diff_pct_fs"] = float(100 * np.max(np.abs(ours[mask] - theirs[mask])) / fs)
             row[f"{part}_ratio"] = float(np.sum(np.abs(ours[mask])) / np.sum(np.abs(theirs[mask])))
-        row["input_x1_mean_pct_fs"] = float(100 * sign * np.mean(model.coef_A[j].sum(axis=1)[mask]) / fs)
-        row["reference_input_x1_mean_pct_fs"] = float(100 * sign * np.mean(reference.coef_A[j].sum(axis=1)[mask]) / fs)
+        row["input_x1_mean_pct_fs"] = float(100 * sign * np.mean(ours_x1[mask]) / fs)
+        row["reference_input_x1_mean_pct_fs"] = float(100 * sign * np.mean(theirs_x1[mask]) / fs)
         out[name] = row
     return out
 
@@ -322,19 +323,16 @@ def summary_line(table: dict | None) -> str:
     words = (f"The swing holds over {table['seeds']} seeds (docs/results/hold_learning; within "
              f"{table['target_points']:g} points of the ideal {pct(table['ideal_test_accuracy'])} through {key}): "
              + "; ".join(parts))
-    fixes = []
+    fixes = {}  # {hold: the swaps that give every seed back}
     for e in table["conditions"]:
         for part, runs in _in_order(e.get("swaps", {}), SWAPS):
             s = spread(runs, key, table["ideal_test_accuracy"], table["target_points"])
             if s["within"] == s["seeds"]:
-                fixes.append((condition_label(e["temp_C"], e["corner"]), part))
+                fixes.setdefault(condition_label(e["temp_C"], e["corner"]), []).append(table["swaps"][part])
     if any(e.get("swaps") for e in table["conditions"]):
         ref = condition_label(table["reference"]["temp_C"], table["reference"]["corner"])
-        by_hold = {}
-        for label, part in fixes:
-            by_hold.setdefault(label, []).append(table["swaps"][part])
         words += (f". With one table from the {ref} hold, every seed learns within at "
-                  + ("; ".join(f"{label} for {', '.join(p)}" for label, p in by_hold.items()) or "none of them"))
+                  + ("; ".join(f"{label} for {', '.join(p)}" for label, p in fixes.items()) or "none of them"))
     return words
 
 
